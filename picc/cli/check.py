@@ -1,0 +1,35 @@
+"""``picc check SPEC.pi``: parse and check a spec, print its diagnostics."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from picc.diagnostics import render_all, to_json
+from picc.driver import check_file
+
+
+def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    p = sub.add_parser("check", help="check a spec and report every problem in it")
+    p.add_argument("spec", metavar="SPEC.pi")
+    p.add_argument("--format", choices=("text", "json"), default="text",
+                   help="how to print diagnostics (default: text)")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    result = check_file(args.spec)
+    diags = result.diags.sorted()
+    if args.format == "json":
+        print(to_json(diags))
+    elif diags:
+        print(render_all(diags, result.sources), file=sys.stderr)
+    if result.diags.has_errors:
+        if any(d.code == "F0001" for d in diags):
+            return 2
+        return 1
+    if args.format == "text":
+        n_warn = len(diags)
+        print(f"{args.spec}: ok" + (f" ({n_warn} warning{'s' if n_warn != 1 else ''})" if n_warn else ""),
+              file=sys.stderr)
+    return 0

@@ -1,0 +1,182 @@
+"""Diagnostics as data, rendered one way.
+
+Every stage of picc reports problems as :class:`Diagnostic` values collected in
+a :class:`Diagnostics` list rather than raising, so that one run reports every
+error it can find.  They render as::
+
+    path:line:col: error[CODE]: message
+       |
+    12 |     Wait(y) = y . 'merge_done
+       |               ^
+
+Codes are stable; each has an entry in ``docs/diagnostics.md`` and at least one
+test case in ``tests/corpus``.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from enum import Enum
+from typing import Iterable, Iterator
+
+
+@dataclass(frozen=True, slots=True)
+class Span:
+    """A region of a source file; lines and columns start at 1, ``end`` is exclusive."""
+
+    path: str
+    line: int
+    column: int
+    end_line: int
+    end_column: int
+
+    def to(self, other: Span) -> Span:
+        """The span from the start of this one to the end of ``other``."""
+        return Span(self.path, self.line, self.column, other.end_line, other.end_column)
+
+    def __str__(self) -> str:
+        return f"{self.path}:{self.line}:{self.column}"
+
+
+NO_SPAN = Span("<picc>", 1, 1, 1, 1)
+
+
+class Severity(str, Enum):
+    """How bad a diagnostic is: errors stop compilation, warnings and notes do not."""
+
+    ERROR = "error"
+    WARNING = "warning"
+    NOTE = "note"
+
+
+@dataclass(frozen=True, slots=True)
+class Note:
+    """A secondary message, optionally pointing at another place in the source."""
+
+    message: str
+    span: Span | None = None
+
+
+@dataclass(frozen=True, slots=True)
+class Diagnostic:
+    """One problem found in an input: a stable code, a message and where it is."""
+
+    code: str
+    severity: Severity
+    message: str
+    span: Span
+    notes: tuple[Note, ...] = ()
+
+    @property
+    def is_error(self) -> bool:
+        return self.severity is Severity.ERROR
+
+    def to_json(self) -> dict[str, object]:
+        return {
+            "code": self.code,
+            "severity": self.severity.value,
+            "message": self.message,
+            "path": self.span.path,
+            "line": self.span.line,
+            "column": self.span.column,
+            "end_line": self.span.end_line,
+            "end_column": self.span.end_column,
+            "notes": [
+                {"message": n.message, **({"path": n.span.path, "line": n.span.line,
+                                           "column": n.span.column} if n.span else {})}
+                for n in self.notes
+            ],
+        }
+
+
+@dataclass
+class Diagnostics:
+    """An ordered collection that stages append to; never raises."""
+
+    items: list[Diagnostic] = field(default_factory=list)
+
+    def error(self, code: str, message: str, span: Span, *notes: Note) -> Diagnostic:
+        d = Diagnostic(code, Severity.ERROR, message, span, tuple(notes))
+        self.items.append(d)
+        return d
+
+    def warning(self, code: str, message: str, span: Span, *notes: Note) -> Diagnostic:
+        d = Diagnostic(code, Severity.WARNING, message, span, tuple(notes))
+        self.items.append(d)
+        return d
+
+    def extend(self, other: Iterable[Diagnostic]) -> None:
+        self.items.extend(other)
+
+    @property
+    def has_errors(self) -> bool:
+        return any(d.is_error for d in self.items)
+
+    def errors(self) -> list[Diagnostic]:
+        return [d for d in self.items if d.is_error]
+
+    def sorted(self) -> list[Diagnostic]:
+        """Diagnostics in source order (path, line, column), stable otherwise."""
+        return sorted(self.items, key=lambda d: (d.span.path, d.span.line, d.span.column))
+
+    def __iter__(self) -> Iterator[Diagnostic]:
+        return iter(self.items)
+
+    def __len__(self) -> int:
+        return len(self.items)
+
+
+class SourceMap:
+    """The text of every file a run read, for rendering source lines under diagnostics."""
+
+    def __init__(self) -> None:
+        self._lines: dict[str, list[str]] = {}
+
+    def add(self, path: str, text: str) -> None:
+        self._lines[path] = text.splitlines()
+
+    def line(self, path: str, number: int) -> str | None:
+        lines = self._lines.get(path)
+        if lines is None or not 1 <= number <= len(lines):
+            return None
+        return lines[number - 1]
+
+
+MAX_SHOWN_LINE = 200  # characters of a source line shown under a diagnostic
+
+
+def render(d: Diagnostic, sources: SourceMap | None = None) -> str:
+    """``path:line:col: severity[CODE]: message``, the source line and a caret."""
+    head = f"{d.span}: {d.severity.value}[{d.code}]: {d.message}"
+    out = [head]
+    text = sources.line(d.span.path, d.span.line) if sources else None
+    if text is not None:
+        gutter = str(d.span.line)
+        pad = " " * len(gutter)
+        start = max(d.span.column - 1, 0)
+        if d.span.end_line == d.span.line:
+            width = max(d.span.end_column - d.span.column, 1)
+        else:
+            width = max(len(text) - start, 1)
+        # keep very long lines readable: show a window around the span
+        offset = 0
+        if len(text) > MAX_SHOWN_LINE:
+            offset = max(0, start - MAX_SHOWN_LINE // 2)
+            text = text[offset:offset + MAX_SHOWN_LINE]
+        width = min(width, max(len(text) - (start - offset), 1))
+        out.append(f"{pad} |")
+        out.append(f"{gutter} | {text.expandtabs(1)}")
+        out.append(f"{pad} | {' ' * (start - offset)}{'^' * width}")
+    for note in d.notes:
+        where = f" ({note.span})" if note.span else ""
+        out.append(f"  = note: {note.message}{where}")
+    return "\n".join(out)
+
+
+def render_all(diags: Iterable[Diagnostic], sources: SourceMap | None = None) -> str:
+    return "\n".join(render(d, sources) for d in diags)
+
+
+def to_json(diags: Iterable[Diagnostic]) -> str:
+    return json.dumps([d.to_json() for d in diags], indent=2)

@@ -1,0 +1,124 @@
+"""The compiler pipeline, read top to bottom: read → parse → gather → check.
+
+Later stages (lower, generate) start from :class:`Checked`.  Nothing here
+writes files; the command line does.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+
+from picc.check import run_checks
+from picc.check.model import Program, build_program
+from picc.diagnostics import Diagnostics, SourceMap, Span
+from picc.syntax import ast
+from picc.syntax.parser import parse
+
+MAX_SPEC_BYTES = 16 * 1024 * 1024   # larger files are refused with F0005
+PRELUDE_PATH = "<prelude>/vehicle.pi"
+
+
+@dataclass
+class Checked:
+    """The outcome of reading and checking one spec."""
+
+    program: Program | None
+    diags: Diagnostics
+    sources: SourceMap
+
+    @property
+    def ok(self) -> bool:
+        return self.program is not None and not self.diags.has_errors
+
+
+def _file_span(path: str) -> Span:
+    return Span(path, 1, 1, 1, 1)
+
+
+def read_text(path: str, diags: Diagnostics) -> str | None:
+    """The file's text, or None with a diagnostic saying why it cannot be read."""
+    p = Path(path)
+    span = _file_span(path)
+    if not p.exists():
+        diags.error("F0001", "no such file", span)
+        return None
+    if p.is_dir():
+        diags.error("F0002", "is a directory, not a .pi file", span)
+        return None
+    try:
+        size = p.stat().st_size
+        if size > MAX_SPEC_BYTES:
+            diags.error("F0005", f"file is {size / 1e6:.1f} MB; picc reads specs of at most "
+                        f"{MAX_SPEC_BYTES // (1024 * 1024)} MiB", span)
+            return None
+        data = p.read_bytes()
+    except OSError as e:
+        diags.error("F0003", f"cannot read the file: {e.strerror or e}", span)
+        return None
+    if b"\x00" in data:
+        diags.error("F0004", "this is a binary file, not a .pi spec (it contains NUL bytes)", span)
+        return None
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as e:
+        line = data[: e.start].count(b"\n") + 1
+        col = e.start - (data.rfind(b"\n", 0, e.start) + 1) + 1
+        diags.error("F0006", f"the file is not valid UTF-8 (byte 0x{data[e.start]:02x})",
+                    Span(path, line, col, line, col + 1))
+        return None
+    return text.removeprefix("\ufeff")
+
+
+def prelude_spec(diags: Diagnostics, sources: SourceMap) -> ast.Spec:
+    text = resources.files("picc.prelude").joinpath("vehicle.pi").read_text(encoding="utf-8")
+    sources.add(PRELUDE_PATH, text)
+    return parse(text, PRELUDE_PATH, diags)
+
+
+def load(path: str, diags: Diagnostics, sources: SourceMap) -> tuple[ast.Spec, tuple[ast.Spec, ...]] | None:
+    """Parse the spec and, transitively, the files it imports."""
+    text = read_text(path, diags)
+    if text is None:
+        return None
+    sources.add(path, text)
+    main = parse(text, path, diags)
+    imported: list[ast.Spec] = []
+    seen = {os.path.realpath(path)}
+    queue = [main]
+    while queue:
+        spec = queue.pop(0)
+        base = os.path.dirname(spec.path)
+        for imp in spec.imports:
+            target = os.path.normpath(os.path.join(base, imp.path))
+            real = os.path.realpath(target)
+            if real in seen:
+                continue
+            seen.add(real)
+            sub = Diagnostics()
+            t = read_text(target, sub)
+            if t is None:
+                for d in sub:
+                    diags.error("E0010", f"cannot import \"{imp.path}\": {d.message}", imp.span)
+                continue
+            sources.add(target, t)
+            s = parse(t, target, diags)
+            imported.append(s)
+            queue.append(s)
+    return main, tuple(imported)
+
+
+def check_file(path: str) -> Checked:
+    """Read, parse and check one spec, collecting every diagnostic."""
+    diags = Diagnostics()
+    sources = SourceMap()
+    loaded = load(path, diags, sources)
+    if loaded is None:
+        return Checked(None, diags, sources)
+    main, imported = loaded
+    prelude = prelude_spec(diags, sources)
+    program = build_program(main, imported, prelude)
+    run_checks(program, diags)
+    return Checked(program, diags, sources)
