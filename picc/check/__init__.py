@@ -17,6 +17,8 @@ CheckFn = Callable[[Program, Diagnostics], None]
 
 PASSES: tuple[str, ...] = (
     # filled in as checks land; each name is a module of this package
+    # automata, interfaces and roles (issue 3), after the process checks:
+    "interfaces", "automata", "units", "roles",
 )
 
 

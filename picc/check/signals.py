@@ -1,0 +1,121 @@
+"""What a behavior does with its automaton: the signals it sends and waits for,
+and the behaviors it continues into.
+
+Used by the role checks, ``picc check --explain-roles`` and ``picc graph``.
+A signal is a free name of the behavior (not a parameter, not bound by
+``new`` or an input) that the interface in force declares as a ``signal``.
+By ``semantics.md``, a π output of a signal (``'align_start``) is an input of
+the automaton and a π input (``align_done``) is an output of the automaton.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from picc.check.model import Program
+from picc.diagnostics import Span
+from picc.syntax import ast
+
+
+@dataclass(frozen=True, slots=True)
+class SignalUse:
+    """One occurrence of a signal as a prefix; ``sends`` for a π output."""
+
+    name: str
+    sends: bool
+    span: Span
+
+
+@dataclass(frozen=True, slots=True)
+class Continuation:
+    """A call in ``behavior`` that instantiates another behavior's entry point."""
+
+    behavior: str
+    target: str
+    call: ast.Call
+
+
+@dataclass
+class BehaviorUse:
+    """All signal uses and continuations of one behavior, in source order."""
+
+    behavior: str
+    signals: list[SignalUse] = field(default_factory=list)
+    continuations: list[Continuation] = field(default_factory=list)
+
+    def sent(self) -> dict[str, SignalUse]:
+        """Signals the behavior outputs (automaton inputs): first use of each."""
+        out: dict[str, SignalUse] = {}
+        for s in self.signals:
+            if s.sends:
+                out.setdefault(s.name, s)
+        return out
+
+    def received(self) -> dict[str, SignalUse]:
+        """Signals the behavior inputs (automaton outputs): first use of each."""
+        out: dict[str, SignalUse] = {}
+        for s in self.signals:
+            if not s.sends:
+                out.setdefault(s.name, s)
+        return out
+
+
+def behavior_use(prog: Program, name: str) -> BehaviorUse:
+    """Walk every definition of behavior ``name``, respecting scope."""
+    use = BehaviorUse(name)
+    signals = {m for m, mem in prog.members.items() if mem.kind == "signal"}
+    beh = prog.behaviors.get(name)
+    if beh is None:
+        return use
+    for d in beh.definitions:
+        stack: list[tuple[ast.Process, frozenset[str]]] = [
+            (d.body, frozenset(p.text for p in d.params))]
+        while stack:
+            p, bound = stack.pop()
+            if isinstance(p, ast.Seq):
+                pre = p.prefix
+                inner = bound
+                if isinstance(pre, ast.Output) and pre.channel.text in signals \
+                        and pre.channel.text not in bound:
+                    use.signals.append(SignalUse(pre.channel.text, True, pre.channel.span))
+                elif isinstance(pre, ast.Input):
+                    if pre.channel.text in signals and pre.channel.text not in bound:
+                        use.signals.append(SignalUse(pre.channel.text, False, pre.channel.span))
+                    inner = bound | {b.text for b in pre.binders}
+                stack.append((p.body, inner))
+            elif isinstance(p, (ast.Par, ast.Choice)):
+                parts = p.parts if isinstance(p, ast.Par) else p.branches
+                stack.extend((q, bound) for q in reversed(parts))
+            elif isinstance(p, ast.Repl):
+                stack.append((p.body, bound))
+            elif isinstance(p, ast.Restrict):
+                stack.append((p.body, bound | {n.text for n in p.names}))
+            elif isinstance(p, ast.Match):
+                stack.extend((a.body, bound) for a in reversed(p.arms))
+            elif isinstance(p, ast.Call):
+                target = prog.resolve(name, p.name.text)
+                if target is not None and target[0] != name:
+                    use.continuations.append(Continuation(name, target[0], p))
+    use.signals.sort(key=lambda s: (s.span.line, s.span.column))
+    use.continuations.sort(key=lambda c: (c.call.span.line, c.call.span.column))
+    return use
+
+
+def automaton_inputs(a: ast.Automaton) -> dict[str, ast.Ident]:
+    """Signals the automaton reacts to (``on s``): first occurrence of each."""
+    out: dict[str, ast.Ident] = {}
+    for m in a.modes:
+        for t in m.transitions:
+            if t.signal is not None:
+                out.setdefault(t.signal.text, t.signal)
+    return out
+
+
+def automaton_outputs(a: ast.Automaton) -> dict[str, ast.Ident]:
+    """Signals the automaton emits (``/ s``): first occurrence of each."""
+    out: dict[str, ast.Ident] = {}
+    for m in a.modes:
+        for t in m.transitions:
+            for e in t.emits:
+                out.setdefault(e.signal.text, e.signal)
+    return out
