@@ -82,9 +82,9 @@ def run(prog: Program, diags: Diagnostics) -> None:
             diags.error("E0305", f"interface `{iface.name.text}` extends itself (through "
                         f"`extends`)", iface.name.span)
         inherited: dict[str, tuple[ast.Member, ast.Interface]] = {}
-        for parent in _ancestors(iface, by_name):
-            for m in parent.members:
-                inherited.setdefault(m.name.text, (m, parent))
+        for ancestor in _ancestors(iface, by_name):
+            for m in ancestor.members:
+                inherited.setdefault(m.name.text, (m, ancestor))
         seen: dict[str, ast.Member] = {}
         for m in iface.members:
             if m.name.text in BROADCAST:
@@ -97,7 +97,7 @@ def run(prog: Program, diags: Diagnostics) -> None:
                             f"`{iface.name.text}`", m.name.span,
                             Note(f"first declared here, as a {first_m.kind}", first_m.name.span))
             elif m.name.text in inherited:
-                other, parent = inherited[m.name.text]
+                other, source = inherited[m.name.text]
                 diags.error("E0302", f"`{m.name.text}` is already a {other.kind} of interface "
-                            f"`{parent.name.text}`, which `{iface.name.text}` extends",
+                            f"`{source.name.text}`, which `{iface.name.text}` extends",
                             m.name.span, Note("declared here", other.name.span))

@@ -14,6 +14,9 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument("spec", metavar="SPEC.pi")
     p.add_argument("--format", choices=("text", "json"), default="text",
                    help="how to print diagnostics (default: text)")
+    p.add_argument("--explain-roles", action="store_true",
+                   help="print each role's behavior, automaton and the signals derived "
+                        "from both (automaton Inputs and Outputs)")
     p.set_defaults(func=run)
 
 
@@ -24,6 +27,10 @@ def run(args: argparse.Namespace) -> int:
         print(to_json(diags))
     elif diags:
         print(render_all(diags, result.sources), file=sys.stderr)
+    if args.explain_roles and args.format == "text" and result.program is not None:
+        from picc.check.roles import explain_roles
+
+        print(explain_roles(result.program), end="")
     if result.diags.has_errors:
         if any(d.code == "F0001" for d in diags):
             return 2

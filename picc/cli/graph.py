@@ -1,0 +1,77 @@
+"""``picc graph SPEC.pi [-o DIR] [--png | --svg]``: Graphviz pictures of a spec.
+
+Writes one DOT file per automaton (``NAME.automaton.dot``) and per behavior
+(``NAME.behavior.dot``) into DIR (default ``./<spec stem>-graphs/``).  With
+``--png`` or ``--svg`` it also runs Graphviz's ``dot`` on each; without
+Graphviz installed it says how to install it and exits 1.  A spec with errors
+is not drawn: its diagnostics are printed and the exit code is 1.
+"""
+
+from __future__ import annotations
+
+import argparse
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+from picc.diagnostics import render_all
+from picc.driver import check_file
+from picc.graph import graphs
+
+INSTALL_HINT = ("install Graphviz: `apt-get install graphviz` (Debian, Ubuntu), "
+                "`dnf install graphviz` (Fedora), `brew install graphviz` (macOS)")
+
+
+def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    p = sub.add_parser("graph", help="write Graphviz DOT for each automaton and behavior")
+    p.add_argument("spec", metavar="SPEC.pi")
+    p.add_argument("-o", "--output", metavar="DIR",
+                   help="where to write (default: ./<spec stem>-graphs/)")
+    fmt = p.add_mutually_exclusive_group()
+    fmt.add_argument("--png", action="store_const", const="png", dest="render",
+                     help="also render each graph to PNG with dot")
+    fmt.add_argument("--svg", action="store_const", const="svg", dest="render",
+                     help="also render each graph to SVG with dot")
+    p.set_defaults(func=run, render=None)
+
+
+def run(args: argparse.Namespace) -> int:
+    result = check_file(args.spec)
+    diags = result.diags.sorted()
+    if diags:
+        print(render_all(diags, result.sources), file=sys.stderr)
+    if result.program is None or result.diags.has_errors:
+        if any(d.code == "F0001" for d in diags):
+            return 2
+        print(f"picc graph: {args.spec} has errors; nothing drawn", file=sys.stderr)
+        return 1
+    outdir = Path(args.output) if args.output else Path(f"{Path(args.spec).stem}-graphs")
+    try:
+        outdir.mkdir(parents=True, exist_ok=True)
+        written = []
+        for name, text in graphs(result.program).items():
+            path = outdir / name
+            path.write_text(text, encoding="utf-8")
+            written.append(path)
+    except OSError as e:
+        print(f"picc graph: cannot write to {outdir}: {e.strerror or e}", file=sys.stderr)
+        return 1
+    for path in written:
+        print(path)
+    if args.render is None:
+        return 0
+    dot = shutil.which("dot")
+    if dot is None:
+        print(f"picc graph: --{args.render} needs Graphviz's `dot`, which is not installed; "
+              f"{INSTALL_HINT}.  The DOT files are in {outdir}/.", file=sys.stderr)
+        return 1
+    for path in written:
+        image = path.with_suffix("." + args.render)
+        proc = subprocess.run([dot, f"-T{args.render}", "-o", str(image), str(path)],
+                              capture_output=True, text=True, check=False)
+        if proc.returncode != 0:
+            print(f"picc graph: dot failed on {path}: {proc.stderr.strip()}", file=sys.stderr)
+            return 1
+        print(image)
+    return 0
