@@ -1,0 +1,49 @@
+"""Code generation: a :class:`~picc.runtime.ir.ProgramTable` to the files of
+a Python controller package, returned in memory (the command line writes them).
+
+``generate`` builds view models (:mod:`picc.codegen.views`) and renders them
+with the templates of :mod:`picc.codegen.env`:
+
+* ``<package>/behavior_<name>.py`` — a behavior's state table;
+* ``<package>/automaton_<name>.py`` — an automaton's mode table and guards;
+* ``<package>/controller.py`` — ``PROGRAM`` and ``VehicleController``;
+* ``<package>/__init__.py`` — the public names.
+
+The output depends only on the table, the spec text and the package name.
+"""
+
+from __future__ import annotations
+
+from picc.codegen import views
+from picc.codegen.env import environment
+from picc.codegen.names import valid_package
+from picc.runtime.ir import ProgramTable
+
+
+def generate(table: ProgramTable, *, spec_text: str, spec_path: str, package: str,
+             templates: str | None = None) -> dict[str, str]:
+    """The generated package's files, ``{"<package>/<module>.py": text}``, sorted by path."""
+    if not valid_package(package):
+        raise ValueError(f"{package!r} cannot name a generated package")
+    env = environment(templates)
+    lines = views.SpecLines(spec_text)
+    hdr = views.header(table, spec_path)
+    bmods, amods = views.module_names(table)
+    files: dict[str, str] = {}
+    for name, b in table.behaviors.items():
+        view = views.behavior_view(b, bmods[name], hdr, lines)
+        files[f"{package}/{bmods[name]}.py"] = env.get_template("behavior.py.jinja").render(
+            view=view, header=hdr)
+    for name, a in table.automata.items():
+        aview = views.automaton_view(a, amods[name], hdr, lines)
+        files[f"{package}/{amods[name]}.py"] = env.get_template("automaton.py.jinja").render(
+            view=aview, header=hdr)
+    cview = views.controller_view(table, hdr, bmods, amods, spec_path)
+    files[f"{package}/controller.py"] = env.get_template("controller.py.jinja").render(
+        view=cview, header=hdr)
+    files[f"{package}/__init__.py"] = env.get_template("__init__.py.jinja").render(
+        view=views.init_view(hdr), header=hdr)
+    return dict(sorted(files.items()))
+
+
+__all__ = ["generate"]
