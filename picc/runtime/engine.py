@@ -1,0 +1,859 @@
+"""The per-period scheduler: one :class:`Vehicle` runs a compiled program's
+behaviors as threads over the state tables of :mod:`picc.runtime.ir`.
+
+One call to :meth:`Vehicle.step` is one control period (``docs/semantics.md``):
+
+1. take in what the transport delivered (offers stored per channel, ``Taken``
+   wakes the offering thread, broadcasts go to the threads ready on ``r``);
+2. run the threads in creation order, repeatedly, until none can make
+   progress; a thread runs until it blocks or performs a call, and after a call
+   it waits for the next period;
+3. step the automaton on the signals sent this period;
+4. hand the period's messages to the transport.
+
+A thread is a small object holding its behavior's state tuple, a state index
+and a frame (a list of values).  The interpreter dispatches on the operation's
+type with an ``is`` chain ordered by how often each operation runs; nothing
+is iterated in an order other than creation or arrival order, and nothing is
+random, so two runs of the same inputs give the same trace.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from collections.abc import Mapping, Sequence
+
+from picc.runtime.automaton import AutomatonRunner
+from picc.runtime.io import LawCall, LowLevel, ModeChange, ServiceRequest, Stats, StepOutput
+from picc.runtime.ir import (
+    Bcast,
+    BehaviorTable,
+    BRecv,
+    Call,
+    Command,
+    End,
+    Fork,
+    Fresh,
+    Match,
+    Observations,
+    Operand,
+    ProgramTable,
+    Query,
+    Recv,
+    Replicate,
+    Select,
+    Send,
+    Service,
+    SigIn,
+    SigOut,
+    State,
+    Tau,
+)
+from picc.runtime.trace import Event
+from picc.runtime.transport import Broadcast, Endpoint, Message, Offer, Taken
+from picc.runtime.values import Chan, Value, Vid
+
+# thread states
+READY = 0       # runnable this period
+BLOCKED = 1     # waiting for a communication, a signal or a Taken
+YIELDED = 2     # performed a call: runnable from the next period
+DONE = 3
+
+_STATUS = ("ready", "blocked", "yielded", "done")
+
+# registration kinds (how a waiting thread takes a value)
+_PLAIN = 0      # a thread at Recv / SigIn
+_BRANCH = 1     # a branch of a Select
+_REPLICA = 2    # the guard of a Replicate: each receipt spawns a copy
+
+MAX_THREADS = 100_000   # more live threads than this in one vehicle is a runaway replication
+
+
+class Thread:
+    """A π thread: behavior, state index, frame.  Inspect with :attr:`Vehicle.threads`."""
+
+    __slots__ = ("behavior", "frame", "gen", "pc", "polled", "rep", "states", "status", "tid")
+
+    def __init__(self, tid: int, behavior: str, states: tuple[State, ...], pc: int,
+                 frame: list[Value | None], status: int) -> None:
+        self.tid = tid
+        self.behavior = behavior
+        self.states = states
+        self.pc = pc
+        self.frame = frame
+        self.status = status
+        self.gen = 0            # bumped each time the thread blocks: older registrations are stale
+        # a replicator's guard: (behavior, states, guard index, frame template)
+        self.rep: tuple[str, tuple[State, ...], int, list[Value | None]] | None = None
+        self.polled = -1        # the period in which it last took a broadcast
+
+    @property
+    def state(self) -> State:
+        return self.states[self.pc]
+
+    @property
+    def status_name(self) -> str:
+        return _STATUS[self.status]
+
+    def __repr__(self) -> str:
+        st = self.states[self.pc]
+        return f"<Thread {self.tid} {self.behavior}/{st.name} {_STATUS[self.status]}>"
+
+
+# a registration of a waiting thread: (thread, gen, states, state index, kind)
+_Reg = tuple[Thread, int, tuple[State, ...], int, int]
+
+
+class _Def:
+    """A definition resolved for calls: where it starts and how big its frame is."""
+
+    __slots__ = ("behavior", "entry", "nparams", "nslots", "states")
+
+    def __init__(self, table: BehaviorTable, name: str) -> None:
+        info = table.definitions[name]
+        self.behavior = table.name
+        self.states = table.states
+        self.entry = info.entry
+        self.nslots = len(info.slots)
+        self.nparams = len(info.params)
+
+    def frame(self, args: tuple[Value | None, ...]) -> list[Value | None]:
+        frame: list[Value | None] = list(args)
+        if len(frame) < self.nslots:
+            frame.extend([None] * (self.nslots - len(frame)))
+        return frame
+
+
+def _vals(args: tuple[Operand, ...], frame: list[Value | None]) -> tuple[Value, ...]:
+    """The values of operands in a frame."""
+    return tuple([frame[a] if type(a) is int else a.value for a in args])  # type: ignore[union-attr,misc]
+
+
+def _val(a: Operand, frame: list[Value | None]) -> Value | None:
+    return frame[a] if type(a) is int else a.value  # type: ignore[union-attr,index]
+
+
+class Vehicle:
+    """One vehicle running a compiled program (see ``docs/runtime.md``).
+
+    ``role`` names the behavior it starts in; ``leader`` is the initial value
+    of the leader register; ``params`` override automaton parameters;
+    ``lowlevel`` answers queries other than ``get_id`` / ``get_ldr``.
+    """
+
+    def __init__(self, program: ProgramTable, address: int, role: str, endpoint: Endpoint, *,
+                 leader: Vid | None = None, params: Mapping[str, float] | None = None,
+                 lowlevel: LowLevel | None = None, trace: bool = True) -> None:
+        if role not in program.behaviors:
+            raise ValueError(f"no behavior {role!r} in the program "
+                             f"(behaviors: {', '.join(program.behaviors)})")
+        self.program = program
+        self.address = address
+        self.endpoint = endpoint
+        self.lowlevel = lowlevel
+        self.trace = trace
+        self.leader: Vid | None = leader          # the leader register
+        self.role = role
+        self.stats = Stats()
+        self.now = 0.0
+        self._vid = Vid(address)
+        self._defs: dict[tuple[str, str], _Def] = {
+            (b.name, d): _Def(b, d) for b in program.behaviors.values() for d in b.definitions}
+        self._threads: list[Thread] = []
+        self._next_tid = 0
+        self._serial = 0                       # fresh names made so far
+        self._seq = 0                          # offers made so far
+        self._token = 0                        # service requests made so far
+        self._period = 0
+        self._peers: dict[Chan, int] = {}
+        self._offers: dict[Chan, deque[Offer]] = {}
+        self._recv_wait: dict[Chan, list[_Reg]] = {}
+        # local senders waiting for a receiver; a None thread is a service answer
+        self._send_wait: dict[Chan, deque[tuple[Thread | None, int, tuple[Value, ...]]]] = {}
+        self._taken_wait: dict[int, Thread] = {}
+        self._sig_wait: dict[str, list[_Reg]] = {}
+        self._latched: dict[str, int] = {}
+        self._services: dict[int, Chan] = {}
+        # per-period outputs
+        self._out: list[Message] = []
+        self._commands: list[tuple[str, tuple[Value, ...]]] = []
+        self._requests: list[ServiceRequest] = []
+        self._sig_to: list[str] = []
+        self._changes: list[ModeChange] = []
+        self._events: list[Event] = []
+        self._aut = AutomatonRunner(program.automata, params)
+        self._aut.start(program.roles.get(role), leader)
+        entry = self._defs[(role, role)]
+        if entry.nparams:
+            raise ValueError(f"behavior {role!r} takes parameters; it cannot start a vehicle")
+        self._spawn(role, entry.states, entry.entry, entry.frame(()), READY)
+
+    # ------------------------------------------------------------ inspection
+    @property
+    def automaton(self) -> str:
+        """The name of the vehicle's current automaton (``""`` if its role has none)."""
+        return self._aut.name
+
+    @property
+    def mode(self) -> str:
+        """The current automaton mode."""
+        return self._aut.mode_name
+
+    @property
+    def leader_vars(self) -> dict[str, Vid | None]:
+        """The automaton's leader variables (a copy)."""
+        return dict(self._aut.leader_vars)
+
+    @property
+    def params(self) -> dict[str, float]:
+        """The current automaton's parameters (defaults overridden by ``params``)."""
+        return dict(self._aut.params)
+
+    @property
+    def threads(self) -> tuple[Thread, ...]:
+        """The live threads in creation order."""
+        return tuple(t for t in self._threads if t.status != DONE)
+
+    @property
+    def peers(self) -> dict[Chan, int]:
+        """The peer table: the vehicle each channel was last exchanged with (a copy)."""
+        return dict(self._peers)
+
+    @property
+    def latched(self) -> dict[str, int]:
+        """Automaton outputs not yet taken by a thread (a copy)."""
+        return {k: n for k, n in self._latched.items() if n}
+
+    @property
+    def pending_requests(self) -> tuple[int, ...]:
+        """Tokens of service requests not answered yet."""
+        return tuple(self._services)
+
+    # ------------------------------------------------------------ the period
+    def step(self, now: float, observations: Observations) -> StepOutput:
+        """Run one control period at time ``now`` [s]."""
+        self.now = now
+        self._period += 1
+        self.stats.periods += 1
+        self._take_in(now)
+        self._run()
+        automaton, emitted = self._step_automaton(observations, now)
+        out = self._out
+        if out:
+            send = self.endpoint.send
+            for m in out:
+                send(m, now)
+            out.clear()
+        lon, lat = self._aut.laws()
+        result = StepOutput(
+            now, self.role, automaton, self._aut.mode_name, lon, lat,
+            tuple(self._commands), tuple(self._requests), tuple(self._sig_to), emitted,
+            tuple(self._changes), tuple(self._events))
+        self._commands.clear()
+        self._requests.clear()
+        self._sig_to.clear()
+        if self._changes:
+            self._changes.clear()
+        if self._events:
+            self._events.clear()
+        return result
+
+    def answer(self, token: int, values: Sequence[Value]) -> None:
+        """Answer service request ``token``: ``values`` become an output on its
+        reply channel inside the vehicle, taken by a thread inputting on it
+        (now, or when one first does)."""
+        z = self._services.pop(token, None)
+        if z is None:
+            raise ValueError(f"vehicle {self.address}: no pending service request {token}")
+        self._send_wait.setdefault(z, deque()).append((None, 0, tuple(values)))
+        self._wake_receivers(z)
+
+    # ------------------------------------------------------------ 1. take in
+    def _take_in(self, now: float) -> None:
+        msgs = self.endpoint.poll(now)
+        if msgs:
+            addr = self.address
+            for m in msgs:
+                tp = type(m)
+                if tp is Offer:
+                    assert isinstance(m, Offer)
+                    if m.dst != addr:
+                        self.stats.misrouted += 1
+                        continue
+                    q = self._offers.get(m.chan)
+                    if q is None:
+                        q = self._offers[m.chan] = deque()
+                    q.append(m)
+                    self._wake_receivers(m.chan)
+                elif tp is Taken:
+                    assert isinstance(m, Taken)
+                    t = self._taken_wait.pop(m.seq, None) if m.dst == addr else None
+                    if t is None:
+                        self.stats.misrouted += 1
+                        continue
+                    op = t.states[t.pc].op
+                    assert isinstance(op, Send)
+                    t.pc = op.next
+                    t.status = READY
+                elif tp is Broadcast:
+                    assert isinstance(m, Broadcast)
+                    if m.src != addr:
+                        self._deliver_broadcast(m)
+        failed = self.endpoint.failed()
+        if failed:
+            self.stats.undeliverable += len(failed)
+
+    def _wake_receivers(self, chan: Chan) -> None:
+        regs = self._recv_wait.pop(chan, None)
+        if regs:
+            for t, gen, _, _, _ in regs:
+                if t.gen == gen and t.status == BLOCKED:
+                    t.status = READY
+
+    def _deliver_broadcast(self, m: Broadcast) -> None:
+        """Give a broadcast to every thread ready on ``r``, in creation order."""
+        taken = False
+        period = self._period
+        for t in list(self._threads):
+            if t.status == DONE or t.polled == period:
+                continue
+            st = t.states[t.pc]
+            op = st.op
+            tp = type(op)
+            if tp is BRecv:
+                assert isinstance(op, BRecv)
+                self._bind(t.frame, op.binds, m.values)
+                t.pc = op.next
+                t.status = READY
+                t.polled = period
+            elif tp is Replicate:
+                assert isinstance(op, Replicate)
+                rep = t.rep if t.rep is not None else self._replicator(t, op)
+                gop = rep[1][rep[2]].op
+                if type(gop) is not BRecv:
+                    continue
+                assert isinstance(gop, BRecv)
+                frame = rep[3].copy()
+                self._bind(frame, gop.binds, m.values)
+                t = self._spawn(rep[0], rep[1], gop.next, frame, READY)
+                st = rep[1][rep[2]]
+            elif tp is Select:
+                assert isinstance(op, Select)
+                for b in op.branches:
+                    bop = t.states[b].op
+                    if type(bop) is BRecv:
+                        assert isinstance(bop, BRecv)
+                        self._bind(t.frame, bop.binds, m.values)
+                        t.pc = bop.next
+                        t.status = READY
+                        t.polled = period
+                        st = t.states[b]
+                        break
+                else:
+                    continue
+            else:
+                continue
+            taken = True
+            self.stats.broadcasts_received += 1
+            for v in m.values:
+                if type(v) is Chan:
+                    self._set_peer(v, m.src)   # type: ignore[arg-type]
+            if self.trace:
+                self._events.append(Event("brecv", self.now, self.address, t.behavior, st.name,
+                                          st.line, t.tid, None, None, m.src, m.values))
+        if not taken:
+            self.stats.broadcasts_lost += 1
+
+    # ------------------------------------------------------------ 2. run
+    def _run(self) -> None:
+        threads = self._threads
+        if any(t.status == DONE for t in threads):
+            threads[:] = [t for t in threads if t.status != DONE]
+        for t in threads:
+            if t.status == YIELDED:
+                t.status = READY
+        progress = True
+        run = self._run_thread
+        while progress:
+            progress = False
+            i = 0
+            while i < len(threads):
+                t = threads[i]
+                i += 1
+                if t.status == READY:
+                    run(t)
+                    progress = True
+
+    def _run_thread(self, t: Thread) -> None:
+        states = t.states
+        frame = t.frame
+        pc = t.pc
+        trace = self.trace
+        while True:
+            st = states[pc]
+            op = st.op
+            tp = type(op)
+            if tp is Command:
+                assert isinstance(op, Command)
+                vals = _vals(op.args, frame) if op.args else ()
+                self._commands.append((op.name, vals))
+                self.stats.commands += 1
+                if op.name == "set_ldr":
+                    self.leader = vals[0] if vals else None   # type: ignore[assignment]
+                if trace:
+                    self._event("command", t, st, name=op.name, values=vals)
+                pc = op.next
+            elif tp is Call:
+                assert isinstance(op, Call)
+                d = self._defs[op.target]
+                t.frame = d.frame(_vals(op.args, frame) if op.args else ())
+                t.pc = d.entry
+                t.status = YIELDED
+                if d.behavior != t.behavior:
+                    t.behavior = d.behavior
+                    t.states = d.states
+                    if d.behavior != self.role:
+                        self._change_role(d.behavior, t, d.states[d.entry])
+                return
+            elif tp is Send:
+                assert isinstance(op, Send)
+                c = frame[op.chan]
+                vals = _vals(op.args, frame) if op.args else ()
+                t.pc = pc
+                if self._send(t, st, op, c, vals):      # type: ignore[arg-type]
+                    pc = op.next
+                else:
+                    return
+            elif tp is Recv:
+                assert isinstance(op, Recv)
+                if self._recv(t, st, op, frame):
+                    pc = op.next
+                else:
+                    t.pc = pc
+                    self._block(t)
+                    self._register(self._recv_wait, frame[op.chan], t, states, pc,  # type: ignore[arg-type]
+                                   _PLAIN)
+                    return
+            elif tp is SigIn:
+                assert isinstance(op, SigIn)
+                if self._latched.get(op.name):
+                    self._latched[op.name] -= 1
+                    self.stats.signals_in += 1
+                    if trace:
+                        self._event("sig_in", t, st, name=op.name)
+                    pc = op.next
+                else:
+                    t.pc = pc
+                    self._block(t)
+                    self._register(self._sig_wait, op.name, t, states, pc, _PLAIN)
+                    return
+            elif tp is SigOut:
+                assert isinstance(op, SigOut)
+                self._sig_to.append(op.name)
+                self.stats.signals_out += 1
+                if trace:
+                    self._event("sig_out", t, st, name=op.name)
+                pc = op.next
+            elif tp is Query:
+                assert isinstance(op, Query)
+                vals = self._query(op.name)
+                self.stats.queries += 1
+                self._bind(frame, op.binds, vals)
+                if trace:
+                    self._event("query", t, st, name=op.name, values=vals)
+                pc = op.next
+            elif tp is Fresh:
+                assert isinstance(op, Fresh)
+                made = []
+                for slot in op.slots:
+                    self._serial += 1
+                    frame[slot] = c = Chan(self.address, self._serial)
+                    made.append(c)
+                if trace:
+                    self._event("fresh", t, st, values=tuple(made))
+                pc = op.next
+            elif tp is Match:
+                assert isinstance(op, Match)
+                nxt = self._match(op, frame)
+                if nxt is None:
+                    t.status = DONE
+                    return
+                pc = nxt
+            elif tp is Tau:
+                assert isinstance(op, Tau)
+                pc = op.next
+            elif tp is Bcast:
+                assert isinstance(op, Bcast)
+                vals = _vals(op.args, frame) if op.args else ()
+                self._out.append(Broadcast(self.address, vals))
+                self.stats.broadcasts += 1
+                if trace:
+                    self._event("bcast", t, st, values=vals)
+                pc = op.next
+            elif tp is Replicate:
+                assert isinstance(op, Replicate)
+                t.pc = pc
+                self._replicate(t, op)
+                return
+            elif tp is Fork:
+                assert isinstance(op, Fork)
+                for b in op.branches:
+                    self._spawn(t.behavior, states, b, frame.copy(), READY)
+                t.status = DONE
+                return
+            elif tp is Select:
+                assert isinstance(op, Select)
+                nxt = self._select(t, st, op, frame)
+                if nxt is None:
+                    t.pc = pc
+                    return
+                pc = nxt
+            elif tp is Service:
+                assert isinstance(op, Service)
+                vals = _vals(op.args, frame) if op.args else ()
+                self._token += 1
+                z = frame[op.reply]
+                if type(z) is not Chan:
+                    raise RuntimeError(f"{st.name} (line {st.line}): service {op.name} needs a "
+                                       f"reply channel, got {z!r}")
+                self._services[self._token] = z      # type: ignore[assignment]
+                self._requests.append(ServiceRequest(self._token, op.name, vals))
+                self.stats.requests += 1
+                if trace:
+                    self._event("service", t, st, name=op.name, chan=z, values=vals)  # type: ignore[arg-type]
+                pc = op.next
+            elif tp is BRecv:
+                # broadcasts are taken only when they arrive (step 1)
+                t.pc = pc
+                self._block(t)
+                return
+            elif tp is End:
+                t.status = DONE
+                return
+            else:
+                raise RuntimeError(f"{st.name}: unknown operation {op!r}")
+
+    # ------------------------------------------------------------ operations
+    def _event(self, kind: str, t: Thread, st: State, *, name: str | None = None,
+               chan: Chan | None = None, peer: int | None = None,
+               values: tuple[Value, ...] = ()) -> None:
+        self._events.append(Event(kind, self.now, self.address, t.behavior, st.name, st.line,
+                                  t.tid, name, chan, peer, values))
+
+    def _spawn(self, behavior: str, states: tuple[State, ...], pc: int,
+               frame: list[Value | None], status: int) -> Thread:
+        t = Thread(self._next_tid, behavior, states, pc, frame, status)
+        self._next_tid += 1
+        self._threads.append(t)
+        self.stats.threads_spawned += 1
+        if len(self._threads) > MAX_THREADS:
+            raise RuntimeError(f"vehicle {self.address}: more than {MAX_THREADS} threads "
+                               f"(a replication that never stops?)")
+        return t
+
+    def _block(self, t: Thread) -> None:
+        t.status = BLOCKED
+        t.gen += 1
+
+    def _register(self, table: dict, key: object, t: Thread, states: tuple[State, ...],
+                  idx: int, kind: int) -> None:
+        regs = table.get(key)
+        if regs is None:
+            table[key] = [(t, t.gen, states, idx, kind)]
+        else:
+            regs[:] = [r for r in regs if r[0].gen == r[1] and r[0].status == BLOCKED]
+            regs.append((t, t.gen, states, idx, kind))
+
+    def _bind(self, frame: list[Value | None], binds: tuple[int, ...],
+              values: tuple[Value, ...]) -> None:
+        if len(binds) != len(values):
+            self.stats.arity_mismatches += 1
+        for slot, v in zip(binds, values):
+            frame[slot] = v
+
+    def _set_peer(self, chan: Chan, addr: int) -> None:
+        self._peers[chan] = addr
+        waiting = self._send_wait.get(chan)
+        if waiting:
+            # senders that waited for a local receiver: now the name has a peer
+            keep: deque[tuple[Thread | None, int, tuple[Value, ...]]] = deque()
+            for entry in waiting:
+                t, gen, vals = entry
+                if t is None:
+                    keep.append(entry)
+                elif t.gen == gen and t.status == BLOCKED:
+                    self._offer(t, chan, vals, addr)
+            if keep:
+                self._send_wait[chan] = keep
+            else:
+                del self._send_wait[chan]
+
+    def _offer(self, t: Thread, chan: Chan, vals: tuple[Value, ...], dst: int) -> None:
+        if self.trace:
+            st = t.states[t.pc]
+            self._events.append(Event("send", self.now, self.address, t.behavior, st.name,
+                                      st.line, t.tid, None, chan, dst, vals))
+        self._seq += 1
+        self._out.append(Offer(self.address, dst, self._seq, chan, vals))
+        self._taken_wait[self._seq] = t
+        self.stats.offers += 1
+        for v in vals:
+            if type(v) is Chan:
+                self._peers[v] = dst    # type: ignore[index]
+
+    def _send(self, t: Thread, st: State, op: Send, c: Chan, vals: tuple[Value, ...]) -> bool:
+        """An output; True if it completed (local synchronisation)."""
+        if type(c) is not Chan:
+            raise RuntimeError(f"{st.name} (line {st.line}): output on {c!r}, not a channel")
+        self.stats.sends += 1
+        regs = self._recv_wait.get(c)
+        if regs:
+            while regs:
+                r = regs[0]
+                rt = r[0]
+                if rt.gen != r[1] or rt.status != BLOCKED:
+                    regs.pop(0)
+                    continue
+                if r[4] != _REPLICA:
+                    regs.pop(0)
+                if not regs:
+                    del self._recv_wait[c]
+                self.stats.local_syncs += 1
+                if self.trace:
+                    self._event("send", t, st, chan=c, peer=self.address, values=vals)
+                self._deliver_local(r, c, vals)
+                return True
+            del self._recv_wait[c]
+        d = self._peers.get(c)
+        self._block(t)
+        if d is not None:
+            self._offer(t, c, vals, d)
+        else:
+            q = self._send_wait.get(c)
+            if q is None:
+                q = self._send_wait[c] = deque()
+            q.append((t, t.gen, vals))
+        return False
+
+    def _deliver_local(self, r: _Reg, c: Chan, vals: tuple[Value, ...]) -> None:
+        """A local output reaches the waiting thread of registration ``r``."""
+        rt, _, states, idx, kind = r
+        ist = states[idx]
+        iop = ist.op
+        assert isinstance(iop, Recv)
+        self.stats.receives += 1
+        if kind == _REPLICA:
+            assert rt.rep is not None
+            frame = rt.rep[3].copy()
+            self._bind(frame, iop.binds, vals)
+            nt = self._spawn(rt.rep[0], states, iop.next, frame, READY)
+            if self.trace:
+                self._event("recv", nt, ist, chan=c, peer=self.address, values=vals)
+        else:
+            self._bind(rt.frame, iop.binds, vals)
+            rt.pc = iop.next
+            rt.status = READY
+            if self.trace:
+                self._event("recv", rt, ist, chan=c, peer=self.address, values=vals)
+
+    def _take(self, c: Chan) -> tuple[tuple[Value, ...], int | None, int] | None:
+        """An output waiting on ``c`` for an input: a remote offer (oldest first),
+        else a local sender or a service answer.  Returns (values, remote peer,
+        how: 0 remote, 1 local, 2 answer)."""
+        q = self._offers.get(c)
+        if q:
+            o = q.popleft()
+            if not q:
+                del self._offers[c]
+            self._out.append(Taken(self.address, o.src, o.seq))
+            self._set_peer(c, o.src)
+            for v in o.values:
+                if type(v) is Chan:
+                    self._set_peer(v, o.src)    # type: ignore[arg-type]
+            return o.values, o.src, 0
+        w = self._send_wait.get(c)
+        while w:
+            st_, gen, vals = w.popleft()
+            if not w:
+                del self._send_wait[c]
+            if st_ is None:
+                self.stats.answers += 1
+                return vals, None, 2
+            if st_.gen == gen and st_.status == BLOCKED:
+                op = st_.states[st_.pc].op
+                assert isinstance(op, Send)
+                if self.trace:
+                    sst = st_.states[st_.pc]
+                    self._events.append(Event("send", self.now, self.address, st_.behavior,
+                                              sst.name, sst.line, st_.tid, None, c,
+                                              self.address, vals))
+                st_.pc = op.next
+                st_.status = READY
+                self.stats.local_syncs += 1
+                return vals, self.address, 1
+        return None
+
+    def _recv(self, t: Thread, st: State, op: Recv, frame: list[Value | None]) -> bool:
+        c = frame[op.chan]
+        if type(c) is not Chan:
+            raise RuntimeError(f"{st.name} (line {st.line}): input on {c!r}, not a channel")
+        got = self._take(c)   # type: ignore[arg-type]
+        if got is None:
+            return False
+        vals, peer, how = got
+        self._bind(frame, op.binds, vals)
+        self.stats.receives += 1
+        if self.trace:
+            self._event("answer" if how == 2 else "recv", t, st, chan=c, peer=peer,  # type: ignore[arg-type]
+                        values=vals)
+        return True
+
+    def _query(self, name: str) -> tuple[Value, ...]:
+        if name == "get_id":
+            return (self._vid,)
+        if name == "get_ldr":
+            return (self.leader,)   # type: ignore[return-value]
+        if self.lowlevel is None:
+            raise RuntimeError(f"vehicle {self.address}: query {name} needs a low-level layer "
+                               f"(Vehicle(..., lowlevel=...))")
+        return tuple(self.lowlevel.query(name, self))
+
+    def _match(self, op: Match, frame: list[Value | None]) -> int | None:
+        subject = _val(op.subject, frame)
+        for operand, target in op.arms:
+            v = _val(operand, frame)
+            if v == subject and type(v) is type(subject):
+                return target
+        return op.default
+
+    def _select(self, t: Thread, st: State, op: Select, frame: list[Value | None]) -> int | None:
+        """Commit to the first branch able to proceed; its state after the
+        branch's first action, or None (blocked, registered on its inputs)."""
+        states = t.states
+        for b in op.branches:
+            bst = states[b]
+            bop = bst.op
+            tb = type(bop)
+            if tb is Tau:
+                assert isinstance(bop, Tau)
+                return bop.next
+            if tb is Match:
+                assert isinstance(bop, Match)
+                nxt = self._match(bop, frame)
+                if nxt is not None:
+                    return nxt
+            elif tb is Recv:
+                assert isinstance(bop, Recv)
+                if self._recv(t, bst, bop, frame):
+                    return bop.next
+            elif tb is SigIn:
+                assert isinstance(bop, SigIn)
+                if self._latched.get(bop.name):
+                    self._latched[bop.name] -= 1
+                    self.stats.signals_in += 1
+                    if self.trace:
+                        self._event("sig_in", t, bst, name=bop.name)
+                    return bop.next
+            elif tb is not BRecv:
+                raise RuntimeError(f"{bst.name} (line {bst.line}): a choice branch must start "
+                                   f"with an input, tau or a match")
+        self._block(t)
+        for b in op.branches:
+            bop = states[b].op
+            if type(bop) is Recv:
+                assert isinstance(bop, Recv)
+                self._register(self._recv_wait, frame[bop.chan], t, states, b, _BRANCH)
+            elif type(bop) is SigIn:
+                assert isinstance(bop, SigIn)
+                self._register(self._sig_wait, bop.name, t, states, b, _BRANCH)
+        return None
+
+    def _replicator(self, t: Thread, op: Replicate) -> tuple[str, tuple[State, ...], int,
+                                                             list[Value | None]]:
+        """Set up a replicator's guard: the frame every copy starts from."""
+        if op.target is None:
+            rep = (t.behavior, t.states, op.guard, t.frame)
+        else:
+            d = self._defs[op.target]
+            rep = (d.behavior, d.states, op.guard,
+                   d.frame(_vals(op.args, t.frame) if op.args else ()))
+        t.rep = rep
+        return rep
+
+    def _replicate(self, t: Thread, op: Replicate) -> None:
+        """A replicator's turn: every output already waiting for its guard
+        spawns a copy; then it waits (registered on the guard's input)."""
+        rep = t.rep if t.rep is not None else self._replicator(t, op)
+        behavior, states, g, template = rep
+        gst = states[g]
+        gop = gst.op
+        tg = type(gop)
+        self._block(t)
+        if tg is Recv:
+            assert isinstance(gop, Recv)
+            c = template[gop.chan]
+            if type(c) is not Chan:
+                raise RuntimeError(f"{gst.name} (line {gst.line}): input on {c!r}, "
+                                   f"not a channel")
+            while True:
+                got = self._take(c)    # type: ignore[arg-type]
+                if got is None:
+                    break
+                vals, peer, how = got
+                frame = template.copy()
+                self._bind(frame, gop.binds, vals)
+                self.stats.receives += 1
+                nt = self._spawn(behavior, states, gop.next, frame, READY)
+                if self.trace:
+                    self._event("answer" if how == 2 else "recv", nt, gst, chan=c,  # type: ignore[arg-type]
+                                peer=peer, values=vals)
+            self._register(self._recv_wait, c, t, states, g, _REPLICA)
+        elif tg is SigIn:
+            assert isinstance(gop, SigIn)
+            while self._latched.get(gop.name):
+                self._latched[gop.name] -= 1
+                self.stats.signals_in += 1
+                nt = self._spawn(behavior, states, gop.next, template.copy(), READY)
+                if self.trace:
+                    self._event("sig_in", nt, gst, name=gop.name)
+            self._register(self._sig_wait, gop.name, t, states, g, _REPLICA)
+        elif tg is not BRecv:
+            raise RuntimeError(f"{gst.name} (line {gst.line}): replication must be "
+                               f"input-guarded")
+
+    def _change_role(self, behavior: str, t: Thread, st: State) -> None:
+        old_aut, old_mode = self._aut.name, self._aut.mode_name
+        self.role = behavior
+        self.stats.role_changes += 1
+        if self.trace:
+            self._event("role", t, st, name=behavior)
+        bound = self.program.roles.get(behavior)
+        if bound != (self._aut.name or None):
+            self._aut.start(bound, self.leader)
+            self._changes.append(ModeChange(self.now, old_aut, old_mode, self._aut.name,
+                                            self._aut.mode_name, st.line, None, (), "role"))
+
+    # ------------------------------------------------------------ 3. automaton
+    def _step_automaton(self, obs: Observations, now: float) -> tuple[str, tuple[str, ...]]:
+        aut = self._aut
+        fired, change, dropped, ignored = aut.step(self._sig_to, obs, self.leader, now)
+        if dropped:
+            self.stats.dropped_signals += dropped
+        if ignored:
+            self.stats.ignored_signals += ignored
+        if fired is None:
+            return aut.name, ()
+        assert change is not None
+        self._changes.append(change)
+        self.stats.transitions += 1
+        for s in fired.emits:
+            self._latched[s] = self._latched.get(s, 0) + 1
+            regs = self._sig_wait.pop(s, None)
+            if regs:
+                for rt, gen, _, _, _ in regs:
+                    if rt.gen == gen and rt.status == BLOCKED:
+                        rt.status = READY
+        return aut.name, fired.emits
+
+
+__all__ = ["BLOCKED", "DONE", "READY", "YIELDED", "LawCall", "Thread", "Vehicle"]
