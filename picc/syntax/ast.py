@@ -364,7 +364,11 @@ class Initial:
 
 @dataclass(frozen=True, slots=True)
 class Automaton:
-    """``automaton Name { params; var L, L'; initial ...; modes }``."""
+    """``automaton Name { params; var L, L'; initial ...; modes }``.
+
+    ``more_initials`` keeps any further ``initial`` declarations (an error,
+    E0227, reported by the automaton checks) so that parsing can go on.
+    """
 
     name: Ident
     params: tuple[Param, ...]
@@ -372,6 +376,7 @@ class Automaton:
     initial: Initial | None
     modes: tuple[Mode, ...]
     span: Span
+    more_initials: tuple[Initial, ...] = ()
 
 
 # ------------------------------------------------------------------ roles
