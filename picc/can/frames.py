@@ -1,0 +1,163 @@
+"""CAN frame physics: the exact bit length of a concrete frame (with its bit
+stuffing), the worst case, and arbitration.
+
+Facts from ``shared/reference/can.md`` ("Frame physics"):
+
+* classic frame, before stuffing, with the 3-bit inter-frame space:
+  ``47 + 8n`` bits (11-bit ID) or ``67 + 8n`` (29-bit ID);
+* worst case with stuffing: ``g + 8n + 13 + (g + 8n - 1) // 4`` with
+  ``g = 34`` (11-bit) or ``54`` (29-bit);
+* the lower identifier wins arbitration.
+
+:func:`frame_bits` builds the frame's bit sequence, SOF to the end of the CRC,
+computes the CRC-15, counts the stuff bits (after five equal bits a
+complementary bit is inserted, which itself starts a new run), and adds the
+unstuffed tail (CRC delimiter, ACK slot and delimiter, 7-bit EOF, 3-bit IFS).
+
+CAN FD frames (ISO 11898-1:2015) stuff dynamically from SOF to the end of the
+data field, then carry a 4-bit stuff count and a CRC-17 (up to 16 data bytes)
+or CRC-21 with *fixed* stuff bits (one before the stuff count and one after
+every four bits), whose number does not depend on the bits' values.  With
+bit-rate switching the part from BRS to the CRC delimiter runs at the data bit
+rate; :func:`frame_time_s` accounts for that.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+FD_LENGTHS = (0, 1, 2, 3, 4, 5, 6, 7, 8, 12, 16, 20, 24, 32, 48, 64)  # by DLC
+
+
+def fd_length(n: int) -> int:
+    """The smallest CAN FD payload length (12, 16, ... 64) holding ``n`` bytes."""
+    for length in FD_LENGTHS:
+        if length >= n:
+            return length
+    raise ValueError(f"{n} bytes do not fit a CAN FD frame (at most 64)")
+
+
+def dlc_of(n: int) -> int:
+    """The DLC code of a payload of ``n`` bytes (``n`` must be a valid length)."""
+    return FD_LENGTHS.index(n)
+
+
+def _bits(value: int, width: int) -> list[int]:
+    return [(value >> (width - 1 - i)) & 1 for i in range(width)]
+
+
+def crc15(bits: list[int]) -> int:
+    """The classic CAN CRC-15 (polynomial 0x4599, initial value 0) of a bit sequence."""
+    crc = 0
+    for b in bits:
+        top = ((crc >> 14) & 1) ^ b
+        crc = (crc << 1) & 0x7FFF
+        if top:
+            crc ^= 0x4599
+    return crc
+
+
+def stuff_count(bits: list[int]) -> int:
+    """How many stuff bits the transmitter inserts into ``bits``."""
+    count, run, last = 0, 0, -1
+    for b in bits:
+        if b == last:
+            run += 1
+        else:
+            last, run = b, 1
+        if run == 5:
+            count += 1
+            last, run = 1 - b, 1          # the stuff bit starts a new run
+    return count
+
+
+def header_bits(can_id: int, extended: bool, dlc: int, fd: bool = False,
+                brs: bool = True) -> list[int]:
+    """SOF, arbitration and control fields of a data frame."""
+    bits = [0]                                     # SOF (dominant)
+    if extended:
+        bits += _bits(can_id >> 18, 11)            # base ID
+        bits += [1, 1]                             # SRR, IDE (recessive)
+        bits += _bits(can_id & 0x3FFFF, 18)        # ID extension
+        bits += [0]                                # RTR (classic) / RRS (FD)
+        bits += [1, 0] if fd else [0, 0]           # FDF/r1 res/r0
+    else:
+        bits += _bits(can_id, 11)
+        bits += [0, 0]                             # RTR/RRS, IDE
+        bits += [1, 0] if fd else [0]              # FDF, res  /  r0
+    if fd:
+        bits += [1 if brs else 0, 0]               # BRS, ESI (error active)
+    bits += _bits(dlc, 4)
+    return bits
+
+
+@dataclass(frozen=True, slots=True)
+class FrameBits:
+    """A frame's length: ``nominal`` bits at the arbitration bit rate and ``data``
+    bits at the data bit rate (0 for classic frames); ``stuff`` of them stuff bits."""
+
+    nominal: int
+    data: int
+    stuff: int
+
+    @property
+    def total(self) -> int:
+        return self.nominal + self.data
+
+
+def frame_bits(can_id: int, data: bytes, extended: bool = True, fd: bool = False,
+               brs: bool = True) -> FrameBits:
+    """The exact length of one data frame, including stuff bits and the 3-bit IFS."""
+    n = len(data)
+    if not fd and n > 8:
+        raise ValueError(f"a classic CAN frame carries at most 8 bytes, not {n}")
+    dlc = dlc_of(n) if fd else n
+    head = header_bits(can_id, extended, dlc, fd, brs)
+    body: list[int] = []
+    for byte in data:
+        body += _bits(byte, 8)
+    if not fd:
+        region = head + body
+        region += _bits(crc15(region), 15)
+        stuffed = stuff_count(region)
+        return FrameBits(len(region) + stuffed + 13, 0, stuffed)
+    # FD: dynamic stuffing to the end of the data; then stuff count + CRC with
+    # fixed stuff bits; then CRC delimiter (data rate), ACK, ACK delim, EOF, IFS.
+    region = head + body
+    dyn = stuff_count(region)
+    crc_len = 17 if n <= 16 else 21
+    fixed = 1 + (4 + crc_len) // 4
+    tail_data = 4 + crc_len + fixed + 1            # stuff count, CRC, fixed stuff, CRC delim
+    tail_nominal = 1 + 1 + 7 + 3                   # ACK slot, ACK delim, EOF, IFS
+    if brs:
+        # nominal: SOF .. BRS ; data: ESI .. CRC delimiter
+        brs_index = len(head) - 6                  # position of BRS (ESI + 4 DLC follow)
+        nominal_bits = brs_index + 1
+        data_bits = len(region) - nominal_bits
+        # stuff bits fall on both sides; attribute them by position
+        nom_stuff = stuff_count(region[:nominal_bits])
+        return FrameBits(nominal_bits + nom_stuff + tail_nominal,
+                         data_bits + (dyn - nom_stuff) + tail_data, dyn + fixed)
+    return FrameBits(len(region) + dyn + tail_data + tail_nominal, 0, dyn + fixed)
+
+
+def frame_time_s(bits: FrameBits, bitrate: float, data_bitrate: float | None = None) -> float:
+    """How long the frame occupies the bus [s]."""
+    return bits.nominal / bitrate + (bits.data / (data_bitrate or bitrate) if bits.data else 0.0)
+
+
+def unstuffed_bits(n: int, extended: bool = True) -> int:
+    """Classic frame length without stuffing (``47 + 8n`` / ``67 + 8n``)."""
+    return (67 if extended else 47) + 8 * n
+
+
+def worst_case_bits(n: int, extended: bool = True) -> int:
+    """Classic frame length with the most stuff bits possible (Davis et al. 2007)."""
+    g = 54 if extended else 34
+    return g + 8 * n + 13 + (g + 8 * n - 1) // 4
+
+
+def arbitration_winner(ids: list[int]) -> int:
+    """The index of the frame that wins arbitration: the lowest identifier
+    (for equal IDs, the first queued; two senders must never share an ID)."""
+    return min(range(len(ids)), key=lambda i: (ids[i], i))
