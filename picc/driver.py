@@ -14,6 +14,7 @@ from pathlib import Path
 from picc.check import run_checks
 from picc.check.model import Program, build_program
 from picc.diagnostics import Diagnostics, SourceMap, Span
+from picc.runtime.ir import ProgramTable
 from picc.syntax import ast
 from picc.syntax.parser import parse
 
@@ -122,3 +123,43 @@ def check_file(path: str) -> Checked:
     program = build_program(main, imported, prelude)
     run_checks(program, diags)
     return Checked(program, diags, sources)
+
+
+@dataclass
+class Compiled:
+    """The outcome of compiling one spec: the generated files, in memory."""
+
+    checked: Checked
+    table: ProgramTable | None
+    files: dict[str, str]
+
+    @property
+    def ok(self) -> bool:
+        return self.table is not None and not self.checked.diags.has_errors
+
+
+def compile_file(path: str, *, package: str | None = None,
+                 templates: str | None = None) -> Compiled:
+    """check → lower → generate: the controller package's files, ``{"pkg/mod.py": text}``."""
+    from picc.codegen import generate
+    from picc.codegen.errors import TemplateProblem
+    from picc.codegen.names import package_name
+    from picc.lower import lower
+
+    checked = check_file(path)
+    if not checked.ok or checked.program is None:
+        return Compiled(checked, None, {})
+    diags = checked.diags
+    text = read_text(path, diags)
+    if text is None:
+        return Compiled(checked, None, {})
+    table = lower(checked.program, diags, spec_text=text)
+    if table is None or diags.has_errors:
+        return Compiled(checked, None, {})
+    pkg = package or package_name(Path(path).stem)
+    try:
+        files = generate(table, spec_text=text, spec_path=path, package=pkg, templates=templates)
+    except TemplateProblem as e:
+        diags.error("E0420", f"template {e.name}: {e.message}", Span(e.name, e.line, 1, e.line, 2))
+        return Compiled(checked, None, {})
+    return Compiled(checked, table, files)

@@ -14,6 +14,7 @@ from picc import __version__
 SUBCOMMANDS: tuple[str, ...] = (
     "check",
     "graph",
+    "compile",
 )
 
 EXIT_OK, EXIT_INPUT, EXIT_USAGE = 0, 1, 2

@@ -14,17 +14,55 @@ The output depends only on the table, the spec text and the package name.
 
 from __future__ import annotations
 
+import jinja2
+
 from picc.codegen import views
 from picc.codegen.env import environment
+from picc.codegen.errors import TemplateProblem
 from picc.codegen.names import valid_package
 from picc.runtime.ir import ProgramTable
 
 
 def generate(table: ProgramTable, *, spec_text: str, spec_path: str, package: str,
              templates: str | None = None) -> dict[str, str]:
-    """The generated package's files, ``{"<package>/<module>.py": text}``, sorted by path."""
+    """The generated package's files, ``{"<package>/<module>.py": text}``, sorted by path.
+
+    Raises :class:`TemplateProblem` when a template fails to render.
+    """
     if not valid_package(package):
         raise ValueError(f"{package!r} cannot name a generated package")
+    try:
+        return _generate(table, spec_text, spec_path, package, templates)
+    except jinja2.TemplateSyntaxError as e:
+        raise TemplateProblem(e.filename or e.name or "<template>", e.lineno or 1,
+                              e.message or "syntax error") from e
+    except jinja2.TemplateError as e:
+        raise TemplateProblem(_failing_template(e), _failing_line(e), str(e)) from e
+
+
+def _failing_template(e: BaseException) -> str:
+    tb = e.__traceback__
+    name = "<template>"
+    while tb is not None:
+        fname = tb.tb_frame.f_code.co_filename
+        if fname.endswith(".jinja"):
+            name = fname
+        tb = tb.tb_next
+    return name
+
+
+def _failing_line(e: BaseException) -> int:
+    tb = e.__traceback__
+    line = 1
+    while tb is not None:
+        if tb.tb_frame.f_code.co_filename.endswith(".jinja"):
+            line = tb.tb_lineno
+        tb = tb.tb_next
+    return line
+
+
+def _generate(table: ProgramTable, spec_text: str, spec_path: str, package: str,
+              templates: str | None) -> dict[str, str]:
     env = environment(templates)
     lines = views.SpecLines(spec_text)
     hdr = views.header(table, spec_path)
@@ -46,4 +84,4 @@ def generate(table: ProgramTable, *, spec_text: str, spec_path: str, package: st
     return dict(sorted(files.items()))
 
 
-__all__ = ["generate"]
+__all__ = ["TemplateProblem", "generate"]
