@@ -14,7 +14,7 @@ from __future__ import annotations
 
 from picc.check.guards import GuardReader, guard_text
 from picc.check.model import Program
-from picc.diagnostics import Diagnostics, Note
+from picc.diagnostics import Diagnostics, Note, Span
 from picc.syntax import ast
 
 AXES = {"x": "longitudinal", "y": "lateral"}
@@ -34,6 +34,13 @@ def firing_order(mode: ast.Mode) -> list[ast.Transition]:
     indexed = list(enumerate(mode.transitions))
     indexed.sort(key=lambda it: (it[1].priority is None, it[1].priority or 0, it[0]))
     return [t for _, t in indexed]
+
+
+def where(t: ast.Transition) -> Span:
+    """Where to point at a transition: its trigger signal, else its guard."""
+    if t.signal is not None:
+        return t.signal.span
+    return t.guard.span if t.guard is not None else t.span
 
 
 def param_defaults(a: ast.Automaton) -> dict[str, float]:
@@ -88,6 +95,10 @@ class _AutomatonCheck:
                 d.error("E0203", f"the initial mode `{a.initial.mode.text}` is not a mode of "
                         f"`{a.name.text}`{self._modes_hint()}", a.initial.mode.span)
             self.resets(a.initial.resets)
+        for extra in a.more_initials:
+            d.error("E0227", f"automaton `{a.name.text}` has a second `initial`; it starts in "
+                    f"one mode", extra.mode.span, Note("the first `initial`", a.initial.mode.span)
+                    if a.initial else Note("an automaton has one `initial`"))
 
     def _modes_hint(self) -> str:
         names = ", ".join(self.modes)
@@ -280,7 +291,7 @@ class _AutomatonCheck:
                     self.diags.error(
                         "E0221", f"two {trig} transitions of mode `{m.name.text}` can fire "
                         f"together and {stated}; add `priority N` (smaller N fires first)",
-                        t.span, Note("the other transition", u.span))
+                        where(t), Note("the other transition", where(u)))
         order = [t for t in firing_order(m) if id(t) not in self.dead]
         for i, t in enumerate(order):
             for u in order[:i]:
@@ -290,7 +301,7 @@ class _AutomatonCheck:
                 if u.guard is None or self.reader.always(u.guard):
                     self.diags.warning("W0203", "this transition can never fire: an earlier one "
                                        "with the same trigger and no guard always fires first",
-                                       t.span, Note("this one pre-empts it", u.span))
+                                       where(t), Note("this one pre-empts it", where(u)))
                     break
 
     # -- reachability

@@ -55,7 +55,8 @@ def run(prog: Program, diags: Diagnostics) -> None:
         first = bound.get(r.behavior.text)
         if first is not None:
             diags.error("E0308", f"behavior `{r.behavior.text}` is bound twice; a behavior has "
-                        f"one automaton", r.span, Note("first bound here", first.span))
+                        f"one automaton", r.behavior.span,
+                        Note("first bound here", first.behavior.span))
             continue
         if ok:
             bound[r.behavior.text] = r
@@ -103,15 +104,17 @@ def _signals(prog: Program, name: str, a: ast.Automaton, use: BehaviorUse,
         else:
             diags.error("E0311", f"`{name}` waits for `{s}` from its automaton, but `{an}` "
                         f"never emits it; add `/ {s}` to a transition", u.span)
+    signals = {n for n, mem in prog.members.items() if mem.kind == "signal"}
     for m in a.modes:
         for t in m.transitions:
-            if t.signal is not None and t.signal.text not in sent \
-                    and t.signal.text not in received:
+            if t.signal is not None and t.signal.text in signals \
+                    and t.signal.text not in sent and t.signal.text not in received:
                 diags.warning("W0301", f"this transition can never fire: behavior `{name}` "
                               f"never sends `{t.signal.text}` (`'{t.signal.text}`)",
                               t.signal.span)
             for e in t.emits:
-                if e.signal.text not in received and e.signal.text not in sent:
+                if e.signal.text in signals and e.signal.text not in received \
+                        and e.signal.text not in sent:
                     diags.warning("W0302", f"`{an}` emits `{e.signal.text}`, but behavior "
                                   f"`{name}` never waits for it", e.signal.span)
 
@@ -127,7 +130,7 @@ def _role_change(prog: Program, name: str, a: ast.Automaton, use: BehaviorUse,
         reached.add(target_aut.name.text)
         if target_aut is a or target_aut.name.text in becomes:
             continue
-        diags.error("E0313", f"`{c.call.name.text}` continues as behavior `{c.target}` (role "
+        diags.error("E0313", f"`{c.definition}` continues as behavior `{c.target}` (role "
                     f"`{target_aut.name.text}`), but automaton `{a.name.text}` never becomes "
                     f"`{target_aut.name.text}`; end its last mode with `-> become "
                     f"{target_aut.name.text}`", c.call.span,

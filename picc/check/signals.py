@@ -28,9 +28,11 @@ class SignalUse:
 
 @dataclass(frozen=True, slots=True)
 class Continuation:
-    """A call in ``behavior`` that instantiates another behavior's entry point."""
+    """A call in ``behavior``'s ``definition`` that instantiates another
+    behavior's entry point (a change of role)."""
 
     behavior: str
+    definition: str
     target: str
     call: ast.Call
 
@@ -95,7 +97,7 @@ def behavior_use(prog: Program, name: str) -> BehaviorUse:
             elif isinstance(p, ast.Call):
                 target = prog.resolve(name, p.name.text)
                 if target is not None and target[0] != name:
-                    use.continuations.append(Continuation(name, target[0], p))
+                    use.continuations.append(Continuation(name, d.name.text, target[0], p))
     use.signals.sort(key=lambda s: (s.span.line, s.span.column))
     use.continuations.sort(key=lambda c: (c.call.span.line, c.call.span.column))
     return use
