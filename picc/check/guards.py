@@ -53,7 +53,8 @@ def guard_text(g: ast.Guard, prec: int = 0) -> str:
     if isinstance(g, ast.Compare):
         return f"{expr_text(g.left)} {g.op} {expr_text(g.right)}"
     if isinstance(g, ast.Not):
-        return f"not {guard_text(g.operand, 3)}"
+        inner = guard_text(g.operand, 3)      # a BoolOp comes back in parentheses
+        return f"not ({inner})" if isinstance(g.operand, ast.Compare) else f"not {inner}"
     p = 1 if g.op == "or" else 2
     text = f" {g.op} ".join(guard_text(o, p + 1) for o in g.operands)
     return f"({text})" if p < prec else text
