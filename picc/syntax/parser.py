@@ -9,12 +9,12 @@ run reports every broken definition rather than only the first.
 from __future__ import annotations
 
 import re
+import threading
 from functools import lru_cache
 from importlib import resources
 from typing import Any, Iterable
 
-from lark import Lark, Token, v_args
-from lark.visitors import Transformer_NonRecursive
+from lark import Lark, Token
 from lark.exceptions import UnexpectedCharacters, UnexpectedEOF, UnexpectedInput, UnexpectedToken, VisitError
 
 from picc.diagnostics import Diagnostics, Span
@@ -64,9 +64,14 @@ def _grammar() -> str:
 
 
 @lru_cache(maxsize=1)
-def _lark() -> Lark:
-    return Lark(_grammar(), parser="lalr", lexer="contextual", propagate_positions=True,
-                maybe_placeholders=True)
+def _lark() -> tuple[Lark, _ToAst]:
+    """The parser with the AST builder embedded (one per process; see :data:`_LOCK`)."""
+    builder = _ToAst()
+    return Lark(_grammar(), parser="lalr", lexer="contextual", maybe_placeholders=True,
+                transformer=builder), builder
+
+
+_LOCK = threading.Lock()   # the embedded builder holds the path of the file being parsed
 
 
 @lru_cache(maxsize=1)
@@ -97,43 +102,108 @@ def describe_expected(expected: Iterable[str]) -> str:
 
 
 # --------------------------------------------------------------- transformer
-
-def _span(path: str, meta: Any) -> Span:
-    return Span(path, meta.line, meta.column, meta.end_line, meta.end_column)
+#
+# The transformer runs *inside* the LALR parser (lark's embedded transformer):
+# each rule's callback builds its AST node as soon as the rule is reduced, so
+# no lark tree is ever built.  Embedded callbacks get no position metadata;
+# spans come from the children (tokens and already-built nodes).  Anonymous
+# keyword tokens are not among the children, so a span starts at its first
+# named token or node: ``'x<y>`` starts at ``x``, ``(new x) P`` at ``new``.
 
 
 def _tspan(path: str, tok: Token) -> Span:
-    return Span(path, tok.line or 1, tok.column or 1, tok.end_line or tok.line or 1,
-                tok.end_column or (tok.column or 1) + len(tok))
+    line = tok.line or 1
+    col = tok.column or 1
+    return Span(path, line, col, tok.end_line or line, tok.end_column or col + len(tok))
 
 
-class _ToAst(Transformer_NonRecursive):
-    """Builds AST nodes bottom-up during LALR parsing (no recursion)."""
+def _start(x: Any) -> tuple[int, int] | None:
+    if x is None:
+        return None
+    if isinstance(x, Token):
+        return (x.line or 1, x.column or 1)
+    sp = getattr(x, "span", None)
+    if isinstance(sp, Span):
+        return (sp.line, sp.column)
+    if isinstance(x, (list, tuple)):
+        for y in x:
+            p = _start(y)
+            if p is not None:
+                return p
+    return None
 
-    def __init__(self, path: str) -> None:
-        super().__init__()
-        self.path = path
+
+def _end(x: Any) -> tuple[int, int] | None:
+    if x is None:
+        return None
+    if isinstance(x, Token):
+        return (x.end_line or x.line or 1, x.end_column or (x.column or 1) + len(x))
+    sp = getattr(x, "span", None)
+    if isinstance(sp, Span):
+        return (sp.end_line, sp.end_column)
+    if isinstance(x, (list, tuple)):
+        for y in reversed(x):
+            p = _end(y)
+            if p is not None:
+                return p
+    return None
+
+
+class _ToAst:
+    """Callbacks named after the grammar's rules; each returns an AST node.
+
+    One instance serves every parse (lark binds the callbacks once); ``path``
+    is set per parse under :data:`_LOCK`.
+    """
+
+    def __init__(self) -> None:
+        self.path = "<input>"
         self.depth: dict[int, int] = {}
+        # problems that do not stop the parse (too long, reserved, two initials)
+        self.problems: list[SyntaxProblem] = []
 
     # -- helpers
-    def _ident(self, tok: Token, *, process: bool | None = None) -> ast.Ident:
-        span = _tspan(self.path, tok)
+    def _span(self, c: Any) -> Span:
+        s = _start(c) or (1, 1)
+        e = _end(c) or s
+        return Span(self.path, s[0], s[1], e[0], e[1])
+
+    def _ident(self, tok: Token) -> ast.Ident:
         text = str(tok)
+        span = _tspan(self.path, tok)
         if len(text) > MAX_IDENT:
-            raise SyntaxProblem("E0006", f"identifier is {len(text)} characters long; "
-                                f"picc accepts at most {MAX_IDENT}", span)
-        if text in RESERVED:
-            raise SyntaxProblem("E0007", f"`{text}` is reserved and cannot be used as a "
-                                f"{'process name' if text[0].isupper() else 'name'}", span)
+            self.problems.append(SyntaxProblem(
+                "E0006", f"identifier is {len(text)} characters long; picc accepts at most "
+                f"{MAX_IDENT}", span))
+        elif text in RESERVED:
+            self.problems.append(SyntaxProblem(
+                "E0007", f"`{text}` is reserved and cannot be used as a "
+                f"{'process name' if text[0].isupper() else 'name'}", span))
         return ast.Ident(text, span)
 
     def _nest(self, node: Any, *children: Any) -> Any:
-        d = 1 + max((self.depth.get(id(c), 0) for c in children), default=0)
+        get = self.depth.get
+        d = 1
+        for ch in children:
+            k = get(id(ch), 1) + 1
+            if k > d:
+                d = k
         if d > MAX_DEPTH:
-            raise SyntaxProblem("E0005", f"nested more than {MAX_DEPTH} levels deep",
-                                node.span)
+            raise SyntaxProblem("E0005", f"nested more than {MAX_DEPTH} levels deep; "
+                                "split the process into smaller definitions", node.span)
         self.depth[id(node)] = d
         return node
+
+    def _nest1(self, node: Any, child: Any) -> Any:
+        d = self.depth.get(id(child), 1) + 1
+        if d > MAX_DEPTH:
+            raise SyntaxProblem("E0005", f"nested more than {MAX_DEPTH} levels deep; "
+                                "split the process into smaller definitions", node.span)
+        self.depth[id(node)] = d
+        return node
+
+    def _names(self, c: list[Any]) -> tuple[ast.Ident, ...]:
+        return tuple(self._ident(t) for t in c if t is not None)
 
     # -- values
     def name_value(self, c: list[Token]) -> ast.Ident:
@@ -146,125 +216,125 @@ class _ToAst(Transformer_NonRecursive):
         return ast.Const(False, _tspan(self.path, c[0]))
 
     # -- prefixes
-    @v_args(meta=True)
-    def output(self, meta: Any, c: list[Any]) -> ast.Output:
-        objs = tuple(v for v in (c[1] or ()) if v is not None)
-        return ast.Output(self._ident(c[0]), objs, _span(self.path, meta))
+    def output(self, c: list[Any]) -> ast.Output:
+        chan = self._ident(c[0])
+        objs = c[1] or ()
+        span = chan.span if not objs else chan.span.to(objs[-1].span)
+        return ast.Output(chan, objs, span)
 
     def out_objects(self, c: list[Any]) -> tuple[Any, ...]:
         return tuple(v for v in c if v is not None)
 
-    @v_args(meta=True)
-    def input(self, meta: Any, c: list[Any]) -> ast.Input:
-        binders = tuple(c[1] or ())
-        return ast.Input(self._ident(c[0]), binders, _span(self.path, meta))
+    def input(self, c: list[Any]) -> ast.Input:
+        chan = self._ident(c[0])
+        binders = c[1] or ()
+        span = chan.span if not binders else chan.span.to(binders[-1].span)
+        return ast.Input(chan, binders, span)
 
     def in_binders(self, c: list[Any]) -> tuple[ast.Ident, ...]:
-        return tuple(self._ident(t) for t in c if t is not None)
+        return self._names(c)
 
     def tau(self, c: list[Token]) -> ast.Tau:
         return ast.Tau(_tspan(self.path, c[0]))
 
     # -- processes
-    @v_args(meta=True)
-    def seq(self, meta: Any, c: list[Any]) -> ast.Seq:
-        return self._nest(ast.Seq(c[0], c[1], _span(self.path, meta)), c[1])
+    def seq(self, c: list[Any]) -> ast.Seq:
+        p, body = c
+        return self._nest1(ast.Seq(p, body, p.span.to(body.span)), body)
 
-    @v_args(meta=True)
-    def last(self, meta: Any, c: list[Any]) -> ast.Seq:
+    def last(self, c: list[Any]) -> ast.Seq:
         p = c[0]
-        end = Span(self.path, p.span.end_line, p.span.end_column, p.span.end_line, p.span.end_column)
-        return ast.Seq(p, ast.Nil(end, implicit=True), _span(self.path, meta))
+        s = p.span
+        end = Span(self.path, s.end_line, s.end_column, s.end_line, s.end_column)
+        return ast.Seq(p, ast.Nil(end, implicit=True), s)
 
-    @v_args(meta=True)
-    def repl(self, meta: Any, c: list[Any]) -> ast.Repl:
-        return self._nest(ast.Repl(c[0], _span(self.path, meta)), c[0])
+    def repl(self, c: list[Any]) -> ast.Repl:
+        body = c[0]
+        return self._nest1(ast.Repl(body, body.span), body)
 
-    @v_args(meta=True)
-    def restrict(self, meta: Any, c: list[Any]) -> ast.Restrict:
-        names = tuple(self._ident(t) for t in c[1:-1])
-        return self._nest(ast.Restrict(names, c[-1], _span(self.path, meta)), c[-1])
+    def restrict(self, c: list[Any]) -> ast.Restrict:
+        names = self._names(c[1:-1])
+        body = c[-1]
+        return self._nest1(ast.Restrict(names, body, _tspan(self.path, c[0]).to(body.span)), body)
 
-    @v_args(meta=True)
-    def match(self, meta: Any, c: list[Any]) -> ast.Match:
+    def match(self, c: list[Any]) -> ast.Match:
+        subject = self._ident(c[0])
         arms = tuple(a for a in c[1:] if isinstance(a, ast.Arm))
-        return self._nest(ast.Match(self._ident(c[0]), arms, _span(self.path, meta)), *arms)
+        span = subject.span.to(arms[-1].span) if arms else subject.span
+        return self._nest(ast.Match(subject, arms, span), *arms)
 
-    @v_args(meta=True)
-    def arm(self, meta: Any, c: list[Any]) -> ast.Arm:
-        pattern = c[0]
+    def arm(self, c: list[Any]) -> ast.Arm:
+        pattern, body = c
+        span = pattern.span.to(body.span)
         if isinstance(pattern, ast.Ident) and pattern.text == "_":
             pattern = None
-        return self._nest(ast.Arm(pattern, c[1], _span(self.path, meta)), c[1])
+        return self._nest1(ast.Arm(pattern, body, span), body)
 
-    @v_args(meta=True)
-    def nil(self, meta: Any, c: list[Any]) -> ast.Nil:
-        return ast.Nil(_span(self.path, meta))
+    def nil(self, c: list[Any]) -> ast.Nil:
+        return ast.Nil(_tspan(self.path, c[0]))
 
-    @v_args(meta=True)
-    def call(self, meta: Any, c: list[Any]) -> ast.Call:
+    def call(self, c: list[Any]) -> ast.Call:
+        name = self._ident(c[0])
         args = c[1]
-        return ast.Call(self._ident(c[0]), tuple(args) if args is not None else (),
-                        _span(self.path, meta), has_parens=args is not None)
+        if args is None:
+            return ast.Call(name, (), name.span)
+        span = name.span.to(args[-1].span) if args else name.span
+        return ast.Call(name, args, span, has_parens=True)
 
     def call_args(self, c: list[Any]) -> tuple[Any, ...]:
         return tuple(v for v in c if v is not None)
 
-    @v_args(meta=True)
-    def par(self, meta: Any, c: list[Any]) -> ast.Par:
+    def par(self, c: list[Any]) -> ast.Par:
         parts = tuple(p for p in c if not isinstance(p, Token))
-        return self._nest(ast.Par(parts, _span(self.path, meta)), *parts)
+        return self._nest(ast.Par(parts, parts[0].span.to(parts[-1].span)), *parts)
 
-    @v_args(meta=True)
-    def choice(self, meta: Any, c: list[Any]) -> ast.Choice:
-        return self._nest(ast.Choice(tuple(c), _span(self.path, meta)), *c)
+    def choice(self, c: list[Any]) -> ast.Choice:
+        branches = tuple(c)
+        return self._nest(ast.Choice(branches, branches[0].span.to(branches[-1].span)), *branches)
 
     # -- behaviors
-    @v_args(meta=True)
-    def definition(self, meta: Any, c: list[Any]) -> ast.Definition:
+    def definition(self, c: list[Any]) -> ast.Definition:
+        name = self._ident(c[0])
         params = c[1]
-        return ast.Definition(self._ident(c[0]), tuple(params) if params is not None else (),
-                              c[2], _span(self.path, meta), has_parens=params is not None)
+        body = c[2]
+        return ast.Definition(name, params if params is not None else (), body,
+                              name.span.to(body.span), has_parens=params is not None)
 
     def def_params(self, c: list[Any]) -> tuple[ast.Ident, ...]:
-        return tuple(self._ident(t) for t in c if t is not None)
+        return self._names(c)
 
-    @v_args(meta=True)
-    def behavior(self, meta: Any, c: list[Any]) -> ast.Behavior:
-        return ast.Behavior(self._ident(c[0]), tuple(c[1:]), _span(self.path, meta))
+    def behavior(self, c: list[Any]) -> ast.Behavior:
+        name = self._ident(c[0])
+        defs = tuple(c[1:])
+        span = name.span.to(defs[-1].span) if defs else name.span
+        return ast.Behavior(name, defs, span)
 
     # -- interfaces
     def type_list(self, c: list[Any]) -> tuple[str, ...]:
         return tuple(str(t) for t in c if t is not None)
 
-    def _member(self, kind: str, meta: Any, c: list[Any], **kw: Any) -> ast.Member:
+    def _member(self, kind: str, c: list[Any], **kw: Any) -> ast.Member:
         params = c[1] if len(c) > 1 and c[1] is not None else ()
-        return ast.Member(kind, self._ident(c[0]), tuple(params), _span(self.path, meta), **kw)
+        return ast.Member(kind, self._ident(c[0]), tuple(params), self._span(c), **kw)
 
-    @v_args(meta=True)
-    def command(self, meta: Any, c: list[Any]) -> ast.Member:
-        return self._member("command", meta, c)
+    def command(self, c: list[Any]) -> ast.Member:
+        return self._member("command", c)
 
-    @v_args(meta=True)
-    def query(self, meta: Any, c: list[Any]) -> ast.Member:
-        return self._member("query", meta, c)
+    def query(self, c: list[Any]) -> ast.Member:
+        return self._member("query", c)
 
-    @v_args(meta=True)
-    def service(self, meta: Any, c: list[Any]) -> ast.Member:
-        return self._member("service", meta, c, results=tuple(c[2]))
+    def service(self, c: list[Any]) -> ast.Member:
+        return self._member("service", c, results=tuple(c[2]))
 
-    @v_args(meta=True)
-    def signal(self, meta: Any, c: list[Any]) -> list[ast.Member]:
+    def signal(self, c: list[Any]) -> list[ast.Member]:
         return [ast.Member("signal", self._ident(t), (), _tspan(self.path, t)) for t in c
                 if t is not None]
 
-    @v_args(meta=True)
-    def law(self, meta: Any, c: list[Any]) -> ast.Member:
-        return self._member("law", meta, c, axis=str(c[2]))
+    def law(self, c: list[Any]) -> ast.Member:
+        return self._member("law", c, axis=str(c[2]))
 
-    @v_args(meta=True)
-    def observable(self, meta: Any, c: list[Any]) -> ast.Member:
-        return self._member("observable", meta, c, unit=str(c[2]))
+    def observable(self, c: list[Any]) -> ast.Member:
+        return self._member("observable", c, unit=str(c[2]))
 
     def unit(self, c: list[Token]) -> str:
         return str(c[0])
@@ -272,20 +342,18 @@ class _ToAst(Transformer_NonRecursive):
     def extends(self, c: list[Token]) -> tuple[ast.Ident, ...]:
         return tuple(self._ident(t) for t in c)
 
-    @v_args(meta=True)
-    def interface(self, meta: Any, c: list[Any]) -> ast.Interface:
+    def interface(self, c: list[Any]) -> ast.Interface:
         members: list[ast.Member] = []
         for m in c[2:]:
             members.extend(m if isinstance(m, list) else [m])
-        return ast.Interface(self._ident(c[0]), c[1] or (), tuple(members), _span(self.path, meta))
+        return ast.Interface(self._ident(c[0]), c[1] or (), tuple(members), self._span(c))
 
     # -- automata
     def number(self, c: list[Token]) -> ast.Number:
         return ast.Number(float(c[0]), str(c[0]), _tspan(self.path, c[0]))
 
-    @v_args(meta=True)
-    def param(self, meta: Any, c: list[Any]) -> ast.Param:
-        return ast.Param(self._ident(c[0]), c[1], c[2], _span(self.path, meta))
+    def param(self, c: list[Any]) -> ast.Param:
+        return ast.Param(self._ident(c[0]), c[1], c[2], self._span(c))
 
     def var_decl(self, c: list[Token]) -> list[ast.Ident]:
         return [self._leader(t) for t in c]
@@ -293,35 +361,37 @@ class _ToAst(Transformer_NonRecursive):
     def _leader(self, tok: Token) -> ast.Ident:
         span = _tspan(self.path, tok)
         text = str(tok)
-        if text.rstrip("'") in RESERVED:
-            raise SyntaxProblem("E0007", f"`{text}` is reserved and cannot be a leader variable", span)
+        if len(text) > MAX_IDENT:
+            self.problems.append(SyntaxProblem(
+                "E0006", f"identifier is {len(text)} characters long; picc accepts at most "
+                f"{MAX_IDENT}", span))
+        elif text.rstrip("'") in RESERVED:
+            self.problems.append(SyntaxProblem(
+                "E0007", f"`{text}` is reserved and cannot be a leader variable", span))
         return ast.Ident(text, span)
 
-    @v_args(meta=True)
-    def reset(self, meta: Any, c: list[Any]) -> ast.Reset:
+    def reset(self, c: list[Any]) -> ast.Reset:
         src = c[1] if isinstance(c[1], ast.Ident) else self._leader(c[1])
-        return ast.Reset(self._leader(c[0]), src, _span(self.path, meta))
+        return ast.Reset(self._leader(c[0]), src, self._span(c))
 
     def source_name(self, c: list[Token]) -> ast.Ident:
         return self._ident(c[0])
 
-    @v_args(meta=True)
-    def initial(self, meta: Any, c: list[Any]) -> ast.Initial:
+    def initial(self, c: list[Any]) -> ast.Initial:
         return ast.Initial(self._ident(c[0]), tuple(r for r in c[1:] if r is not None),
-                           _span(self.path, meta))
+                           self._span(c))
 
-    @v_args(meta=True)
-    def flow(self, meta: Any, c: list[Any]) -> ast.Flow:
+    def flow(self, c: list[Any]) -> ast.Flow:
         var_tok = c[0]
         var = ast.Ident(str(var_tok)[:-1], _tspan(self.path, var_tok))
-        return ast.Flow(var, self._ident(c[1]), tuple(c[2] or ()), _span(self.path, meta))
+        return ast.Flow(var, self._ident(c[1]), tuple(c[2] or ()), self._span(c))
 
     def law_args(self, c: list[Any]) -> tuple[ast.Ident, ...]:
         return tuple(self._leader(t) for t in c if t is not None)
 
-    @v_args(meta=True)
-    def emit(self, meta: Any, c: list[Token]) -> ast.Emit:
-        return ast.Emit(self._ident(c[0]), _span(self.path, meta))
+    def emit(self, c: list[Token]) -> ast.Emit:
+        ident = self._ident(c[0])
+        return ast.Emit(ident, ident.span)
 
     def on_trigger(self, c: list[Any]) -> tuple[ast.Ident, Any]:
         return (self._ident(c[0]), c[1])
@@ -335,58 +405,51 @@ class _ToAst(Transformer_NonRecursive):
     def become(self, c: list[Token]) -> tuple[ast.Ident, bool]:
         return (self._ident(c[0]), True)
 
-    def priority(self, c: list[Token]) -> int:
-        return int(c[0])
+    def priority(self, c: list[Token]) -> ast.Number:
+        # a Number (not an int) so that the transition's span can reach it
+        return ast.Number(float(c[0]), str(c[0]), _tspan(self.path, c[0]))
 
-    @v_args(meta=True)
-    def transition(self, meta: Any, c: list[Any]) -> ast.Transition:
+    def transition(self, c: list[Any]) -> ast.Transition:
+        span = self._span(c)
         signal, guard = c[0]
         c = [x for x in c if x is not None]
         actions = [a for a in c[1:] if isinstance(a, (ast.Reset, ast.Emit))]
         target, become = next(a for a in c[1:] if isinstance(a, tuple))
-        prio = c[-1] if isinstance(c[-1], int) and not isinstance(c[-1], bool) else None
+        prio = int(c[-1].value) if isinstance(c[-1], ast.Number) else None
         return ast.Transition(signal, guard,
                               tuple(a for a in actions if isinstance(a, ast.Reset)),
                               tuple(a for a in actions if isinstance(a, ast.Emit)),
-                              target, become, prio, _span(self.path, meta))
+                              target, become, prio, span)
 
-    @v_args(meta=True)
-    def mode(self, meta: Any, c: list[Any]) -> ast.Mode:
+    def mode(self, c: list[Any]) -> ast.Mode:
         flows = tuple(i for i in c[1:] if isinstance(i, ast.Flow))
         trans = tuple(i for i in c[1:] if isinstance(i, ast.Transition))
-        return ast.Mode(self._ident(c[0]), flows, trans, _span(self.path, meta))
+        return ast.Mode(self._ident(c[0]), flows, trans, self._span(c))
 
-    @v_args(meta=True)
-    def automaton(self, meta: Any, c: list[Any]) -> ast.Automaton:
+    def automaton(self, c: list[Any]) -> ast.Automaton:
         params = tuple(i for i in c[1:] if isinstance(i, ast.Param))
         variables: list[ast.Ident] = []
         for i in c[1:]:
             if isinstance(i, list):
                 variables.extend(i)
         initials = [i for i in c[1:] if isinstance(i, ast.Initial)]
-        if len(initials) > 1:
-            raise SyntaxProblem("E0008", "an automaton has one `initial` declaration",
-                                initials[1].span)
         modes = tuple(i for i in c[1:] if isinstance(i, ast.Mode))
         return ast.Automaton(self._ident(c[0]), params, tuple(variables),
-                             initials[0] if initials else None, modes, _span(self.path, meta))
+                             initials[0] if initials else None, modes, self._span(c),
+                             more_initials=tuple(initials[1:]))
 
     # -- guards and expressions
-    @v_args(meta=True)
-    def comparison(self, meta: Any, c: list[Any]) -> ast.Compare:
-        return self._nest(ast.Compare(str(c[1]), c[0], c[2], _span(self.path, meta)), c[0], c[2])
+    def comparison(self, c: list[Any]) -> ast.Compare:
+        return self._nest(ast.Compare(str(c[1]), c[0], c[2], self._span(c)), c[0], c[2])
 
-    @v_args(meta=True)
-    def guard_or(self, meta: Any, c: list[Any]) -> ast.BoolOp:
-        return self._nest(ast.BoolOp("or", tuple(c), _span(self.path, meta)), *c)
+    def guard_or(self, c: list[Any]) -> ast.BoolOp:
+        return self._nest(ast.BoolOp("or", tuple(c), self._span(c)), *c)
 
-    @v_args(meta=True)
-    def guard_and(self, meta: Any, c: list[Any]) -> ast.BoolOp:
-        return self._nest(ast.BoolOp("and", tuple(c), _span(self.path, meta)), *c)
+    def guard_and(self, c: list[Any]) -> ast.BoolOp:
+        return self._nest(ast.BoolOp("and", tuple(c), self._span(c)), *c)
 
-    @v_args(meta=True)
-    def g_not(self, meta: Any, c: list[Any]) -> ast.Not:
-        return self._nest(ast.Not(c[0], _span(self.path, meta)), c[0])
+    def g_not(self, c: list[Any]) -> ast.Not:
+        return self._nest(ast.Not(c[0], self._span(c)), c[0])
 
     def e_number(self, c: list[Any]) -> ast.Number:
         return c[0]
@@ -395,42 +458,34 @@ class _ToAst(Transformer_NonRecursive):
         ident = self._ident(c[0])
         return ast.Name(ident, ident.span)
 
-    @v_args(meta=True)
-    def e_call(self, meta: Any, c: list[Any]) -> ast.ObsCall:
+    def e_call(self, c: list[Any]) -> ast.ObsCall:
         args = tuple(self._leader(t) for t in c[1:] if t is not None)
-        return ast.ObsCall(self._ident(c[0]), args, _span(self.path, meta))
+        return ast.ObsCall(self._ident(c[0]), args, self._span(c))
 
-    @v_args(meta=True)
-    def e_abs(self, meta: Any, c: list[Any]) -> ast.Abs:
-        return self._nest(ast.Abs(c[0], _span(self.path, meta)), c[0])
+    def e_abs(self, c: list[Any]) -> ast.Abs:
+        return self._nest(ast.Abs(c[0], self._span(c)), c[0])
 
-    @v_args(meta=True)
-    def neg(self, meta: Any, c: list[Any]) -> ast.Neg:
-        return self._nest(ast.Neg(c[0], _span(self.path, meta)), c[0])
+    def neg(self, c: list[Any]) -> ast.Neg:
+        return self._nest(ast.Neg(c[0], self._span(c)), c[0])
 
-    def _bin(self, op: str, meta: Any, c: list[Any]) -> ast.BinOp:
-        return self._nest(ast.BinOp(op, c[0], c[1], _span(self.path, meta)), c[0], c[1])
+    def _bin(self, op: str, c: list[Any]) -> ast.BinOp:
+        return self._nest(ast.BinOp(op, c[0], c[1], self._span(c)), c[0], c[1])
 
-    @v_args(meta=True)
-    def add(self, meta: Any, c: list[Any]) -> ast.BinOp:
-        return self._bin("+", meta, c)
+    def add(self, c: list[Any]) -> ast.BinOp:
+        return self._bin("+", c)
 
-    @v_args(meta=True)
-    def sub(self, meta: Any, c: list[Any]) -> ast.BinOp:
-        return self._bin("-", meta, c)
+    def sub(self, c: list[Any]) -> ast.BinOp:
+        return self._bin("-", c)
 
-    @v_args(meta=True)
-    def mul(self, meta: Any, c: list[Any]) -> ast.BinOp:
-        return self._bin("*", meta, c)
+    def mul(self, c: list[Any]) -> ast.BinOp:
+        return self._bin("*", c)
 
     # -- roles, imports, file
-    @v_args(meta=True)
-    def role(self, meta: Any, c: list[Token]) -> ast.Role:
-        return ast.Role(self._ident(c[0]), self._ident(c[1]), _span(self.path, meta))
+    def role(self, c: list[Token]) -> ast.Role:
+        return ast.Role(self._ident(c[0]), self._ident(c[1]), self._span(c))
 
-    @v_args(meta=True)
-    def import_(self, meta: Any, c: list[Token]) -> ast.Import:
-        return ast.Import(str(c[0])[1:-1], _span(self.path, meta))
+    def import_(self, c: list[Token]) -> ast.Import:
+        return ast.Import(str(c[0])[1:-1], _tspan(self.path, c[0]))
 
     def start(self, c: list[Any]) -> tuple[Any, ...]:
         return tuple(c)
@@ -489,53 +544,156 @@ def _error_span(e: UnexpectedInput, path: str, text: str) -> Span:
 
 def parse(text: str, path: str, diags: Diagnostics) -> ast.Spec:
     """Parse a whole spec, reporting every syntax error; returns what could be read."""
-    parser = _lark()
-    line_starts = [0] + [m.end() for m in re.finditer(r"\n", text)]
-    attempts = 0
-    seen: set[tuple[int, int]] = set()
-    while True:
+    with _LOCK:
+        parser, builder = _lark()
+        builder.path = path
         try:
-            tree = parser.parse(text)
-            items = _ToAst(path).transform(tree)
-            return _flatten(path, items)
+            return _parse_locked(parser, builder, text, path, diags)
+        finally:
+            builder.depth = {}
+            builder.problems = []
+
+
+# Every attempt re-parses the whole text; stop once this many characters have
+# been parsed in total, so that a huge file full of errors cannot take minutes.
+_PARSE_BUDGET = 32_000_000
+
+
+def _parse_locked(parser: Lark, builder: _ToAst, text: str, path: str,
+                  diags: Diagnostics) -> ast.Spec:
+    line_starts = [0] + [m.end() for m in re.finditer(r"\n", text)]
+    max_attempts = max(3, min(MAX_SYNTAX_ERRORS, _PARSE_BUDGET // max(len(text), 1)))
+    attempts = 0
+    seen: set[tuple[str, int, int]] = set()
+    ended_early = False
+
+    def report(code: str, message: str, span: Span) -> None:
+        nonlocal ended_early
+        if code == "E0003":          # the file ends once: one such error is enough
+            if ended_early:
+                return
+            ended_early = True
+        if (code, span.line, span.column) not in seen:
+            seen.add((code, span.line, span.column))
+            diags.error(code, message, span)
+
+    def flush() -> None:
+        for p in builder.problems:
+            report(p.code, p.message, p.span)
+        builder.problems = []
+
+    while True:
+        builder.depth = {}
+        builder.problems = []
+        region: tuple[int, int] | None = None
+        try:
+            spec = _flatten(path, parser.parse(text))
+            flush()
+            return spec
         except UnexpectedInput as e:
-            code, message = _error_message(e, text)
-            span = _error_span(e, path, text)
-            if (span.line, span.column) not in seen:
-                diags.error(code, message, span)
-                seen.add((span.line, span.column))
-            err_at = _offset(text, span.line, span.column, line_starts)
-        except VisitError as e:  # raised by a transformer callback
+            flush()
+            if _ends_early(e) and "RBRACE" in _expected(e) and not text.rstrip().endswith("}"):
+                # a block left open at the end of the file: close it and go on
+                report("E0003", f"the file ends too early; expected {describe_expected(_expected(e))}",
+                       _error_span(e, path, text))
+                text = text + "\n}"
+                attempts += 1
+                if attempts >= max_attempts:
+                    return ast.Spec(path, ())
+                continue
+            unfinished = _unfinished_definition(e, parser, builder, text, path)
+            if unfinished is not None:
+                code, message, span, region = unfinished
+            else:
+                code, message = _error_message(e, text)
+                span = _error_span(e, path, text)
+            report(code, message, span)
+        except VisitError as e:  # a callback's exception, wrapped by lark
             inner = e.orig_exc
             if not isinstance(inner, SyntaxProblem):
                 raise
-            diags.error(inner.code, inner.message, inner.span)
+            flush()
             span = inner.span
-            err_at = _offset(text, span.line, span.column, line_starts)
+            report(inner.code, inner.message, span)
         except SyntaxProblem as inner:
-            diags.error(inner.code, inner.message, inner.span)
+            flush()
             span = inner.span
-            err_at = _offset(text, span.line, span.column, line_starts)
+            report(inner.code, inner.message, span)
         attempts += 1
-        if attempts >= MAX_SYNTAX_ERRORS:
+        if attempts >= max_attempts:
+            diags.error("E0009", f"too many syntax errors ({attempts}); the rest of the "
+                        "file was not read", span)
             return ast.Spec(path, ())
-        text = _resync(text, err_at)
-        if text is None:
+        if region is None:
+            region = _region(text, _offset(text, span.line, span.column, line_starts))
+        if region is None or text[region[0]:region[1]].strip() == "":
             return ast.Spec(path, ())
+        text = _blank(text, *region)
 
 
-def _resync(text: str, err_at: int) -> str | None:
-    """Blank out the declaration around ``err_at`` so that parsing can go on."""
+def _expected(e: UnexpectedInput) -> set[str]:
+    return set(getattr(e, "expected", None) or getattr(e, "allowed", None) or ())
+
+
+def _ends_early(e: UnexpectedInput) -> bool:
+    return isinstance(e, UnexpectedEOF) or (isinstance(e, UnexpectedToken) and e.token.type == "$END")
+
+
+def _region(text: str, err_at: int) -> tuple[int, int] | None:
+    """The declaration around ``err_at``: from the last resynchronisation point
+    before it to the next one at or after it."""
     starts = [m.start() for m in _SYNC.finditer(text)]
-    before = [s for s in starts if s < err_at] or [s for s in starts if s <= err_at]
-    after = [s for s in starts if s > err_at]
+    before = [s for s in starts if s < err_at]
     start = before[-1] if before else 0
+    after = [s for s in starts if s >= err_at and s > start]
     end = after[0] if after else len(text)
-    if end <= start or text[start:end].strip() == "":
+    if end <= start:
         return None
-    return _blank(text, start, end)
+    return start, end
+
+
+_COMMENT = re.compile(r"#[^\n]*")
+
+
+def _unfinished_definition(e: UnexpectedInput, parser: Lark, builder: _ToAst, text: str,
+                           path: str) -> tuple[str, str, Span, tuple[int, int]] | None:
+    """An unexpected ``=`` of a definition head means the definition *before* it
+    is unfinished (``B = 'y .`` then ``C = 0`` reads as ``B = 'y . C`` and stops at
+    ``=``).  Report that at the end of the unfinished definition, with what it
+    lacks, and skip that definition rather than the sound one after it."""
+    if not isinstance(e, UnexpectedToken) or str(e.token) != "=" or e.token.start_pos is None:
+        return None
+    eq = e.token.start_pos
+    line_start = text.rfind("\n", 0, eq) + 1
+    m = _SYNC.match(text, line_start)
+    if m is None or m.end() != eq + 1:
+        return None
+    head = line_start
+    before = [s.start() for s in _SYNC.finditer(text, 0, head) if s.start() < head]
+    prev = before[-1] if before else 0
+    # what did the unfinished definition lack?  Parse the text up to the head.
+    saved = builder.problems
+    try:
+        parser.parse(text[:head])
+        return None
+    except UnexpectedInput as sub:
+        if not _ends_early(sub):
+            return None
+        expected = _expected(sub)
+    finally:
+        builder.depth = {}
+        builder.problems = saved
+    body = _COMMENT.sub(lambda c: " " * len(c.group()), text[:head]).rstrip()
+    if not body:
+        return None
+    last = len(body) - 1
+    line = body.count("\n") + 1
+    col = last - (body.rfind("\n") + 1) + 1
+    span = Span(path, line, col, line, col + 1)
+    message = (f"the definition ends too early: after `{body[last]}` it needs "
+               f"{describe_expected(expected)} (the next line starts a new definition)")
+    return "E0004", message, span, (prev, head)
 
 
 def _flatten(path: str, items: Iterable[Any]) -> ast.Spec:
     return ast.Spec(path, tuple(items))
-

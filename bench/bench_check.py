@@ -1,0 +1,105 @@
+"""How fast is ``picc check``?  Definitions per second, and the ratio to lark's bare parse.
+
+Generates specs of 1,000, 10,000 and 100,000 definitions -- behaviors of ten
+definitions each, shaped like the paper's Follower -- and times, for each,
+
+* the full pipeline ``picc.driver.check_file`` (read, parse to the AST, every
+  check of ``picc.check.PASSES``), and
+* ``picc.syntax.parser.bare_lark().parse(text)``: lark's LALR parse of the same
+  text into its own tree, with no positions and no transformer.
+
+Each figure is the median of a few runs.  Target: ratio <= 2 and time growing
+linearly with size (constant definitions per second).
+
+    .venv/bin/python bench/bench_check.py            # 1k, 10k, 100k
+    .venv/bin/python bench/bench_check.py --sizes 1000 10000 --runs 5
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+from picc.driver import check_file  # noqa: E402
+from picc.syntax.parser import bare_lark  # noqa: E402
+
+BEHAVIOR = """\
+behavior F{i} {{
+    Wait(y)          = y . 'merge_done
+    Align(y)         = 'align_start . align_done . 'y . Wait(y)
+    Rcv_Ldr(y)       = y(nldr) . 'set_ldr<nldr> . Align(y)
+    Send_Ldr(y)      = get_ldr(ldr) . 'y<ldr> . Rcv_Ldr(y)
+    Respond(y, flag) = flag:[True => Send_Ldr(y), False => Follow]
+    Ident(y)         = get_id(id) . 'y<id> . y(flag) . Respond(y, flag)
+    Cooperate        = !r(x) . (new y)('x<y> . Ident(y))
+    Follow           = 'keep_dist . Follow
+    Choose(y)        = y(v) . Follow + tau . Wait(y)
+    F{i}             = Follow || Cooperate || (new y) Choose(y) || F{j}
+}}
+"""
+DEFS_PER_BEHAVIOR = 10
+
+
+def generate(n_definitions: int) -> str:
+    """A spec of ``n_definitions`` definitions that checks without errors."""
+    n = max(1, n_definitions // DEFS_PER_BEHAVIOR)
+    # each entry point also calls the next behavior's (a change of role), so the
+    # reachability and call checks see cross-behavior calls too
+    return "".join(BEHAVIOR.format(i=i, j=(i + 1) % n) for i in range(n))
+
+
+def _median_time(fn, runs: int) -> float:
+    times = []
+    for _ in range(runs):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--sizes", type=int, nargs="+", default=[1_000, 10_000, 100_000])
+    ap.add_argument("--runs", type=int, default=3, help="runs per figure (median)")
+    ap.add_argument("--profile", action="store_true", help="cProfile the largest check_file run")
+    args = ap.parse_args(argv)
+    sys.setrecursionlimit(100_000)
+    lark = bare_lark()
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for size in args.sizes:
+            text = generate(size)
+            path = Path(tmp) / f"bench_{size}.pi"
+            path.write_text(text, encoding="utf-8")
+            result = check_file(str(path))           # warm-up, and a sanity check
+            errors = result.diags.errors()
+            if errors:
+                print(f"generated spec has errors: {errors[:3]}", file=sys.stderr)
+                return 1
+            t_check = _median_time(lambda: check_file(str(path)), args.runs)
+            t_bare = _median_time(lambda: lark.parse(text), args.runs)
+            rows.append((size, len(text), t_check, t_bare, len(result.diags)))
+        if args.profile:
+            import cProfile
+            import pstats
+            path = Path(tmp) / f"bench_{args.sizes[-1]}.pi"
+            prof = cProfile.Profile()
+            prof.runcall(check_file, str(path))
+            pstats.Stats(prof).sort_stats("cumulative").print_stats(30)
+    print(f"{'definitions':>12} {'bytes':>11} {'check [s]':>10} {'bare parse [s]':>15} "
+          f"{'defs/s (check)':>15} {'ratio':>6} {'diags':>6}")
+    for size, nbytes, t_check, t_bare, ndiags in rows:
+        print(f"{size:>12,} {nbytes:>11,} {t_check:>10.3f} {t_bare:>15.3f} "
+              f"{size / t_check:>15,.0f} {t_check / t_bare:>6.2f} {ndiags:>6}")
+    print(f"(median of {args.runs} runs each; ratio = check_file time / bare lark parse time)")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
