@@ -17,6 +17,9 @@ CheckFn = Callable[[Program, Diagnostics], None]
 
 PASSES: tuple[str, ...] = (
     # filled in as checks land; each name is a module of this package
+    # processes (issue 2): blocks, binders, names, calls, interface use, guards
+    "behaviors", "binders", "free_names", "calls", "interface_use",
+    "replication", "recursion", "choice", "unused", "reachability",
     # automata, interfaces and roles (issue 3), after the process checks:
     "interfaces", "automata", "units", "roles",
 )
