@@ -29,7 +29,7 @@ from picc.runtime.ir import (
     SigOut,
     TransitionTable,
 )
-from tests.runtime.asm import NEXT, Asm
+from .asm import NEXT, Asm
 
 TRUE = Lit(True)
 
