@@ -29,6 +29,7 @@ from picc.runtime.ir import (
     SigOut,
     TransitionTable,
 )
+
 from .asm import NEXT, Asm
 
 TRUE = Lit(True)

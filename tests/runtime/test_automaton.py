@@ -4,7 +4,17 @@ from __future__ import annotations
 
 from picc.runtime import LawCall, MemoryTransport, StaticObservations, Vehicle, Vid
 from picc.runtime.ir import (
-    AutomatonTable, Call, Command, End, LawRef, ModeTable, ParamInfo, Query, SigIn, SigOut, TransitionTable,
+    AutomatonTable,
+    Call,
+    Command,
+    End,
+    LawRef,
+    ModeTable,
+    ParamInfo,
+    Query,
+    SigIn,
+    SigOut,
+    TransitionTable,
 )
 
 from .asm import NEXT, Asm
@@ -66,7 +76,7 @@ def test_emitted_signal_stays_latched_until_a_thread_takes_it():
 
 def test_at_most_one_transition_per_period_and_priority_order():
     # A -> B by guard (priority 1), A -> C by guard (priority 0): C wins; B -> D at once, next period
-    always = lambda o, p, lv: True  # noqa: E731
+    always = lambda o, p, lv: True
     aut = one_mode("H", "A", [tr(None, "B", guard=always, priority=1),
                               tr(None, "C", guard=always, priority=0)],
                    modes={"B": [], "C": [tr(None, "D", guard=always)], "D": []})
@@ -100,7 +110,7 @@ def test_dropped_and_ignored_signals_are_counted():
     a.op(SigOut("stray", NEXT), 1)
     a.op(SigOut("go", NEXT), 1)
     a.op(Call(("B", "B"), ()), 1)
-    never = lambda o, p, lv: False  # noqa: E731
+    never = lambda o, p, lv: False
     aut = one_mode("H", "A", [tr("go", "B", guard=never)], modes={"B": []})
     v = vehicle(program(a, automata=[aut], roles={"B": "H"}), "B")
     for k in range(1, 4):
@@ -165,7 +175,7 @@ def test_role_change_switches_automaton_carrying_leader_variables():
 def test_become_then_role_change_keeps_the_automaton():
     a, f = _roles()
     # JA becomes FA on its first period; the behavior changes role in the same period
-    always = lambda o, p, lv: True  # noqa: E731
+    always = lambda o, p, lv: True
     ja = one_mode("JA", "D", [tr(None, "FA", guard=always, become=True, emits=("m",))],
                   variables=("L",), initial_resets=(("L", "ldr"),))
     fa = AutomatonTable("FA", {}, ("L", "L'"), "Follow", (("L'", "ldr"),),

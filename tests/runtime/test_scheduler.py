@@ -6,8 +6,22 @@ import pytest
 
 from picc.runtime import LawCall, MemoryTransport, StaticObservations, Vehicle, Vid
 from picc.runtime.ir import (
-    BRecv, Bcast, Call, Command, End, Fork, Fresh, Lit, Match, Query, Recv, Replicate, Select,
-    Send, Service, Tau,
+    Bcast,
+    BRecv,
+    Call,
+    Command,
+    End,
+    Fork,
+    Fresh,
+    Lit,
+    Match,
+    Query,
+    Recv,
+    Replicate,
+    Select,
+    Send,
+    Service,
+    Tau,
 )
 from picc.runtime.values import Chan
 
