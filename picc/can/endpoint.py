@@ -1,0 +1,349 @@
+"""The runtime's :class:`~picc.runtime.transport.Endpoint` over any python-can
+bus (``virtual``, ``socketcan``/``vcan``, :mod:`picc.can.simbus`...), with the
+reliability the semantics asks for (docs/can.md, "Reliability").
+
+Per ordered pair of vehicles (*me* → *peer*) there is one **stream** of
+reliable frames, offers and takens, numbered 0, 1, 2...; the frame carries the
+number mod 16 (``SEQ``).  The stream is stop-and-wait: one frame in flight, the
+next only once ``PI_ACK`` came back.  A frame not acknowledged within the
+retransmission timeout is sent again, the timeout doubling from
+``rto_s`` up to ``max_rto_s``; after ``give_up_s`` without an ACK the endpoint
+gives up: the message, every message queued behind it and every later message
+to that peer come back from :meth:`CanEndpoint.failed` (the peer is silent for
+good, and the runtime counts them as *undeliverable*; the offering thread
+stays blocked, as a π output with no receiver does).  The receiver delivers a
+frame only if its number is the next one expected from that peer, and
+acknowledges every copy: a duplicate is acknowledged and dropped.  So loss
+delays a message but never duplicates or reorders it.
+
+Broadcasts are not acknowledged (at most once): a 4-bit counter lets the
+receiver drop a copy it already took from that sender within ``dup_window_s``.
+
+Frames that cannot be decoded — unknown identifier, wrong length, bad CRC,
+malformed field, a frame claiming this vehicle's own source address, a beacon
+for a vehicle whose two halves disagree — are counted in :attr:`CanEndpoint.stats`
+and dropped; nothing a peer sends can raise out of :meth:`CanEndpoint.poll`.
+
+Time is whatever ``now`` the caller passes: simulated time over
+:mod:`picc.can.simbus`, ``time.monotonic()`` over a real bus; the endpoint
+never reads a clock or starts a thread (python-can's ``Notifier`` and
+``send_periodic`` run on wall-clock time, ``shared/reference/can.md``).
+"""
+
+from __future__ import annotations
+
+from collections import Counter, deque
+from dataclasses import dataclass, field
+from types import ModuleType
+from typing import NamedTuple, Sequence
+
+import can
+
+from picc.runtime.transport import Broadcast, Message, Offer, Taken
+from picc.runtime.values import Value
+
+
+@dataclass(frozen=True, slots=True)
+class Reliability:
+    """Retransmission and give-up times [s]."""
+
+    rto_s: float = 0.02           # first retransmission timeout
+    max_rto_s: float = 0.16       # backoff bound
+    give_up_s: float = 2.0        # no ACK for this long: the peer is silent for good
+    dup_window_s: float = 1.0     # broadcasts: a counter seen this recently is a duplicate
+
+
+class Beacon(NamedTuple):
+    """A vehicle's position/state beacon, as decoded (both halves)."""
+
+    address: int
+    time_ms: int                  # generation time mod 65536 ms
+    received_s: float
+    x_m: float
+    y_m: float
+    heading_deg: float
+    speed_mps: float
+    accel_mps2: float
+    length_m: float
+    lane: int
+    role: str | None
+
+
+@dataclass
+class EndpointStats:
+    """Counts for the run's report."""
+
+    frames_sent: int = 0
+    frames_received: int = 0
+    retransmissions: int = 0
+    duplicates: int = 0           # reliable frames received again (acknowledged, dropped)
+    bcast_duplicates: int = 0
+    acks_sent: int = 0
+    delivered: int = 0            # π messages handed to the runtime
+    failed: int = 0               # π messages given up on
+    beacons: int = 0
+    not_for_me: int = 0           # addressed to another vehicle (normal on a shared medium)
+    send_errors: int = 0          # the bus refused a frame (counted as lost)
+    dropped: Counter[str] = field(default_factory=Counter)   # bad input, by reason
+
+    def as_dict(self) -> dict[str, object]:
+        d = {k: v for k, v in self.__dict__.items() if k != "dropped"}
+        d["dropped"] = dict(sorted(self.dropped.items()))
+        return d
+
+
+class _InFlight:
+    __slots__ = ("attempts", "can_id", "data", "first", "index", "last", "message", "rto")
+
+    def __init__(self, index: int, message: Offer | Taken, can_id: int, data: bytes,
+                 now: float, rto: float) -> None:
+        self.index = index
+        self.message = message
+        self.can_id = can_id
+        self.data = data
+        self.first = now
+        self.last = now
+        self.rto = rto
+        self.attempts = 1
+
+
+class _Out:
+    """My stream to one peer."""
+
+    __slots__ = ("dead", "inflight", "next_index", "queue")
+
+    def __init__(self) -> None:
+        self.next_index = 0
+        self.queue: deque[tuple[int, Offer | Taken]] = deque()
+        self.inflight: _InFlight | None = None
+        self.dead = False
+
+
+class CanEndpoint:
+    """One vehicle's π transport on a python-can bus.
+
+    ``codec`` is the spec's generated ``can_interface`` module (or
+    :func:`picc.can.codegen.load_interface` of the program).
+    """
+
+    def __init__(self, bus: can.BusABC, address: int, codec: ModuleType,
+                 reliability: Reliability | None = None, *, log: object | None = None) -> None:
+        if not 0 <= address < 254:
+            raise ValueError(f"vehicle address {address} outside 0..253")
+        self.bus = bus
+        self.address = address
+        self.codec = codec
+        self.reliability = reliability or Reliability()
+        self.stats = EndpointStats()
+        self.log = log                     # a can.Listener (e.g. can.Logger) fed every frame sent
+        self._out: dict[int, _Out] = {}
+        self._expect: dict[int, int] = {}  # peer -> next stream index expected from it
+        # offers I made still waiting for Taken: (peer, index mod 65536) -> runtime seq
+        self._pending: dict[tuple[int, int], int] = {}
+        self._bcast_seq = 0
+        self._bcast_seen: dict[int, deque[tuple[int, float]]] = {}
+        self._failed: list[Offer | Taken] = []
+        self._inbox: list[Message] = []
+        self._halves: dict[int, tuple[int, tuple[float, ...]]] = {}
+        self._beacons: dict[int, Beacon] = {}
+
+    # ---------------------------------------------------------------- send
+    def send(self, message: Message, now: float) -> None:
+        """Queue a π message; offers and takens travel reliably, broadcasts once."""
+        if isinstance(message, Broadcast):
+            can_id, data = self.codec.encode_bcast(self.address, self._bcast_seq, message.values)
+            self._bcast_seq = (self._bcast_seq + 1) & 0xF
+            self._transmit(can_id, data, now)
+            return
+        peer = message.dst
+        out = self._out.get(peer)
+        if out is None:
+            out = self._out[peer] = _Out()
+        if out.dead:
+            self._fail(message)
+            return
+        index = out.next_index
+        out.next_index += 1
+        if isinstance(message, Offer):
+            self._pending[(peer, index & 0xFFFF)] = message.seq
+        out.queue.append((index, message))
+        self._pump_stream(peer, out, now)
+
+    def send_beacon(self, now: float, x_m: float, y_m: float, heading_deg: float,
+                    speed_mps: float, accel_mps2: float, length_m: float, lane: int,
+                    role: str | None) -> None:
+        """Broadcast this vehicle's beacon (two frames) stamped ``now``."""
+        for can_id, data in self.codec.encode_beacon(self.address, now, x_m, y_m, heading_deg,
+                                                     speed_mps, accel_mps2, length_m, lane,
+                                                     role):
+            self._transmit(can_id, data, now)
+
+    def _transmit(self, can_id: int, data: bytes, now: float) -> None:
+        fd = len(data) > 8
+        msg = can.Message(timestamp=now, arbitration_id=can_id, is_extended_id=True,
+                          data=data, is_fd=fd, bitrate_switch=fd)
+        try:
+            self.bus.send(msg)
+        except (can.CanError, ValueError, OSError):
+            self.stats.send_errors += 1
+            return
+        self.stats.frames_sent += 1
+        if self.log is not None:
+            self.log(msg)  # type: ignore[operator]
+
+    def _pump_stream(self, peer: int, out: _Out, now: float) -> None:
+        rel = self.reliability
+        fl = out.inflight
+        if fl is not None:
+            if now - fl.last < fl.rto:
+                return
+            if now - fl.first >= rel.give_up_s:
+                self._kill(out)
+                return
+            fl.last = now
+            fl.attempts += 1
+            fl.rto = min(fl.rto * 2.0, rel.max_rto_s)
+            self.stats.retransmissions += 1
+            self._transmit(fl.can_id, fl.data, now)
+            return
+        if not out.queue:
+            return
+        index, m = out.queue.popleft()
+        if isinstance(m, Offer):
+            can_id, data = self.codec.encode_offer(self.address, peer, index, m.chan, m.values)
+        else:
+            can_id, data = self.codec.encode_taken(self.address, peer, index, m.seq)
+        out.inflight = _InFlight(index, m, can_id, data, now, rel.rto_s)
+        self._transmit(can_id, data, now)
+
+    def _kill(self, out: _Out) -> None:
+        out.dead = True
+        if out.inflight is not None:
+            self._fail(out.inflight.message)
+            out.inflight = None
+        while out.queue:
+            self._fail(out.queue.popleft()[1])
+
+    def _fail(self, m: Offer | Taken) -> None:
+        if isinstance(m, Offer):
+            self._pending = {k: v for k, v in self._pending.items()
+                             if not (k[0] == m.dst and v == m.seq)}
+        self.stats.failed += 1
+        self._failed.append(m)
+
+    # ---------------------------------------------------------------- poll
+    def poll(self, now: float) -> Sequence[Message]:
+        """Take in every frame the bus has, acknowledge, retransmit what is due,
+        and return the π messages delivered since the last poll, in order."""
+        recv = self.bus.recv
+        while True:
+            try:
+                msg = recv(0.0)
+            except (can.CanError, OSError, ValueError):
+                self.stats.dropped["bus_error"] += 1
+                break
+            if msg is None:
+                break
+            self._receive(msg, now)
+        for peer, out in self._out.items():
+            if out.inflight is not None or out.queue:
+                self._pump_stream(peer, out, now)
+        if not self._inbox:
+            return ()
+        got, self._inbox = self._inbox, []
+        self.stats.delivered += len(got)
+        return got
+
+    def failed(self) -> Sequence[Offer | Taken]:
+        """Messages given up on since the last call (the peer went silent for good)."""
+        if not self._failed:
+            return ()
+        out, self._failed = self._failed, []
+        return out
+
+    def beacons(self) -> dict[int, Beacon]:
+        """The latest complete beacon from each vehicle heard."""
+        return dict(self._beacons)
+
+    def _receive(self, msg: can.Message, now: float) -> None:
+        self.stats.frames_received += 1
+        dropped = self.stats.dropped
+        if msg.is_error_frame or msg.is_remote_frame or not msg.is_extended_id:
+            dropped["unknown_id"] += 1
+            return
+        can_id = msg.arbitration_id
+        try:
+            kind, sa, da, seq, payload = self.codec.decode_frame(can_id, bytes(msg.data))
+        except self.codec.DecodeError as e:
+            dropped[e.reason] += 1
+            return
+        if sa == self.address:
+            dropped["own_address"] += 1      # someone claims to be me
+            return
+        if kind == "bcast":
+            self._receive_bcast(sa, seq, payload, now)  # type: ignore[arg-type]
+            return
+        if kind in ("beacon_kin", "beacon_pose"):
+            self._receive_beacon(kind, sa, payload, now)  # type: ignore[arg-type]
+            return
+        if kind not in ("ack", "taken", "offer"):
+            dropped["not_v2v"] += 1              # an in-vehicle frame on the V2V medium
+            return
+        if da != self.address:
+            self.stats.not_for_me += 1
+            return
+        if not 0 <= sa < 254:
+            dropped["field"] += 1
+            return
+        if kind == "ack":
+            out = self._out.get(sa)
+            fl = out.inflight if out is not None else None
+            if fl is not None and fl.index & 0xF == seq:
+                out.inflight = None            # type: ignore[union-attr]
+                self._pump_stream(sa, out, now)  # type: ignore[arg-type]
+            return
+        # a reliable frame: acknowledge every copy, deliver the next expected one
+        can_id, data = self.codec.encode_ack(self.address, sa, seq)
+        self._transmit(can_id, data, now)
+        self.stats.acks_sent += 1
+        expect = self._expect.get(sa, 0)
+        if seq != expect & 0xF:
+            self.stats.duplicates += 1
+            return
+        self._expect[sa] = expect + 1
+        if kind == "offer":
+            chan, values = payload  # type: ignore[misc]
+            self._inbox.append(Offer(sa, self.address, expect, chan, values))
+        else:
+            mine = self._pending.pop((sa, payload), None)  # type: ignore[arg-type]
+            if mine is None:
+                dropped["stale_taken"] += 1
+                return
+            self._inbox.append(Taken(sa, self.address, mine))
+
+    def _receive_bcast(self, sa: int, seq: int, values: tuple[Value, ...], now: float) -> None:
+        seen = self._bcast_seen.get(sa)
+        if seen is None:
+            seen = self._bcast_seen[sa] = deque()
+        window = self.reliability.dup_window_s
+        while seen and now - seen[0][1] > window:
+            seen.popleft()
+        if any(s == seq for s, _ in seen):
+            self.stats.bcast_duplicates += 1
+            return
+        seen.append((seq, now))
+        self._inbox.append(Broadcast(sa, values))
+
+    def _receive_beacon(self, kind: str, sa: int, payload: tuple[float, ...], now: float) -> None:
+        self.stats.beacons += 1
+        other = self._halves.get(sa)
+        ms = int(payload[0])
+        if other is not None and other[0] == ms and (kind == "beacon_kin") != (len(other[1]) == 4):
+            kin, pose = (payload, other[1]) if kind == "beacon_kin" else (other[1], payload)
+            roles = self.codec.ROLES
+            r = int(pose[5])
+            self._beacons[sa] = Beacon(sa, ms, now, kin[1], pose[1], pose[2], kin[2], kin[3],
+                                       pose[3], int(pose[4]), roles[r] if r < len(roles) else None)
+            del self._halves[sa]
+        else:
+            self._halves[sa] = (ms, payload)
