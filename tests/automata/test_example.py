@@ -139,3 +139,22 @@ def test_a_role_bound_twice_or_missing(tmp_path: Path) -> None:
     got = check_text(tmp_path, text + "role Joiner : FollowerHA\n")
     assert ("E0309", _line_of(text, "behavior Leader"), 10) in got
     assert ("E0308", len(text.splitlines()) + 1, 6) in got
+
+
+def test_docs_show_the_prelude_verbatim() -> None:
+    from .helpers import ROOT
+
+    prelude = (ROOT / "picc" / "prelude" / "vehicle.pi").read_text(encoding="utf-8")
+    assert prelude in (ROOT / "docs" / "automata.md").read_text(encoding="utf-8")
+
+
+def test_docs_list_every_code() -> None:
+    import re
+
+    from .helpers import ROOT, expected
+    from .test_corpus import CASES
+
+    docs = (ROOT / "docs" / "automata.md").read_text(encoding="utf-8")
+    listed = set(re.findall(r"^\| ([EW]0[23][0-9]{2}) \|", docs, re.MULTILINE))
+    pinned = {c for case in CASES for c, _, _ in expected(case) if c[1:3] in ("02", "03")}
+    assert listed == pinned
