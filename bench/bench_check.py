@@ -22,12 +22,13 @@ import statistics
 import sys
 import tempfile
 import time
+from functools import partial
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from picc.driver import check_file  # noqa: E402
-from picc.syntax.parser import bare_lark  # noqa: E402
+from picc.driver import check_file
+from picc.syntax.parser import bare_lark
 
 BEHAVIOR = """\
 behavior F{i} {{
@@ -82,8 +83,8 @@ def main(argv: list[str] | None = None) -> int:
             if errors:
                 print(f"generated spec has errors: {errors[:3]}", file=sys.stderr)
                 return 1
-            t_check = _median_time(lambda: check_file(str(path)), args.runs)
-            t_bare = _median_time(lambda: lark.parse(text), args.runs)
+            t_check = _median_time(partial(check_file, str(path)), args.runs)
+            t_bare = _median_time(partial(lark.parse, text), args.runs)
             rows.append((size, len(text), t_check, t_bare, len(result.diags)))
         if args.profile:
             import cProfile

@@ -151,5 +151,5 @@ def _compute(program: Program) -> Heads:
             if not ks <= mine:
                 mine |= ks
                 work.append(caller)
-    kinds = {k: frozenset(v) for k, v in direct.items()}
-    return Heads(kinds, unguarded, resolved, program)
+    final = {k: frozenset(v) for k, v in direct.items()}
+    return Heads(final, unguarded, resolved, program)

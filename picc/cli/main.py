@@ -13,6 +13,7 @@ from picc import __version__
 # Each is a module of picc.cli with register(subparsers) and run(args) -> int.
 SUBCOMMANDS: tuple[str, ...] = (
     "check",
+    "fmt",
     "graph",
     "compile",
 )

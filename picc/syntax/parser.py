@@ -10,12 +10,19 @@ from __future__ import annotations
 
 import re
 import threading
+from collections.abc import Iterable
 from functools import lru_cache
 from importlib import resources
-from typing import Any, Iterable
+from typing import Any
 
 from lark import Lark, Token
-from lark.exceptions import UnexpectedCharacters, UnexpectedEOF, UnexpectedInput, UnexpectedToken, VisitError
+from lark.exceptions import (
+    UnexpectedCharacters,
+    UnexpectedEOF,
+    UnexpectedInput,
+    UnexpectedToken,
+    VisitError,
+)
 
 from picc.diagnostics import Diagnostics, Span
 from picc.syntax import ast
@@ -186,8 +193,7 @@ class _ToAst:
         d = 1
         for ch in children:
             k = get(id(ch), 1) + 1
-            if k > d:
-                d = k
+            d = max(d, k)
         if d > MAX_DEPTH:
             raise SyntaxProblem("E0005", f"nested more than {MAX_DEPTH} levels deep; "
                                 "split the process into smaller definitions", node.span)
@@ -516,7 +522,8 @@ def _blank(text: str, start: int, end: int) -> str:
 
 def _error_message(e: UnexpectedInput, text: str) -> tuple[str, str]:
     if isinstance(e, UnexpectedCharacters):
-        ch = text[e.pos_in_stream] if e.pos_in_stream < len(text) else ""
+        pos = e.pos_in_stream or 0
+        ch = text[pos] if pos < len(text) else ""
         shown = repr(ch)[1:-1] if ch.isprintable() and ch != " " else f"U+{ord(ch):04X}" if ch else "end of file"
         return "E0002", f"unexpected character `{shown}`; expected {describe_expected(e.allowed or ())}"
     if isinstance(e, UnexpectedEOF):
@@ -587,7 +594,7 @@ def _parse_locked(parser: Lark, builder: _ToAst, text: str, path: str,
         builder.problems = []
         region: tuple[int, int] | None = None
         try:
-            spec = _flatten(path, parser.parse(text))
+            spec = _flatten(path, parser.parse(text))  # type: ignore[arg-type]
             flush()
             return spec
         except UnexpectedInput as e:
