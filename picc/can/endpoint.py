@@ -47,9 +47,9 @@ from picc.runtime.values import Value
 class Reliability:
     """Retransmission and give-up times [s]."""
 
-    rto_s: float = 0.02           # first retransmission timeout
-    max_rto_s: float = 0.16       # backoff bound
-    give_up_s: float = 2.0        # no ACK for this long: the peer is silent for good
+    rto_s: float = 0.25           # first retransmission timeout (> the round trip)
+    max_rto_s: float = 1.0        # backoff bound
+    give_up_s: float = 5.0        # no ACK for this long: the peer is silent for good
     dup_window_s: float = 1.0     # broadcasts: a counter seen this recently is a duplicate
 
 

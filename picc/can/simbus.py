@@ -167,6 +167,11 @@ class SimBus:
         """A runtime Endpoint for vehicle ``address`` on a new node of this bus."""
         return CanEndpoint(self.channel(address), address, codec, reliability)
 
+    def close(self) -> None:
+        """Shut every node down."""
+        for node in list(self._nodes):
+            node.shutdown()
+
     def add_listener(self, listener: Callable[[can.Message], object]) -> None:
         """Call ``listener(msg)`` for every frame as it ends on the bus (a
         ``can.Logger`` writes the run's log this way), stamped with the simulated
