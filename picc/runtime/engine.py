@@ -24,7 +24,9 @@ from collections import deque
 from collections.abc import Mapping, Sequence
 
 from picc.runtime.automaton import AutomatonRunner
-from picc.runtime.io import LawCall, LowLevel, ModeChange, ServiceRequest, Stats, StepOutput
+from picc.runtime.io import (
+    LawCall, LowLevel, ModeChange, ServiceRequest, Stats, StepOutput, make_output,
+)
 from picc.runtime.ir import (
     Bcast,
     BehaviorTable,
@@ -160,6 +162,8 @@ class Vehicle:
         self._defs: dict[tuple[str, str], _Def] = {
             (b.name, d): _Def(b, d) for b in program.behaviors.values() for d in b.definitions}
         self._threads: list[Thread] = []
+        self._yielded: list[Thread] = []          # made a call this period
+        self._ndone = 0                           # ended since the last clean-up
         self._next_tid = 0
         self._serial = 0                       # fresh names made so far
         self._seq = 0                          # offers made so far
@@ -244,18 +248,25 @@ class Vehicle:
             for m in out:
                 send(m, now)
             out.clear()
-        lon, lat = self._aut.laws()
-        result = StepOutput(
-            now, self.role, automaton, self._aut.mode_name, lon, lat,
-            tuple(self._commands), tuple(self._requests), tuple(self._sig_to), emitted,
-            tuple(self._changes), tuple(self._events))
-        self._commands.clear()
-        self._requests.clear()
-        self._sig_to.clear()
-        if self._changes:
-            self._changes.clear()
-        if self._events:
-            self._events.clear()
+        aut = self._aut
+        lon, lat = aut.laws()
+        cmds, reqs, sigs, changes, evs = (self._commands, self._requests, self._sig_to,
+                                          self._changes, self._events)
+        result = make_output(
+            now, self.role, automaton, aut.mode.table.name if aut.mode is not None else "",
+            lon, lat, tuple(cmds) if cmds else (), tuple(reqs) if reqs else (),
+            tuple(sigs) if sigs else (), emitted, tuple(changes) if changes else (),
+            tuple(evs) if evs else ())
+        if cmds:
+            cmds.clear()
+        if reqs:
+            reqs.clear()
+        if sigs:
+            sigs.clear()
+        if changes:
+            changes.clear()
+        if evs:
+            evs.clear()
         return result
 
     def answer(self, token: int, values: Sequence[Value]) -> None:
@@ -367,11 +378,15 @@ class Vehicle:
     # ------------------------------------------------------------ 2. run
     def _run(self) -> None:
         threads = self._threads
-        if any(t.status == DONE for t in threads):
+        if self._ndone:
             threads[:] = [t for t in threads if t.status != DONE]
-        for t in threads:
-            if t.status == YIELDED:
-                t.status = READY
+            self._ndone = 0
+        yielded = self._yielded
+        if yielded:
+            for t in yielded:
+                if t.status == YIELDED:
+                    t.status = READY
+            yielded.clear()
         progress = True
         run = self._run_thread
         while progress:
@@ -401,7 +416,8 @@ class Vehicle:
                 if op.name == "set_ldr":
                     self.leader = vals[0] if vals else None   # type: ignore[assignment]
                 if trace:
-                    self._event("command", t, st, name=op.name, values=vals)
+                    self._events.append(Event("command", self.now, self.address, t.behavior,
+                                              st.name, st.line, t.tid, op.name, None, None, vals))
                 pc = op.next
             elif tp is Call:
                 assert isinstance(op, Call)
@@ -409,6 +425,7 @@ class Vehicle:
                 t.frame = d.frame(_vals(op.args, frame) if op.args else ())
                 t.pc = d.entry
                 t.status = YIELDED
+                self._yielded.append(t)
                 if d.behavior != t.behavior:
                     t.behavior = d.behavior
                     t.states = d.states
@@ -477,6 +494,7 @@ class Vehicle:
                 nxt = self._match(op, frame)
                 if nxt is None:
                     t.status = DONE
+                    self._ndone += 1
                     return
                 pc = nxt
             elif tp is Tau:
@@ -500,6 +518,7 @@ class Vehicle:
                 for b in op.branches:
                     self._spawn(t.behavior, states, b, frame.copy(), READY)
                 t.status = DONE
+                self._ndone += 1
                 return
             elif tp is Select:
                 assert isinstance(op, Select)
@@ -529,6 +548,7 @@ class Vehicle:
                 return
             elif tp is End:
                 t.status = DONE
+                self._ndone += 1
                 return
             else:
                 raise RuntimeError(f"{st.name}: unknown operation {op!r}")

@@ -1,14 +1,14 @@
 """π-level events: what a vehicle did in one control period, for traces,
 tests and the simulator's logs.
 
-An :class:`Event` is made only when the vehicle runs with ``trace=True``; each
+An :class:`Event` (an immutable NamedTuple) is made only when the vehicle runs with ``trace=True``; each
 carries the spec line of the state that produced it.  ``kind`` is one of
 :data:`EVENT_KINDS`.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from typing import NamedTuple
 
 from picc.runtime.values import Chan, Value, show
 
@@ -28,9 +28,10 @@ EVENT_KINDS = (
 )
 
 
-@dataclass(frozen=True, slots=True)
-class Event:
-    """One π-level action of vehicle ``vehicle`` (its address) at ``time`` [s]."""
+class Event(NamedTuple):
+    """One π-level action of vehicle ``vehicle`` (its address) at ``time`` [s].
+
+    A NamedTuple (immutable, cheap to make: a vehicle makes several per period)."""
 
     kind: str
     time: float
