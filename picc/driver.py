@@ -141,6 +141,7 @@ class Compiled:
 def compile_file(path: str, *, package: str | None = None,
                  templates: str | None = None) -> Compiled:
     """check → lower → generate: the controller package's files, ``{"pkg/mod.py": text}``."""
+    from picc.can.codegen import render as render_can
     from picc.codegen import generate
     from picc.codegen.errors import TemplateProblem
     from picc.codegen.names import package_name
@@ -162,4 +163,8 @@ def compile_file(path: str, *, package: str | None = None,
     except TemplateProblem as e:
         diags.error("E0420", f"template {e.name}: {e.message}", Span(e.name, e.line, 1, e.line, 2))
         return Compiled(checked, None, {})
-    return Compiled(checked, table, files)
+    can_files = render_can(table, pkg, diags)       # can_interface.py and <package>.dbc
+    if diags.has_errors:
+        return Compiled(checked, None, {})
+    files.update({f"{pkg}/{name}": body for name, body in can_files.items()})
+    return Compiled(checked, table, dict(sorted(files.items())))

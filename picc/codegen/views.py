@@ -116,7 +116,8 @@ class SpecLines:
     """The spec's lines, for comments pointing back at them."""
 
     def __init__(self, text: str) -> None:
-        self.lines = text.splitlines()
+        # numbered as the parser numbers them: by "\n" only
+        self.lines = [line.removesuffix("\r") for line in text.split("\n")]
 
     def at(self, line: int) -> str:
         if 1 <= line <= len(self.lines):
