@@ -17,13 +17,13 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from picc.runtime import MemoryTransport, StaticObservations, Vehicle, Vid  # noqa: E402
-from picc.runtime.ir import BRecv, Call, Command, Fresh, Recv, Replicate  # noqa: E402
-from picc.runtime.transport import Broadcast  # noqa: E402
-from tests.runtime.asm import NEXT, Asm  # noqa: E402
-from tests.runtime.join import Scenario  # noqa: E402
-from tests.runtime.tables import platoon  # noqa: E402
-from tests.runtime.util import program  # noqa: E402
+from picc.runtime import MemoryTransport, StaticObservations, Vehicle, Vid
+from picc.runtime.ir import BRecv, Call, Command, Fresh, Recv, Replicate
+from picc.runtime.transport import Broadcast
+from tests.runtime.asm import NEXT, Asm
+from tests.runtime.join import Scenario
+from tests.runtime.tables import platoon
+from tests.runtime.util import program
 
 QUICK = "--quick" in sys.argv
 REPEAT = 3 if QUICK else 7

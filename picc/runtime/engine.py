@@ -25,7 +25,13 @@ from collections.abc import Mapping, Sequence
 
 from picc.runtime.automaton import AutomatonRunner
 from picc.runtime.io import (
-    LawCall, LowLevel, ModeChange, ServiceRequest, Stats, StepOutput, make_output,
+    LawCall,
+    LowLevel,
+    ModeChange,
+    ServiceRequest,
+    Stats,
+    StepOutput,
+    make_output,
 )
 from picc.runtime.ir import (
     Bcast,
