@@ -56,7 +56,8 @@ class Asm:
         idx = len(self.ops)
         if label is not None:
             self.labels[f"{self._cur}:{label}"] = idx
-        self.ops.append((f"{self._cur}.{self._k}", line, op))
+        # named like picc.lower's states: the entry carries the definition's name
+        self.ops.append((f"{self._cur}.{self._k}" if self._k else self._cur, line, op))
         self._k += 1
         return idx
 

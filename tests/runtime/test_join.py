@@ -8,11 +8,16 @@ from picc.runtime import Vid
 from picc.runtime.values import Chan
 
 from .join import Scenario
+from .lowered import lowered_platoon
 from .tables import platoon
 
+# every test runs on the hand-lowered tables and on picc.lower's output
+PROGRAMS = pytest.mark.parametrize("program", [platoon, lowered_platoon],
+                                   ids=["hand", "lowered"])
 
-def one_join(program=None, **kw) -> Scenario:
-    s = Scenario(program or platoon(), [(1, "Leader", None), (2, "Follower", 1),
+
+def one_join(program=platoon, **kw) -> Scenario:
+    s = Scenario(program(), [(1, "Leader", None), (2, "Follower", 1),
                                         (3, "Joiner", None)], {3: 2}, **kw)
     s.run(40)
     return s
@@ -25,7 +30,7 @@ JOIN = [
     ("bcast", 3, None, None, (X,), "Joiner.2", 34),             # broadcast of x
     ("send", 2, 3, X, (Y,), "Cooperate.3", 21),                 # y on x
     ("send", 2, 3, Y, (Vid(2),), "Ident.1", 20),                # id on y
-    ("send", 3, 2, Y, (True,), "Ans.0", 31),                    # flag
+    ("send", 3, 2, Y, (True,), "Ans", 31),                    # flag
     ("send", 2, 3, Y, (Vid(1),), "Send_Ldr.1", 18),             # leader
     ("send", 3, 2, Y, (Vid(3),), "Wait.1", 28),                 # new leader
     ("send", 2, 3, Y, (), "Align.2", 16),                       # space made
@@ -37,8 +42,9 @@ def _rows(s: Scenario):
     return [(e.kind, e.vehicle, e.peer, e.chan, e.values, e.state, e.line) for e in s.messages()]
 
 
-def test_one_join_exact_message_sequence():
-    s = one_join()
+@PROGRAMS
+def test_one_join_exact_message_sequence(program):
+    s = one_join(program)
     assert _rows(s) == JOIN
     # every offer was taken, by the right vehicle, in the same order
     recvs = [(e.kind, e.vehicle, e.peer, e.chan, e.values) for e in s.events("recv", "brecv")
@@ -48,8 +54,9 @@ def test_one_join_exact_message_sequence():
     assert [type(m).__name__ for _, m in s.net.log].count("Taken") == 7
 
 
-def test_one_join_ends_with_the_joiner_as_follower():
-    s = one_join()
+@PROGRAMS
+def test_one_join_ends_with_the_joiner_as_follower(program):
+    s = one_join(program)
     f, j = s.by_addr[2], s.by_addr[3]
     assert j.role == "Follower" and j.automaton == "FollowerHA" and j.mode == "Follow"
     assert f.leader == Vid(3) and j.leader == Vid(1)
@@ -66,9 +73,10 @@ def test_one_join_ends_with_the_joiner_as_follower():
     assert f.stats.dropped_signals == 0 and j.stats.dropped_signals == 0
 
 
-def test_join_waits_for_the_automaton_guards():
+@PROGRAMS
+def test_join_waits_for_the_automaton_guards(program):
     """Without the low level reaching the gap, the join stops at alignment."""
-    s = Scenario(platoon(), [(1, "Leader", None), (2, "Follower", 1), (3, "Joiner", None)],
+    s = Scenario(program(), [(1, "Leader", None), (2, "Follower", 1), (3, "Joiner", None)],
                  {3: 2})
     s.cue = lambda: None           # the car never reaches the gap
     s.run(40)
@@ -76,8 +84,9 @@ def test_join_waits_for_the_automaton_guards():
     assert s.by_addr[3].mode == "InitiateJoin" and s.by_addr[3].role == "Joiner"
 
 
-def test_two_joiners_three_followers_both_complete():
-    s = Scenario(platoon(), [(1, "Leader", None), (2, "Follower", 1), (3, "Follower", 2),
+@PROGRAMS
+def test_two_joiners_three_followers_both_complete(program):
+    s = Scenario(program(), [(1, "Leader", None), (2, "Follower", 1), (3, "Follower", 2),
                              (4, "Follower", 3), (5, "Joiner", None), (6, "Joiner", None)],
                  {5: 3, 6: 4})
     s.run(60)
@@ -86,7 +95,7 @@ def test_two_joiners_three_followers_both_complete():
     assert (v[3].leader, v[5].leader) == (Vid(5), Vid(2))
     assert (v[4].leader, v[6].leader) == (Vid(6), Vid(3))
     assert v[2].leader == Vid(1)
-    flags = [(e.vehicle, e.values) for e in s.messages() if e.state == "Ans.0"]
+    flags = [(e.vehicle, e.values) for e in s.messages() if e.state == "Ans"]
     assert sorted(flags) == [(5, (False,)), (5, (False,)), (5, (True,)),
                              (6, (False,)), (6, (False,)), (6, (True,))]
     assert all(x.mode == "Follow" for x in s.vehicles[1:])
@@ -95,9 +104,10 @@ def test_two_joiners_three_followers_both_complete():
     assert sorted(done) == [(5, 3), (6, 4)]
 
 
-def test_runs_are_deterministic():
+@PROGRAMS
+def test_runs_are_deterministic(program):
     def trace():
-        s = Scenario(platoon(), [(1, "Leader", None), (2, "Follower", 1), (3, "Follower", 2),
+        s = Scenario(program(), [(1, "Leader", None), (2, "Follower", 1), (3, "Follower", 2),
                                  (4, "Joiner", None), (5, "Joiner", None)], {4: 2, 5: 3})
         s.run(50)
         return ([str(e) for e in s.events()], [repr(m) for _, m in s.net.log],

@@ -43,7 +43,7 @@ def test_leader_drives_exactly_once_per_period():
         out = v.step(k * 0.1, OBS)
         assert out.commands == (("drive", ()),)
         assert [e.kind for e in out.events] == ["command"]
-        assert out.events[0].state == "Leader.0" and out.events[0].line == 11
+        assert out.events[0].state == "Leader" and out.events[0].line == 11
     assert v.stats.periods == 5 and v.stats.commands == 5
 
 
@@ -53,7 +53,7 @@ def test_follower_idle_keeps_distance_once_per_period():
     assert first.commands == ()           # the fork and the calls take the first period
     for k in range(2, 6):
         assert v.step(k * 0.1, OBS).commands == (("keep_dist", ()),)
-    assert [t.state.name for t in v.threads] == ["Follow.0", "Cooperate.0"]
+    assert [t.state.name for t in v.threads] == ["Follow", "Cooperate"]
     out = v.step(0.6, OBS)
     assert (out.automaton, out.mode) == ("FollowerHA", "Follow")
     assert out.longitudinal == LawCall("f_x", Vid(9), (Vid(9),))
