@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import importlib
 import sys
+import typing
 from pathlib import Path
 from types import ModuleType
 
@@ -50,7 +51,7 @@ class ScriptedRoad:
     requests are answered ``True`` only for the follower each joiner chose.
     """
 
-    WAITING = {"MakeSpace": ("dist_x", "d_x"), "InitiateJoin": ("dist_x", "d_x"),
+    WAITING: typing.ClassVar[dict[str, tuple[str, str]]] = {"MakeSpace": ("dist_x", "d_x"), "InitiateJoin": ("dist_x", "d_x"),
                "Merge": ("dist_y", "d_y")}
 
     def __init__(self, package: ModuleType, roles: dict[int, tuple[str, int | None]],

@@ -137,7 +137,7 @@ def test_file_names_with_code_become_string_literals(hostile_out: Path) -> None:
 def test_import_runs_nothing_and_the_controller_works(hostile_out: Path) -> None:
     env = {**os.environ, "PYTHONPATH": str(PICC_ROOT)}
     run = subprocess.run([sys.executable, "-c", _SENTINEL, str(hostile_out)], cwd=hostile_out,
-                         env=env, capture_output=True, text=True, timeout=120)
+                         env=env, capture_output=True, text=True, timeout=120, check=False)
     assert run.returncode == 0, run.stderr
     result = json.loads(run.stdout)
     assert result["events"] == [] and result["printed"] == 0
@@ -160,12 +160,12 @@ def test_ruff_and_mypy_pass_on_hostile_output(hostile_out: Path, tmp_path: Path)
     bin_dir = Path(sys.executable).parent
     names = [str(p.relative_to(hostile_out)) for p in _own_modules(hostile_out)]
     run = subprocess.run([str(bin_dir / "ruff"), "check", "--isolated", "--no-cache", *names],
-                         cwd=hostile_out, capture_output=True, text=True, timeout=120)
+                         cwd=hostile_out, capture_output=True, text=True, timeout=120, check=False)
     assert run.returncode == 0, run.stdout + run.stderr
     env = {**os.environ, "MYPYPATH": str(PICC_ROOT)}
     run = subprocess.run([str(bin_dir / "mypy"), "--strict", "--follow-imports=silent",
                           "--cache-dir", str(tmp_path / "c"), *names],
-                         cwd=hostile_out, env=env, capture_output=True, text=True, timeout=300)
+                         cwd=hostile_out, env=env, capture_output=True, text=True, timeout=300, check=False)
     assert run.returncode == 0, run.stdout + run.stderr
 
 

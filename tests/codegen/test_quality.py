@@ -26,7 +26,7 @@ def _tool(name: str) -> str:
 
 def test_ruff_passes_on_the_generated_package(platoon_dir: Path) -> None:
     run = subprocess.run([_tool("ruff"), "check", "--isolated", "--no-cache", "platoon"],
-                         cwd=platoon_dir, capture_output=True, text=True, timeout=120)
+                         cwd=platoon_dir, capture_output=True, text=True, timeout=120, check=False)
     assert run.returncode == 0, run.stdout + run.stderr
 
 
@@ -34,7 +34,7 @@ def test_mypy_strict_passes_on_the_generated_package(platoon_dir: Path, tmp_path
     env = {**os.environ, "MYPYPATH": str(PICC_ROOT)}
     run = subprocess.run([_tool("mypy"), "--strict", "--follow-imports=silent",
                           "--cache-dir", str(tmp_path / "mypy-cache"), "platoon"],
-                         cwd=platoon_dir, env=env, capture_output=True, text=True, timeout=300)
+                         cwd=platoon_dir, env=env, capture_output=True, text=True, timeout=300, check=False)
     assert run.returncode == 0, run.stdout + run.stderr
 
 
