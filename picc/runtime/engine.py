@@ -22,6 +22,7 @@ from __future__ import annotations
 
 from collections import deque
 from collections.abc import Mapping, Sequence
+from typing import Any
 
 from picc.runtime.automaton import AutomatonRunner
 from picc.runtime.io import (
@@ -374,7 +375,7 @@ class Vehicle:
             self.stats.broadcasts_received += 1
             for v in m.values:
                 if type(v) is Chan:
-                    self._set_peer(v, m.src)   # type: ignore[arg-type]
+                    self._set_peer(v, m.src)
             if self.trace:
                 self._events.append(Event("brecv", self.now, self.address, t.behavior, st.name,
                                           st.line, t.tid, None, None, m.src, m.values))
@@ -454,7 +455,7 @@ class Vehicle:
                 else:
                     t.pc = pc
                     self._block(t)
-                    self._register(self._recv_wait, frame[op.chan], t, states, pc,  # type: ignore[arg-type]
+                    self._register(self._recv_wait, frame[op.chan], t, states, pc,
                                    _PLAIN)
                     return
             elif tp is SigIn:
@@ -541,11 +542,11 @@ class Vehicle:
                 if type(z) is not Chan:
                     raise RuntimeError(f"{st.name} (line {st.line}): service {op.name} needs a "
                                        f"reply channel, got {z!r}")
-                self._services[self._token] = z      # type: ignore[assignment]
+                self._services[self._token] = z
                 self._requests.append(ServiceRequest(self._token, op.name, vals))
                 self.stats.requests += 1
                 if trace:
-                    self._event("service", t, st, name=op.name, chan=z, values=vals)  # type: ignore[arg-type]
+                    self._event("service", t, st, name=op.name, chan=z, values=vals)
                 pc = op.next
             elif tp is BRecv:
                 # broadcasts are taken only when they arrive (step 1)
@@ -581,7 +582,7 @@ class Vehicle:
         t.status = BLOCKED
         t.gen += 1
 
-    def _register(self, table: dict, key: object, t: Thread, states: tuple[State, ...],
+    def _register(self, table: dict[Any, list[_Reg]], key: object, t: Thread, states: tuple[State, ...],
                   idx: int, kind: int) -> None:
         regs = table.get(key)
         if regs is None:
@@ -625,7 +626,7 @@ class Vehicle:
         self.stats.offers += 1
         for v in vals:
             if type(v) is Chan:
-                self._peers[v] = dst    # type: ignore[index]
+                self._peers[v] = dst
 
     def _send(self, t: Thread, st: State, op: Send, c: Chan, vals: tuple[Value, ...]) -> bool:
         """An output; True if it completed (local synchronisation)."""
@@ -695,7 +696,7 @@ class Vehicle:
             self._set_peer(c, o.src)
             for v in o.values:
                 if type(v) is Chan:
-                    self._set_peer(v, o.src)    # type: ignore[arg-type]
+                    self._set_peer(v, o.src)
             return o.values, o.src, 0
         w = self._send_wait.get(c)
         while w:
@@ -723,14 +724,14 @@ class Vehicle:
         c = frame[op.chan]
         if type(c) is not Chan:
             raise RuntimeError(f"{st.name} (line {st.line}): input on {c!r}, not a channel")
-        got = self._take(c)   # type: ignore[arg-type]
+        got = self._take(c)
         if got is None:
             return False
         vals, peer, how = got
         self._bind(frame, op.binds, vals)
         self.stats.receives += 1
         if self.trace:
-            self._event("answer" if how == 2 else "recv", t, st, chan=c, peer=peer,  # type: ignore[arg-type]
+            self._event("answer" if how == 2 else "recv", t, st, chan=c, peer=peer,
                         values=vals)
         return True
 
@@ -822,7 +823,7 @@ class Vehicle:
                 raise RuntimeError(f"{gst.name} (line {gst.line}): input on {c!r}, "
                                    f"not a channel")
             while True:
-                got = self._take(c)    # type: ignore[arg-type]
+                got = self._take(c)
                 if got is None:
                     break
                 vals, peer, how = got
@@ -831,7 +832,7 @@ class Vehicle:
                 self.stats.receives += 1
                 nt = self._spawn(behavior, states, gop.next, frame, READY)
                 if self.trace:
-                    self._event("answer" if how == 2 else "recv", nt, gst, chan=c,  # type: ignore[arg-type]
+                    self._event("answer" if how == 2 else "recv", nt, gst, chan=c,
                                 peer=peer, values=vals)
             self._register(self._recv_wait, c, t, states, g, _REPLICA)
         elif tg is SigIn:
