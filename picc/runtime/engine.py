@@ -139,7 +139,7 @@ def _vals(args: tuple[Operand, ...], frame: list[Value | None]) -> tuple[Value, 
 
 
 def _val(a: Operand, frame: list[Value | None]) -> Value | None:
-    return frame[a] if type(a) is int else a.value  # type: ignore[union-attr,index]
+    return frame[a] if type(a) is int else a.value  # type: ignore[union-attr]
 
 
 class Vehicle:
