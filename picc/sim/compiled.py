@@ -1,0 +1,103 @@
+"""The spec's generated controllers, compiled once and cached.
+
+:func:`load` runs picc's own pipeline (check → lower → generate, the same as
+``picc compile``) on the scenario's spec, writes the package under the cache
+directory — ``$PICC_CACHE_DIR``, else ``$XDG_CACHE_HOME/picc``, else
+``~/.cache/picc`` — in a folder named by a hash of the spec text and the picc
+version, and imports it.  A second run with the same spec imports the cached
+package without compiling.  The simulator then makes every vehicle a
+``VehicleController`` of that package (composed with the plant, never
+subclassed from it) and uses its generated ``can_interface`` as the CAN codec.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import importlib
+import importlib.util
+import os
+import sys
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+from types import ModuleType
+
+from picc import __version__
+from picc.diagnostics import Diagnostics, SourceMap
+from picc.driver import compile_file
+from picc.runtime.ir import ProgramTable
+
+
+@dataclass(frozen=True)
+class Controllers:
+    """The imported generated package."""
+
+    package: str
+    controller: ModuleType          # <package>.controller: PROGRAM, VehicleController
+    codec: ModuleType               # <package>.can_interface
+    program: ProgramTable
+    path: Path
+    from_cache: bool
+
+
+def cache_root() -> Path:
+    env = os.environ.get("PICC_CACHE_DIR")
+    if env:
+        return Path(env)
+    xdg = os.environ.get("XDG_CACHE_HOME")
+    base = Path(xdg) if xdg else Path.home() / ".cache"
+    return base / "picc"
+
+
+_LOADED: dict[str, Controllers] = {}
+
+
+def load(spec_path: str, diags: Diagnostics, sources: SourceMap) -> Controllers | None:
+    """The compiled controllers of ``spec_path``; None (with diagnostics) if it fails."""
+    try:
+        text = Path(spec_path).read_bytes()
+    except OSError as e:
+        from picc.diagnostics import Span
+        diags.error("F0001", f"cannot read the spec: {e.strerror or e}", Span(spec_path, 1, 1, 1, 2))
+        return None
+    digest = hashlib.sha256(text + __version__.encode()).hexdigest()[:16]
+    package = f"picc_sim_{digest}"
+    if package in _LOADED:
+        return _LOADED[package]
+    root = cache_root()
+    where = root / package
+    from_cache = (where / package / "controller.py").is_file()
+    if not from_cache:
+        compiled = compile_file(spec_path, package=package)
+        for path, line in compiled.checked.sources._lines.items():
+            sources.add(path, "\n".join(line))
+        diags.extend(compiled.checked.diags)
+        if not compiled.ok:
+            return None
+        try:
+            root.mkdir(parents=True, exist_ok=True)
+            tmp = Path(tempfile.mkdtemp(prefix=f".{package}-", dir=root))
+            for rel, body in compiled.files.items():
+                target = tmp / rel
+                target.parent.mkdir(parents=True, exist_ok=True)
+                target.write_text(body, encoding="utf-8")
+            try:
+                tmp.rename(where)
+            except OSError:           # another run cached it first
+                pass
+        except OSError:
+            # no writable cache: import from a private temporary folder
+            where = Path(tempfile.mkdtemp(prefix=f"{package}-"))
+            for rel, body in compiled.files.items():
+                target = where / rel
+                target.parent.mkdir(parents=True, exist_ok=True)
+                target.write_text(body, encoding="utf-8")
+    sys.path.insert(0, str(where))
+    try:
+        controller = importlib.import_module(f"{package}.controller")
+        codec = importlib.import_module(f"{package}.can_interface")
+    finally:
+        sys.path.remove(str(where))
+    out = Controllers(package, controller, codec, controller.PROGRAM, where, from_cache)
+    _LOADED[package] = out
+    return out

@@ -1,0 +1,69 @@
+"""The join decision: the ``join_ok`` (the paper's ``check_join``) service,
+answered by the low-level layer from what the vehicle senses.
+
+The rule (``docs/semantics.md``, "The join decision"; in full in
+``docs/simulator.md``):
+
+1. At a joiner's **first** request, it picks its place: among the vehicles it
+   has beacons from (within radio range), in its **target lane**, whose
+   reference point is **behind** its own (s_j ≤ s_joiner) and which are
+   **not leaders** (the beacon's leader flag), the one **nearest** behind it
+   (largest s_j; ties by lower address).  That vehicle is the one the joiner
+   will merge in front of; its leader becomes the joiner's.
+2. ``join_ok(id)`` answers ``True`` exactly when ``id`` is the picked vehicle,
+   for this and every later request: at most one ``True`` per joiner.
+3. If no vehicle qualifies, every request is answered ``False`` and the join
+   cannot happen (reported as aborted).
+
+The target lane is the joiner's ``target_lane`` from the scenario (by default
+the lane next to it towards the lane of the nearest leader).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from picc.runtime.values import Value, Vid
+from picc.sim.sensors import Sensing
+
+
+@dataclass
+class JoinRule:
+    """The join decisions of all joiners, made once each."""
+
+    sensing: Sensing
+    target_lane: dict[int, int]                   # joiner index -> lane
+    choice: dict[int, int | None] = field(default_factory=dict)   # joiner -> picked index
+    asked: dict[int, list[tuple[float, int, bool]]] = field(default_factory=dict)
+
+    def pick(self, i: int) -> int | None:
+        sen = self.sensing
+        lane = self.target_lane.get(i)
+        if lane is None:
+            return None
+        best: int | None = None
+        lanes = sen.road.lane_of(np.nan_to_num(sen.b_d, nan=-1e9))
+        for j in range(len(sen.s)):
+            if j == i or sen.groups[j] != sen.groups[i] or not sen.heard(i, j):
+                continue
+            if lanes[j] != lane or sen.b_leader[j]:
+                continue
+            s_j = sen.b_s[j] + sen.b_v[j] * (sen.t - sen.b_t[j])
+            if s_j > sen.s[i]:
+                continue
+            if best is None or s_j > sen.b_s[best] + sen.b_v[best] * (sen.t - sen.b_t[best]):
+                best = j
+        return best
+
+    def answer(self, i: int, now: float, args: tuple[Value, ...]) -> tuple[Value, ...]:
+        """The answer to joiner ``i``'s ``join_ok(id)``: ``(True,)`` or ``(False,)``."""
+        if i not in self.choice:
+            self.choice[i] = self.pick(i)
+        picked = self.choice[i]
+        vid = args[0] if args else None
+        j = self.sensing.lookup(i, vid) if isinstance(vid, Vid) else -1
+        ok = picked is not None and j == picked
+        self.asked.setdefault(i, []).append((now, j, ok))
+        return (ok,)

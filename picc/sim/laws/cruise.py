@@ -1,0 +1,64 @@
+"""g_x: cruise along the road at a reference speed, Plexe's cruise law
+(``shared/reference/vehicles-and-control.md``): u = clamp(k_p (v_ref − v), ±1.5 m/s²),
+k_p = 1, plus the reference profile's own acceleration as feed-forward, so
+that a braking profile of 8 m/s² is followed.
+
+Each vehicle's reference speed is a :class:`Profile`: constant, ``brake``
+(from ``t0_s`` at ``decel_m_s2`` down to ``to_m_s``) or ``sine`` (amplitude
+``amp_m_s`` at ``freq_hz`` from ``t0_s``: Plexe's ±10 km/h at 0.2 Hz).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Sequence
+
+import numpy as np
+
+from picc.sim.laws.base import Array, Index, LongInputs
+
+K_P = 1.0            # [1/s]
+CLAMP = 1.5          # [m/s²]
+
+
+@dataclass(frozen=True, slots=True)
+class Profile:
+    """A reference-speed profile [m/s] over time [s]."""
+
+    speed_m_s: float
+    kind: str = "constant"          # constant | brake | sine
+    t0_s: float = 0.0
+    decel_m_s2: float = 8.0
+    to_m_s: float = 0.0
+    amp_m_s: float = 10.0 / 3.6
+    freq_hz: float = 0.2
+
+    def at(self, t: float) -> tuple[float, float]:
+        """(v_ref [m/s], a_ref [m/s²]) at time ``t``."""
+        if self.kind == "brake" and t >= self.t0_s:
+            v = self.speed_m_s - self.decel_m_s2 * (t - self.t0_s)
+            return (v, -self.decel_m_s2) if v > self.to_m_s else (self.to_m_s, 0.0)
+        if self.kind == "sine" and t >= self.t0_s:
+            w = 2 * np.pi * self.freq_hz
+            ph = w * (t - self.t0_s)
+            return (self.speed_m_s + self.amp_m_s * float(np.sin(ph)),
+                    self.amp_m_s * w * float(np.cos(ph)))
+        return self.speed_m_s, 0.0
+
+
+class Cruise:
+    """Cruise control over the vehicles ``idx``, each with its own profile."""
+
+    name = "cruise"
+    serves = ("g_x",)
+
+    def __init__(self, idx: Index, profiles: Sequence[Profile]) -> None:
+        self.idx = idx
+        self.profiles = list(profiles)
+
+    def compute(self, inp: LongInputs) -> Array:
+        vr = np.empty(len(self.idx))
+        ar = np.empty(len(self.idx))
+        for j, p in enumerate(self.profiles):
+            vr[j], ar[j] = p.at(inp.t)
+        return ar + np.clip(K_P * (vr - inp.v[self.idx]), -CLAMP, CLAMP)

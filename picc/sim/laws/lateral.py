@@ -1,0 +1,40 @@
+"""g_y (keep the own lane) and f_y (reach and keep a vehicle's lane): one
+lateral law with two ways of choosing the lane, vectorised.
+
+    ḋ_des = clip(−k_d (d − d_ref), ±v_lat,max)         desired lateral speed
+    ψ_des − ψ_road = asin(ḋ_des / v)                     heading that gives it
+    r = v κ_road + k_ψ (ψ_des − ψ)                       yaw rate
+    δ = atan(l_wb r / v)                                 KS model: ψ̇ = v tan δ / l_wb
+
+k_d = 0.6 1/s, k_ψ = 2.5 1/s, v_lat,max = 1.0 m/s: a 3.5 m lane change takes
+about five seconds, smooth at highway speed.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from picc.sim.laws.base import Array, Index, LatInputs
+
+K_D = 0.6
+K_PSI = 2.5
+V_LAT_MAX = 1.0
+V_MIN = 1.0
+
+
+class LaneFollow:
+    """Lateral control of the vehicles ``idx`` towards each one's ``d_ref``."""
+
+    name = "lane"
+    serves = ("g_y", "f_y")
+
+    def __init__(self, idx: Index) -> None:
+        self.idx = idx
+
+    def compute(self, inp: LatInputs) -> Array:
+        i = self.idx
+        v = np.maximum(inp.v[i], V_MIN)
+        d_dot = np.clip(-K_D * (inp.d[i] - inp.d_ref[i]), -V_LAT_MAX, V_LAT_MAX)
+        psi_des = np.arcsin(np.clip(d_dot / v, -0.5, 0.5))
+        r = v * inp.road_curv[i] + K_PSI * (psi_des - inp.heading_err[i])
+        return np.arctan(inp.wheelbase[i] * r / v)

@@ -1,0 +1,413 @@
+"""The loop: it owns time.  Each plant step (``timing.plant_dt_s``, 10 ms by
+default) it does, in this order, what is due:
+
+1. **beacons** (every ``radio.beacon_period_s``): each vehicle beacons its position;
+2. **control period** (``timing.control_period_s``, 50 ms): the sensors are
+   refreshed; every vehicle's generated controller steps (takes in what its
+   bus delivered, runs its π-processes, steps its automaton, hands out its
+   frames); service requests are answered by the join rule; then each CAN
+   bus is advanced to the next control period;
+3. **laws** (``timing.law_period_s``, 20 ms; MPC at ``timing.mpc_period_s``):
+   each vehicle's mode names a law per axis, which the scenario binds to an
+   implementation; commands are computed and clipped to the car's limits;
+   the metrics are recorded;
+4. **plant**: one RK4 step of every vehicle at once.
+
+Plant, controllers and loop stay apart: the plant is
+:mod:`picc.sim.plant`'s pure functions, the controllers are the generated
+``VehicleController`` objects (composed, never subclassed), and nothing
+here reads the wall clock except to report how long the run took.  Same
+scenario and seed: the same trace, bit for bit.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Any, Callable, Sequence
+
+import numpy as np
+from numpy.typing import NDArray
+
+from picc.runtime.io import StepOutput
+from picc.runtime.memory import MemoryTransport
+from picc.runtime.transport import Broadcast, Endpoint, Message, Offer, Taken
+from picc.runtime.values import Vid
+from picc.sim import plant
+from picc.sim.compiled import Controllers
+from picc.sim.joinrule import JoinRule
+from picc.sim.laws.base import LatInputs, LongInputs
+from picc.sim.laws.cruise import Cruise
+from picc.sim.laws.lateral import LaneFollow
+from picc.sim.laws.mpc import MPC
+from picc.sim.laws.pid import PID
+from picc.sim.metrics import Metrics
+from picc.sim.scenario import Scenario
+from picc.sim.sensors import Sensing, VehicleObservations, targets
+
+Array = NDArray[np.float64]
+JOIN_SERVICES = ("join_ok", "check_join")
+
+
+class CountingEndpoint:
+    """Wraps a vehicle's endpoint and counts the π messages it hands out and gets."""
+
+    __slots__ = ("address", "inner", "sent", "received", "sent_to")
+
+    def __init__(self, inner: Endpoint) -> None:
+        self.inner = inner
+        self.address = inner.address
+        self.sent = 0
+        self.received = 0
+        self.sent_to: dict[int, int] = {}
+
+    def send(self, message: Message, now: float) -> None:
+        self.sent += 1
+        if not isinstance(message, Broadcast):
+            self.sent_to[message.dst] = self.sent_to.get(message.dst, 0) + 1
+        self.inner.send(message, now)
+
+    def poll(self, now: float) -> Sequence[Message]:
+        got = self.inner.poll(now)
+        self.received += len(got)
+        return got
+
+    def failed(self) -> Sequence[Offer | Taken]:
+        return self.inner.failed()
+
+
+@dataclass
+class JoinRecord:
+    """One joiner's join: times of its phases [s] and what it took."""
+
+    joiner: int
+    requested_at: float | None = None           # first join_ok request
+    picked: int | None = None                   # the follower it merges in front of
+    expected_leader: int | None = None          # the picked follower's leader then
+    align_at: float | None = None               # InitiateJoin
+    wait_at: float | None = None                # WaitForSpace
+    merge_at: float | None = None               # Merge
+    done_at: float | None = None                # became a Follower
+    peak_gap_m: float = 0.0                     # largest space opened in the target lane
+    answers: list[tuple[float, int, bool]] = field(default_factory=list)
+
+    @property
+    def completed(self) -> bool:
+        return self.done_at is not None
+
+
+@dataclass
+class Trace:
+    """Per control period, per vehicle (arrays of shape (periods, N))."""
+
+    t: list[float] = field(default_factory=list)
+    cols: dict[str, list[Array]] = field(default_factory=dict)
+    mode: list[list[str]] = field(default_factory=list)
+    role: list[list[str]] = field(default_factory=list)
+    leader: list[list[int]] = field(default_factory=list)
+
+    def add(self, t: float, **arrays: Array) -> None:
+        self.t.append(t)
+        for k, v in arrays.items():
+            self.cols.setdefault(k, []).append(v.copy())
+
+    def array(self, name: str) -> Array:
+        return np.array(self.cols[name])
+
+
+@dataclass
+class Result:
+    """Everything a run produced."""
+
+    scenario: Scenario
+    seed: int
+    sim_time_s: float
+    wall_time_s: float
+    names: list[str]
+    trace: Trace
+    joins: list[JoinRecord]
+    metrics: Metrics
+    bus_stats: list[Any]
+    can_frames: list[Any]
+    final_roles: list[str]
+    final_leaders: list[int]
+    final_modes: list[str]
+    messages_sent: list[int]
+    messages_received: list[int]
+    beacons_sent: int
+    plant_steps: int
+    control_periods: int
+    mpc_solves: int
+    mpc_failures: int
+    unanswered_services: list[tuple[float, int, str]]
+    d_x: Array
+
+
+def _transports(sc: Scenario, ctl: Controllers | None, s_now: Callable[[], Array],
+                index: dict[tuple[int, int], int], seed: int, keep_frames: bool,
+                frames: list[Any]) -> tuple[dict[int, Any], list[Any]]:
+    """One bus (V2V medium) per group of vehicles."""
+    groups = sorted({v.group for v in sc.vehicles})
+    buses: dict[int, Any] = {}
+    advance: list[Any] = []
+    for g in groups:
+        def position(addr: int, g: int = g) -> float:
+            return float(s_now()[index[(g, addr)]])
+        if sc.transport == "memory" or ctl is None:
+            tr = MemoryTransport(sc.radio_range_m, position)
+            tr.keep_log = False
+            buses[g] = tr
+        else:
+            from picc.can.simbus import Faults, SimBus
+            kw: dict[str, float] = {}
+            for f in sc.faults:
+                kind = str(f.get("kind", ""))
+                if kind in ("loss", "delay", "duplicate", "corrupt"):
+                    kw[kind] = float(f.get("probability", 0.0))
+                if kind == "delay":
+                    kw["delay_s"] = float(f.get("delay_s", 0.01))
+            bus = SimBus(sc.bitrate, seed=seed * 1000 + g, faults=Faults(**kw),
+                         radio_range_m=sc.radio_range_m, position=position,
+                         name=f"v2v{g}")
+            if keep_frames:
+                bus.add_listener(lambda msg, g=g: frames.append((g, msg)))
+            buses[g] = bus
+            advance.append(bus)
+    return buses, advance
+
+
+def run(sc: Scenario, ctl: Controllers, *, seed: int | None = None,
+        progress: Callable[[float], None] | None = None, keep_frames: bool = False,
+        duration_s: float | None = None) -> Result:
+    """Run the scenario with the generated controllers ``ctl`` in the loop."""
+    wall0 = time.perf_counter()
+    seed = sc.seed if seed is None else seed
+    rng = np.random.default_rng(seed)
+    vs = sc.vehicles
+    n = len(vs)
+    road = sc.road
+    cars = [v.car for v in vs]
+    P = plant.PlantParams.of(cars)
+    integ = plant.Integrator(P)
+    front = np.array([c.front_m for c in cars])
+    rear = np.array([c.rear_overhang_m for c in cars])
+    width = np.array([c.width_m for c in cars])
+    groups = np.array([v.group for v in vs], dtype=np.int64)
+    addrs = np.array([v.address for v in vs], dtype=np.int64)
+    index = {(int(g), int(a)): i for i, (g, a) in enumerate(zip(groups, addrs))}
+    name_idx = sc.by_name()
+
+    xs, ys, hs = zip(*(road.cartesian(v.s_m, v.d_m) for v in vs))
+    X = plant.initial_state(np.array(xs), np.array(ys), np.array([v.speed_m_s for v in vs]),
+                            np.array(hs))
+    s_arr, d_arr, th_arr, k_arr = road.frenet(X[0], X[1])
+    state = {"s": s_arr}
+
+    sensing = Sensing(road, front, rear, width, groups, addrs, sc.radio_range_m,
+                      sc.laser_range_m, sc.beacon_loss, rng)
+    frames: list[Any] = []
+    buses, advance = _transports(sc, ctl, lambda: state["s"], index, seed, keep_frames, frames)
+
+    # parameters: d_x per vehicle (scenario override, else the spec's default)
+    program = ctl.program
+    def default_param(role: str, name: str, fallback: float) -> float:
+        aut = program.automata.get(program.roles.get(role, ""), None)
+        for a in ([aut] if aut else []) + list(program.automata.values()):
+            if a is not None and name in a.params:
+                return float(a.params[name].default)
+        return fallback
+    d_x = np.array([v.params.get("d_x", default_param(v.role, "d_x", 10.0)) for v in vs])
+
+    # controllers, composed with the plant through their endpoints and observations
+    eps: list[CountingEndpoint] = []
+    controllers = []
+    for i, v in enumerate(vs):
+        bus = buses[v.group]
+        inner = bus.endpoint(v.address, ctl.codec) if not isinstance(bus, MemoryTransport) \
+            else bus.endpoint(v.address)
+        ep = CountingEndpoint(inner)
+        eps.append(ep)
+        leader = Vid(vs[name_idx[v.leader]].address) if v.leader else None
+        controllers.append(ctl.controller.VehicleController(
+            v.address, v.role, ep, leader=leader, params=v.params or None, trace=False))
+    observations = [VehicleObservations(sensing, i) for i in range(n)]
+
+    # laws bound per vehicle
+    def bound(axis: str, impl: str) -> NDArray[np.int64]:
+        return np.array([i for i, v in enumerate(vs) if v.laws[axis] == impl], dtype=np.int64)
+    k_law = max(1, round(sc.law_period_s / sc.plant_dt_s))
+    k_ctl = max(1, round(sc.control_period_s / sc.plant_dt_s))
+    k_mpc = max(1, round(sc.mpc_period_s / sc.plant_dt_s))
+    k_bcn = max(1, round(sc.beacon_period_s / sc.plant_dt_s))
+    cruise_idx = bound("g_x", "cruise")
+    cruise = Cruise(cruise_idx, [vs[i].profile for i in cruise_idx])
+    pid = PID(bound("f_x", "pid"), sc.law_period_s)
+    mpc_idx = bound("f_x", "mpc")
+    mpc = MPC(mpc_idx, P.accel_lag_s[mpc_idx], P.accel_max[mpc_idx], P.brake_max[mpc_idx],
+              dt=sc.mpc_period_s)
+    lateral = LaneFollow(np.arange(n, dtype=np.int64))
+
+    # joins
+    joiners = [i for i, v in enumerate(vs) if v.role == "Joiner"]
+    target_lane: dict[int, int] = {}
+    for i in joiners:
+        tl = vs[i].target_lane
+        if tl is None:
+            leaders = [j for j, w in enumerate(vs) if w.role == "Leader" and w.group == vs[i].group]
+            if leaders:
+                j = min(leaders, key=lambda j: abs(vs[j].s_m - vs[i].s_m))
+                tl = vs[j].lane
+            else:
+                tl = max(vs[i].lane - 1, 0)
+        target_lane[i] = tl
+    rule = JoinRule(sensing, target_lane)
+    joins = {i: JoinRecord(i) for i in joiners}
+    unanswered: list[tuple[float, int, str]] = []
+
+    # per-vehicle law selection, from the last control period
+    lon_law = np.zeros(n, dtype=np.int64)         # 0 none, 1 g_x, 2 f_x
+    lat_law = np.zeros(n, dtype=np.int64)         # 0 none, 1 g_y, 2 f_y
+    lon_tgt = np.full(n, -1, dtype=np.int64)
+    lat_tgt = np.full(n, -1, dtype=np.int64)
+    following = np.zeros(n, dtype=bool)           # FollowerHA.Follow: spacing errors count
+    roles = [v.role for v in vs]
+    modes = [""] * n
+    leaders = [name_idx[v.leader] if v.leader else -1 for v in vs]
+    metrics = Metrics(n, sc.floor_m)
+    trace = Trace()
+    a_t = np.zeros(n)
+    d_t = np.zeros(n)
+    saturated = np.zeros(n, dtype=bool)
+    mpc_out = np.zeros(len(mpc_idx))
+    a_cmd = np.zeros(n)
+    prev_pid_tgt = np.full(len(pid.idx), -1, dtype=np.int64)
+    is_leader = np.array([r == "Leader" for r in roles])
+    law_names = {"g_x": 1, "f_x": 2, "g_y": 1, "f_y": 2}
+    all_idx = np.arange(n, dtype=np.int64)
+
+    duration = sc.duration_s if duration_s is None else duration_s
+    steps = int(round(duration / sc.plant_dt_s))
+    dt = sc.plant_dt_s
+    periods = 0
+    for k in range(steps + 1):
+        t = k * dt
+        if k % k_law == 0 or k % k_ctl == 0 or k % k_bcn == 0:
+            s_arr, d_arr, th_arr, k_arr = road.frenet(X[0], X[1])
+            state["s"] = s_arr
+            sensing.update(t, s_arr, d_arr, X[plant.V])
+        if k % k_bcn == 0:
+            sensing.beacon(t, s_arr, d_arr, X[plant.V], X[plant.A], is_leader)
+        if k % k_law == 0:
+            sensing.scan()
+        if k % k_ctl == 0:
+            periods += 1
+            for i in range(n):
+                out: StepOutput = controllers[i].step(t, observations[i])
+                _apply(i, out, lon_law, lat_law, lon_tgt, lat_tgt, law_names, sensing)
+                if out.role != roles[i]:
+                    roles[i] = out.role
+                    is_leader[i] = out.role == "Leader"
+                modes[i] = out.mode
+                following[i] = out.automaton == "FollowerHA" and out.mode == "Follow"
+                reg = controllers[i].leader
+                leaders[i] = sensing.lookup(i, reg) if reg is not None else -1
+                for req in out.requests:
+                    if req.name in JOIN_SERVICES:
+                        controllers[i].answer(req.token, rule.answer(i, t, req.args))
+                        jr = joins.get(i)
+                        if jr is not None and jr.requested_at is None:
+                            jr.requested_at = t
+                            jr.picked = rule.choice.get(i)
+                            if jr.picked is not None:
+                                jr.expected_leader = leaders[jr.picked]
+                    else:
+                        unanswered.append((t, i, req.name))
+                jr = joins.get(i)
+                if jr is not None:
+                    _join_phases(jr, out, t)
+            for jr in joins.values():
+                if jr.picked is not None and jr.align_at is not None and jr.done_at is None \
+                        and jr.expected_leader is not None and jr.expected_leader >= 0:
+                    f, ldr = jr.picked, jr.expected_leader
+                    space = (s_arr[ldr] - rear[ldr]) - (s_arr[f] + front[f])
+                    jr.peak_gap_m = max(jr.peak_gap_m, float(space))
+            for bus in advance:
+                bus.advance(t + sc.control_period_s)
+            trace.add(t, x=X[0], y=X[1], s=s_arr, d=d_arr, v=X[plant.V], a=X[plant.A],
+                      a_cmd=a_cmd, gap=sensing.laser_gap, steer=X[plant.DELTA])
+            trace.mode.append(list(modes))
+            trace.role.append(list(roles))
+            trace.leader.append(list(leaders))
+            if progress is not None:
+                progress(t)
+        if k % k_law == 0:
+            gap, vt, at, _ = targets(sensing, all_idx, np.where(lon_law == 2, lon_tgt, -1))
+            inp = LongInputs(t, X[plant.V], X[plant.A], gap, vt, at, d_x)
+            a_cmd = np.zeros(n)
+            if len(cruise_idx):
+                a_cmd[cruise_idx] = cruise.compute(inp)
+            if len(pid.idx):
+                changed = lon_tgt[pid.idx] != prev_pid_tgt
+                if changed.any():
+                    pid.reset(changed)
+                prev_pid_tgt = lon_tgt[pid.idx].copy()
+                u = pid.compute(inp)
+                a_cmd[pid.idx] = np.where(lon_law[pid.idx] == 2, u, a_cmd[pid.idx])
+            if len(mpc_idx):
+                if k % k_mpc == 0:
+                    mpc_inp = LongInputs(t, inp.v, inp.a, np.where(lon_law == 2, gap, np.nan),
+                                         vt, at, d_x)
+                    mpc_out = mpc.compute(mpc_inp)
+                a_cmd[mpc_idx] = np.where(lon_law[mpc_idx] == 2, mpc_out, a_cmd[mpc_idx])
+            # g_x for vehicles whose g_x is not cruise never happens (scenario checks bind it)
+            a_cmd = np.where(lon_law == 0, 0.0, a_cmd)
+            a_cmd = np.where((lon_law == 1) & ~np.isin(all_idx, cruise_idx), 0.0, a_cmd)
+            _, _, _, d_tgt = targets(sensing, all_idx, np.where(lat_law == 2, lat_tgt, -1))
+            own = road.lane_centre(road.lane_of(d_arr))
+            ref = np.where(np.isfinite(d_tgt), road.lane_centre(road.lane_of(np.nan_to_num(d_tgt))),
+                           own)
+            head_err = np.mod(X[plant.PSI] - th_arr + np.pi, 2 * np.pi) - np.pi
+            lat_inp = LatInputs(X[plant.V], d_arr, head_err, k_arr, ref, P.wheelbase_m)
+            steer = lateral.compute(lat_inp)
+            a_t, d_t, saturated = plant.saturate(a_cmd, steer, P)
+            follow_err = np.where(following & (lon_law == 2), gap - d_x, np.nan)
+            metrics.record(t, sc.law_period_s, s_arr, d_arr, X[0], X[1], X[plant.PSI],
+                           X[plant.V], X[plant.A], front, rear, width, sensing.laser_gap,
+                           sensing.laser_hit, saturated, follow_err)
+        if k < steps:
+            X = integ.step(X, a_t, d_t, dt)
+
+    bus_stats = [b.stats() for b in advance]
+    for b in advance:
+        b.close()
+    return Result(
+        scenario=sc, seed=seed, sim_time_s=steps * dt, wall_time_s=time.perf_counter() - wall0,
+        names=[v.name for v in vs], trace=trace, joins=list(joins.values()), metrics=metrics,
+        bus_stats=bus_stats, can_frames=frames, final_roles=list(roles),
+        final_leaders=list(leaders), final_modes=list(modes),
+        messages_sent=[e.sent for e in eps], messages_received=[e.received for e in eps],
+        beacons_sent=sensing.beacons_sent, plant_steps=steps, control_periods=periods,
+        mpc_solves=mpc.solves, mpc_failures=mpc.failures, unanswered_services=unanswered,
+        d_x=d_x)
+
+
+def _apply(i: int, out: StepOutput, lon_law: NDArray[np.int64], lat_law: NDArray[np.int64],
+           lon_tgt: NDArray[np.int64], lat_tgt: NDArray[np.int64], codes: dict[str, int],
+           sensing: Sensing) -> None:
+    lon, lat = out.longitudinal, out.lateral
+    lon_law[i] = codes.get(lon.law, 0)
+    lat_law[i] = codes.get(lat.law, 0)
+    lon_tgt[i] = sensing.lookup(i, lon.target) if lon.target is not None else -1
+    lat_tgt[i] = sensing.lookup(i, lat.target) if lat.target is not None else -1
+
+
+def _join_phases(jr: JoinRecord, out: StepOutput, t: float) -> None:
+    for ch in out.transitions:
+        if ch.to_mode == "InitiateJoin" and jr.align_at is None:
+            jr.align_at = t
+        elif ch.to_mode == "WaitForSpace" and jr.wait_at is None:
+            jr.wait_at = t
+        elif ch.to_mode == "Merge" and jr.merge_at is None:
+            jr.merge_at = t
+    if out.role == "Follower" and jr.done_at is None:
+        jr.done_at = t

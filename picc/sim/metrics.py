@@ -1,0 +1,148 @@
+"""Metrics of a platoon study (``shared/reference/vehicles-and-control.md``,
+"Metrics a platoon study reports"), accumulated by the loop every law period.
+
+* collisions: overlap of the cars' oriented rectangles (separating-axis test
+  on the pairs that are near in road order);
+* minimum gap (forward range sensor: the vehicle ahead that overlaps
+  laterally), minimum time headway (gap / own speed), minimum time to
+  collision (gap / closing speed, while closing);
+* per follower, while it is in the Follower automaton's ``Follow`` mode: the
+  spacing error e = dist_x(L) − d_x, its maximum and RMS, and the ratio of its
+  maximum to its predecessor's (string stability: ratios ≤ 1);
+* per vehicle: peak |acceleration| and |jerk| (actual, at the law period), time
+  in actuator saturation (the commanded acceleration clipped by the car).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+Array = NDArray[np.float64]
+PAIR_CANDIDATES = 3
+
+
+def corners(x: Array, y: Array, psi: Array, front: Array, rear: Array,
+            width: Array) -> Array:
+    """(N, 4, 2) rectangle corners; the reference point is the rear axle."""
+    c, s = np.cos(psi), np.sin(psi)
+    lon = np.stack([front, front, -rear, -rear], axis=1)
+    lat = np.stack([width, -width, -width, width], axis=1) * 0.5
+    px = x[:, None] + lon * c[:, None] - lat * s[:, None]
+    py = y[:, None] + lon * s[:, None] + lat * c[:, None]
+    return np.stack([px, py], axis=2)
+
+
+def overlap(A: Array, B: Array) -> NDArray[np.bool_]:
+    """Do rectangles A[k] and B[k] (each (K, 4, 2)) overlap? Separating-axis test."""
+    hit = np.ones(len(A), dtype=bool)
+    for R in (A, B):
+        for e in (1, 3):
+            axis = R[:, e] - R[:, 0]
+            pa = np.einsum("kij,kj->ki", A, axis)
+            pb = np.einsum("kij,kj->ki", B, axis)
+            sep = (pa.max(1) < pb.min(1)) | (pb.max(1) < pa.min(1))
+            hit &= ~sep
+    return hit
+
+
+@dataclass
+class Metrics:
+    """Running metrics over a run."""
+
+    n: int
+    floor_m: float
+    collisions: list[tuple[float, int, int]] = field(default_factory=list)
+    min_gap_m: float = float("inf")
+    min_gap_at: tuple[float, int] = (0.0, -1)
+    min_headway_s: float = float("inf")
+    min_ttc_s: float = float("inf")
+    below_floor_s: float = 0.0
+    _colliding: set[tuple[int, int]] = field(default_factory=set)
+
+    def __post_init__(self) -> None:
+        n = self.n
+        self.veh_min_gap = np.full(n, np.inf)
+        self.peak_accel = np.zeros(n)
+        self.peak_brake = np.zeros(n)
+        self.peak_jerk = np.zeros(n)
+        self.sat_time = np.zeros(n)
+        self.err_max = np.zeros(n)
+        self.err_sq = np.zeros(n)
+        self.err_n = np.zeros(n)
+        self._a_prev: Array | None = None
+
+    def record(self, t: float, dt: float, s: Array, d: Array, x: Array, y: Array, psi: Array,
+               v: Array, a: Array, front: Array, rear: Array, width: Array,
+               laser_gap: Array, laser_hit: NDArray[np.int64], saturated: NDArray[np.bool_],
+               follow_err: Array) -> None:
+        # gaps, headway, time to collision
+        has = laser_hit >= 0
+        if has.any():
+            g = laser_gap[has]
+            k = int(np.argmin(g))
+            if g[k] < self.min_gap_m:
+                self.min_gap_m = float(g[k])
+                self.min_gap_at = (t, int(np.flatnonzero(has)[k]))
+            np.minimum.at(self.veh_min_gap, np.flatnonzero(has), g)
+            vv = v[has]
+            moving = vv > 0.5
+            if moving.any():
+                self.min_headway_s = min(self.min_headway_s, float((g[moving] / vv[moving]).min()))
+            closing = vv - v[laser_hit[has]]
+            cl = closing > 1e-3
+            if cl.any():
+                self.min_ttc_s = min(self.min_ttc_s, float((np.maximum(g[cl], 0.0) / closing[cl]).min()))
+            if (g < self.floor_m).any():
+                self.below_floor_s += dt
+        # collisions among neighbours in road order
+        self._collide(t, s, d, x, y, psi, front, rear, width)
+        # comfort and saturation
+        self.peak_accel = np.maximum(self.peak_accel, a)
+        self.peak_brake = np.maximum(self.peak_brake, -a)
+        if self._a_prev is not None:
+            self.peak_jerk = np.maximum(self.peak_jerk, np.abs(a - self._a_prev) / dt)
+        self._a_prev = a.copy()
+        self.sat_time += dt * saturated
+        # spacing errors while following
+        fe = np.isfinite(follow_err)
+        if fe.any():
+            e = np.abs(follow_err[fe])
+            self.err_max[fe] = np.maximum(self.err_max[fe], e)
+            self.err_sq[fe] += e * e
+            self.err_n[fe] += 1
+
+    def _collide(self, t: float, s: Array, d: Array, x: Array, y: Array, psi: Array,
+                 front: Array, rear: Array, width: Array) -> None:
+        n = len(s)
+        if n < 2:
+            return
+        order = np.argsort(s, kind="stable")
+        pairs_i, pairs_j = [], []
+        for k in range(1, PAIR_CANDIDATES + 1):
+            i = order[:-k]
+            j = order[k:]
+            near = ((s[j] - rear[j]) - (s[i] + front[i]) < 1.0) & \
+                (np.abs(d[j] - d[i]) < 0.5 * (width[i] + width[j]) + 0.5)
+            pairs_i.append(i[near])
+            pairs_j.append(j[near])
+        pi = np.concatenate(pairs_i)
+        pj = np.concatenate(pairs_j)
+        now: set[tuple[int, int]] = set()
+        if len(pi):
+            C = corners(x, y, psi, front, rear, width)
+            hit = overlap(C[pi], C[pj])
+            for a_, b_ in zip(pi[hit], pj[hit]):
+                key = (int(min(a_, b_)), int(max(a_, b_)))
+                now.add(key)
+                if key not in self._colliding:
+                    self.collisions.append((t, key[0], key[1]))
+        self._colliding = now
+
+    def spacing(self) -> tuple[Array, Array]:
+        """(max |e|, RMS e) per vehicle; NaN for vehicles never following."""
+        mx = np.where(self.err_n > 0, self.err_max, np.nan)
+        rms = np.where(self.err_n > 0, np.sqrt(self.err_sq / np.maximum(self.err_n, 1)), np.nan)
+        return mx, rms

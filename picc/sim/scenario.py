@@ -1,0 +1,590 @@
+"""Scenarios as TOML files (read with ``tomllib``), checked before anything runs.
+
+Every problem is a diagnostic ``path:line:col: error[S0xxx]: message`` that
+names the key and the reason (codes in ``docs/simulator.md`` and
+``docs/diagnostics.md``).  :func:`load_scenario` collects them all and returns
+None if any is an error.  The format is documented in ``docs/simulator.md``
+("Scenarios"); the shipped ones are ``examples/platoon/*.toml``.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import re
+import tomllib
+from dataclasses import dataclass, field
+from typing import Any
+
+from picc.diagnostics import Diagnostics, SourceMap, Span
+from picc.sim.cars import NUMERIC_FIELDS, REQUIRED_FIELDS, Car, lookup
+from picc.sim.laws import LAWS
+from picc.sim.laws.cruise import Profile
+from picc.sim.road import Road, Section
+from picc.sim.tomlpos import Path, key_positions, locate
+
+AXES = ("g_x", "f_x", "g_y", "f_y")
+DEFAULT_LAWS = {"g_x": "cruise", "f_x": "pid", "g_y": "lane", "f_y": "lane"}
+PROFILE_KINDS = ("constant", "brake", "sine")
+MAX_PER_GROUP = 254
+
+
+@dataclass(frozen=True)
+class VehicleSpec:
+    """One vehicle of a scenario, resolved."""
+
+    name: str
+    car: Car
+    role: str
+    lane: int
+    s_m: float
+    d_m: float
+    speed_m_s: float
+    laws: dict[str, str]
+    params: dict[str, float]
+    leader: str | None
+    profile: Profile
+    target_lane: int | None
+    group: int
+    address: int
+
+
+@dataclass
+class Scenario:
+    """A checked scenario, ready for :func:`picc.sim.loop.run`."""
+
+    path: str
+    name: str
+    spec_path: str
+    duration_s: float
+    seed: int
+    road: Road
+    vehicles: list[VehicleSpec]
+    plant_dt_s: float = 0.01
+    control_period_s: float = 0.05
+    law_period_s: float = 0.02
+    mpc_period_s: float = 0.1
+    radio_range_m: float = 300.0
+    beacon_period_s: float = 0.01
+    beacon_loss: float = 0.0
+    laser_range_m: float = 100.0
+    bitrate: int = 500_000
+    faults: list[dict[str, Any]] = field(default_factory=list)
+    floor_m: float = 2.0
+    transport: str = "can"
+
+    def by_name(self) -> dict[str, int]:
+        return {v.name: i for i, v in enumerate(self.vehicles)}
+
+
+# ----------------------------------------------------------------- checking
+
+class _Checker:
+    def __init__(self, path: str, text: str, diags: Diagnostics) -> None:
+        self.path = path
+        self.diags = diags
+        self.pos = key_positions(text)
+
+    def span(self, where: Path) -> Span:
+        line, col, n = locate(self.pos, where)
+        return Span(self.path, line, col, line, col + max(n, 1))
+
+    def err(self, code: str, where: Path, message: str) -> None:
+        self.diags.error(code, message, self.span(where))
+
+    def table(self, data: dict[str, Any], where: Path, known: tuple[str, ...]) -> None:
+        for k in data:
+            if k not in known:
+                self.err("S0004", (*where, k),
+                         f"unknown key `{_dotted((*where, k))}` (known here: {', '.join(known)})")
+
+    def num(self, data: dict[str, Any], key: str, where: Path, default: float | None, *,
+            lo: float | None = None, hi: float | None = None, strict_lo: bool = False,
+            unit: str = "") -> float:
+        if key not in data:
+            if default is None:
+                self.err("S0002", where, f"missing key `{_dotted((*where, key))}`"
+                         + (f" (a number in {unit})" if unit else ""))
+                return math.nan
+            return default
+        v = data[key]
+        at = (*where, key)
+        if isinstance(v, bool) or not isinstance(v, (int, float)):
+            self.err("S0003", at, f"`{_dotted(at)}` must be a number"
+                     + (f" in {unit}" if unit else "") + f", not {_toml_type(v)}")
+            return math.nan
+        v = float(v)
+        if not math.isfinite(v):
+            self.err("S0003", at, f"`{_dotted(at)}` must be finite")
+            return math.nan
+        if lo is not None and (v <= lo if strict_lo else v < lo):
+            self.err("S0003", at, f"`{_dotted(at)}` must be {'>' if strict_lo else '>='} {lo:g}"
+                     + (f" {unit}" if unit else "") + f" (got {v:g})")
+        if hi is not None and v > hi:
+            self.err("S0003", at, f"`{_dotted(at)}` must be <= {hi:g}" + (f" {unit}" if unit else "")
+                     + f" (got {v:g})")
+        return v
+
+    def integer(self, data: dict[str, Any], key: str, where: Path, default: int | None, *,
+                lo: int | None = None) -> int:
+        if key not in data:
+            if default is None:
+                self.err("S0002", where, f"missing key `{_dotted((*where, key))}` (an integer)")
+                return 0
+            return default
+        v = data[key]
+        at = (*where, key)
+        if isinstance(v, bool) or not isinstance(v, int):
+            self.err("S0003", at, f"`{_dotted(at)}` must be an integer, not {_toml_type(v)}")
+            return 0
+        if lo is not None and v < lo:
+            self.err("S0003", at, f"`{_dotted(at)}` must be >= {lo} (got {v})")
+        return v
+
+    def string(self, data: dict[str, Any], key: str, where: Path, default: str | None) -> str:
+        if key not in data:
+            if default is None:
+                self.err("S0002", where, f"missing key `{_dotted((*where, key))}` (a string)")
+                return ""
+            return default
+        v = data[key]
+        if not isinstance(v, str):
+            self.err("S0003", (*where, key), f"`{_dotted((*where, key))}` must be a string, "
+                     f"not {_toml_type(v)}")
+            return ""
+        return v
+
+    def sub(self, data: dict[str, Any], key: str, where: Path) -> dict[str, Any]:
+        v = data.get(key, {})
+        if not isinstance(v, dict):
+            self.err("S0003", (*where, key), f"`{_dotted((*where, key))}` must be a table, "
+                     f"not {_toml_type(v)}")
+            return {}
+        return v
+
+
+def _dotted(path: Path) -> str:
+    out = ""
+    for p in path:
+        out += f"[{p}]" if isinstance(p, int) else (("." if out else "") + str(p))
+    return out
+
+
+def _toml_type(v: object) -> str:
+    return {bool: "a boolean", int: "an integer", float: "a number", str: "a string",
+            list: "an array", dict: "a table"}.get(type(v), type(v).__name__)
+
+
+TOP = ("scenario", "road", "timing", "radio", "sensors", "can", "safety", "cars",
+       "defaults", "vehicles", "platoons")
+VEHICLE_KEYS = ("name", "car", "role", "lane", "s_m", "d_m", "speed_m_s", "laws", "params",
+                "leader", "speed_profile", "target_lane", "group", "address")
+PLATOON_KEYS = ("name", "car", "cars", "lane", "s_m", "speed_m_s", "size", "spacing_m",
+                "joiners", "joiner_lane", "joiner_ahead_m", "joiner_cars", "laws",
+                "joiner_laws", "params", "group")
+
+
+def load_scenario(path: str, diags: Diagnostics, sources: SourceMap,
+                  roles: tuple[str, ...] | None = None,
+                  role_params: dict[str, tuple[str, ...]] | None = None) -> Scenario | None:
+    """Read and check a scenario.  ``roles`` (the spec's behaviors) and
+    ``role_params`` (each role's automaton parameters) check vehicles' roles
+    and parameter overrides; without them, those checks wait for
+    :func:`check_against_spec`."""
+    try:
+        with open(path, "rb") as f:
+            raw = f.read()
+    except OSError as e:
+        diags.error("S0001", f"cannot read the scenario: {e.strerror or e}", Span(path, 1, 1, 1, 2))
+        return None
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError:
+        diags.error("S0001", "the scenario is not valid UTF-8", Span(path, 1, 1, 1, 2))
+        return None
+    sources.add(path, text)
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        m = re.search(r"\(at line (\d+), column (\d+)\)", str(e))
+        line, col = (int(m.group(1)), int(m.group(2))) if m else (1, 1)
+        msg = re.sub(r"\s*\(at line \d+, column \d+\)", "", str(e))
+        diags.error("S0001", f"not valid TOML: {msg}", Span(path, line, col, line, col + 1))
+        return None
+    c = _Checker(path, text, diags)
+    c.table(data, (), TOP)
+    sc = c.sub(data, "scenario", ())
+    c.table(sc, ("scenario",), ("name", "spec", "duration_s", "seed", "transport"))
+    name = c.string(sc, "name", ("scenario",), os.path.splitext(os.path.basename(path))[0])
+    spec_rel = c.string(sc, "spec", ("scenario",), None)
+    spec_path = os.path.normpath(os.path.join(os.path.dirname(path), spec_rel)) if spec_rel else ""
+    if spec_rel and not os.path.isfile(spec_path):
+        c.err("S0005", ("scenario", "spec"), f"no spec file `{spec_rel}` (looked for {spec_path})")
+    duration = c.num(sc, "duration_s", ("scenario",), None, lo=0, strict_lo=True, unit="s")
+    seed = c.integer(sc, "seed", ("scenario",), 0, lo=0)
+    transport = c.string(sc, "transport", ("scenario",), "can")
+    if transport not in ("can", "memory"):
+        c.err("S0003", ("scenario", "transport"), "`scenario.transport` must be \"can\" or \"memory\"")
+
+    rd = c.sub(data, "road", ())
+    c.table(rd, ("road",), ("lanes", "lane_width_m", "sections"))
+    lanes = c.integer(rd, "lanes", ("road",), 2, lo=1)
+    lane_w = c.num(rd, "lane_width_m", ("road",), 3.5, lo=0, strict_lo=True, unit="m")
+    sections: list[Section] = []
+    secs = rd.get("sections", [])
+    if not isinstance(secs, list):
+        c.err("S0003", ("road", "sections"), "`road.sections` must be an array of tables")
+        secs = []
+    for k, s in enumerate(secs):
+        where: Path = ("road", "sections")
+        if not isinstance(s, dict):
+            c.err("S0003", where, f"`road.sections[{k}]` must be a table "
+                  "{ length_m = ..., curvature_1_m = ... }")
+            continue
+        c.table(s, where, ("length_m", "curvature_1_m"))
+        sections.append(Section(c.num(s, "length_m", where, None, lo=0, strict_lo=True, unit="m"),
+                                c.num(s, "curvature_1_m", where, 0.0, unit="1/m")))
+    road = Road(lanes, lane_w, tuple(sections)) if math.isfinite(lane_w) else Road()
+
+    tm = c.sub(data, "timing", ())
+    c.table(tm, ("timing",), ("plant_dt_s", "control_period_s", "law_period_s", "mpc_period_s"))
+    plant_dt = c.num(tm, "plant_dt_s", ("timing",), 0.01, lo=0, strict_lo=True, unit="s")
+    periods = {}
+    for key, default in (("control_period_s", 0.05), ("law_period_s", 0.02),
+                         ("mpc_period_s", 0.1)):
+        p = c.num(tm, key, ("timing",), default, lo=0, strict_lo=True, unit="s")
+        if math.isfinite(p) and math.isfinite(plant_dt) and p > 0 and plant_dt > 0:
+            ratio = p / plant_dt
+            if abs(ratio - round(ratio)) > 1e-6 or round(ratio) < 1:
+                c.err("S0003", ("timing", key), f"`timing.{key}` ({p:g} s) must be a whole "
+                      f"multiple of `timing.plant_dt_s` ({plant_dt:g} s)")
+        periods[key] = p
+    ra = c.sub(data, "radio", ())
+    c.table(ra, ("radio",), ("range_m", "beacon_period_s", "beacon_loss"))
+    radio = c.num(ra, "range_m", ("radio",), 300.0, lo=0, strict_lo=True, unit="m")
+    beacon_p = c.num(ra, "beacon_period_s", ("radio",), 0.01, lo=0, strict_lo=True, unit="s")
+    beacon_loss = c.num(ra, "beacon_loss", ("radio",), 0.0, lo=0, hi=1)
+    se = c.sub(data, "sensors", ())
+    c.table(se, ("sensors",), ("laser_range_m",))
+    laser = c.num(se, "laser_range_m", ("sensors",), 100.0, lo=0, strict_lo=True, unit="m")
+    cn = c.sub(data, "can", ())
+    c.table(cn, ("can",), ("bitrate", "faults"))
+    bitrate = c.integer(cn, "bitrate", ("can",), 500_000, lo=10_000)
+    faults = cn.get("faults", [])
+    if not isinstance(faults, list) or not all(isinstance(f, dict) for f in faults):
+        c.err("S0003", ("can", "faults"), "`can.faults` must be an array of tables")
+        faults = []
+    sf = c.sub(data, "safety", ())
+    c.table(sf, ("safety",), ("floor_m",))
+    floor = c.num(sf, "floor_m", ("safety",), 2.0, lo=0, unit="m")
+
+    cars = _cars(c, c.sub(data, "cars", ()))
+    defaults = c.sub(data, "defaults", ())
+    c.table(defaults, ("defaults",), ("car", "laws", "params", "speed_m_s"))
+
+    vehicles: list[VehicleSpec] = []
+    where_of: list[Path] = []
+    raw_vs = data.get("vehicles", [])
+    if not isinstance(raw_vs, list):
+        c.err("S0003", ("vehicles",), "`vehicles` must be an array of tables ([[vehicles]])")
+        raw_vs = []
+    for k, v in enumerate(raw_vs):
+        vs = _vehicle(c, v, ("vehicles", k), defaults, cars, road, f"v{k + 1}")
+        if vs is not None:
+            vehicles.append(vs)
+            where_of.append(("vehicles", k))
+    raw_ps = data.get("platoons", [])
+    if not isinstance(raw_ps, list):
+        c.err("S0003", ("platoons",), "`platoons` must be an array of tables ([[platoons]])")
+        raw_ps = []
+    for k, p in enumerate(raw_ps):
+        for vs in _platoon(c, p, ("platoons", k), defaults, cars, road, k):
+            vehicles.append(vs)
+            where_of.append(("platoons", k))
+    if not vehicles and not diags.has_errors:
+        c.err("S0002", (), "the scenario has no vehicles (add [[vehicles]] or [[platoons]] tables)")
+    _cross_checks(c, vehicles, where_of, road, roles, role_params)
+    if diags.has_errors:
+        return None
+    return Scenario(path, name, spec_path, duration, seed, road, _addressed(vehicles),
+                    plant_dt, periods["control_period_s"], periods["law_period_s"],
+                    periods["mpc_period_s"], radio, beacon_p, beacon_loss, laser, bitrate,
+                    list(faults), floor, transport)
+
+
+def _cars(c: _Checker, table: dict[str, Any]) -> dict[str, Car]:
+    out: dict[str, Car] = {}
+    for name, body in table.items():
+        where: Path = ("cars", name)
+        if not isinstance(body, dict):
+            c.err("S0003", where, f"`cars.{name}` must be a table of the car's figures")
+            continue
+        c.table(body, where, ("base", *NUMERIC_FIELDS))
+        base_name = body.get("base")
+        values: dict[str, float] = {}
+        base = None
+        if base_name is not None:
+            base = lookup(str(base_name), out)
+            if base is None:
+                c.err("S0010", (*where, "base"), f"unknown car `{base_name}` "
+                      f"(known: prius, x5, czero{', ' + ', '.join(out) if out else ''})")
+                continue
+        for f in NUMERIC_FIELDS:
+            if f in body or base is None and f in REQUIRED_FIELDS:
+                values[f] = c.num(body, f, where, None, lo=0, strict_lo=True)
+        if base is not None:
+            from picc.sim.cars import derive
+            out[name.lower()] = derive(base, name.lower(), **values)
+        elif all(math.isfinite(x) for x in values.values()):
+            out[name.lower()] = Car(name.lower(), **values)   # type: ignore[arg-type]
+    return out
+
+
+def _laws(c: _Checker, raw: object, where: Path, base: dict[str, str]) -> dict[str, str]:
+    laws = dict(base)
+    if raw is None:
+        return laws
+    if not isinstance(raw, dict):
+        c.err("S0003", where, f"`{_dotted(where)}` must be a table such as "
+              "{ f_x = \"pid\" }")
+        return laws
+    for axis, law in raw.items():
+        at = (*where, axis)
+        if axis not in AXES:
+            c.err("S0011", at, f"`{axis}` is not a law the automata name ({', '.join(AXES)})")
+            continue
+        if not isinstance(law, str):
+            c.err("S0003", at, f"`{_dotted(at)}` must be a string naming a law")
+            continue
+        impl = LAWS.get(law)
+        if impl is None:
+            c.err("S0011", at, f"unknown law `{law}` for {axis} (known: "
+                  f"{', '.join(k for k, v in LAWS.items() if axis in v.serves)})")
+        elif axis not in impl.serves:
+            c.err("S0011", at, f"law `{law}` cannot drive {axis} (it serves "
+                  f"{', '.join(impl.serves)})")
+        else:
+            laws[axis] = law
+    return laws
+
+
+def _params(c: _Checker, raw: object, where: Path, base: dict[str, float]) -> dict[str, float]:
+    out = dict(base)
+    if raw is None:
+        return out
+    if not isinstance(raw, dict):
+        c.err("S0003", where, f"`{_dotted(where)}` must be a table such as {{ d_x = 10.0 }}")
+        return out
+    for k in raw:
+        v = c.num(raw, k, where, None, unit="the parameter's unit")
+        if math.isfinite(v):
+            out[k] = v
+    return out
+
+
+def _profile(c: _Checker, raw: object, where: Path, speed: float) -> Profile:
+    if raw is None:
+        return Profile(speed)
+    if not isinstance(raw, dict):
+        c.err("S0003", where, f"`{_dotted(where)}` must be a table such as "
+              "{ kind = \"brake\", t0_s = 5, decel_m_s2 = 8 }")
+        return Profile(speed)
+    c.table(raw, where, ("kind", "t0_s", "decel_m_s2", "to_m_s", "amp_m_s", "freq_hz"))
+    kind = c.string(raw, "kind", where, "constant")
+    if kind not in PROFILE_KINDS:
+        c.err("S0019", (*where, "kind"), f"unknown speed profile `{kind}` "
+              f"(known: {', '.join(PROFILE_KINDS)})")
+    return Profile(speed, kind, c.num(raw, "t0_s", where, 0.0, lo=0, unit="s"),
+                   c.num(raw, "decel_m_s2", where, 8.0, lo=0, strict_lo=True, unit="m/s²"),
+                   c.num(raw, "to_m_s", where, 0.0, lo=0, unit="m/s"),
+                   c.num(raw, "amp_m_s", where, 10 / 3.6, lo=0, unit="m/s"),
+                   c.num(raw, "freq_hz", where, 0.2, lo=0, strict_lo=True, unit="Hz"))
+
+
+def _car(c: _Checker, name: str, at: Path, cars: dict[str, Car]) -> Car | None:
+    car = lookup(name, cars)
+    if car is None:
+        c.err("S0010", at, f"unknown car `{name}` (known: prius, x5, czero"
+              + (", " + ", ".join(cars) if cars else "") + "; add others under [cars])")
+    return car
+
+
+def _vehicle(c: _Checker, v: object, where: Path, defaults: dict[str, Any],
+             cars: dict[str, Car], road: Road, fallback: str) -> VehicleSpec | None:
+    if not isinstance(v, dict):
+        c.err("S0003", where, "each [[vehicles]] entry must be a table")
+        return None
+    c.table(v, where, VEHICLE_KEYS)
+    name = c.string(v, "name", where, fallback)
+    car_name = c.string(v, "car", where, defaults.get("car") if isinstance(defaults.get("car"), str) else None)
+    car = _car(c, car_name, (*where, "car") if "car" in v else where, cars) if car_name else None
+    role = c.string(v, "role", where, None)
+    lane = c.integer(v, "lane", where, 0, lo=0)
+    if lane >= road.lanes:
+        c.err("S0017", (*where, "lane"), f"lane {lane} is not on the road (it has {road.lanes} "
+              f"lane{'s' if road.lanes != 1 else ''}, 0 to {road.lanes - 1})")
+    s = c.num(v, "s_m", where, None, unit="m")
+    d_default = float(road.lane_centre(lane))
+    d = c.num(v, "d_m", where, d_default, unit="m")
+    speed_default = defaults.get("speed_m_s")
+    speed = c.num(v, "speed_m_s", where, float(speed_default) if isinstance(speed_default, (int, float)) else None,
+                  lo=0, unit="m/s")
+    laws = _laws(c, v.get("laws"), (*where, "laws"),
+                 _laws(c, defaults.get("laws"), ("defaults", "laws"), DEFAULT_LAWS))
+    params = _params(c, v.get("params"), (*where, "params"),
+                     _params(c, defaults.get("params"), ("defaults", "params"), {}))
+    leader = v.get("leader")
+    if leader is not None and not isinstance(leader, str):
+        c.err("S0003", (*where, "leader"), "`leader` must be the name of another vehicle")
+        leader = None
+    profile = _profile(c, v.get("speed_profile"), (*where, "speed_profile"), speed)
+    tl = v.get("target_lane")
+    if tl is not None:
+        tl = c.integer(v, "target_lane", where, 0, lo=0)
+        if tl >= road.lanes:
+            c.err("S0017", (*where, "target_lane"), f"target lane {tl} is not on the road")
+    group = c.integer(v, "group", where, 0, lo=0)
+    addr = c.integer(v, "address", where, -1, lo=-1) if "address" in v else -1
+    if car is None or not role:
+        return None
+    return VehicleSpec(name, car, role, lane, s, d, speed, laws, params, leader, profile,
+                       tl, group, addr)
+
+
+def _platoon(c: _Checker, p: object, where: Path, defaults: dict[str, Any],
+             cars: dict[str, Car], road: Road, k: int) -> list[VehicleSpec]:
+    """A platoon (leader + followers in one lane) and its joiners alongside."""
+    if not isinstance(p, dict):
+        c.err("S0003", where, "each [[platoons]] entry must be a table")
+        return []
+    c.table(p, where, PLATOON_KEYS)
+    name = c.string(p, "name", where, f"p{k + 1}")
+    car_name = c.string(p, "car", where, str(defaults.get("car", "prius")))
+    car = _car(c, car_name, (*where, "car") if "car" in p else where, cars)
+    lane = c.integer(p, "lane", where, 0, lo=0)
+    s0 = c.num(p, "s_m", where, None, unit="m")
+    speed = c.num(p, "speed_m_s", where, None, lo=0, unit="m/s")
+    size = c.integer(p, "size", where, 5, lo=1)
+    spacing = c.num(p, "spacing_m", where, 10.0, lo=0, strict_lo=True, unit="m")
+    nj = c.integer(p, "joiners", where, 0, lo=0)
+    jl = c.integer(p, "joiner_lane", where, lane + 1 if lane + 1 < road.lanes else max(lane - 1, 0), lo=0)
+    ahead = c.num(p, "joiner_ahead_m", where, 4.0, unit="m")
+    group = c.integer(p, "group", where, k, lo=0)
+    for ln, key in ((lane, "lane"), (jl, "joiner_lane")):
+        if ln >= road.lanes:
+            c.err("S0017", (*where, key), f"lane {ln} is not on the road (it has {road.lanes} lanes)")
+    if nj > max(size - 1, 0):
+        c.err("S0003", (*where, "joiners"), f"{nj} joiners for {size - 1} followers: each joiner "
+              "merges in front of a follower")
+    laws = _laws(c, p.get("laws"), (*where, "laws"),
+                 _laws(c, defaults.get("laws"), ("defaults", "laws"), DEFAULT_LAWS))
+    jlaws = _laws(c, p.get("joiner_laws"), (*where, "joiner_laws"), laws)
+    params = _params(c, p.get("params"), (*where, "params"),
+                     _params(c, defaults.get("params"), ("defaults", "params"), {}))
+    if car is None or not math.isfinite(s0) or not math.isfinite(speed):
+        return []
+    out: list[VehicleSpec] = []
+    s = s0
+    prev: str | None = None
+    pos: list[float] = []
+    for i in range(size):
+        role = "Leader" if i == 0 else "Follower"
+        nm = f"{name}.{i}"
+        out.append(VehicleSpec(nm, car, role, lane, s, float(road.lane_centre(lane)), speed,
+                               laws, params, prev, Profile(speed), None, group, -1))
+        pos.append(s)
+        prev = nm
+        s -= car.length_m + spacing
+    for j in range(nj):
+        sj = pos[j + 1] + ahead
+        out.append(VehicleSpec(f"{name}.j{j + 1}", car, "Joiner", jl,
+                               sj, float(road.lane_centre(jl)), speed, jlaws, params, None,
+                               Profile(speed), lane, group, -1))
+    return out
+
+
+def _addressed(vehicles: list[VehicleSpec]) -> list[VehicleSpec]:
+    """Give every vehicle without an address the next free one in its group (from 1)."""
+    used: dict[int, set[int]] = {}
+    for v in vehicles:
+        if v.address >= 0:
+            used.setdefault(v.group, set()).add(v.address)
+    out = []
+    nxt: dict[int, int] = {}
+    for v in vehicles:
+        if v.address < 0:
+            a = nxt.get(v.group, 1)
+            while a in used.get(v.group, set()):
+                a += 1
+            used.setdefault(v.group, set()).add(a)
+            nxt[v.group] = a + 1
+            from dataclasses import replace
+            v = replace(v, address=a)
+        out.append(v)
+    return out
+
+
+def _cross_checks(c: _Checker, vehicles: list[VehicleSpec], where_of: list[Path], road: Road,
+                  roles: tuple[str, ...] | None,
+                  role_params: dict[str, tuple[str, ...]] | None) -> None:
+    names: dict[str, int] = {}
+    for i, v in enumerate(vehicles):
+        if v.name in names:
+            c.err("S0015", (*where_of[i], "name"), f"two vehicles are called `{v.name}`")
+        names.setdefault(v.name, i)
+    for i, v in enumerate(vehicles):
+        if v.leader is not None:
+            j = names.get(v.leader)
+            if j is None:
+                c.err("S0015", (*where_of[i], "leader"), f"`{v.name}`'s leader `{v.leader}` is "
+                      "not a vehicle of the scenario")
+            elif vehicles[j].group != v.group:
+                c.err("S0015", (*where_of[i], "leader"), f"`{v.name}` and its leader "
+                      f"`{v.leader}` are in different groups (buses)")
+            elif j == i:
+                c.err("S0015", (*where_of[i], "leader"), f"`{v.name}` cannot follow itself")
+    check_against_spec(c, vehicles, where_of, roles, role_params)
+    groups: dict[int, int] = {}
+    for v in vehicles:
+        groups[v.group] = groups.get(v.group, 0) + 1
+    for g, n in groups.items():
+        if n > MAX_PER_GROUP:
+            c.err("S0018", (), f"group {g} has {n} vehicles; a bus addresses at most "
+                  f"{MAX_PER_GROUP} (split the fleet into groups)")
+    # overlapping bodies at the start (same road, rectangles along s and d)
+    order = sorted(range(len(vehicles)), key=lambda i: vehicles[i].s_m)
+    for a_pos, a in enumerate(order):
+        va = vehicles[a]
+        for b in order[a_pos + 1:]:
+            vb = vehicles[b]
+            if vb.s_m - va.car.rear_overhang_m - 20.0 > va.s_m + va.car.front_m:
+                break
+            ov_s = (va.s_m + va.car.front_m > vb.s_m - vb.car.rear_overhang_m
+                    and vb.s_m + vb.car.front_m > va.s_m - va.car.rear_overhang_m)
+            ov_d = abs(va.d_m - vb.d_m) < 0.5 * (va.car.width_m + vb.car.width_m)
+            if ov_s and ov_d:
+                first, second = (a, b) if where_of[a] <= where_of[b] else (b, a)
+                c.err("S0014", (*where_of[second], "s_m") if where_of[second][0] == "vehicles"
+                      else where_of[second],
+                      f"`{vehicles[second].name}` overlaps `{vehicles[first].name}` at the start "
+                      f"(s = {vehicles[second].s_m:g} m and {vehicles[first].s_m:g} m, lane "
+                      f"offsets {vehicles[second].d_m:g} and {vehicles[first].d_m:g} m)")
+
+
+def check_against_spec(c: _Checker, vehicles: list[VehicleSpec], where_of: list[Path],
+                       roles: tuple[str, ...] | None,
+                       role_params: dict[str, tuple[str, ...]] | None) -> None:
+    if roles is None:
+        return
+    for i, v in enumerate(vehicles):
+        at = where_of[i]
+        if v.role not in roles:
+            c.err("S0013", (*at, "role") if at[0] == "vehicles" else at,
+                  f"role `{v.role}` is not defined by the spec (its roles: {', '.join(roles)})")
+            continue
+        known = (role_params or {}).get(v.role, ())
+        for p in v.params:
+            if p not in known:
+                c.err("S0016", (*at, "params", p) if at[0] == "vehicles" else at,
+                      f"`{p}` is not a parameter of role {v.role}'s automaton"
+                      + (f" (its parameters: {', '.join(known)})" if known else " (it has none)"))

@@ -1,0 +1,195 @@
+"""The low-level layer's view of the world: V2V beacons and a forward range
+sensor, feeding the distance functions ``dist_x``, ``dist_y`` and ``speed``.
+
+* **Beacons** (the paper: "each vehicle broadcasting out its current
+  position at every simulation step"): every ``beacon_period_s`` each vehicle
+  sends its Frenet position, speed, acceleration and whether it leads a
+  platoon.  A receiver reads a sender's last beacon if the two were within
+  ``radio_range_m`` (along the road) when it was sent, and extrapolates it to
+  the present at the beaconed speed.  A beacon is lost with probability
+  ``beacon_loss`` (seeded).  The medium is modelled here as arrays — one
+  table of last beacons per sender — so its cost grows with the fleet, not
+  with its square.  Beacons are not π messages: their bus load is reported
+  separately from the CAN buses' (``beacon_load`` in the summary).
+* **Forward range sensor** (the paper's forward-facing laser): the gap to the
+  nearest vehicle ahead whose body overlaps the own laterally, within
+  ``laser_range_m``, exact and current.  It looks at the next
+  :data:`LASER_CANDIDATES` vehicles in road order.
+
+``dist_x(L)`` (own front to L's rear, along the road) uses the laser when it
+sees L, else L's beacon; ``dist_y(L)`` is the own offset from the centre of
+L's lane; a vehicle not heard from reads NaN, which makes every guard false.
+"""
+
+from __future__ import annotations
+
+from typing import Callable
+
+import numpy as np
+from numpy.typing import NDArray
+
+from picc.runtime.values import Vid
+from picc.sim.road import Road
+
+Array = NDArray[np.float64]
+LASER_CANDIDATES = 4
+NAN = float("nan")
+
+
+class Sensing:
+    """Beacons and laser readings for all vehicles, refreshed by the loop."""
+
+    def __init__(self, road: Road, front_m: Array, rear_m: Array, width_m: Array,
+                 groups: NDArray[np.int64], addresses: NDArray[np.int64],
+                 radio_range_m: float, laser_range_m: float, beacon_loss: float,
+                 rng: np.random.Generator) -> None:
+        n = len(front_m)
+        self.road = road
+        self.front = front_m
+        self.rear = rear_m
+        self.width = width_m
+        self.groups = groups
+        self.radio = radio_range_m
+        self.laser_range = laser_range_m
+        self.loss = beacon_loss
+        self.rng = rng
+        self.index: dict[tuple[int, int], int] = {
+            (int(g), int(a)): i for i, (g, a) in enumerate(zip(groups, addresses))}
+        # last beacon of each sender
+        self.b_s = np.full(n, np.nan)
+        self.b_d = np.full(n, np.nan)
+        self.b_v = np.full(n, np.nan)
+        self.b_a = np.full(n, np.nan)
+        self.b_t = np.full(n, -np.inf)
+        self.b_leader = np.zeros(n, dtype=bool)
+        self.beacons_sent = 0
+        # present truth, refreshed each period
+        self.t = 0.0
+        self.s = np.zeros(n)
+        self.d = np.zeros(n)
+        self.v = np.zeros(n)
+        self.laser_hit = np.full(n, -1, dtype=np.int64)
+        self.laser_gap = np.full(n, np.nan)
+
+    # ----------------------------------------------------------- refreshing
+    def update(self, t: float, s: Array, d: Array, v: Array) -> None:
+        """The vehicles' present positions [m] and speeds [m/s] (own odometry)."""
+        self.t, self.s, self.d, self.v = t, s, d, v
+
+    def beacon(self, t: float, s: Array, d: Array, v: Array, a: Array,
+               leader: NDArray[np.bool_]) -> None:
+        """Every vehicle beacons now; lost beacons keep the previous one."""
+        sent = np.ones(len(s), dtype=bool)
+        if self.loss > 0.0:
+            sent = self.rng.random(len(s)) >= self.loss
+        self.b_s = np.where(sent, s, self.b_s)
+        self.b_d = np.where(sent, d, self.b_d)
+        self.b_v = np.where(sent, v, self.b_v)
+        self.b_a = np.where(sent, a, self.b_a)
+        self.b_t = np.where(sent, t, self.b_t)
+        self.b_leader = np.where(sent, leader, self.b_leader)
+        self.beacons_sent += int(sent.sum())
+
+    def scan(self) -> None:
+        """The forward range sensor of every vehicle."""
+        s, d = self.s, self.d
+        n = len(s)
+        order = np.argsort(s, kind="stable")
+        rank = np.empty(n, dtype=np.int64)
+        rank[order] = np.arange(n)
+        hit = np.full(n, -1, dtype=np.int64)
+        gap = np.full(n, np.nan)
+        for k in range(1, LASER_CANDIDATES + 1):
+            r = rank + k
+            ok = r < n
+            j = order[np.minimum(r, n - 1)]
+            g = (s[j] - self.rear[j]) - (s + self.front)
+            lateral = np.abs(d[j] - d) < 0.5 * (self.width + self.width[j])
+            new = ok & (hit < 0) & lateral & (g <= self.laser_range)
+            hit = np.where(new, j, hit)
+            gap = np.where(new, g, gap)
+        self.laser_hit, self.laser_gap = hit, gap
+
+    # ------------------------------------------------------------- reading
+    def lookup(self, i: int, vid: object) -> int:
+        """The index of the vehicle ``vid`` names in ``i``'s group, or −1."""
+        if not isinstance(vid, Vid):
+            return -1
+        return self.index.get((int(self.groups[i]), vid.addr), -1)
+
+    def heard(self, i: int, j: int) -> bool:
+        """Has ``i`` a beacon from ``j`` (sent within radio range)?"""
+        return (j != i and np.isfinite(self.b_t[j])
+                and abs(self.b_s[j] - self.s[i]) <= self.radio)
+
+    def target_state(self, i: int, j: int) -> tuple[float, float, float, float]:
+        """(gap [m], speed [m/s], accel [m/s²], d [m]) of ``j`` as ``i`` senses it."""
+        if j < 0:
+            return NAN, NAN, NAN, NAN
+        if self.laser_hit[i] == j:
+            return (float(self.laser_gap[i]), float(self.b_v[j]) if np.isfinite(self.b_v[j])
+                    else float(self.v[j]), float(np.nan_to_num(self.b_a[j])), float(self.d[j]))
+        if not self.heard(i, j):
+            return NAN, NAN, NAN, NAN
+        age = self.t - self.b_t[j]
+        s_j = self.b_s[j] + self.b_v[j] * age
+        gap = (s_j - self.rear[j]) - (self.s[i] + self.front[i])
+        return float(gap), float(self.b_v[j]), float(self.b_a[j]), float(self.b_d[j])
+
+    def dist_x(self, i: int, vid: object) -> float:
+        return self.target_state(i, self.lookup(i, vid))[0]
+
+    def dist_y(self, i: int, vid: object) -> float:
+        d_j = self.target_state(i, self.lookup(i, vid))[3]
+        if not np.isfinite(d_j):
+            return NAN
+        centre = float(self.road.lane_centre(int(self.road.lane_of(np.array([d_j]))[0])))
+        return float(self.d[i]) - centre
+
+
+class VehicleObservations:
+    """What one vehicle's guards read (``picc.runtime.ir.Observations``)."""
+
+    __slots__ = ("i", "sensing", "_table")
+
+    def __init__(self, sensing: Sensing, i: int) -> None:
+        self.sensing = sensing
+        self.i = i
+        self._table: dict[str, Callable[..., float]] = {
+            "dist_x": lambda vid: sensing.dist_x(i, vid),
+            "dist_y": lambda vid: sensing.dist_y(i, vid),
+            "speed": lambda: float(sensing.v[i]),
+        }
+
+    def observe(self, name: str, *args: object) -> float:
+        fn = self._table.get(name)
+        if fn is None:
+            raise KeyError(f"the simulator has no observable {name!r}")
+        return fn(*args)
+
+
+def targets(sen: Sensing, i_all: NDArray[np.int64], tgt: NDArray[np.int64]) -> tuple[Array, Array, Array, Array]:
+    """Vectorised :meth:`Sensing.target_state` for vehicles ``i_all`` towards ``tgt``
+    (−1: none): (gap, speed, accel, d) arrays, NaN where not sensed."""
+    n = len(tgt)
+    gap = np.full(n, np.nan)
+    vt = np.full(n, np.nan)
+    at = np.full(n, np.nan)
+    dt_ = np.full(n, np.nan)
+    has = tgt >= 0
+    if not has.any():
+        return gap, vt, at, dt_
+    i = i_all[has]
+    j = tgt[has]
+    heard = (j != i) & np.isfinite(sen.b_t[j]) & (np.abs(sen.b_s[j] - sen.s[i]) <= sen.radio)
+    age = sen.t - sen.b_t[j]
+    s_j = sen.b_s[j] + sen.b_v[j] * age
+    g = (s_j - sen.rear[j]) - (sen.s[i] + sen.front[i])
+    laser = sen.laser_hit[i] == j
+    g = np.where(laser, sen.laser_gap[i], np.where(heard, g, np.nan))
+    ok = laser | heard
+    gap[has] = g
+    vt[has] = np.where(ok, sen.b_v[j], np.nan)
+    at[has] = np.where(ok, np.nan_to_num(sen.b_a[j]), np.nan)
+    dt_[has] = np.where(ok, sen.b_d[j], np.nan)
+    return gap, vt, at, dt_
