@@ -412,3 +412,19 @@ def check_addresses(addresses: list[int], diags: Diagnostics, span: Span | None 
                     "share identifiers", where)
         ok = False
     return ok
+
+
+def describe(catalogue: Catalogue) -> str:
+    """The catalogue as a plain-text table (golden files, ``docs/can.md``)."""
+    lines = [f"# message catalogue, spec {catalogue.spec_hash[:16]}",
+             "# name               base id     prio PF   bus      bytes cycle  fields"]
+    for m in catalogue.messages:
+        cycle = f"{m.cycle_time_ms}ms" if m.cycle_time_ms else "event"
+        lines.append(f"{m.name:<20} {m.base_id:#010x}  {m.priority}   {m.pf:#04x} {m.bus:<8} "
+                     f"{m.length:>3}{' FD' if m.fd else '   '} {cycle:<6} "
+                     + " ".join(f"{f.name}@{f.start}:{f.length}{'s' if f.signed else ''}"
+                                for f in m.fields))
+    for title, names in (("modes", catalogue.modes), ("roles", catalogue.roles),
+                         ("commands", catalogue.commands), ("services", catalogue.services)):
+        lines.append(f"# {title}: {', '.join(names) if names else '-'}")
+    return "\n".join(lines) + "\n"

@@ -63,7 +63,7 @@ def build_database(catalogue: Catalogue) -> Database:
 
 def render_dbc(catalogue: Catalogue, spec_stem: str) -> str:
     """The DBC text (deterministic: catalogue order, no timestamps)."""
-    text = build_database(catalogue).as_dbc_string()
+    text = build_database(catalogue).as_dbc_string().replace("\r\n", "\n")
     return text if text.endswith("\n") else text + "\n"
 
 

@@ -157,7 +157,17 @@ def worst_case_bits(n: int, extended: bool = True) -> int:
     return g + 8 * n + 13 + (g + 8 * n - 1) // 4
 
 
-def arbitration_winner(ids: list[int]) -> int:
-    """The index of the frame that wins arbitration: the lowest identifier
-    (for equal IDs, the first queued; two senders must never share an ID)."""
-    return min(range(len(ids)), key=lambda i: (ids[i], i))
+def arbitration_key(can_id: int, extended: bool) -> tuple[int, int, int]:
+    """What arbitration compares, most significant first: the 11-bit base ID,
+    then RTR (dominant, standard frame) against SRR (recessive, extended), then
+    the 18-bit extension.  The lowest key wins; for 29-bit frames alone it is
+    the order of the identifiers."""
+    if extended:
+        return (can_id >> 18, 1, can_id & 0x3FFFF)
+    return (can_id, 0, 0)
+
+
+def arbitration_winner(frames: list[tuple[int, bool]]) -> int:
+    """The index of the ``(can_id, extended)`` frame that wins arbitration
+    (for equal keys, the first queued; two senders must never share an ID)."""
+    return min(range(len(frames)), key=lambda i: (arbitration_key(*frames[i]), i))

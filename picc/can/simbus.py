@@ -43,7 +43,7 @@ from typing import Any, Callable, Iterable
 import can
 
 from picc.can.endpoint import CanEndpoint, Reliability
-from picc.can.frames import frame_bits, frame_time_s
+from picc.can.frames import arbitration_key, frame_bits, frame_time_s
 
 Position = Callable[[int], "float | tuple[float, float]"]
 
@@ -148,7 +148,7 @@ class SimBus:
         self.now = 0.0
         self._rng = random.Random(seed)
         self._nodes: list[SimNode] = []
-        self._queue: list[tuple[float, int, int, SimNode, can.Message]] = []   # ready, order
+        self._queue: list[tuple[float, int, tuple[int, int, int], SimNode, can.Message]] = []
         self._deliveries: list[tuple[float, int, SimNode, can.Message]] = []
         self._order = 0
         self._free_at = 0.0
@@ -188,7 +188,8 @@ class SimBus:
     def _enqueue(self, node: SimNode, msg: can.Message) -> None:
         t = max(self.now, msg.timestamp or 0.0)
         self._order += 1
-        heapq.heappush(self._queue, (t, self._order, msg.arbitration_id, node, copy.copy(msg)))
+        key = arbitration_key(msg.arbitration_id, msg.is_extended_id)
+        heapq.heappush(self._queue, (t, self._order, key, node, copy.copy(msg)))
 
     # ------------------------------------------------------------ time
     def advance(self, until: float) -> None:
@@ -215,8 +216,10 @@ class SimBus:
             node._rx.append(msg)
         self.now = max(self.now, until)
 
-    def _transmit(self, start: float, entry: tuple[float, int, int, SimNode, can.Message]) -> None:
-        ready_t, _, can_id, sender, msg = entry
+    def _transmit(self, start: float,
+                  entry: tuple[float, int, tuple[int, int, int], SimNode, can.Message]) -> None:
+        ready_t, _, _, sender, msg = entry
+        can_id = msg.arbitration_id
         data = bytes(msg.data)
         bits = frame_bits(can_id, data, msg.is_extended_id, msg.is_fd, msg.bitrate_switch)
         dur = frame_time_s(bits, self.bitrate, self.data_bitrate if msg.bitrate_switch else None)
