@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from picc.runtime import LawCall, MemoryTransport, StaticObservations, Vehicle, Vid
+from picc.runtime import Broadcast, LawCall, MemoryTransport, StaticObservations, Vehicle, Vid
 from picc.runtime.ir import (
     Bcast,
     BRecv,
@@ -473,3 +473,39 @@ def test_trace_off_gives_no_events_and_same_outputs():
 def test_unknown_role_and_parametric_entry_are_errors():
     with pytest.raises(ValueError, match="no behavior 'Nobody'"):
         vehicle(platoon(), "Nobody")
+
+
+def test_offer_the_transport_gives_up_on_is_counted_and_the_sender_waits():
+    b = Asm("B")          # r(x) . 'x<True> . 'sent
+    b.define("B", [], ["x"], 2)
+    b.op(BRecv((b.v("x"),), NEXT), 2)
+    b.op(Send(b.v("x"), (Lit(True),), NEXT), 2)
+    b.op(Command("sent", (), NEXT), 2)
+    b.op(End(), 2)
+    net = MemoryTransport()
+    vb = vehicle(program(b), "B", 2, net)
+    gone = net.endpoint(9)
+    gone.send(Broadcast(9, (Chan(9, 1),)), 0.0)
+    del net.endpoints[9]                  # the vehicle left: offers to it fail
+    run([vb], 4)
+    assert vb.stats.offers == 1 and vb.stats.undeliverable == 1
+    assert [t.state.name for t in vb.threads] == ["B.1"]
+
+
+def test_runaway_replication_is_stopped(monkeypatch):
+    """(new c)(!c(x) . 'c<x> || 'c<True>) feeds itself within one period."""
+    from picc.runtime import engine
+    monkeypatch.setattr(engine, "MAX_THREADS", 500)
+    a = Asm("P")
+    a.define("P", [], ["c", "x"], 1)
+    a.op(Fresh((a.v("c"),), NEXT), 1)
+    a.op(Fork((a.label("rep"), a.label("s"))), 1)
+    a.op(Replicate(a.label("g")), 1, label="rep")
+    a.op(Recv(a.v("c"), (a.v("x"),), NEXT), 1, label="g")
+    a.op(Send(a.v("c"), (a.v("x"),), NEXT), 1)
+    a.op(End(), 1)
+    a.op(Send(a.v("c"), (Lit(True),), NEXT), 1, label="s")
+    a.op(End(), 1)
+    v = vehicle(program(a), "P")
+    with pytest.raises(RuntimeError, match="more than 500 threads"):
+        v.step(0.1, OBS)
