@@ -20,6 +20,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+from picc.check.automata import declared_automata
 from picc.check.guards import guard_text
 from picc.check.model import Program
 from picc.syntax import ast
@@ -230,10 +231,11 @@ def behavior_dot(prog: Program, b: ast.Behavior) -> str:
 
 
 def graphs(prog: Program) -> dict[str, str]:
-    """File name -> DOT text, for every automaton and behavior of the main file."""
+    """File name -> DOT text, for every automaton and behavior of the spec and
+    the files it imports."""
     files: dict[str, str] = {}
-    for a in prog.spec.automata:
+    for a in declared_automata(prog):
         files.setdefault(f"{a.name.text}.automaton.dot", automaton_dot(prog, a))
-    for b in prog.spec.behaviors:
+    for b in prog.behaviors.values():
         files.setdefault(f"{b.name.text}.behavior.dot", behavior_dot(prog, b))
     return dict(sorted(files.items()))

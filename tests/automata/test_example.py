@@ -158,3 +158,22 @@ def test_docs_list_every_code() -> None:
     listed = set(re.findall(r"^\| ([EW]0[23][0-9]{2}) \|", docs, re.MULTILINE))
     pinned = {c for case in CASES for c, _, _ in expected(case) if c[1:3] in ("02", "03")}
     assert listed == pinned
+
+
+def test_automata_in_an_imported_file(tmp_path: Path, capsys) -> None:
+    """The automata may live in a file of their own, imported by the spec."""
+    text = _example()
+    head, tail = text.split("# ---------------------------------------------------------------- automata")
+    automata, roles = tail.split("# ------------------------------------------------------------------- roles")
+    (tmp_path / "automata.pi").write_text(automata, encoding="utf-8")
+    main_pi = tmp_path / "main.pi"
+    main_pi.write_text('import "automata.pi"\n' + head + roles, encoding="utf-8")
+    assert main(["check", "--explain-roles", str(main_pi)]) == 0
+    assert "Inputs: align_start, merge_done; Outputs: align_done" in capsys.readouterr().out
+    assert main(["graph", str(main_pi), "-o", str(tmp_path / "g")]) == 0
+    assert (tmp_path / "g" / "JoinerHA.automaton.dot").is_file()
+    (tmp_path / "automata.pi").write_text(automata.replace("-> Follow\n", "-> Folow\n"),
+                                          encoding="utf-8")
+    result = check_file(str(main_pi))
+    assert [(d.code, d.span.path) for d in result.diags] == [
+        ("E0205", str(tmp_path / "automata.pi"))]
