@@ -555,10 +555,14 @@ def parse(text: str, path: str, diags: Diagnostics) -> ast.Spec:
         parser, builder = _lark()
         builder.path = path
         try:
-            return _parse_locked(parser, builder, text, path, diags)
+            spec = _parse_locked(parser, builder, text, path, diags)
         finally:
             builder.depth = {}
             builder.problems = []
+    if not spec.items and not _COMMENT.sub("", text).strip():
+        diags.error("E0011", "the file is empty: a spec declares at least one behavior, "
+                    "interface, automaton, role or import", Span(path, 1, 1, 1, 1))
+    return spec
 
 
 # Every attempt re-parses the whole text; stop once this many characters have
