@@ -195,10 +195,10 @@ class CanEndpoint:
         rel = self.reliability
         fl = out.inflight
         if fl is not None:
-            if now - fl.last < fl.rto:
-                return
             if now - fl.first >= rel.give_up_s:
                 self._kill(out)
+                return
+            if now - fl.last < fl.rto:
                 return
             fl.last = now
             fl.attempts += 1

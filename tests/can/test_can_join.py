@@ -90,6 +90,9 @@ def test_join_over_simulated_bus_without_loss() -> None:
 def test_join_over_simulated_bus_with_30_percent_loss() -> None:
     for seed in (1, 2, 3):
         join, bus = _simbus_join(0.30, seed)
+        # the premise: the joiner's one broadcast got through (it is not
+        # acknowledged -- a spec that must survive its loss repeats it)
+        assert any(isinstance(m, Broadcast) for m in join.eps[2].delivered)
         assert join.done, f"seed {seed}: the join did not complete"
         _check_streams(join)
         st = bus.stats()

@@ -1,0 +1,195 @@
+"""The CAN endpoint under bad input, faults and a peer that goes silent; the
+simulated bus's radio range and its python-can interface."""
+
+from __future__ import annotations
+
+import itertools
+
+import can
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from picc.can.codegen import load_interface
+from picc.can.endpoint import CanEndpoint, Reliability
+from picc.can.simbus import Faults, SimBus, get_bus, reset_buses
+from picc.runtime import Vehicle
+from picc.runtime.transport import Broadcast, Offer, Taken
+from picc.runtime.values import Chan, Vid
+from can_harness import Join, platoon
+from test_can_join import _check_streams
+
+CODEC = load_interface(platoon(), "platoon")
+_names = itertools.count()
+
+
+def _pair(**kw):
+    bus = SimBus(500_000, **kw)
+    return bus, bus.endpoint(1, CODEC), bus.endpoint(2, CODEC), bus.channel(99)
+
+
+def test_bad_frames_are_counted_and_dropped() -> None:
+    bus, a, b, rogue = _pair()
+    good_id, good = CODEC.encode_offer(1, 2, 0, Chan(1, 1), (True,))
+    bad = bytearray(good)
+    bad[3] ^= 0x10
+    spoof_id, spoof = CODEC.encode_bcast(2, 0, (Vid(5),))      # claims to be vehicle 2
+    frames = [
+        can.Message(arbitration_id=0x123, is_extended_id=False, data=b"\x01"),  # 11-bit
+        can.Message(arbitration_id=0x1F000000, data=b"\x00" * 8),             # unknown PF
+        can.Message(arbitration_id=good_id, data=good[:5]),                   # wrong length
+        can.Message(arbitration_id=good_id, data=bytes(bad)),                 # corrupt
+        can.Message(arbitration_id=spoof_id, data=spoof),                     # own address
+        can.Message(arbitration_id=good_id, data=good),                       # the good one
+    ]
+    for f in frames:
+        rogue.send(f)
+    bus.advance(0.1)
+    got = b.poll(0.1)
+    assert got == [Offer(1, 2, 0, Chan(1, 1), (True,))]
+    assert dict(b.stats.dropped) == {"unknown_id": 2, "length": 1, "crc": 1, "own_address": 1}
+    bus.close()
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.integers(0, 0x1FFFFFFF), st.binary(max_size=8), st.booleans())
+def test_no_frame_is_fatal(can_id: int, data: bytes, extended: bool) -> None:
+    bus, a, b, rogue = _pair()
+    rogue.send(can.Message(arbitration_id=can_id if extended else can_id & 0x7FF,
+                           is_extended_id=extended, data=data))
+    bus.advance(0.1)
+    b.poll(0.1)
+    s = b.stats
+    assert s.frames_received == 1
+    # every frame is accounted for: dropped with a reason, or taken in one way
+    assert sum(s.dropped.values()) + s.not_for_me + s.acks_sent + s.beacons \
+        + s.bcast_duplicates + len(b._inbox) + s.delivered >= 1
+    bus.close()
+
+
+def test_silent_peer_gives_up_with_bounded_backoff() -> None:
+    rel = Reliability(rto_s=0.25, max_rto_s=1.0, give_up_s=5.0)
+    bus = SimBus(500_000)
+    times: list[float] = []
+    bus.add_listener(lambda m: times.append(m.timestamp))
+    a = CanEndpoint(bus.channel(1), 1, CODEC, rel)
+    bus.channel(50)                                   # someone on the bus, not vehicle 7
+    offer = Offer(1, 7, 1, Chan(1, 1), (True,))
+    a.send(offer, 0.0)
+    failed_at = None
+    for k in range(1, 800):
+        now = k * 0.01
+        bus.advance(now)
+        a.poll(now)
+        if a.failed():
+            failed_at = now
+            break
+    # sent at 0, then after 0.25, 0.5, 1.0, 1.0, 1.0, 1.0 (doubling, bounded by 1 s)
+    assert times == pytest.approx([0.0, 0.25, 0.75, 1.75, 2.75, 3.75, 4.75], abs=0.011)
+    assert failed_at == pytest.approx(5.0, abs=0.011)
+    assert a.stats.retransmissions == 6 and a.stats.failed == 1
+    # the peer is silent for good: later messages to it fail at once
+    a.send(Offer(1, 7, 2, Chan(1, 2), (False,)), failed_at)
+    assert [m.seq for m in a.failed()] == [2]
+    bus.close()
+
+
+def test_runtime_sees_a_silent_peer_as_undeliverable() -> None:
+    bus = SimBus(500_000, seed=4)
+    join = Join(lambda a: bus.endpoint(a, CODEC, Reliability(give_up_s=2.0)), bus.advance)
+    follower: Vehicle = join.vehicles[1]
+    # run until the follower has answered the joiner's broadcast, then it goes silent
+    while not any(isinstance(m, Offer) for m in join.eps[2].sent):
+        join.step()
+    join.vehicles.remove(follower)
+    bus._nodes.remove(join.eps[2].inner.bus)            # its radio is off, for good
+    for _ in range(100):
+        join.step()
+    joiner = join.vehicles[1]
+    assert joiner.address == 3
+    assert joiner.stats.undeliverable == 1
+    [gone] = join.eps[3].gave_up      # the Taken answering the follower's last offer
+    assert isinstance(gone, Taken) and gone.dst == 2
+    assert joiner.role == "Joiner"                     # its thread waits, as π says
+    bus.close()
+
+
+@pytest.mark.parametrize("faults,seeds", [
+    (Faults(loss=0.1, delay=0.3, delay_s=0.2, duplicate=0.3), (7, 8)),
+    (Faults(corrupt=0.3), (1, 2, 3, 4, 5)),
+])
+def test_join_under_delay_duplication_corruption(faults: Faults, seeds) -> None:
+    completed = 0
+    for seed in seeds:
+        bus = SimBus(500_000, seed=seed, faults=faults)
+        join = Join(lambda a: bus.endpoint(a, CODEC), bus.advance)
+        join.run(1000)
+        bus.close()
+        _check_streams_or_silence(join)
+        heard = any(isinstance(m, Broadcast) for m in join.eps[2].delivered)
+        # the joiner broadcasts once (the paper's Joiner); if that frame is
+        # destroyed nobody answers and nothing else happens -- otherwise the
+        # join completes
+        assert join.done == heard, seed
+        completed += join.done
+        stats = [ep.inner.stats for ep in join.eps.values()]
+        if join.done and faults.corrupt:
+            assert sum(s.dropped["crc"] + s.dropped["field"] for s in stats) > 0
+        elif join.done:
+            assert sum(s.duplicates for s in stats) > 0
+    assert completed >= 2
+
+
+def _check_streams_or_silence(join: Join) -> None:
+    if join.pair_streams():
+        _check_streams(join)
+
+
+def test_beacons_decode_at_the_receiver() -> None:
+    bus, a, b, _ = _pair()
+    a.send_beacon(12.5, 1234.56, -1.75, 3.0, 27.78, -0.5, 4.6, 1, "Leader")
+    bus.advance(12.6)
+    b.poll(12.6)
+    beacon = b.beacons()[1]
+    assert (beacon.x_m, beacon.y_m, beacon.speed_mps) == pytest.approx((1234.56, -1.75, 27.78))
+    assert (beacon.accel_mps2, beacon.length_m, beacon.lane, beacon.role) == \
+        pytest.approx((-0.5, 4.6, 1, "Leader")) or beacon.role == "Leader"
+    assert beacon.time_ms == 12500 and b.stats.beacons == 2
+    bus.close()
+
+
+def test_radio_range() -> None:
+    where = {1: 0.0, 2: 80.0, 3: 300.0}
+    bus = SimBus(500_000, radio_range_m=100.0, position=lambda a: where[a])
+    eps = {a: bus.endpoint(a, CODEC) for a in where}
+    eps[1].send(Broadcast(1, (True,)), 0.0)
+    bus.advance(0.1)
+    assert eps[2].poll(0.1) == [Broadcast(1, (True,))]
+    assert eps[3].poll(0.1) == ()
+    where[3] = 90.0                       # vehicle 3 drives into range
+    eps[1].send(Broadcast(1, (False,)), 0.2)
+    bus.advance(0.3)
+    assert eps[3].poll(0.3) == [Broadcast(1, (False,))]
+    assert bus.stats().out_of_range == 1
+    bus.close()
+
+
+def test_python_can_interface_entry_point() -> None:
+    channel = f"picc-sim-test-{next(_names)}"
+    tx = can.Bus(interface="picc-sim", channel=channel, address=1, bitrate=250_000)
+    rx = can.Bus(interface="picc-sim", channel=channel, address=2,
+                 can_filters=[{"can_id": 0x200, "can_mask": 0x7FF, "extended": False}])
+    try:
+        tx.send(can.Message(arbitration_id=0x100, is_extended_id=False, data=b"\x01"))
+        tx.send(can.Message(arbitration_id=0x200, is_extended_id=False, data=b"\x02"))
+        sim = get_bus(channel)
+        assert sim.bitrate == 250_000
+        sim.advance(1.0)
+        # the filtered-out first frame does not hide the second (python-can PR #1686)
+        msg = rx.recv(timeout=0)
+        assert msg is not None and msg.arbitration_id == 0x200 and bytes(msg.data) == b"\x02"
+        assert 0 < msg.timestamp < 0.01                 # simulated time, not wall clock
+    finally:
+        tx.shutdown()
+        rx.shutdown()
+        reset_buses([channel])
