@@ -99,10 +99,13 @@ def test_fifty_megabytes_is_refused_by_size(tmp_path: Path, capsys: pytest.Captu
 
 def test_unreadable_file(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     import os
-    if os.geteuid() == 0:
-        pytest.skip("root can read any file")
-    path = _write(tmp_path, "locked.pi", "behavior A { A = 0 }")
-    path.chmod(0)
+    if os.geteuid() != 0:
+        path = _write(tmp_path, "locked.pi", "behavior A { A = 0 }")
+        path.chmod(0)
+    elif Path("/proc/self/mem").exists():
+        path = Path("/proc/self/mem")     # root reads any file, but this one fails with EIO
+    else:
+        pytest.skip("no way to make an unreadable file here")
     rc, text = _check(path, capsys)
     assert rc == 1 and "error[F0003]" in text
 

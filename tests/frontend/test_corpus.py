@@ -54,7 +54,7 @@ def test_every_front_end_code_has_a_bad_case() -> None:
 def _file_cases() -> set[str]:
     """File errors are exercised by tests/frontend/test_bad_input.py, not the corpus."""
     text = (Path(__file__).parent / "test_bad_input.py").read_text()
-    return set(re.findall(r"\"(F000\d)\"", text))
+    return set(re.findall(r"(?:error\[|\")(F000\d)[\]\"]", text))
 
 
 def test_every_front_end_code_is_documented() -> None:
