@@ -5,7 +5,10 @@ number of runnable threads).
     .venv/bin/python bench/bench_runtime.py [--quick]
 
 Prints medians over repeated runs, with trace on (the default a generated
-controller runs with) and off, and ratios to the Follower idle loop.
+controller runs with) and off, and ratios to the Follower idle loop.  Times
+are the process's CPU time (``time.process_time``), so that other work on a
+shared machine does not count (the join is timed step by step, the other
+cases over runs of many periods).
 """
 
 from __future__ import annotations
@@ -36,11 +39,11 @@ def per_period(v: Vehicle, periods: int = PERIODS) -> float:
     t = [0.0]
 
     def once() -> float:
-        start = time.perf_counter()
+        start = time.process_time()
         for _ in range(periods):
             t[0] += 0.1
             v.step(t[0], obs)
-        return (time.perf_counter() - start) / periods * 1e6
+        return (time.process_time() - start) / periods * 1e6
 
     once()                     # warm up (and leave the start-up periods behind)
     return statistics.median(once() for _ in range(REPEAT))
@@ -68,9 +71,9 @@ def during_join(trace: bool) -> tuple[float, float, int]:
             s.cue()
             now = k * 0.1
             for v in s.vehicles:
-                start = time.perf_counter()
+                start = time.process_time()
                 out = v.step(now, s.obs[v.address])
-                dt = (time.perf_counter() - start) * 1e6
+                dt = (time.process_time() - start) * 1e6
                 for r in out.requests:
                     v.answer(r.token, (r.args[0] == Vid(2),))
                 if v is f:
@@ -112,8 +115,6 @@ def replicated(n: int, ticking: bool, trace: bool) -> float:
 
 def main() -> None:
     rows: list[tuple[str, float, float]] = []
-    for trace in (True, False):
-        pass
     lead = (idle("Leader", True), idle("Leader", False))
     foll = (idle("Follower", True), idle("Follower", False))
     rows.append(("Leader idle", *lead))

@@ -116,7 +116,7 @@ _Reg = tuple[Thread, int, tuple[State, ...], int, int]
 class _Def:
     """A definition resolved for calls: where it starts and how big its frame is."""
 
-    __slots__ = ("behavior", "entry", "nparams", "nslots", "states")
+    __slots__ = ("behavior", "blank", "entry", "nparams", "nslots", "states")
 
     def __init__(self, table: BehaviorTable, name: str) -> None:
         info = table.definitions[name]
@@ -125,6 +125,7 @@ class _Def:
         self.entry = info.entry
         self.nslots = len(info.slots)
         self.nparams = len(info.params)
+        self.blank: list[Value | None] = [None] * self.nslots
 
     def frame(self, args: tuple[Value | None, ...]) -> list[Value | None]:
         frame: list[Value | None] = list(args)
@@ -398,10 +399,7 @@ class Vehicle:
         run = self._run_thread
         while progress:
             progress = False
-            i = 0
-            while i < len(threads):
-                t = threads[i]
-                i += 1
+            for t in threads:           # sees the threads appended while it runs
                 if t.status == READY:
                     run(t)
                     progress = True
@@ -429,7 +427,10 @@ class Vehicle:
             elif tp is Call:
                 assert isinstance(op, Call)
                 d = self._defs[op.target]
-                t.frame = d.frame(_vals(op.args, frame) if op.args else ())
+                if op.args:
+                    t.frame = d.frame(_vals(op.args, frame))
+                else:
+                    t.frame = d.blank.copy()
                 t.pc = d.entry
                 t.status = YIELDED
                 self._yielded.append(t)
@@ -863,6 +864,8 @@ class Vehicle:
     # ------------------------------------------------------------ 3. automaton
     def _step_automaton(self, obs: Observations, now: float) -> tuple[str, tuple[str, ...]]:
         aut = self._aut
+        if not self._sig_to and aut.mode is not None and not aut.mode.transitions:
+            return aut.name, ()             # nothing can happen (the Leader's Drive)
         fired, change, dropped, ignored = aut.step(self._sig_to, obs, self.leader, now)
         if dropped:
             self.stats.dropped_signals += dropped

@@ -61,9 +61,10 @@ class ModeChange:
     reason: str
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(frozen=True)
 class StepOutput:
-    """Everything a vehicle hands out in one control period."""
+    """Everything a vehicle hands out in one control period (no ``__slots__``,
+    so that :func:`make_output` can fill it fast)."""
 
     time: float
     role: str
@@ -79,7 +80,7 @@ class StepOutput:
     events: tuple[Event, ...]
 
 
-_SETTERS = tuple(getattr(StepOutput, f.name).__set__ for f in fields(StepOutput))
+_new = object.__new__
 
 
 def make_output(time: float, role: str, automaton: str, mode: str, longitudinal: LawCall,
@@ -87,22 +88,16 @@ def make_output(time: float, role: str, automaton: str, mode: str, longitudinal:
                 requests: tuple[ServiceRequest, ...], signals_to_automaton: tuple[str, ...],
                 signals_from_automaton: tuple[str, ...], transitions: tuple[ModeChange, ...],
                 events: tuple[Event, ...]) -> StepOutput:
-    """``StepOutput(...)`` four times faster: the slots are filled directly
-    (a frozen dataclass's ``__init__`` goes through ``object.__setattr__``)."""
-    o = object.__new__(StepOutput)
-    s0, s1, s2, s3, s4, s5, s6, s7, s8, s9, s10, s11 = _SETTERS
-    s0(o, time)
-    s1(o, role)
-    s2(o, automaton)
-    s3(o, mode)
-    s4(o, longitudinal)
-    s5(o, lateral)
-    s6(o, commands)
-    s7(o, requests)
-    s8(o, signals_to_automaton)
-    s9(o, signals_from_automaton)
-    s10(o, transitions)
-    s11(o, events)
+    """``StepOutput(...)`` about three times faster: the instance's dict is
+    filled at once (a frozen dataclass's ``__init__`` goes through
+    ``object.__setattr__`` field by field).  The result is an ordinary, frozen
+    ``StepOutput``."""
+    o = _new(StepOutput)
+    o.__dict__.update(
+        time=time, role=role, automaton=automaton, mode=mode, longitudinal=longitudinal,
+        lateral=lateral, commands=commands, requests=requests,
+        signals_to_automaton=signals_to_automaton,
+        signals_from_automaton=signals_from_automaton, transitions=transitions, events=events)
     return o
 
 
