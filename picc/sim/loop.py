@@ -7,11 +7,12 @@ default) it does, in this order, what is due:
    bus delivered, runs its π-processes, steps its automaton, hands out its
    frames); service requests are answered by the join rule; then each CAN
    bus is advanced to the next control period;
-3. **laws** (``timing.law_period_s``, 20 ms; MPC at ``timing.mpc_period_s``):
-   each vehicle's mode names a law per axis, which the scenario binds to an
-   implementation; commands are computed and clipped to the car's limits;
-   the metrics are recorded;
-4. **plant**: one RK4 step of every vehicle at once.
+   then, in the same period, the **laws**: each vehicle's mode names a law
+   per axis, which the scenario binds to an implementation (MPC solves at
+   ``timing.mpc_period_s``, 100 ms, and holds its move between solves);
+   commands are computed from the sensors and clipped to the car's limits;
+   the metrics and the trace are recorded;
+3. **plant**: one RK4 step of every vehicle at once.
 
 Plant, controllers and loop stay apart: the plant is
 :mod:`picc.sim.plant`'s pure functions, the controllers are the generated
@@ -235,13 +236,12 @@ def run(sc: Scenario, ctl: Controllers, *, seed: int | None = None,
     # laws bound per vehicle
     def bound(axis: str, impl: str) -> NDArray[np.int64]:
         return np.array([i for i, v in enumerate(vs) if v.laws[axis] == impl], dtype=np.int64)
-    k_law = max(1, round(sc.law_period_s / sc.plant_dt_s))
     k_ctl = max(1, round(sc.control_period_s / sc.plant_dt_s))
     k_mpc = max(1, round(sc.mpc_period_s / sc.plant_dt_s))
     k_bcn = max(1, round(sc.beacon_period_s / sc.plant_dt_s))
     cruise_idx = bound("g_x", "cruise")
     cruise = Cruise(cruise_idx, [vs[i].profile for i in cruise_idx])
-    pid = PID(bound("f_x", "pid"), sc.law_period_s)
+    pid = PID(bound("f_x", "pid"), sc.control_period_s)
     mpc_idx = bound("f_x", "mpc")
     mpc = MPC(mpc_idx, P.accel_lag_s[mpc_idx], P.accel_max[mpc_idx], P.brake_max[mpc_idx],
               dt=sc.mpc_period_s)
@@ -289,18 +289,25 @@ def run(sc: Scenario, ctl: Controllers, *, seed: int | None = None,
     steps = int(round(duration / sc.plant_dt_s))
     dt = sc.plant_dt_s
     periods = 0
+    lazy_beacons = sc.beacon_loss == 0.0
     for k in range(steps + 1):
         t = k * dt
-        if k % k_law == 0 or k % k_ctl == 0 or k % k_bcn == 0:
+        control = k % k_ctl == 0
+        if k % k_bcn == 0:
+            # without loss only the last beacon before a control period is ever
+            # read, so the others are counted but not built
+            nxt = -(-k // k_ctl) * k_ctl
+            if not lazy_beacons or k + k_bcn > nxt:
+                s_b, d_b, _, _ = road.frenet(X[0], X[1])
+                sensing.beacon(t, s_b, d_b, X[plant.V], X[plant.A], is_leader)
+            else:
+                sensing.beacons_sent += n
+        if control:
+            periods += 1
             s_arr, d_arr, th_arr, k_arr = road.frenet(X[0], X[1])
             state["s"] = s_arr
             sensing.update(t, s_arr, d_arr, X[plant.V])
-        if k % k_bcn == 0:
-            sensing.beacon(t, s_arr, d_arr, X[plant.V], X[plant.A], is_leader)
-        if k % k_law == 0:
             sensing.scan()
-        if k % k_ctl == 0:
-            periods += 1
             for i in range(n):
                 out: StepOutput = controllers[i].step(t, observations[i])
                 _apply(i, out, lon_law, lat_law, lon_tgt, lat_tgt, law_names, sensing)
@@ -333,19 +340,13 @@ def run(sc: Scenario, ctl: Controllers, *, seed: int | None = None,
                     jr.peak_gap_m = max(jr.peak_gap_m, float(space))
             for bus in advance:
                 bus.advance(t + sc.control_period_s)
-            trace.add(t, x=X[0], y=X[1], s=s_arr, d=d_arr, v=X[plant.V], a=X[plant.A],
-                      a_cmd=a_cmd, gap=sensing.laser_gap, steer=X[plant.DELTA])
-            trace.mode.append(list(modes))
-            trace.role.append(list(roles))
-            trace.leader.append(list(leaders))
-            if progress is not None:
-                progress(t)
-        if k % k_law == 0:
+
+            # ---- laws, on what the sensors report
             gap, vt, at, _ = targets(sensing, all_idx, np.where(lon_law == 2, lon_tgt, -1))
             inp = LongInputs(t, X[plant.V], X[plant.A], gap, vt, at, d_x)
             a_cmd = np.zeros(n)
             if len(cruise_idx):
-                a_cmd[cruise_idx] = cruise.compute(inp)
+                a_cmd[cruise_idx] = np.where(lon_law[cruise_idx] == 1, cruise.compute(inp), 0.0)
             if len(pid.idx):
                 changed = lon_tgt[pid.idx] != prev_pid_tgt
                 if changed.any():
@@ -359,21 +360,25 @@ def run(sc: Scenario, ctl: Controllers, *, seed: int | None = None,
                                          vt, at, d_x)
                     mpc_out = mpc.compute(mpc_inp)
                 a_cmd[mpc_idx] = np.where(lon_law[mpc_idx] == 2, mpc_out, a_cmd[mpc_idx])
-            # g_x for vehicles whose g_x is not cruise never happens (scenario checks bind it)
-            a_cmd = np.where(lon_law == 0, 0.0, a_cmd)
-            a_cmd = np.where((lon_law == 1) & ~np.isin(all_idx, cruise_idx), 0.0, a_cmd)
             _, _, _, d_tgt = targets(sensing, all_idx, np.where(lat_law == 2, lat_tgt, -1))
             own = road.lane_centre(road.lane_of(d_arr))
-            ref = np.where(np.isfinite(d_tgt), road.lane_centre(road.lane_of(np.nan_to_num(d_tgt))),
-                           own)
+            ref = np.where(np.isfinite(d_tgt),
+                           road.lane_centre(road.lane_of(np.nan_to_num(d_tgt))), own)
             head_err = np.mod(X[plant.PSI] - th_arr + np.pi, 2 * np.pi) - np.pi
             lat_inp = LatInputs(X[plant.V], d_arr, head_err, k_arr, ref, P.wheelbase_m)
             steer = lateral.compute(lat_inp)
             a_t, d_t, saturated = plant.saturate(a_cmd, steer, P)
             follow_err = np.where(following & (lon_law == 2), gap - d_x, np.nan)
-            metrics.record(t, sc.law_period_s, s_arr, d_arr, X[0], X[1], X[plant.PSI],
+            metrics.record(t, sc.control_period_s, s_arr, d_arr, X[0], X[1], X[plant.PSI],
                            X[plant.V], X[plant.A], front, rear, width, sensing.laser_gap,
                            sensing.laser_hit, saturated, follow_err)
+            trace.add(t, x=X[0], y=X[1], s=s_arr, d=d_arr, v=X[plant.V], a=X[plant.A],
+                      a_cmd=a_cmd, gap=sensing.laser_gap, steer=X[plant.DELTA])
+            trace.mode.append(list(modes))
+            trace.role.append(list(roles))
+            trace.leader.append(list(leaders))
+            if progress is not None:
+                progress(t)
         if k < steps:
             X = integ.step(X, a_t, d_t, dt)
 

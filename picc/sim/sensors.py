@@ -79,9 +79,13 @@ class Sensing:
     def beacon(self, t: float, s: Array, d: Array, v: Array, a: Array,
                leader: NDArray[np.bool_]) -> None:
         """Every vehicle beacons now; lost beacons keep the previous one."""
-        sent = np.ones(len(s), dtype=bool)
-        if self.loss > 0.0:
-            sent = self.rng.random(len(s)) >= self.loss
+        if self.loss == 0.0:
+            self.b_s, self.b_d, self.b_v, self.b_a = s, d, v.copy(), a.copy()
+            self.b_t = np.full(len(s), t)
+            self.b_leader = leader.copy()
+            self.beacons_sent += len(s)
+            return
+        sent = self.rng.random(len(s)) >= self.loss
         self.b_s = np.where(sent, s, self.b_s)
         self.b_d = np.where(sent, d, self.b_d)
         self.b_v = np.where(sent, v, self.b_v)
