@@ -53,3 +53,18 @@ def test_an_address_attaches_once():
     net.endpoint(1)
     with pytest.raises(ValueError, match="already attached"):
         net.endpoint(1)
+
+
+def test_same_period_messages_arrive_by_sender_address_each_in_send_order():
+    net = MemoryTransport()
+    eps = {k: net.endpoint(k) for k in (1, 5, 3)}
+    m5a, m5b = Broadcast(5, (True,)), Broadcast(5, (False,))
+    m3 = Broadcast(3, ())
+    eps[5].send(m5a, 0.1)
+    eps[3].send(m3, 0.1)
+    eps[5].send(m5b, 0.1)
+    early = Broadcast(5, (Chan(5, 1),))
+    assert list(eps[1].poll(0.2)) == [m3, m5a, m5b]
+    eps[5].send(early, 0.2)
+    eps[3].send(m3, 0.3)
+    assert list(eps[1].poll(0.4)) == [early, m3]      # earlier periods first
