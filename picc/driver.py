@@ -159,7 +159,8 @@ def compile_file(path: str, *, package: str | None = None,
         return Compiled(checked, None, {})
     pkg = package or package_name(Path(path).stem)
     try:
-        files = generate(table, spec_text=text, spec_path=path, package=pkg, templates=templates)
+        files = generate(table, spec_text=text, spec_path=path, package=pkg, templates=templates,
+                         sources=checked.sources.line)
     except TemplateProblem as e:
         diags.error("E0420", f"template {e.name}: {e.message}", Span(e.name, e.line, 1, e.line, 2))
         return Compiled(checked, None, {})

@@ -14,6 +14,8 @@ The output depends only on the table, the spec text and the package name.
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import jinja2
 
 from picc.codegen import views
@@ -24,15 +26,19 @@ from picc.runtime.ir import ProgramTable
 
 
 def generate(table: ProgramTable, *, spec_text: str, spec_path: str, package: str,
-             templates: str | None = None) -> dict[str, str]:
+             templates: str | None = None,
+             sources: Callable[[str, int], str | None] | None = None) -> dict[str, str]:
     """The generated package's files, ``{"<package>/<module>.py": text}``, sorted by path.
+
+    ``sources(path, line)`` gives lines of the files the spec imports, for the
+    comments of what they declare (``SourceMap.line`` does).
 
     Raises :class:`TemplateProblem` when a template fails to render.
     """
     if not valid_package(package):
         raise ValueError(f"{package!r} cannot name a generated package")
     try:
-        return _generate(table, spec_text, spec_path, package, templates)
+        return _generate(table, spec_text, spec_path, package, templates, sources)
     except jinja2.TemplateSyntaxError as e:
         raise TemplateProblem(e.filename or e.name or "<template>", e.lineno or 1,
                               e.message or "syntax error") from e
@@ -62,9 +68,10 @@ def _failing_line(e: BaseException) -> int:
 
 
 def _generate(table: ProgramTable, spec_text: str, spec_path: str, package: str,
-              templates: str | None) -> dict[str, str]:
+              templates: str | None,
+              sources: Callable[[str, int], str | None] | None) -> dict[str, str]:
     env = environment(templates)
-    lines = views.SpecLines(spec_text)
+    lines = views.SpecLines(spec_text, table.spec_path, sources)
     hdr = views.header(table, spec_path)
     bmods, amods = views.module_names(table)
     files: dict[str, str] = {}

@@ -9,6 +9,7 @@ reading order of the spec); interface names, imports and module lists sorted.
 from __future__ import annotations
 
 import os
+from collections.abc import Callable
 from dataclasses import dataclass
 
 from picc import __version__
@@ -113,16 +114,25 @@ class InitView:
 
 
 class SpecLines:
-    """The spec's lines, for comments pointing back at them."""
+    """The lines of the spec and of the files it imports, for comments pointing
+    back at them: ``line 20: Ident(y) = ...`` (the main spec) or
+    ``other.pi line 3: ...`` (an imported file)."""
 
-    def __init__(self, text: str) -> None:
+    def __init__(self, text: str, path: str = "",
+                 sources: Callable[[str, int], str | None] | None = None) -> None:
         # numbered as the parser numbers them: by "\n" only
         self.lines = [line.removesuffix("\r") for line in text.split("\n")]
+        self.path = path
+        self.sources = sources
 
-    def at(self, line: int) -> str:
-        if 1 <= line <= len(self.lines):
-            return comment(f"line {line}: {self.lines[line - 1].strip()}")
-        return f"line {line}"
+    def at(self, line: int, path: str = "") -> str:
+        if not path or path == self.path:
+            where = f"line {line}"
+            text = self.lines[line - 1] if 1 <= line <= len(self.lines) else None
+        else:
+            where = f"{os.path.basename(path)} line {line}"
+            text = self.sources(path, line) if self.sources else None
+        return comment(f"{where}: {text.strip()}" if text is not None else where)
 
 
 def header(table: ProgramTable, spec_path: str) -> Header:
@@ -145,7 +155,8 @@ def behavior_view(b: BehaviorTable, module: str, hdr: Header, lines: SpecLines) 
             states.append(StateView(
                 f"State({literal(st.name)}, {st.line}, {pysource.value(st.op)})",
                 comment(f"[{i}] line {st.line}: {term}")))
-        defs.append(DefView(literal(d.name), pysource.value(d), lines.at(d.line), tuple(states)))
+        defs.append(DefView(literal(d.name), pysource.value(d), lines.at(d.line, b.path),
+                            tuple(states)))
     return BehaviorView(hdr, module, tuple(sorted(imports, key=str.lower)), comment(f"behavior {b.name}"),
                         literal(b.name), tuple(defs), pysource.value(b.signals_out),
                         pysource.value(b.signals_in), literal(os.path.basename(b.path)))
@@ -179,11 +190,11 @@ def automaton_view(a: AutomatonTable, module: str, hdr: Header, lines: SpecLines
                                     "picc.lower can be printed")
                 fn = namer.name("guard_", f"{m.name}_{i}")
                 o, p, v = pysource.guard_uses(t.guard.tree)
-                guards.append(GuardView(fn, lines.at(t.line), pysource.guard(t.guard.tree),
+                guards.append(GuardView(fn, lines.at(t.line, a.path), pysource.guard(t.guard.tree),
                                         "obs" if o else "_obs", "p" if p else "_p",
                                         "v" if v else "_v"))
-            tviews.append(TransitionView(lines.at(t.line), _transition_fields(t, fn)))
-        modes.append(ModeView(literal(m.name), lines.at(m.line), (
+            tviews.append(TransitionView(lines.at(t.line, a.path), _transition_fields(t, fn)))
+        modes.append(ModeView(literal(m.name), lines.at(m.line, a.path), (
             ("name", literal(m.name)),
             ("line", literal(m.line)),
             ("longitudinal", pysource.value(m.longitudinal)),
@@ -198,7 +209,7 @@ def automaton_view(a: AutomatonTable, module: str, hdr: Header, lines: SpecLines
     return AutomatonView(
         hdr, module, tuple(sorted((i for i in imports if i), key=str.lower)),
         ("Mapping",) if guards else (),
-        lines.at(a.line), tuple(guards), params,
+        lines.at(a.line, a.path), tuple(guards), params,
         (("name", literal(a.name)),
          ("variables", pysource.value(a.variables)),
          ("initial", literal(a.initial)),
@@ -206,7 +217,8 @@ def automaton_view(a: AutomatonTable, module: str, hdr: Header, lines: SpecLines
         tuple(modes),
         (("inputs", pysource.value(a.inputs)),
          ("outputs", pysource.value(a.outputs)),
-         ("line", literal(a.line))),
+         ("line", literal(a.line)),
+         ("path", literal(os.path.basename(a.path)))),
     )
 
 

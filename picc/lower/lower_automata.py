@@ -128,7 +128,8 @@ class _Automata:
         inputs = sorted({t.signal for t in trans if t.signal is not None})
         outputs = sorted({e for t in trans for e in t.emits})
         return AutomatonTable(a.name.text, params, tuple(v.text for v in a.variables), initial,
-                              resets, modes, tuple(inputs), tuple(outputs), a.span.line)
+                              resets, modes, tuple(inputs), tuple(outputs), a.span.line,
+                              a.span.path)
 
 
 def run(ctx: LowerContext) -> None:

@@ -296,6 +296,7 @@ class AutomatonTable:
     inputs: tuple[str, ...]      # signals it reacts to
     outputs: tuple[str, ...]     # signals it emits
     line: int = 0
+    path: str = ""               # the file it is declared in (its lines are that file's)
 
 
 @dataclass(frozen=True, slots=True)

@@ -105,4 +105,5 @@ AUTOMATON = AutomatonTable(
     inputs=('align_start', 'merge_done'),
     outputs=('align_done',),
     line=51,
+    path='platoon.pi',
 )

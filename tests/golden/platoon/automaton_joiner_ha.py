@@ -133,4 +133,5 @@ AUTOMATON = AutomatonTable(
     inputs=('align_start', 'merge_start'),
     outputs=('align_done', 'merge_done'),
     line=73,
+    path='platoon.pi',
 )

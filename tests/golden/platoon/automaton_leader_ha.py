@@ -37,4 +37,5 @@ AUTOMATON = AutomatonTable(
     inputs=(),
     outputs=(),
     line=43,
+    path='platoon.pi',
 )
