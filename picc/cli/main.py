@@ -16,6 +16,8 @@ SUBCOMMANDS: tuple[str, ...] = (
     "fmt",
     "graph",
     "compile",
+    "can",
+    "simulate",
 )
 
 EXIT_OK, EXIT_INPUT, EXIT_USAGE = 0, 1, 2
