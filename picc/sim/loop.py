@@ -135,6 +135,7 @@ class Result:
     final_modes: list[str]
     messages_sent: list[int]
     messages_received: list[int]
+    sent_to: list[dict[int, int]]
     beacons_sent: int
     plant_steps: int
     control_periods: int
@@ -320,8 +321,11 @@ def run(sc: Scenario, ctl: Controllers, *, seed: int | None = None,
                 leaders[i] = sensing.lookup(i, reg) if reg is not None else -1
                 for req in out.requests:
                     if req.name in JOIN_SERVICES:
-                        controllers[i].answer(req.token, rule.answer(i, t, req.args))
+                        ans = rule.answer(i, t, req.args)
+                        controllers[i].answer(req.token, ans)
                         jr = joins.get(i)
+                        if jr is not None:
+                            jr.answers.append((t, rule.asked[i][-1][1], bool(ans[0])))
                         if jr is not None and jr.requested_at is None:
                             jr.requested_at = t
                             jr.picked = rule.choice.get(i)
@@ -391,6 +395,7 @@ def run(sc: Scenario, ctl: Controllers, *, seed: int | None = None,
         bus_stats=bus_stats, can_frames=frames, final_roles=list(roles),
         final_leaders=list(leaders), final_modes=list(modes),
         messages_sent=[e.sent for e in eps], messages_received=[e.received for e in eps],
+        sent_to=[dict(e.sent_to) for e in eps],
         beacons_sent=sensing.beacons_sent, plant_steps=steps, control_periods=periods,
         mpc_solves=mpc.solves, mpc_failures=mpc.failures, unanswered_services=unanswered,
         d_x=d_x)

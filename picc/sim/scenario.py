@@ -14,7 +14,7 @@ import os
 import re
 import tomllib
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Callable
 
 from picc.diagnostics import Diagnostics, SourceMap, Span
 from picc.sim.cars import NUMERIC_FIELDS, REQUIRED_FIELDS, Car, lookup
@@ -27,6 +27,7 @@ AXES = ("g_x", "f_x", "g_y", "f_y")
 DEFAULT_LAWS = {"g_x": "cruise", "f_x": "pid", "g_y": "lane", "f_y": "lane"}
 PROFILE_KINDS = ("constant", "brake", "sine")
 MAX_PER_GROUP = 254
+FAULT_KINDS = ("loss", "delay", "duplicate", "corrupt")
 
 
 @dataclass(frozen=True)
@@ -62,7 +63,6 @@ class Scenario:
     vehicles: list[VehicleSpec]
     plant_dt_s: float = 0.01
     control_period_s: float = 0.05
-    law_period_s: float = 0.02
     mpc_period_s: float = 0.1
     radio_range_m: float = 300.0
     beacon_period_s: float = 0.01
@@ -184,13 +184,14 @@ PLATOON_KEYS = ("name", "car", "cars", "lane", "s_m", "speed_m_s", "size", "spac
                 "joiner_laws", "params", "group")
 
 
+SpecInfo = Callable[[str], "tuple[tuple[str, ...], dict[str, tuple[str, ...]]] | None"]
+
+
 def load_scenario(path: str, diags: Diagnostics, sources: SourceMap,
-                  roles: tuple[str, ...] | None = None,
-                  role_params: dict[str, tuple[str, ...]] | None = None) -> Scenario | None:
-    """Read and check a scenario.  ``roles`` (the spec's behaviors) and
-    ``role_params`` (each role's automaton parameters) check vehicles' roles
-    and parameter overrides; without them, those checks wait for
-    :func:`check_against_spec`."""
+                  spec_info: SpecInfo | None = None) -> Scenario | None:
+    """Read and check a scenario.  ``spec_info(spec_path)`` gives the spec's
+    roles and each role's automaton parameters (None if the spec does not
+    compile); with it, vehicles' roles and parameter overrides are checked."""
     try:
         with open(path, "rb") as f:
             raw = f.read()
@@ -247,11 +248,10 @@ def load_scenario(path: str, diags: Diagnostics, sources: SourceMap,
     road = Road(lanes, lane_w, tuple(sections)) if math.isfinite(lane_w) else Road()
 
     tm = c.sub(data, "timing", ())
-    c.table(tm, ("timing",), ("plant_dt_s", "control_period_s", "law_period_s", "mpc_period_s"))
+    c.table(tm, ("timing",), ("plant_dt_s", "control_period_s", "mpc_period_s"))
     plant_dt = c.num(tm, "plant_dt_s", ("timing",), 0.01, lo=0, strict_lo=True, unit="s")
     periods = {}
-    for key, default in (("control_period_s", 0.05), ("law_period_s", 0.02),
-                         ("mpc_period_s", 0.1)):
+    for key, default in (("control_period_s", 0.05), ("mpc_period_s", 0.1)):
         p = c.num(tm, key, ("timing",), default, lo=0, strict_lo=True, unit="s")
         if math.isfinite(p) and math.isfinite(plant_dt) and p > 0 and plant_dt > 0:
             ratio = p / plant_dt
@@ -274,6 +274,15 @@ def load_scenario(path: str, diags: Diagnostics, sources: SourceMap,
     if not isinstance(faults, list) or not all(isinstance(f, dict) for f in faults):
         c.err("S0003", ("can", "faults"), "`can.faults` must be an array of tables")
         faults = []
+    for f in faults:
+        where_f: Path = ("can", "faults")
+        c.table(f, where_f, ("kind", "probability", "delay_s"))
+        kind = c.string(f, "kind", where_f, None)
+        if kind and kind not in FAULT_KINDS:
+            c.err("S0003", (*where_f, "kind"), f"unknown fault `{kind}` (known: "
+                  f"{', '.join(FAULT_KINDS)})")
+        c.num(f, "probability", where_f, None, lo=0, hi=1)
+        c.num(f, "delay_s", where_f, 0.01, lo=0, unit="s")
     sf = c.sub(data, "safety", ())
     c.table(sf, ("safety",), ("floor_m",))
     floor = c.num(sf, "floor_m", ("safety",), 2.0, lo=0, unit="m")
@@ -303,13 +312,19 @@ def load_scenario(path: str, diags: Diagnostics, sources: SourceMap,
             where_of.append(("platoons", k))
     if not vehicles and not diags.has_errors:
         c.err("S0002", (), "the scenario has no vehicles (add [[vehicles]] or [[platoons]] tables)")
+    roles = role_params = None
+    if spec_info is not None and spec_path and os.path.isfile(spec_path):
+        info = spec_info(spec_path)
+        if info is None:
+            c.err("S0006", ("scenario", "spec"), f"the spec `{spec_rel}` has errors (above)")
+        else:
+            roles, role_params = info
     _cross_checks(c, vehicles, where_of, road, roles, role_params)
     if diags.has_errors:
         return None
     return Scenario(path, name, spec_path, duration, seed, road, _addressed(vehicles),
-                    plant_dt, periods["control_period_s"], periods["law_period_s"],
-                    periods["mpc_period_s"], radio, beacon_p, beacon_loss, laser, bitrate,
-                    list(faults), floor, transport)
+                    plant_dt, periods["control_period_s"], periods["mpc_period_s"], radio,
+                    beacon_p, beacon_loss, laser, bitrate, list(faults), floor, transport)
 
 
 def _cars(c: _Checker, table: dict[str, Any]) -> dict[str, Car]:
@@ -586,5 +601,5 @@ def check_against_spec(c: _Checker, vehicles: list[VehicleSpec], where_of: list[
         for p in v.params:
             if p not in known:
                 c.err("S0016", (*at, "params", p) if at[0] == "vehicles" else at,
-                      f"`{p}` is not a parameter of role {v.role}'s automaton"
-                      + (f" (its parameters: {', '.join(known)})" if known else " (it has none)"))
+                      f"`{p}` is not a parameter of the spec's automata"
+                      + (f" (they have: {', '.join(known)})" if known else " (they have none)"))

@@ -1,0 +1,141 @@
+"""Plots of a run (matplotlib, Agg backend, PNG):
+
+* ``gap_speed.png`` — per vehicle, the gap to the vehicle ahead (forward
+  range sensor) and the speed over time, with the automaton modes shaded;
+* ``lateral.png`` — every vehicle's lateral offset over time, lane centres
+  dashed, so lane changes show as steps;
+* ``joins.png`` — a join timeline: each joiner's phases as bars.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+from matplotlib.patches import Patch  # noqa: E402
+
+from picc.sim.loop import Result  # noqa: E402
+
+MODE_COLOURS = {
+    "Drive": "#ffffff", "Follow": "#e8f0fb", "MakeSpace": "#fde2c8", "MergeStart": "#f9c9a0",
+    "InitiateJoin": "#dff3d8", "WaitForSpace": "#c4e6b8", "Merge": "#a3d68f",
+}
+PHASES = (("negotiate", "#bbbbbb"), ("align", "#7fb2e5"), ("wait for space", "#f2b36f"),
+          ("merge", "#72c06a"))
+
+
+def _spans(modes: list[str], t: np.ndarray) -> list[tuple[float, float, str]]:
+    out = []
+    start = 0
+    for k in range(1, len(modes) + 1):
+        if k == len(modes) or modes[k] != modes[start]:
+            out.append((float(t[start]), float(t[min(k, len(t) - 1)]), modes[start]))
+            start = k
+    return out
+
+
+def gap_speed(r: Result, path: Path) -> None:
+    t = np.asarray(r.trace.t)
+    gap = r.trace.array("gap")
+    v = r.trace.array("v")
+    n = len(r.names)
+    fig, axes = plt.subplots(n, 2, figsize=(13, 1.55 * n + 0.8), sharex=True, squeeze=False)
+    floor = r.scenario.floor_m
+    seen: set[str] = set()
+    for i, name in enumerate(r.names):
+        modes = [row[i] for row in r.trace.mode]
+        for ax in axes[i]:
+            for a, b, m in _spans(modes, t):
+                ax.axvspan(a, b, color=MODE_COLOURS.get(m, "#f0f0f0"), lw=0)
+                seen.add(m)
+        ag, av = axes[i]
+        ag.plot(t, gap[:, i], color="#1f4e9c", lw=1.2)
+        ag.axhline(r.d_x[i], color="#1f4e9c", ls=":", lw=0.8)
+        ag.axhline(floor, color="#c0392b", ls="--", lw=0.8)
+        finite = gap[:, i][np.isfinite(gap[:, i])]
+        top = max(float(np.percentile(finite, 99)) if len(finite) else 0.0, r.d_x[i]) * 1.3 + 2
+        ag.set_ylim(0, min(top, 80))
+        ag.set_ylabel(f"{name}\n({r.scenario.vehicles[i].car.name})", rotation=0, ha="right",
+                      va="center", fontsize=9)
+        av.plot(t, v[:, i], color="#2c7d3a", lw=1.2)
+        lo, hi = float(v.min()), float(v.max())
+        av.set_ylim(lo - 1, hi + 1)
+        for ax in (ag, av):
+            ax.tick_params(labelsize=8)
+            ax.grid(alpha=0.3, lw=0.5)
+    axes[0][0].set_title("gap to the vehicle ahead [m]  (dotted: d_x, dashed: safety floor)",
+                         fontsize=10)
+    axes[0][1].set_title("speed [m/s]", fontsize=10)
+    axes[-1][0].set_xlabel("time [s]")
+    axes[-1][1].set_xlabel("time [s]")
+    handles = [Patch(facecolor=MODE_COLOURS.get(m, "#f0f0f0"), edgecolor="#999999", label=m)
+               for m in MODE_COLOURS if m in seen]
+    fig.legend(handles=handles, loc="lower center", ncol=len(handles), fontsize=9,
+               frameon=False, title="mode", title_fontsize=9)
+    fig.suptitle(f"{r.scenario.name}: gaps and speeds", fontsize=12)
+    fig.tight_layout(rect=(0, 0.04, 1, 0.98))
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+
+
+def lateral(r: Result, path: Path) -> None:
+    t = np.asarray(r.trace.t)
+    d = r.trace.array("d")
+    fig, ax = plt.subplots(figsize=(12, 5))
+    road = r.scenario.road
+    for lane in range(road.lanes):
+        ax.axhline(float(road.lane_centre(lane)), color="#888888", ls="--", lw=0.8)
+        ax.text(t[-1], float(road.lane_centre(lane)), f" lane {lane}", va="center", fontsize=9,
+                color="#555555")
+    cmap = plt.get_cmap("tab10")
+    for i, name in enumerate(r.names):
+        ax.plot(t, d[:, i], lw=1.4, color=cmap(i % 10), label=name)
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("lateral offset d [m]")
+    ax.set_title(f"{r.scenario.name}: lateral position (lane changes)")
+    ax.legend(ncol=min(len(r.names), 9), fontsize=8, loc="upper center",
+              bbox_to_anchor=(0.5, -0.12), frameon=False)
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+
+
+def joins(r: Result, path: Path) -> None:
+    fig, ax = plt.subplots(figsize=(12, 1.0 + 0.6 * max(len(r.joins), 1)))
+    end = r.sim_time_s
+    for row, jr in enumerate(r.joins):
+        marks = [0.0, jr.align_at, jr.wait_at, jr.merge_at, jr.done_at]
+        for p, (label, colour) in enumerate(PHASES):
+            a, b = marks[p], marks[p + 1]
+            if a is None:
+                break
+            ax.barh(row, (b if b is not None else end) - a, left=a, color=colour,
+                    edgecolor="white", hatch=None if b is not None else "//")
+        picked = r.names[jr.picked] if jr.picked is not None else "none"
+        ax.text((jr.done_at or end) + 0.3, row, f"in front of {picked}", va="center", fontsize=8)
+    ax.set_yticks(range(len(r.joins)), [r.names[j.joiner] for j in r.joins])
+    ax.invert_yaxis()
+    ax.set_xlim(0, end * 1.12)
+    ax.set_xlabel("time [s]")
+    ax.set_title(f"{r.scenario.name}: join timeline (hatched: not finished)")
+    ax.legend(handles=[Patch(color=c, label=lbl) for lbl, c in PHASES], ncol=4, fontsize=8,
+              loc="lower right")
+    ax.grid(axis="x", alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+
+
+def write_all(r: Result, out: Path) -> list[Path]:
+    paths = [out / "gap_speed.png", out / "lateral.png"]
+    gap_speed(r, paths[0])
+    lateral(r, paths[1])
+    if r.joins:
+        paths.append(out / "joins.png")
+        joins(r, paths[2])
+    return paths

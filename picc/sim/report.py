@@ -1,0 +1,234 @@
+"""What a run reports: the summary (text and JSON), the per-vehicle trace
+(CSV), the CAN log (candump ``.log``) and a hash of the trace.
+
+The JSON keys are documented in ``docs/simulator.md`` ("The summary").
+"""
+
+from __future__ import annotations
+
+import csv
+import hashlib
+import io
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from picc.sim.loop import JoinRecord, Result
+
+BEACON_BITS = 2 * 160          # a beacon is two 8-byte 29-bit frames, worst-case stuffing
+
+
+def _f(x: float | None, nd: int = 3) -> float | None:
+    if x is None or not math.isfinite(x):
+        return None
+    return round(float(x), nd)
+
+
+def _name(r: Result, i: int | None) -> str | None:
+    return r.names[i] if i is not None and i >= 0 else None
+
+
+def join_summary(r: Result, jr: JoinRecord) -> dict[str, Any]:
+    vs = r.scenario.vehicles
+    j = jr.joiner
+    addr = vs[j].address
+    group = vs[j].group
+    used = r.messages_sent[j] + sum(
+        r_sent for k, r_sent in _sent_to(r, addr, group).items() if k != j)
+    phases: dict[str, float | None] = {}
+    marks = [("negotiate_s", 0.0, jr.align_at), ("align_s", jr.align_at, jr.wait_at),
+             ("wait_for_space_s", jr.wait_at, jr.merge_at), ("merge_s", jr.merge_at, jr.done_at)]
+    for key, a, b in marks:
+        phases[key] = _f(b - a) if a is not None and b is not None else None
+    phases["total_s"] = _f(jr.done_at) if jr.done_at is not None else None
+    aborted = jr.requested_at is not None and jr.picked is None
+    return {
+        "joiner": r.names[j],
+        "status": "completed" if jr.completed else ("aborted" if aborted else "unfinished"),
+        "requested_at_s": _f(jr.requested_at),
+        "merges_in_front_of": _name(r, jr.picked),
+        "expected_leader": _name(r, jr.expected_leader),
+        "leader_at_end": _name(r, r.final_leaders[j]),
+        "role_at_end": r.final_roles[j],
+        "phases": phases,
+        "peak_gap_opened_m": _f(jr.peak_gap_m),
+        "messages_used": used,
+        "join_ok_answers": [{"t_s": _f(t), "vehicle": _name(r, k), "ok": ok}
+                            for t, k, ok in jr.answers],
+    }
+
+
+def _sent_to(r: Result, addr: int, group: int) -> dict[int, int]:
+    out = {}
+    for k, v in enumerate(r.scenario.vehicles):
+        if v.group == group:
+            out[k] = r.sent_to[k].get(addr, 0)
+    return out
+
+
+def summary(r: Result) -> dict[str, Any]:
+    """The run's summary as plain data (what ``--json`` prints)."""
+    sc = r.scenario
+    m = r.metrics
+    err_max, err_rms = m.spacing()
+    vehicles = []
+    for i, v in enumerate(sc.vehicles):
+        ldr = r.final_leaders[i]
+        ratio = None
+        if ldr >= 0 and np.isfinite(err_max[i]) and np.isfinite(err_max[ldr]) and err_max[ldr] > 1e-9:
+            ratio = _f(err_max[i] / err_max[ldr])
+        vehicles.append({
+            "name": v.name, "car": v.car.name, "address": v.address, "group": v.group,
+            "role_at_start": v.role, "role_at_end": r.final_roles[i],
+            "mode_at_end": r.final_modes[i], "leader_at_end": _name(r, ldr),
+            "laws": dict(v.laws), "d_x_m": _f(r.d_x[i]),
+            "min_gap_m": _f(m.veh_min_gap[i]),
+            "peak_accel_m_s2": _f(m.peak_accel[i]), "peak_brake_m_s2": _f(m.peak_brake[i]),
+            "peak_jerk_m_s3": _f(m.peak_jerk[i]),
+            "saturated_s": _f(m.sat_time[i], 2),
+            "spacing_error_max_m": _f(err_max[i]), "spacing_error_rms_m": _f(err_rms[i]),
+            "string_ratio": ratio,
+            "messages_sent": r.messages_sent[i], "messages_received": r.messages_received[i],
+        })
+    joins = [join_summary(r, jr) for jr in r.joins]
+    completed = sum(1 for j in joins if j["status"] == "completed")
+    aborted = sum(1 for j in joins if j["status"] == "aborted")
+    frames = sum(b.frames for b in r.bus_stats)
+    beacon_rate = len(sc.vehicles) / sc.beacon_period_s
+    return {
+        "scenario": sc.name,
+        "path": sc.path,
+        "seed": r.seed,
+        "sim_time_s": _f(r.sim_time_s),
+        "wall_time_s": _f(r.wall_time_s),
+        "real_time_factor": _f(r.sim_time_s / r.wall_time_s if r.wall_time_s > 0 else None, 1),
+        "vehicles": len(sc.vehicles),
+        "timing": {"plant_dt_s": sc.plant_dt_s, "control_period_s": sc.control_period_s,
+                   "mpc_period_s": sc.mpc_period_s, "beacon_period_s": sc.beacon_period_s},
+        "joins": {"requested": len(joins), "completed": completed, "aborted": aborted,
+                  "unfinished": len(joins) - completed - aborted},
+        "collisions": len(m.collisions),
+        "collision_list": [{"t_s": _f(t), "a": r.names[a], "b": r.names[b]}
+                           for t, a, b in m.collisions],
+        "min_gap_m": _f(m.min_gap_m),
+        "min_gap_at": {"t_s": _f(m.min_gap_at[0]), "vehicle": _name(r, m.min_gap_at[1])},
+        "safety_floor_m": sc.floor_m,
+        "time_below_floor_s": _f(m.below_floor_s, 2),
+        "min_time_headway_s": _f(m.min_headway_s),
+        "min_ttc_s": _f(m.min_ttc_s),
+        "can": {
+            "transport": sc.transport,
+            "buses": len(r.bus_stats),
+            "bitrate": sc.bitrate,
+            "frames": frames,
+            "max_bus_load": _f(max((b.max_window_load for b in r.bus_stats), default=0.0), 4),
+            "mean_bus_load": _f(max((b.load for b in r.bus_stats), default=0.0), 5),
+            "latency_median_s": _f(max((b.latency_median_s for b in r.bus_stats), default=0.0), 6),
+            "latency_max_s": _f(max((b.latency_max_s for b in r.bus_stats), default=0.0), 6),
+            "lost": sum(b.lost for b in r.bus_stats),
+            "pi_messages": sum(r.messages_sent),
+        },
+        "beacons": {"sent": r.beacons_sent, "period_s": sc.beacon_period_s,
+                    "load_at_bitrate": _f(beacon_rate * BEACON_BITS / sc.bitrate, 3)},
+        "mpc": {"solves": r.mpc_solves, "failures": r.mpc_failures},
+        "unanswered_services": len(r.unanswered_services),
+        "trace_sha256": trace_hash(r),
+        "per_vehicle": vehicles,
+        "per_join": joins,
+    }
+
+
+def trace_csv(r: Result) -> str:
+    """The per-vehicle trace, one row per vehicle per control period."""
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(["time_s", "vehicle", "role", "mode", "leader", "x_m", "y_m", "s_m", "d_m",
+                "lane", "lane_offset_m", "speed_m_s", "accel_m_s2", "accel_cmd_m_s2",
+                "gap_m", "steer_rad"])
+    road = r.scenario.road
+    cols = {k: r.trace.array(k) for k in ("x", "y", "s", "d", "v", "a", "a_cmd", "gap", "steer")}
+    for p, t in enumerate(r.trace.t):
+        d = cols["d"][p]
+        lanes = road.lane_of(d)
+        off = d - road.lane_centre(lanes)
+        for i, name in enumerate(r.names):
+            ldr = r.trace.leader[p][i]
+            g = cols["gap"][p][i]
+            w.writerow([f"{t:.3f}", name, r.trace.role[p][i], r.trace.mode[p][i],
+                        r.names[ldr] if ldr >= 0 else "",
+                        repr(round(float(cols["x"][p][i]), 4)), repr(round(float(cols["y"][p][i]), 4)),
+                        repr(round(float(cols["s"][p][i]), 4)), repr(round(float(d[i]), 4)),
+                        int(lanes[i]), repr(round(float(off[i]), 4)),
+                        repr(round(float(cols["v"][p][i]), 4)),
+                        repr(round(float(cols["a"][p][i]), 4)),
+                        repr(round(float(cols["a_cmd"][p][i]), 4)),
+                        "" if not np.isfinite(g) else repr(round(float(g), 4)),
+                        repr(round(float(cols["steer"][p][i]), 5))])
+    return buf.getvalue()
+
+
+def trace_hash(r: Result) -> str:
+    """SHA-256 of the full-precision trace: equal for equal runs, bit for bit."""
+    h = hashlib.sha256()
+    h.update(np.asarray(r.trace.t).tobytes())
+    for k in sorted(r.trace.cols):
+        h.update(r.trace.array(k).tobytes())
+    for rows in (r.trace.mode, r.trace.role):
+        h.update("\x1f".join("\x1e".join(x) for x in rows).encode())
+    h.update(np.asarray(r.trace.leader).tobytes())
+    return h.hexdigest()
+
+
+def write_can_log(r: Result, path: Path) -> int:
+    """The run's CAN frames as a candump ``.log`` (one channel per bus); returns the count."""
+    import can
+    with open(path, "w", encoding="ascii") as f:
+        writer = can.io.CanutilsLogWriter(f, channel="v2v0")
+        for g, msg in r.can_frames:
+            msg.channel = f"v2v{g}"
+            writer.on_message_received(msg)
+        writer.file = None  # the file is closed by the with block
+    return len(r.can_frames)
+
+
+def text(s: dict[str, Any]) -> str:
+    """The summary as people read it."""
+    out = []
+    j = s["joins"]
+    out.append(f"{s['scenario']}: {s['vehicles']} vehicles, {s['sim_time_s']:g} s simulated in "
+               f"{s['wall_time_s']:.2f} s ({s['real_time_factor']:g}x real time), seed {s['seed']}")
+    out.append(f"  joins: {j['completed']}/{j['requested']} completed, {j['aborted']} aborted, "
+               f"{j['unfinished']} unfinished")
+    floor = s["safety_floor_m"]
+    mg = s["min_gap_m"]
+    out.append(f"  collisions: {s['collisions']}; min gap {mg if mg is not None else '-'} m "
+               f"(floor {floor:g} m{', BELOW' if mg is not None and mg < floor else ''}); "
+               f"min headway {s['min_time_headway_s']} s; min TTC {s['min_ttc_s']} s")
+    c = s["can"]
+    out.append(f"  CAN: {c['frames']} frames on {c['buses']} bus(es) at {c['bitrate'] // 1000} kbit/s, "
+               f"max load {100 * (c['max_bus_load'] or 0):.2f} %, latency median "
+               f"{1000 * (c['latency_median_s'] or 0):.2f} ms / max {1000 * (c['latency_max_s'] or 0):.2f} ms; "
+               f"{c['pi_messages']} π messages")
+    for pj in s["per_join"]:
+        ph = pj["phases"]
+        def fmt(x: float | None) -> str:
+            return "-" if x is None else f"{x:.2f}"
+        out.append(f"  join {pj['joiner']}: {pj['status']}, in front of {pj['merges_in_front_of']}, "
+                   f"leader {pj['leader_at_end']} (expected {pj['expected_leader']}); "
+                   f"negotiate {fmt(ph['negotiate_s'])} s, align {fmt(ph['align_s'])} s, "
+                   f"wait {fmt(ph['wait_for_space_s'])} s, merge {fmt(ph['merge_s'])} s; "
+                   f"peak gap {pj['peak_gap_opened_m']} m; {pj['messages_used']} messages")
+    out.append("  vehicle   car    role      mode          leader  min gap  |e|max  ratio  "
+               "brake  jerk  sat")
+    for v in s["per_vehicle"]:
+        def g(x: Any, w: int, nd: int = 2) -> str:
+            return ("-" if x is None else f"{x:.{nd}f}").rjust(w)
+        out.append(f"  {v['name']:<9} {v['car']:<6} {v['role_at_end']:<9} {v['mode_at_end']:<13} "
+                   f"{(v['leader_at_end'] or '-'):<7}{g(v['min_gap_m'], 8)}{g(v['spacing_error_max_m'], 8)}"
+                   f"{g(v['string_ratio'], 7)}{g(v['peak_brake_m_s2'], 7)}{g(v['peak_jerk_m_s3'], 6, 1)}"
+                   f"{g(v['saturated_s'], 5, 1)}")
+    for note in s.get("notes", []):
+        out.append(f"  note: {note}")
+    return "\n".join(out)
