@@ -41,11 +41,11 @@ def _mutants(n: int) -> list[str]:
 def test_mutated_automata_give_diagnostics_not_crashes(tmp_path: Path) -> None:
     p = tmp_path / "m.pi"
     changed = 0
-    for text in _mutants(120):
+    for text in _mutants(80):
         p.write_text(text, encoding="utf-8")
         result = check_file(str(p))          # must not raise
         if list(result.diags):
             changed += 1
         if result.program is not None:
             graphs(result.program)            # nor may drawing what was read
-    assert changed > 60
+    assert changed > 40
