@@ -6,7 +6,10 @@ definitions each, shaped like the paper's Follower -- and times, for each,
 * the full pipeline ``picc.driver.check_file`` (read, parse to the AST, every
   check of ``picc.check.PASSES``), and
 * ``picc.syntax.parser.bare_lark().parse(text)``: lark's LALR parse of the same
-  text into its own tree, with no positions and no transformer.
+  text into its own tree, with no positions and no transformer -- once as lark
+  runs by default and once with the cyclic garbage collector paused, as picc
+  runs its own parse (``picc.syntax.parser.no_gc``), so that the ratio does
+  not flatter picc.
 
 Each figure is the median of a few runs.  Target: ratio <= 2 and time growing
 linearly with size (constant definitions per second).
@@ -28,7 +31,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from picc.driver import check_file
-from picc.syntax.parser import bare_lark
+from picc.syntax.parser import bare_lark, no_gc
 
 BEHAVIOR = """\
 behavior F{i} {{
@@ -40,8 +43,8 @@ behavior F{i} {{
     Ident(y)         = get_id(id) . 'y<id> . y(flag) . Respond(y, flag)
     Cooperate        = !r(x) . (new y)('x<y> . Ident(y))
     Follow           = 'keep_dist . Follow
-    Choose(y)        = y(v) . Follow + tau . Wait(y)
-    F{i}             = Follow || Cooperate || (new y) Choose(y) || F{j}
+    Choose(y)        = y(v) . 'set_ldr<v> . Follow + tau . Wait(y)
+    F{i}             = Follow || Cooperate || (new y) Choose(y) || tau . F{j}
 }}
 """
 DEFS_PER_BEHAVIOR = 10
@@ -85,7 +88,9 @@ def main(argv: list[str] | None = None) -> int:
                 return 1
             t_check = _median_time(partial(check_file, str(path)), args.runs)
             t_bare = _median_time(partial(lark.parse, text), args.runs)
-            rows.append((size, len(text), t_check, t_bare, len(result.diags)))
+            with no_gc():
+                t_bare_nogc = _median_time(partial(lark.parse, text), args.runs)
+            rows.append((size, len(text), t_check, t_bare, t_bare_nogc, len(result.diags)))
         if args.profile:
             import cProfile
             import pstats
@@ -93,12 +98,15 @@ def main(argv: list[str] | None = None) -> int:
             prof = cProfile.Profile()
             prof.runcall(check_file, str(path))
             pstats.Stats(prof).sort_stats("cumulative").print_stats(30)
-    print(f"{'definitions':>12} {'bytes':>11} {'check [s]':>10} {'bare parse [s]':>15} "
-          f"{'defs/s (check)':>15} {'ratio':>6} {'diags':>6}")
-    for size, nbytes, t_check, t_bare, ndiags in rows:
-        print(f"{size:>12,} {nbytes:>11,} {t_check:>10.3f} {t_bare:>15.3f} "
-              f"{size / t_check:>15,.0f} {t_check / t_bare:>6.2f} {ndiags:>6}")
-    print(f"(median of {args.runs} runs each; ratio = check_file time / bare lark parse time)")
+    print(f"{'definitions':>12} {'bytes':>11} {'check [s]':>10} {'bare [s]':>9} "
+          f"{'bare no-gc [s]':>15} {'defs/s (check)':>15} {'ratio':>6} {'ratio no-gc':>12} {'diags':>6}")
+    for size, nbytes, t_check, t_bare, t_bare_nogc, ndiags in rows:
+        print(f"{size:>12,} {nbytes:>11,} {t_check:>10.3f} {t_bare:>9.3f} {t_bare_nogc:>15.3f} "
+              f"{size / t_check:>15,.0f} {t_check / t_bare:>6.2f} {t_check / t_bare_nogc:>12.2f} "
+              f"{ndiags:>6}")
+    print(f"(median of {args.runs} runs each; ratio = check_file time / lark's bare parse of the "
+          "same text;\n picc pauses the cyclic garbage collector while it parses and walks the "
+          "AST, 'no-gc' times lark's parse under the same condition)")
     return 0
 
 

@@ -22,6 +22,7 @@ from dataclasses import dataclass
 from picc.check.model import Program
 from picc.check.walk import analyse
 from picc.syntax import ast
+from picc.syntax.parser import no_gc
 
 Key = tuple[str, str]   # (behavior, definition name)
 
@@ -86,7 +87,8 @@ def heads(program: Program) -> Heads:
     """Head kinds of every definition of ``program`` (cached for the last one)."""
     if _cache and _cache[0][0] is program:
         return _cache[0][1]
-    result = _compute(program)
+    with no_gc():
+        result = _compute(program)
     _cache[:] = [(program, result)]
     return result
 

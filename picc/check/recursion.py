@@ -71,7 +71,10 @@ def run(program: Program, diags: Diagnostics) -> None:
             continue
         call = next(c for c, t in h.unguarded[first] if t in members)
         path = _cycle(first, edges, members)
-        shown = " -> ".join(name for _, name in path)
+        names = [name for _, name in path]
+        if len(names) > 8:
+            names = [*names[:4], f"... {len(names) - 6} more ...", *names[-2:]]
+        shown = " -> ".join(names)
         where = program.definitions[first[0]][first[1]]
         diags.error("E0111", f"`{first[1]}` recurs with no prefix before the recursive call "
                     f"({shown}); put an input, an output or `tau` before it",

@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 from picc.check.model import Program
 from picc.diagnostics import Diagnostics
 from picc.syntax import ast
-from picc.syntax.parser import MAX_IDENT, RESERVED
+from picc.syntax.parser import MAX_IDENT, RESERVED, no_gc
 
 BROADCAST = ("b", "r")
 OUTPUT_ONLY = ("command", "service")   # kinds a π input may not use
@@ -79,11 +79,12 @@ def analyse(program: Program) -> Analysis:
     if _cache and _cache[0][0] is program:
         return _cache[0][1]
     defs = []
-    for b in checked_behaviors(program):
-        first = program.definitions.get(b.name.text, {})
-        for d in b.definitions:
-            if first.get(d.name.text) is d:     # a duplicate (E0101) is not checked
-                defs.append(_walk(program, b.name.text, d))
+    with no_gc():
+        for b in checked_behaviors(program):
+            first = program.definitions.get(b.name.text, {})
+            for d in b.definitions:
+                if first.get(d.name.text) is d:     # a duplicate (E0101) is not checked
+                    defs.append(_walk(program, b.name.text, d))
     result = Analysis(defs)
     _cache[:] = [(program, result)]
     return result

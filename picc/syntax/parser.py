@@ -8,9 +8,11 @@ run reports every broken definition rather than only the first.
 
 from __future__ import annotations
 
+import gc
 import re
 import threading
-from collections.abc import Iterable
+from collections.abc import Iterable, Iterator
+from contextlib import contextmanager
 from functools import lru_cache
 from importlib import resources
 from typing import Any
@@ -549,9 +551,24 @@ def _error_span(e: UnexpectedInput, path: str, text: str) -> Span:
     return Span(path, line, col, line, col + 1)
 
 
+@contextmanager
+def no_gc() -> Iterator[None]:
+    """Pause the cyclic garbage collector.  Parsing allocates millions of small
+    objects, none of them in a reference cycle, and every full collection would
+    traverse all of them: with the collector on, a large spec takes about twice
+    as long.  Reference counting still frees everything."""
+    was_enabled = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if was_enabled:
+            gc.enable()
+
+
 def parse(text: str, path: str, diags: Diagnostics) -> ast.Spec:
     """Parse a whole spec, reporting every syntax error; returns what could be read."""
-    with _LOCK:
+    with _LOCK, no_gc():
         parser, builder = _lark()
         builder.path = path
         try:
