@@ -62,6 +62,8 @@ from picc.runtime.trace import Event
 from picc.runtime.transport import Broadcast, Endpoint, Message, Offer, Taken
 from picc.runtime.values import Chan, Value, Vid
 
+_tnew = tuple.__new__     # Event(...) without NamedTuple's argument handling
+
 # thread states
 READY = 0       # runnable this period
 BLOCKED = 1     # waiting for a communication, a signal or a Taken
@@ -136,7 +138,8 @@ class _Def:
 
 def _vals(args: tuple[Operand, ...], frame: list[Value | None]) -> tuple[Value, ...]:
     """The values of operands in a frame."""
-    return tuple([frame[a] if type(a) is int else a.value for a in args])  # type: ignore[union-attr,misc]
+    vals = [frame[a] if type(a) is int else a.value for a in args]  # type: ignore[union-attr]
+    return tuple(vals)  # type: ignore[arg-type]
 
 
 def _val(a: Operand, frame: list[Value | None]) -> Value | None:
@@ -378,8 +381,9 @@ class Vehicle:
                 if type(v) is Chan:
                     self._set_peer(v, m.src)
             if self.trace:
-                self._events.append(Event("brecv", self.now, self.address, t.behavior, st.name,
-                                          st.line, t.tid, None, None, m.src, m.values))
+                self._events.append(_tnew(Event, ("brecv", self.now, self.address, t.behavior,
+                                                  st.name,
+                                          st.line, t.tid, None, None, m.src, m.values)))
         if not taken:
             self.stats.broadcasts_lost += 1
 
@@ -421,8 +425,8 @@ class Vehicle:
                 if op.name == "set_ldr":
                     self.leader = vals[0] if vals else None   # type: ignore[assignment]
                 if trace:
-                    self._events.append(Event("command", self.now, self.address, t.behavior,
-                                              st.name, st.line, t.tid, op.name, None, None, vals))
+                    self._events.append(_tnew(Event, ("command", self.now, self.address, t.behavior,
+                                              st.name, st.line, t.tid, op.name, None, None, vals)))
                 pc = op.next
             elif tp is Call:
                 assert isinstance(op, Call)
@@ -565,8 +569,9 @@ class Vehicle:
     def _event(self, kind: str, t: Thread, st: State, *, name: str | None = None,
                chan: Chan | None = None, peer: int | None = None,
                values: tuple[Value, ...] = ()) -> None:
-        self._events.append(Event(kind, self.now, self.address, t.behavior, st.name, st.line,
-                                  t.tid, name, chan, peer, values))
+        self._events.append(_tnew(Event, (kind, self.now, self.address, t.behavior, st.name,
+                                          st.line,
+                                  t.tid, name, chan, peer, values)))
 
     def _spawn(self, behavior: str, states: tuple[State, ...], pc: int,
                frame: list[Value | None], status: int) -> Thread:
@@ -583,7 +588,8 @@ class Vehicle:
         t.status = BLOCKED
         t.gen += 1
 
-    def _register(self, table: dict[Any, list[_Reg]], key: object, t: Thread, states: tuple[State, ...],
+    def _register(self, table: dict[Any, list[_Reg]], key: object, t: Thread,
+                  states: tuple[State, ...],
                   idx: int, kind: int) -> None:
         regs = table.get(key)
         if regs is None:
@@ -619,8 +625,8 @@ class Vehicle:
     def _offer(self, t: Thread, chan: Chan, vals: tuple[Value, ...], dst: int) -> None:
         if self.trace:
             st = t.states[t.pc]
-            self._events.append(Event("send", self.now, self.address, t.behavior, st.name,
-                                      st.line, t.tid, None, chan, dst, vals))
+            self._events.append(_tnew(Event, ("send", self.now, self.address, t.behavior, st.name,
+                                      st.line, t.tid, None, chan, dst, vals)))
         self._seq += 1
         self._out.append(Offer(self.address, dst, self._seq, chan, vals))
         self._taken_wait[self._seq] = t
@@ -712,9 +718,9 @@ class Vehicle:
                 assert isinstance(op, Send)
                 if self.trace:
                     sst = st_.states[st_.pc]
-                    self._events.append(Event("send", self.now, self.address, st_.behavior,
+                    self._events.append(_tnew(Event, ("send", self.now, self.address, st_.behavior,
                                               sst.name, sst.line, st_.tid, None, c,
-                                              self.address, vals))
+                                              self.address, vals)))
                 st_.pc = op.next
                 st_.status = READY
                 self.stats.local_syncs += 1

@@ -1,7 +1,8 @@
 """π-level events: what a vehicle did in one control period, for traces,
 tests and the simulator's logs.
 
-An :class:`Event` (an immutable NamedTuple) is made only when the vehicle runs with ``trace=True``; each
+An :class:`Event` (an immutable NamedTuple) is made only when the vehicle
+runs with ``trace=True``; each
 carries the spec line of the state that produced it.  ``kind`` is one of
 :data:`EVENT_KINDS`.
 """
