@@ -198,7 +198,9 @@ class Vehicle:
         self._events: list[Event] = []
         self._aut = AutomatonRunner(program.automata, params)
         self._aut.start(program.roles.get(role), leader)
-        entry = self._defs[(role, role)]
+        entry = self._defs.get((role, role))
+        if entry is None:
+            raise ValueError(f"behavior {role!r} has no entry definition {role!r}")
         if entry.nparams:
             raise ValueError(f"behavior {role!r} takes parameters; it cannot start a vehicle")
         self._spawn(role, entry.states, entry.entry, entry.frame(()), READY)

@@ -120,3 +120,19 @@ def test_join_without_trace_reaches_the_same_end(trace):
     s = one_join(trace=trace)
     assert s.by_addr[3].role == "Follower" and s.by_addr[2].leader == Vid(3)
     assert [repr(m) for _, m in s.net.log] == [repr(m) for _, m in one_join().net.log]
+
+
+@PROGRAMS
+def test_every_event_points_at_a_state_of_its_behavior_and_its_spec_line(program):
+    prog = program()
+    s = one_join(program)
+    kinds = set()
+    for e in s.events():
+        kinds.add(e.kind)
+        names = {st.name: st.line for st in prog.behaviors[e.behavior].states}
+        assert names.get(e.state) == e.line, e
+    assert kinds == {"send", "recv", "bcast", "brecv", "command", "query", "service", "answer",
+                     "sig_out", "sig_in", "role", "fresh"}
+    f = s.by_addr[2].stats
+    assert (f.offers, f.receives, f.broadcasts_received, f.signals_out, f.signals_in) == \
+        (4, 3, 1, 2, 1)
