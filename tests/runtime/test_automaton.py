@@ -12,6 +12,7 @@ from picc.runtime.ir import (
     ModeTable,
     ParamInfo,
     Query,
+    Replicate,
     SigIn,
     SigOut,
     TransitionTable,
@@ -212,3 +213,19 @@ def test_a_role_without_automaton_has_no_laws():
     v = vehicle(program(a, f), "J")
     out = v.step(0.1, OBS)
     assert (out.automaton, out.mode, out.longitudinal.law) == ("", "", "")
+
+
+def test_replication_guarded_by_an_automaton_signal():
+    """!tick . 'fin with an automaton that emits tick every period."""
+    a = Asm("B")
+    a.define("B", [], [], 1)
+    a.op(Replicate(NEXT), 1)
+    a.op(SigIn("tick", NEXT), 1)
+    a.op(Command("fin", (), NEXT), 1)
+    a.op(End(), 1)
+    always = lambda o, p, lv: True
+    aut = one_mode("H", "A", [tr(None, "A", guard=always, emits=("tick",))])
+    v = vehicle(program(a, automata=[aut], roles={"B": "H"}), "B")
+    cmds = [v.step(k * 0.1, OBS).commands for k in range(1, 5)]
+    assert cmds == [(), (("fin", ()),), (("fin", ()),), (("fin", ()),)]
+    assert len(v.threads) == 1 and v.stats.signals_in == 3
