@@ -509,3 +509,24 @@ def test_runaway_replication_is_stopped(monkeypatch):
     v = vehicle(program(a), "P")
     with pytest.raises(RuntimeError, match="more than 500 threads"):
         v.step(0.1, OBS)
+
+
+def test_service_answer_commits_a_waiting_choice():
+    """(new z, d)('svc<z> . (z(ok) . 'got<ok> + d(v) . 'other))."""
+    a = Asm("Q")
+    a.define("Q", [], ["z", "d", "ok"], 1)
+    a.op(Fresh((a.v("z"), a.v("d")), NEXT), 1)
+    a.op(Service("svc", a.v("z"), (), NEXT), 1)
+    a.op(Select((a.label("bz"), a.label("bd"))), 1)
+    a.op(Recv(a.v("z"), (a.v("ok"),), NEXT), 1, label="bz")
+    a.op(Command("got", (a.v("ok"),), NEXT), 1)
+    a.op(End(), 1)
+    a.op(Recv(a.v("d"), (a.v("ok"),), NEXT), 1, label="bd")
+    a.op(Command("other", (), NEXT), 1)
+    a.op(End(), 1)
+    v = vehicle(program(a), "Q")
+    out = v.step(0.1, OBS)
+    assert out.commands == () and [t.status_name for t in v.threads] == ["blocked"]
+    v.answer(out.requests[0].token, (True,))
+    assert v.step(0.2, OBS).commands == (("got", (True,)),)
+    assert v.threads == ()
