@@ -300,7 +300,7 @@ def run(sc: Scenario, ctl: Controllers, *, seed: int | None = None,
             nxt = -(-k // k_ctl) * k_ctl
             if not lazy_beacons or k + k_bcn > nxt:
                 s_b, d_b, _, _ = road.frenet(X[0], X[1])
-                sensing.beacon(t, s_b, d_b, X[plant.V], X[plant.A], is_leader)
+                sensing.beacon(t, s_b, d_b, X[plant.V], X[plant.A], a_t, is_leader)
             else:
                 sensing.beacons_sent += n
         if control:

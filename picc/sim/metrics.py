@@ -73,6 +73,7 @@ class Metrics:
         self.err_sq = np.zeros(n)
         self.err_n = np.zeros(n)
         self._a_prev: Array | None = None
+        self._v_prev = np.zeros(n)
 
     def record(self, t: float, dt: float, s: Array, d: Array, x: Array, y: Array, psi: Array,
                v: Array, a: Array, front: Array, rear: Array, width: Array,
@@ -103,8 +104,12 @@ class Metrics:
         self.peak_accel = np.maximum(self.peak_accel, a)
         self.peak_brake = np.maximum(self.peak_brake, -a)
         if self._a_prev is not None:
-            self.peak_jerk = np.maximum(self.peak_jerk, np.abs(a - self._a_prev) / dt)
+            # at standstill the actuator lets go of the brake at once: not a jerk
+            moving = (v > 0.5) & (self._v_prev > 0.5)
+            jerk = np.where(moving, np.abs(a - self._a_prev) / dt, 0.0)
+            self.peak_jerk = np.maximum(self.peak_jerk, jerk)
         self._a_prev = a.copy()
+        self._v_prev = v.copy()
         self.sat_time += dt * saturated
         # spacing errors while following
         fe = np.isfinite(follow_err)

@@ -100,7 +100,7 @@ class Integrator:
     def derivative(self, X: Array, target: Array) -> Array:
         """Ẋ, with ``target`` (2, N) the saturated [δ_cmd, a_cmd] held over the step."""
         dX = np.empty_like(X)
-        v = X[V]
+        v = np.maximum(X[V], 0.0)         # a stage may dip below 0 at standstill
         psi = X[PSI]
         np.multiply(v, np.cos(psi), out=dX[X_])
         np.multiply(v, np.sin(psi), out=dX[Y_])

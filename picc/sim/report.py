@@ -93,6 +93,7 @@ def summary(r: Result) -> dict[str, Any]:
             "messages_sent": r.messages_sent[i], "messages_received": r.messages_received[i],
         })
     joins = [join_summary(r, jr) for jr in r.joins]
+    notes = diagnose(r)
     completed = sum(1 for j in joins if j["status"] == "completed")
     aborted = sum(1 for j in joins if j["status"] == "aborted")
     frames = sum(b.frames for b in r.bus_stats)
@@ -135,9 +136,47 @@ def summary(r: Result) -> dict[str, Any]:
         "mpc": {"solves": r.mpc_solves, "failures": r.mpc_failures},
         "unanswered_services": len(r.unanswered_services),
         "trace_sha256": trace_hash(r),
+        "notes": notes,
         "per_vehicle": vehicles,
         "per_join": joins,
     }
+
+
+GAP_LOST_FRACTION = 0.3      # a follower "could not keep its gap" below (1 − this)·d_x
+
+
+def diagnose(r: Result) -> list[str]:
+    """Which cars could not keep their gap, and why (their limits against what
+    their predecessor did)."""
+    m = r.metrics
+    notes = []
+    collided = {a for _, a, b in m.collisions} | {b for _, a, b in m.collisions}
+    for i, v in enumerate(r.scenario.vehicles):
+        if r.final_roles[i] != "Follower":
+            continue
+        floor_i = (1 - GAP_LOST_FRACTION) * r.d_x[i]
+        if not (m.veh_min_gap[i] < floor_i or i in collided):
+            continue
+        ldr = r.final_leaders[i]
+        why = []
+        car = v.car
+        if ldr >= 0 and m.peak_brake[ldr] > car.brake_max_m_s2 - 1e-6:
+            why.append(f"its braking limit {car.brake_max_m_s2:.2f} m/s² is below the "
+                       f"{m.peak_brake[ldr]:.2f} m/s² {r.names[ldr]} ({r.scenario.vehicles[ldr].car.name}) "
+                       "braked at")
+        if ldr >= 0 and m.peak_accel[ldr] > car.accel_max_m_s2 - 1e-6 and not why:
+            why.append(f"its acceleration limit {car.accel_max_m_s2:.2f} m/s² is below the "
+                       f"{m.peak_accel[ldr]:.2f} m/s² {r.names[ldr]} accelerated at")
+        if m.sat_time[i] > 0:
+            why.append(f"its actuator saturated for {m.sat_time[i]:.1f} s")
+        if not why:
+            why.append("its gap keeping lagged its predecessor (no actuator limit reached)")
+        coll = [t for t, a, b in m.collisions if i in (a, b)]
+        tail = f"; collided at t = {coll[0]:.2f} s" if coll else ""
+        notes.append(f"{v.name} ({car.name}) could not keep its gap d_x = {r.d_x[i]:g} m"
+                     + (f" to {r.names[ldr]}" if ldr >= 0 else "")
+                     + f" (min {m.veh_min_gap[i]:.2f} m): " + "; ".join(why) + tail)
+    return notes
 
 
 def trace_csv(r: Result) -> str:

@@ -3,8 +3,8 @@ sensor, feeding the distance functions ``dist_x``, ``dist_y`` and ``speed``.
 
 * **Beacons** (the paper: "each vehicle broadcasting out its current
   position at every simulation step"): every ``beacon_period_s`` each vehicle
-  sends its Frenet position, speed, acceleration and whether it leads a
-  platoon.  A receiver reads a sender's last beacon if the two were within
+  sends its Frenet position, speed, actual and controller acceleration (as
+  Plexe's platooning beacons do) and whether it leads a platoon.  A receiver reads a sender's last beacon if the two were within
   ``radio_range_m`` (along the road) when it was sent, and extrapolates it to
   the present at the beaconed speed.  A beacon is lost with probability
   ``beacon_loss`` (seeded).  The medium is modelled here as arrays — one
@@ -60,6 +60,7 @@ class Sensing:
         self.b_d = np.full(n, np.nan)
         self.b_v = np.full(n, np.nan)
         self.b_a = np.full(n, np.nan)
+        self.b_u = np.full(n, np.nan)
         self.b_t = np.full(n, -np.inf)
         self.b_leader = np.zeros(n, dtype=bool)
         self.beacons_sent = 0
@@ -76,11 +77,13 @@ class Sensing:
         """The vehicles' present positions [m] and speeds [m/s] (own odometry)."""
         self.t, self.s, self.d, self.v = t, s, d, v
 
-    def beacon(self, t: float, s: Array, d: Array, v: Array, a: Array,
+    def beacon(self, t: float, s: Array, d: Array, v: Array, a: Array, u: Array,
                leader: NDArray[np.bool_]) -> None:
-        """Every vehicle beacons now; lost beacons keep the previous one."""
+        """Every vehicle beacons now (position, speed, actual and controller
+        acceleration, leader flag); lost beacons keep the previous one."""
         if self.loss == 0.0:
             self.b_s, self.b_d, self.b_v, self.b_a = s, d, v.copy(), a.copy()
+            self.b_u = u.copy()
             self.b_t = np.full(len(s), t)
             self.b_leader = leader.copy()
             self.beacons_sent += len(s)
@@ -90,6 +93,7 @@ class Sensing:
         self.b_d = np.where(sent, d, self.b_d)
         self.b_v = np.where(sent, v, self.b_v)
         self.b_a = np.where(sent, a, self.b_a)
+        self.b_u = np.where(sent, u, self.b_u)
         self.b_t = np.where(sent, t, self.b_t)
         self.b_leader = np.where(sent, leader, self.b_leader)
         self.beacons_sent += int(sent.sum())
@@ -132,13 +136,13 @@ class Sensing:
             return NAN, NAN, NAN, NAN
         if self.laser_hit[i] == j:
             return (float(self.laser_gap[i]), float(self.b_v[j]) if np.isfinite(self.b_v[j])
-                    else float(self.v[j]), float(np.nan_to_num(self.b_a[j])), float(self.d[j]))
+                    else float(self.v[j]), float(np.nan_to_num(self.b_u[j])), float(self.d[j]))
         if not self.heard(i, j):
             return NAN, NAN, NAN, NAN
         age = self.t - self.b_t[j]
         s_j = self.b_s[j] + self.b_v[j] * age
         gap = (s_j - self.rear[j]) - (self.s[i] + self.front[i])
-        return float(gap), float(self.b_v[j]), float(self.b_a[j]), float(self.b_d[j])
+        return float(gap), float(self.b_v[j]), float(self.b_u[j]), float(self.b_d[j])
 
     def dist_x(self, i: int, vid: object) -> float:
         return self.target_state(i, self.lookup(i, vid))[0]
@@ -194,6 +198,6 @@ def targets(sen: Sensing, i_all: NDArray[np.int64], tgt: NDArray[np.int64]) -> t
     ok = laser | heard
     gap[has] = g
     vt[has] = np.where(ok, sen.b_v[j], np.nan)
-    at[has] = np.where(ok, np.nan_to_num(sen.b_a[j]), np.nan)
+    at[has] = np.where(ok, np.nan_to_num(sen.b_u[j]), np.nan)
     dt_[has] = np.where(ok, sen.b_d[j], np.nan)
     return gap, vt, at, dt_

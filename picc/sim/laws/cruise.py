@@ -1,7 +1,7 @@
 """g_x: cruise along the road at a reference speed, Plexe's cruise law
 (``shared/reference/vehicles-and-control.md``): u = clamp(k_p (v_ref − v), ±1.5 m/s²),
-k_p = 1, plus the reference profile's own acceleration as feed-forward, so
-that a braking profile of 8 m/s² is followed.
+k_p = 1; while the reference profile changes, its own acceleration is the
+command, so that a braking profile of 8 m/s² brakes at 8 m/s².
 
 Each vehicle's reference speed is a :class:`Profile`: constant, ``brake``
 (from ``t0_s`` at ``decel_m_s2`` down to ``to_m_s``) or ``sine`` (amplitude
@@ -61,4 +61,7 @@ class Cruise:
         ar = np.empty(len(self.idx))
         for j, p in enumerate(self.profiles):
             vr[j], ar[j] = p.at(inp.t)
-        return ar + np.clip(K_P * (vr - inp.v[self.idx]), -CLAMP, CLAMP)
+        # while a profile brakes or accelerates, its own acceleration is the
+        # command (Plexe's braking manoeuvre: the leader decelerates at 8 m/s²)
+        fb = np.clip(K_P * (vr - inp.v[self.idx]), -CLAMP, CLAMP)
+        return np.where(ar != 0.0, ar, fb)

@@ -1,16 +1,18 @@
 """f_x by a tuned PID on the gap error, vectorised over its vehicles.
 
     e = dist_x(L) − d_x      ė = v_L − v  (measured relative speed)
-    u = k_p e + k_i ∫e + k_d ė + a_L      (a_L: the target's beaconed acceleration)
+    u = a_L + clip(k_p e + k_i ∫e + k_d ė, comfort band)
+    (a_L: the target's beaconed controller acceleration, as in Plexe's CACC beacons)
 
 Tuning (``docs/simulator.md``, "Laws"): with the first-order actuator lag
 τ = 0.5 s the loop is τs³ + s² + k_d s + k_p; k_p = 0.2, k_d = 0.8 put its
 poles at −0.44 and −0.78 ± 0.55j, a dominant real pole, so the gap settles on
 d_x without overshooting into the safety floor.  The integral (k_i = 0.01)
-acts only within ±1 m of d_x and is clamped (anti-windup).  The command is
+acts only within ±1 m of d_x and is clamped (anti-windup).  The feedback is
 limited to the comfort band [−3.5, 2] m/s² unless the time to collision with
 the target falls under 3 s or the gap under half of d_x, when the full
-braking of the car is allowed (the plant clips at its own limits).
+braking of the car is allowed (the plant clips at its own limits); the
+feed-forward is not limited, so a follower brakes as hard as its target does.
 """
 
 from __future__ import annotations
@@ -52,9 +54,9 @@ class PID:
         self.integral = np.where(near, np.clip(self.integral + e * self.dt, -I_MAX, I_MAX),
                                  self.integral)
         ff = np.where(valid, np.nan_to_num(inp.a_target[i]), 0.0)
-        u = K_P * e + K_I * self.integral + K_D * de + ff
+        fb = K_P * e + K_I * self.integral + K_D * de
         closing = np.maximum(-de, 1e-6)
         ttc = np.where(de < 0, inp.gap[i] / closing, np.inf)
         emergency = valid & ((ttc < TTC_EMERGENCY_S) | (inp.gap[i] < 0.5 * inp.d_x[i]))
         lo = np.where(emergency, -np.inf, COMFORT[0])
-        return np.where(valid, np.clip(u, lo, COMFORT[1]), 0.0)
+        return np.where(valid, ff + np.clip(fb, lo, COMFORT[1]), 0.0)
