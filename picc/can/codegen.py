@@ -145,6 +145,7 @@ def load_interface(program: ProgramTable | Catalogue, spec_stem: str = "spec") -
     catalogue = program if isinstance(program, Catalogue) else catalogue_of(program)
     source = render_interface(catalogue, spec_stem)
     module = types.ModuleType(f"picc_can_interface_{spec_stem}")
-    module.__dict__["__file__"] = f"<can_interface of {spec_stem}>"
-    exec(compile(source, module.__file__, "exec"), module.__dict__)  # noqa: S102 - our own output
+    filename = f"<can_interface of {spec_stem}>"
+    module.__dict__["__file__"] = filename
+    exec(compile(source, filename, "exec"), module.__dict__)  # noqa: S102 - our own output
     return module

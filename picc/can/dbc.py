@@ -25,11 +25,12 @@ from picc.can.catalogue import NODE_CONTROLLER, NODE_VEHICLE, Catalogue, Field, 
 
 
 def _signal(f: Field, receivers: tuple[str, ...]) -> Signal:
-    choices = OrderedDict(f.choices) if f.choices else None
+    choices: OrderedDict[int, object] | None = OrderedDict(f.choices) if f.choices else None
     return Signal(
         name=f.name, start=f.start, length=f.length, byte_order="little_endian",
         is_signed=f.signed,
-        conversion=BaseConversion.factory(scale=f.scale, offset=f.offset, choices=choices),
+        conversion=BaseConversion.factory(scale=f.scale, offset=f.offset,
+                                          choices=choices),  # type: ignore[arg-type]
         minimum=f.minimum, maximum=f.maximum,
         unit=f.unit or None, comment=f.comment or None, receivers=list(receivers))
 

@@ -33,9 +33,10 @@ never reads a clock or starts a thread (python-can's ``Notifier`` and
 from __future__ import annotations
 
 from collections import Counter, deque
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from types import ModuleType
-from typing import NamedTuple, Sequence
+from typing import NamedTuple
 
 import can
 

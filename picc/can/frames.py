@@ -71,6 +71,68 @@ def stuff_count(bits: list[int]) -> int:
     return count
 
 
+def _crc15_table() -> tuple[int, ...]:
+    table = []
+    for i in range(256):
+        crc = i << 7
+        for _ in range(8):
+            crc = ((crc << 1) ^ 0x4599) & 0x7FFF if crc & 0x4000 else (crc << 1) & 0x7FFF
+        table.append(crc)
+    return tuple(table)
+
+
+_CRC15 = _crc15_table()
+
+
+def crc15_int(value: int, nbits: int) -> int:
+    """:func:`crc15` of the ``nbits``-bit sequence ``value`` (most significant bit
+    first): the leading ``nbits % 8`` bits one by one, then a table per byte."""
+    crc = 0
+    lead = nbits % 8
+    for i in range(lead - 1, -1, -1):
+        top = ((crc >> 14) & 1) ^ ((value >> (nbits - lead + i)) & 1)
+        crc = (crc << 1) & 0x7FFF
+        if top:
+            crc ^= 0x4599
+    table = _CRC15
+    for byte in (value & ((1 << (nbits - lead)) - 1)).to_bytes((nbits - lead) // 8, "big"):
+        crc = ((crc << 8) & 0x7FFF) ^ table[((crc >> 7) ^ byte) & 0xFF]
+    return crc
+
+
+# Stuffing as a state machine over bytes: a state is (last bit, run length 1..5)
+# -> index 2 * (run - 1) + bit; state 10 is "no bit yet".  For each state and
+# byte: the state after it and the stuff bits inserted.
+def _stuff_step(state: int, bits: list[int]) -> tuple[int, int]:
+    last, run = (-1, 0) if state == 10 else (state % 2, state // 2 + 1)
+    count = 0
+    for b in bits:
+        if b == last:
+            run += 1
+        else:
+            last, run = b, 1
+        if run == 5:
+            count += 1
+            last, run = 1 - b, 1
+    return 2 * (run - 1) + last, count
+
+
+_STUFF = tuple(tuple(_stuff_step(st, [(byte >> (7 - i)) & 1 for i in range(8)])
+                     for byte in range(256)) for st in range(11))
+
+
+def stuff_count_int(value: int, nbits: int) -> int:
+    """:func:`stuff_count` of the ``nbits``-bit sequence ``value``, a byte at a time."""
+    lead = nbits % 8
+    state, count = _stuff_step(10, [(value >> (nbits - 1 - i)) & 1 for i in range(lead)]) \
+        if lead else (10, 0)
+    table = _STUFF
+    for byte in (value & ((1 << (nbits - lead)) - 1)).to_bytes((nbits - lead) // 8, "big"):
+        state, n = table[state][byte]
+        count += n
+    return count
+
+
 def header_bits(can_id: int, extended: bool, dlc: int, fd: bool = False,
                 brs: bool = True) -> list[int]:
     """SOF, arbitration and control fields of a data frame."""
@@ -105,6 +167,16 @@ class FrameBits:
         return self.nominal + self.data
 
 
+def frame_bits_reference(can_id: int, data: bytes, extended: bool = True) -> FrameBits:
+    """:func:`frame_bits` of a classic frame, bit by bit on lists (the
+    readable version the fast one is tested against)."""
+    head = header_bits(can_id, extended, len(data))
+    region = head + [b for byte in data for b in _bits(byte, 8)]
+    region += _bits(crc15(region), 15)
+    stuffed = stuff_count(region)
+    return FrameBits(len(region) + stuffed + 13, 0, stuffed)
+
+
 def frame_bits(can_id: int, data: bytes, extended: bool = True, fd: bool = False,
                brs: bool = True) -> FrameBits:
     """The exact length of one data frame, including stuff bits and the 3-bit IFS."""
@@ -112,15 +184,24 @@ def frame_bits(can_id: int, data: bytes, extended: bool = True, fd: bool = False
     if not fd and n > 8:
         raise ValueError(f"a classic CAN frame carries at most 8 bytes, not {n}")
     dlc = dlc_of(n) if fd else n
+    if not fd:
+        # the fast path: the same sequence as below, as an integer and a string
+        if extended:
+            word = ((can_id >> 18) << 23 | 0b11 << 21 | (can_id & 0x3FFFF) << 3) << 4 | dlc
+            hbits = 1 + 11 + 2 + 18 + 3 + 4
+        else:
+            word = (can_id << 7) | dlc
+            hbits = 1 + 11 + 3 + 4
+        value = (word << (8 * n)) | int.from_bytes(data, "big")
+        nbits = hbits + 8 * n
+        value = (value << 15) | crc15_int(value, nbits)
+        nbits += 15
+        stuffed = stuff_count_int(value, nbits)
+        return FrameBits(nbits + stuffed + 13, 0, stuffed)
     head = header_bits(can_id, extended, dlc, fd, brs)
     body: list[int] = []
     for byte in data:
         body += _bits(byte, 8)
-    if not fd:
-        region = head + body
-        region += _bits(crc15(region), 15)
-        stuffed = stuff_count(region)
-        return FrameBits(len(region) + stuffed + 13, 0, stuffed)
     # FD: dynamic stuffing to the end of the data; then stuff count + CRC with
     # fixed stuff bits; then CRC delimiter (data rate), ACK, ACK delim, EOF, IFS.
     region = head + body

@@ -18,8 +18,8 @@ retransmission (counted in ``copies``), an ACK marks when it got through.
 from __future__ import annotations
 
 from collections import Counter
+from collections.abc import Iterable
 from pathlib import Path
-from typing import Iterable
 
 import can
 from cantools.database.can import Database
@@ -64,7 +64,7 @@ class RunLog:
     def close(self) -> None:
         self.writer.stop()
 
-    def __enter__(self) -> RunLog:
+    def __enter__(self) -> RunLog:  # noqa: PYI034 - a final class
         return self
 
     def __exit__(self, *exc: object) -> None:
@@ -139,7 +139,7 @@ def decode_frames(frames: Iterable[can.Message],
         except Exception:     # noqa: BLE001 - any undecodable frame is reported, not fatal
             yield m, None, {}
             continue
-        yield m, msg.name, dict(sig)
+        yield m, msg.name, dict(sig)  # type: ignore[arg-type]
 
 
 def read_pi_events(log_path: str | Path,

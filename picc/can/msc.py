@@ -9,8 +9,8 @@ draws a run's log (events from :func:`picc.can.logs.read_pi_events`).
 
 from __future__ import annotations
 
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
-from typing import Iterable, Sequence
 
 from picc.runtime.transport import Broadcast, Message, Offer, Taken
 from picc.runtime.values import show

@@ -30,7 +30,11 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
                    "layout of π frames)")
     m.add_argument("--png", metavar="OUT", help="also draw the chart into this PNG file")
     m.set_defaults(func=run_msc)
-    p.set_defaults(func=lambda args: (p.print_help(sys.stderr), 2)[1])
+    def usage(args: argparse.Namespace) -> int:
+        p.print_help(sys.stderr)
+        return 2
+
+    p.set_defaults(func=usage)
 
 
 def _fail(code: str, path: str, message: str) -> int:

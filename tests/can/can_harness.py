@@ -3,8 +3,8 @@ recording every π message each endpoint was handed and delivered."""
 
 from __future__ import annotations
 
-from functools import lru_cache
-from typing import Callable, Sequence
+from collections.abc import Callable, Sequence
+from functools import cache
 
 from picc.diagnostics import Diagnostics
 from picc.driver import check_file
@@ -16,7 +16,7 @@ from picc.runtime.transport import Endpoint, Message
 SPEC = "examples/platoon/platoon.pi"
 
 
-@lru_cache(maxsize=None)
+@cache
 def platoon() -> ProgramTable:
     checked = check_file(SPEC)
     assert checked.ok, [d.message for d in checked.diags]

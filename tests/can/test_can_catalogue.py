@@ -12,14 +12,14 @@ import os
 from pathlib import Path
 
 import pytest
+from can_harness import platoon
+from can_programs import polyadic, program_of
 
 from picc.can import ids
 from picc.can.catalogue import build_catalogue, check_addresses, describe
 from picc.can.codegen import CatalogueError, render
 from picc.diagnostics import Diagnostics
 from picc.runtime.ir import Bcast, Send
-from can_harness import platoon
-from can_programs import polyadic, program_of
 
 GOLDEN = Path(__file__).parent / "golden"
 
@@ -131,7 +131,7 @@ def test_too_many_vehicles_is_E0504_and_bad_addresses_E0505() -> None:
     d = Diagnostics()
     assert check_addresses(list(range(254)), d) and not d.has_errors
     assert not check_addresses(list(range(255)), d)
-    assert [e.code for e in d.errors()][0] == "E0504"
+    assert next(e.code for e in d.errors()) == "E0504"
     d = Diagnostics()
     assert not check_addresses([1, 2, 2, 254], d)
     assert sorted(e.code for e in d.errors()) == ["E0505", "E0505"]

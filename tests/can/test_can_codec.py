@@ -8,6 +8,8 @@ import sys
 from pathlib import Path
 
 import pytest
+from can_harness import platoon
+from can_programs import polyadic
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -15,8 +17,6 @@ from picc.can.catalogue import Catalogue
 from picc.can.codegen import catalogue_of, load_interface, render
 from picc.can.dbc import load_dbc
 from picc.runtime.values import Chan, Vid
-from can_harness import platoon
-from can_programs import polyadic
 
 PHYSICAL = ("beacon_kin", "beacon_pose", "veh_motion", "veh_range", "ctrl_target")
 
@@ -88,7 +88,7 @@ def test_physical_values_agree_with_cantools(setup, data) -> None:
 
 
 def test_physical_encoders_saturate(setup) -> None:
-    cat, codec, _, _ = setup
+    _, codec, _, _ = setup
     assert codec.decode_veh_motion(codec.encode_veh_motion(1e6, -1e6, 0.0, 0.0))[:2] == \
         pytest.approx((655.35, -32.768))
 
@@ -165,11 +165,11 @@ def test_generated_module_passes_ruff_and_mypy(setup, tmp_path) -> None:
     root = Path(__file__).resolve().parents[2]
     ruff = subprocess.run([sys.executable, "-m", "ruff", "check", "--config",
                            str(root / "pyproject.toml"), str(path)],
-                          capture_output=True, text=True)
+                          capture_output=True, text=True, check=False)
     assert ruff.returncode == 0, ruff.stdout + ruff.stderr
     mypy = subprocess.run([sys.executable, "-m", "mypy", "--no-error-summary",
                            "--ignore-missing-imports", str(path)],
-                          capture_output=True, text=True, cwd=root)
+                          capture_output=True, text=True, cwd=root, check=False)
     assert mypy.returncode == 0, mypy.stdout + mypy.stderr
 
 

@@ -7,8 +7,10 @@ import itertools
 
 import can
 import pytest
+from can_harness import Join, platoon
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from test_can_join import _check_streams
 
 from picc.can.codegen import load_interface
 from picc.can.endpoint import CanEndpoint, Reliability
@@ -16,8 +18,6 @@ from picc.can.simbus import Faults, SimBus, get_bus, reset_buses
 from picc.runtime import Vehicle
 from picc.runtime.transport import Broadcast, Offer, Taken
 from picc.runtime.values import Chan, Vid
-from can_harness import Join, platoon
-from test_can_join import _check_streams
 
 CODEC = load_interface(platoon(), "platoon")
 _names = itertools.count()
@@ -29,7 +29,7 @@ def _pair(**kw):
 
 
 def test_bad_frames_are_counted_and_dropped() -> None:
-    bus, a, b, rogue = _pair()
+    bus, _, b, rogue = _pair()
     good_id, good = CODEC.encode_offer(1, 2, 0, Chan(1, 1), (True,))
     bad = bytearray(good)
     bad[3] ^= 0x10
@@ -54,7 +54,7 @@ def test_bad_frames_are_counted_and_dropped() -> None:
 @settings(max_examples=200, deadline=None)
 @given(st.integers(0, 0x1FFFFFFF), st.binary(max_size=8), st.booleans())
 def test_no_frame_is_fatal(can_id: int, data: bytes, extended: bool) -> None:
-    bus, a, b, rogue = _pair()
+    bus, _, b, rogue = _pair()
     rogue.send(can.Message(arbitration_id=can_id if extended else can_id & 0x7FF,
                            is_extended_id=extended, data=data))
     bus.advance(0.1)
@@ -122,7 +122,7 @@ def test_join_under_delay_duplication_corruption(faults: Faults, seeds) -> None:
     completed = 0
     for seed in seeds:
         bus = SimBus(500_000, seed=seed, faults=faults)
-        join = Join(lambda a: bus.endpoint(a, CODEC), bus.advance)
+        join = Join(lambda a, bus=bus: bus.endpoint(a, CODEC), bus.advance)
         join.run(1000)
         bus.close()
         _check_streams_or_silence(join)

@@ -9,8 +9,17 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from picc.can.frames import (
-    arbitration_winner, crc15, frame_bits, frame_time_s, header_bits, stuff_count,
-    unstuffed_bits, worst_case_bits,
+    arbitration_winner,
+    crc15,
+    crc15_int,
+    frame_bits,
+    frame_bits_reference,
+    frame_time_s,
+    header_bits,
+    stuff_count,
+    stuff_count_int,
+    unstuffed_bits,
+    worst_case_bits,
 )
 from picc.can.simbus import SimBus
 
@@ -57,6 +66,20 @@ def test_stuffing_rule_on_short_sequences() -> None:
     assert stuff_count([0] * 10) == 2          # the stuff bit restarts the count
     assert stuff_count([0] * 5 + [1] * 3) == 1
     assert stuff_count([0] * 5 + [1] * 4) == 2  # the stuff '1' and four 1s make five
+
+
+@given(st.integers(0, 0x1FFFFFFF), st.binary(max_size=8), st.booleans())
+def test_fast_frame_length_equals_the_bit_by_bit_one(can_id: int, data: bytes,
+                                                      extended: bool) -> None:
+    can_id = can_id if extended else can_id & 0x7FF
+    assert frame_bits(can_id, data, extended) == frame_bits_reference(can_id, data, extended)
+
+
+@given(st.lists(st.integers(0, 1), max_size=200))
+def test_integer_crc_and_stuffing_equal_the_list_ones(bits: list[int]) -> None:
+    value = int("".join(map(str, bits)) or "0", 2)
+    assert crc15_int(value, len(bits)) == crc15(bits)
+    assert stuff_count_int(value, len(bits)) == stuff_count(bits)
 
 
 def test_reference_formulas() -> None:

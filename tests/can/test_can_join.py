@@ -7,13 +7,12 @@ from __future__ import annotations
 import itertools
 
 import can
+from can_harness import Join, platoon
 
 from picc.can.codegen import load_interface
 from picc.can.endpoint import CanEndpoint
 from picc.can.simbus import Faults, SimBus
 from picc.runtime.transport import Broadcast, Offer, Taken
-
-from can_harness import Join, platoon
 
 _names = itertools.count()
 
@@ -33,7 +32,7 @@ def _same_messages(sent, delivered) -> None:
 def _check_streams(join: Join) -> None:
     streams = join.pair_streams()
     assert streams, "no point-to-point message at all"
-    for (src, dst), (sent, delivered) in streams.items():
+    for sent, delivered in streams.values():
         _same_messages(sent, delivered)
         # each Taken the offerer sees names one of its own offers, once
         takens = [m.seq for m in delivered if isinstance(m, Taken)]

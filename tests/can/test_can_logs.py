@@ -5,19 +5,18 @@ from __future__ import annotations
 
 import subprocess
 import sys
-from pathlib import Path
 
 import cantools
 import pytest
+from can_harness import Join, platoon
 
 from picc.can import ids
 from picc.can.codegen import load_interface, render
-from picc.can.logs import RunLog, pi_events, read_frames, read_pi_events
+from picc.can.logs import RunLog, read_frames, read_pi_events
 from picc.can.msc import MscEvent, events_from_messages, label_of, render_png, render_text
 from picc.can.simbus import Faults, SimBus
 from picc.cli.main import main
 from picc.runtime.transport import Broadcast, Offer, Taken
-from can_harness import Join, platoon
 
 
 @pytest.fixture(scope="module")
