@@ -177,3 +177,15 @@ def test_automata_in_an_imported_file(tmp_path: Path, capsys) -> None:
     result = check_file(str(main_pi))
     assert [(d.code, d.span.path) for d in result.diags] == [
         ("E0205", str(tmp_path / "automata.pi"))]
+
+
+def test_diagnostics_page_has_every_code() -> None:
+    import re
+
+    from .helpers import ROOT, expected
+    from .test_corpus import CASES
+
+    page = (ROOT / "docs" / "diagnostics.md").read_text(encoding="utf-8")
+    listed = set(re.findall(r"^### ([EW]0[23][0-9]{2}) ", page, re.MULTILINE))
+    pinned = {c for case in CASES for c, _, _ in expected(case) if c[1:3] in ("02", "03")}
+    assert listed == pinned
