@@ -54,6 +54,7 @@ _TERMINAL_WORDS = {
     "UNIT": "a unit (m, s, m/s, ...)",
     "COMPARE": "a comparison (<, <=, >, >=, ==)",
     "$END": "the end of the file",
+    "NEXT_DEFINITION": "the next definition",
 }
 
 
@@ -527,17 +528,17 @@ def _error_message(e: UnexpectedInput, text: str) -> tuple[str, str]:
         pos = e.pos_in_stream or 0
         ch = text[pos] if pos < len(text) else ""
         shown = repr(ch)[1:-1] if ch.isprintable() and ch != " " else f"U+{ord(ch):04X}" if ch else "end of file"
-        return "E0002", f"unexpected character `{shown}`; expected {describe_expected(e.allowed or ())}"
+        return "E0002", f"unexpected character `{shown}`; expected {describe_expected(_expected(e))}"
     if isinstance(e, UnexpectedEOF):
-        return "E0003", f"the file ends too early; expected {describe_expected(e.expected)}"
+        return "E0003", f"the file ends too early; expected {describe_expected(_expected(e))}"
     assert isinstance(e, UnexpectedToken)
     tok = e.token
     if tok.type == "$END":
-        return "E0003", f"the file ends too early; expected {describe_expected(e.expected)}"
+        return "E0003", f"the file ends too early; expected {describe_expected(_expected(e))}"
     shown = str(tok)
     if len(shown) > 40:
         shown = shown[:37] + "..."
-    return "E0001", f"unexpected `{shown}`; expected {describe_expected(e.expected)}"
+    return "E0001", f"unexpected `{shown}`; expected {describe_expected(_expected(e))}"
 
 
 def _error_span(e: UnexpectedInput, path: str, text: str) -> Span:
@@ -660,7 +661,23 @@ def _parse_locked(parser: Lark, builder: _ToAst, text: str, path: str,
 
 
 def _expected(e: UnexpectedInput) -> set[str]:
-    return set(getattr(e, "expected", None) or getattr(e, "allowed", None) or ())
+    """The terminals that can really come next.  LALR's own list (``expected``)
+    includes lookaheads of default reductions that the parse could not in
+    fact shift; the interactive parser's ``accepts()`` simulates each one."""
+    ip = getattr(e, "interactive_parser", None)
+    found: set[str] = set()
+    if ip is not None:
+        try:
+            found = set(ip.accepts())
+        except Exception:  # noqa: BLE001 -- fall back to lark's list
+            found = set()
+    if not found:
+        found = set(getattr(e, "expected", None) or getattr(e, "allowed", None) or ())
+    if "PNAME" in found and "RBRACE" in found:
+        # inside a behavior, a process name here starts the next definition
+        found.discard("PNAME")
+        found.add("NEXT_DEFINITION")
+    return found
 
 
 def _ends_early(e: UnexpectedInput) -> bool:
