@@ -5,10 +5,17 @@ from __future__ import annotations
 import random
 from pathlib import Path
 
-from picc.driver import check_file
+from hypothesis import HealthCheck, given, settings
+
+from picc.check import run_checks
+from picc.check.model import build_program
+from picc.diagnostics import Diagnostics, SourceMap
+from picc.driver import check_file, prelude_spec
 from picc.graph import graphs
+from picc.syntax.parser import parse
 
 from .helpers import EXAMPLE
+from .strategies import spec as random_spec
 
 AUTOMATA_START = "# ---------------------------------------------------------------- automata"
 
@@ -49,3 +56,18 @@ def test_mutated_automata_give_diagnostics_not_crashes(tmp_path: Path) -> None:
         if result.program is not None:
             graphs(result.program)            # nor may drawing what was read
     assert changed > 40
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(random_spec)
+def test_random_automata_check_without_crashing(text: str) -> None:
+    spec_text = "behavior Car {\n    Car = 'align_start . align_done . Car\n}\n" + text
+    diags = Diagnostics()
+    spec = parse(spec_text, "r.pi", diags)
+    program = build_program(spec, (), prelude_spec(Diagnostics(), SourceMap()))
+    run_checks(program, diags)                  # must not raise
+    n_lines = spec_text.count("\n") + 1
+    for d in diags:
+        assert d.span.path == "r.pi" and 1 <= d.span.line <= n_lines, d
+    if not diags.has_errors:
+        graphs(program)
