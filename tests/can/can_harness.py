@@ -56,15 +56,16 @@ class Join:
 
     def __init__(self, endpoint: Callable[[int], Endpoint],
                  advance: Callable[[float], None] = lambda t: None,
-                 period: float = 0.05) -> None:
+                 period: float = 0.05, vehicle: Callable[..., Vehicle] | None = None) -> None:
         program = platoon()
         self.period = period
         self.advance = advance
         self.eps = {a: Recording(endpoint(a)) for a in (1, 2, 3)}
+        make = vehicle or (lambda a, role, ep, **kw: Vehicle(program, a, role, ep, **kw))
         self.vehicles = [
-            Vehicle(program, 1, "Leader", self.eps[1]),  # type: ignore[arg-type]
-            Vehicle(program, 2, "Follower", self.eps[2], leader=Vid(1)),  # type: ignore[arg-type]
-            Vehicle(program, 3, "Joiner", self.eps[3]),  # type: ignore[arg-type]
+            make(1, "Leader", self.eps[1]),
+            make(2, "Follower", self.eps[2], leader=Vid(1)),
+            make(3, "Joiner", self.eps[3]),
         ]
         self.obs = {v.address: StaticObservations({"dist_x": 30.0, "dist_y": 3.5})
                     for v in self.vehicles}

@@ -69,6 +69,42 @@ def test_join_over_python_can_virtual_bus() -> None:
             b.shutdown()
 
 
+def test_generated_package_joins_over_python_can_virtual_bus(tmp_path, monkeypatch) -> None:
+    """``picc compile``'s package, unchanged: its VehicleController and its
+    can_interface on python-can's virtual bus."""
+    import importlib
+
+    from picc.driver import compile_file
+
+    compiled = compile_file("examples/platoon/platoon.pi", package="platoon_can_test")
+    assert compiled.ok
+    for name, text in compiled.files.items():
+        path = tmp_path / name
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(text)
+    assert (tmp_path / "platoon_can_test" / "platoon_can_test.dbc").exists()
+    monkeypatch.syspath_prepend(str(tmp_path))
+    pkg = importlib.import_module("platoon_can_test")
+    codec = importlib.import_module("platoon_can_test.can_interface")
+    channel = f"picc-test-{next(_names)}"
+    buses = []
+
+    def endpoint(a: int) -> CanEndpoint:
+        bus = can.Bus(interface="virtual", channel=channel)
+        buses.append(bus)
+        return CanEndpoint(bus, a, codec)
+
+    join = Join(endpoint, vehicle=lambda a, role, ep, **kw: pkg.VehicleController(a, role, ep,
+                                                                                 **kw))
+    try:
+        join.run(200)
+        assert join.done
+        _check_streams(join)
+    finally:
+        for b in buses:
+            b.shutdown()
+
+
 def _simbus_join(loss: float, seed: int) -> tuple[Join, SimBus]:
     codec = load_interface(platoon(), "platoon")
     bus = SimBus(500_000, seed=seed, faults=Faults(loss=loss))
