@@ -189,3 +189,13 @@ def test_diagnostics_page_has_every_code() -> None:
     listed = set(re.findall(r"^### ([EW]0[23][0-9]{2}) ", page, re.MULTILINE))
     pinned = {c for case in CASES for c, _, _ in expected(case) if c[1:3] in ("02", "03")}
     assert listed == pinned
+
+
+def test_explain_roles_marks_a_one_sided_signal(tmp_path: Path, capsys) -> None:
+    text = _example().replace("        on merge_done -> Follow\n", "")
+    p = tmp_path / "cut.pi"
+    p.write_text(text, encoding="utf-8")
+    assert main(["check", "--explain-roles", str(p)]) == 1
+    captured = capsys.readouterr()
+    assert "Inputs: align_start, merge_done (behavior only); Outputs: align_done" in captured.out
+    assert "error[E0310]" in captured.err
