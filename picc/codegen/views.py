@@ -103,7 +103,7 @@ class ControllerView:
     interface: tuple[tuple[str, str], ...]
     spec_path: str
     spec_hash: str
-    role_names: str                         # tuple source
+    role_names: str                         # behaviors a vehicle can start in (no params)
 
 
 @dataclass(frozen=True)
@@ -242,7 +242,7 @@ def controller_view(table: ProgramTable, hdr: Header, bmods: dict[str, str],
         tuple((literal(n), literal(table.interface[n])) for n in sorted(table.interface)),
         literal(os.path.basename(spec_path)),
         literal(table.spec_hash),
-        pysource.value(tuple(table.behaviors)),
+        pysource.value(tuple(n for n, b in table.behaviors.items() if not b.entry.params)),
     )
 
 

@@ -36,7 +36,8 @@ def test_output_does_not_depend_on_the_hash_seed() -> None:
     for seed in ("0", "1", "12345"):
         env = {**os.environ, "PYTHONHASHSEED": seed}
         run = subprocess.run([sys.executable, "-c", _DUMP, SPEC], cwd=ROOT, env=env,
-                             capture_output=True, text=True, timeout=120, check=True)
+                             capture_output=True, text=True, timeout=120, check=False)
+        assert run.returncode == 0, run.stderr
         outs.append(run.stdout)
     assert outs[0] and outs[0] == outs[1] == outs[2]
 

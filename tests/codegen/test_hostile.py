@@ -180,3 +180,38 @@ def test_package_names_are_made_safe() -> None:
     assert package_name("__init__") == "init"
     for bad in ("class", "os", "__init__", "picc", "a-b", "", "ünï"):
         assert not valid_package(bad)
+
+
+CLASHES = """
+behavior FooBar { FooBar = 'drive . FooBar }
+behavior Foo_Bar { Foo_Bar = 'keep_dist . Foo_Bar }
+behavior Takes { Takes(x) = 'x . 0 }
+automaton FooBar { initial Make_Space
+    mode Make_Space { x' = g_x  y' = g_y  when speed > 1.0 / align_done -> MakeSpace }
+    mode MakeSpace { x' = g_x  y' = g_y  when speed < 1.0 / align_done -> Make_Space } }
+automaton Foo_Bar { initial M mode M { x' = g_x  y' = g_y } }
+role FooBar : FooBar
+role Foo_Bar : Foo_Bar
+role Takes : Foo_Bar
+"""
+
+
+def test_clashing_spec_names_get_distinct_python_names(compile_spec) -> None:
+    out, files = compile_spec(CLASHES, stem="clash")
+    assert {"clash/behavior_foo_bar.py", "clash/behavior_foo_bar_2.py",
+            "clash/automaton_foo_bar.py", "clash/automaton_foo_bar_2.py"} <= set(files)
+    text = files["clash/automaton_foo_bar.py"]
+    assert "def guard_make_space_0(" in text and "def guard_make_space_0_2(" in text
+    module = import_package(out, "clash")
+    assert module.ROLES == ("FooBar", "Foo_Bar")           # Takes needs an argument
+    assert module.PROGRAM.behaviors["Foo_Bar"].name == "Foo_Bar"
+    from picc.runtime import MemoryTransport, StaticObservations
+
+    bus = MemoryTransport()
+    a = module.VehicleController(1, "FooBar", bus.endpoint(1))
+    b = module.VehicleController(2, "Foo_Bar", bus.endpoint(2))
+    obs = StaticObservations({"speed": 2.0})
+    outs = [(a.step(0.1 * k, obs), b.step(0.1 * k, obs)) for k in range(3)]
+    assert [o.commands for o, _ in outs] == [(("drive", ()),)] * 3
+    assert [o.commands for _, o in outs] == [(("keep_dist", ()),)] * 3
+    assert outs[0][0].mode == "MakeSpace" and outs[0][1].automaton == "Foo_Bar"
