@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 
 import pytest
@@ -143,3 +144,22 @@ def test_fmt_refuses_a_spec_with_syntax_errors(tmp_path: Path, capsys: pytest.Ca
     assert captured.out == ""
     assert "bad.pi:2:18: error[E0001]" in captured.err
     assert main(["fmt", str(tmp_path / "missing.pi")]) == 2
+
+
+def test_deepest_accepted_nesting_round_trips() -> None:
+    text = "behavior A {\n    A = " + "!" * 990 + "r(x) . A\n    B = " + "tau . " * 990 + "A\n}\n"
+    spec = parse_ok(text)
+    old = sys.getrecursionlimit()
+    sys.setrecursionlimit(20_000)       # strip() is a plain recursive test helper
+    try:
+        assert strip(parse_ok(format_spec(spec))) == strip(spec)
+    finally:
+        sys.setrecursionlimit(old)
+
+
+def test_formatted_example_still_checks_clean(tmp_path: Path) -> None:
+    from picc.driver import check_file
+    out = tmp_path / "platoon.pi"
+    out.write_text(format_spec(parse_ok((ROOT / "examples/platoon/platoon.pi").read_text())))
+    result = check_file(str(out))
+    assert result.ok and list(result.diags) == []
