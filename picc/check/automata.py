@@ -29,11 +29,16 @@ def declared_automata(prog: Program) -> list[ast.Automaton]:
 
 
 def firing_order(mode: ast.Mode) -> list[ast.Transition]:
-    """Transitions in the order the runtime tries them: by priority (smaller
-    first; none counts after all), then source order."""
+    """Transitions in the order the runtime tries them: by rank (smaller
+    first), then source order (``picc/lower/lower_automata.py``)."""
     indexed = list(enumerate(mode.transitions))
-    indexed.sort(key=lambda it: (it[1].priority is None, it[1].priority or 0, it[0]))
+    indexed.sort(key=lambda it: (rank(it[1]), it[0]))
     return [t for _, t in indexed]
+
+
+def rank(t: ast.Transition) -> int:
+    """A transition's priority; one without ``priority N`` ranks 0, like ``priority 0``."""
+    return t.priority or 0
 
 
 def where(t: ast.Transition) -> Span:
@@ -285,8 +290,11 @@ class _AutomatonCheck:
                         self.reader.exclusive(t.guard, u.guard):
                     continue
                 trig = f"`on {t.signal.text}`" if t.signal else "guard-only"
-                if t.priority == u.priority:
-                    stated = ("neither states a priority" if t.priority is None else
+                if rank(t) == rank(u):
+                    stated = ("neither states a priority"
+                              if t.priority is None and u.priority is None else
+                              f"both rank {rank(t)} (no priority counts as 0)"
+                              if t.priority is None or u.priority is None else
                               f"both have priority {t.priority}")
                     self.diags.error(
                         "E0221", f"two {trig} transitions of mode `{m.name.text}` can fire "
@@ -296,10 +304,10 @@ class _AutomatonCheck:
         for i, t in enumerate(order):
             for u in order[:i]:
                 same = (t.signal.text if t.signal else None) == (u.signal.text if u.signal else None)
-                if not same or u.priority == t.priority:
+                if not same or rank(u) == rank(t):
                     continue
                 if u.guard is None or self.reader.always(u.guard):
-                    self.diags.warning("W0203", "this transition can never fire: an earlier one "
+                    self.diags.warning("W0203", "this transition can never fire: one tried before it "
                                        "with the same trigger and no guard always fires first",
                                        where(t), Note("this one pre-empts it", where(u)))
                     break
