@@ -1,6 +1,7 @@
 """Pass: the :class:`ProgramTable` — behaviors and automata in source order,
 roles (behavior -> automaton), the interface kinds, and the spec's hash
-(the first 16 hex digits of the SHA-256 of its text)."""
+(the first 16 hex digits of the SHA-256 of its text; of its AST's ``repr``
+when the text was not given and the file cannot be read)."""
 
 from __future__ import annotations
 
@@ -19,7 +20,10 @@ def spec_hash(text: str) -> str:
 def run(ctx: LowerContext) -> None:
     text = ctx.spec_text
     if text is None:
-        text = Path(ctx.program.path).read_text(encoding="utf-8")
+        try:
+            text = Path(ctx.program.path).read_text(encoding="utf-8")
+        except (OSError, UnicodeDecodeError):
+            text = repr(ctx.program.spec)     # a spec parsed from memory: hash its AST
     failed = False
     for name, b in ctx.program.behaviors.items():
         if name not in ctx.behaviors or name not in ctx.behaviors[name].definitions:

@@ -203,3 +203,13 @@ def test_lowering_reports_what_it_cannot_lower(text: str, code: str) -> None:
     table, diags = lower_unchecked(text)
     assert table is None
     assert code in [d.code for d in diags.errors()], [(d.code, d.message) for d in diags]
+
+
+def test_lowering_a_spec_parsed_from_memory_hashes_its_ast() -> None:
+    diags = Diagnostics()
+    text = "behavior Leader { Leader = 'drive . Leader }"
+    spec = parse(text, "<memory>", diags)
+    program = build_program(spec, (), prelude_spec(diags, SourceMap()))
+    a, b = lower(program, diags), lower(program, diags)
+    assert a is not None and b is not None and a.spec_hash == b.spec_hash
+    assert len(a.spec_hash) == 16
