@@ -163,7 +163,7 @@ class _Lowerer:
             if kind == "service":
                 if not prefix.objects:
                     self.error("E0406", f"service `{name}` needs a reply channel as its first "
-                               "object: `'{name}<z, ...>`", prefix.span)
+                               f"object: `'{name}<z, ...>`", prefix.span)
                     return End()
                 reply = self.operand(prefix.objects[0], env)
                 if not isinstance(reply, int):

@@ -188,6 +188,12 @@ def test_spec_hash_is_the_first_16_hex_of_sha256(tmp_path: Path) -> None:
     assert t.spec_hash == hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
+AUTO = """behavior Leader {{ Leader = 'drive . Leader }}
+automaton A {{ param d = 1.0  var L  initial M
+    mode M {{ {flows}  when {guard} / align_done -> M }} }}
+role Leader : A"""
+
+
 @pytest.mark.parametrize(("text", "code"), [
     ("behavior Leader { Leader = !'drive . 0 }", "E0409"),
     ("behavior Leader { Leader = !A \n A = 'drive . 0 }", "E0409"),
@@ -198,6 +204,15 @@ def test_spec_hash_is_the_first_16_hex_of_sha256(tmp_path: Path) -> None:
     ("behavior Leader { Leader = A(T) \n A = 0 }", "E0402"),
     ("behavior Leader { Leader = 'b<zz> . 0 }", "E0405"),
     ("behavior Other { A = 0 }", "E0410"),
+    ("behavior Leader { Leader = 'join_ok . 0 }", "E0406"),
+    ("behavior Leader { Leader = 'join_ok<True> . 0 }", "E0406"),
+    ("behavior Leader { Leader = (new x) 'align_start<x> . 0 }", "E0407"),
+    (AUTO.format(flows="x' = g_x  y' = g_y", guard="foo > 1.0"), "E0411"),
+    (AUTO.format(flows="x' = g_x  y' = g_y", guard="dist_x(M) > 1.0"), "E0412"),
+    (AUTO.format(flows="z' = g_x  y' = g_y", guard="speed > 1.0"), "E0413"),
+    (AUTO.format(flows="x' = g_x", guard="speed > 1.0"), "E0414"),
+    ("behavior Leader { Leader = 0 } automaton A { mode M { x' = g_x  y' = g_y } }", "E0415"),
+    ("behavior Leader { Leader = 0 } role Leader : Nowhere", "E0416"),
 ])
 def test_lowering_reports_what_it_cannot_lower(text: str, code: str) -> None:
     table, diags = lower_unchecked(text)
