@@ -150,12 +150,11 @@ def diagnose(r: Result) -> list[str]:
     their predecessor did)."""
     m = r.metrics
     notes = []
-    collided = {a for _, a, b in m.collisions} | {b for _, a, b in m.collisions}
     for i, v in enumerate(r.scenario.vehicles):
         if r.final_roles[i] != "Follower":
             continue
         floor_i = (1 - GAP_LOST_FRACTION) * r.d_x[i]
-        if not (m.veh_min_gap[i] < floor_i or i in collided):
+        if not m.veh_min_gap[i] < floor_i:
             continue
         ldr = r.final_leaders[i]
         why = []

@@ -29,7 +29,7 @@ from scipy import sparse
 from picc.sim.laws.base import Array, Index, LongInputs
 
 HORIZON = 20
-K_E = 0.4            # [1/s]
+K_E = 0.25           # [1/s]
 DV_MAX = 5.0         # [m/s]
 E_SCALE = 5.0        # [m]
 R_JERK = 2.0
@@ -169,7 +169,7 @@ class MPC:
             self.refactors += 1
         else:
             self.solver.update(q=q.ravel(), l=l, u=u)
-        res = self.solver.solve()
+        res = self.solver.solve(raise_error=False)
         self.solves += 1
         if res.x is None or res.info.status_val not in (1, 2):   # solved / solved inaccurate
             self.failures += 1

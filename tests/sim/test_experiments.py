@@ -1,0 +1,113 @@
+"""The paper's two experiments (Section 5) with the generated controllers in
+the loop over the CAN SimBus, and Plexe's braking and sinusoidal manoeuvres."""
+
+from __future__ import annotations
+
+from functools import lru_cache
+
+import pytest
+
+from picc.diagnostics import Diagnostics, SourceMap
+from picc.sim import report
+from picc.sim.loop import Result, run
+from picc.sim.prepare import prepare
+
+JOIN_TIME_S = 30.0          # every join of both experiments is over by ~22 s
+
+
+def _prepared(path: str):
+    diags = Diagnostics()
+    out = prepare(path, diags, SourceMap())
+    assert out is not None, [d.message for d in diags]
+    return out
+
+
+@lru_cache(maxsize=None)
+def _run(path: str, duration: float, seed: int | None = None) -> Result:
+    sc, ctl = _prepared(path)
+    return run(sc, ctl, duration_s=duration, seed=seed)
+
+
+def _check_joins(r: Result) -> dict:
+    s = report.summary(r)
+    assert s["joins"] == {"requested": 4, "completed": 4, "aborted": 0, "unfinished": 0}
+    assert s["collisions"] == 0
+    assert s["min_gap_m"] >= r.scenario.floor_m
+    assert s["time_below_floor_s"] == 0
+    names = r.names
+    picked = []
+    for j in s["per_join"]:
+        assert j["status"] == "completed" and j["role_at_end"] == "Follower"
+        assert j["leader_at_end"] == j["expected_leader"] is not None
+        picked.append(j["merges_in_front_of"])
+        # the follower it merged in front of now follows it
+        f = names.index(j["merges_in_front_of"])
+        assert names[r.final_leaders[f]] == j["joiner"]
+        assert all(v is not None and v > 0 for v in j["phases"].values())
+        assert j["peak_gap_opened_m"] > 2 * r.d_x[f] and j["messages_used"] > 0
+    assert picked == ["F1", "F2", "F3", "F4"]                # distinct followers
+    assert [j["expected_leader"] for j in s["per_join"]] == ["L", "F1", "F2", "F3"]
+    assert s["can"]["frames"] > 0 and 0 < s["can"]["max_bus_load"] < 0.7
+    return s
+
+
+def test_homogeneous_experiment() -> None:
+    r = _run("examples/platoon/homogeneous.toml", JOIN_TIME_S)
+    s = _check_joins(r)
+    assert {v["car"] for v in s["per_vehicle"]} == {"prius"}
+    assert {v["laws"]["f_x"] for v in s["per_vehicle"]} == {"pid"}
+
+
+def test_heterogeneous_experiment() -> None:
+    r = _run("examples/platoon/heterogeneous.toml", JOIN_TIME_S)
+    s = _check_joins(r)
+    cars = [v["car"] for v in s["per_vehicle"]]
+    assert (cars.count("x5"), cars.count("czero"), cars.count("prius")) == (4, 3, 2)
+    laws = [v["laws"]["f_x"] for v in s["per_vehicle"]]
+    assert (laws.count("pid"), laws.count("mpc")) == (3, 6)
+    assert r.mpc_solves > 0 and r.mpc_failures == 0
+
+
+@pytest.mark.parametrize("path", ["examples/platoon/homogeneous.toml",
+                                  "examples/platoon/heterogeneous.toml"])
+def test_same_seed_same_trace(path: str) -> None:
+    a = _run(path, JOIN_TIME_S)
+    sc, ctl = _prepared(path)
+    b = run(sc, ctl, duration_s=JOIN_TIME_S)
+    assert report.trace_hash(a) == report.trace_hash(b)
+    assert report.trace_csv(a) == report.trace_csv(b)
+    assert len(a.trace.t) == round(JOIN_TIME_S / sc.control_period_s) + 1
+
+
+def test_homogeneous_braking_8_m_s2_from_100_km_h() -> None:
+    r = _run("examples/platoon/braking.toml", 20.0)
+    s = report.summary(r)
+    assert s["collisions"] == 0 and s["min_gap_m"] >= r.scenario.floor_m
+    lead = s["per_vehicle"][0]
+    assert lead["peak_brake_m_s2"] == pytest.approx(8.0, abs=0.05)
+    assert all(v["mode_at_end"] in ("Drive", "Follow") for v in s["per_vehicle"])
+    assert r.trace.array("v")[-1].max() == 0.0                # everyone stopped
+    assert s["notes"] == []
+
+
+def test_heterogeneous_braking_names_the_car_that_cannot_keep_its_gap() -> None:
+    r = _run("examples/platoon/braking_heterogeneous.toml", 20.0)
+    s = report.summary(r)
+    czero_notes = [n for n in s["notes"] if "(czero)" in n]
+    assert czero_notes, s["notes"]
+    for n in czero_notes:
+        assert "braking limit 7.46 m/s²" in n
+    # every car that lost its gap behind an X5 is a C-Zero
+    assert all("(czero)" in n or "lagged" in n for n in s["notes"])
+
+
+def test_sinusoidal_leader_speed_spacing_errors_per_follower() -> None:
+    r = _run("examples/platoon/sinusoidal.toml", 30.0)
+    s = report.summary(r)
+    assert s["collisions"] == 0
+    followers = s["per_vehicle"][1:]
+    for v in followers:
+        assert 0.0 < v["spacing_error_max_m"] < 2.0
+        assert v["spacing_error_rms_m"] <= v["spacing_error_max_m"]
+    ratios = [v["string_ratio"] for v in followers[1:]]
+    assert all(x is not None and 0.5 < x < 1.5 for x in ratios), ratios

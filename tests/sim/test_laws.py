@@ -1,0 +1,94 @@
+"""Gap keeping reaches d_x without oscillating or overshooting into the safety
+floor (step tests of the PID and the MPC on the plant), and the lateral law
+changes lane smoothly."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from picc.sim import plant
+from picc.sim.cars import CATALOGUE
+from picc.sim.laws.base import LatInputs, LongInputs
+from picc.sim.laws.cruise import Profile
+from picc.sim.laws.lateral import LaneFollow
+from picc.sim.laws.mpc import MPC
+from picc.sim.laws.pid import PID
+
+D_X = 10.0
+FLOOR = 2.0
+DT = 0.01
+
+
+def _step(law_name: str, car_name: str, e0: float, period: float, T: float = 40.0):
+    """Leader at 25 m/s, follower starting ``e0`` metres off d_x; the gap over time."""
+    car = CATALOGUE[car_name]
+    P = plant.PlantParams.of([car, car])
+    integ = plant.Integrator(P)
+    X = plant.initial_state(np.array([0.0, -(D_X + e0 + car.length_m)]), np.zeros(2),
+                            np.full(2, 25.0), np.zeros(2))
+    idx = np.array([1])
+    law = PID(idx, period) if law_name == "pid" else MPC(
+        idx, np.array([car.accel_lag_s]), np.array([car.accel_max_m_s2]),
+        np.array([car.brake_max_m_s2]), dt=period)
+    k_law = int(round(period / DT))
+    gaps = []
+    a_t = d_t = np.zeros(2)
+    for k in range(int(T / DT)):
+        gap = (X[0, 0] - car.rear_overhang_m) - (X[0, 1] + car.front_m)
+        if k % k_law == 0:
+            inp = LongInputs(k * DT, X[plant.V], X[plant.A], np.array([np.nan, gap]),
+                             np.array([np.nan, X[plant.V, 0]]), np.array([np.nan, 0.0]),
+                             np.full(2, D_X))
+            u = law.compute(inp)[0]
+            a_t, d_t, _ = plant.saturate(np.array([0.0, u]), np.zeros(2), P)
+        X = integ.step(X, a_t, d_t, DT)
+        gaps.append(gap)
+    return np.array(gaps)
+
+
+@pytest.mark.parametrize("law, period", [("pid", 0.05), ("mpc", 0.1)])
+@pytest.mark.parametrize("car", ["prius", "czero", "x5"])
+@pytest.mark.parametrize("e0", [-6.0, 6.0, 15.0])
+def test_gap_keeping_step(law: str, period: float, car: str, e0: float) -> None:
+    g = _step(law, car, e0, period)
+    assert abs(g[-1] - D_X) < 0.1                       # reaches d_x
+    assert abs(g[-1000:] - D_X).max() < 0.15            # and stays (last 10 s)
+    assert g.min() >= min(g[0], D_X) - 0.5              # no overshoot beyond 0.5 m ...
+    assert g.min() > FLOOR                              # ... let alone into the floor
+    if e0 < 0:
+        assert g.max() <= D_X + 0.5
+    # no oscillation: the error changes sign at most once
+    e = g[200:] - D_X
+    big = e[np.abs(e) > 0.05]
+    assert (np.diff(np.sign(big)) != 0).sum() <= 1
+
+
+def test_cruise_profile_brakes_at_its_rate() -> None:
+    p = Profile(27.78, "brake", t0_s=5.0, decel_m_s2=8.0)
+    assert p.at(4.0) == (27.78, 0.0)
+    v, a = p.at(6.0)
+    assert v == pytest.approx(19.78) and a == -8.0
+    assert p.at(100.0) == (0.0, 0.0)
+    s = Profile(25.0, "sine", t0_s=0.0, amp_m_s=2.0, freq_hz=0.25)
+    assert s.at(1.0)[0] == pytest.approx(27.0)
+
+
+def test_lane_change_is_smooth_and_settles() -> None:
+    car = CATALOGUE["prius"]
+    P = plant.PlantParams.of([car])
+    integ = plant.Integrator(P)
+    X = plant.initial_state(np.zeros(1), np.zeros(1), np.full(1, 25.0), np.zeros(1))
+    law = LaneFollow(np.array([0]))
+    ys = []
+    for k in range(int(12 / DT)):
+        if k % 5 == 0:
+            inp = LatInputs(X[plant.V], X[plant.Y_], X[plant.PSI], np.zeros(1),
+                            np.array([3.5]), P.wheelbase_m)
+            _, d_t, _ = plant.saturate(np.zeros(1), law.compute(inp), P)
+        X = integ.step(X, np.zeros(1), d_t, DT)
+        ys.append(X[plant.Y_, 0])
+    ys = np.array(ys)
+    assert abs(ys[-1] - 3.5) < 0.02
+    assert ys.max() < 3.5 + 0.1                         # no overshoot into the next lane
+    assert np.diff(ys).max() * 1 / DT <= 1.1            # lateral speed ≤ ~1 m/s
