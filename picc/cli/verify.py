@@ -1,0 +1,75 @@
+"""``picc verify SPEC.pi``: explore every interleaving of an instance and check
+its properties.  Exit 0: every property holds; 1: one fails (its counterexample
+is printed) or the spec has errors; 2: usage, or a property is unknown because
+the state limit was reached."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+from picc.diagnostics import Diagnostics, render_all
+from picc.verify.explore import Options
+from picc.verify.instance import InstanceError, load_scenario, parse_instance
+from picc.verify.properties import PropertyError
+from picc.verify.run import check_roles, load_table, properties_for, render_report, run_verify
+
+
+def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    p = sub.add_parser("verify", help="verify a spec's protocol over an instance")
+    p.add_argument("spec", metavar="SPEC.pi")
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--instance", metavar="STR", default="Leader, Follower x2, Joiner",
+                   help='vehicles and roles, e.g. "Leader, Follower x2, Joiner@2 x2" '
+                        "(default: %(default)s)")
+    g.add_argument("--scenario", metavar="TOML", help="take the vehicles from a scenario file")
+    p.add_argument("--property", action="append", metavar="NAME",
+                   help="check only this property (repeatable)")
+    p.add_argument("--props", metavar="FILE", help="user properties (default: SPEC.props if present)")
+    p.add_argument("--max-states", type=int, default=2_000_000, metavar="N")
+    p.add_argument("--services", choices=("rule", "any"), default="rule",
+                   help="answer join_ok by the join rule (default) or with every possible answer")
+    p.add_argument("--no-symmetry", action="store_true", help="switch symmetry reduction off")
+    p.add_argument("--no-por", action="store_true", help="switch partial-order reduction off")
+    p.add_argument("--json", action="store_true", help="print the report as JSON")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    try:
+        instance = load_scenario(args.scenario) if args.scenario else parse_instance(args.instance)
+    except InstanceError as e:
+        print(f"picc verify: error[V0001]: {e}", file=sys.stderr)
+        return 2
+    if args.max_states < 1:
+        print("picc verify: error[V0004]: --max-states must be at least 1", file=sys.stderr)
+        return 2
+    diags = Diagnostics()
+    table, sources = load_table(args.spec, diags)
+    if table is None:
+        if list(diags):
+            print(render_all(diags.sorted(), sources), file=sys.stderr)
+        return 2 if any(d.code == "F0001" for d in diags) else 1
+    problem = check_roles(table, instance)
+    if problem:
+        print(f"picc verify: error[V0002]: {problem}", file=sys.stderr)
+        return 2
+    from picc.verify.model import Model
+    try:
+        props = properties_for(Model(table), instance, args.spec, args.props, args.property)
+    except PropertyError as e:
+        print(f"picc verify: error[V0003]: {e}", file=sys.stderr)
+        return 2
+    opts = Options(symmetry=not args.no_symmetry, por=not args.no_por,
+                   max_states=args.max_states, services=args.services)
+    report = run_verify(table, instance, props, opts, args.spec)
+    if args.json:
+        print(json.dumps(report.to_json(), indent=2))
+    else:
+        print(render_report(report))
+    if report.failed:
+        return 1
+    if not report.ok:
+        return 2
+    return 0

@@ -1,0 +1,165 @@
+"""Counterexamples in the spec's terms, as text and as a message sequence chart,
+and their replay on the runtime's engine.
+
+A counterexample found on canonical states is first made concrete: from the
+instance's initial state the same steps are taken again on concrete states
+(real names ``c<vehicle>.<serial>``, real vehicle numbers), choosing at each
+step the successor whose canonical form is the next state of the path.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Callable
+
+from picc.verify.model import Model
+from picc.verify.state import GState, show_value
+from picc.verify.step import Label, Semantics
+
+
+@dataclass(frozen=True)
+class Step:
+    """One step of a counterexample."""
+
+    number: int
+    kind: str
+    vehicle: int
+    peer: int | None
+    behavior: str
+    definition: str
+    state: str
+    line: int
+    text: str
+    label: Label
+
+
+def concretise(sem: Semantics, canon: Callable[[GState], GState],
+               path: list[GState]) -> tuple[list[tuple[Label, GState]], GState]:
+    """The canonical path ``path`` (starting at the canonical initial state) as
+    concrete (label, state) steps from the concrete initial state."""
+    cur = sem.initial()
+    out: list[tuple[Label, GState]] = []
+    for target in path[1:]:
+        for lab, nxt in sem.successors(cur):
+            if canon(nxt) == target:
+                out.append((lab, nxt))
+                cur = nxt
+                break
+        else:
+            raise RuntimeError("counterexample path could not be made concrete")
+    return out, cur
+
+
+def _vals(values: tuple[Any, ...]) -> str:
+    return ", ".join(show_value(v) for v in values)
+
+
+def describe(model: Model, lab: Label, number: int = 0) -> Step:
+    """A label as a step people read: who did what, where in the spec."""
+    kind, addr = lab[0], lab[1]
+    peer: int | None = None
+    beh = defn = sname = ""
+    line = 0
+    if kind in ("guard", "answer"):
+        if kind == "guard":
+            tr = lab[4]
+            text = (f"automaton {lab[2]} of vehicle {addr}: `{tr.guard_text}` becomes true in "
+                    f"{lab[3]} -> {'become ' if tr.become else ''}{tr.target}"
+                    + (f", emits {', '.join(tr.emits)}" if tr.emits else ""))
+            line = tr.line
+        else:
+            _, _, name, args, answer, rbeh, rst = lab
+            defn, sname, line = model.state_label(rbeh, rst)
+            beh = rbeh
+            text = f"environment answers `{name}<{_vals(args)}>` with ({_vals(answer)})"
+        return Step(number, kind, addr, None, beh, defn, sname, line, text, lab)
+    beh, st = lab[2], lab[3]
+    if kind == "send":
+        beh, st = lab[3], lab[4]
+    defn, sname, line = model.state_label(beh, st)
+    if kind == "send":
+        peer = lab[2]
+        chan, values = lab[5], lab[6]
+        where = "inside the vehicle" if peer == addr else f"to vehicle {peer}"
+        rdef, rname, rline = model.state_label(lab[7], lab[8])
+        text = (f"'{show_value(chan)}<{_vals(values)}> {where}, taken by {lab[7]}.{rname} "
+                f"(line {rline})")
+    elif kind == "bcast":
+        got = ", ".join(map(str, lab[5])) or "nobody"
+        text = f"'b<{_vals(lab[4])}> broadcast, taken by vehicle(s) {got}"
+    elif kind == "cmd":
+        text = f"command '{lab[4]}" + (f"<{_vals(lab[5])}>" if lab[5] else "")
+    elif kind == "query":
+        text = f"query {lab[4]}({_vals(lab[5])})"
+    elif kind == "service":
+        text = f"service request '{lab[4]}<{_vals(lab[5])}>"
+    elif kind == "sigout":
+        tr = lab[5]
+        text = (f"signal '{lab[4]} to the automaton: " +
+                (f"-> {tr.target}" if tr is not None else "DROPPED (no transition for it in this mode)"))
+    elif kind == "sigin":
+        text = f"takes signal {lab[4]} from the automaton"
+    elif kind == "fresh":
+        text = f"(new) makes {_vals(lab[4])}"
+    elif kind == "match":
+        text = f"match on {show_value(lab[4])}: " + ("no arm, the thread ends" if lab[5] is None else "arm taken")
+    elif kind == "role":
+        text = f"continues as {lab[4]}: vehicle {addr} changes role to {lab[4]}"
+    elif kind == "call":
+        text = f"calls {lab[4]}"
+    else:
+        text = kind
+    return Step(number, kind, addr, peer, beh, defn, sname, line, text, lab)
+
+
+def steps_of(model: Model, labels: list[Label]) -> list[Step]:
+    return [describe(model, lab, n) for n, lab in enumerate(labels, 1)]
+
+
+def render_text(steps: list[Step], spec_path: str = "") -> str:
+    rows = []
+    for s in steps:
+        where = f"{s.behavior}.{s.state}" if s.behavior else "environment"
+        loc = f"{spec_path}:{s.line}" if spec_path and s.line else (f"line {s.line}" if s.line else "")
+        rows.append(f"{s.number:4d}. V{s.vehicle:<3d} {where:<22s} {loc:<28s} {s.text}")
+    return "\n".join(rows)
+
+
+def render_msc(steps: list[Step], vehicles: list[str]) -> str:
+    """A text message sequence chart: a column per vehicle, an arrow per message."""
+    width = 14
+    n = len(vehicles)
+    head = "".join(f"{name:^{width}}" for name in vehicles)
+    lines = [head, "".join(f"{'|':^{width}}" for _ in range(n))]
+
+    def col(addr: int) -> int:
+        return (addr - 1) * width + width // 2
+
+    for s in steps:
+        if s.kind not in ("send", "bcast", "role", "sigout", "answer") and not (
+                s.kind == "cmd" and s.text.startswith("command 'set_ldr")):
+            continue
+        row = [" "] * (n * width)
+        for k in range(n):
+            row[col(k + 1)] = "|"
+        label = s.text.split(",")[0][:40]
+        if s.kind == "send" and s.peer is not None and s.peer != s.vehicle:
+            a, b = col(s.vehicle), col(s.peer)
+            lo, hi = min(a, b), max(a, b)
+            for x in range(lo + 1, hi):
+                row[x] = "-"
+            row[b] = ">" if b > a else "<"
+            text = "".join(row) + f"   {label}"
+        elif s.kind == "bcast":
+            a = col(s.vehicle)
+            for x in range(n * width):
+                if row[x] == " ":
+                    row[x] = "~"
+            row[a] = "*"
+            text = "".join(row) + f"   {label}"
+        else:
+            a = col(s.vehicle)
+            row[a] = "#"
+            text = "".join(row) + f"   V{s.vehicle}: {label}"
+        lines.append(text.rstrip())
+    return "\n".join(lines)

@@ -1,0 +1,176 @@
+"""What the verifier computes once from a :class:`~picc.runtime.ir.ProgramTable`:
+live frame slots per state (frames are normalised by clearing dead slots),
+inert states (threads that only emit commands forever, such as
+``Leader = 'drive . Leader``), committed states (past a ``True`` arm of a match),
+and the automata's discrete skeleton.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from picc.runtime.ir import (
+    Bcast, BehaviorTable, BRecv, Call, Command, End, Fork, Fresh, Lit, Match, Op, ProgramTable,
+    Query, Recv, Replicate, Select, Send, Service, SigIn, SigOut, Tau,
+)
+
+# commands that write vehicle state: they are not inert
+STATEFUL_COMMANDS = frozenset({"set_ldr"})
+
+
+def _slots(ops: tuple[object, ...]) -> set[int]:
+    return {o for o in ops if isinstance(o, int) and not isinstance(o, bool)}
+
+
+def uses_defs_succ(op: Op) -> tuple[set[int], set[int], tuple[int, ...]]:
+    """Slots an operation reads, slots it writes, its successors in the same frame."""
+    if isinstance(op, Send):
+        return {op.chan} | _slots(op.args), set(), (op.next,)
+    if isinstance(op, Recv):
+        return {op.chan}, set(op.binds), (op.next,)
+    if isinstance(op, Bcast):
+        return _slots(op.args), set(), (op.next,)
+    if isinstance(op, BRecv):
+        return set(), set(op.binds), (op.next,)
+    if isinstance(op, Command):
+        return _slots(op.args), set(), (op.next,)
+    if isinstance(op, Query):
+        return set(), set(op.binds), (op.next,)
+    if isinstance(op, Service):
+        return {op.reply} | _slots(op.args), set(), (op.next,)
+    if isinstance(op, (SigOut, SigIn, Tau)):
+        return set(), set(), (op.next,)
+    if isinstance(op, Fresh):
+        return set(), set(op.slots), (op.next,)
+    if isinstance(op, Fork):
+        return set(), set(), op.branches
+    if isinstance(op, Replicate):
+        if op.target is None:
+            return set(), set(), (op.guard,)
+        return _slots(op.args), set(), ()
+    if isinstance(op, Match):
+        used = _slots((op.subject,)) | _slots(tuple(a for a, _ in op.arms))
+        succ = tuple(t for _, t in op.arms) + ((op.default,) if op.default is not None else ())
+        return used, set(), succ
+    if isinstance(op, Select):
+        return set(), set(), op.branches
+    if isinstance(op, Call):
+        return _slots(op.args), set(), ()
+    return set(), set(), ()
+
+
+@dataclass
+class BehaviorInfo:
+    table: BehaviorTable
+    live: list[frozenset[int]] = field(default_factory=list)
+    inert: list[bool] = field(default_factory=list)
+    committed: list[bool] = field(default_factory=list)
+    def_of: list[str] = field(default_factory=list)       # state -> definition name
+
+
+class Model:
+    """The program table plus the static facts the explorer needs."""
+
+    def __init__(self, table: ProgramTable) -> None:
+        self.table = table
+        self.behaviors = table.behaviors
+        self.info: dict[str, BehaviorInfo] = {}
+        for name, bt in table.behaviors.items():
+            self.info[name] = BehaviorInfo(bt)
+        for name, bi in self.info.items():
+            self._definitions_of(bi)
+            self._liveness(bi)
+        self._inert()
+        self._committed()
+        self.auto_vars = {a: t.variables for a, t in table.automata.items()}
+
+    # ----------------------------------------------------------- analyses
+    @staticmethod
+    def _definitions_of(bi: BehaviorInfo) -> None:
+        entries = sorted((d.entry, d.name) for d in bi.table.definitions.values())
+        n = len(bi.table.states)
+        bi.def_of = [""] * n
+        for k, (start, dname) in enumerate(entries):
+            end = entries[k + 1][0] if k + 1 < len(entries) else n
+            for s in range(start, end):
+                bi.def_of[s] = dname
+
+    @staticmethod
+    def _liveness(bi: BehaviorInfo) -> None:
+        states = bi.table.states
+        facts = [uses_defs_succ(s.op) for s in states]
+        live: list[set[int]] = [set(u) for u, _, _ in facts]
+        changed = True
+        while changed:
+            changed = False
+            for i in range(len(states) - 1, -1, -1):
+                used, defined, succ = facts[i]
+                new = set(used)
+                for j in succ:
+                    new |= live[j] - defined
+                if new != live[i]:
+                    live[i] = new
+                    changed = True
+        bi.live = [frozenset(s) for s in live]
+
+    def _succ_global(self, beh: str, st: int) -> list[tuple[str, int]]:
+        op = self.behaviors[beh].states[st].op
+        if isinstance(op, Call):
+            b, d = op.target
+            return [(b, self.behaviors[b].definitions[d].entry)]
+        return [(beh, j) for j in uses_defs_succ(op)[2]]
+
+    def _inert(self) -> None:
+        """A state is inert when everything reachable from it only emits
+        stateless commands, ``tau``, calls within the behavior, forks and ends."""
+        bad: set[tuple[str, int]] = set()
+        for b, bi in self.info.items():
+            for i, s in enumerate(bi.table.states):
+                op = s.op
+                ok = (isinstance(op, (Tau, Fork, End))
+                      or isinstance(op, Command) and op.name not in STATEFUL_COMMANDS
+                      or isinstance(op, Call) and op.target[0] == b)
+                if not ok:
+                    bad.add((b, i))
+        changed = True
+        while changed:
+            changed = False
+            for b, bi in self.info.items():
+                for i in range(len(bi.table.states)):
+                    if (b, i) in bad:
+                        continue
+                    if any(t in bad for t in self._succ_global(b, i)):
+                        bad.add((b, i))
+                        changed = True
+        for b, bi in self.info.items():
+            bi.inert = [(b, i) not in bad for i in range(len(bi.table.states))]
+
+    def _committed(self) -> None:
+        """States reachable (within the behavior) from a match arm on ``True``."""
+        for b, bi in self.info.items():
+            seen: set[int] = set()
+            stack: list[int] = []
+            for s in bi.table.states:
+                if isinstance(s.op, Match):
+                    stack.extend(t for pat, t in s.op.arms if pat == Lit(True))
+            while stack:
+                i = stack.pop()
+                if i in seen:
+                    continue
+                seen.add(i)
+                for bb, j in self._succ_global(b, i):
+                    if bb == b:
+                        stack.append(j)
+            bi.committed = [i in seen for i in range(len(bi.table.states))]
+
+    # ----------------------------------------------------------- helpers
+    def normalise(self, beh: str, st: int, frame: tuple[object, ...]) -> tuple[object, ...]:
+        live = self.info[beh].live[st]
+        if all(v is None or i in live for i, v in enumerate(frame)):
+            return frame
+        return tuple(v if i in live else None for i, v in enumerate(frame))
+
+    def state_label(self, beh: str, st: int) -> tuple[str, str, int]:
+        """(definition, state name, spec line) of a state."""
+        s = self.behaviors[beh].states[st]
+        return self.info[beh].def_of[st], s.name, s.line

@@ -1,0 +1,157 @@
+"""``picc verify`` as a function: spec + instance -> verdicts, statistics and
+counterexamples (the command line prints what this returns)."""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, field
+from typing import Any
+
+from picc.diagnostics import Diagnostics, SourceMap, Span
+from picc.driver import check_file, read_text
+from picc.runtime.ir import ProgramTable
+from picc.verify.counterexample import Step, concretise, render_msc, render_text, steps_of
+from picc.verify.explore import Options, Result, verify
+from picc.verify.instance import Instance
+from picc.verify.model import Model
+from picc.verify.properties import Property, PropertyError, builtin_properties, parse_properties
+from picc.verify.step import Semantics
+
+
+@dataclass
+class Verdict:
+    name: str
+    text: str
+    holds: bool | None                  # None: unknown (state limit reached)
+    reason: str = ""
+    steps: list[Step] = field(default_factory=list)
+    labels: list[Any] = field(default_factory=list)
+
+
+@dataclass
+class Report:
+    spec: str
+    instance: Instance
+    result: Result
+    verdicts: list[Verdict]
+    options: Options
+
+    @property
+    def ok(self) -> bool:
+        return all(v.holds is True for v in self.verdicts)
+
+    @property
+    def failed(self) -> bool:
+        return any(v.holds is False for v in self.verdicts)
+
+    def to_json(self) -> dict[str, Any]:
+        r = self.result
+        return {
+            "spec": self.spec, "instance": self.instance.describe(),
+            "states": r.states, "transitions": r.transitions, "seconds": round(r.seconds, 4),
+            "max_rss_mb": round(r.max_rss_mb, 1), "complete": r.complete,
+            "reductions": {"symmetry": self.options.symmetry, "por": self.options.por},
+            "properties": [
+                {"name": v.name, "text": v.text,
+                 "verdict": "holds" if v.holds else ("fails" if v.holds is False else "unknown"),
+                 "reason": v.reason,
+                 "counterexample": [
+                     {"step": s.number, "vehicle": s.vehicle, "behavior": s.behavior,
+                      "definition": s.definition, "state": s.state, "line": s.line,
+                      "text": s.text} for s in v.steps]}
+                for v in self.verdicts],
+        }
+
+
+def load_table(path: str, diags: Diagnostics) -> tuple[ProgramTable | None, SourceMap]:
+    from picc.lower import lower
+    checked = check_file(path)
+    if not checked.ok or checked.program is None:
+        diags.extend(checked.diags)
+        return None, checked.sources
+    text = read_text(path, Diagnostics())
+    table = lower(checked.program, checked.diags, spec_text=text)
+    diags.extend(checked.diags)
+    if table is None or checked.diags.has_errors:
+        return None, checked.sources
+    return table, checked.sources
+
+
+def properties_for(model: Model, instance: Instance, spec_path: str, props_path: str | None,
+                   only: list[str] | None) -> list[Property]:
+    roles = tuple(v.role for v in instance.vehicles)
+    props = builtin_properties(model, roles)
+    side = props_path
+    if side is None:
+        guess = os.path.splitext(spec_path)[0] + ".props"
+        side = guess if os.path.exists(guess) else None
+    if side is not None:
+        try:
+            with open(side, encoding="utf-8") as f:
+                text = f.read()
+        except OSError as e:
+            raise PropertyError(f"{side}: cannot read the properties: {e.strerror or e}") from None
+        props += parse_properties(text, side, roles)
+    if only:
+        names = {p.name for p in props}
+        for n in only:
+            if n not in names:
+                raise PropertyError(f"no property `{n}`; known: {', '.join(sorted(names))}")
+        props = [p for p in props if p.name in only]
+    return props
+
+
+def check_roles(table: ProgramTable, instance: Instance) -> str | None:
+    for v in instance.vehicles:
+        if v.role not in table.behaviors:
+            return (f"vehicle {v.addr}: no behavior `{v.role}` in the spec "
+                    f"(behaviors: {', '.join(sorted(table.behaviors))})")
+    return None
+
+
+def run_verify(table: ProgramTable, instance: Instance, props: list[Property],
+               opts: Options, spec_path: str = "") -> Report:
+    model = Model(table)
+    sem = Semantics(model, instance, services=opts.services, freeze_inert=opts.por)
+    result, explorer = verify(model, sem, props, opts)
+    verdicts = []
+    for p in props:
+        v = result.verdicts.get(p.name)
+        if v is None:
+            holds: bool | None = None if p.name in result.unknown else True
+            verdicts.append(Verdict(p.name, p.text, holds))
+            continue
+        path = [result.store[i] for i in result.path(v.state)]
+        concrete, _ = concretise(sem, explorer.canon, path)
+        labels = [lab for lab, _ in concrete]
+        if v.step is not None:
+            labels.append(v.step)
+        verdicts.append(Verdict(p.name, p.text, False, v.reason, steps_of(model, labels), labels))
+    return Report(spec_path, instance, result, verdicts, opts)
+
+
+def render_report(report: Report, *, msc: bool = True) -> str:
+    r = report.result
+    out = [f"{report.spec}: instance {report.instance.describe()}",
+           f"  {r.states} states, {r.transitions} transitions, {r.seconds:.2f} s, "
+           f"{r.max_rss_mb:.0f} MB peak RSS"
+           + ("" if r.complete else " (state limit reached: exploration incomplete)")
+           + f"  [symmetry {'on' if report.options.symmetry else 'off'}, "
+             f"partial-order reduction {'on' if report.options.por else 'off'}]"]
+    for v in report.verdicts:
+        word = {True: "holds", False: "FAILS", None: "unknown"}[v.holds]
+        out.append(f"  {v.name}: {word}  ({v.text})")
+    for v in report.verdicts:
+        if v.holds is False:
+            out.append("")
+            out.append(f"counterexample to {v.name} ({len(v.steps)} steps): {v.reason}".rstrip(": "))
+            out.append(render_text(v.steps, report.spec))
+            if msc:
+                names = [f"V{x.addr}:{x.role}" for x in report.instance.vehicles]
+                out.append("")
+                out.append(render_msc(v.steps, names))
+    return "\n".join(out)
+
+
+def instance_error_span(path: str) -> Span:
+    return Span(path, 1, 1, 1, 1)

@@ -1,0 +1,196 @@
+"""The global state of a closed system, and its canonical form.
+
+A state is a tuple of vehicles, the vehicle at position ``i`` having address
+``i + 1``.  A vehicle is a tuple (fields below, by index) of hashable values:
+
+* ``ROLE`` its behavior (role) name; ``AUTO``/``MODE`` the automaton and its
+  discrete mode; ``VARS`` the leader variables ``((name, value), ...)``;
+* ``LDR`` the leader register; ``PEERS`` the peer table ``((chan, addr), ...)``;
+* ``LATCH`` signals the automaton emitted that no thread took yet (a set);
+* ``THREADS`` ``((behavior, state, frame), ...)``;
+* ``SERV`` pending service requests ``((name, reply chan, args), ...)``;
+* ``JOIN`` the join rule's pick (an address) once made; ``SERIAL`` names made.
+
+Values are those of :mod:`picc.runtime.values` (``Chan``, ``Vid``, bools) and
+``None`` for an empty slot.
+
+Canonical form (:func:`canonical`): vehicles of one symmetry class are
+ordered by a signature that ignores names and identities, vehicle ids are
+permuted accordingly; fresh names are renamed ``Chan(0, k)`` by first
+occurrence; threads, requests and peers are sorted; peer entries for names the
+vehicle no longer holds are dropped.  Two states with the same canonical form
+are equal up to renaming of fresh names and permutation of symmetric vehicles,
+which no property can tell apart.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Sequence
+
+from picc.runtime.values import Chan, Vid
+
+ROLE, AUTO, MODE, VARS, LDR, PEERS, LATCH, THREADS, SERV, JOIN, SERIAL = range(11)
+
+Vehicle = tuple[Any, ...]
+GState = tuple[Vehicle, ...]
+
+
+def vkey(v: object) -> tuple[int, ...]:
+    """A sort key for any value (None, bools, Vid, Chan never compare directly)."""
+    if v is None:
+        return (0,)
+    if v is True or v is False:
+        return (1, int(v))          # type: ignore[arg-type]
+    if isinstance(v, Vid):
+        return (2, v.addr)
+    if isinstance(v, Chan):
+        return (3, v.owner, v.serial)
+    if isinstance(v, tuple):
+        out: tuple[int, ...] = (4, len(v))
+        for x in v:
+            out += vkey(x)
+        return out
+    return (5, hash(v))
+
+
+def _code(v: object) -> int:
+    """A value as an int blind to names and vehicle ids (for ordering)."""
+    if v is None:
+        return -1
+    t = type(v)
+    if t is bool:
+        return int(v)             # type: ignore[arg-type]
+    if t is Vid:
+        return 2
+    return 3
+
+
+def _ikey(v: object) -> int:
+    """A value as an int after renaming (names are Chan(0, k))."""
+    if v is None:
+        return -1
+    t = type(v)
+    if t is bool:
+        return int(v)             # type: ignore[arg-type]
+    if t is Vid:
+        return 10 + v.addr        # type: ignore[union-attr]
+    if t is Chan:
+        return 1000 + v.serial    # type: ignore[union-attr]
+    return 999
+
+
+def _abstract(v: object) -> Any:
+    if isinstance(v, tuple) and type(v) is tuple:
+        return tuple(_abstract(x) for x in v)
+    return _code(v)
+
+
+def _thread_akey(t: tuple[Any, ...]) -> tuple[Any, ...]:
+    return (t[0], t[1], tuple([_code(v) for v in t[2]]))
+
+
+def _thread_key(t: tuple[Any, ...]) -> tuple[Any, ...]:
+    return (t[0], t[1], tuple([_ikey(v) for v in t[2]]))
+
+
+def signature(veh: Vehicle) -> tuple[Any, ...]:
+    """A vehicle's state with names and ids blurred: the order within a symmetry class."""
+    return (veh[ROLE], veh[AUTO] or "", veh[MODE] or "",
+            tuple((n, _code(x)) for n, x in veh[VARS]), _code(veh[LDR]),
+            veh[LATCH], tuple(sorted(_thread_akey(t) for t in veh[THREADS])),
+            tuple(sorted((s[0], _abstract(s[2])) for s in veh[SERV])),
+            veh[JOIN] is None)
+
+
+def canonical(state: GState, classes: Sequence[Sequence[int]] = ()) -> GState:
+    """The canonical representative of ``state`` (see the module doc).
+
+    ``classes`` are the symmetry classes: lists of vehicle positions that may
+    be permuted (empty: no symmetry reduction).
+    """
+    n = len(state)
+    order = list(range(n))
+    ids: dict[int, int] | None = None
+    if classes:
+        for cls in classes:
+            ranked = sorted(cls, key=lambda p: signature(state[p]))
+            for slot, p in zip(cls, ranked):
+                order[slot] = p
+        if order != list(range(n)):
+            ids = {order[new] + 1: new + 1 for new in range(n)}
+    names: dict[Chan, Chan] = {}
+
+    def ren(v: Any) -> Any:
+        t = type(v)
+        if t is Chan:
+            m = names.get(v)
+            if m is None:
+                m = names[v] = Chan(0, len(names))
+            return m
+        if t is Vid and ids is not None:
+            return Vid(ids.get(v.addr, v.addr))
+        if t is tuple:
+            return tuple([ren(x) for x in v])
+        return v
+
+    out: list[Vehicle] = []
+    for p in order:
+        veh = state[p]
+        ldr = ren(veh[LDR])
+        vars_ = tuple([(nm, ren(x)) for nm, x in veh[VARS]]) if veh[VARS] else ()
+        threads = veh[THREADS]
+        if len(threads) > 1:
+            threads = sorted(threads, key=_thread_akey)
+        held: set[Chan] = set()
+        rthreads = []
+        for t in threads:
+            fr = t[2]
+            nf = []
+            for v in fr:
+                tv = type(v)
+                if tv is Chan:
+                    held.add(v)
+                    m = names.get(v)
+                    if m is None:
+                        m = names[v] = Chan(0, len(names))
+                    nf.append(m)
+                elif tv is Vid and ids is not None:
+                    nf.append(Vid(ids.get(v.addr, v.addr)))
+                else:
+                    nf.append(v)
+            rthreads.append((t[0], t[1], tuple(nf)))
+        if len(rthreads) > 1:
+            rthreads.sort(key=_thread_key)
+        serv: tuple[Any, ...] = ()
+        if veh[SERV]:
+            for sv in veh[SERV]:
+                if type(sv[1]) is Chan:
+                    held.add(sv[1])
+                held.update(x for x in sv[2] if type(x) is Chan)
+            serv = tuple(sorted((ren(sv) for sv in sorted(
+                veh[SERV], key=lambda sv: (sv[0], _abstract(sv[2])))), key=vkey))
+        peers: tuple[Any, ...] = ()
+        if veh[PEERS]:
+            peers = tuple(sorted(((names[c] if c in names else ren(c)),
+                                  ids.get(a, a) if ids else a)
+                                 for c, a in veh[PEERS] if c in held))
+        join = veh[JOIN]
+        if join is not None and ids:
+            join = ids.get(join, join)
+        out.append((veh[ROLE], veh[AUTO], veh[MODE], vars_, ldr, peers, veh[LATCH],
+                    tuple(rthreads), serv, join, 0))
+    return tuple(out)
+
+
+def show_value(v: Any) -> str:
+    if v is None:
+        return "-"
+    if v is True:
+        return "True"
+    if v is False:
+        return "False"
+    if isinstance(v, Vid):
+        return f"V{v.addr}"
+    if isinstance(v, Chan):
+        return f"c{v.owner}.{v.serial}"
+    return str(v)

@@ -1,0 +1,513 @@
+"""One step of the closed system: every transition a global state has.
+
+The rules follow ``shared/design/semantics.md`` and ``docs/semantics.md``:
+
+* a thread's local operations (command, query, service request, signal to the
+  automaton, ``tau``, ``new``, ``||``, match, call, end) each make one step;
+* ``'c<v>`` synchronises with an input on ``c`` of another thread of the same
+  vehicle, or of the vehicle the peer table routes ``c`` to — never a third;
+* ``'b<v>`` is delivered atomically to every ready ``r(...)`` input of every
+  other vehicle (a replicated ``!r(x)`` is always ready) and never blocks;
+* the environment answers service requests (``join_ok`` by the join rule, or
+  every answer with ``services="any"``), fires automaton transitions guarded
+  only by physics at any time (their guards "may become true"), and takes
+  commands at once.
+
+Transitions are ``(label, state)``; a label is a tuple whose first element
+names the kind (see :func:`picc.verify.counterexample.describe`).
+"""
+
+from __future__ import annotations
+
+from itertools import product
+from typing import Any, Iterator
+
+from picc.runtime.ir import (
+    Bcast, BRecv, Call, Command, End, Fork, Fresh, Lit, Match, Query, Recv, Replicate,
+    Select, Send, Service, SigIn, SigOut, Tau,
+)
+from picc.runtime.values import Chan, Vid
+from picc.verify.instance import Instance
+from picc.verify.model import STATEFUL_COMMANDS, Model
+from picc.verify.state import (
+    AUTO, JOIN, LATCH, LDR, MODE, PEERS, ROLE, SERIAL, SERV, THREADS, VARS, GState, Vehicle,
+)
+
+STARTUP_OPS = (Tau, Fresh, Fork, Match, Call, Command, Query, End)
+JOIN_SERVICES = frozenset({"join_ok", "check_join"})
+
+Label = tuple[Any, ...]
+Thread = tuple[str, int, tuple[Any, ...]]
+
+
+def _val(frame: tuple[Any, ...], o: Any) -> Any:
+    if isinstance(o, Lit):
+        return o.value
+    return frame[o] if o < len(frame) else None
+
+
+def _chans(values: tuple[Any, ...]) -> list[Chan]:
+    return [v for v in values if isinstance(v, Chan)]
+
+
+def _set_peers(peers: tuple[tuple[Chan, int], ...], chans: list[Chan], addr: int
+               ) -> tuple[tuple[Chan, int], ...]:
+    if not chans:
+        return peers
+    d = dict(peers)
+    for c in chans:
+        d[c] = addr
+    return tuple(d.items())
+
+
+class Semantics:
+    """Successors of global states for one program and instance."""
+
+    def __init__(self, model: Model, instance: Instance, *, services: str = "rule",
+                 freeze_inert: bool = False, startup: bool = True) -> None:
+        self.m = model
+        self.inst = instance
+        self.services = services
+        self.freeze_inert = freeze_inert
+        self.startup = startup
+        self.n = len(instance.vehicles)
+
+    # ------------------------------------------------------------ initial
+    def initial(self) -> GState:
+        vehicles = []
+        for v in self.inst.vehicles:
+            bt = self.m.behaviors.get(v.role)
+            if bt is None:
+                raise KeyError(v.role)
+            ldr = Vid(v.leader) if v.leader is not None else None
+            auto = self.m.table.roles.get(v.role)
+            mode, vars_ = self._auto_start(auto, (), ldr)
+            entry = bt.entry
+            frame = tuple([None] * len(entry.slots))
+            veh: Vehicle = (v.role, auto, mode, vars_, ldr, (), (),
+                            ((v.role, entry.entry, frame),), (), v.join, 0)
+            vehicles.append(veh)
+        state = tuple(vehicles)
+        if self.startup:
+            state = self._start_up(state)
+        return state
+
+    def _start_up(self, state: GState) -> GState:
+        """All vehicles start together: each runs its threads' local steps (the
+        first control period's work before any frame is on the bus) until every
+        thread waits on a communication or is inert."""
+        for a in range(self.n):
+            for _ in range(10_000):
+                veh = state[a]
+                moved = False
+                for i, t in enumerate(veh[THREADS]):
+                    op = self.m.behaviors[t[0]].states[t[1]].op
+                    if self.m.info[t[0]].inert[t[1]] and not isinstance(op, End):
+                        continue
+                    if not isinstance(op, STARTUP_OPS) or (
+                            isinstance(op, Query) and op.name not in ("get_id", "get_ldr")):
+                        continue
+                    steps = list(self.thread_steps(state, a, i, t))
+                    if len(steps) != 1:
+                        continue
+                    state = steps[0][1]
+                    moved = True
+                    break
+                if not moved:
+                    break
+        return state
+
+    def _auto_start(self, auto: str | None, carried: tuple[tuple[str, Any], ...], ldr: Any
+                    ) -> tuple[str | None, tuple[tuple[str, Any], ...]]:
+        if auto is None or auto not in self.m.table.automata:
+            return None, ()
+        at = self.m.table.automata[auto]
+        old = dict(carried)
+        vals = {name: old.get(name) for name in at.variables}
+        for var, src in at.initial_resets:
+            vals[var] = self._source(src, vals, ldr)
+        return at.initial, tuple((n, vals[n]) for n in at.variables)
+
+    @staticmethod
+    def _source(src: str, vals: dict[str, Any], ldr: Any) -> Any:
+        if src in vals:
+            return vals[src]
+        if src == "ldr":
+            return ldr
+        return None
+
+    # ------------------------------------------------------------ helpers
+    def thread(self, beh: str, st: int, frame: tuple[Any, ...]) -> Thread:
+        return (beh, st, self.m.normalise(beh, st, frame))
+
+    def enter(self, beh: str, dname: str, args: tuple[Any, ...]) -> Thread:
+        d = self.m.behaviors[beh].definitions[dname]
+        frame = list(args[: len(d.slots)]) + [None] * (len(d.slots) - len(args))
+        return self.thread(beh, d.entry, tuple(frame))
+
+    @staticmethod
+    def _bind(frame: tuple[Any, ...], binds: tuple[int, ...], values: tuple[Any, ...]
+              ) -> tuple[Any, ...]:
+        f = list(frame)
+        for i, slot in enumerate(binds):
+            if slot < len(f):
+                f[slot] = values[i] if i < len(values) else None
+        return tuple(f)
+
+    def inputs(self, t: Thread) -> list[tuple[str, Any, tuple[int, ...], bool, Thread]]:
+        """The inputs thread ``t`` is ready on: (kind, key, binds, spawn, continuation).
+
+        ``kind`` is recv (key: the channel), brecv or sig (key: the signal);
+        with ``spawn`` the thread stays and the continuation is a new thread.
+        The continuation's frame is filled by :meth:`_bind` later.
+        """
+        beh, st, frame = t
+        op = self.m.behaviors[beh].states[st].op
+        out: list[tuple[str, Any, tuple[int, ...], bool, Thread]] = []
+        if isinstance(op, Replicate):
+            if op.target is None:
+                gbeh, gframe = beh, frame
+            else:
+                gbeh, gdef = op.target
+                d = self.m.behaviors[gbeh].definitions[gdef]
+                args = tuple(_val(frame, a) for a in op.args)
+                gframe = tuple(list(args[: len(d.slots)]) + [None] * (len(d.slots) - len(args)))
+            gop = self.m.behaviors[gbeh].states[op.guard].op
+            self._input_of(gop, gbeh, gframe, True, out)
+        elif isinstance(op, Select):
+            for b in op.branches:
+                self._input_of(self.m.behaviors[beh].states[b].op, beh, frame, False, out)
+        else:
+            self._input_of(op, beh, frame, False, out)
+        return out
+
+    @staticmethod
+    def _input_of(op: Any, beh: str, frame: tuple[Any, ...], spawn: bool,
+                  out: list[tuple[str, Any, tuple[int, ...], bool, Thread]]) -> None:
+        if isinstance(op, Recv):
+            out.append(("recv", _val(frame, op.chan), op.binds, spawn, (beh, op.next, frame)))
+        elif isinstance(op, BRecv):
+            out.append(("brecv", None, op.binds, spawn, (beh, op.next, frame)))
+        elif isinstance(op, SigIn):
+            out.append(("sig", op.name, (), spawn, (beh, op.next, frame)))
+
+    def _receive(self, threads: list[Thread], idx: int, spawn: bool, cont: Thread,
+                 binds: tuple[int, ...], values: tuple[Any, ...]) -> None:
+        """Deliver ``values`` to input ``idx`` of ``threads`` (in place)."""
+        beh, st, frame = cont
+        new = self.thread(beh, st, self._bind(frame, binds, values))
+        if spawn:
+            threads.append(new)
+        else:
+            threads[idx] = new
+
+    # ------------------------------------------------------------ successors
+    def successors(self, state: GState) -> Iterator[tuple[Label, GState]]:
+        for a in range(self.n):
+            yield from self.vehicle_steps(state, a)
+
+    def vehicle_steps(self, state: GState, a: int) -> Iterator[tuple[Label, GState]]:
+        veh = state[a]
+        for i, t in enumerate(veh[THREADS]):
+            if self.frozen(t):
+                continue
+            yield from self.thread_steps(state, a, i, t)
+        yield from self.env_steps(state, a)
+
+    def frozen(self, t: Thread) -> bool:
+        """Inert threads take no steps when ``freeze_inert`` (a partial-order
+        reduction); a thread about to end still ends."""
+        return (self.freeze_inert and self.m.info[t[0]].inert[t[1]]
+                and not isinstance(self.m.behaviors[t[0]].states[t[1]].op, End))
+
+    def local_only(self, state: GState, a: int, i: int) -> bool:
+        """Whether thread ``i`` of vehicle ``a`` is at an operation that touches
+        nothing but its own thread (independent of every other step, invisible)."""
+        beh, st, _ = state[a][THREADS][i]
+        op = self.m.behaviors[beh].states[st].op
+        if isinstance(op, (Tau, Fresh, Fork, End, Service)):
+            return True
+        if isinstance(op, Command):
+            return op.name not in STATEFUL_COMMANDS
+        if isinstance(op, Query):
+            return op.name == "get_id"
+        if isinstance(op, Call):
+            return op.target[0] == beh
+        if isinstance(op, Match):
+            return True
+        return False
+
+    def _with(self, state: GState, a: int, veh: Vehicle) -> GState:
+        return state[:a] + (veh,) + state[a + 1:]
+
+    @staticmethod
+    def _replace(veh: Vehicle, **fields: Any) -> Vehicle:
+        v = list(veh)
+        for k, x in fields.items():
+            v[_FIELDS[k]] = x
+        return tuple(v)
+
+    def thread_steps(self, state: GState, a: int, i: int, t: Thread
+                     ) -> Iterator[tuple[Label, GState]]:
+        beh, st, frame = t
+        veh = state[a]
+        addr = a + 1
+        op = self.m.behaviors[beh].states[st].op
+        threads = list(veh[THREADS])
+
+        def done(new: list[Thread], **fields: Any) -> GState:
+            return self._with(state, a, self._replace(veh, threads=tuple(new), **fields))
+
+        if isinstance(op, Send):
+            chan = _val(frame, op.chan)
+            values = tuple(_val(frame, o) for o in op.args)
+            if not isinstance(chan, Chan):
+                return
+            cont = self.thread(beh, op.next, frame)
+            # local receivers
+            for j, u in enumerate(veh[THREADS]):
+                if j == i:
+                    continue
+                for kind, key, binds, spawn, c in self.inputs(u):
+                    if kind == "recv" and key == chan:
+                        new = list(threads)
+                        new[i] = cont
+                        self._receive(new, j, spawn, c, binds, values)
+                        yield (("send", addr, addr, beh, st, chan, values, c[0], u[1]), done(new))
+            peer = dict(veh[PEERS]).get(chan)
+            if peer is None or peer == addr or peer > self.n:
+                return
+            d = peer - 1
+            dv = state[d]
+            for j, u in enumerate(dv[THREADS]):
+                for kind, key, binds, spawn, c in self.inputs(u):
+                    if kind != "recv" or key != chan:
+                        continue
+                    new = list(threads)
+                    new[i] = cont
+                    dnew = list(dv[THREADS])
+                    self._receive(dnew, j, spawn, c, binds, values)
+                    chans = _chans(values)
+                    sv = self._replace(veh, threads=tuple(new),
+                                       peers=_set_peers(veh[PEERS], chans, peer))
+                    rv = self._replace(dv, threads=tuple(dnew),
+                                       peers=_set_peers(dv[PEERS], [chan] + chans, addr))
+                    s2 = list(state)
+                    s2[a] = sv
+                    s2[d] = rv
+                    yield (("send", addr, peer, beh, st, chan, values, c[0], u[1]), tuple(s2))
+            return
+        if isinstance(op, (Recv, BRecv, SigIn, Replicate, Select)):
+            # inputs move when a partner acts; a signal input moves on its own
+            for kind, key, binds, spawn, c in self.inputs(t):
+                if kind == "sig" and key in veh[LATCH]:
+                    new = list(threads)
+                    self._receive(new, i, spawn, c, binds, ())
+                    latch = tuple(s for s in veh[LATCH] if s != key)
+                    yield (("sigin", addr, beh, st, key), done(new, latch=latch))
+            if isinstance(op, Select):
+                for b in op.branches:
+                    bop = self.m.behaviors[beh].states[b].op
+                    if isinstance(bop, (Tau, Match)):
+                        yield from self.thread_steps(state, a, i, (beh, b, frame))
+            return
+        if isinstance(op, Bcast):
+            values = tuple(_val(frame, o) for o in op.args)
+            new = list(threads)
+            new[i] = self.thread(beh, op.next, frame)
+            s2 = list(state)
+            s2[a] = self._replace(veh, threads=tuple(new))
+            got: list[int] = []
+            chans = _chans(values)
+            for d in range(self.n):
+                if d == a:
+                    continue
+                dv = s2[d]
+                dnew = list(dv[THREADS])
+                hit = False
+                for j, u in enumerate(dv[THREADS]):
+                    for kind, _, binds, spawn, c in self.inputs(u):
+                        if kind == "brecv":
+                            self._receive(dnew, j, spawn, c, binds, values)
+                            hit = True
+                            break
+                if hit:
+                    got.append(d + 1)
+                    s2[d] = self._replace(dv, threads=tuple(dnew),
+                                          peers=_set_peers(dv[PEERS], chans, addr))
+            yield (("bcast", addr, beh, st, values, tuple(got)), tuple(s2))
+            return
+        if isinstance(op, Command):
+            values = tuple(_val(frame, o) for o in op.args)
+            new = list(threads)
+            new[i] = self.thread(beh, op.next, frame)
+            fields: dict[str, Any] = {}
+            if op.name == "set_ldr" and values:
+                fields["ldr"] = values[0]
+            yield (("cmd", addr, beh, st, op.name, values), done(new, **fields))
+            return
+        if isinstance(op, Query):
+            answers: list[tuple[Any, ...]]
+            if op.name == "get_id":
+                answers = [(Vid(addr),) * max(1, len(op.binds))]
+            elif op.name == "get_ldr":
+                answers = [(veh[LDR],) * max(1, len(op.binds))]
+            else:
+                dom = [Vid(k + 1) for k in range(self.n)]
+                answers = list(product(dom, repeat=len(op.binds)))
+            for vals in answers:
+                new = list(threads)
+                new[i] = self.thread(beh, op.next, self._bind(frame, op.binds, vals))
+                yield (("query", addr, beh, st, op.name, vals), done(new))
+            return
+        if isinstance(op, Service):
+            reply = _val(frame, op.reply)
+            values = tuple(_val(frame, o) for o in op.args)
+            new = list(threads)
+            new[i] = self.thread(beh, op.next, frame)
+            serv = veh[SERV] + ((op.name, reply, values),)
+            yield (("service", addr, beh, st, op.name, (reply,) + values), done(new, serv=serv))
+            return
+        if isinstance(op, SigOut):
+            new = list(threads)
+            new[i] = self.thread(beh, op.next, frame)
+            base = self._replace(veh, threads=tuple(new))
+            unguarded = False
+            for tr, nveh in self._fire(base, op.name):
+                unguarded = unguarded or (tr.guard is None and not tr.guard_text)
+                yield (("sigout", addr, beh, st, op.name, tr), self._with(state, a, nveh))
+            if not unguarded:
+                yield (("sigout", addr, beh, st, op.name, None), self._with(state, a, base))
+            return
+        if isinstance(op, Tau):
+            new = list(threads)
+            new[i] = self.thread(beh, op.next, frame)
+            yield (("tau", addr, beh, st), done(new))
+            return
+        if isinstance(op, Fresh):
+            f = list(frame)
+            serial = veh[SERIAL]
+            made = []
+            for slot in op.slots:
+                serial += 1
+                f[slot] = Chan(addr, serial)
+                made.append(f[slot])
+            new = list(threads)
+            new[i] = self.thread(beh, op.next, tuple(f))
+            yield (("fresh", addr, beh, st, tuple(made)), done(new, serial=serial))
+            return
+        if isinstance(op, Fork):
+            new = list(threads)
+            new[i] = self.thread(beh, op.branches[0], frame)
+            new.extend(self.thread(beh, b, frame) for b in op.branches[1:])
+            yield (("fork", addr, beh, st), done(new))
+            return
+        if isinstance(op, Match):
+            subject = _val(frame, op.subject)
+            target = op.default
+            for pat, nxt in op.arms:
+                if _val(frame, pat) == subject and type(_val(frame, pat)) is type(subject):
+                    target = nxt
+                    break
+            new = list(threads)
+            if target is None:
+                del new[i]
+            else:
+                new[i] = self.thread(beh, target, frame)
+            yield (("match", addr, beh, st, subject, target), done(new))
+            return
+        if isinstance(op, Call):
+            tbeh, tdef = op.target
+            args = tuple(_val(frame, o) for o in op.args)
+            new = list(threads)
+            new[i] = self.enter(tbeh, tdef, args)
+            if tbeh != beh and tdef == tbeh:
+                nveh = self._role_change(self._replace(veh, threads=tuple(new)), tbeh)
+                yield (("role", addr, beh, st, tbeh), self._with(state, a, nveh))
+            else:
+                yield (("call", addr, beh, st, tdef), done(new))
+            return
+        if isinstance(op, End):
+            new = list(threads)
+            del new[i]
+            yield (("end", addr, beh, st), done(new))
+            return
+
+    def _role_change(self, veh: Vehicle, role: str) -> Vehicle:
+        auto = self.m.table.roles.get(role)
+        if auto == veh[AUTO]:
+            return self._replace(veh, role=role)
+        mode, vars_ = self._auto_start(auto, veh[VARS], veh[LDR])
+        return self._replace(veh, role=role, auto=auto, mode=mode, vars=vars_, latch=())
+
+    # ------------------------------------------------------------ automata
+    def _apply(self, veh: Vehicle, tr: Any) -> Vehicle:
+        vals = dict(veh[VARS])
+        for var, src in tr.resets:
+            vals[var] = self._source(src, vals, veh[LDR])
+        latch = tuple(sorted(set(veh[LATCH]) | set(tr.emits)))
+        if tr.become:
+            mode, vars_ = self._auto_start(tr.target, tuple(vals.items()), veh[LDR])
+            return self._replace(veh, auto=tr.target, mode=mode, vars=vars_, latch=latch)
+        return self._replace(veh, mode=tr.target, latch=latch,
+                             vars=tuple((n, vals[n]) for n, _ in veh[VARS]))
+
+    def _fire(self, veh: Vehicle, signal: str) -> Iterator[tuple[Any, Vehicle]]:
+        """The transitions a signal sent to the automaton may fire (guards may hold)."""
+        auto, mode = veh[AUTO], veh[MODE]
+        if auto is None or mode is None:
+            return
+        trs = sorted(self.m.table.automata[auto].modes[mode].transitions, key=lambda t: t.priority)
+        for tr in trs:
+            if tr.signal != signal:
+                continue
+            yield tr, self._apply(veh, tr)
+            if tr.guard is None and not tr.guard_text:
+                return
+        # every transition for the signal is guarded: all guards may be false, and
+        # the signal is then dropped (caller yields the drop when nothing fired)
+
+    def env_steps(self, state: GState, a: int) -> Iterator[tuple[Label, GState]]:
+        veh = state[a]
+        addr = a + 1
+        # automaton transitions guarded by physics alone: they may fire at any time
+        auto, mode = veh[AUTO], veh[MODE]
+        if auto is not None and mode is not None:
+            for tr in self.m.table.automata[auto].modes[mode].transitions:
+                if tr.signal is None:
+                    yield (("guard", addr, auto, mode, tr), self._with(state, a, self._apply(veh, tr)))
+        # service answers, delivered inside the vehicle on the reply channel
+        for k, (name, reply, args) in enumerate(veh[SERV]):
+            for j, u in enumerate(veh[THREADS]):
+                for kind, key, binds, spawn, c in self.inputs(u):
+                    if kind != "recv" or key != reply:
+                        continue
+                    for answer, join in self._answers(state, a, name, args, len(binds)):
+                        new = list(veh[THREADS])
+                        self._receive(new, j, spawn, c, binds, answer)
+                        serv = veh[SERV][:k] + veh[SERV][k + 1:]
+                        nveh = self._replace(veh, threads=tuple(new), serv=serv, join=join)
+                        yield (("answer", addr, name, args, answer, c[0], u[1]),
+                               self._with(state, a, nveh))
+
+    def _answers(self, state: GState, a: int, name: str, args: tuple[Any, ...], arity: int
+                 ) -> list[tuple[tuple[Any, ...], Any]]:
+        veh = state[a]
+        if name in JOIN_SERVICES and self.services == "rule":
+            target = veh[JOIN]
+            if target is not None:
+                picks = [target]
+            else:
+                picks = [d + 1 for d in range(self.n) if d != a and state[d][ROLE] == "Follower"]
+                picks = picks or [d + 1 for d in range(self.n)
+                                  if d != a and state[d][ROLE] != "Leader"]
+            out = []
+            for p in picks:
+                ok = bool(args) and args[0] == Vid(p)
+                out.append(((ok,) + (False,) * (arity - 1), p))
+            return out
+        return [(vals, veh[JOIN]) for vals in product((False, True), repeat=arity)]
+
+
+_FIELDS = {"role": ROLE, "auto": AUTO, "mode": MODE, "vars": VARS, "ldr": LDR, "peers": PEERS,
+           "latch": LATCH, "threads": THREADS, "serv": SERV, "join": JOIN, "serial": SERIAL}
