@@ -18,6 +18,7 @@ SUBCOMMANDS: tuple[str, ...] = (
     "compile",
     "can",
     "simulate",
+    "verify",
 )
 
 EXIT_OK, EXIT_INPUT, EXIT_USAGE = 0, 1, 2
