@@ -126,9 +126,6 @@ def value(x: int) -> Value:
     raise DecodeError("field", "value type tag 3")
 
 
-def _sat(raw: int, lo: int, hi: int) -> int:
-    return max(lo, min(raw, hi))
-
 
 # ---------------------------------------------------------- PI_ACK
 # link acknowledgement of the frame with counter SEQ from the vehicle in PS
@@ -291,10 +288,10 @@ def unpack_ctrl_target(data: bytes) -> tuple[int, ...]:
 def encode_ctrl_target(longitudinalaccelerationtarget_mps2: float, lateraloffsettarget_m: float, mode: float, role: float) -> bytes:
     """CTRL_TARGET from physical values (saturating at each field's range)."""
     return pack_ctrl_target(
-        _sat(round((longitudinalaccelerationtarget_mps2 - 0.0) / 0.001), -32768, 32767),
-        _sat(round((lateraloffsettarget_m - 0.0) / 0.001), -32768, 32767),
-        _sat(round(mode), 0, 255),
-        _sat(round(role), 0, 15),
+        max(-32768, min(32767, round((longitudinalaccelerationtarget_mps2 - 0.0) / 0.001))),
+        max(-32768, min(32767, round((lateraloffsettarget_m - 0.0) / 0.001))),
+        max(0, min(255, round(mode))),
+        max(0, min(15, round(role))),
     )
 
 
@@ -364,10 +361,10 @@ def unpack_veh_motion(data: bytes) -> tuple[int, ...]:
 def encode_veh_motion(speed_mps: float, acceleration_mps2: float, yawrate_radps: float, steeringangle_rad: float) -> bytes:
     """VEH_MOTION from physical values (saturating at each field's range)."""
     return pack_veh_motion(
-        _sat(round((speed_mps - 0.0) / 0.01), 0, 65535),
-        _sat(round((acceleration_mps2 - 0.0) / 0.001), -32768, 32767),
-        _sat(round((yawrate_radps - 0.0) / 0.0001), -32768, 32767),
-        _sat(round((steeringangle_rad - 0.0) / 0.0001), -32768, 32767),
+        max(0, min(65535, round((speed_mps - 0.0) / 0.01))),
+        max(-32768, min(32767, round((acceleration_mps2 - 0.0) / 0.001))),
+        max(-32768, min(32767, round((yawrate_radps - 0.0) / 0.0001))),
+        max(-32768, min(32767, round((steeringangle_rad - 0.0) / 0.0001))),
     )
 
 
@@ -413,11 +410,11 @@ def unpack_veh_range(data: bytes) -> tuple[int, ...]:
 def encode_veh_range(gap_m: float, rangerate_mps: float, lateraloffset_m: float, lane: float, targetvalid: float) -> bytes:
     """VEH_RANGE from physical values (saturating at each field's range)."""
     return pack_veh_range(
-        _sat(round((gap_m - 0.0) / 0.01), 0, 65535),
-        _sat(round((rangerate_mps - 0.0) / 0.01), -32768, 32767),
-        _sat(round((lateraloffset_m - 0.0) / 0.001), -32768, 32767),
-        _sat(round(lane), 0, 15),
-        _sat(round(targetvalid), 0, 1),
+        max(0, min(65535, round((gap_m - 0.0) / 0.01))),
+        max(-32768, min(32767, round((rangerate_mps - 0.0) / 0.01))),
+        max(-32768, min(32767, round((lateraloffset_m - 0.0) / 0.001))),
+        max(0, min(15, round(lane))),
+        max(0, min(1, round(targetvalid))),
     )
 
 
@@ -516,10 +513,10 @@ def unpack_pi_beacon_kin(data: bytes) -> tuple[int, ...]:
 def encode_pi_beacon_kin(gendeltatime_ms: float, positionx_m: float, speed_mps: float, acceleration_mps2: float) -> bytes:
     """PI_BEACON_KIN from physical values (saturating at each field's range)."""
     return pack_pi_beacon_kin(
-        _sat(round(gendeltatime_ms), 0, 65535),
-        _sat(round((positionx_m - 0.0) / 0.01), 0, 16777215),
-        _sat(round((speed_mps - 0.0) / 0.01), 0, 65535),
-        _sat(round((acceleration_mps2 - 0.0) / 0.1), -128, 127),
+        max(0, min(65535, round(gendeltatime_ms))),
+        max(0, min(16777215, round((positionx_m - 0.0) / 0.01))),
+        max(0, min(65535, round((speed_mps - 0.0) / 0.01))),
+        max(-128, min(127, round((acceleration_mps2 - 0.0) / 0.1))),
     )
 
 
@@ -567,12 +564,12 @@ def unpack_pi_beacon_pose(data: bytes) -> tuple[int, ...]:
 def encode_pi_beacon_pose(gendeltatime_ms: float, positiony_m: float, heading_deg: float, vehiclelength_m: float, lane: float, role: float) -> bytes:
     """PI_BEACON_POSE from physical values (saturating at each field's range)."""
     return pack_pi_beacon_pose(
-        _sat(round(gendeltatime_ms), 0, 65535),
-        _sat(round((positiony_m - 0.0) / 0.01), -32768, 32767),
-        _sat(round((heading_deg - 0.0) / 0.01), 0, 65535),
-        _sat(round((vehiclelength_m - 0.0) / 0.1), 0, 255),
-        _sat(round(lane), 0, 15),
-        _sat(round(role), 0, 15),
+        max(0, min(65535, round(gendeltatime_ms))),
+        max(-32768, min(32767, round((positiony_m - 0.0) / 0.01))),
+        max(0, min(65535, round((heading_deg - 0.0) / 0.01))),
+        max(0, min(255, round((vehiclelength_m - 0.0) / 0.1))),
+        max(0, min(15, round(lane))),
+        max(0, min(15, round(role))),
     )
 
 
