@@ -129,6 +129,7 @@ class GuardReader:
 
     def __init__(self, params: dict[str, float]) -> None:
         self.params = params
+        self._cache: dict[tuple[int, bool], tuple[ast.Guard, list[Conj] | None]] = {}
 
     def lin(self, e: ast.Expr) -> _Lin | None:
         if isinstance(e, ast.Number):
@@ -192,6 +193,15 @@ class GuardReader:
 
     def dnf(self, g: ast.Guard, negate: bool = False) -> list[Conj] | None:
         """The guard (or its negation) as a list of conjunctions; None: unknown."""
+        key = (id(g), negate)
+        hit = self._cache.get(key)
+        if hit is not None and hit[0] is g:
+            return hit[1]
+        out = self._dnf(g, negate)
+        self._cache[key] = (g, out)
+        return out
+
+    def _dnf(self, g: ast.Guard, negate: bool) -> list[Conj] | None:
         if isinstance(g, ast.Not):
             return self.dnf(g.operand, not negate)
         if isinstance(g, ast.Compare):
