@@ -3,7 +3,8 @@ compiled by ``picc compile``), and the compiler's own time.
 
     .venv/bin/python bench/bench_codegen.py [--quick]
 
-Figures (medians of repeated runs, trace off unless said):
+Figures (medians of repeated runs, in CPU time so a loaded machine skews them
+less; trace off unless said):
   * compile time of examples/platoon/platoon.pi (check + lower + generate);
   * Leader, Follower and Joiner idle loops (steady state, nothing to do but
     their recursion and waiting replications), trace off and on;
@@ -69,10 +70,10 @@ def idle(pkg, role: str, leader: int | None, trace: bool) -> float:
         obs = StaticObservations({"dist_x": 30.0, "dist_y": 3.5, "speed": 20.0})
         for k in range(20):                   # reach steady state
             v.step(k * 0.1, obs)
-        start = time.perf_counter()
+        start = time.process_time()
         for k in range(20, 20 + PERIODS):
             v.step(k * 0.1, obs)
-        return (time.perf_counter() - start) / PERIODS * 1e6
+        return (time.process_time() - start) / PERIODS * 1e6
     return median_us(once)
 
 
@@ -92,11 +93,11 @@ def join(pkg) -> tuple[float, int]:
         while cars[3].role != "Follower" or cars[2].mode != "Follow" or k < 5:
             now = k * 0.1
             for a, v in cars.items():
-                start = time.perf_counter()
+                start = time.process_time()
                 out = v.step(now, obs[a])
                 for req in out.requests:
                     v.answer(req.token, [req.args[0] == Vid(2)])
-                spent += time.perf_counter() - start
+                spent += time.process_time() - start
                 steps += 1
             k += 1
             assert k < 500, "the join did not complete"
@@ -118,10 +119,10 @@ def replicas(pkg, n: int) -> float:
         for k in range(1, 10):
             v.step(k * 0.1, obs)
         assert len(v.threads) == n + 1, len(v.threads)
-        start = time.perf_counter()
+        start = time.process_time()
         for k in range(10, 10 + PERIODS // 10):
             v.step(k * 0.1, obs)
-        return (time.perf_counter() - start) / (PERIODS // 10) * 1e6
+        return (time.process_time() - start) / (PERIODS // 10) * 1e6
     return median_us(once)
 
 
@@ -129,11 +130,11 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp)
         os.chdir(ROOT)
-        start = time.perf_counter()
+        start = time.process_time()
         n = 3 if QUICK else 10
         for _ in range(n):
             compile_file("examples/platoon/platoon.pi")
-        compile_ms = (time.perf_counter() - start) / n * 1e3
+        compile_ms = (time.process_time() - start) / n * 1e3
         platoon = build(ROOT / "examples" / "platoon" / "platoon.pi", out, "platoon_bench")
         spec = out / "replicas.pi"
         spec.write_text(REPLICAS)
