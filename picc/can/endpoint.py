@@ -136,7 +136,7 @@ class CanEndpoint:
         self.codec = codec
         self.reliability = reliability or Reliability()
         self.stats = EndpointStats()
-        self.log = log                     # a can.Listener (e.g. can.Logger) fed every frame sent
+        self.log = log       # called with every frame sent and received (e.g. a RunLog)
         self._out: dict[int, _Out] = {}
         self._expect: dict[int, int] = {}  # peer -> next stream index expected from it
         # offers I made still waiting for Taken: (peer, index mod 65536) -> runtime seq
@@ -268,6 +268,8 @@ class CanEndpoint:
 
     def _receive(self, msg: can.Message, now: float) -> None:
         self.stats.frames_received += 1
+        if self.log is not None:
+            self.log(msg)  # type: ignore[operator]
         dropped = self.stats.dropped
         if msg.is_error_frame or msg.is_remote_frame or not msg.is_extended_id:
             dropped["unknown_id"] += 1

@@ -40,6 +40,8 @@ class RunLog:
 
     def __init__(self, path: str | Path, channel: str = "can0") -> None:
         self.path = Path(path)
+        if not self.path.suffix:
+            self.path = self.path.with_suffix(".log")        # candump is the default
         suffix = self.path.suffix.lower()
         if suffix not in SUFFIXES:
             raise ValueError(f"log format {suffix!r}: picc writes {', '.join(SUFFIXES)}")

@@ -45,6 +45,7 @@ import can
 
 from picc.can.endpoint import CanEndpoint, Reliability
 from picc.can.frames import arbitration_key, frame_bits, frame_time_s
+from picc.can.logs import RunLog
 
 Position = Callable[[int], "float | tuple[float, float]"]
 
@@ -172,6 +173,13 @@ class SimBus:
         """Shut every node down."""
         for node in list(self._nodes):
             node.shutdown()
+
+    def log(self, path: str) -> RunLog:
+        """Write every frame of the run to ``path`` (``.log`` candump by default,
+        ``.asc``, ``.blf``); close the returned log at the end."""
+        run_log = RunLog(path, channel=self.name)
+        self.add_listener(run_log)
+        return run_log
 
     def add_listener(self, listener: Callable[[can.Message], object]) -> None:
         """Call ``listener(msg)`` for every frame as it ends on the bus (a

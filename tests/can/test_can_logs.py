@@ -101,6 +101,23 @@ def test_log_events_are_the_pi_messages_of_the_run(run) -> None:
     assert offers[0] == "#0 c3.1<c2.1>"                  # 'x<y>: the follower's fresh y
 
 
+def test_endpoint_log_and_default_format(tmp_path) -> None:
+    codec = load_interface(platoon(), "platoon")
+    bus = SimBus(500_000)
+    run_log = bus.log(str(tmp_path / "trace"))            # no suffix: candump
+    a, b = bus.endpoint(1, codec), bus.endpoint(2, codec)
+    with RunLog(tmp_path / "b.asc") as b_log:
+        b.log = b_log
+        a.send(Broadcast(1, (True,)), 0.0)
+        bus.advance(0.1)
+        b.poll(0.1)
+    run_log.close()
+    bus.close()
+    assert run_log.path.name == "trace.log" and len(read_frames(run_log.path)) == 1
+    [frame] = read_frames(tmp_path / "b.asc")             # what vehicle 2 received
+    assert frame.arbitration_id == codec.encode_bcast(1, 0, (True,))[0]
+
+
 def test_text_chart() -> None:
     evs = events_from_messages([
         (0.1, Broadcast(3, (True,))),
