@@ -199,3 +199,11 @@ def test_explain_roles_marks_a_one_sided_signal(tmp_path: Path, capsys) -> None:
     captured = capsys.readouterr()
     assert "Inputs: align_start, merge_done (behavior only); Outputs: align_done" in captured.out
     assert "error[E0310]" in captured.err
+
+
+def test_docs_show_the_real_explain_roles_output(capsys) -> None:
+    from .helpers import ROOT
+
+    main(["check", "--explain-roles", str(EXAMPLE)])
+    out = capsys.readouterr().out
+    assert out and out in (ROOT / "docs" / "automata.md").read_text(encoding="utf-8")
