@@ -403,7 +403,7 @@ def _leaders(g: ast.Guard) -> list[ast.Ident]:
 
 
 def run(prog: Program, diags: Diagnostics) -> None:
-    """E0201-E0221, E0225, E0226, W0201-W0203: each automaton on its own."""
+    """E0201-E0221, E0225-E0227, W0201-W0203: each automaton on its own."""
     seen: dict[str, ast.Automaton] = {}
     for a in declared_automata(prog):
         first = seen.setdefault(a.name.text, a)
