@@ -25,7 +25,7 @@ error (E0501).
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 from picc.can import ids
 from picc.can.frames import fd_length
@@ -92,6 +92,7 @@ class MessageType:
     receivers: tuple[str, ...]
     cycle_time_ms: int | None = None
     comment: str = ""
+    source: str = ""            # where the spec first needs it (path:line), for comments
 
     @property
     def fd(self) -> bool:
@@ -382,8 +383,11 @@ def build_catalogue(program: ir.ProgramTable, diags: Diagnostics) -> Catalogue |
     if not ok:
         return None
     messages = [ack_type(), taken_type()]
-    messages += [offer_type(n) for n in sorted(offers)]
-    messages += [bcast_type(n) for n in sorted(bcasts)]
+    def origin(beh: ir.BehaviorTable, line: int) -> str:
+        return f"{beh.path or program.spec_path}:{line}"
+
+    messages += [replace(offer_type(n), source=origin(*offers[n])) for n in sorted(offers)]
+    messages += [replace(bcast_type(n), source=origin(*bcasts[n])) for n in sorted(bcasts)]
     messages += beacon_types(roles)
     messages += vehicle_types(modes, roles, tuple(sorted(commands)), cmd_arity,
                               tuple(sorted(services)), svc_arity, ans_arity)

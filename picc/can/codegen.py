@@ -64,9 +64,15 @@ class MessageView:
     fd: bool
     fields: tuple[FieldView, ...]
     comment: str
+    source: str                   # "first needed at path:line", or ""
     slots_at: tuple[int, ...]     # bit offsets of value slots
     used_mask: str                # hex mask of bits the layout uses
     choices: tuple[tuple[str, tuple[tuple[int, str], ...]], ...]
+
+
+def _comment_safe(text: str) -> str:
+    """Text for a ``#`` comment: printable, on one line (spec paths come from users)."""
+    return "".join(ch if ch.isprintable() else "?" for ch in text)
 
 
 def _field_view(f: Field) -> FieldView:
@@ -79,7 +85,7 @@ def _message_view(m: MessageType) -> MessageView:
     slots = tuple(f.start for f in m.fields if f.name.startswith("V") and f.name.endswith("_TAG"))
     return MessageView(m.name, m.name.lower(), m.kind, m.arity, hex(m.base_id), m.priority,
                        hex(m.pf), m.length, m.fd, tuple(_field_view(f) for f in m.fields),
-                       m.comment, slots, hex((1 << m.bits_used) - 1),
+                       m.comment, _comment_safe(m.source), slots, hex((1 << m.bits_used) - 1),
                        tuple((f.name, f.choices) for f in m.fields
                              if f.choices and not f.name.endswith("_TAG")))
 

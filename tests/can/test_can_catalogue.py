@@ -135,3 +135,20 @@ def test_too_many_vehicles_is_E0504_and_bad_addresses_E0505() -> None:
     d = Diagnostics()
     assert not check_addresses([1, 2, 2, 254], d)
     assert sorted(e.code for e in d.errors()) == ["E0505", "E0505"]
+
+
+def test_dbc_keeps_nodes_cycle_times_value_tables_and_long_names() -> None:
+    import cantools
+
+    db = cantools.database.load_file(str(GOLDEN / "platoon.dbc"))
+    assert [n.name for n in db.nodes] == ["PICC_CONTROLLER", "VEHICLE_PLATFORM"]
+    assert db.get_message_by_name("PI_BEACON_KIN").cycle_time == 100
+    assert db.get_message_by_name("VEH_MOTION").cycle_time == 10
+    assert db.get_message_by_name("PI_OFFER_1").cycle_time is None
+    target = db.get_message_by_name("CTRL_TARGET")
+    assert target.get_signal_by_name("LongitudinalAccelerationTarget_mps2").unit == "m/s^2"
+    assert target.get_signal_by_name("Mode").choices[1] == "FollowerHA.MakeSpace"
+    assert db.get_message_by_name("PI_OFFER_1").get_signal_by_name("V1_TAG").choices == {
+        0: "BOOL", 1: "VID", 2: "CHAN"}
+    assert db.get_message_by_name("VEH_MOTION").senders == ["VEHICLE_PLATFORM"]
+    assert all(m.is_extended_frame for m in db.messages)
