@@ -26,6 +26,7 @@ error (E0501).
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
+from pathlib import PurePath
 
 from picc.can import ids
 from picc.can.frames import fd_length
@@ -384,7 +385,8 @@ def build_catalogue(program: ir.ProgramTable, diags: Diagnostics) -> Catalogue |
         return None
     messages = [ack_type(), taken_type()]
     def origin(beh: ir.BehaviorTable, line: int) -> str:
-        return f"{beh.path or program.spec_path}:{line}"
+        # the file name only: generated output must not depend on where the spec is
+        return f"{PurePath(beh.path or program.spec_path).name}:{line}"
 
     messages += [replace(offer_type(n), source=origin(*offers[n])) for n in sorted(offers)]
     messages += [replace(bcast_type(n), source=origin(*bcasts[n])) for n in sorted(bcasts)]

@@ -175,7 +175,7 @@ def unpack_pi_taken(data: bytes) -> tuple[int, ...]:
 
 # ---------------------------------------------------------- PI_OFFER_0
 # π output of 0 value(s) on a channel, to the vehicle in PS; acknowledged by PI_ACK, answered by PI_TAKEN when a thread inputs
-# first needed at examples/platoon/platoon.pi:15
+# first needed at platoon.pi:15
 PI_OFFER_0_ID = 0x8200000
 PI_OFFER_0_LEN = 5
 
@@ -202,7 +202,7 @@ def unpack_pi_offer_0(data: bytes) -> tuple[int, ...]:
 
 # ---------------------------------------------------------- PI_OFFER_1
 # π output of 1 value(s) on a channel, to the vehicle in PS; acknowledged by PI_ACK, answered by PI_TAKEN when a thread inputs
-# first needed at examples/platoon/platoon.pi:17
+# first needed at platoon.pi:17
 PI_OFFER_1_ID = 0x8210000
 PI_OFFER_1_LEN = 8
 
@@ -235,7 +235,7 @@ def unpack_pi_offer_1(data: bytes) -> tuple[int, ...]:
 
 # ---------------------------------------------------------- PI_BCAST_1
 # π broadcast of 1 value(s); PS = 0xFF (global); not acknowledged
-# first needed at examples/platoon/platoon.pi:21
+# first needed at platoon.pi:21
 PI_BCAST_1_ID = 0xc410000
 PI_BCAST_1_LEN = 5
 
