@@ -20,8 +20,8 @@ A scenario may add cars (``[cars.NAME]`` tables) with the same fields.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass, fields, replace
-from typing import Mapping
 
 STEER_CAP_RAD = 0.61           # cap on Webots' ±1 rad default steering limit [rad]
 STEER_RATE_RAD_S = 0.4         # CommonRoad's steering-rate limit [rad/s]

@@ -24,8 +24,9 @@ scenario and seed: the same trace, bit for bit.
 from __future__ import annotations
 
 import time
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import Any, Callable, Sequence
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -53,7 +54,7 @@ JOIN_SERVICES = ("join_ok", "check_join")
 class CountingEndpoint:
     """Wraps a vehicle's endpoint and counts the π messages it hands out and gets."""
 
-    __slots__ = ("address", "inner", "sent", "received", "sent_to")
+    __slots__ = ("address", "inner", "received", "sent", "sent_to")
 
     def __init__(self, inner: Endpoint) -> None:
         self.inner = inner
@@ -172,7 +173,9 @@ def _transports(sc: Scenario, ctl: Controllers | None, s_now: Callable[[], Array
                          radio_range_m=sc.radio_range_m, position=position,
                          name=f"v2v{g}")
             if keep_frames:
-                bus.add_listener(lambda msg, g=g: frames.append((g, msg)))
+                def listen(msg: Any, g: int = g) -> None:
+                    frames.append((g, msg))
+                bus.add_listener(listen)
             buses[g] = bus
             advance.append(bus)
     return buses, advance
@@ -287,7 +290,7 @@ def run(sc: Scenario, ctl: Controllers, *, seed: int | None = None,
     all_idx = np.arange(n, dtype=np.int64)
 
     duration = sc.duration_s if duration_s is None else duration_s
-    steps = int(round(duration / sc.plant_dt_s))
+    steps = round(duration / sc.plant_dt_s)
     dt = sc.plant_dt_s
     periods = 0
     lazy_beacons = sc.beacon_loss == 0.0

@@ -23,8 +23,8 @@ function over numpy arrays; the loop owns time and calls :func:`rk4_step`.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Sequence
 
 import numpy as np
 from numpy.typing import NDArray

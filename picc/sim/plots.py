@@ -14,11 +14,11 @@ from pathlib import Path
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-from matplotlib.patches import Patch  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
+from matplotlib.patches import Patch
 
-from picc.sim.loop import Result  # noqa: E402
+from picc.sim.loop import Result
 
 MODE_COLOURS = {
     "Drive": "#ffffff", "Follow": "#e8f0fb", "MakeSpace": "#fde2c8", "MergeStart": "#f9c9a0",

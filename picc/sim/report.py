@@ -227,7 +227,6 @@ def write_can_log(r: Result, path: Path) -> int:
         for g, msg in r.can_frames:
             msg.channel = f"v2v{g}"
             writer.on_message_received(msg)
-        writer.file = None  # the file is closed by the with block
     return len(r.can_frames)
 
 

@@ -13,6 +13,7 @@ heading and curvature at the vehicle's ``s``.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -59,7 +60,7 @@ class Road:
         return all(sec.curvature_1_m == 0.0 for sec in self.sections) and \
             all(st[2] == 0.0 for st in self._starts)
 
-    def lane_centre(self, lane: int | Array) -> float | Array:
+    def lane_centre(self, lane: int | NDArray[Any]) -> Any:
         """The ``d`` of a lane's centre [m]."""
         return lane * self.lane_width_m
 

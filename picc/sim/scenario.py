@@ -13,8 +13,9 @@ import math
 import os
 import re
 import tomllib
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any, Callable
+from typing import Any
 
 from picc.diagnostics import Diagnostics, SourceMap, Span
 from picc.sim.cars import NUMERIC_FIELDS, REQUIRED_FIELDS, Car, lookup

@@ -23,7 +23,7 @@ L's lane; a vehicle not heard from reads NaN, which makes every guard false.
 
 from __future__ import annotations
 
-from typing import Callable
+from collections.abc import Callable
 
 import numpy as np
 from numpy.typing import NDArray
@@ -158,7 +158,7 @@ class Sensing:
 class VehicleObservations:
     """What one vehicle's guards read (``picc.runtime.ir.Observations``)."""
 
-    __slots__ = ("i", "sensing", "_table")
+    __slots__ = ("_table", "i", "sensing")
 
     def __init__(self, sensing: Sensing, i: int) -> None:
         self.sensing = sensing

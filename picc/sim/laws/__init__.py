@@ -13,9 +13,11 @@ the automata's laws (``g_x``, ``f_x``, ``g_y``, ``f_y``) it can drive:
 
 from __future__ import annotations
 
+from typing import Any
+
 from picc.sim.laws.cruise import Cruise
 from picc.sim.laws.lateral import LaneFollow
 from picc.sim.laws.mpc import MPC
 from picc.sim.laws.pid import PID
 
-LAWS: dict[str, type] = {"cruise": Cruise, "pid": PID, "mpc": MPC, "lane": LaneFollow}
+LAWS: dict[str, Any] = {"cruise": Cruise, "pid": PID, "mpc": MPC, "lane": LaneFollow}

@@ -10,8 +10,8 @@ Each vehicle's reference speed is a :class:`Profile`: constant, ``brake``
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Sequence
 
 import numpy as np
 

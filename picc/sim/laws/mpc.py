@@ -126,7 +126,7 @@ class MPC:
                               l=self.l0, u=self.u0, verbose=False, warm_starting=True,
                               polishing=False, eps_abs=1e-4, eps_rel=1e-4, max_iter=400)
 
-    def _dense(self, data: Array, rows: Array, cols: Array) -> Array:
+    def _dense(self, data: Array, rows: np.ndarray, cols: np.ndarray) -> Array:
         M = np.zeros((self.n, self.n))
         M[rows, cols] = data
         return M + np.triu(M, 1).T
