@@ -80,6 +80,7 @@ class BusStats:
     delayed: int = 0
     duplicated: int = 0
     corrupted: int = 0
+    foreign_source: int = 0               # 29-bit frames whose SA is not the sender's address
     frames_by_id: dict[int, int] = field(default_factory=dict)
 
 
@@ -240,6 +241,9 @@ class SimBus:
         s.stuff_bits += bits.stuff
         s.busy_s += dur
         s.frames_by_id[can_id] = s.frames_by_id.get(can_id, 0) + 1
+        if msg.is_extended_id and sender.address is not None \
+                and can_id & 0xFF != sender.address:
+            s.foreign_source += 1      # the medium sees it; a receiver only sees the claim
         self._latencies.append(end - ready_t)
         w = self.window_s
         t = start
