@@ -195,3 +195,40 @@ def test_python_can_interface_entry_point() -> None:
         tx.shutdown()
         rx.shutdown()
         reset_buses([channel])
+
+
+def test_polyadic_offers_travel_as_can_fd_over_virtual_and_simulated_buses() -> None:
+    from can_programs import polyadic
+
+    codec = load_interface(polyadic(), "polyadic")
+    two = Offer(1, 2, 7, Chan(1, 3), (True, Vid(4)))
+    many = Offer(1, 2, 8, Chan(1, 4), tuple(Chan(1, k) for k in range(18)))
+    channel = f"picc-fd-{next(_names)}"
+    vbuses = [can.Bus(interface="virtual", channel=channel) for _ in range(2)]
+    sim = SimBus(500_000, seed=3, faults=Faults(loss=0.3))
+    try:
+        for a, b, advance in (
+                (CanEndpoint(vbuses[0], 1, codec), CanEndpoint(vbuses[1], 2, codec),
+                 lambda t: None),
+                (sim.endpoint(1, codec), sim.endpoint(2, codec), sim.advance)):
+            a.send(two, 0.0)
+            a.send(many, 0.0)
+            got = []
+            taken = []
+            for k in range(1, 400):
+                now = k * 0.05
+                advance(now)
+                for m in b.poll(now):
+                    got.append(m)
+                    b.send(Taken(2, 1, m.seq), now)
+                taken += a.poll(now)
+                if len(taken) == 2:
+                    break
+            assert [(m.chan, m.values) for m in got] == [(two.chan, two.values),
+                                                         (many.chan, many.values)]
+            assert [m.seq for m in taken] == [7, 8]
+    finally:
+        for bus in vbuses:
+            bus.shutdown()
+        sim.close()
+    assert sim.stats().lost > 0
