@@ -281,6 +281,8 @@ def run(sc: Scenario, ctl: Controllers, *, seed: int | None = None,
     trace = Trace()
     a_t = np.zeros(n)
     d_t = np.zeros(n)
+    target = np.zeros((2, n))
+    slow = True
     saturated = np.zeros(n, dtype=bool)
     mpc_out = np.zeros(len(mpc_idx))
     a_cmd = np.zeros(n)
@@ -288,6 +290,7 @@ def run(sc: Scenario, ctl: Controllers, *, seed: int | None = None,
     is_leader = np.array([r == "Leader" for r in roles])
     law_names = {"g_x": 1, "f_x": 2, "g_y": 1, "f_y": 2}
     all_idx = np.arange(n, dtype=np.int64)
+    idx2 = np.concatenate([all_idx, all_idx])
 
     duration = sc.duration_s if duration_s is None else duration_s
     steps = round(duration / sc.plant_dt_s)
@@ -349,7 +352,10 @@ def run(sc: Scenario, ctl: Controllers, *, seed: int | None = None,
                 bus.advance(t + sc.control_period_s)
 
             # ---- laws, on what the sensors report
-            gap, vt, at, _ = targets(sensing, all_idx, np.where(lon_law == 2, lon_tgt, -1))
+            both = np.concatenate([np.where(lon_law == 2, lon_tgt, -1),
+                                   np.where(lat_law == 2, lat_tgt, -1)])
+            gap2, vt2, at2, d2 = targets(sensing, idx2, both)
+            gap, vt, at, d_tgt = gap2[:n], vt2[:n], at2[:n], d2[n:]
             inp = LongInputs(t, X[plant.V], X[plant.A], gap, vt, at, d_x)
             a_cmd = np.zeros(n)
             if len(cruise_idx):
@@ -367,14 +373,17 @@ def run(sc: Scenario, ctl: Controllers, *, seed: int | None = None,
                                          vt, at, d_x)
                     mpc_out = mpc.compute(mpc_inp)
                 a_cmd[mpc_idx] = np.where(lon_law[mpc_idx] == 2, mpc_out, a_cmd[mpc_idx])
-            _, _, _, d_tgt = targets(sensing, all_idx, np.where(lat_law == 2, lat_tgt, -1))
             own = road.lane_centre(road.lane_of(d_arr))
             ref = np.where(np.isfinite(d_tgt),
-                           road.lane_centre(road.lane_of(np.nan_to_num(d_tgt))), own)
+                           road.lane_centre(road.lane_of(np.where(np.isfinite(d_tgt), d_tgt, 0.0))), own)
             head_err = np.mod(X[plant.PSI] - th_arr + np.pi, 2 * np.pi) - np.pi
             lat_inp = LatInputs(X[plant.V], d_arr, head_err, k_arr, ref, P.wheelbase_m)
             steer = lateral.compute(lat_inp)
             a_t, d_t, saturated = plant.saturate(a_cmd, steer, P)
+            target = np.vstack([d_t, a_t])
+            # can any vehicle stop before the next control period? (then clamp)
+            slow = bool((X[plant.V] + X[plant.A].clip(max=0.0) * sc.control_period_s
+                         - P.brake_max * sc.control_period_s < 0.5).any())
             follow_err = np.where(following & (lon_law == 2), gap - d_x, np.nan)
             metrics.record(t, sc.control_period_s, s_arr, d_arr, X[0], X[1], X[plant.PSI],
                            X[plant.V], X[plant.A], front, rear, width, sensing.laser_gap,
@@ -387,7 +396,7 @@ def run(sc: Scenario, ctl: Controllers, *, seed: int | None = None,
             if progress is not None:
                 progress(t)
         if k < steps:
-            X = integ.step(X, a_t, d_t, dt)
+            X = integ.step(X, a_t, d_t, dt, target=target, slow=slow)
 
     bus_stats = [b.stats() for b in advance]
     for b in advance:

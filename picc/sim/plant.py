@@ -112,11 +112,19 @@ class Integrator:
         np.maximum(r, self.lo, out=dX[4:6])
         return dX
 
-    def step(self, X: Array, a_t: Array, d_t: Array, dt: float) -> Array:
-        """One classical Runge–Kutta step of ``dt`` [s] with saturated commands held."""
-        target = np.empty((2, X.shape[1]))
-        target[0] = d_t
-        target[1] = a_t
+    def step(self, X: Array, a_t: Array, d_t: Array, dt: float, *,
+             target: Array | None = None, slow: bool = True) -> Array:
+        """One classical Runge–Kutta step of ``dt`` [s] with saturated commands held.
+
+        ``target`` may pass ``[d_t, a_t]`` already stacked; ``slow=False``
+        promises that no vehicle can reach standstill within the step (the loop
+        knows: every speed is above what one step of full braking removes), which
+        skips the standstill clamp.
+        """
+        if target is None:
+            target = np.empty((2, X.shape[1]))
+            target[0] = d_t
+            target[1] = a_t
         h = 0.5 * dt
         k1 = self.derivative(X, target)
         k2 = self.derivative(X + h * k1, target)
@@ -128,6 +136,8 @@ class Integrator:
         k2 += k4
         k2 *= dt / 6.0
         out = X + k2
+        if not slow:
+            return out
         # no reversing: at standstill the speed is 0 and braking holds no acceleration
         moving = out[V] > 0.0
         np.maximum(out[V], 0.0, out=out[V])

@@ -198,6 +198,6 @@ def targets(sen: Sensing, i_all: NDArray[np.int64], tgt: NDArray[np.int64]) -> t
     ok = laser | heard
     gap[has] = g
     vt[has] = np.where(ok, sen.b_v[j], np.nan)
-    at[has] = np.where(ok, np.nan_to_num(sen.b_u[j]), np.nan)
+    at[has] = np.where(ok, sen.b_u[j], np.nan)
     dt_[has] = np.where(ok, sen.b_d[j], np.nan)
     return gap, vt, at, dt_

@@ -140,7 +140,7 @@ class MPC:
         valid = np.isfinite(e0)
         e0 = np.where(valid, e0, 0.0)
         dv0 = np.where(valid, inp.v_target[i] - inp.v[i], 0.0)
-        aL = np.where(valid, np.nan_to_num(inp.a_target[i]), 0.0)
+        aL = np.where(valid & np.isfinite(inp.a_target[i]), inp.a_target[i], 0.0)
         # the weights are scheduled over W_LEVELS + 1 error bands, so that the
         # QP's matrix (and OSQP's factorisation) changes only when a band does
         w = np.round(np.minimum(np.abs(e0) / E_SCALE, 1.0) * W_LEVELS) / W_LEVELS

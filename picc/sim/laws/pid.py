@@ -53,7 +53,7 @@ class PID:
         near = np.abs(e) < I_BAND_M
         self.integral = np.where(near, np.clip(self.integral + e * self.dt, -I_MAX, I_MAX),
                                  self.integral)
-        ff = np.where(valid, np.nan_to_num(inp.a_target[i]), 0.0)
+        ff = np.where(valid & np.isfinite(inp.a_target[i]), inp.a_target[i], 0.0)
         fb = K_P * e + K_I * self.integral + K_D * de
         closing = np.maximum(-de, 1e-6)
         ttc = np.where(de < 0, inp.gap[i] / closing, np.inf)
