@@ -85,6 +85,7 @@ class EndpointStats:
     beacons: int = 0
     not_for_me: int = 0           # addressed to another vehicle (normal on a shared medium)
     send_errors: int = 0          # the bus refused a frame (counted as lost)
+    unencodable: int = 0          # a message the catalogue cannot carry (reported failed)
     dropped: Counter[str] = field(default_factory=Counter)   # bad input, by reason
 
     def as_dict(self) -> dict[str, object]:
@@ -152,7 +153,12 @@ class CanEndpoint:
     def send(self, message: Message, now: float) -> None:
         """Queue a π message; offers and takens travel reliably, broadcasts once."""
         if isinstance(message, Broadcast):
-            can_id, data = self.codec.encode_bcast(self.address, self._bcast_seq, message.values)
+            try:
+                can_id, data = self.codec.encode_bcast(self.address, self._bcast_seq,
+                                                       message.values)
+            except (ValueError, TypeError):
+                self.stats.unencodable += 1          # lost, as a broadcast may be
+                return
             self._bcast_seq = (self._bcast_seq + 1) & 0xF
             self._transmit(can_id, data, now)
             return
@@ -163,6 +169,15 @@ class CanEndpoint:
         if out.dead:
             self._fail(message)
             return
+        if isinstance(message, Offer):
+            # check it encodes before it takes a stream number (a channel serial
+            # over 65535, an arity the catalogue lacks): else it would block the stream
+            try:
+                self.codec.encode_offer(self.address, peer, 0, message.chan, message.values)
+            except (ValueError, TypeError):
+                self.stats.unencodable += 1
+                self._fail(message)
+                return
         index = out.next_index
         out.next_index += 1
         if isinstance(message, Offer):

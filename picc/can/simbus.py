@@ -133,6 +133,10 @@ class SimNode(can.BusABC):
         self.simbus._detach(self)
         super().shutdown()
 
+    def __del__(self) -> None:
+        # a simulated node holds no OS resource: no "not properly shut down" warning
+        pass
+
 
 class SimBus:
     """A simulated-time CAN bus; see the module docstring."""

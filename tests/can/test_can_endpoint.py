@@ -232,3 +232,60 @@ def test_polyadic_offers_travel_as_can_fd_over_virtual_and_simulated_buses() -> 
             bus.shutdown()
         sim.close()
     assert sim.stats().lost > 0
+
+
+@settings(max_examples=15, deadline=None)
+@given(seed=st.integers(0, 10_000), loss=st.floats(0.0, 0.5), delay=st.floats(0.0, 0.5),
+       dup=st.floats(0.0, 0.5),
+       plan=st.lists(st.tuples(st.integers(1, 3), st.integers(1, 3), st.integers(0, 40)),
+                     min_size=1, max_size=25))
+def test_exactly_once_in_order_under_random_faults(seed, loss, delay, dup, plan) -> None:
+    """Random offers between three vehicles over a bus that loses, delays
+    (reordering) and duplicates frames: every offer arrives once, in order per
+    pair, and every Taken names the right offer."""
+    bus = SimBus(500_000, seed=seed,
+                 faults=Faults(loss=loss, delay=delay, delay_s=0.2, duplicate=dup))
+    eps = {a: bus.endpoint(a, CODEC, Reliability(give_up_s=1e9)) for a in (1, 2, 3)}
+    sends: dict[int, list[tuple[int, Offer]]] = {}
+    for i, (src, dst, period) in enumerate(plan):
+        if src != dst:
+            sends.setdefault(period, []).append(
+                (src, Offer(src, dst, 100 + i, Chan(src, i), (Vid(dst),) if i % 2 else (True,))))
+    sent = {}
+    got: dict[tuple[int, int], list] = {}
+    taken: dict[int, list[int]] = {1: [], 2: [], 3: []}
+    for k in range(2000):
+        now = k * 0.05
+        bus.advance(now)
+        for a, ep in eps.items():
+            for m in ep.poll(now):
+                if isinstance(m, Offer):
+                    got.setdefault((m.src, a), []).append((m.chan, m.values))
+                    ep.send(Taken(a, m.src, m.seq), now)
+                else:
+                    taken[a].append(m.seq)
+        for src, m in sends.get(k, []):
+            sent.setdefault((src, m.dst), []).append(m)
+            eps[src].send(m, now)
+        expected_takens = sum(len(v) for v in sent.values())
+        if k > 40 and sum(len(v) for v in taken.values()) == expected_takens:
+            break
+    bus.close()
+    assert got == {pair: [(m.chan, m.values) for m in ms] for pair, ms in sent.items()}
+    for a in (1, 2, 3):
+        mine = sorted(m.seq for (src, _), ms in sent.items() if src == a for m in ms)
+        assert sorted(taken[a]) == mine
+        assert not eps[a].failed()
+
+
+def test_a_message_the_catalogue_cannot_carry_fails_without_blocking_the_stream() -> None:
+    bus, a, b, _ = _pair()
+    a.send(Offer(1, 2, 1, Chan(1, 70_000), (True,)), 0.0)      # serial over 16 bits
+    a.send(Offer(1, 2, 2, Chan(1, 1), (True, False)), 0.0)      # no PI_OFFER_2 here
+    a.send(Offer(1, 2, 3, Chan(1, 2), (False,)), 0.0)
+    a.send(Broadcast(1, (Chan(1, 99_999),)), 0.0)
+    assert [m.seq for m in a.failed()] == [1, 2]
+    assert a.stats.unencodable == 3
+    bus.advance(0.1)
+    assert b.poll(0.1) == [Offer(1, 2, 0, Chan(1, 2), (False,))]
+    bus.close()
