@@ -11,7 +11,8 @@ definitions each, shaped like the paper's Follower -- and times, for each,
   runs its own parse (``picc.syntax.parser.no_gc``), so that the ratio does
   not flatter picc.
 
-Each figure is the median of a few runs.  Target: ratio <= 2 and time growing
+Each figure is the median of a few runs, in CPU seconds of this process (the
+machine may be shared), the three measurements interleaved.  Target: ratio <= 2 and time growing
 linearly with size (constant definitions per second).
 
     .venv/bin/python bench/bench_check.py            # 1k, 10k, 100k
@@ -25,10 +26,13 @@ import statistics
 import sys
 import tempfile
 import time
+from collections.abc import Callable
 from functools import partial
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+from lark import Lark
 
 from picc.driver import check_file
 from picc.syntax.parser import bare_lark, no_gc
@@ -58,13 +62,17 @@ def generate(n_definitions: int) -> str:
     return "".join(BEHAVIOR.format(i=i, j=(i + 1) % n) for i in range(n))
 
 
-def _median_time(fn, runs: int) -> float:
-    times = []
-    for _ in range(runs):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times)
+def _cpu(fn: Callable[[], object]) -> float:
+    """CPU seconds of this process spent in fn() (other processes on a shared
+    machine do not count, as they would in wall-clock time)."""
+    t0 = time.process_time()
+    fn()
+    return time.process_time() - t0
+
+
+def _bare_no_gc(lark: Lark, text: str) -> None:
+    with no_gc():
+        lark.parse(text)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -86,11 +94,17 @@ def main(argv: list[str] | None = None) -> int:
             if errors:
                 print(f"generated spec has errors: {errors[:3]}", file=sys.stderr)
                 return 1
-            t_check = _median_time(partial(check_file, str(path)), args.runs)
-            t_bare = _median_time(partial(lark.parse, text), args.runs)
-            with no_gc():
-                t_bare_nogc = _median_time(partial(lark.parse, text), args.runs)
-            rows.append((size, len(text), t_check, t_bare, t_bare_nogc, len(result.diags)))
+            # the three measurements interleaved, run after run, so that a slow
+            # spell of the machine hits all of them alike
+            checks, bares, bares_nogc = [], [], []
+            for _ in range(args.runs):
+                checks.append(_cpu(partial(check_file, str(path))))
+                bares.append(_cpu(partial(lark.parse, text)))
+                bares_nogc.append(_cpu(partial(_bare_no_gc, lark, text)))
+            med = statistics.median
+            rows.append((size, len(text), med(checks), med(bares), med(bares_nogc),
+                         med(c / b for c, b in zip(checks, bares)),
+                         med(c / b for c, b in zip(checks, bares_nogc)), len(result.diags)))
         if args.profile:
             import cProfile
             import pstats
@@ -100,13 +114,13 @@ def main(argv: list[str] | None = None) -> int:
             pstats.Stats(prof).sort_stats("cumulative").print_stats(30)
     print(f"{'definitions':>12} {'bytes':>11} {'check [s]':>10} {'bare [s]':>9} "
           f"{'bare no-gc [s]':>15} {'defs/s (check)':>15} {'ratio':>6} {'ratio no-gc':>12} {'diags':>6}")
-    for size, nbytes, t_check, t_bare, t_bare_nogc, ndiags in rows:
+    for size, nbytes, t_check, t_bare, t_bare_nogc, ratio, ratio_nogc, ndiags in rows:
         print(f"{size:>12,} {nbytes:>11,} {t_check:>10.3f} {t_bare:>9.3f} {t_bare_nogc:>15.3f} "
-              f"{size / t_check:>15,.0f} {t_check / t_bare:>6.2f} {t_check / t_bare_nogc:>12.2f} "
-              f"{ndiags:>6}")
-    print(f"(median of {args.runs} runs each; ratio = check_file time / lark's bare parse of the "
-          "same text;\n picc pauses the cyclic garbage collector while it parses and walks the "
-          "AST, 'no-gc' times lark's parse under the same condition)")
+              f"{size / t_check:>15,.0f} {ratio:>6.2f} {ratio_nogc:>12.2f} {ndiags:>6}")
+    print(f"(CPU seconds, medians of {args.runs} interleaved runs; ratio = check_file time / "
+          "lark's bare parse of the same text, median of the per-run ratios;\n picc pauses the "
+          "cyclic garbage collector while it parses and walks the AST, 'no-gc' times lark's "
+          "parse under the same condition)")
     return 0
 
 
