@@ -9,6 +9,7 @@ spec names reach it only as ``repr``-quoted string literals in value tables.
 
 from __future__ import annotations
 
+import textwrap
 import types
 from dataclasses import dataclass
 from importlib import resources
@@ -90,11 +91,34 @@ def _message_view(m: MessageType) -> MessageView:
                              if f.choices and not f.name.endswith("_TAG")))
 
 
+def _wrap(text: str, width: int) -> list[str]:
+    """A comment's lines: printable text wrapped at ``width``."""
+    return textwrap.wrap(_comment_safe(text), width) or [""]
+
+
+def _wrapjoin(items: list[str], indent: int, width: int) -> list[str]:
+    """``items`` as comma-terminated lines of at most ``width`` characters."""
+    lines: list[str] = []
+    cur = ""
+    for item in items:
+        piece = item + ","
+        if cur and indent + len(cur) + 1 + len(piece) > width:
+            lines.append(cur)
+            cur = piece
+        else:
+            cur = f"{cur} {piece}" if cur else piece
+    if cur:
+        lines.append(cur)
+    return lines
+
+
 def _env() -> jinja2.Environment:
     loader = jinja2.FileSystemLoader(str(resources.files("picc.can").joinpath("templates")))
-    return jinja2.Environment(loader=loader, undefined=jinja2.StrictUndefined,
-                              trim_blocks=True, lstrip_blocks=True,
-                              keep_trailing_newline=True, autoescape=False)
+    env = jinja2.Environment(loader=loader, undefined=jinja2.StrictUndefined,
+                             trim_blocks=True, lstrip_blocks=True,
+                             keep_trailing_newline=True, autoescape=False)
+    env.filters.update(wrap=_wrap, wrapjoin=_wrapjoin, pyrepr=repr)
+    return env
 
 
 def render_interface(catalogue: Catalogue, spec_stem: str) -> str:

@@ -22,27 +22,73 @@ SPEC_HASH = '83f38adfc9b48023'
 FRAME_ID_MASK = 0x1FFF0000
 REASONS = ("unknown_id", "length", "crc", "field")
 
-MODES: tuple[str, ...] = ('FollowerHA.Follow', 'FollowerHA.MakeSpace', 'FollowerHA.MergeStart', 'JoinerHA.Drive', 'JoinerHA.InitiateJoin', 'JoinerHA.WaitForSpace', 'JoinerHA.Merge', 'LeaderHA.Drive', )
-ROLES: tuple[str, ...] = ('Follower', 'Joiner', 'Leader', )
-COMMANDS: tuple[str, ...] = ('drive', 'keep_dist', 'set_ldr', )
-SERVICES: tuple[str, ...] = ('check_join', 'join_ok', )
+MODES: tuple[str, ...] = (
+    'FollowerHA.Follow',
+    'FollowerHA.MakeSpace',
+    'FollowerHA.MergeStart',
+    'JoinerHA.Drive',
+    'JoinerHA.InitiateJoin',
+    'JoinerHA.WaitForSpace',
+    'JoinerHA.Merge',
+    'LeaderHA.Drive',
+)
+ROLES: tuple[str, ...] = (
+    'Follower',
+    'Joiner',
+    'Leader',
+)
+COMMANDS: tuple[str, ...] = (
+    'drive',
+    'keep_dist',
+    'set_ldr',
+)
+SERVICES: tuple[str, ...] = (
+    'check_join',
+    'join_ok',
+)
 ROLE_NONE = 15
 
 # name -> (identifier with PS = SA = 0, payload bytes, field names)
 MESSAGES: dict[str, tuple[int, int, tuple[str, ...]]] = {
-    'PI_ACK': (0x4100000, 2, ('CRC', 'SEQ', )),
-    'PI_TAKEN': (0x8110000, 4, ('CRC', 'SEQ', 'OFFER_SEQ', )),
-    'PI_OFFER_0': (0x8200000, 5, ('CRC', 'SEQ', 'CHAN_OWNER', 'CHAN_SERIAL', )),
-    'PI_OFFER_1': (0x8210000, 8, ('CRC', 'SEQ', 'CHAN_OWNER', 'CHAN_SERIAL', 'V1_TAG', 'V1_ADDR', 'V1_SERIAL', )),
-    'PI_BCAST_1': (0xc410000, 5, ('CRC', 'SEQ', 'V1_TAG', 'V1_ADDR', 'V1_SERIAL', )),
-    'CTRL_TARGET': (0xcfc0000, 6, ('LongitudinalAccelerationTarget_mps2', 'LateralOffsetTarget_m', 'Mode', 'Role', )),
-    'CTRL_COMMAND': (0xcfd0000, 5, ('Command', 'V1_TAG', 'V1_ADDR', 'V1_SERIAL', )),
-    'VEH_MOTION': (0x10f80000, 8, ('Speed_mps', 'Acceleration_mps2', 'YawRate_radps', 'SteeringAngle_rad', )),
-    'VEH_RANGE': (0x10f90000, 7, ('Gap_m', 'RangeRate_mps', 'LateralOffset_m', 'Lane', 'TargetValid', )),
-    'VEH_SERVICE_ANS': (0x14fa0000, 5, ('Token', 'V1_TAG', 'V1_ADDR', 'V1_SERIAL', )),
-    'CTRL_SERVICE_REQ': (0x14fe0000, 6, ('Service', 'Token', 'V1_TAG', 'V1_ADDR', 'V1_SERIAL', )),
-    'PI_BEACON_KIN': (0x18f00000, 8, ('GenDeltaTime_ms', 'PositionX_m', 'Speed_mps', 'Acceleration_mps2', )),
-    'PI_BEACON_POSE': (0x18f10000, 8, ('GenDeltaTime_ms', 'PositionY_m', 'Heading_deg', 'VehicleLength_m', 'Lane', 'Role', )),
+    'PI_ACK': (0x4100000, 2, (
+        'CRC', 'SEQ',
+    )),
+    'PI_TAKEN': (0x8110000, 4, (
+        'CRC', 'SEQ', 'OFFER_SEQ',
+    )),
+    'PI_OFFER_0': (0x8200000, 5, (
+        'CRC', 'SEQ', 'CHAN_OWNER', 'CHAN_SERIAL',
+    )),
+    'PI_OFFER_1': (0x8210000, 8, (
+        'CRC', 'SEQ', 'CHAN_OWNER', 'CHAN_SERIAL', 'V1_TAG', 'V1_ADDR', 'V1_SERIAL',
+    )),
+    'PI_BCAST_1': (0xc410000, 5, (
+        'CRC', 'SEQ', 'V1_TAG', 'V1_ADDR', 'V1_SERIAL',
+    )),
+    'CTRL_TARGET': (0xcfc0000, 6, (
+        'LongitudinalAccelerationTarget_mps2', 'LateralOffsetTarget_m', 'Mode', 'Role',
+    )),
+    'CTRL_COMMAND': (0xcfd0000, 5, (
+        'Command', 'V1_TAG', 'V1_ADDR', 'V1_SERIAL',
+    )),
+    'VEH_MOTION': (0x10f80000, 8, (
+        'Speed_mps', 'Acceleration_mps2', 'YawRate_radps', 'SteeringAngle_rad',
+    )),
+    'VEH_RANGE': (0x10f90000, 7, (
+        'Gap_m', 'RangeRate_mps', 'LateralOffset_m', 'Lane', 'TargetValid',
+    )),
+    'VEH_SERVICE_ANS': (0x14fa0000, 5, (
+        'Token', 'V1_TAG', 'V1_ADDR', 'V1_SERIAL',
+    )),
+    'CTRL_SERVICE_REQ': (0x14fe0000, 6, (
+        'Service', 'Token', 'V1_TAG', 'V1_ADDR', 'V1_SERIAL',
+    )),
+    'PI_BEACON_KIN': (0x18f00000, 8, (
+        'GenDeltaTime_ms', 'PositionX_m', 'Speed_mps', 'Acceleration_mps2',
+    )),
+    'PI_BEACON_POSE': (0x18f10000, 8, (
+        'GenDeltaTime_ms', 'PositionY_m', 'Heading_deg', 'VehicleLength_m', 'Lane', 'Role',
+    )),
 }
 
 
@@ -132,7 +178,10 @@ def value(x: int) -> Value:
 PI_ACK_ID = 0x4100000
 PI_ACK_LEN = 2
 
-def pack_pi_ack(crc: int, seq: int) -> bytes:
+def pack_pi_ack(
+    crc: int,
+    seq: int,
+) -> bytes:
     """PI_ACK from raw field values."""
     return (
 (crc & 0xff)
@@ -154,7 +203,11 @@ def unpack_pi_ack(data: bytes) -> tuple[int, ...]:
 PI_TAKEN_ID = 0x8110000
 PI_TAKEN_LEN = 4
 
-def pack_pi_taken(crc: int, seq: int, offer_seq: int) -> bytes:
+def pack_pi_taken(
+    crc: int,
+    seq: int,
+    offer_seq: int,
+) -> bytes:
     """PI_TAKEN from raw field values."""
     return (
 (crc & 0xff)
@@ -174,12 +227,18 @@ def unpack_pi_taken(data: bytes) -> tuple[int, ...]:
 
 
 # ---------------------------------------------------------- PI_OFFER_0
-# π output of 0 value(s) on a channel, to the vehicle in PS; acknowledged by PI_ACK, answered by PI_TAKEN when a thread inputs
+# π output of 0 value(s) on a channel, to the vehicle in PS; acknowledged by PI_ACK, answered by
+# PI_TAKEN when a thread inputs
 # first needed at platoon.pi:15
 PI_OFFER_0_ID = 0x8200000
 PI_OFFER_0_LEN = 5
 
-def pack_pi_offer_0(crc: int, seq: int, chan_owner: int, chan_serial: int) -> bytes:
+def pack_pi_offer_0(
+    crc: int,
+    seq: int,
+    chan_owner: int,
+    chan_serial: int,
+) -> bytes:
     """PI_OFFER_0 from raw field values."""
     return (
 (crc & 0xff)
@@ -201,12 +260,21 @@ def unpack_pi_offer_0(data: bytes) -> tuple[int, ...]:
 
 
 # ---------------------------------------------------------- PI_OFFER_1
-# π output of 1 value(s) on a channel, to the vehicle in PS; acknowledged by PI_ACK, answered by PI_TAKEN when a thread inputs
+# π output of 1 value(s) on a channel, to the vehicle in PS; acknowledged by PI_ACK, answered by
+# PI_TAKEN when a thread inputs
 # first needed at platoon.pi:17
 PI_OFFER_1_ID = 0x8210000
 PI_OFFER_1_LEN = 8
 
-def pack_pi_offer_1(crc: int, seq: int, chan_owner: int, chan_serial: int, v1_tag: int, v1_addr: int, v1_serial: int) -> bytes:
+def pack_pi_offer_1(
+    crc: int,
+    seq: int,
+    chan_owner: int,
+    chan_serial: int,
+    v1_tag: int,
+    v1_addr: int,
+    v1_serial: int,
+) -> bytes:
     """PI_OFFER_1 from raw field values."""
     return (
 (crc & 0xff)
@@ -239,7 +307,13 @@ def unpack_pi_offer_1(data: bytes) -> tuple[int, ...]:
 PI_BCAST_1_ID = 0xc410000
 PI_BCAST_1_LEN = 5
 
-def pack_pi_bcast_1(crc: int, seq: int, v1_tag: int, v1_addr: int, v1_serial: int) -> bytes:
+def pack_pi_bcast_1(
+    crc: int,
+    seq: int,
+    v1_tag: int,
+    v1_addr: int,
+    v1_serial: int,
+) -> bytes:
     """PI_BCAST_1 from raw field values."""
     return (
 (crc & 0xff)
@@ -267,7 +341,12 @@ def unpack_pi_bcast_1(data: bytes) -> tuple[int, ...]:
 CTRL_TARGET_ID = 0xcfc0000
 CTRL_TARGET_LEN = 6
 
-def pack_ctrl_target(longitudinalaccelerationtarget_mps2: int, lateraloffsettarget_m: int, mode: int, role: int) -> bytes:
+def pack_ctrl_target(
+    longitudinalaccelerationtarget_mps2: int,
+    lateraloffsettarget_m: int,
+    mode: int,
+    role: int,
+) -> bytes:
     """CTRL_TARGET from raw field values."""
     return (
 (longitudinalaccelerationtarget_mps2 & 0xffff)
@@ -288,18 +367,48 @@ def unpack_ctrl_target(data: bytes) -> tuple[int, ...]:
     )
 
 
-def encode_ctrl_target(longitudinalaccelerationtarget_mps2: float, lateraloffsettarget_m: float, mode: float, role: float) -> bytes:
+def encode_ctrl_target(
+    longitudinalaccelerationtarget_mps2: float,
+    lateraloffsettarget_m: float,
+    mode: float,
+    role: float,
+) -> bytes:
     """CTRL_TARGET from physical values (saturating at each field's range)."""
-    return pack_ctrl_target(
-        max(-32768, min(32767, round((longitudinalaccelerationtarget_mps2 - 0.0) / 0.001))),
-        max(-32768, min(32767, round((lateraloffsettarget_m - 0.0) / 0.001))),
-        max(0, min(255, round(mode))),
-        max(0, min(15, round(role))),
-    )
+    r0 = round(longitudinalaccelerationtarget_mps2 / 0.001)
+    if r0 < -32768:
+        r0 = -32768
+    elif r0 > 32767:
+        r0 = 32767
+    r1 = round(lateraloffsettarget_m / 0.001)
+    if r1 < -32768:
+        r1 = -32768
+    elif r1 > 32767:
+        r1 = 32767
+    r2 = round(mode)
+    if r2 < 0:
+        r2 = 0
+    elif r2 > 255:
+        r2 = 255
+    r3 = round(role)
+    if r3 < 0:
+        r3 = 0
+    elif r3 > 15:
+        r3 = 15
+    return (
+(r0 & 0xffff)
+| (r1 & 0xffff) << 16
+| r2 << 32
+| r3 << 40
+    ).to_bytes(6, "little")
 
 
 def decode_ctrl_target(data: bytes) -> tuple[float, ...]:
-    """Physical values of CTRL_TARGET (LongitudinalAccelerationTarget_mps2 [m/s^2], LateralOffsetTarget_m [m], Mode, Role)."""
+    """Physical values of CTRL_TARGET, in order:
+    LongitudinalAccelerationTarget_mps2 [m/s^2]
+    LateralOffsetTarget_m [m]
+    Mode
+    Role
+    """
     v = int.from_bytes(data, "little")
     return (
         (((v >> 0 & 0xffff) ^ 0x8000) - 0x8000) * 0.001 + 0.0,
@@ -314,7 +423,12 @@ def decode_ctrl_target(data: bytes) -> tuple[float, ...]:
 CTRL_COMMAND_ID = 0xcfd0000
 CTRL_COMMAND_LEN = 5
 
-def pack_ctrl_command(command: int, v1_tag: int, v1_addr: int, v1_serial: int) -> bytes:
+def pack_ctrl_command(
+    command: int,
+    v1_tag: int,
+    v1_addr: int,
+    v1_serial: int,
+) -> bytes:
     """CTRL_COMMAND from raw field values."""
     return (
 (command & 0xff)
@@ -340,7 +454,12 @@ def unpack_ctrl_command(data: bytes) -> tuple[int, ...]:
 VEH_MOTION_ID = 0x10f80000
 VEH_MOTION_LEN = 8
 
-def pack_veh_motion(speed_mps: int, acceleration_mps2: int, yawrate_radps: int, steeringangle_rad: int) -> bytes:
+def pack_veh_motion(
+    speed_mps: int,
+    acceleration_mps2: int,
+    yawrate_radps: int,
+    steeringangle_rad: int,
+) -> bytes:
     """VEH_MOTION from raw field values."""
     return (
 (speed_mps & 0xffff)
@@ -361,18 +480,48 @@ def unpack_veh_motion(data: bytes) -> tuple[int, ...]:
     )
 
 
-def encode_veh_motion(speed_mps: float, acceleration_mps2: float, yawrate_radps: float, steeringangle_rad: float) -> bytes:
+def encode_veh_motion(
+    speed_mps: float,
+    acceleration_mps2: float,
+    yawrate_radps: float,
+    steeringangle_rad: float,
+) -> bytes:
     """VEH_MOTION from physical values (saturating at each field's range)."""
-    return pack_veh_motion(
-        max(0, min(65535, round((speed_mps - 0.0) / 0.01))),
-        max(-32768, min(32767, round((acceleration_mps2 - 0.0) / 0.001))),
-        max(-32768, min(32767, round((yawrate_radps - 0.0) / 0.0001))),
-        max(-32768, min(32767, round((steeringangle_rad - 0.0) / 0.0001))),
-    )
+    r0 = round(speed_mps / 0.01)
+    if r0 < 0:
+        r0 = 0
+    elif r0 > 65535:
+        r0 = 65535
+    r1 = round(acceleration_mps2 / 0.001)
+    if r1 < -32768:
+        r1 = -32768
+    elif r1 > 32767:
+        r1 = 32767
+    r2 = round(yawrate_radps / 0.0001)
+    if r2 < -32768:
+        r2 = -32768
+    elif r2 > 32767:
+        r2 = 32767
+    r3 = round(steeringangle_rad / 0.0001)
+    if r3 < -32768:
+        r3 = -32768
+    elif r3 > 32767:
+        r3 = 32767
+    return (
+r0
+| (r1 & 0xffff) << 16
+| (r2 & 0xffff) << 32
+| (r3 & 0xffff) << 48
+    ).to_bytes(8, "little")
 
 
 def decode_veh_motion(data: bytes) -> tuple[float, ...]:
-    """Physical values of VEH_MOTION (Speed_mps [m/s], Acceleration_mps2 [m/s^2], YawRate_radps [rad/s], SteeringAngle_rad [rad])."""
+    """Physical values of VEH_MOTION, in order:
+    Speed_mps [m/s]
+    Acceleration_mps2 [m/s^2]
+    YawRate_radps [rad/s]
+    SteeringAngle_rad [rad]
+    """
     v = int.from_bytes(data, "little")
     return (
         (v & 0xffff) * 0.01 + 0.0,
@@ -387,7 +536,13 @@ def decode_veh_motion(data: bytes) -> tuple[float, ...]:
 VEH_RANGE_ID = 0x10f90000
 VEH_RANGE_LEN = 7
 
-def pack_veh_range(gap_m: int, rangerate_mps: int, lateraloffset_m: int, lane: int, targetvalid: int) -> bytes:
+def pack_veh_range(
+    gap_m: int,
+    rangerate_mps: int,
+    lateraloffset_m: int,
+    lane: int,
+    targetvalid: int,
+) -> bytes:
     """VEH_RANGE from raw field values."""
     return (
 (gap_m & 0xffff)
@@ -410,19 +565,56 @@ def unpack_veh_range(data: bytes) -> tuple[int, ...]:
     )
 
 
-def encode_veh_range(gap_m: float, rangerate_mps: float, lateraloffset_m: float, lane: float, targetvalid: float) -> bytes:
+def encode_veh_range(
+    gap_m: float,
+    rangerate_mps: float,
+    lateraloffset_m: float,
+    lane: float,
+    targetvalid: float,
+) -> bytes:
     """VEH_RANGE from physical values (saturating at each field's range)."""
-    return pack_veh_range(
-        max(0, min(65535, round((gap_m - 0.0) / 0.01))),
-        max(-32768, min(32767, round((rangerate_mps - 0.0) / 0.01))),
-        max(-32768, min(32767, round((lateraloffset_m - 0.0) / 0.001))),
-        max(0, min(15, round(lane))),
-        max(0, min(1, round(targetvalid))),
-    )
+    r0 = round(gap_m / 0.01)
+    if r0 < 0:
+        r0 = 0
+    elif r0 > 65535:
+        r0 = 65535
+    r1 = round(rangerate_mps / 0.01)
+    if r1 < -32768:
+        r1 = -32768
+    elif r1 > 32767:
+        r1 = 32767
+    r2 = round(lateraloffset_m / 0.001)
+    if r2 < -32768:
+        r2 = -32768
+    elif r2 > 32767:
+        r2 = 32767
+    r3 = round(lane)
+    if r3 < 0:
+        r3 = 0
+    elif r3 > 15:
+        r3 = 15
+    r4 = round(targetvalid)
+    if r4 < 0:
+        r4 = 0
+    elif r4 > 1:
+        r4 = 1
+    return (
+r0
+| (r1 & 0xffff) << 16
+| (r2 & 0xffff) << 32
+| r3 << 48
+| r4 << 52
+    ).to_bytes(7, "little")
 
 
 def decode_veh_range(data: bytes) -> tuple[float, ...]:
-    """Physical values of VEH_RANGE (Gap_m [m], RangeRate_mps [m/s], LateralOffset_m [m], Lane, TargetValid)."""
+    """Physical values of VEH_RANGE, in order:
+    Gap_m [m]
+    RangeRate_mps [m/s]
+    LateralOffset_m [m]
+    Lane
+    TargetValid
+    """
     v = int.from_bytes(data, "little")
     return (
         (v & 0xffff) * 0.01 + 0.0,
@@ -438,7 +630,12 @@ def decode_veh_range(data: bytes) -> tuple[float, ...]:
 VEH_SERVICE_ANS_ID = 0x14fa0000
 VEH_SERVICE_ANS_LEN = 5
 
-def pack_veh_service_ans(token: int, v1_tag: int, v1_addr: int, v1_serial: int) -> bytes:
+def pack_veh_service_ans(
+    token: int,
+    v1_tag: int,
+    v1_addr: int,
+    v1_serial: int,
+) -> bytes:
     """VEH_SERVICE_ANS from raw field values."""
     return (
 (token & 0xff)
@@ -464,7 +661,13 @@ def unpack_veh_service_ans(data: bytes) -> tuple[int, ...]:
 CTRL_SERVICE_REQ_ID = 0x14fe0000
 CTRL_SERVICE_REQ_LEN = 6
 
-def pack_ctrl_service_req(service: int, token: int, v1_tag: int, v1_addr: int, v1_serial: int) -> bytes:
+def pack_ctrl_service_req(
+    service: int,
+    token: int,
+    v1_tag: int,
+    v1_addr: int,
+    v1_serial: int,
+) -> bytes:
     """CTRL_SERVICE_REQ from raw field values."""
     return (
 (service & 0xff)
@@ -492,7 +695,12 @@ def unpack_ctrl_service_req(data: bytes) -> tuple[int, ...]:
 PI_BEACON_KIN_ID = 0x18f00000
 PI_BEACON_KIN_LEN = 8
 
-def pack_pi_beacon_kin(gendeltatime_ms: int, positionx_m: int, speed_mps: int, acceleration_mps2: int) -> bytes:
+def pack_pi_beacon_kin(
+    gendeltatime_ms: int,
+    positionx_m: int,
+    speed_mps: int,
+    acceleration_mps2: int,
+) -> bytes:
     """PI_BEACON_KIN from raw field values."""
     return (
 (gendeltatime_ms & 0xffff)
@@ -513,18 +721,48 @@ def unpack_pi_beacon_kin(data: bytes) -> tuple[int, ...]:
     )
 
 
-def encode_pi_beacon_kin(gendeltatime_ms: float, positionx_m: float, speed_mps: float, acceleration_mps2: float) -> bytes:
+def encode_pi_beacon_kin(
+    gendeltatime_ms: float,
+    positionx_m: float,
+    speed_mps: float,
+    acceleration_mps2: float,
+) -> bytes:
     """PI_BEACON_KIN from physical values (saturating at each field's range)."""
-    return pack_pi_beacon_kin(
-        max(0, min(65535, round(gendeltatime_ms))),
-        max(0, min(16777215, round((positionx_m - 0.0) / 0.01))),
-        max(0, min(65535, round((speed_mps - 0.0) / 0.01))),
-        max(-128, min(127, round((acceleration_mps2 - 0.0) / 0.1))),
-    )
+    r0 = round(gendeltatime_ms)
+    if r0 < 0:
+        r0 = 0
+    elif r0 > 65535:
+        r0 = 65535
+    r1 = round(positionx_m / 0.01)
+    if r1 < 0:
+        r1 = 0
+    elif r1 > 16777215:
+        r1 = 16777215
+    r2 = round(speed_mps / 0.01)
+    if r2 < 0:
+        r2 = 0
+    elif r2 > 65535:
+        r2 = 65535
+    r3 = round(acceleration_mps2 / 0.1)
+    if r3 < -128:
+        r3 = -128
+    elif r3 > 127:
+        r3 = 127
+    return (
+r0
+| r1 << 16
+| r2 << 40
+| (r3 & 0xff) << 56
+    ).to_bytes(8, "little")
 
 
 def decode_pi_beacon_kin(data: bytes) -> tuple[float, ...]:
-    """Physical values of PI_BEACON_KIN (GenDeltaTime_ms [ms], PositionX_m [m], Speed_mps [m/s], Acceleration_mps2 [m/s^2])."""
+    """Physical values of PI_BEACON_KIN, in order:
+    GenDeltaTime_ms [ms]
+    PositionX_m [m]
+    Speed_mps [m/s]
+    Acceleration_mps2 [m/s^2]
+    """
     v = int.from_bytes(data, "little")
     return (
         (v & 0xffff) * 1.0 + 0.0,
@@ -539,7 +777,14 @@ def decode_pi_beacon_kin(data: bytes) -> tuple[float, ...]:
 PI_BEACON_POSE_ID = 0x18f10000
 PI_BEACON_POSE_LEN = 8
 
-def pack_pi_beacon_pose(gendeltatime_ms: int, positiony_m: int, heading_deg: int, vehiclelength_m: int, lane: int, role: int) -> bytes:
+def pack_pi_beacon_pose(
+    gendeltatime_ms: int,
+    positiony_m: int,
+    heading_deg: int,
+    vehiclelength_m: int,
+    lane: int,
+    role: int,
+) -> bytes:
     """PI_BEACON_POSE from raw field values."""
     return (
 (gendeltatime_ms & 0xffff)
@@ -564,20 +809,64 @@ def unpack_pi_beacon_pose(data: bytes) -> tuple[int, ...]:
     )
 
 
-def encode_pi_beacon_pose(gendeltatime_ms: float, positiony_m: float, heading_deg: float, vehiclelength_m: float, lane: float, role: float) -> bytes:
+def encode_pi_beacon_pose(
+    gendeltatime_ms: float,
+    positiony_m: float,
+    heading_deg: float,
+    vehiclelength_m: float,
+    lane: float,
+    role: float,
+) -> bytes:
     """PI_BEACON_POSE from physical values (saturating at each field's range)."""
-    return pack_pi_beacon_pose(
-        max(0, min(65535, round(gendeltatime_ms))),
-        max(-32768, min(32767, round((positiony_m - 0.0) / 0.01))),
-        max(0, min(65535, round((heading_deg - 0.0) / 0.01))),
-        max(0, min(255, round((vehiclelength_m - 0.0) / 0.1))),
-        max(0, min(15, round(lane))),
-        max(0, min(15, round(role))),
-    )
+    r0 = round(gendeltatime_ms)
+    if r0 < 0:
+        r0 = 0
+    elif r0 > 65535:
+        r0 = 65535
+    r1 = round(positiony_m / 0.01)
+    if r1 < -32768:
+        r1 = -32768
+    elif r1 > 32767:
+        r1 = 32767
+    r2 = round(heading_deg / 0.01)
+    if r2 < 0:
+        r2 = 0
+    elif r2 > 65535:
+        r2 = 65535
+    r3 = round(vehiclelength_m / 0.1)
+    if r3 < 0:
+        r3 = 0
+    elif r3 > 255:
+        r3 = 255
+    r4 = round(lane)
+    if r4 < 0:
+        r4 = 0
+    elif r4 > 15:
+        r4 = 15
+    r5 = round(role)
+    if r5 < 0:
+        r5 = 0
+    elif r5 > 15:
+        r5 = 15
+    return (
+r0
+| (r1 & 0xffff) << 16
+| r2 << 32
+| r3 << 48
+| r4 << 56
+| r5 << 60
+    ).to_bytes(8, "little")
 
 
 def decode_pi_beacon_pose(data: bytes) -> tuple[float, ...]:
-    """Physical values of PI_BEACON_POSE (GenDeltaTime_ms [ms], PositionY_m [m], Heading_deg [deg], VehicleLength_m [m], Lane, Role)."""
+    """Physical values of PI_BEACON_POSE, in order:
+    GenDeltaTime_ms [ms]
+    PositionY_m [m]
+    Heading_deg [deg]
+    VehicleLength_m [m]
+    Lane
+    Role
+    """
     v = int.from_bytes(data, "little")
     return (
         (v & 0xffff) * 1.0 + 0.0,
@@ -628,7 +917,10 @@ _BCASTS = {1: _encode_pi_bcast_1}
 
 def encode_offer(src: int, dst: int, seq: int, chan: Chan,
                  values: tuple[Value, ...]) -> tuple[int, bytes]:
-    """PI_OFFER_<n>: ``src`` outputs ``values`` on ``chan`` to ``dst``; ``seq`` is the link counter."""
+    """PI_OFFER_<n>: ``src`` outputs ``values`` on ``chan`` to ``dst``.
+
+    ``seq`` is the link counter of ``src``'s stream to ``dst``.
+    """
     if type(chan) is not Chan:
         raise TypeError(f"an offer's channel must be a Chan, not {chan!r}")
     enc = _OFFERS.get(len(values))
