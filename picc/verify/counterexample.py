@@ -13,7 +13,7 @@ from dataclasses import dataclass
 from typing import Any, Callable
 
 from picc.verify.model import Model
-from picc.verify.state import GState, show_value
+from picc.verify.state import GState, canonical, show_value, signature
 from picc.verify.step import Label, Semantics
 
 
@@ -33,21 +33,54 @@ class Step:
     label: Label
 
 
-def concretise(sem: Semantics, canon: Callable[[GState], GState],
-               path: list[GState]) -> tuple[list[tuple[Label, GState]], GState]:
-    """The canonical path ``path`` (starting at the canonical initial state) as
-    concrete (label, state) steps from the concrete initial state."""
-    cur = sem.initial()
-    out: list[tuple[Label, GState]] = []
+def _weak(state: GState) -> tuple[Any, ...]:
+    """A key that renaming names or permuting vehicles of a role cannot change."""
+    return tuple(sorted(signature(v) for v in state))
+
+
+def concretise(sem: Semantics, canon: Callable[[GState], GState], path: list[GState],
+               accept: Callable[[GState], bool] | None = None,
+               limit: int = 20_000) -> tuple[list[tuple[Label, GState]], GState]:
+    """The canonical path ``path`` (from the canonical initial state) as concrete
+    (label, state) steps from the concrete initial state.
+
+    Canonical forms are representatives chosen by a heuristic order, so the
+    concrete path is searched for: every level keeps the concrete successors
+    that agree with the next path state up to renaming and permutation, and
+    the first complete path whose last state satisfies ``accept`` is taken.
+    """
+    start = sem.initial()
+    levels: list[list[tuple[GState, int, Label | None]]] = [[(start, -1, None)]]
     for target in path[1:]:
-        for lab, nxt in sem.successors(cur):
-            if canon(nxt) == target:
-                out.append((lab, nxt))
-                cur = nxt
-                break
-        else:
+        want = _weak(target)
+        nxt: list[tuple[GState, int, Label | None]] = []
+        seen: set[GState] = set()
+        exact: list[tuple[GState, int, Label | None]] = []
+        for k, (cur, _, _) in enumerate(levels[-1]):
+            for lab, st in sem.successors(cur):
+                if _weak(st) != want:
+                    continue
+                key = canonical(st)
+                if key in seen:
+                    continue
+                seen.add(key)
+                entry = (st, k, lab)
+                (exact if canon(st) == target else nxt).append(entry)
+        level = exact + nxt
+        if not level:
             raise RuntimeError("counterexample path could not be made concrete")
-    return out, cur
+        levels.append(level[:limit])
+    last = levels[-1]
+    pick = next((i for i, (st, _, _) in enumerate(last) if accept is None or accept(st)), 0)
+    out: list[tuple[Label, GState]] = []
+    i = pick
+    for depth in range(len(levels) - 1, 0, -1):
+        st, parent, lab = levels[depth][i]
+        assert lab is not None
+        out.append((lab, st))
+        i = parent
+    out.reverse()
+    return out, last[pick][0]
 
 
 def _vals(values: tuple[Any, ...]) -> str:

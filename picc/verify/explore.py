@@ -212,7 +212,11 @@ class Explorer:
 
         stack: list[tuple[int, list[tuple[Label, GState]], int]] = [(0, expand(0), 0)]
         on_stack[0] = 1
+        safety = [p.name for p in self.props if p.kind != "eventually"]
         while stack:
+            if not eventuallies and safety and all(n in found for n in safety):
+                res.complete = False      # every property already has its counterexample
+                break
             k, cs, pos = stack[-1]
             if pos >= len(cs):
                 stack.pop()
@@ -248,7 +252,7 @@ class Explorer:
                                               "from this state no state where it holds is reachable")
         if not res.complete:
             for p in self.props:
-                if p.name not in found and p.kind in ("deadlock", "orphan", "invariant"):
+                if p.name not in found:
                     res.unknown.add(p.name)
         for name, v in found.items():
             res.verdicts[name] = v

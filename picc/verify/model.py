@@ -66,6 +66,7 @@ class BehaviorInfo:
     inert: list[bool] = field(default_factory=list)
     committed: list[bool] = field(default_factory=list)
     def_of: list[str] = field(default_factory=list)       # state -> definition name
+    server: list[bool] = field(default_factory=list)      # entry input of a server loop
 
 
 class Model:
@@ -82,6 +83,7 @@ class Model:
             self._liveness(bi)
         self._inert()
         self._committed()
+        self._servers()
         self.auto_vars = {a: t.variables for a, t in table.automata.items()}
 
     # ----------------------------------------------------------- analyses
@@ -161,7 +163,28 @@ class Model:
                 for bb, j in self._succ_global(b, i):
                     if bb == b:
                         stack.append(j)
-            bi.committed = [i in seen for i in range(len(bi.table.states))]
+            bi.committed = [i in seen and not isinstance(bi.table.states[i].op, End)
+                            for i in range(len(bi.table.states))]
+
+    def _servers(self) -> None:
+        """Entry states of server loops: a definition ``D`` whose every path runs
+        back into ``D`` itself (``Lock(l) = l . l . Lock(l)``) and whose entry is an
+        input.  A thread waiting there is idle, like a replicated listener."""
+        for b, bi in self.info.items():
+            bi.server = [False] * len(bi.table.states)
+            for d in bi.table.definitions.values():
+                own = [i for i, dn in enumerate(bi.def_of) if dn == d.name]
+                ok = True
+                for i in own:
+                    op = bi.table.states[i].op
+                    if isinstance(op, (End, Fork, Replicate, Select)):
+                        ok = False
+                    elif isinstance(op, Call) and op.target != (b, d.name):
+                        ok = False
+                    elif isinstance(op, Match) and op.default is None:
+                        ok = False
+                if ok and isinstance(bi.table.states[d.entry].op, (Recv, BRecv, SigIn)):
+                    bi.server[d.entry] = True
 
     # ----------------------------------------------------------- helpers
     def normalise(self, beh: str, st: int, frame: tuple[object, ...]) -> tuple[object, ...]:

@@ -5,7 +5,8 @@ Built in (checked by default, reported one by one):
 ``no_deadlock``
     No reachable *terminal* state (no step possible but stuttering of inert
     threads) has a thread that is blocked and not idle.  Idle threads are
-    replicated listeners (``!r(x) . P``, ``!Listen(x)``) and inert threads —
+    replicated listeners (``!r(x) . P``, ``!Listen(x)``), server loops waiting
+    for their next request (``Lock(l) = l . l . Lock(l)`` at ``Lock``) and inert threads —
     threads that can only emit stateless commands forever (``Leader =
     'drive . Leader``); a state where only those remain is the intended
     endless behaviour, not a deadlock.
@@ -75,7 +76,9 @@ class PropertyError(ValueError):
 # ------------------------------------------------------------ built-ins
 
 def idle(model: Model, beh: str, st: int) -> bool:
-    return model.info[beh].inert[st] or isinstance(model.behaviors[beh].states[st].op, Replicate)
+    info = model.info[beh]
+    return (info.inert[st] or info.server[st]
+            or isinstance(model.behaviors[beh].states[st].op, Replicate))
 
 
 def blocked_threads(model: Model, state: GState) -> list[tuple[int, tuple[Any, ...]]]:
