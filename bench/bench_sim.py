@@ -146,7 +146,7 @@ def main() -> int:
         # fleets get fewer steps (it manages a few hundred updates per second
         # there), which leaves its updates-per-second figure unchanged
         n = int(f["vehicles"])
-        hw_steps = int(min(f["plant_steps"], max(50, 20_000 // n)))
+        hw_steps = int(min(f["plant_steps"], max(10, 20_000 // n)))
         hw = highway_env(n, hw_steps)
         hw_cell, ratio = "-", "-"
         if hw is not None:

@@ -356,7 +356,10 @@ def run(sc: Scenario, ctl: Controllers, *, seed: int | None = None,
                                    np.where(lat_law == 2, lat_tgt, -1)])
             gap2, vt2, at2, d2 = targets(sensing, idx2, both)
             gap, vt, at, d_tgt = gap2[:n], vt2[:n], at2[:n], d2[n:]
-            inp = LongInputs(t, X[plant.V], X[plant.A], gap, vt, at, d_x)
+            hit = sensing.laser_hit
+            ahead_v = np.where(hit >= 0, X[plant.V][np.maximum(hit, 0)], np.nan)
+            inp = LongInputs(t, X[plant.V], X[plant.A], gap, vt, at, d_x,
+                             sensing.laser_gap, ahead_v)
             a_cmd = np.zeros(n)
             if len(cruise_idx):
                 a_cmd[cruise_idx] = np.where(lon_law[cruise_idx] == 1, cruise.compute(inp), 0.0)

@@ -3,7 +3,9 @@ the loop over the CAN SimBus, and Plexe's braking and sinusoidal manoeuvres."""
 
 from __future__ import annotations
 
-from functools import lru_cache
+import os
+
+from functools import cache
 
 import pytest
 
@@ -22,7 +24,7 @@ def _prepared(path: str):
     return out
 
 
-@lru_cache(maxsize=None)
+@cache
 def _run(path: str, duration: float, seed: int | None = None) -> Result:
     sc, ctl = _prepared(path)
     return run(sc, ctl, duration_s=duration, seed=seed)
@@ -111,3 +113,34 @@ def test_sinusoidal_leader_speed_spacing_errors_per_follower() -> None:
         assert v["spacing_error_rms_m"] <= v["spacing_error_max_m"]
     ratios = [v["string_ratio"] for v in followers[1:]]
     assert all(x is not None and 0.5 < x < 1.5 for x in ratios), ratios
+
+
+def test_joins_over_a_lossy_bus_and_scenario_cars(tmp_path) -> None:
+    """20 % frame loss on the bus and a car type defined in the scenario.  The
+    CAN layer repairs point-to-point loss, so every join whose follower heard
+    the joiner's one broadcast completes; a broadcast is sent once and not
+    repeated (the spec's 'b<x>), so a join whose follower missed it cannot start."""
+    text = open("examples/platoon/homogeneous.toml", encoding="utf-8").read()
+    text = text.replace('spec = "platoon.pi"',
+                        f'spec = "{os.path.abspath("examples/platoon/platoon.pi")}"')
+    text = text.replace("[safety]", '[can]\nfaults = [{ kind = "loss", probability = 0.2 }]\n\n'
+                        '[cars.prius_plus]\nbase = "prius"\naccel_max_m_s2 = 3.0\n\n[safety]')
+    text = text.replace('car = "prius"', 'car = "prius_plus"')
+    path = tmp_path / "lossy.toml"
+    path.write_text(text, encoding="utf-8")
+    sc, ctl = _prepared(str(path))
+    assert all(v.car.accel_max_m_s2 == 3.0 for v in sc.vehicles)
+    r = run(sc, ctl, duration_s=JOIN_TIME_S + 10)
+    s = report.summary(r)
+    assert s["can"]["lost"] > 0 and s["collisions"] == 0
+    expected = {"J1": "L", "J2": "F1", "J3": "F2", "J4": "F3"}
+    heard = 0
+    for j in s["per_join"]:
+        answered = {a["vehicle"] for a in j["join_ok_answers"]}
+        if j["merges_in_front_of"] in answered:
+            heard += 1
+            assert j["status"] == "completed"
+            assert j["leader_at_end"] == expected[j["joiner"]]
+        else:
+            assert j["status"] == "unfinished" and j["role_at_end"] == "Joiner"
+    assert heard >= 3

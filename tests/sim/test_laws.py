@@ -31,7 +31,7 @@ def _step(law_name: str, car_name: str, e0: float, period: float, T: float = 40.
     law = PID(idx, period) if law_name == "pid" else MPC(
         idx, np.array([car.accel_lag_s]), np.array([car.accel_max_m_s2]),
         np.array([car.brake_max_m_s2]), dt=period)
-    k_law = int(round(period / DT))
+    k_law = round(period / DT)
     gaps = []
     a_t = d_t = np.zeros(2)
     for k in range(int(T / DT)):
@@ -92,3 +92,32 @@ def test_lane_change_is_smooth_and_settles() -> None:
     assert abs(ys[-1] - 3.5) < 0.02
     assert ys.max() < 3.5 + 0.1                         # no overshoot into the next lane
     assert np.diff(ys).max() * 1 / DT <= 1.1            # lateral speed ≤ ~1 m/s
+
+
+def test_cruise_and_lane_keeping_follow_a_curved_road() -> None:
+    """g_x and g_y are 'with respect to the road geometry': on a 300 m-radius
+    bend the car keeps its lane centre."""
+    from picc.sim.laws.cruise import Cruise
+    from picc.sim.road import Road, Section
+    road = Road(2, 3.5, (Section(100), Section(400, 1 / 300), Section(200, -1 / 250)))
+    car = CATALOGUE["x5"]
+    P = plant.PlantParams.of([car])
+    integ = plant.Integrator(P)
+    x, y, th = road.cartesian(10.0, 3.5)
+    X = plant.initial_state(np.array([x]), np.array([y]), np.array([20.0]), np.array([th]))
+    lat = LaneFollow(np.array([0]))
+    cruise = Cruise(np.array([0]), [Profile(20.0)])
+    worst = 0.0
+    for k in range(int(30 / DT)):
+        if k % 5 == 0:
+            s, d, hd, kap = road.frenet(X[plant.X_], X[plant.Y_])
+            worst = max(worst, abs(d[0] - 3.5)) if k > 0 else worst
+            head = np.mod(X[plant.PSI] - hd + np.pi, 2 * np.pi) - np.pi
+            steer = lat.compute(LatInputs(X[plant.V], d, head, kap, np.array([3.5]), P.wheelbase_m))
+            nan = np.array([np.nan])
+            acc = cruise.compute(LongInputs(k * DT, X[plant.V], X[plant.A], nan, nan, nan, nan))
+            a_t, d_t, _ = plant.saturate(acc, steer, P)
+        X = integ.step(X, a_t, d_t, DT)
+    assert s[0] > 550                                   # through both bends
+    assert worst < 0.25                                 # within 25 cm of the lane centre
+    assert abs(X[plant.V, 0] - 20.0) < 0.1

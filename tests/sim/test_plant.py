@@ -19,9 +19,9 @@ def _fleet():
 def _drive(P, X, dt, T):
     """Commands that change every 0.1 s (as the loop's would), held within."""
     integ = plant.Integrator(P)
-    steps_per_cmd = int(round(0.1 / dt))
+    steps_per_cmd = round(0.1 / dt)
     k = 0
-    for c in range(int(round(T / 0.1))):
+    for c in range(round(T / 0.1)):
         t = c * 0.1
         a_cmd = np.array([1.5 * np.sin(0.5 * t), -2.0 * np.cos(0.3 * t), 0.8])
         steer = np.array([0.02 * np.sin(0.7 * t), -0.015, 0.03 * np.cos(0.4 * t)])

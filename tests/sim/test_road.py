@@ -12,7 +12,7 @@ def test_curved_road_round_trip() -> None:
     road = Road(3, 3.5, (Section(100), Section(200, 1 / 300), Section(100), Section(150, -1 / 200)))
     for s, d in [(-20, 1.0), (50, 0.0), (150, 3.5), (250, -2.0), (320, 1.0), (420, 3.0), (600, 2.0)]:
         x, y, th = road.cartesian(s, d)
-        fs, fd, fth, fk = road.frenet(np.array([x]), np.array([y]))
+        fs, fd, fth, _ = road.frenet(np.array([x]), np.array([y]))
         assert fs[0] == pytest.approx(s, abs=1e-9)
         assert fd[0] == pytest.approx(d, abs=1e-9)
         assert fth[0] == pytest.approx(th, abs=1e-9)

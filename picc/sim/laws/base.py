@@ -29,6 +29,8 @@ class LongInputs:
     v_target: Array           # the target's speed [m/s]
     a_target: Array           # the target's acceleration [m/s²]
     d_x: Array                # the automaton's parameter d_x [m]
+    ahead_gap: Array | None = None   # forward range sensor: gap to the vehicle ahead [m]
+    ahead_v: Array | None = None     # that vehicle's speed (range rate + own speed) [m/s]
 
 
 @dataclass(frozen=True, slots=True)

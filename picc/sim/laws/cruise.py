@@ -3,6 +3,12 @@
 k_p = 1; while the reference profile changes, its own acceleration is the
 command, so that a braking profile of 8 m/s² brakes at 8 m/s².
 
+A car cruising does not drive into the one ahead of it: when the forward
+range sensor sees a vehicle, the command is at most Plexe's ACC law
+(Rajamani eq. 6.18) u = −(1/T)[(v − v_p) + λ(−g + T v + 2)], λ = 0.1, with
+a short time headway T = 0.3 s — a backstop that leaves a car cruising
+10 m behind another at 25 m/s alone and brakes it when it closes in.
+
 Each vehicle's reference speed is a :class:`Profile`: constant, ``brake``
 (from ``t0_s`` at ``decel_m_s2`` down to ``to_m_s``) or ``sine`` (amplitude
 ``amp_m_s`` at ``freq_hz`` from ``t0_s``: Plexe's ±10 km/h at 0.2 Hz).
@@ -19,6 +25,8 @@ from picc.sim.laws.base import Array, Index, LongInputs
 
 K_P = 1.0            # [1/s]
 CLAMP = 1.5          # [m/s²]
+ACC_T_S = 0.3        # [s]
+ACC_LAMBDA = 0.1
 
 
 @dataclass(frozen=True, slots=True)
@@ -63,5 +71,15 @@ class Cruise:
             vr[j], ar[j] = p.at(inp.t)
         # while a profile brakes or accelerates, its own acceleration is the
         # command (Plexe's braking manoeuvre: the leader decelerates at 8 m/s²)
-        fb = np.clip(K_P * (vr - inp.v[self.idx]), -CLAMP, CLAMP)
-        return np.where(ar != 0.0, ar, fb)
+        v = inp.v[self.idx]
+        fb = np.clip(K_P * (vr - v), -CLAMP, CLAMP)
+        u = np.where(ar != 0.0, ar, fb)
+        if inp.ahead_gap is not None and inp.ahead_v is not None:
+            g = inp.ahead_gap[self.idx]
+            seen = np.isfinite(g)
+            if seen.any():
+                vp = np.where(seen, inp.ahead_v[self.idx], v)
+                acc = -((v - vp) + ACC_LAMBDA * (-np.where(seen, g, 0.0) + ACC_T_S * v + 2.0)) \
+                    / ACC_T_S
+                u = np.where(seen, np.minimum(u, acc), u)
+        return u

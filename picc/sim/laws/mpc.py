@@ -21,6 +21,8 @@ the MPC rate (10 Hz by default); between solves the first move is held.
 
 from __future__ import annotations
 
+from functools import lru_cache
+
 import control
 import numpy as np
 import osqp
@@ -37,6 +39,7 @@ JERK_MAX = 12.0      # [m/s³]
 W_LEVELS = 4
 
 
+@lru_cache(maxsize=64)
 def model(tau_s: float, dt: float) -> tuple[Array, Array, Array]:
     """(A_d, B_d, E_d) of the gap-error model for actuator lag ``tau_s``, step ``dt``."""
     A = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, -1.0], [0.0, 0.0, -1.0 / tau_s]])
