@@ -969,31 +969,43 @@ def _dec_pi_taken(can_id: int, data: bytes) -> tuple[str, int, int, int, object]
 
 
 def _dec_pi_offer_0(can_id: int, data: bytes) -> tuple[str, int, int, int, object]:
-    _check(can_id, data)
+    if data[0] != crc8(can_id.to_bytes(4, "big") + data[1:]):
+        raise DecodeError("crc", f"frame {can_id:#010x}")
     v = int.from_bytes(data, "little")
     if v >> 36:
         raise DecodeError("field", "unused bits set")
-    chan = value(2 | (v >> 12 & 0xFFFFFF) << 2)
-    return "offer", can_id & 0xFF, can_id >> 8 & 0xFF, v >> 8 & 0xF, (chan, _values(v, ()))
+    owner = v >> 12 & 0xFF
+    if owner >= 254:
+        raise DecodeError("field", f"channel owner {owner}")
+    values = ()
+    return ("offer", can_id & 0xFF, can_id >> 8 & 0xFF, v >> 8 & 0xF,
+            (Chan(owner, v >> 20 & 0xFFFF), values))
 
 
 def _dec_pi_offer_1(can_id: int, data: bytes) -> tuple[str, int, int, int, object]:
-    _check(can_id, data)
+    if data[0] != crc8(can_id.to_bytes(4, "big") + data[1:]):
+        raise DecodeError("crc", f"frame {can_id:#010x}")
     v = int.from_bytes(data, "little")
     if v >> 62:
         raise DecodeError("field", "unused bits set")
-    chan = value(2 | (v >> 12 & 0xFFFFFF) << 2)
-    return "offer", can_id & 0xFF, can_id >> 8 & 0xFF, v >> 8 & 0xF, (chan, _values(v, (36,)))
+    owner = v >> 12 & 0xFF
+    if owner >= 254:
+        raise DecodeError("field", f"channel owner {owner}")
+    values = (value(v >> 36 & 0x3FFFFFF), )
+    return ("offer", can_id & 0xFF, can_id >> 8 & 0xFF, v >> 8 & 0xF,
+            (Chan(owner, v >> 20 & 0xFFFF), values))
 
 
 def _dec_pi_bcast_1(can_id: int, data: bytes) -> tuple[str, int, int, int, object]:
-    _check(can_id, data)
+    if data[0] != crc8(can_id.to_bytes(4, "big") + data[1:]):
+        raise DecodeError("crc", f"frame {can_id:#010x}")
     if can_id >> 8 & 0xFF != 0xFF:
         raise DecodeError("field", "a broadcast must go to the global address")
     v = int.from_bytes(data, "little")
     if v >> 38:
         raise DecodeError("field", "unused bits set")
-    return "bcast", can_id & 0xFF, 0xFF, v >> 8 & 0xF, _values(v, (12,))
+    values = (value(v >> 12 & 0x3FFFFFF), )
+    return "bcast", can_id & 0xFF, 0xFF, v >> 8 & 0xF, values
 
 
 def _dec_pi_beacon_kin(can_id: int, data: bytes) -> tuple[str, int, int, int, object]:
