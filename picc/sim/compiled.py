@@ -3,9 +3,9 @@
 :func:`load` runs picc's own pipeline (check → lower → generate, the same as
 ``picc compile``) on the scenario's spec, writes the package under the cache
 directory — ``$PICC_CACHE_DIR``, else ``$XDG_CACHE_HOME/picc``, else
-``~/.cache/picc`` — in a folder named by a hash of the spec text and the picc
-version, and imports it.  A second run with the same spec imports the cached
-package without compiling.  The simulator then makes every vehicle a
+``~/.cache/picc`` — in a folder named by a hash of the spec text, the picc
+version and the compiler's own sources, and imports it.  A second run with
+the same spec imports the cached package without compiling.  The simulator then makes every vehicle a
 ``VehicleController`` of that package (composed with the plant, never
 subclassed from it) and uses its generated ``can_interface`` as the CAN codec.
 """
@@ -50,6 +50,27 @@ def cache_root() -> Path:
 
 
 _LOADED: dict[str, Controllers] = {}
+_COMPILER: list[bytes] = []
+
+
+def _compiler_digest() -> bytes:
+    """A hash of the compiler's own sources (front end, lowering, code
+    generation, CAN layer, templates), so that a changed compiler never
+    serves a stale cached package."""
+    if not _COMPILER:
+        h = hashlib.sha256()
+        root = Path(__file__).resolve().parent.parent
+        for sub in ("syntax", "check", "lower", "codegen", "can", "runtime", "prelude"):
+            for f in sorted((root / sub).rglob("*")):
+                if f.suffix in (".py", ".jinja", ".lark", ".pi") and f.is_file():
+                    h.update(str(f.relative_to(root)).encode())
+                    h.update(f.read_bytes())
+        for tdir in (root.parent / "templates", root / "_templates"):
+            for f in sorted(tdir.glob("*.jinja")):
+                h.update(f.name.encode())
+                h.update(f.read_bytes())
+        _COMPILER.append(h.digest())
+    return _COMPILER[0]
 
 
 def load(spec_path: str, diags: Diagnostics, sources: SourceMap) -> Controllers | None:
@@ -60,7 +81,7 @@ def load(spec_path: str, diags: Diagnostics, sources: SourceMap) -> Controllers 
         from picc.diagnostics import Span
         diags.error("F0001", f"cannot read the spec: {e.strerror or e}", Span(spec_path, 1, 1, 1, 2))
         return None
-    digest = hashlib.sha256(text + __version__.encode()).hexdigest()[:16]
+    digest = hashlib.sha256(text + __version__.encode() + _compiler_digest()).hexdigest()[:16]
     package = f"picc_sim_{digest}"
     if package in _LOADED:
         return _LOADED[package]

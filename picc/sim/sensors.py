@@ -33,6 +33,7 @@ from picc.sim.road import Road
 
 Array = NDArray[np.float64]
 LASER_CANDIDATES = 4
+_STEPS = np.arange(1, LASER_CANDIDATES + 1)
 NAN = float("nan")
 
 
@@ -99,24 +100,23 @@ class Sensing:
         self.beacons_sent += int(sent.sum())
 
     def scan(self) -> None:
-        """The forward range sensor of every vehicle."""
+        """The forward range sensor of every vehicle (the next
+        :data:`LASER_CANDIDATES` vehicles in road order, all at once)."""
         s, d = self.s, self.d
         n = len(s)
         order = np.argsort(s, kind="stable")
         rank = np.empty(n, dtype=np.int64)
         rank[order] = np.arange(n)
-        hit = np.full(n, -1, dtype=np.int64)
-        gap = np.full(n, np.nan)
-        for k in range(1, LASER_CANDIDATES + 1):
-            r = rank + k
-            ok = r < n
-            j = order[np.minimum(r, n - 1)]
-            g = (s[j] - self.rear[j]) - (s + self.front)
-            lateral = np.abs(d[j] - d) < 0.5 * (self.width + self.width[j])
-            new = ok & (hit < 0) & lateral & (g <= self.laser_range)
-            hit = np.where(new, j, hit)
-            gap = np.where(new, g, gap)
-        self.laser_hit, self.laser_gap = hit, gap
+        r = rank[None, :] + _STEPS[:, None]                       # (K, N)
+        j = order[np.minimum(r, n - 1)]
+        g = (s[j] - self.rear[j]) - (s + self.front)
+        hit = (r < n) & (np.abs(d[j] - d) < 0.5 * (self.width + self.width[j])) \
+            & (g <= self.laser_range)
+        first = hit.argmax(axis=0)
+        cols = np.arange(n)
+        seen = hit[first, cols]
+        self.laser_hit = np.where(seen, j[first, cols], -1)
+        self.laser_gap = np.where(seen, g[first, cols], np.nan)
 
     # ------------------------------------------------------------- reading
     def lookup(self, i: int, vid: object) -> int:

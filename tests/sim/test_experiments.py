@@ -4,7 +4,7 @@ the loop over the CAN SimBus, and Plexe's braking and sinusoidal manoeuvres."""
 from __future__ import annotations
 
 import os
-
+from pathlib import Path
 from functools import cache
 
 import pytest
@@ -120,7 +120,7 @@ def test_joins_over_a_lossy_bus_and_scenario_cars(tmp_path) -> None:
     CAN layer repairs point-to-point loss, so every join whose follower heard
     the joiner's one broadcast completes; a broadcast is sent once and not
     repeated (the spec's 'b<x>), so a join whose follower missed it cannot start."""
-    text = open("examples/platoon/homogeneous.toml", encoding="utf-8").read()
+    text = Path("examples/platoon/homogeneous.toml").read_text(encoding="utf-8")
     text = text.replace('spec = "platoon.pi"',
                         f'spec = "{os.path.abspath("examples/platoon/platoon.pi")}"')
     text = text.replace("[safety]", '[can]\nfaults = [{ kind = "loss", probability = 0.2 }]\n\n'
