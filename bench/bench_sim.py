@@ -34,9 +34,9 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from picc.diagnostics import Diagnostics, SourceMap, render_all  # noqa: E402
-from picc.sim.loop import run  # noqa: E402
-from picc.sim.prepare import prepare  # noqa: E402
+from picc.diagnostics import Diagnostics, SourceMap, render_all
+from picc.sim.loop import run
+from picc.sim.prepare import prepare
 
 HWENV_PY = Path("/tmp/hwenv/bin/python")
 
@@ -45,8 +45,8 @@ def fleet_toml(n: int, spec: str) -> str:
     groups = max(1, n // 10)
     out = [f'[scenario]\nname = "fleet{n}"\nspec = "{spec}"\nduration_s = 10.0\nseed = 1\n',
            "[road]\nlanes = 2\n", "[radio]\nrange_m = 300.0\nbeacon_period_s = 0.01\n",
-           '[defaults]\ncar = "prius"\nlaws = { g_x = "cruise", f_x = "pid", g_y = "lane", '
-           'f_y = "lane" }\n']
+           ('[defaults]\ncar = "prius"\nlaws = { g_x = "cruise", f_x = "pid", g_y = "lane", '
+            'f_y = "lane" }\n')]
     for g in range(groups):
         out.append(f"[[platoons]]\nname = \"p{g}\"\ns_m = {200.0 + 1000.0 * g}\nspeed_m_s = 25.0\n"
                    f"size = 6\nspacing_m = 10.0\njoiners = 4\ngroup = {g}\n")
@@ -121,7 +121,7 @@ def main() -> int:
     ap.add_argument("--repeat", type=int, default=3)
     args = ap.parse_args()
     os.chdir(ROOT)
-    print("picc simulator benchmark (best of %d)" % args.repeat)
+    print(f"picc simulator benchmark (best of {args.repeat})")
     dur = 20.0 if args.quick else 60.0
     h = bench("examples/platoon/heterogeneous.toml", dur, args.repeat)
     print(f"heterogeneous experiment, everything in the loop: {h['vehicles']} vehicles, "

@@ -4,8 +4,8 @@ the loop over the CAN SimBus, and Plexe's braking and sinusoidal manoeuvres."""
 from __future__ import annotations
 
 import os
-from pathlib import Path
 from functools import cache
+from pathlib import Path
 
 import pytest
 
