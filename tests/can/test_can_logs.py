@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 
@@ -171,3 +172,25 @@ def test_picc_can_bad_input(tmp_path, capsys) -> None:
     dbc.write_text("BO_ nonsense")
     assert main(["can", "decode", str(junk), "--dbc", str(dbc)]) == 1
     assert "error[E0511]" in capsys.readouterr().err
+
+
+def test_cantools_plot_reads_a_beacon_log(tmp_path) -> None:
+    codec = load_interface(platoon(), "platoon")
+    bus = SimBus(500_000)
+    log = bus.log(str(tmp_path / "beacons.log"))
+    a = bus.endpoint(1, codec)
+    bus.endpoint(2, codec)
+    for k in range(30):
+        t = k * 0.1
+        a.send_beacon(t, 10 + 25 * t, 0.0, 0.0, 25.0 + 0.1 * k, 0.1, 4.5, 1, "Leader")
+        bus.advance(t + 0.05)
+    log.close()
+    bus.close()
+    dbc = tmp_path / "platoon.dbc"
+    dbc.write_text(render(platoon(), "platoon")["platoon.dbc"])
+    out = tmp_path / "speed.png"
+    subprocess.run([sys.executable, "-m", "cantools", "plot", "-m", hex(ids.FRAME_ID_MASK),
+                    "-o", str(out), str(dbc), "PI_BEACON_KIN.Speed_mps"],
+                   input=(tmp_path / "beacons.log").read_text(), capture_output=True,
+                   text=True, check=True, env={**os.environ, "MPLBACKEND": "Agg"})
+    assert out.read_bytes()[:4] == b"\x89PNG"
