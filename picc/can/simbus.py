@@ -20,7 +20,8 @@ Model:
   as if it had escaped the CRC — the controllers' own CRC catches it);
 * with ``radio_range_m`` and ``position(address)`` (metres along the road, or
   an ``(x, y)`` pair), a frame reaches only nodes within range of the sender,
-  positions taken when the frame ends;
+  positions read once per :meth:`SimBus.advance` (the loop owns time: the
+  plant does not move while the bus runs to the next period);
 * :meth:`SimBus.stats` reports frames, bits, load overall and the maximum per
   ``window_s`` window, and queueing + transmission latency.
 
@@ -163,6 +164,7 @@ class SimBus:
         self._latencies: list[float] = []
         self._window_busy: dict[int, float] = {}
         self._listeners: list[Callable[[can.Message], object]] = []
+        self._positions: dict[int, float | tuple[float, float]] = {}   # read once per advance
 
     # ------------------------------------------------------------ nodes
     def channel(self, address: int | None = None, **kwargs: Any) -> SimNode:
@@ -208,7 +210,9 @@ class SimBus:
     # ------------------------------------------------------------ time
     def advance(self, until: float) -> None:
         """Run the bus to simulated time ``until``: transmit what starts by then
-        and deliver, in time order, what has arrived by then."""
+        and deliver, in time order, what has arrived by then.  Positions for the
+        radio range are read once per call."""
+        self._positions.clear()
         q = self._queue
         while q:
             start = max(self._free_at, q[0][0])
@@ -265,11 +269,22 @@ class SimBus:
         f = self.faults
         rng = self._rng
         src_pos = self._pos(sender.address)
+        ext, fd, brs, name = msg.is_extended_id, msg.is_fd, msg.bitrate_switch, self.name
+        faulty = bool(f.loss or f.delay or f.duplicate or f.corrupt)
+        push, deliveries, message = heapq.heappush, self._deliveries, can.Message
         for node in self._nodes:
             if node is sender and not node.receive_own_messages:
                 continue
-            if node is not sender and not self._in_range(src_pos, node.address):
+            if src_pos is not None and node is not sender \
+                    and not self._in_range(src_pos, node.address):
                 s.out_of_range += 1
+                continue
+            if not faulty:                 # the common case, kept short
+                self._order += 1
+                push(deliveries, (end, self._order, node, message(
+                    timestamp=end, arbitration_id=can_id, is_extended_id=ext, data=data,
+                    is_fd=fd, bitrate_switch=brs, is_rx=node is not sender, channel=name)))
+                s.deliveries += 1
                 continue
             if f.loss and rng.random() < f.loss:
                 s.lost += 1
@@ -298,7 +313,11 @@ class SimBus:
     def _pos(self, address: int | None) -> float | tuple[float, float] | None:
         if self.radio_range_m is None or self.position is None or address is None:
             return None
-        return self.position(address)
+        cache = self._positions
+        pos = cache.get(address)
+        if pos is None:
+            pos = cache[address] = self.position(address)
+        return pos
 
     def _in_range(self, src: float | tuple[float, float] | None, address: int | None) -> bool:
         if src is None or address is None:
