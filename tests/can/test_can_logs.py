@@ -157,6 +157,8 @@ def test_picc_can_decode_and_msc(run, capsys, tmp_path) -> None:
 
 
 def test_picc_can_bad_input(tmp_path, capsys) -> None:
+    assert main(["can"]) == 2                                 # usage: no action
+    capsys.readouterr()
     assert main(["can", "msc", str(tmp_path / "missing.log")]) == 1
     assert "error[F0001]" in capsys.readouterr().err
     bad = tmp_path / "x.txt"
