@@ -13,7 +13,7 @@ from picc.runtime import StaticObservations, Vehicle, Vid
 from picc.runtime.ir import ProgramTable
 from picc.runtime.transport import Endpoint, Message
 
-SPEC = "examples/platoon/platoon.pi"
+SPEC = str(Path(__file__).resolve().parents[2] / "examples" / "platoon" / "platoon.pi")
 
 
 @cache
