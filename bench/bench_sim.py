@@ -80,6 +80,7 @@ def bench(path: str, duration: float, repeat: int) -> dict[str, float]:
             "rtf": r.sim_time_s / wall, "updates_per_s": n * r.plant_steps / wall,
             "us_per_vehicle_period": 1e6 * wall / (n * r.control_periods),
             "plant_steps": r.plant_steps, "joins": f"{done}/{len(r.joins)}",
+            "setup_s": r.setup_s,
             "frames": sum(b.frames for b in r.bus_stats)}
 
 
@@ -119,6 +120,7 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="shorter runs, no 1,000-vehicle fleet")
     ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--no-highway-env", action="store_true", help="skip the comparison")
     args = ap.parse_args()
     os.chdir(ROOT)
     print(f"picc simulator benchmark (best of {args.repeat})")
@@ -135,10 +137,9 @@ def main() -> int:
         for n in sizes:
             path = os.path.join(tmp, f"fleet{n}.toml")
             Path(path).write_text(fleet_toml(n, spec), encoding="utf-8")
-            duration = 10.0 if n <= 100 else 4.0
-            f = bench(path, duration, 1 if n >= 1000 else args.repeat)
+            f = bench(path, 10.0, 1 if n >= 1000 else args.repeat)
             rows.append(f)
-    print(f"{'vehicles':>9} {'sim s':>6} {'wall s':>8} {'RTF':>8} {'veh-updates/s':>14} "
+    print(f"{'vehicles':>9} {'sim s':>6} {'wall s':>8} {'setup s':>8} {'RTF':>8} {'veh-updates/s':>14} "
           f"{'µs/veh-period':>14} {'joins':>8} {'frames':>7} {'highway-env upd/s':>18} {'ratio':>6}")
     hw_any = False
     for f in rows:
@@ -147,16 +148,18 @@ def main() -> int:
         # there), which leaves its updates-per-second figure unchanged
         n = int(f["vehicles"])
         hw_steps = int(min(f["plant_steps"], max(10, 20_000 // n)))
-        hw = highway_env(n, hw_steps)
+        hw = None if args.no_highway_env else highway_env(n, hw_steps)
         hw_cell, ratio = "-", "-"
         if hw is not None:
             hw_any = True
             hw_cell = f"{hw['updates_per_s']:,.0f}"
             ratio = f"{f['updates_per_s'] / hw['updates_per_s']:.1f}"
-        print(f"{f['vehicles']:>9} {f['sim_s']:>6g} {f['wall_s']:>8.2f} {f['rtf']:>8.1f} "
+        print(f"{f['vehicles']:>9} {f['sim_s']:>6g} {f['wall_s']:>8.2f} {f['setup_s']:>8.2f} {f['rtf']:>8.1f} "
               f"{f['updates_per_s']:>14,.0f} {f['us_per_vehicle_period']:>14.1f} {f['joins']:>8} "
               f"{f['frames']:>7} {hw_cell:>18} {ratio:>6}")
-    if not hw_any:
+    if args.no_highway_env:
+        print("highway-env: skipped (--no-highway-env)")
+    elif not hw_any:
         print("highway-env: not installed (python3 -m venv /tmp/hwenv && "
               "/tmp/hwenv/bin/pip install highway-env), no comparison")
     else:

@@ -39,23 +39,22 @@ class JoinRule:
     asked: dict[int, list[tuple[float, int, bool]]] = field(default_factory=dict)
 
     def pick(self, i: int) -> int | None:
+        """The vehicle joiner ``i`` merges in front of (rule 1), or None."""
         sen = self.sensing
         lane = self.target_lane.get(i)
         if lane is None:
             return None
-        best: int | None = None
-        lanes = sen.road.lane_of(np.nan_to_num(sen.b_d, nan=-1e9))
-        for j in range(len(sen.s)):
-            if j == i or sen.groups[j] != sen.groups[i] or not sen.heard(i, j):
-                continue
-            if lanes[j] != lane or sen.b_leader[j]:
-                continue
-            s_j = sen.b_s[j] + sen.b_v[j] * (sen.t - sen.b_t[j])
-            if s_j > sen.s[i]:
-                continue
-            if best is None or s_j > sen.b_s[best] + sen.b_v[best] * (sen.t - sen.b_t[best]):
-                best = j
-        return best
+        known = np.isfinite(sen.b_t)
+        s_now = np.where(known, sen.b_s + sen.b_v * (sen.t - sen.b_t), -np.inf)
+        heard = known & (np.abs(sen.b_s - sen.s[i]) <= sen.radio)
+        lanes = sen.road.lane_of(np.where(known, sen.b_d, -1e9))
+        ok = heard & (sen.groups == sen.groups[i]) & (lanes == lane) & ~sen.b_leader \
+            & (s_now <= sen.s[i])
+        ok[i] = False
+        if not ok.any():
+            return None
+        cand = np.flatnonzero(ok)
+        return int(cand[np.argmax(s_now[cand])])     # nearest behind; ties: the first
 
     def answer(self, i: int, now: float, args: tuple[Value, ...]) -> tuple[Value, ...]:
         """The answer to joiner ``i``'s ``join_ok(id)``: ``(True,)`` or ``(False,)``."""

@@ -125,6 +125,7 @@ class Result:
     seed: int
     sim_time_s: float
     wall_time_s: float
+    setup_s: float                  # of which building the run (controllers, buses, laws)
     names: list[str]
     trace: Trace
     joins: list[JoinRecord]
@@ -292,6 +293,7 @@ def run(sc: Scenario, ctl: Controllers, *, seed: int | None = None,
     all_idx = np.arange(n, dtype=np.int64)
     idx2 = np.concatenate([all_idx, all_idx])
 
+    setup_s = time.perf_counter() - wall0
     duration = sc.duration_s if duration_s is None else duration_s
     steps = round(duration / sc.plant_dt_s)
     dt = sc.plant_dt_s
@@ -406,6 +408,7 @@ def run(sc: Scenario, ctl: Controllers, *, seed: int | None = None,
         b.close()
     return Result(
         scenario=sc, seed=seed, sim_time_s=steps * dt, wall_time_s=time.perf_counter() - wall0,
+        setup_s=setup_s,
         names=[v.name for v in vs], trace=trace, joins=list(joins.values()), metrics=metrics,
         bus_stats=bus_stats, can_frames=frames, final_roles=list(roles),
         final_leaders=list(leaders), final_modes=list(modes),
