@@ -74,9 +74,11 @@ def test_generated_package_joins_over_python_can_virtual_bus(tmp_path, monkeypat
     can_interface on python-can's virtual bus."""
     import importlib
 
+    from can_harness import SPEC
+
     from picc.driver import compile_file
 
-    compiled = compile_file("examples/platoon/platoon.pi", package="platoon_can_test")
+    compiled = compile_file(SPEC, package="platoon_can_test")
     assert compiled.ok
     for name, text in compiled.files.items():
         path = tmp_path / name
