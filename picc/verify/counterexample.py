@@ -9,8 +9,9 @@ step the successor whose canonical form is the next state of the path.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any, Callable
+from typing import Any
 
 from picc.verify.model import Model
 from picc.verify.state import GState, canonical, show_value, signature
@@ -114,7 +115,7 @@ def describe(model: Model, lab: Label, number: int = 0) -> Step:
         peer = lab[2]
         chan, values = lab[5], lab[6]
         where = "inside the vehicle" if peer == addr else f"to vehicle {peer}"
-        rdef, rname, rline = model.state_label(lab[7], lab[8])
+        _, rname, rline = model.state_label(lab[7], lab[8])
         text = (f"'{show_value(chan)}<{_vals(values)}> {where}, taken by {lab[7]}.{rname} "
                 f"(line {rline})")
     elif kind == "bcast":

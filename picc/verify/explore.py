@@ -23,14 +23,16 @@ from __future__ import annotations
 
 import resource
 import time
-from collections import deque
 from dataclasses import dataclass, field
 from typing import Any
 
 from picc.runtime.ir import Bcast, Replicate, Select, Send
 from picc.verify.model import Model
 from picc.verify.properties import (
-    Property, blocked_threads, committed_count, orphans_in,
+    Property,
+    blocked_threads,
+    committed_count,
+    orphans_in,
 )
 from picc.verify.state import SERV, THREADS, GState, canonical
 from picc.verify.step import Label, Semantics
@@ -102,7 +104,6 @@ class Explorer:
         independent of every other step and invisible, or None."""
         sem = self.sem
         for a, veh in enumerate(state):
-            before = committed_count(self.m, veh)
             for i, t in enumerate(veh[THREADS]):
                 if sem.frozen(t):
                     continue
@@ -314,4 +315,4 @@ def verify(model: Model, sem: Semantics, props: list[Property], opts: Options) -
     return ex.run(), ex
 
 
-__all__ = ["Explorer", "Options", "Result", "Violation", "verify", "Any"]
+__all__ = ["Any", "Explorer", "Options", "Result", "Violation", "verify"]

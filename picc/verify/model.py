@@ -10,8 +10,27 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from picc.runtime.ir import (
-    Bcast, BehaviorTable, BRecv, Call, Command, End, Fork, Fresh, Lit, Match, Op, ProgramTable,
-    Query, Recv, Replicate, Select, Send, Service, SigIn, SigOut, Tau,
+    Bcast,
+    BehaviorTable,
+    BRecv,
+    Call,
+    Command,
+    End,
+    Fork,
+    Fresh,
+    Lit,
+    Match,
+    Op,
+    ProgramTable,
+    Query,
+    Recv,
+    Replicate,
+    Select,
+    Send,
+    Service,
+    SigIn,
+    SigOut,
+    Tau,
 )
 
 # commands that write vehicle state: they are not inert
@@ -177,11 +196,7 @@ class Model:
                 ok = True
                 for i in own:
                     op = bi.table.states[i].op
-                    if isinstance(op, (End, Fork, Replicate, Select)):
-                        ok = False
-                    elif isinstance(op, Call) and op.target != (b, d.name):
-                        ok = False
-                    elif isinstance(op, Match) and op.default is None:
+                    if isinstance(op, (End, Fork, Replicate, Select)) or isinstance(op, Call) and op.target != (b, d.name) or isinstance(op, Match) and op.default is None:
                         ok = False
                 if ok and isinstance(bi.table.states[d.entry].op, (Recv, BRecv, SigIn)):
                     bi.server[d.entry] = True

@@ -48,12 +48,13 @@ start), ``mode`` (its automaton's mode), ``automaton`` compared with ``==``
 from __future__ import annotations
 
 import re
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any, Callable
+from typing import Any
 
 from picc.runtime.ir import Replicate, Send
 from picc.verify.model import Model
-from picc.verify.state import LDR, MODE, ROLE, AUTO, SERV, THREADS, GState
+from picc.verify.state import AUTO, LDR, MODE, ROLE, SERV, THREADS, GState
 
 Pred = Callable[[GState], bool]
 
@@ -121,6 +122,29 @@ def builtin_properties(model: Model, initial_roles: tuple[str, ...]) -> list[Pro
 
 # ------------------------------------------------------------ notation
 
+def _or(a: Pred, b: Pred) -> Pred:
+    return lambda s: a(s) or b(s)
+
+
+def _and(a: Pred, b: Pred) -> Pred:
+    return lambda s: a(s) and b(s)
+
+
+def _not(a: Pred) -> Pred:
+    return lambda s: not a(s)
+
+
+VPred = Callable[[int, Any], bool]
+
+
+def _vor(a: VPred, b: VPred) -> VPred:
+    return lambda i, v: a(i, v) or b(i, v)
+
+
+def _vand(a: VPred, b: VPred) -> VPred:
+    return lambda i, v: a(i, v) and b(i, v)
+
+
 _TOKEN = re.compile(r"\s*(<=|>=|==|!=|<|>|\(|\)|[A-Za-z_][A-Za-z0-9_']*|[0-9]+)")
 
 
@@ -163,7 +187,7 @@ class _Parser:
         while self.peek() == "or":
             self.take()
             right = self.conj()
-            left = (lambda l, r: lambda s: l(s) or r(s))(left, right)
+            left = _or(left, right)
         return left
 
     def conj(self) -> Pred:
@@ -171,7 +195,7 @@ class _Parser:
         while self.peek() == "and":
             self.take()
             right = self.neg()
-            left = (lambda l, r: lambda s: l(s) and r(s))(left, right)
+            left = _and(left, right)
         return left
 
     def neg(self) -> Pred:
@@ -232,7 +256,7 @@ class _Parser:
         while self.peek() == "or":
             self.take()
             right = self.vconj()
-            left = (lambda l, r: lambda i, v: l(i, v) or r(i, v))(left, right)
+            left = _vor(left, right)
         return left
 
     def vconj(self) -> Callable[[int, Any], bool]:
@@ -240,7 +264,7 @@ class _Parser:
         while self.peek() == "and":
             self.take()
             right = self.vatom()
-            left = (lambda l, r: lambda i, v: l(i, v) and r(i, v))(left, right)
+            left = _vand(left, right)
         return left
 
     def vatom(self) -> Callable[[int, Any], bool]:
@@ -295,7 +319,7 @@ def parse_properties(text: str, path: str, initial_roles: tuple[str, ...]) -> li
         if p.i != len(p.toks):
             raise p.error(f"unexpected `{p.peek()}` after the property")
         if kind == "never":
-            pred = (lambda f: lambda s: not f(s))(pred)
+            pred = _not(pred)
         out.append(Property(name, "eventually" if kind == "eventually" else "invariant",
                             f"{kind} {body.strip()}", pred, n))
     return out

@@ -25,7 +25,8 @@ which no property can tell apart.
 
 from __future__ import annotations
 
-from typing import Any, Sequence
+from collections.abc import Sequence
+from typing import Any
 
 from picc.runtime.values import Chan, Vid
 

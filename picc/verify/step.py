@@ -19,18 +19,47 @@ names the kind (see :func:`picc.verify.counterexample.describe`).
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from itertools import product
-from typing import Any, Iterator
+from typing import Any
 
 from picc.runtime.ir import (
-    Bcast, BRecv, Call, Command, End, Fork, Fresh, Lit, Match, Query, Recv, Replicate,
-    Select, Send, Service, SigIn, SigOut, Tau,
+    Bcast,
+    BRecv,
+    Call,
+    Command,
+    End,
+    Fork,
+    Fresh,
+    Lit,
+    Match,
+    Query,
+    Recv,
+    Replicate,
+    Select,
+    Send,
+    Service,
+    SigIn,
+    SigOut,
+    Tau,
 )
 from picc.runtime.values import Chan, Vid
 from picc.verify.instance import Instance
 from picc.verify.model import STATEFUL_COMMANDS, Model
 from picc.verify.state import (
-    AUTO, JOIN, LATCH, LDR, MODE, PEERS, ROLE, SERIAL, SERV, THREADS, VARS, GState, Vehicle,
+    AUTO,
+    JOIN,
+    LATCH,
+    LDR,
+    MODE,
+    PEERS,
+    ROLE,
+    SERIAL,
+    SERV,
+    THREADS,
+    VARS,
+    GState,
+    Vehicle,
 )
 
 STARTUP_OPS = (Tau, Fresh, Fork, Match, Call, Command, Query, End)
@@ -233,9 +262,7 @@ class Semantics:
             return op.name == "get_id"
         if isinstance(op, Call):
             return op.target[0] == beh
-        if isinstance(op, Match):
-            return True
-        return False
+        return isinstance(op, Match)
 
     def _with(self, state: GState, a: int, veh: Vehicle) -> GState:
         return state[:a] + (veh,) + state[a + 1:]

@@ -1,0 +1,44 @@
+"""Shared by the verifier's tests: load a spec, verify an instance."""
+
+from __future__ import annotations
+
+import os
+
+from picc.diagnostics import Diagnostics
+from picc.runtime.ir import ProgramTable
+from picc.verify.explore import Options
+from picc.verify.instance import parse_instance
+from picc.verify.model import Model
+from picc.verify.run import Report, load_table, properties_for, run_verify
+
+ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+SPECS = os.path.join(ROOT, "tests", "verify", "specs")
+PLATOON = os.path.join(ROOT, "examples", "platoon", "platoon.pi")
+LOCKED = os.path.join(ROOT, "examples", "platoon", "platoon_locked.pi")
+
+
+def spec(name: str) -> str:
+    return os.path.join(SPECS, name + ".pi")
+
+
+def table(path: str) -> ProgramTable:
+    d = Diagnostics()
+    t, _ = load_table(path, d)
+    assert t is not None, [x.message for x in d]
+    return t
+
+
+def verify(path: str, instance: str, *, only: list[str] | None = None, symmetry: bool = True,
+           por: bool = True, props: str | None = None, services: str = "rule") -> Report:
+    t = table(path)
+    inst = parse_instance(instance)
+    ps = properties_for(Model(t), inst, path, props, only)
+    return run_verify(t, inst, ps, Options(symmetry=symmetry, por=por, services=services), path)
+
+
+def verdicts(report: Report) -> dict[str, bool | None]:
+    return {v.name: v.holds for v in report.verdicts}
+
+
+def lengths(report: Report) -> dict[str, int]:
+    return {v.name: len(v.steps) for v in report.verdicts if v.holds is False}

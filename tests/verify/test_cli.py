@@ -1,0 +1,58 @@
+"""``picc verify`` and ``picc export --promela`` on the command line."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from picc.cli.main import main
+
+from .helpers import PLATOON, spec
+
+
+def test_verify_holds_exit_0(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["verify", spec("handshake"), "--instance", "Leader, Follower"]) == 0
+    out = capsys.readouterr().out
+    assert "no_deadlock: holds" in out and "states" in out and "MB" in out
+
+
+def test_verify_fails_exit_1_with_counterexample(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["verify", spec("handshake"), "--instance", "Leader, Follower x2"]) == 1
+    out = capsys.readouterr().out
+    assert "no_deadlock: FAILS" in out
+    assert "counterexample to no_deadlock (7 steps)" in out
+    assert "handshake.pi:5" in out                   # spec line of the broadcast
+    assert "~*~" in out.replace("~~", "~")           # the chart's broadcast row
+
+
+def test_verify_json(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["verify", spec("dropped"), "--instance", "Leader", "--json"]) == 1
+    data = json.loads(capsys.readouterr().out)
+    verdicts = {p["name"]: p["verdict"] for p in data["properties"]}
+    assert verdicts["no_orphan_message"] == "fails"
+    assert data["states"] > 0 and data["transitions"] >= 0 and "max_rss_mb" in data
+
+
+@pytest.mark.parametrize("argv,code,needle", [
+    (["verify", PLATOON, "--instance", "Leader,,"], 2, "V0001"),
+    (["verify", PLATOON, "--instance", "Leader, Pilot"], 2, "V0002"),
+    (["verify", PLATOON, "--property", "nope"], 2, "V0003"),
+    (["verify", "no/such/file.pi"], 2, "F0001"),
+    (["export", "--promela", PLATOON, "--instance", "Leader, Pilot"], 2, "V0002"),
+])
+def test_usage_errors(argv: list[str], code: int, needle: str,
+                      capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(argv) == code
+    err = capsys.readouterr().err
+    assert needle in err and "Traceback" not in err
+
+
+def test_export_promela(tmp_path: object, capsys: pytest.CaptureFixture[str]) -> None:
+    out = f"{tmp_path}/m.pml"
+    assert main(["export", "--promela", PLATOON, "--instance", "Leader, Follower, Joiner",
+                 "-o", out]) == 0
+    with open(out, encoding="utf-8") as f:
+        text = f.read()
+    assert "proctype B_Follower" in text and "chan pool[NPOOL]" in text
+    assert "cc ! " in text and "bq[" in text
