@@ -19,6 +19,7 @@ SUBCOMMANDS: tuple[str, ...] = (
     "can",
     "simulate",
     "verify",
+    "export",
 )
 
 EXIT_OK, EXIT_INPUT, EXIT_USAGE = 0, 1, 2
