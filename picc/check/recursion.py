@@ -13,6 +13,7 @@ from collections import deque
 from picc.check.heads import Key, heads
 from picc.check.model import Program
 from picc.diagnostics import Diagnostics, Note
+from picc.syntax.parser import no_gc
 
 
 def _components(nodes: list[Key], edges: dict[Key, list[Key]]) -> list[list[Key]]:
@@ -60,6 +61,11 @@ def _components(nodes: list[Key], edges: dict[Key, list[Key]]) -> list[list[Key]
 
 
 def run(program: Program, diags: Diagnostics) -> None:
+    with no_gc():       # Tarjan allocates a tuple per edge; see picc.syntax.parser.no_gc
+        _run(program, diags)
+
+
+def _run(program: Program, diags: Diagnostics) -> None:
     h = heads(program)
     order = list(h.unguarded)
     position = {k: i for i, k in enumerate(order)}
