@@ -647,6 +647,16 @@ def _parse_locked(parser: Lark, builder: _ToAst, text: str, path: str,
         except SyntaxProblem as inner:
             flush()
             span = inner.span
+            if inner.code == "E0005":
+                # the node that overflowed lies deep inside; name the definition
+                head = _definition_name(text, _offset(text, span.line, span.column, line_starts),
+                                        path, line_starts)
+                if head is not None:
+                    name, head_span = head
+                    region = _region(text, _offset(text, span.line, span.column, line_starts))
+                    span = head_span
+                    inner = SyntaxProblem("E0005", f"`{name}` nests more than {MAX_DEPTH} "
+                                          "levels deep; split it into smaller definitions", span)
             report(inner.code, inner.message, span)
         attempts += 1
         if attempts >= max_attempts:
@@ -658,6 +668,24 @@ def _parse_locked(parser: Lark, builder: _ToAst, text: str, path: str,
         if region is None or text[region[0]:region[1]].strip() == "":
             return ast.Spec(path, ())
         text = _blank(text, *region)
+
+
+_HEAD = re.compile(r"[ \t]*([A-Z][A-Za-z0-9_]*)[ \t]*(?:\([^()\n]*\))?[ \t]*=(?!>)")
+
+
+def _definition_name(text: str, at: int, path: str,
+                     line_starts: list[int]) -> tuple[str, Span] | None:
+    """The name of the definition whose text contains offset ``at``, if any."""
+    starts = [m.start() for m in _SYNC.finditer(text, 0, at + 1)]
+    if not starts:
+        return None
+    m = _HEAD.match(text, starts[-1])
+    if m is None:
+        return None
+    pos = m.start(1)
+    line = text.count("\n", 0, pos) + 1
+    col = pos - line_starts[line - 1] + 1
+    return m.group(1), Span(path, line, col, line, col + len(m.group(1)))
 
 
 def _expected(e: UnexpectedInput) -> set[str]:
