@@ -86,12 +86,27 @@ def _abstract(v: object) -> Any:
     return _code(v)
 
 
+_AKEYS: dict[tuple[Any, ...], tuple[Any, ...]] = {}
+_KEYS: dict[tuple[Any, ...], tuple[Any, ...]] = {}
+_CACHE_MAX = 1 << 20
+
+
 def _thread_akey(t: tuple[Any, ...]) -> tuple[Any, ...]:
-    return (t[0], t[1], tuple([_code(v) for v in t[2]]))
+    k = _AKEYS.get(t)
+    if k is None:
+        if len(_AKEYS) > _CACHE_MAX:
+            _AKEYS.clear()
+        k = _AKEYS[t] = (t[0], t[1], tuple([_code(v) for v in t[2]]))
+    return k
 
 
 def _thread_key(t: tuple[Any, ...]) -> tuple[Any, ...]:
-    return (t[0], t[1], tuple([_ikey(v) for v in t[2]]))
+    k = _KEYS.get(t)
+    if k is None:
+        if len(_KEYS) > _CACHE_MAX:
+            _KEYS.clear()
+        k = _KEYS[t] = (t[0], t[1], tuple([_ikey(v) for v in t[2]]))
+    return k
 
 
 def signature(veh: Vehicle) -> tuple[Any, ...]:

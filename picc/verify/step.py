@@ -124,7 +124,9 @@ class Semantics:
     def _start_up(self, state: GState) -> GState:
         """All vehicles start together: each runs its threads' local steps (the
         first control period's work before any frame is on the bus) until every
-        thread waits on a communication or is inert."""
+        thread waits on a communication or is inert.  The steps taken are kept
+        in :attr:`startup_labels` (a replay needs them)."""
+        self.startup_labels: list[Label] = []
         for a in range(self.n):
             for _ in range(10_000):
                 veh = state[a]
@@ -140,6 +142,7 @@ class Semantics:
                     if len(steps) != 1:
                         continue
                     state = steps[0][1]
+                    self.startup_labels.append(steps[0][0])
                     moved = True
                     break
                 if not moved:
