@@ -29,11 +29,11 @@ import time
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, ROOT)
 
-from picc.diagnostics import Diagnostics  # noqa: E402
-from picc.verify.instance import parse_instance  # noqa: E402
-from picc.verify.promela import export_promela  # noqa: E402
-from picc.verify.run import load_table  # noqa: E402
-from picc.verify.spin import available, run_spin  # noqa: E402
+from picc.diagnostics import Diagnostics
+from picc.verify.instance import parse_instance
+from picc.verify.promela import export_promela
+from picc.verify.run import load_table
+from picc.verify.spin import available, run_spin
 
 
 def instance(k: int) -> str:

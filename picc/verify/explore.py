@@ -61,6 +61,7 @@ class Result:
     seconds: float = 0.0
     max_rss_mb: float = 0.0
     complete: bool = True
+    stopped: bool = False              # stopped once every property had a counterexample
     verdicts: dict[str, Violation | None] = field(default_factory=dict)
     unknown: set[str] = field(default_factory=set)
     parents: list[int] = field(default_factory=list)
@@ -217,6 +218,7 @@ class Explorer:
         while stack:
             if not eventuallies and safety and all(n in found for n in safety):
                 res.complete = False      # every property already has its counterexample
+                res.stopped = True
                 break
             k, cs, pos = stack[-1]
             if pos >= len(cs):

@@ -14,7 +14,9 @@ from picc.verify.counterexample import Step, concretise, render_msc, render_text
 from picc.verify.explore import Options, Result, verify
 from picc.verify.instance import Instance
 from picc.verify.model import Model
-from picc.verify.properties import Property, PropertyError, builtin_properties, parse_properties
+from picc.verify.properties import (
+    Property, PropertyError, blocked_threads, builtin_properties, orphans_in, parse_properties,
+)
 from picc.verify.step import Semantics
 
 
@@ -49,7 +51,7 @@ class Report:
         return {
             "spec": self.spec, "instance": self.instance.describe(),
             "states": r.states, "transitions": r.transitions, "seconds": round(r.seconds, 4),
-            "max_rss_mb": round(r.max_rss_mb, 1), "complete": r.complete,
+            "max_rss_mb": round(r.max_rss_mb, 1), "complete": r.complete, "stopped": r.stopped,
             "reductions": {"symmetry": self.options.symmetry, "por": self.options.por},
             "properties": [
                 {"name": v.name, "text": v.text,
@@ -122,11 +124,22 @@ def run_verify(table: ProgramTable, instance: Instance, props: list[Property],
             verdicts.append(Verdict(p.name, p.text, holds))
             continue
         path = [result.store[i] for i in result.path(v.state)]
-        concrete, _ = concretise(sem, explorer.canon, path)
+        concrete, last = concretise(sem, explorer.canon, path)
         labels = [lab for lab, _ in concrete]
+        reason = v.reason
         if v.step is not None:
-            labels.append(v.step)
-        verdicts.append(Verdict(p.name, p.text, False, v.reason, steps_of(model, labels), labels))
+            # the offending step, taken from the concrete last state
+            step = next((lab for lab, _ in sem.successors(last)
+                         if lab[0] == v.step[0] and lab[4:5] == v.step[4:5]
+                         and (lab[0] != "sigout" or lab[5] is None)), v.step)
+            labels.append(step)
+        elif p.kind == "deadlock":
+            reason = "no step is possible; blocked: " + ", ".join(
+                f"vehicle {a} at {model.behaviors[t[0]].states[t[1]].name}"
+                for a, t in blocked_threads(model, last))
+        elif p.kind == "orphan":
+            reason = "never received: " + "; ".join(orphans_in(model, last))
+        verdicts.append(Verdict(p.name, p.text, False, reason, steps_of(model, labels), labels))
     return Report(spec_path, instance, result, verdicts, opts)
 
 
@@ -135,7 +148,8 @@ def render_report(report: Report, *, msc: bool = True) -> str:
     out = [f"{report.spec}: instance {report.instance.describe()}",
            f"  {r.states} states, {r.transitions} transitions, {r.seconds:.2f} s, "
            f"{r.max_rss_mb:.0f} MB peak RSS"
-           + ("" if r.complete else " (state limit reached: exploration incomplete)")
+           + ("" if r.complete else " (stopped at the first counterexample of every property)"
+              if r.stopped else " (state limit reached: exploration incomplete)")
            + f"  [symmetry {'on' if report.options.symmetry else 'off'}, "
              f"partial-order reduction {'on' if report.options.por else 'off'}]"]
     for v in report.verdicts:
