@@ -23,6 +23,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from picc.runtime.trace import Event
+from picc.runtime.values import show
 from picc.verify.model import STATEFUL_COMMANDS, Model
 from picc.verify.state import GState
 from picc.verify.step import Label, Semantics
@@ -115,3 +116,69 @@ def semantics_for_traces(model: Model, instance: Any) -> Semantics:
     """The model as traces are matched against it: no start-up shortcut (every
     local step of the runtime is an event to match), inert threads frozen."""
     return Semantics(model, instance, freeze_inert=True, startup=False)
+
+
+# ------------------------------------------------------------ from a CAN log
+
+def _text(lab: Label) -> str:
+    if lab[0] == "send":
+        vals = ", ".join(show(v) for v in lab[6])
+        return f"{show(lab[5])}<{vals}>" if lab[6] else show(lab[5])
+    return "<" + ", ".join(show(v) for v in lab[4]) + ">"
+
+
+def bus_messages(events: Iterable[Any]) -> list[tuple[str, int, int | None, str]]:
+    """The synchronisations and broadcasts of a CAN log's π events
+    (:func:`picc.can.logs.read_pi_events`), in the order they happened: a
+    point-to-point message counts when it is taken (its ``PI_TAKEN``)."""
+    evs = list(events)
+    offers: dict[tuple[int, int, str], str] = {}
+    for e in evs:
+        if e.kind == "offer":
+            idx, _, text = e.label.partition(" ")
+            offers[(e.src, e.dst, idx)] = text
+    out: list[tuple[str, int, int | None, str]] = []
+    for e in sorted(evs, key=lambda e: e.time):
+        if e.kind == "bcast":
+            out.append(("bcast", e.src, None, e.label))
+        elif e.kind == "taken":
+            text = offers.get((e.dst, e.src, e.label))
+            if text is not None:
+                out.append(("send", e.dst, e.src, text))
+    return out
+
+
+def accepts_bus(sem: Semantics, messages: list[tuple[str, int, int | None, str]], *,
+                limit: int = 200_000) -> Acceptance:
+    """Whether some path of the model shows these bus messages in this order
+    (every other step of the model may happen in between)."""
+    from picc.verify.state import canonical
+
+    def on_bus(lab: Label) -> bool:
+        return lab[0] == "bcast" or (lab[0] == "send" and lab[1] != lab[2])
+
+    def close(states: list[GState]) -> list[GState]:
+        seen: dict[GState, GState] = {canonical(s): s for s in states}
+        todo = list(seen.values())
+        while todo and len(seen) < limit:
+            s = todo.pop()
+            for lab, s2 in sem.successors(s):
+                if not on_bus(lab):
+                    k = canonical(s2)
+                    if k not in seen:
+                        seen[k] = s2
+                        todo.append(s2)
+        return list(seen.values())
+
+    frontier = [sem.initial()]
+    for n, (kind, src, dst, text) in enumerate(messages):
+        nxt: dict[GState, GState] = {}
+        for s in close(frontier):
+            for lab, s2 in sem.successors(s):
+                if (on_bus(lab) and lab[0] == kind and lab[1] == src
+                        and (kind == "bcast" or lab[2] == dst) and _text(lab) == text):
+                    nxt.setdefault(canonical(s2), s2)
+        if not nxt:
+            return Acceptance(False, n, len(messages), None, len(frontier))
+        frontier = list(nxt.values())
+    return Acceptance(True, len(messages), len(messages), None, len(frontier))

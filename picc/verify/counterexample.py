@@ -13,6 +13,8 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
+from picc.can.msc import MscEvent
+from picc.can.msc import render_text as msc_text
 from picc.verify.model import Model
 from picc.verify.state import GState, canonical, show_value, signature
 from picc.verify.step import Label, Semantics
@@ -159,41 +161,27 @@ def render_text(steps: list[Step], spec_path: str = "") -> str:
     return "\n".join(rows)
 
 
-def render_msc(steps: list[Step], vehicles: list[str]) -> str:
-    """A text message sequence chart: a column per vehicle, an arrow per message."""
-    width = 14
-    n = len(vehicles)
-    head = "".join(f"{name:^{width}}" for name in vehicles)
-    lines = [head, "".join(f"{'|':^{width}}" for _ in range(n))]
-
-    def col(addr: int) -> int:
-        return (addr - 1) * width + width // 2
-
+def msc_events(steps: list[Step]) -> list[MscEvent]:
+    """A counterexample as chart events of the CAN layer's renderer: messages
+    between vehicles as offers and broadcasts, role changes, dropped signals,
+    service answers and leader changes as notes; the time column is the step."""
+    out: list[MscEvent] = []
     for s in steps:
-        if s.kind not in ("send", "bcast", "role", "sigout", "answer") and not (
-                s.kind == "cmd" and s.text.startswith("command 'set_ldr")):
-            continue
-        row = [" "] * (n * width)
-        for k in range(n):
-            row[col(k + 1)] = "|"
-        label = s.text.split(",")[0][:40]
+        t = float(s.number)
         if s.kind == "send" and s.peer is not None and s.peer != s.vehicle:
-            a, b = col(s.vehicle), col(s.peer)
-            lo, hi = min(a, b), max(a, b)
-            for x in range(lo + 1, hi):
-                row[x] = "-"
-            row[b] = ">" if b > a else "<"
-            text = "".join(row) + f"   {label}"
+            chan, values = s.label[5], s.label[6]
+            vals = ", ".join(show_value(v) for v in values)
+            out.append(MscEvent(t, "offer", s.vehicle, s.peer,
+                                f"{show_value(chan)}<{vals}>" if values else show_value(chan)))
         elif s.kind == "bcast":
-            a = col(s.vehicle)
-            for x in range(n * width):
-                if row[x] == " ":
-                    row[x] = "~"
-            row[a] = "*"
-            text = "".join(row) + f"   {label}"
-        else:
-            a = col(s.vehicle)
-            row[a] = "#"
-            text = "".join(row) + f"   V{s.vehicle}: {label}"
-        lines.append(text.rstrip())
-    return "\n".join(lines)
+            out.append(MscEvent(t, "bcast", s.vehicle, None,
+                                "<" + ", ".join(show_value(v) for v in s.label[4]) + ">"))
+        elif s.kind in ("role", "answer") or (s.kind == "sigout" and s.label[5] is None) or (
+                s.kind == "cmd" and s.label[4] == "set_ldr"):
+            out.append(MscEvent(t, "note", s.vehicle, None, s.text))
+    return out
+
+
+def render_msc(steps: list[Step], vehicles: list[int]) -> str:
+    """The counterexample as a message sequence chart (``picc.can.msc``)."""
+    return msc_text(msc_events(steps), vehicles)

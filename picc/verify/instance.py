@@ -98,7 +98,11 @@ def parse_instance(text: str) -> Instance:
 
 
 def load_scenario(path: str) -> Instance:
-    """The vehicles of a scenario TOML file (``[[vehicle]]`` tables with ``role``)."""
+    """The vehicles of a scenario TOML file: ``[[vehicles]]`` (the simulator's
+    format: ``name``, ``role``, ``leader`` by name, optional ``address``) or
+    ``[[vehicle]]`` tables; optional ``join`` (a vehicle's name or number)
+    fixes the join rule's pick.  Vehicles are numbered as the simulator
+    addresses them: by ``address`` where given, else in order from 1."""
     try:
         with open(path, "rb") as f:
             data = tomllib.load(f)
@@ -106,16 +110,41 @@ def load_scenario(path: str) -> Instance:
         raise InstanceError(f"{path}: cannot read the scenario: {e.strerror or e}") from None
     except tomllib.TOMLDecodeError as e:
         raise InstanceError(f"{path}: not valid TOML: {e}") from None
-    raw = data.get("vehicle", data.get("vehicles"))
+    raw = data.get("vehicles", data.get("vehicle"))
     if not isinstance(raw, list) or not raw:
-        raise InstanceError(f"{path}: the scenario has no [[vehicle]] tables")
-    items: list[tuple[str, int | None, int | None]] = []
+        raise InstanceError(f"{path}: the scenario has no [[vehicles]] tables")
     for i, v in enumerate(raw, 1):
         if not isinstance(v, dict) or not isinstance(v.get("role"), str):
             raise InstanceError(f"{path}: vehicle {i} has no `role` string")
-        join, ldr = v.get("join"), v.get("leader")
-        for key, val in (("join", join), ("leader", ldr)):
-            if val is not None and not isinstance(val, int):
-                raise InstanceError(f"{path}: vehicle {i}: `{key}` must be a vehicle number")
-        items.append((v["role"], join, ldr))
+    # addresses as the simulator gives them
+    used = {v["address"] for v in raw if isinstance(v.get("address"), int)}
+    addrs: list[int] = []
+    nxt = 1
+    for v in raw:
+        if isinstance(v.get("address"), int):
+            addrs.append(v["address"])
+            continue
+        while nxt in used:
+            nxt += 1
+        addrs.append(nxt)
+        used.add(nxt)
+    if sorted(addrs) != list(range(1, len(raw) + 1)):
+        raise InstanceError(f"{path}: the verifier numbers vehicles 1..{len(raw)}; "
+                            f"the scenario's addresses are {sorted(addrs)}")
+    by_name = {v.get("name", str(i + 1)): addrs[i] for i, v in enumerate(raw)}
+
+    def ref(i: int, key: str) -> int | None:
+        val = raw[i].get(key)
+        if val is None:
+            return None
+        if isinstance(val, bool) or not isinstance(val, (int, str)):
+            raise InstanceError(f"{path}: vehicle {i + 1}: `{key}` must name a vehicle")
+        if isinstance(val, str):
+            if val not in by_name:
+                raise InstanceError(f"{path}: vehicle {i + 1}: `{key}` names no vehicle `{val}`")
+            return by_name[val]
+        return val
+
+    rows = sorted(range(len(raw)), key=lambda i: addrs[i])
+    items = [(raw[i]["role"], ref(i, "join"), ref(i, "leader")) for i in rows]
     return _finish(items, path)

@@ -161,9 +161,10 @@ def render_report(report: Report, *, msc: bool = True) -> str:
             out.append(f"counterexample to {v.name} ({len(v.steps)} steps): {v.reason}".rstrip(": "))
             out.append(render_text(v.steps, report.spec))
             if msc:
-                names = [f"V{x.addr}:{x.role}" for x in report.instance.vehicles]
                 out.append("")
-                out.append(render_msc(v.steps, names))
+                out.append("vehicles: " + ", ".join(f"V{x.addr} {x.role}"
+                                                   for x in report.instance.vehicles))
+                out.append(render_msc(v.steps, [x.addr for x in report.instance.vehicles]))
     return "\n".join(out)
 
 

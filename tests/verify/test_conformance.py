@@ -62,3 +62,29 @@ def test_a_trace_of_the_wrong_instance_is_rejected() -> None:
     # in this model the join rule picks vehicle 3, not 2: the True answer cannot happen
     sem = semantics_for_traces(Model(t), parse_instance("Leader, Follower x2, Joiner@3"))
     assert not accepts(sem, events).accepted
+
+
+def test_simulated_join_from_the_can_log_is_a_path_of_the_model(tmp_path: object) -> None:
+    """The simulator runs the generated controllers over its CAN bus; the π
+    messages read back from its candump log are a path of the verified model of
+    the same scenario."""
+    from picc.can.logs import read_pi_events
+    from picc.cli.main import main
+    from picc.verify.conformance import accepts_bus, bus_messages
+    from picc.verify.instance import load_scenario
+
+    from .helpers import SPECS
+
+    scenario = f"{SPECS}/join_small.toml"
+    out = f"{tmp_path}/sim"
+    assert main(["simulate", scenario, "--out", out, "--no-progress"]) == 0
+    messages = bus_messages(read_pi_events(f"{out}/can.log"))
+    kinds = [m[0] for m in messages]
+    assert kinds.count("bcast") == 1 and kinds.count("send") >= 8
+    sem = semantics_for_traces(Model(table(PLATOON)), load_scenario(scenario))
+    assert accepts_bus(sem, messages).accepted
+    # the joiner's last message to its follower, said by the other follower instead
+    k = max(i for i, m in enumerate(messages) if m[0] == "send")
+    kind, src, dst, text = messages[k]
+    wrong = messages[:k] + [(kind, src, 3 if dst == 2 else 2, text)]
+    assert not accepts_bus(sem, wrong).accepted
