@@ -144,3 +144,19 @@ def test_joins_over_a_lossy_bus_and_scenario_cars(tmp_path) -> None:
         else:
             assert j["status"] == "unfinished" and j["role_at_end"] == "Joiner"
     assert heard >= 3
+
+
+def test_memory_transport_gives_the_same_joins(tmp_path) -> None:
+    """``scenario.transport = "memory"``: the runtime's in-memory transport in
+    place of the CAN buses; the protocol's outcome is the same."""
+    text = Path("examples/platoon/homogeneous.toml").read_text(encoding="utf-8")
+    text = text.replace('spec = "platoon.pi"',
+                        f'spec = "{os.path.abspath("examples/platoon/platoon.pi")}"\n'
+                        'transport = "memory"')
+    path = tmp_path / "memory.toml"
+    path.write_text(text, encoding="utf-8")
+    sc, ctl = _prepared(str(path))
+    s = report.summary(run(sc, ctl, duration_s=JOIN_TIME_S))
+    assert s["can"]["buses"] == 0 and s["can"]["pi_messages"] > 0
+    assert s["joins"]["completed"] == 4 and s["collisions"] == 0
+    assert [j["leader_at_end"] for j in s["per_join"]] == ["L", "F1", "F2", "F3"]
