@@ -85,11 +85,16 @@ def run(args: argparse.Namespace) -> int:
         from picc.sim import plots
         plots.write_all(result, out)
         (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
-    if args.json:
-        print(json.dumps(summary, indent=2))
-    else:
-        print(report.text(summary))
-        if args.out:
-            print(f"  wrote {args.out}/: trace.csv, can.log, summary.json, gap_speed.png, "
-                  f"lateral.png{', joins.png' if result.joins else ''}")
+    try:
+        if args.json:
+            print(json.dumps(summary, indent=2))
+        else:
+            print(report.text(summary))
+            if args.out:
+                print(f"  wrote {args.out}/: trace.csv, can.log, summary.json, gap_speed.png, "
+                      f"lateral.png{', joins.png' if result.joins else ''}")
+        sys.stdout.flush()
+    except BrokenPipeError:          # `picc simulate ... | head`
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
     return 0
