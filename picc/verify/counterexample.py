@@ -78,9 +78,9 @@ def concretise(sem: Semantics, canon: Callable[[GState], GState], path: list[GSt
     out: list[tuple[Label, GState]] = []
     i = pick
     for depth in range(len(levels) - 1, 0, -1):
-        st, parent, lab = levels[depth][i]
-        assert lab is not None
-        out.append((lab, st))
+        st, parent, step = levels[depth][i]
+        assert step is not None
+        out.append((step, st))
         i = parent
     out.reverse()
     return out, last[pick][0]

@@ -190,11 +190,11 @@ class _Exporter:
             self.emit(f"{lab}: bready[me]++; bq[me] ? {self.binds(op.binds)}; "
                       f"{self.goto(beh, i, op.next)};")
         elif isinstance(op, Bcast):
-            vals = self.pad([self.operand(a) for a in op.args])
+            msg = self.pad([self.operand(a) for a in op.args])
             body = ""
-            for v in range(1, self.nv + 1):
-                body += (f"if :: me != {v} -> k = brepl[{v}] + bready[{v}]; bready[{v}] = 0; "
-                         f"do :: k > 0 -> bq[{v}] ! {vals}; k-- :: else -> break od "
+            for d in range(1, self.nv + 1):
+                body += (f"if :: me != {d} -> k = brepl[{d}] + bready[{d}]; bready[{d}] = 0; "
+                         f"do :: k > 0 -> bq[{d}] ! {msg}; k-- :: else -> break od "
                          f":: else -> skip fi; ")
             self.emit(f"{lab}: started; atomic {{ {body}}}; {self.goto(beh, i, op.next)};")
         elif isinstance(op, Command):
@@ -380,8 +380,8 @@ class _Exporter:
         e("int role[NV + 1]; int mode[NV + 1]; int ldr[NV + 1]; int joinpick[NV + 1];")
         e("int committed[NV + 1]; int bready[NV + 1]; int brepl[NV + 1];")
         e("bit latch[(NV + 1) * NSIG];")
-        for v in self.vars:
-            e(f"int {self.var(v)}[NV + 1];")
+        for var in self.vars:
+            e(f"int {self.var(var)}[NV + 1];")
         e("inline latch_clear(v) { " + " ".join(
             f"latch[v * NSIG + {k}] = 0;" for k in range(max(1, len(self.signals)))) + " }")
         e()
@@ -430,8 +430,8 @@ class _Exporter:
                 e(f"    ldr[{v.addr}] = {10 + v.leader};")
             if v.join is not None:
                 e(f"    joinpick[{v.addr}] = {v.join};")
-            auto = self.t.roles.get(v.role)
-            e("    " + self.auto_start(auto, False).replace("[me]", f"[{v.addr}]"))
+            start = self.t.roles.get(v.role)
+            e("    " + self.auto_start(start, False).replace("[me]", f"[{v.addr}]"))
             e(f"    run Auto({v.addr});")
             entry = bt.entry.entry
             if not self.m.info[v.role].inert[entry]:

@@ -15,7 +15,12 @@ from picc.verify.explore import Options, Result, verify
 from picc.verify.instance import Instance
 from picc.verify.model import Model
 from picc.verify.properties import (
-    Property, PropertyError, blocked_threads, builtin_properties, orphans_in, parse_properties,
+    Property,
+    PropertyError,
+    blocked_threads,
+    builtin_properties,
+    orphans_in,
+    parse_properties,
 )
 from picc.verify.step import Semantics
 

@@ -58,10 +58,9 @@ def _code(v: object) -> int:
     """A value as an int blind to names and vehicle ids (for ordering)."""
     if v is None:
         return -1
-    t = type(v)
-    if t is bool:
-        return int(v)             # type: ignore[arg-type]
-    if t is Vid:
+    if isinstance(v, bool):
+        return int(v)
+    if type(v) is Vid:
         return 2
     return 3
 
@@ -70,13 +69,12 @@ def _ikey(v: object) -> int:
     """A value as an int after renaming (names are Chan(0, k))."""
     if v is None:
         return -1
-    t = type(v)
-    if t is bool:
-        return int(v)             # type: ignore[arg-type]
-    if t is Vid:
-        return 10 + v.addr        # type: ignore[union-attr]
-    if t is Chan:
-        return 1000 + v.serial    # type: ignore[union-attr]
+    if isinstance(v, bool):
+        return int(v)
+    if isinstance(v, Vid):
+        return 10 + v.addr
+    if isinstance(v, Chan):
+        return 1000 + v.serial
     return 999
 
 
@@ -161,7 +159,7 @@ def canonical(state: GState, classes: Sequence[Sequence[int]] = ()) -> GState:
         rthreads = []
         for t in threads:
             fr = t[2]
-            nf = []
+            nf: list[Any] = []
             for v in fr:
                 tv = type(v)
                 if tv is Chan:
