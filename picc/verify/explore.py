@@ -27,6 +27,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from picc.runtime.ir import Bcast, Replicate, Select, Send
+from picc.runtime.values import Chan
 from picc.verify.model import Model
 from picc.verify.properties import (
     Property,
@@ -117,6 +118,11 @@ class Explorer:
                     lab = steps[0][0]
                     if (self._holders(state, t) > 2 and not isinstance(
                             self.m.behaviors[lab[7]].states[lab[8]].op, Replicate)):
+                        continue
+                    # names it hands over must be its own: the peer tables it
+                    # rewrites for them are read by no other thread's output
+                    if any(sum(1 for w in state for u in w[THREADS] if c in u[2]) > 1
+                           for c in lab[6] if type(c) is Chan):
                         continue
                 else:
                     continue
