@@ -16,7 +16,7 @@ from picc.check.model import Program, build_program
 from picc.diagnostics import Diagnostics, SourceMap, Span
 from picc.runtime.ir import ProgramTable
 from picc.syntax import ast
-from picc.syntax.parser import parse
+from picc.syntax.parser import no_gc, parse
 
 MAX_SPEC_BYTES = 16 * 1024 * 1024   # larger files are refused with F0005
 PRELUDE_PATH = "<prelude>/vehicle.pi"
@@ -48,6 +48,10 @@ def read_text(path: str, diags: Diagnostics) -> str | None:
         return None
     if p.is_dir():
         diags.error("F0002", "is a directory, not a .pi file", span)
+        return None
+    if not p.is_file():   # a FIFO, socket or device: reading could block forever
+        diags.error("F0007", "is not a regular file (a pipe, socket or device); "
+                    "picc reads specs from files", span)
         return None
     try:
         size = p.stat().st_size
@@ -115,13 +119,14 @@ def check_file(path: str) -> Checked:
     """Read, parse and check one spec, collecting every diagnostic."""
     diags = Diagnostics()
     sources = SourceMap()
-    loaded = load(path, diags, sources)
-    if loaded is None:
-        return Checked(None, diags, sources)
-    main, imported = loaded
-    prelude = prelude_spec(diags, sources)
-    program = build_program(main, imported, prelude)
-    run_checks(program, diags)
+    with no_gc():   # millions of acyclic nodes: a full collection would walk them all
+        loaded = load(path, diags, sources)
+        if loaded is None:
+            return Checked(None, diags, sources)
+        main, imported = loaded
+        prelude = prelude_spec(diags, sources)
+        program = build_program(main, imported, prelude)
+        run_checks(program, diags)
     return Checked(program, diags, sources)
 
 

@@ -4,6 +4,7 @@ exit 1 or 2 -- never a traceback, never a hang."""
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 import time
@@ -80,6 +81,14 @@ def test_parens_around_a_valid_process_are_fine(tmp_path: Path, capsys: pytest.C
 def test_directory(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     rc, text = _check(tmp_path, capsys)
     assert rc == 1 and "error[F0002]" in text
+
+
+def test_named_pipe_is_refused_without_blocking(tmp_path: Path,
+                                                capsys: pytest.CaptureFixture[str]) -> None:
+    fifo = tmp_path / "spec.pi"
+    os.mkfifo(fifo)   # nobody writes to it: reading would block forever
+    rc, text = _check(fifo, capsys)
+    assert rc == 1 and "error[F0007]" in text
 
 
 def test_missing_file(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

@@ -46,7 +46,7 @@ def _process_codes() -> set[str]:
 
 def test_every_front_end_code_has_a_bad_case() -> None:
     covered = {code for p in bad_files() for code, _, _ in expected(p)}
-    covered |= {"F0001", "F0002", "F0003", "F0004", "F0005", "F0006"} & _file_cases()
+    covered |= {"F0001", "F0002", "F0003", "F0004", "F0005", "F0006", "F0007"} & _file_cases()
     missing = _process_codes() - covered
     assert not missing, f"codes with no corpus case: {sorted(missing)}"
 
