@@ -460,4 +460,4 @@ def export_promela(table: ProgramTable, instance: Instance, *, services: str = "
     return _Exporter(table, instance, services, pool).render()
 
 
-PAN_FLAGS = ("-O2", "-DSAFETY", "-DCOLLAPSE", "-DVECTORSZ=16384", "-DMEMLIM=2048")
+PAN_FLAGS = ("-DSAFETY", "-DCOLLAPSE", "-DVECTORSZ=16384", "-DMEMLIM=2048")

@@ -36,7 +36,9 @@ def available() -> bool:
     return shutil.which("spin") is not None and shutil.which("gcc") is not None
 
 
-def run_spin(model: str, workdir: str, *, timeout: float = 600.0) -> SpinResult:
+def run_spin(model: str, workdir: str, *, timeout: float = 600.0, optimise: bool = True
+             ) -> SpinResult:
+    """Check ``model``; ``optimise`` compiles pan with -O2 (else -O0: faster to build)."""
     os.makedirs(workdir, exist_ok=True)
     path = os.path.join(workdir, "model.pml")
     with open(path, "w", encoding="utf-8") as f:
@@ -45,7 +47,7 @@ def run_spin(model: str, workdir: str, *, timeout: float = 600.0) -> SpinResult:
     subprocess.run(["spin", "-a", "model.pml"], cwd=workdir, check=True, capture_output=True,
                    timeout=timeout)
     t1 = time.perf_counter()
-    subprocess.run(["gcc", *PAN_FLAGS, "-o", "pan", "pan.c"], cwd=workdir, check=True,
+    subprocess.run(["gcc", "-O2" if optimise else "-O0", *PAN_FLAGS, "-o", "pan", "pan.c"], cwd=workdir, check=True,
                    capture_output=True, timeout=timeout)
     t2 = time.perf_counter()
     proc = subprocess.run(["./pan", "-m10000000", "-w24"], cwd=workdir, capture_output=True,

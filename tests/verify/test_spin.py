@@ -39,7 +39,7 @@ def test_spin_agrees(path: str, instance: str, tmp_path: object) -> None:
     report = verify(path, instance, only=SAFETY)
     picc_fails = report.failed
     model = export_promela(table(path), parse_instance(instance))
-    result = run_spin(model, str(tmp_path), timeout=300)
+    result = run_spin(model, str(tmp_path), timeout=300, optimise=False)
     assert result.kind != "out of memory", result.output[-2000:]
     assert result.errors >= 0, result.output[-2000:]
     assert (result.errors > 0) == picc_fails, (
