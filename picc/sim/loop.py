@@ -12,7 +12,10 @@ default) it does, in this order, what is due:
    ``timing.mpc_period_s``, 100 ms, and holds its move between solves);
    commands are computed from the sensors and clipped to the car's limits;
    the metrics and the trace are recorded;
-3. **plant**: one RK4 step of every vehicle at once.
+3. **plant**: one RK4 step of every vehicle at once — in effect: the plant
+   is advanced lazily, up to the next step whose state is read, in one call
+   of the compiled kernel (:meth:`plant.Integrator.advance`), which checks
+   the pairs of cars that could touch after every plant step.
 
 Plant, controllers and loop stay apart: the plant is
 :mod:`picc.sim.plant`'s pure functions, the controllers are the generated
@@ -283,7 +286,6 @@ def run(sc: Scenario, ctl: Controllers, *, seed: int | None = None,
     a_t = np.zeros(n)
     d_t = np.zeros(n)
     target = np.zeros((2, n))
-    slow = True
     saturated = np.zeros(n, dtype=bool)
     mpc_out = np.zeros(len(mpc_idx))
     a_cmd = np.zeros(n)
@@ -299,21 +301,40 @@ def run(sc: Scenario, ctl: Controllers, *, seed: int | None = None,
     dt = sc.plant_dt_s
     periods = 0
     lazy_beacons = sc.beacon_loss == 0.0
+    # the plant is advanced lazily, as far as the next step that reads it, in
+    # one call of the compiled kernel; it checks the pairs of cars that could
+    # touch before the next control period after every plant step
+    xk = 0                                        # the plant step X is at
+    shape = (front, rear, width)
+    a_max = np.maximum(P.accel_max, P.brake_max)
+    pairs = metrics.near_pairs(s_arr, d_arr, X[plant.V], front, rear, width, a_max,
+                               sc.control_period_s)
+
+    def sync(k: int) -> None:
+        nonlocal X, xk
+        if k > xk:
+            X, hits = integ.advance(X, target, dt, k - xk, pairs, shape)
+            metrics.contacts((xk + 1) * dt, dt, pairs[0], pairs[1], hits)
+            xk = k
+
     for k in range(steps + 1):
         t = k * dt
         control = k % k_ctl == 0
+        fr = None
         if k % k_bcn == 0:
             # without loss only the last beacon before a control period is ever
             # read, so the others are counted but not built
             nxt = -(-k // k_ctl) * k_ctl
             if not lazy_beacons or k + k_bcn > nxt:
-                s_b, d_b, _, _ = road.frenet(X[0], X[1])
-                sensing.beacon(t, s_b, d_b, X[plant.V], X[plant.A], a_t, is_leader)
+                sync(k)
+                fr = road.frenet(X[0], X[1])
+                sensing.beacon(t, fr[0], fr[1], X[plant.V], X[plant.A], a_t, is_leader)
             else:
                 sensing.beacons_sent += n
         if control:
             periods += 1
-            s_arr, d_arr, th_arr, k_arr = road.frenet(X[0], X[1])
+            sync(k)
+            s_arr, d_arr, th_arr, k_arr = fr if fr is not None else road.frenet(X[0], X[1])
             state["s"] = s_arr
             sensing.update(t, s_arr, d_arr, X[plant.V])
             sensing.scan()
@@ -386,13 +407,12 @@ def run(sc: Scenario, ctl: Controllers, *, seed: int | None = None,
             steer = lateral.compute(lat_inp)
             a_t, d_t, saturated = plant.saturate(a_cmd, steer, P)
             target = np.vstack([d_t, a_t])
-            # can any vehicle stop before the next control period? (then clamp)
-            slow = bool((X[plant.V] + X[plant.A].clip(max=0.0) * sc.control_period_s
-                         - P.brake_max * sc.control_period_s < 0.5).any())
+            pairs = metrics.near_pairs(s_arr, d_arr, X[plant.V], front, rear, width, a_max,
+                                       sc.control_period_s)
             follow_err = np.where(following & (lon_law == 2), gap - d_x, np.nan)
             metrics.record(t, sc.control_period_s, s_arr, d_arr, X[0], X[1], X[plant.PSI],
                            X[plant.V], X[plant.A], front, rear, width, sensing.laser_gap,
-                           sensing.laser_hit, saturated, follow_err)
+                           sensing.laser_hit, saturated, follow_err, collide=k == 0)
             trace.add(t, x=X[0], y=X[1], s=s_arr, d=d_arr, v=X[plant.V], a=X[plant.A],
                       a_cmd=a_cmd, gap=sensing.laser_gap, steer=X[plant.DELTA])
             trace.mode.append(list(modes))
@@ -400,8 +420,7 @@ def run(sc: Scenario, ctl: Controllers, *, seed: int | None = None,
             trace.leader.append(list(leaders))
             if progress is not None:
                 progress(t)
-        if k < steps:
-            X = integ.step(X, a_t, d_t, dt, target=target, slow=slow)
+    sync(steps)
 
     bus_stats = [b.stats() for b in advance]
     for b in advance:

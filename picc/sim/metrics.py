@@ -78,7 +78,7 @@ class Metrics:
     def record(self, t: float, dt: float, s: Array, d: Array, x: Array, y: Array, psi: Array,
                v: Array, a: Array, front: Array, rear: Array, width: Array,
                laser_gap: Array, laser_hit: NDArray[np.int64], saturated: NDArray[np.bool_],
-               follow_err: Array) -> None:
+               follow_err: Array, collide: bool = True) -> None:
         # gaps, headway, time to collision
         has = laser_hit >= 0
         if has.any():
@@ -98,8 +98,10 @@ class Metrics:
                 self.min_ttc_s = min(self.min_ttc_s, float((np.maximum(g[cl], 0.0) / closing[cl]).min()))
             if (g < self.floor_m).any():
                 self.below_floor_s += dt
-        # collisions among neighbours in road order
-        self._collide(t, s, d, x, y, psi, front, rear, width)
+        # collisions among neighbours in road order (the loop passes
+        # ``collide=False`` when it checks every plant step: :meth:`contacts`)
+        if collide:
+            self._collide(t, s, d, x, y, psi, front, rear, width)
         # comfort and saturation
         self.peak_accel = np.maximum(self.peak_accel, a)
         self.peak_brake = np.maximum(self.peak_brake, -a)
@@ -118,6 +120,50 @@ class Metrics:
             self.err_max[fe] = np.maximum(self.err_max[fe], e)
             self.err_sq[fe] += e * e
             self.err_n[fe] += 1
+
+    def near_pairs(self, s: Array, d: Array, v: Array, front: Array, rear: Array,
+                   width: Array, a_max: Array, horizon_s: float,
+                   ) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+        """The pairs that could touch within ``horizon_s`` [s]: :meth:`_collide`'s
+        neighbours in road order, with its margins widened by how far the two can
+        move towards each other meanwhile (along the road |v_i − v_j| T +
+        ½ (a_i + a_j) T², across it (v_i + v_j + (a_i + a_j) T) T, with ``a_max``
+        each car's largest acceleration or braking [m/s²]).  Every other pair
+        stays apart, so checking these after every plant step misses no contact."""
+        n = len(s)
+        if n < 2:
+            return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
+        T = horizon_s
+        order = np.argsort(s, kind="stable")
+        pairs_i, pairs_j = [], []
+        for k in range(1, PAIR_CANDIDATES + 1):
+            i = order[:-k]
+            j = order[k:]
+            a2 = a_max[i] + a_max[j]
+            lon = np.abs(v[j] - v[i]) * T + 0.5 * a2 * T * T
+            lat = (np.abs(v[i]) + np.abs(v[j]) + a2 * T) * T
+            near = ((s[j] - rear[j]) - (s[i] + front[i]) < 1.0 + lon) & \
+                (np.abs(d[j] - d[i]) < 0.5 * (width[i] + width[j]) + 0.5 + lat)
+            pairs_i.append(i[near])
+            pairs_j.append(j[near])
+        return np.concatenate(pairs_i), np.concatenate(pairs_j)
+
+    def contacts(self, t0: float, dt: float, pi: NDArray[np.int64], pj: NDArray[np.int64],
+                 hits: NDArray[np.bool_]) -> None:
+        """Contacts after each of ``len(hits)`` plant steps, the first ending at ``t0``:
+        ``hits[k, p]`` tells whether pair ``(pi[p], pj[p])`` overlapped then."""
+        if not len(pi) or not hits.any():
+            self._colliding = set()
+            return
+        for k in range(hits.shape[0]):
+            now: set[tuple[int, int]] = set()
+            for p in np.flatnonzero(hits[k]):
+                a_, b_ = int(pi[p]), int(pj[p])
+                key = (min(a_, b_), max(a_, b_))
+                now.add(key)
+                if key not in self._colliding:
+                    self.collisions.append((t0 + k * dt, key[0], key[1]))
+            self._colliding = now
 
     def _collide(self, t: float, s: Array, d: Array, x: Array, y: Array, psi: Array,
                  front: Array, rear: Array, width: Array) -> None:

@@ -96,6 +96,9 @@ class Integrator:
         self.inv_wb = 1.0 / P.wheelbase_m
         self.inv_lag = P.inv_lag
         self.lo, self.hi = P.rate_bounds
+        self.rate = np.ascontiguousarray(P.steer_rate_max, dtype=np.float64)
+        self.inv_lag = np.ascontiguousarray(self.inv_lag)
+        self._no_pairs = np.zeros(0, dtype=np.int64)
 
     def derivative(self, X: Array, target: Array) -> Array:
         """Ẋ, with ``target`` (2, N) the saturated [δ_cmd, a_cmd] held over the step."""
@@ -143,6 +146,25 @@ class Integrator:
         np.maximum(out[V], 0.0, out=out[V])
         np.maximum(out[A], np.where(moving, -np.inf, 0.0), out=out[A])
         return out
+
+
+    def advance(self, X: Array, target: Array, dt: float, k: int,
+                pairs: tuple[NDArray[np.int64], NDArray[np.int64]] | None = None,
+                shape: tuple[Array, Array, Array] | None = None,
+                ) -> tuple[Array, NDArray[np.bool_]]:
+        """``k`` steps of :meth:`step` (standstill clamp after each) in one call of
+        the compiled kernel (:func:`picc.sim.kernel.advance`); with ``pairs``
+        (indices ``pi``, ``pj``) and ``shape`` (front, rear, width [m]) it also
+        returns, per step, whether each pair's rectangles overlap after it."""
+        from picc.sim.kernel import advance
+        if pairs is None or shape is None:
+            pi = pj = self._no_pairs
+            z = self.rate
+            front = rear = width = z
+        else:
+            (pi, pj), (front, rear, width) = pairs, shape
+        return advance(np.ascontiguousarray(X), np.ascontiguousarray(target), self.inv_wb,
+                       self.inv_lag, self.rate, dt, k, pi, pj, front, rear, width)
 
 
 def rk4_step(X: Array, a_t: Array, d_t: Array, P: PlantParams, dt: float) -> Array:

@@ -79,3 +79,68 @@ def test_steering_rate_is_limited() -> None:
     X = plant.initial_state(np.zeros(1), np.zeros(1), np.array([10.0]), np.zeros(1))
     X = plant.integrate(X, np.zeros(1), np.array([0.5]), P, 0.01, 50)      # 0.5 s
     assert abs(X[plant.DELTA, 0] - car.steer_rate_max_rad_s * 0.5) < 1e-9
+
+
+def _random_fleet(seed: int, n: int = 12):
+    rng = np.random.default_rng(seed)
+    cars = [CATALOGUE[c] for c in rng.choice(["prius", "x5", "czero"], n)]
+    P = plant.PlantParams.of(cars)
+    X = np.vstack([rng.uniform(0, 300, n), rng.uniform(-5, 5, n), rng.uniform(0, 35, n),
+                   rng.uniform(-0.5, 0.5, n), rng.uniform(-0.3, 0.3, n), rng.uniform(-9, 3, n)])
+    X[plant.V, :3] = [0.0, 0.01, 0.05]          # at or near standstill, braking
+    X[plant.A, :3] = -5.0
+    return rng, P, X
+
+
+def test_compiled_kernel_matches_the_numpy_reference_on_random_states() -> None:
+    for seed in range(5):
+        rng, P, X = _random_fleet(seed)
+        integ = plant.Integrator(P)
+        n = X.shape[1]
+        a_t, d_t, _ = plant.saturate(rng.uniform(-12, 5, n), rng.uniform(-0.8, 0.8, n), P)
+        target = np.vstack([d_t, a_t])
+        for k in (1, 5, 10):
+            ref = X.copy()
+            for _ in range(k):
+                ref = integ.step(ref, a_t, d_t, 0.01, target=target)
+            got, hits = integ.advance(X, target, 0.01, k)
+            assert hits.shape == (k, 0)
+            np.testing.assert_allclose(got, ref, rtol=0, atol=1e-12)
+        assert (got[plant.V] >= 0).all() and got[plant.A, 0] >= 0.0   # clamp kept
+
+
+def test_compiled_kernel_matches_the_numpy_reference_over_a_run() -> None:
+    """60 s of commands changing every 0.1 s, as in an experiment, with braking to a stop."""
+    _, P, X0 = _random_fleet(7, 9)
+    integ = plant.Integrator(P)
+    ref, got = X0.copy(), X0.copy()
+    stopped = False
+    for c in range(600):
+        t = c * 0.1
+        a_cmd = 2.0 * np.sin(0.3 * t + np.arange(9)) - (12.0 if 20 <= t < 40 else 0.0)
+        steer = 0.02 * np.sin(0.5 * t + np.arange(9))
+        a_t, d_t, _ = plant.saturate(a_cmd, steer, P)
+        target = np.vstack([d_t, a_t])
+        for _ in range(10):
+            ref = integ.step(ref, a_t, d_t, 0.01, target=target)
+        got, _ = integ.advance(got, target, 0.01, 10)
+        stopped |= bool((ref[plant.V] == 0).all())
+    np.testing.assert_allclose(got, ref, rtol=0, atol=1e-12)
+    assert stopped                              # every car stopped: the clamp was exercised
+
+
+def test_compiled_kernel_reports_overlaps_after_every_step() -> None:
+    """Two cars closing at 20 m/s touch between two 0.1 s control periods."""
+    cars = [CATALOGUE["prius"], CATALOGUE["prius"]]
+    P = plant.PlantParams.of(cars)
+    X = plant.initial_state(np.array([0.0, 4.3 + 0.5]), np.zeros(2), np.array([30.0, 10.0]),
+                            np.zeros(2))
+    front = np.array([c.front_m for c in cars])
+    rear = np.array([c.rear_overhang_m for c in cars])
+    width = np.array([c.width_m for c in cars])
+    pairs = (np.array([0]), np.array([1]))
+    _, hits = plant.Integrator(P).advance(X, np.zeros((2, 2)), 0.01, 10, pairs,
+                                          (front, rear, width))
+    gap0 = (X[0, 1] - rear[1]) - (X[0, 0] + front[0])
+    assert abs(gap0 - 0.5) < 1e-9                   # 0.5 m apart, closing 0.2 m per step
+    assert not hits[:2, 0].any() and hits[2:, 0].all()   # touching from the third step on
