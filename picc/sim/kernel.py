@@ -123,3 +123,212 @@ def advance(X: Array, tgt: Array, inv_wb: Array, inv_lag: Array, rate: Array, dt
         for p in range(len(pi)):
             hits[step, p] = _overlap(Xc, pi[p], pj[p], front, rear, width, C)
     return Xc, hits
+
+
+# ---------------------------------------------------------------- sensors
+@numba.njit(cache=True)
+def scan(s: Array, d: Array, front: Array, rear: Array, width: Array, laser_range: float,
+         candidates: int) -> tuple[NDArray[np.int64], Array]:
+    """The forward range sensor of every vehicle (:meth:`Sensing.scan`): the first
+    of the next ``candidates`` vehicles in road order that overlaps laterally
+    and is within range; (hit index or −1, gap [m] or NaN)."""
+    n = len(s)
+    order = np.argsort(s, kind="mergesort")
+    hit = np.full(n, -1, dtype=np.int64)
+    gap = np.full(n, np.nan)
+    for q in range(n):
+        i = order[q]
+        for k in range(1, candidates + 1):
+            if q + k >= n:
+                break
+            j = order[q + k]
+            g = (s[j] - rear[j]) - (s[i] + front[i])
+            if abs(d[j] - d[i]) < 0.5 * (width[i] + width[j]) and g <= laser_range:
+                hit[i] = j
+                gap[i] = g
+                break
+    return hit, gap
+
+
+@numba.njit(cache=True)
+def targets(i_all: NDArray[np.int64], tgt: NDArray[np.int64], t: float, s: Array, front: Array,
+            rear: Array, b_s: Array, b_v: Array, b_u: Array, b_d: Array, b_t: Array,
+            radio: float, laser_hit: NDArray[np.int64], laser_gap: Array,
+            ) -> tuple[Array, Array, Array, Array]:
+    """Vectorised :meth:`Sensing.target_state` (see :func:`picc.sim.sensors.targets`)."""
+    m = len(tgt)
+    gap = np.full(m, np.nan)
+    vt = np.full(m, np.nan)
+    at = np.full(m, np.nan)
+    dt_ = np.full(m, np.nan)
+    for q in range(m):
+        j = tgt[q]
+        if j < 0:
+            continue
+        i = i_all[q]
+        laser = laser_hit[i] == j
+        heard = j != i and np.isfinite(b_t[j]) and abs(b_s[j] - s[i]) <= radio
+        if laser:
+            gap[q] = laser_gap[i]
+        elif heard:
+            s_j = b_s[j] + b_v[j] * (t - b_t[j])
+            gap[q] = (s_j - rear[j]) - (s[i] + front[i])
+        if laser or heard:
+            vt[q] = b_v[j]
+            at[q] = b_u[j]
+            dt_[q] = b_d[j]
+    return gap, vt, at, dt_
+
+
+# ------------------------------------------------------------------- laws
+@numba.njit(cache=True)
+def pid(idx: NDArray[np.int64], gap: Array, d_x: Array, vt: Array, v: Array, at: Array,
+        integral: Array, dt: float, kp: float, ki: float, kd: float, i_band: float,
+        i_max: float, lo_c: float, hi_c: float, ttc_e: float) -> Array:
+    """:class:`picc.sim.laws.pid.PID`'s law; updates ``integral`` in place."""
+    m = len(idx)
+    u = np.zeros(m)
+    for q in range(m):
+        i = idx[q]
+        e = gap[i] - d_x[i]
+        valid = np.isfinite(e)
+        de = vt[i] - v[i]
+        if not valid:
+            e = 0.0
+            de = 0.0
+        if abs(e) < i_band:
+            integral[q] = min(max(integral[q] + e * dt, -i_max), i_max)
+        if not valid:
+            continue
+        ff = at[i] if np.isfinite(at[i]) else 0.0
+        fb = kp * e + ki * integral[q] + kd * de
+        ttc = gap[i] / max(-de, 1e-6) if de < 0 else np.inf
+        lo = -np.inf if (ttc < ttc_e or gap[i] < 0.5 * d_x[i]) else lo_c
+        u[q] = ff + min(max(fb, lo), hi_c)
+    return u
+
+
+@numba.njit(cache=True)
+def cruise(idx: NDArray[np.int64], t: float, v: Array, ahead_gap: Array, ahead_v: Array,
+           kind: NDArray[np.int64], prof: Array, kp: float, clamp: float, acc_t: float,
+           acc_lambda: float) -> Array:
+    """:class:`picc.sim.laws.cruise.Cruise`'s law; ``prof`` rows per vehicle:
+    speed, t0, decel, to, amp, freq (``kind`` 0 constant, 1 brake, 2 sine)."""
+    m = len(idx)
+    u = np.empty(m)
+    for q in range(m):
+        i = idx[q]
+        vr = prof[q, 0]
+        ar = 0.0
+        t0 = prof[q, 1]
+        if kind[q] == 1 and t >= t0:
+            vb = prof[q, 0] - prof[q, 2] * (t - t0)
+            if vb > prof[q, 3]:
+                vr, ar = vb, -prof[q, 2]
+            else:
+                vr, ar = prof[q, 3], 0.0
+        elif kind[q] == 2 and t >= t0:
+            w = 2 * np.pi * prof[q, 5]
+            ph = w * (t - t0)
+            vr = prof[q, 0] + prof[q, 4] * math.sin(ph)
+            ar = prof[q, 4] * w * math.cos(ph)
+        if ar != 0.0:
+            uq = ar
+        else:
+            uq = min(max(kp * (vr - v[i]), -clamp), clamp)
+        g = ahead_gap[i]
+        if np.isfinite(g):
+            acc = -((v[i] - ahead_v[i]) + acc_lambda * (-g + acc_t * v[i] + 2.0)) / acc_t
+            uq = min(uq, acc)
+        u[q] = uq
+    return u
+
+
+@numba.njit(cache=True)
+def lane(idx: NDArray[np.int64], v: Array, d: Array, d_ref: Array, heading_err: Array,
+         curv: Array, wheelbase: Array, kd: float, kpsi: float, v_lat_max: float,
+         v_min: float) -> Array:
+    """:class:`picc.sim.laws.lateral.LaneFollow`'s law."""
+    m = len(idx)
+    out = np.empty(m)
+    for q in range(m):
+        i = idx[q]
+        vv = max(v[i], v_min)
+        d_dot = min(max(-kd * (d[i] - d_ref[i]), -v_lat_max), v_lat_max)
+        psi_des = math.asin(min(max(d_dot / vv, -0.5), 0.5))
+        r = vv * curv[i] + kpsi * (psi_des - heading_err[i])
+        out[q] = math.atan(wheelbase[i] * r / vv)
+    return out
+
+
+# ---------------------------------------------------------------- metrics
+@numba.njit(cache=True)
+def near_pairs(s: Array, d: Array, v: Array, front: Array, rear: Array, width: Array,
+               a_max: Array, T: float, candidates: int,
+               ) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+    """:meth:`picc.sim.metrics.Metrics.near_pairs` (same pairs, same order)."""
+    n = len(s)
+    order = np.argsort(s, kind="mergesort")
+    pi = np.empty(max(n * candidates, 1), dtype=np.int64)
+    pj = np.empty(max(n * candidates, 1), dtype=np.int64)
+    m = 0
+    for k in range(1, candidates + 1):
+        for q in range(n - k):
+            i = order[q]
+            j = order[q + k]
+            a2 = a_max[i] + a_max[j]
+            lon = abs(v[j] - v[i]) * T + 0.5 * a2 * T * T
+            lat = (abs(v[i]) + abs(v[j]) + a2 * T) * T
+            if (s[j] - rear[j]) - (s[i] + front[i]) < 1.0 + lon and \
+                    abs(d[j] - d[i]) < 0.5 * (width[i] + width[j]) + 0.5 + lat:
+                pi[m] = i
+                pj[m] = j
+                m += 1
+    return pi[:m], pj[:m]
+
+
+@numba.njit(cache=True)
+def record(dt: float, v: Array, a: Array, laser_gap: Array, laser_hit: NDArray[np.int64],
+           saturated: NDArray[np.bool_], follow_err: Array, floor: float, first: bool,
+           veh_min_gap: Array, peak_accel: Array, peak_brake: Array, peak_jerk: Array,
+           sat_time: Array, err_max: Array, err_sq: Array, err_n: Array, a_prev: Array,
+           v_prev: Array) -> tuple[float, int, float, float, bool]:
+    """The per-period part of :meth:`picc.sim.metrics.Metrics.record`, in place;
+    returns (least gap now, its vehicle or −1, least headway, least TTC, any gap
+    under the floor)."""
+    n = len(v)
+    g_min = np.inf
+    g_at = -1
+    hw = np.inf
+    ttc = np.inf
+    below = False
+    for i in range(n):
+        j = laser_hit[i]
+        if j >= 0:
+            g = laser_gap[i]
+            if g < g_min:
+                g_min = g
+                g_at = i
+            veh_min_gap[i] = min(veh_min_gap[i], g)
+            if v[i] > 0.5:
+                hw = min(hw, g / v[i])
+            closing = v[i] - v[j]
+            if closing > 1e-3:
+                ttc = min(ttc, max(g, 0.0) / closing)
+            if g < floor:
+                below = True
+        peak_accel[i] = max(peak_accel[i], a[i])
+        peak_brake[i] = max(peak_brake[i], -a[i])
+        if not first and v[i] > 0.5 and v_prev[i] > 0.5:
+            peak_jerk[i] = max(peak_jerk[i], abs(a[i] - a_prev[i]) / dt)
+        a_prev[i] = a[i]
+        v_prev[i] = v[i]
+        if saturated[i]:
+            sat_time[i] += dt
+        e = follow_err[i]
+        if np.isfinite(e):
+            e = abs(e)
+            err_max[i] = max(err_max[i], e)
+            err_sq[i] += e * e
+            err_n[i] += 1
+    return g_min, g_at, hw, ttc, below

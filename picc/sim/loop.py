@@ -245,11 +245,12 @@ def run(sc: Scenario, ctl: Controllers, *, seed: int | None = None,
     def bound(axis: str, impl: str) -> NDArray[np.int64]:
         return np.array([i for i, v in enumerate(vs) if v.laws[axis] == impl], dtype=np.int64)
     k_ctl = max(1, round(sc.control_period_s / sc.plant_dt_s))
+    k_law = max(1, round(sc.law_period_s / sc.plant_dt_s))
     k_mpc = max(1, round(sc.mpc_period_s / sc.plant_dt_s))
     k_bcn = max(1, round(sc.beacon_period_s / sc.plant_dt_s))
     cruise_idx = bound("g_x", "cruise")
     cruise = Cruise(cruise_idx, [vs[i].profile for i in cruise_idx])
-    pid = PID(bound("f_x", "pid"), sc.control_period_s)
+    pid = PID(bound("f_x", "pid"), sc.law_period_s)
     mpc_idx = bound("f_x", "mpc")
     mpc = MPC(mpc_idx, P.accel_lag_s[mpc_idx], P.accel_max[mpc_idx], P.brake_max[mpc_idx],
               dt=sc.mpc_period_s)
@@ -308,7 +309,7 @@ def run(sc: Scenario, ctl: Controllers, *, seed: int | None = None,
     shape = (front, rear, width)
     a_max = np.maximum(P.accel_max, P.brake_max)
     pairs = metrics.near_pairs(s_arr, d_arr, X[plant.V], front, rear, width, a_max,
-                               sc.control_period_s)
+                               sc.law_period_s)
 
     def sync(k: int) -> None:
         nonlocal X, xk
@@ -319,25 +320,27 @@ def run(sc: Scenario, ctl: Controllers, *, seed: int | None = None,
 
     for k in range(steps + 1):
         t = k * dt
-        control = k % k_ctl == 0
+        law = k % k_law == 0
+        control = law and k % k_ctl == 0
         fr = None
         if k % k_bcn == 0:
-            # without loss only the last beacon before a control period is ever
+            # without loss only the last beacon before a law period is ever
             # read, so the others are counted but not built
-            nxt = -(-k // k_ctl) * k_ctl
+            nxt = -(-k // k_law) * k_law
             if not lazy_beacons or k + k_bcn > nxt:
                 sync(k)
                 fr = road.frenet(X[0], X[1])
                 sensing.beacon(t, fr[0], fr[1], X[plant.V], X[plant.A], a_t, is_leader)
             else:
                 sensing.beacons_sent += n
-        if control:
-            periods += 1
+        if law:
             sync(k)
             s_arr, d_arr, th_arr, k_arr = fr if fr is not None else road.frenet(X[0], X[1])
             state["s"] = s_arr
             sensing.update(t, s_arr, d_arr, X[plant.V])
             sensing.scan()
+        if control:
+            periods += 1
             for i in range(n):
                 out: StepOutput = controllers[i].step(t, observations[i])
                 _apply(i, out, lon_law, lat_law, lon_tgt, lat_tgt, law_names, sensing)
@@ -373,7 +376,7 @@ def run(sc: Scenario, ctl: Controllers, *, seed: int | None = None,
                     jr.peak_gap_m = max(jr.peak_gap_m, float(space))
             for bus in advance:
                 bus.advance(t + sc.control_period_s)
-
+        if law:
             # ---- laws, on what the sensors report
             both = np.concatenate([np.where(lon_law == 2, lon_tgt, -1),
                                    np.where(lat_law == 2, lat_tgt, -1)])
@@ -408,11 +411,12 @@ def run(sc: Scenario, ctl: Controllers, *, seed: int | None = None,
             a_t, d_t, saturated = plant.saturate(a_cmd, steer, P)
             target = np.vstack([d_t, a_t])
             pairs = metrics.near_pairs(s_arr, d_arr, X[plant.V], front, rear, width, a_max,
-                                       sc.control_period_s)
+                                       sc.law_period_s)
             follow_err = np.where(following & (lon_law == 2), gap - d_x, np.nan)
-            metrics.record(t, sc.control_period_s, s_arr, d_arr, X[0], X[1], X[plant.PSI],
+            metrics.record(t, sc.law_period_s, s_arr, d_arr, X[0], X[1], X[plant.PSI],
                            X[plant.V], X[plant.A], front, rear, width, sensing.laser_gap,
                            sensing.laser_hit, saturated, follow_err, collide=k == 0)
+        if control:
             trace.add(t, x=X[0], y=X[1], s=s_arr, d=d_arr, v=X[plant.V], a=X[plant.A],
                       a_cmd=a_cmd, gap=sensing.laser_gap, steer=X[plant.DELTA])
             trace.mode.append(list(modes))

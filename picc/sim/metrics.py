@@ -20,6 +20,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
+from picc.sim import kernel
+
 Array = NDArray[np.float64]
 PAIR_CANDIDATES = 3
 
@@ -72,54 +74,32 @@ class Metrics:
         self.err_max = np.zeros(n)
         self.err_sq = np.zeros(n)
         self.err_n = np.zeros(n)
-        self._a_prev: Array | None = None
+        self._first = True
+        self._a_prev = np.zeros(n)
         self._v_prev = np.zeros(n)
 
     def record(self, t: float, dt: float, s: Array, d: Array, x: Array, y: Array, psi: Array,
                v: Array, a: Array, front: Array, rear: Array, width: Array,
                laser_gap: Array, laser_hit: NDArray[np.int64], saturated: NDArray[np.bool_],
                follow_err: Array, collide: bool = True) -> None:
-        # gaps, headway, time to collision
-        has = laser_hit >= 0
-        if has.any():
-            g = laser_gap[has]
-            k = int(np.argmin(g))
-            if g[k] < self.min_gap_m:
-                self.min_gap_m = float(g[k])
-                self.min_gap_at = (t, int(np.flatnonzero(has)[k]))
-            np.minimum.at(self.veh_min_gap, np.flatnonzero(has), g)
-            vv = v[has]
-            moving = vv > 0.5
-            if moving.any():
-                self.min_headway_s = min(self.min_headway_s, float((g[moving] / vv[moving]).min()))
-            closing = vv - v[laser_hit[has]]
-            cl = closing > 1e-3
-            if cl.any():
-                self.min_ttc_s = min(self.min_ttc_s, float((np.maximum(g[cl], 0.0) / closing[cl]).min()))
-            if (g < self.floor_m).any():
-                self.below_floor_s += dt
+        # gaps, headway, time to collision, comfort, saturation, spacing errors
+        # (compiled: picc.sim.kernel.record)
+        g_min, g_at, hw, ttc, below = kernel.record(
+            dt, v, a, laser_gap, laser_hit, saturated, follow_err, self.floor_m, self._first,
+            self.veh_min_gap, self.peak_accel, self.peak_brake, self.peak_jerk, self.sat_time,
+            self.err_max, self.err_sq, self.err_n, self._a_prev, self._v_prev)
+        self._first = False
+        if g_min < self.min_gap_m:
+            self.min_gap_m = float(g_min)
+            self.min_gap_at = (t, int(g_at))
+        self.min_headway_s = min(self.min_headway_s, hw)
+        self.min_ttc_s = min(self.min_ttc_s, ttc)
+        if below:
+            self.below_floor_s += dt
         # collisions among neighbours in road order (the loop passes
         # ``collide=False`` when it checks every plant step: :meth:`contacts`)
         if collide:
             self._collide(t, s, d, x, y, psi, front, rear, width)
-        # comfort and saturation
-        self.peak_accel = np.maximum(self.peak_accel, a)
-        self.peak_brake = np.maximum(self.peak_brake, -a)
-        if self._a_prev is not None:
-            # at standstill the actuator lets go of the brake at once: not a jerk
-            moving = (v > 0.5) & (self._v_prev > 0.5)
-            jerk = np.where(moving, np.abs(a - self._a_prev) / dt, 0.0)
-            self.peak_jerk = np.maximum(self.peak_jerk, jerk)
-        self._a_prev = a.copy()
-        self._v_prev = v.copy()
-        self.sat_time += dt * saturated
-        # spacing errors while following
-        fe = np.isfinite(follow_err)
-        if fe.any():
-            e = np.abs(follow_err[fe])
-            self.err_max[fe] = np.maximum(self.err_max[fe], e)
-            self.err_sq[fe] += e * e
-            self.err_n[fe] += 1
 
     def near_pairs(self, s: Array, d: Array, v: Array, front: Array, rear: Array,
                    width: Array, a_max: Array, horizon_s: float,
@@ -130,23 +110,10 @@ class Metrics:
         ½ (a_i + a_j) T², across it (v_i + v_j + (a_i + a_j) T) T, with ``a_max``
         each car's largest acceleration or braking [m/s²]).  Every other pair
         stays apart, so checking these after every plant step misses no contact."""
-        n = len(s)
-        if n < 2:
+        if len(s) < 2:
             return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
-        T = horizon_s
-        order = np.argsort(s, kind="stable")
-        pairs_i, pairs_j = [], []
-        for k in range(1, PAIR_CANDIDATES + 1):
-            i = order[:-k]
-            j = order[k:]
-            a2 = a_max[i] + a_max[j]
-            lon = np.abs(v[j] - v[i]) * T + 0.5 * a2 * T * T
-            lat = (np.abs(v[i]) + np.abs(v[j]) + a2 * T) * T
-            near = ((s[j] - rear[j]) - (s[i] + front[i]) < 1.0 + lon) & \
-                (np.abs(d[j] - d[i]) < 0.5 * (width[i] + width[j]) + 0.5 + lat)
-            pairs_i.append(i[near])
-            pairs_j.append(j[near])
-        return np.concatenate(pairs_i), np.concatenate(pairs_j)
+        return kernel.near_pairs(s, d, v, front, rear, width, a_max, horizon_s,
+                                 PAIR_CANDIDATES)
 
     def contacts(self, t0: float, dt: float, pi: NDArray[np.int64], pj: NDArray[np.int64],
                  hits: NDArray[np.bool_]) -> None:

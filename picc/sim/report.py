@@ -107,6 +107,7 @@ def summary(r: Result) -> dict[str, Any]:
         "real_time_factor": _f(r.sim_time_s / r.wall_time_s if r.wall_time_s > 0 else None, 1),
         "vehicles": len(sc.vehicles),
         "timing": {"plant_dt_s": sc.plant_dt_s, "control_period_s": sc.control_period_s,
+                   "law_period_s": sc.law_period_s,
                    "mpc_period_s": sc.mpc_period_s, "beacon_period_s": sc.beacon_period_s},
         "joins": {"requested": len(joins), "completed": completed, "aborted": aborted,
                   "unfinished": len(joins) - completed - aborted},

@@ -63,7 +63,7 @@ class Scenario:
     road: Road
     vehicles: list[VehicleSpec]
     plant_dt_s: float = 0.01
-    control_period_s: float = 0.05
+    control_period_s: float = 0.1
     mpc_period_s: float = 0.1
     radio_range_m: float = 300.0
     beacon_period_s: float = 0.01
@@ -73,6 +73,7 @@ class Scenario:
     faults: list[dict[str, Any]] = field(default_factory=list)
     floor_m: float = 2.0
     transport: str = "can"
+    law_period_s: float = 0.05
 
     def by_name(self) -> dict[str, int]:
         return {v.name: i for i, v in enumerate(self.vehicles)}
@@ -249,17 +250,27 @@ def load_scenario(path: str, diags: Diagnostics, sources: SourceMap,
     road = Road(lanes, lane_w, tuple(sections)) if math.isfinite(lane_w) else Road()
 
     tm = c.sub(data, "timing", ())
-    c.table(tm, ("timing",), ("plant_dt_s", "control_period_s", "mpc_period_s"))
+    c.table(tm, ("timing",), ("plant_dt_s", "control_period_s", "law_period_s",
+                              "mpc_period_s"))
     plant_dt = c.num(tm, "plant_dt_s", ("timing",), 0.01, lo=0, strict_lo=True, unit="s")
     periods = {}
-    for key, default in (("control_period_s", 0.05), ("mpc_period_s", 0.1)):
+    whole = True
+    for key, default in (("control_period_s", 0.1), ("law_period_s", 0.05),
+                         ("mpc_period_s", 0.1)):
         p = c.num(tm, key, ("timing",), default, lo=0, strict_lo=True, unit="s")
         if math.isfinite(p) and math.isfinite(plant_dt) and p > 0 and plant_dt > 0:
             ratio = p / plant_dt
             if abs(ratio - round(ratio)) > 1e-6 or round(ratio) < 1:
+                whole = False
                 c.err("S0003", ("timing", key), f"`timing.{key}` ({p:g} s) must be a whole "
                       f"multiple of `timing.plant_dt_s` ({plant_dt:g} s)")
         periods[key] = p
+    law_p, ctl_p = periods["law_period_s"], periods["control_period_s"]
+    if whole and all(math.isfinite(x) and x > 0 for x in (law_p, ctl_p, plant_dt)):
+        ratio = ctl_p / law_p
+        if abs(ratio - round(ratio)) > 1e-6 or round(ratio) < 1:
+            c.err("S0003", ("timing", "control_period_s"), f"`timing.control_period_s` "
+                  f"({ctl_p:g} s) must be a whole multiple of `timing.law_period_s` ({law_p:g} s)")
     ra = c.sub(data, "radio", ())
     c.table(ra, ("radio",), ("range_m", "beacon_period_s", "beacon_loss"))
     radio = c.num(ra, "range_m", ("radio",), 300.0, lo=0, strict_lo=True, unit="m")
@@ -325,7 +336,8 @@ def load_scenario(path: str, diags: Diagnostics, sources: SourceMap,
         return None
     return Scenario(path, name, spec_path, duration, seed, road, _addressed(vehicles),
                     plant_dt, periods["control_period_s"], periods["mpc_period_s"], radio,
-                    beacon_p, beacon_loss, laser, bitrate, list(faults), floor, transport)
+                    beacon_p, beacon_loss, laser, bitrate, list(faults), floor, transport,
+                    periods["law_period_s"])
 
 
 def _cars(c: _Checker, table: dict[str, Any]) -> dict[str, Car]:

@@ -29,11 +29,11 @@ import numpy as np
 from numpy.typing import NDArray
 
 from picc.runtime.values import Vid
+from picc.sim import kernel
 from picc.sim.road import Road
 
 Array = NDArray[np.float64]
 LASER_CANDIDATES = 4
-_STEPS = np.arange(1, LASER_CANDIDATES + 1)
 NAN = float("nan")
 
 
@@ -101,22 +101,11 @@ class Sensing:
 
     def scan(self) -> None:
         """The forward range sensor of every vehicle (the next
-        :data:`LASER_CANDIDATES` vehicles in road order, all at once)."""
-        s, d = self.s, self.d
-        n = len(s)
-        order = np.argsort(s, kind="stable")
-        rank = np.empty(n, dtype=np.int64)
-        rank[order] = np.arange(n)
-        r = rank[None, :] + _STEPS[:, None]                       # (K, N)
-        j = order[np.minimum(r, n - 1)]
-        g = (s[j] - self.rear[j]) - (s + self.front)
-        hit = (r < n) & (np.abs(d[j] - d) < 0.5 * (self.width + self.width[j])) \
-            & (g <= self.laser_range)
-        first = hit.argmax(axis=0)
-        cols = np.arange(n)
-        seen = hit[first, cols]
-        self.laser_hit = np.where(seen, j[first, cols], -1)
-        self.laser_gap = np.where(seen, g[first, cols], np.nan)
+        :data:`LASER_CANDIDATES` vehicles in road order, all at once; compiled:
+        :func:`picc.sim.kernel.scan`)."""
+        self.laser_hit, self.laser_gap = kernel.scan(
+            self.s, self.d, self.front, self.rear, self.width, self.laser_range,
+            LASER_CANDIDATES)
 
     # ------------------------------------------------------------- reading
     def lookup(self, i: int, vid: object) -> int:
@@ -179,25 +168,5 @@ class VehicleObservations:
 def targets(sen: Sensing, i_all: NDArray[np.int64], tgt: NDArray[np.int64]) -> tuple[Array, Array, Array, Array]:
     """Vectorised :meth:`Sensing.target_state` for vehicles ``i_all`` towards ``tgt``
     (−1: none): (gap, speed, accel, d) arrays, NaN where not sensed."""
-    n = len(tgt)
-    gap = np.full(n, np.nan)
-    vt = np.full(n, np.nan)
-    at = np.full(n, np.nan)
-    dt_ = np.full(n, np.nan)
-    has = tgt >= 0
-    if not has.any():
-        return gap, vt, at, dt_
-    i = i_all[has]
-    j = tgt[has]
-    heard = (j != i) & np.isfinite(sen.b_t[j]) & (np.abs(sen.b_s[j] - sen.s[i]) <= sen.radio)
-    age = sen.t - sen.b_t[j]
-    s_j = sen.b_s[j] + sen.b_v[j] * age
-    g = (s_j - sen.rear[j]) - (sen.s[i] + sen.front[i])
-    laser = sen.laser_hit[i] == j
-    g = np.where(laser, sen.laser_gap[i], np.where(heard, g, np.nan))
-    ok = laser | heard
-    gap[has] = g
-    vt[has] = np.where(ok, sen.b_v[j], np.nan)
-    at[has] = np.where(ok, sen.b_u[j], np.nan)
-    dt_[has] = np.where(ok, sen.b_d[j], np.nan)
-    return gap, vt, at, dt_
+    return kernel.targets(i_all, tgt, sen.t, sen.s, sen.front, sen.rear, sen.b_s, sen.b_v,
+                          sen.b_u, sen.b_d, sen.b_t, sen.radio, sen.laser_hit, sen.laser_gap)

@@ -34,7 +34,9 @@ def test_out_dir_files(tmp_path, capsys) -> None:
         assert (out / name).stat().st_size > 0, name
     rows = (out / "trace.csv").read_text().splitlines()
     assert rows[0].startswith("time_s,vehicle,role,mode,leader,x_m")
-    assert len(rows) == 1 + 9 * 61                     # every control period, every vehicle
+    period = json.loads((out / "summary.json").read_text())["timing"]["control_period_s"]
+    assert period == 0.1                               # the default (docs/simulator.md, "Time")
+    assert len(rows) == 1 + 9 * (round(3 / period) + 1)   # every control period, every vehicle
     log = (out / "can.log").read_text().splitlines()
     assert log and log[0].startswith("(") and " v2v0 " in log[0] and "#" in log[0]
     assert (out / "gap_speed.png").read_bytes()[:4] == b"\x89PNG"

@@ -152,6 +152,7 @@ def test_spec_with_errors_S0006(tmp_path) -> None:
 
 @pytest.mark.parametrize("snippet, code", [
     ("[timing]\ncontrol_period_s = 0.015\n", "S0003"),
+    ("[timing]\ncontrol_period_s = 0.07\n", "S0003"),      # not a multiple of law_period_s
     ("[can]\nfaults = [{ kind = \"gremlins\", probability = 0.1 }]\n", "S0003"),
     ("[radio]\nbeacon_loss = 1.5\n", "S0003"),
 ])

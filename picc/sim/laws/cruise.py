@@ -21,6 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from picc.sim import kernel
 from picc.sim.laws.base import Array, Index, LongInputs
 
 K_P = 1.0            # [1/s]
@@ -63,23 +64,18 @@ class Cruise:
     def __init__(self, idx: Index, profiles: Sequence[Profile]) -> None:
         self.idx = idx
         self.profiles = list(profiles)
+        codes = {"constant": 0, "brake": 1, "sine": 2}
+        self.kinds = np.array([codes.get(p.kind, 0) for p in self.profiles], dtype=np.int64)
+        self.table = np.array([[p.speed_m_s, p.t0_s, p.decel_m_s2, p.to_m_s, p.amp_m_s,
+                                p.freq_hz] for p in self.profiles], dtype=np.float64
+                              ).reshape(len(self.profiles), 6)
 
     def compute(self, inp: LongInputs) -> Array:
-        vr = np.empty(len(self.idx))
-        ar = np.empty(len(self.idx))
-        for j, p in enumerate(self.profiles):
-            vr[j], ar[j] = p.at(inp.t)
         # while a profile brakes or accelerates, its own acceleration is the
-        # command (Plexe's braking manoeuvre: the leader decelerates at 8 m/s²)
-        v = inp.v[self.idx]
-        fb = np.clip(K_P * (vr - v), -CLAMP, CLAMP)
-        u = np.where(ar != 0.0, ar, fb)
-        if inp.ahead_gap is not None and inp.ahead_v is not None:
-            g = inp.ahead_gap[self.idx]
-            seen = np.isfinite(g)
-            if seen.any():
-                vp = np.where(seen, inp.ahead_v[self.idx], v)
-                acc = -((v - vp) + ACC_LAMBDA * (-np.where(seen, g, 0.0) + ACC_T_S * v + 2.0)) \
-                    / ACC_T_S
-                u = np.where(seen, np.minimum(u, acc), u)
-        return u
+        # command (Plexe's braking manoeuvre: the leader decelerates at 8 m/s²);
+        # the law itself is compiled: picc.sim.kernel.cruise
+        n = len(inp.v)
+        g = inp.ahead_gap if inp.ahead_gap is not None else np.full(n, np.nan)
+        va = inp.ahead_v if inp.ahead_v is not None else np.full(n, np.nan)
+        return kernel.cruise(self.idx, inp.t, inp.v, g, va, self.kinds, self.table, K_P,
+                             CLAMP, ACC_T_S, ACC_LAMBDA)

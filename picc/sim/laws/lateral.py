@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from picc.sim import kernel
 from picc.sim.laws.base import Array, Index, LatInputs
 
 K_D = 0.6
@@ -32,9 +33,5 @@ class LaneFollow:
         self.idx = idx
 
     def compute(self, inp: LatInputs) -> Array:
-        i = self.idx
-        v = np.maximum(inp.v[i], V_MIN)
-        d_dot = np.clip(-K_D * (inp.d[i] - inp.d_ref[i]), -V_LAT_MAX, V_LAT_MAX)
-        psi_des = np.arcsin(np.clip(d_dot / v, -0.5, 0.5))
-        r = v * inp.road_curv[i] + K_PSI * (psi_des - inp.heading_err[i])
-        return np.arctan(inp.wheelbase[i] * r / v)
+        return kernel.lane(self.idx, inp.v, inp.d, inp.d_ref, inp.heading_err, inp.road_curv,
+                           inp.wheelbase, K_D, K_PSI, V_LAT_MAX, V_MIN)

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from picc.sim import kernel
 from picc.sim.laws.base import Array, Index, LongInputs
 
 K_P, K_I, K_D = 0.2, 0.01, 0.8
@@ -44,19 +45,6 @@ class PID:
         self.integral[which.astype(bool)] = 0.0
 
     def compute(self, inp: LongInputs) -> Array:
-        i = self.idx
-        e = inp.gap[i] - inp.d_x[i]
-        de = inp.v_target[i] - inp.v[i]
-        valid = np.isfinite(e)
-        e = np.where(valid, e, 0.0)
-        de = np.where(valid, de, 0.0)
-        near = np.abs(e) < I_BAND_M
-        self.integral = np.where(near, np.clip(self.integral + e * self.dt, -I_MAX, I_MAX),
-                                 self.integral)
-        ff = np.where(valid & np.isfinite(inp.a_target[i]), inp.a_target[i], 0.0)
-        fb = K_P * e + K_I * self.integral + K_D * de
-        closing = np.maximum(-de, 1e-6)
-        ttc = np.where(de < 0, inp.gap[i] / closing, np.inf)
-        emergency = valid & ((ttc < TTC_EMERGENCY_S) | (inp.gap[i] < 0.5 * inp.d_x[i]))
-        lo = np.where(emergency, -np.inf, COMFORT[0])
-        return np.where(valid, ff + np.clip(fb, lo, COMFORT[1]), 0.0)
+        return kernel.pid(self.idx, inp.gap, inp.d_x, inp.v_target, inp.v, inp.a_target,
+                          self.integral, self.dt, K_P, K_I, K_D, I_BAND_M, I_MAX,
+                          COMFORT[0], COMFORT[1], TTC_EMERGENCY_S)
