@@ -113,7 +113,7 @@ def main() -> None:
             except subprocess.TimeoutExpired:
                 print(f"{k:>2} {'spin':<16} {'timeout':>10}")
                 continue
-        done = r.errors >= 0 and r.kind != "out of memory"
+        done = r.errors >= 0 and r.kind not in ("out of memory", "depth limit")
         verdict = ("no errors" if r.errors == 0 else f"{r.errors} error(s): {r.kind}") if done \
             else (r.kind or "did not finish")
         rate = r.states / max(r.pan_s, 1e-9)

@@ -60,8 +60,10 @@ def run_spin(model: str, workdir: str, *, timeout: float = 600.0, optimise: bool
     hit = re.search(r"pan:\d+: (assertion violated|invalid end state|out of memory)", out)
     if hit:
         kind = {"assertion violated": "assertion"}.get(hit.group(1), hit.group(1))
-    elif "out of memory" in out:
+    elif "out of memory" in out or "reached -DMEMLIM bound" in out:
         kind = "out of memory"
+    elif "max search depth too small" in out:
+        kind = "depth limit"
     ms = re.search(r"(\d+) states, stored", out)
     mt = re.search(r"(\d+) transitions", out)
     return SpinResult(errors, kind, int(ms.group(1)) if ms else 0, int(mt.group(1)) if mt else 0,
