@@ -332,3 +332,108 @@ def record(dt: float, v: Array, a: Array, laser_gap: Array, laser_hit: NDArray[n
             err_sq[i] += e * e
             err_n[i] += 1
     return g_min, g_at, hw, ttc, below
+
+
+# ------------------------------------------------------------ loop glue
+@numba.njit(cache=True)
+def law_inputs(lon_law: NDArray[np.int64], lon_tgt: NDArray[np.int64],
+               lat_law: NDArray[np.int64], lat_tgt: NDArray[np.int64], t: float, s: Array,
+               d: Array, psi: Array, road_heading: Array, v: Array, front: Array, rear: Array,
+               b_s: Array, b_v: Array, b_u: Array, b_d: Array, b_t: Array, radio: float,
+               laser_hit: NDArray[np.int64], laser_gap: Array, lane_w: float, lanes: int,
+               ) -> tuple[Array, Array, Array, Array, Array, Array]:
+    """What the laws read, for every vehicle: the gap keeper's target (gap, speed,
+    acceleration: :func:`targets` towards the f_x target), the speed of the
+    vehicle the laser sees, and for the lateral law the lane centre to keep or
+    reach (f_y: the target's lane, else the own) and the heading error to the
+    road, wrapped to [−π, π).  Returns (gap, v_t, a_t, ahead_v, d_ref, head_err)."""
+    n = len(s)
+    idx = np.arange(n)
+    lon = np.where(lon_law == 2, lon_tgt, -1)
+    lat = np.where(lat_law == 2, lat_tgt, -1)
+    gap, vt, at, _ = targets(idx, lon, t, s, front, rear, b_s, b_v, b_u, b_d, b_t, radio,
+                             laser_hit, laser_gap)
+    _, _, _, d_t = targets(idx, lat, t, s, front, rear, b_s, b_v, b_u, b_d, b_t, radio,
+                           laser_hit, laser_gap)
+    ahead_v = np.full(n, np.nan)
+    d_ref = np.empty(n)
+    head_err = np.empty(n)
+    for i in range(n):
+        if laser_hit[i] >= 0:
+            ahead_v[i] = v[laser_hit[i]]
+        dd = d_t[i] if np.isfinite(d_t[i]) else d[i]
+        lane = min(max(np.rint(dd / lane_w), 0.0), lanes - 1.0)
+        d_ref[i] = lane * lane_w
+        head_err[i] = ((psi[i] - road_heading[i] + np.pi) % (2 * np.pi)) - np.pi
+    return gap, vt, at, ahead_v, d_ref, head_err
+
+
+@numba.njit(cache=True)
+def command(a_cmd: Array, steer: Array, accel_max: Array, brake_max: Array,
+            steer_max: Array) -> tuple[Array, NDArray[np.bool_]]:
+    """:func:`picc.sim.plant.saturate` stacked as the plant's held target
+    [δ_cmd, a_cmd] (2, N), and which vehicles hit a longitudinal limit."""
+    n = len(a_cmd)
+    tgt = np.empty((2, n))
+    sat = np.zeros(n, dtype=np.bool_)
+    for i in range(n):
+        a = min(max(a_cmd[i], -brake_max[i]), accel_max[i])
+        sat[i] = a != a_cmd[i]
+        tgt[1, i] = a
+        tgt[0, i] = min(max(steer[i], -steer_max[i]), steer_max[i])
+    return tgt, sat
+
+
+# -------------------------------------------------------------------- MPC
+@numba.njit(cache=True)
+def mpc_terms(idx: NDArray[np.int64], gap: Array, d_x: Array, vt: Array, v: Array, at: Array,
+              a: Array, u_prev: Array, Phi: Array, GeT: Array, GvT: Array, PsiE: Array,
+              PsiV: Array, l0: Array, u0: Array, first_jerk: NDArray[np.int64], k_e: float,
+              dv_max: float, e_scale: float, w_levels: int, r_jerk: float,
+              ) -> tuple[Array, Array, Array, Array, Array, Array, NDArray[np.bool_]]:
+    """The QP's varying terms for :class:`picc.sim.laws.mpc.MPC` (same maths as
+    its docstring): (q (m·n), q_e, q_v, r, l, u, valid)."""
+    m = len(idx)
+    n = PsiE.shape[1]
+    q = np.empty(m * n)
+    qe = np.empty(m)
+    qv = np.empty(m)
+    r = np.empty(m)
+    valid = np.empty(m, dtype=np.bool_)
+    ce = np.empty(n)
+    cv = np.empty(n)
+    for j in range(m):
+        i = idx[j]
+        e0 = gap[i] - d_x[i]
+        ok = np.isfinite(e0)
+        valid[j] = ok
+        if not ok:
+            e0 = 0.0
+        dv0 = vt[i] - v[i] if ok else 0.0
+        aL = at[i] if ok and np.isfinite(at[i]) else 0.0
+        w = np.rint(min(abs(e0) / e_scale, 1.0) * w_levels) / w_levels
+        qe[j] = 1.0 - 0.7 * w if ok else 0.0
+        qv[j] = 1.0 + 4.0 * w if ok else 0.0
+        r[j] = 0.5 + (1.0 - w)
+        dv_ref = -min(max(k_e * e0, -dv_max), dv_max)
+        z = (e0, dv0, a[i])
+        for k in range(n):
+            c_e = Phi[j, 3 * k, 0] * z[0] + Phi[j, 3 * k, 1] * z[1] + Phi[j, 3 * k, 2] * z[2]
+            c_v = (Phi[j, 3 * k + 1, 0] * z[0] + Phi[j, 3 * k + 1, 1] * z[1]
+                   + Phi[j, 3 * k + 1, 2] * z[2])
+            ce[k] = c_e + PsiE[j, k] * aL
+            cv[k] = c_v + PsiV[j, k] * aL - dv_ref
+        for k in range(n):
+            se = 0.0
+            sv = 0.0
+            for h in range(n):
+                se += GeT[j, k, h] * ce[h]
+                sv += GvT[j, k, h] * cv[h]
+            q[j * n + k] = qe[j] * se + qv[j] * sv - r[j] * aL
+        q[j * n] -= r_jerk * u_prev[j]
+    lo = l0.copy()
+    hi = u0.copy()
+    for j in range(m):
+        lo[first_jerk[j]] += u_prev[j]
+        hi[first_jerk[j]] += u_prev[j]
+    return q, qe, qv, r, lo, hi, valid

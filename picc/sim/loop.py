@@ -38,7 +38,7 @@ from picc.runtime.io import StepOutput
 from picc.runtime.memory import MemoryTransport
 from picc.runtime.transport import Broadcast, Endpoint, Message, Offer, Taken
 from picc.runtime.values import Vid
-from picc.sim import plant
+from picc.sim import kernel, plant
 from picc.sim.compiled import Controllers
 from picc.sim.joinrule import JoinRule
 from picc.sim.laws.base import LatInputs, LongInputs
@@ -48,7 +48,7 @@ from picc.sim.laws.mpc import MPC
 from picc.sim.laws.pid import PID
 from picc.sim.metrics import Metrics
 from picc.sim.scenario import Scenario
-from picc.sim.sensors import Sensing, VehicleObservations, targets
+from picc.sim.sensors import Sensing, VehicleObservations
 
 Array = NDArray[np.float64]
 JOIN_SERVICES = ("join_ok", "check_join")
@@ -285,7 +285,6 @@ def run(sc: Scenario, ctl: Controllers, *, seed: int | None = None,
     metrics = Metrics(n, sc.floor_m)
     trace = Trace()
     a_t = np.zeros(n)
-    d_t = np.zeros(n)
     target = np.zeros((2, n))
     saturated = np.zeros(n, dtype=bool)
     mpc_out = np.zeros(len(mpc_idx))
@@ -293,8 +292,6 @@ def run(sc: Scenario, ctl: Controllers, *, seed: int | None = None,
     prev_pid_tgt = np.full(len(pid.idx), -1, dtype=np.int64)
     is_leader = np.array([r == "Leader" for r in roles])
     law_names = {"g_x": 1, "f_x": 2, "g_y": 1, "f_y": 2}
-    all_idx = np.arange(n, dtype=np.int64)
-    idx2 = np.concatenate([all_idx, all_idx])
 
     setup_s = time.perf_counter() - wall0
     duration = sc.duration_s if duration_s is None else duration_s
@@ -378,12 +375,11 @@ def run(sc: Scenario, ctl: Controllers, *, seed: int | None = None,
                 bus.advance(t + sc.control_period_s)
         if law:
             # ---- laws, on what the sensors report
-            both = np.concatenate([np.where(lon_law == 2, lon_tgt, -1),
-                                   np.where(lat_law == 2, lat_tgt, -1)])
-            gap2, vt2, at2, d2 = targets(sensing, idx2, both)
-            gap, vt, at, d_tgt = gap2[:n], vt2[:n], at2[:n], d2[n:]
-            hit = sensing.laser_hit
-            ahead_v = np.where(hit >= 0, X[plant.V][np.maximum(hit, 0)], np.nan)
+            gap, vt, at, ahead_v, ref, head_err = kernel.law_inputs(
+                lon_law, lon_tgt, lat_law, lat_tgt, t, s_arr, d_arr, X[plant.PSI], th_arr,
+                X[plant.V], front, rear, sensing.b_s, sensing.b_v, sensing.b_u, sensing.b_d,
+                sensing.b_t, sensing.radio, sensing.laser_hit, sensing.laser_gap,
+                road.lane_width_m, road.lanes)
             inp = LongInputs(t, X[plant.V], X[plant.A], gap, vt, at, d_x,
                              sensing.laser_gap, ahead_v)
             a_cmd = np.zeros(n)
@@ -402,14 +398,11 @@ def run(sc: Scenario, ctl: Controllers, *, seed: int | None = None,
                                          vt, at, d_x)
                     mpc_out = mpc.compute(mpc_inp)
                 a_cmd[mpc_idx] = np.where(lon_law[mpc_idx] == 2, mpc_out, a_cmd[mpc_idx])
-            own = road.lane_centre(road.lane_of(d_arr))
-            ref = np.where(np.isfinite(d_tgt),
-                           road.lane_centre(road.lane_of(np.where(np.isfinite(d_tgt), d_tgt, 0.0))), own)
-            head_err = np.mod(X[plant.PSI] - th_arr + np.pi, 2 * np.pi) - np.pi
             lat_inp = LatInputs(X[plant.V], d_arr, head_err, k_arr, ref, P.wheelbase_m)
             steer = lateral.compute(lat_inp)
-            a_t, d_t, saturated = plant.saturate(a_cmd, steer, P)
-            target = np.vstack([d_t, a_t])
+            target, saturated = kernel.command(a_cmd, steer, P.accel_max, P.brake_max,
+                                               P.steer_max)
+            a_t = target[1]
             pairs = metrics.near_pairs(s_arr, d_arr, X[plant.V], front, rear, width, a_max,
                                        sc.law_period_s)
             follow_err = np.where(following & (lon_law == 2), gap - d_x, np.nan)

@@ -12,8 +12,6 @@ about five seconds, smooth at highway speed.
 
 from __future__ import annotations
 
-import numpy as np
-
 from picc.sim import kernel
 from picc.sim.laws.base import Array, Index, LatInputs
 

@@ -28,6 +28,7 @@ import numpy as np
 import osqp
 from scipy import sparse
 
+from picc.sim import kernel
 from picc.sim.laws.base import Array, Index, LongInputs
 
 HORIZON = 20
@@ -139,39 +140,22 @@ class MPC:
         if self.solver is None:
             return np.zeros(0)
         i = self.idx
-        e0 = inp.gap[i] - inp.d_x[i]
-        valid = np.isfinite(e0)
-        e0 = np.where(valid, e0, 0.0)
-        dv0 = np.where(valid, inp.v_target[i] - inp.v[i], 0.0)
-        aL = np.where(valid & np.isfinite(inp.a_target[i]), inp.a_target[i], 0.0)
         # the weights are scheduled over W_LEVELS + 1 error bands, so that the
-        # QP's matrix (and OSQP's factorisation) changes only when a band does
-        w = np.round(np.minimum(np.abs(e0) / E_SCALE, 1.0) * W_LEVELS) / W_LEVELS
-        qe = np.where(valid, 1.0 - 0.7 * w, 0.0)
-        qv = np.where(valid, 1.0 + 4.0 * w, 0.0)
-        r = 0.5 + (1.0 - w)
-        dv_ref = -np.clip(K_E * e0, -DV_MAX, DV_MAX)
-        z0 = np.stack([e0, dv0, inp.a[i]], axis=1)                  # (m, 3)
-        c = np.einsum("mkj,mj->mk", self.Phi, z0)                   # (m, 3n)
-        ce = c[:, 0::3] + self.PsiE * aL[:, None]
-        cv = c[:, 1::3] + self.PsiV * aL[:, None] - dv_ref[:, None]
-        q = (qe[:, None] * np.einsum("mij,mj->mi", self.GeT, ce)
-             + qv[:, None] * np.einsum("mij,mj->mi", self.GvT, cv)
-             - (r * aL)[:, None])
-        q[:, 0] -= R_JERK * self.u_prev
-        l = self.l0.copy()
-        u = self.u0.copy()
-        l[self.first_jerk] += self.u_prev
-        u[self.first_jerk] += self.u_prev
+        # QP's matrix (and OSQP's factorisation) changes only when a band does;
+        # the terms are computed by a compiled kernel (picc.sim.kernel.mpc_terms)
+        q, qe, qv, r, l, u, valid = kernel.mpc_terms(
+            i, inp.gap, inp.d_x, inp.v_target, inp.v, inp.a_target, inp.a, self.u_prev,
+            self.Phi, self.GeT, self.GvT, self.PsiE, self.PsiV, self.l0, self.u0,
+            self.first_jerk, K_E, DV_MAX, E_SCALE, W_LEVELS, R_JERK)
         key = np.stack([qe, qv, r]).tobytes()
         if key != self.weights_key:
             self.weights_key = key
             Px = (qe[:, None] * self.Ged + qv[:, None] * self.Gvd + r[:, None] * self.Id
                   + self.Jd)
-            self.solver.update(Px=Px.ravel(), q=q.ravel(), l=l, u=u)
+            self.solver.update(Px=Px.ravel(), q=q, l=l, u=u)
             self.refactors += 1
         else:
-            self.solver.update(q=q.ravel(), l=l, u=u)
+            self.solver.update(q=q, l=l, u=u)
         res = self.solver.solve(raise_error=False)
         self.solves += 1
         if res.x is None or res.info.status_val not in (1, 2):   # solved / solved inaccurate
