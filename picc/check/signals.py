@@ -13,6 +13,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from picc.check.model import Program
+from picc.check.walk import analyse
 from picc.diagnostics import Span
 from picc.syntax import ast
 
@@ -63,41 +64,23 @@ class BehaviorUse:
 
 
 def behavior_use(prog: Program, name: str) -> BehaviorUse:
-    """Walk every definition of behavior ``name``, respecting scope."""
+    """Signal uses and continuations of behavior ``name``, read off the process
+    checks' shared scope walk (:func:`picc.check.walk.analyse`): a signal use is
+    a free-channel use whose interface member is a signal, a continuation a call
+    that resolves into another behavior."""
     use = BehaviorUse(name)
-    signals = {m for m, mem in prog.members.items() if mem.kind == "signal"}
-    beh = prog.behaviors.get(name)
-    if beh is None:
-        return use
-    for d in beh.definitions:
-        stack: list[tuple[ast.Process, frozenset[str]]] = [
-            (d.body, frozenset(p.text for p in d.params))]
-        while stack:
-            p, bound = stack.pop()
-            if isinstance(p, ast.Seq):
-                pre = p.prefix
-                inner = bound
-                if isinstance(pre, ast.Output) and pre.channel.text in signals \
-                        and pre.channel.text not in bound:
-                    use.signals.append(SignalUse(pre.channel.text, True, pre.channel.span))
-                elif isinstance(pre, ast.Input):
-                    if pre.channel.text in signals and pre.channel.text not in bound:
-                        use.signals.append(SignalUse(pre.channel.text, False, pre.channel.span))
-                    inner = bound | {b.text for b in pre.binders}
-                stack.append((p.body, inner))
-            elif isinstance(p, (ast.Par, ast.Choice)):
-                parts = p.parts if isinstance(p, ast.Par) else p.branches
-                stack.extend((q, bound) for q in reversed(parts))
-            elif isinstance(p, ast.Repl):
-                stack.append((p.body, bound))
-            elif isinstance(p, ast.Restrict):
-                stack.append((p.body, bound | {n.text for n in p.names}))
-            elif isinstance(p, ast.Match):
-                stack.extend((a.body, bound) for a in reversed(p.arms))
-            elif isinstance(p, ast.Call):
-                target = prog.resolve(name, p.name.text)
-                if target is not None and target[0] != name:
-                    use.continuations.append(Continuation(name, d.name.text, target[0], p))
+    for info in analyse(prog).defs:
+        if info.behavior != name:
+            continue
+        for ch in info.channels:
+            member = prog.members.get(ch.channel.text)
+            if member is not None and member.kind == "signal":
+                use.signals.append(SignalUse(ch.channel.text, ch.direction == "out",
+                                             ch.channel.span))
+        for call, target in info.calls:
+            if target is not None and target[0] != name:
+                use.continuations.append(
+                    Continuation(name, info.definition.name.text, target[0], call))
     use.signals.sort(key=lambda s: (s.span.line, s.span.column))
     use.continuations.sort(key=lambda c: (c.call.span.line, c.call.span.column))
     return use
