@@ -14,9 +14,17 @@ Reductions (each can be switched off, for measurement and cross-checks):
   commute with every other step and no property observes them; and where one
   thread can make a step that touches only itself (``tau``, ``new``, ``||``,
   match, a call within the behavior, ``get_id``, a stateless command, a
-  service request) and that changes no property's view, that step alone is
-  the ample set (C0–C2), unless one of its successors is on the depth-first stack, in which case
-  the state is expanded fully (the cycle proviso C3).
+  service request), or a synchronisation on a channel only the two partners
+  hold (or into a replicated input, whose copies commute), and that changes
+  no property's view, that step alone is the ample set (C0–C2), unless one of its successors is on the depth-first stack, in which case
+  the state is expanded fully (the cycle proviso C3);
+* a vehicle's own steps — its automaton's guarded transitions, a thread's
+  signal to or from the automaton, ``get_ldr``/``set_ldr`` — are taken alone
+  when every other thread of that vehicle is *dormant*: its future (copies it
+  may spawn included) never touches the vehicle's shared state, or it waits
+  on a channel nobody else holds (names spread only from holders, so it never
+  moves), or it is a broadcast listener and no thread can broadcast any more.
+  Used with the built-in properties only (they do not observe modes).
 """
 
 from __future__ import annotations
@@ -26,9 +34,20 @@ import time
 from dataclasses import dataclass, field
 from typing import Any
 
-from picc.runtime.ir import Bcast, Replicate, Select, Send
+from picc.runtime.ir import (
+    Bcast,
+    BRecv,
+    Command,
+    Query,
+    Recv,
+    Replicate,
+    Select,
+    Send,
+    SigIn,
+    SigOut,
+)
 from picc.runtime.values import Chan
-from picc.verify.model import Model
+from picc.verify.model import STATEFUL_COMMANDS, Model
 from picc.verify.properties import (
     Property,
     blocked_threads,
@@ -91,6 +110,10 @@ class Explorer:
                 groups.setdefault((v.role, v.leader), []).append(i)
             self.classes = [g for g in groups.values() if len(g) > 1]
         self.roles = tuple(roles)
+        # the vehicle-level reduction assumes properties blind to modes and registers
+        self.vehicle_por = all(p.kind != "invariant" or p.name == "exclusive_cooperation"
+                               for p in props) and all(
+            p.kind != "eventually" or p.name == "joiners_become_followers" for p in props)
         self.broadcasts = any(isinstance(st.op, Bcast) for bt in model.behaviors.values()
                               for st in bt.states)
 
@@ -129,6 +152,78 @@ class Explorer:
                 if not steps or not self._invisible(state, steps):
                     continue
                 return steps
+        if self.vehicle_por:
+            for a in range(len(state)):
+                vsteps = self.vehicle_ample(state, a)
+                if vsteps and self._invisible(state, vsteps):
+                    return vsteps
+        return None
+
+    # a vehicle's own steps (automaton, signals, leader register), taken alone
+    # when no other thread of the vehicle can ever interfere with them
+    def _dormant(self, state: GState, a: int, j: int, bcast_possible: bool) -> bool:
+        """Thread ``j`` of vehicle ``a`` will never touch the vehicle's shared state
+        before one of the candidate steps does."""
+        u = state[a][THREADS][j]
+        beh, st, frame = u
+        info = self.m.info[beh]
+        if self.sem.frozen(u) or not self.m.touches[beh][st]:
+            return True
+        op = self.m.behaviors[beh].states[st].op
+        if isinstance(op, Replicate):
+            gbeh = op.target[0] if op.target is not None else beh
+            gop = self.m.behaviors[gbeh].states[op.guard].op
+            if isinstance(gop, BRecv):
+                return not bcast_possible
+            if isinstance(gop, Recv):
+                if op.target is None:
+                    chan = frame[gop.chan]
+                else:
+                    arg = op.args[gop.chan] if gop.chan < len(op.args) else None
+                    chan = frame[arg] if isinstance(arg, int) and arg < len(frame) else None
+                return self._private(state, chan, u)
+            return False
+        if isinstance(op, Recv):
+            return self._private(state, frame[op.chan], u)
+        del info
+        return False
+
+    def _private(self, state: GState, chan: Any, owner: Any) -> bool:
+        """Nobody but ``owner`` holds ``chan``: an input on it never completes."""
+        if type(chan) is not Chan:
+            return True
+        for veh in state:
+            for sv in veh[SERV]:
+                if sv[1] == chan or chan in sv[2]:
+                    return False
+            for u in veh[THREADS]:
+                if u is not owner and chan in u[2]:
+                    return False
+        return True
+
+    def vehicle_ample(self, state: GState, a: int) -> list[tuple[Label, GState]] | None:
+        veh = state[a]
+        sem = self.sem
+        threads = veh[THREADS]
+        guards = list(sem.guard_steps(state, a))
+        bcast_possible = any(self.m.bcasts[u[0]][u[1]] and not sem.frozen(u)
+                             for w in state for u in w[THREADS])
+        if guards:
+            if all(self._dormant(state, a, j, bcast_possible) for j in range(len(threads))):
+                return guards
+            return None
+        for i, t in enumerate(threads):
+            op = self.m.behaviors[t[0]].states[t[1]].op
+            internal = (isinstance(op, (SigIn, SigOut))
+                        or isinstance(op, Query) and op.name == "get_ldr"
+                        or isinstance(op, Command) and op.name in STATEFUL_COMMANDS)
+            if not internal or sem.frozen(t):
+                continue
+            if not all(j == i or self._dormant(state, a, j, bcast_possible)
+                       for j in range(len(threads))):
+                return None
+            steps = list(sem.thread_steps(state, a, i, t))
+            return steps or None
         return None
 
     def _invisible(self, state: GState, steps: list[tuple[Label, GState]]) -> bool:

@@ -103,6 +103,8 @@ class Model:
         self._inert()
         self._committed()
         self._servers()
+        self.touches = self._reach(self._touching)
+        self.bcasts = self._reach(lambda b, op: isinstance(op, Bcast))
         self.auto_vars = {a: t.variables for a, t in table.automata.items()}
 
     # ----------------------------------------------------------- analyses
@@ -200,6 +202,45 @@ class Model:
                         ok = False
                 if ok and isinstance(bi.table.states[d.entry].op, (Recv, BRecv, SigIn)):
                     bi.server[d.entry] = True
+
+    def _touching(self, beh: str, op: Op) -> bool:
+        """Operations that touch the vehicle's shared state (automaton, latched
+        signals, leader register, service requests, role)."""
+        if isinstance(op, (SigOut, SigIn, Service)):
+            return True
+        if isinstance(op, Query):
+            return op.name == "get_ldr"
+        if isinstance(op, Command):
+            return op.name in STATEFUL_COMMANDS
+        if isinstance(op, Call):
+            return op.target[0] != beh
+        return False
+
+    def _reach(self, pred: object) -> dict[str, list[bool]]:
+        """Per state: can a thread there (or a copy it spawns) reach an
+        operation satisfying ``pred(behavior, op)``?"""
+        hit: set[tuple[str, int]] = set()
+        for b, bi in self.info.items():
+            for i, st in enumerate(bi.table.states):
+                if pred(b, st.op):                                    # type: ignore[operator]
+                    hit.add((b, i))
+        changed = True
+        while changed:
+            changed = False
+            for b, bi in self.info.items():
+                for i, st in enumerate(bi.table.states):
+                    if (b, i) in hit:
+                        continue
+                    succ = list(self._succ_global(b, i))
+                    op = st.op
+                    if isinstance(op, Replicate):
+                        gb = op.target[0] if op.target is not None else b
+                        succ.append((gb, op.guard))
+                    if any(t in hit for t in succ):
+                        hit.add((b, i))
+                        changed = True
+        return {b: [(b, i) in hit for i in range(len(bi.table.states))]
+                for b, bi in self.info.items()}
 
     # ----------------------------------------------------------- helpers
     def normalise(self, beh: str, st: int, frame: tuple[object, ...]) -> tuple[object, ...]:

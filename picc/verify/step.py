@@ -497,15 +497,20 @@ class Semantics:
         # every transition for the signal is guarded: all guards may be false, and
         # the signal is then dropped (caller yields the drop when nothing fired)
 
-    def env_steps(self, state: GState, a: int) -> Iterator[tuple[Label, GState]]:
+    def guard_steps(self, state: GState, a: int) -> Iterator[tuple[Label, GState]]:
+        """Automaton transitions guarded by physics alone: they may fire at any time."""
         veh = state[a]
-        addr = a + 1
-        # automaton transitions guarded by physics alone: they may fire at any time
         auto, mode = veh[AUTO], veh[MODE]
         if auto is not None and mode is not None:
             for tr in self.m.table.automata[auto].modes[mode].transitions:
                 if tr.signal is None:
-                    yield (("guard", addr, auto, mode, tr), self._with(state, a, self._apply(veh, tr)))
+                    yield (("guard", a + 1, auto, mode, tr),
+                           self._with(state, a, self._apply(veh, tr)))
+
+    def env_steps(self, state: GState, a: int) -> Iterator[tuple[Label, GState]]:
+        veh = state[a]
+        addr = a + 1
+        yield from self.guard_steps(state, a)
         # service answers, delivered inside the vehicle on the reply channel
         for k, (name, reply, args) in enumerate(veh[SERV]):
             for j, u in enumerate(veh[THREADS]):
