@@ -25,6 +25,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -66,22 +67,47 @@ def _prepare(path: str):
 def bench(path: str, duration: float, repeat: int) -> dict[str, float]:
     sc, ctl = _prepare(path)
     best = None
+    cpus = []
     for _ in range(repeat):
         t0 = time.perf_counter()
+        c0 = time.process_time()
         r = run(sc, ctl, duration_s=duration)
+        cpus.append(time.process_time() - c0)
         wall = time.perf_counter() - t0
         if best is None or wall < best[0]:
             best = (wall, r)
     assert best is not None
     wall, r = best
+    cpu = statistics.median(cpus)
     n = len(sc.vehicles)
     done = sum(1 for j in r.joins if j.completed)
     return {"vehicles": n, "sim_s": r.sim_time_s, "wall_s": wall,
-            "rtf": r.sim_time_s / wall, "updates_per_s": n * r.plant_steps / wall,
+            "rtf": r.sim_time_s / wall, "cpu_s": cpu, "rtf_cpu": r.sim_time_s / cpu,
+            "updates_per_s": n * r.plant_steps / wall,
             "us_per_vehicle_period": 1e6 * wall / (n * r.control_periods),
             "plant_steps": r.plant_steps, "joins": f"{done}/{len(r.joins)}",
             "setup_s": r.setup_s,
             "frames": sum(b.frames for b in r.bus_stats)}
+
+
+COLD_SCRIPT = r'''
+import sys, time
+t0 = time.perf_counter()
+sys.path.insert(0, sys.argv[1])
+from picc.diagnostics import Diagnostics, SourceMap
+from picc.sim.loop import run
+from picc.sim.prepare import prepare
+sc, ctl = prepare("examples/platoon/heterogeneous.toml", Diagnostics(), SourceMap())
+run(sc, ctl, duration_s=1.0)
+print(time.perf_counter() - t0)
+'''
+
+
+def cold_start() -> float:
+    """Seconds for a new process to import, prepare and run 1 s of the experiment."""
+    out = subprocess.run([sys.executable, "-c", COLD_SCRIPT, str(ROOT)], capture_output=True,
+                         text=True, check=True, cwd=ROOT)
+    return float(out.stdout.strip().splitlines()[-1])
 
 
 HW_SCRIPT = r'''
@@ -125,11 +151,16 @@ def main() -> int:
     os.chdir(ROOT)
     print(f"picc simulator benchmark (best of {args.repeat})")
     dur = 20.0 if args.quick else 60.0
+    cold = cold_start()
+    print(f"cold start (new process: import, spec from the cache, numba kernels from their "
+          f"cache, a 1 s run): {cold:.2f} s")
     h = bench("examples/platoon/heterogeneous.toml", dur, args.repeat)
     print(f"heterogeneous experiment, everything in the loop: {h['vehicles']} vehicles, "
-          f"{h['sim_s']:g} s simulated in {h['wall_s']:.3f} s: real-time factor {h['rtf']:.1f}x, "
-          f"{h['updates_per_s']:,.0f} vehicle-updates/s, {h['us_per_vehicle_period']:.1f} µs per "
-          f"vehicle-period, joins {h['joins']}, {h['frames']} CAN frames")
+          f"{h['sim_s']:g} s simulated in {h['wall_s']:.3f} s wall (best), {h['cpu_s']:.3f} s CPU "
+          f"(median): real-time factor {h['rtf']:.1f}x wall, {h['rtf_cpu']:.1f}x CPU "
+          f"(target 100x), {h['updates_per_s']:,.0f} vehicle-updates/s, "
+          f"{h['us_per_vehicle_period']:.1f} µs per vehicle-period, joins {h['joins']}, "
+          f"{h['frames']} CAN frames")
     spec = str(ROOT / "examples/platoon/platoon.pi")
     sizes = (10, 100) if args.quick else (10, 100, 1000)
     rows = []

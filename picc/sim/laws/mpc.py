@@ -128,7 +128,8 @@ class MPC:
             self.solver = osqp.OSQP()
             self.solver.setup(P=sparse.triu(P0, format="csc"), q=np.zeros(m * n), A=A,
                               l=self.l0, u=self.u0, verbose=False, warm_starting=True,
-                              polishing=False, eps_abs=1e-4, eps_rel=1e-4, max_iter=400)
+                              polishing=False, eps_abs=1e-4, eps_rel=1e-4, max_iter=400,
+                              check_termination=5)
 
     def _dense(self, data: Array, rows: np.ndarray, cols: np.ndarray) -> Array:
         M = np.zeros((self.n, self.n))
