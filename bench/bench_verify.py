@@ -70,13 +70,15 @@ def main() -> None:
     ap.add_argument("--spec", default=os.path.join(ROOT, "examples", "platoon", "platoon_locked.pi"))
     ap.add_argument("--max-states", type=int, default=400_000)
     ap.add_argument("--timeout", type=float, default=900.0)
+    ap.add_argument("--spin-memlim", type=int, default=2048, metavar="MB",
+                    help="memory bound for pan (default 2048 MB)")
     ap.add_argument("--unreduced-up-to", type=int, default=1,
                     help="run picc without reductions for k up to this (default 1)")
     args = ap.parse_args()
     table, _ = load_table(args.spec, Diagnostics())
     assert table is not None
     print(f"spec {os.path.relpath(args.spec, ROOT)}; caps: {args.max_states} states, "
-          f"{args.timeout:.0f} s per run")
+          f"{args.timeout:.0f} s per run, pan {args.spin_memlim} MB")
     print(f"{'k':>2} {'tool':<16} {'states':>10} {'trans':>10} {'time s':>8} {'states/s':>9} "
           f"{'MB':>6}  verdict")
     largest_both: tuple[int, float, float] | None = None
@@ -109,7 +111,7 @@ def main() -> None:
         model = export_promela(table, parse_instance(inst))
         with tempfile.TemporaryDirectory() as tmp:
             try:
-                r = run_spin(model, tmp, timeout=args.timeout)
+                r = run_spin(model, tmp, timeout=args.timeout, memlim_mb=args.spin_memlim)
             except subprocess.TimeoutExpired:
                 print(f"{k:>2} {'spin':<16} {'timeout':>10}")
                 continue

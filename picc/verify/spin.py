@@ -36,9 +36,10 @@ def available() -> bool:
     return shutil.which("spin") is not None and shutil.which("gcc") is not None
 
 
-def run_spin(model: str, workdir: str, *, timeout: float = 600.0, optimise: bool = True
-             ) -> SpinResult:
-    """Check ``model``; ``optimise`` compiles pan with -O2 (else -O0: faster to build)."""
+def run_spin(model: str, workdir: str, *, timeout: float = 600.0, optimise: bool = True,
+             memlim_mb: int = 2048) -> SpinResult:
+    """Check ``model``; ``optimise`` compiles pan with -O2 (else -O0: faster to
+    build); pan stops at ``memlim_mb`` of memory (reported as out of memory)."""
     os.makedirs(workdir, exist_ok=True)
     path = os.path.join(workdir, "model.pml")
     with open(path, "w", encoding="utf-8") as f:
@@ -47,7 +48,8 @@ def run_spin(model: str, workdir: str, *, timeout: float = 600.0, optimise: bool
     subprocess.run(["spin", "-a", "model.pml"], cwd=workdir, check=True, capture_output=True,
                    timeout=timeout)
     t1 = time.perf_counter()
-    subprocess.run(["gcc", "-O2" if optimise else "-O0", *PAN_FLAGS, "-o", "pan", "pan.c"], cwd=workdir, check=True,
+    flags = [f for f in PAN_FLAGS if not f.startswith("-DMEMLIM")] + [f"-DMEMLIM={memlim_mb}"]
+    subprocess.run(["gcc", "-O2" if optimise else "-O0", *flags, "-o", "pan", "pan.c"], cwd=workdir, check=True,
                    capture_output=True, timeout=timeout)
     t2 = time.perf_counter()
     proc = subprocess.run(["./pan", "-m10000000", "-w24"], cwd=workdir, capture_output=True,
