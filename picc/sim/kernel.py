@@ -264,23 +264,40 @@ def lane(idx: NDArray[np.int64], v: Array, d: Array, d_ref: Array, heading_err: 
 # ---------------------------------------------------------------- metrics
 @numba.njit(cache=True)
 def near_pairs(s: Array, d: Array, v: Array, front: Array, rear: Array, width: Array,
-               a_max: Array, T: float, candidates: int,
-               ) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
-    """:meth:`picc.sim.metrics.Metrics.near_pairs` (same pairs, same order)."""
+               a_max: Array, T: float) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+    """:meth:`picc.sim.metrics.Metrics.near_pairs`: for each car, every car ahead of
+    it in road order until none further can be near (the reference points are
+    sorted, so the scan stops once s_j − s_i exceeds the largest reach)."""
     n = len(s)
     order = np.argsort(s, kind="mergesort")
-    pi = np.empty(max(n * candidates, 1), dtype=np.int64)
-    pj = np.empty(max(n * candidates, 1), dtype=np.int64)
+    cap = 4 * n + 16
+    pi = np.empty(cap, dtype=np.int64)
+    pj = np.empty(cap, dtype=np.int64)
     m = 0
-    for k in range(1, candidates + 1):
-        for q in range(n - k):
-            i = order[q]
-            j = order[q + k]
+    if n < 2:
+        return pi[:0], pj[:0]
+    rear_max = rear.max()
+    a_top = a_max.max()
+    v_spread = v.max() - v.min()
+    for q in range(n - 1):
+        i = order[q]
+        reach = front[i] + rear_max + 1.0 + v_spread * T + 0.5 * (a_max[i] + a_top) * T * T
+        for r in range(q + 1, n):
+            j = order[r]
+            if s[j] - s[i] > reach:
+                break
             a2 = a_max[i] + a_max[j]
             lon = abs(v[j] - v[i]) * T + 0.5 * a2 * T * T
             lat = (abs(v[i]) + abs(v[j]) + a2 * T) * T
             if (s[j] - rear[j]) - (s[i] + front[i]) < 1.0 + lon and \
                     abs(d[j] - d[i]) < 0.5 * (width[i] + width[j]) + 0.5 + lat:
+                if m == cap:
+                    cap *= 2
+                    pi2 = np.empty(cap, dtype=np.int64)
+                    pj2 = np.empty(cap, dtype=np.int64)
+                    pi2[:m] = pi[:m]
+                    pj2[:m] = pj[:m]
+                    pi, pj = pi2, pj2
                 pi[m] = i
                 pj[m] = j
                 m += 1

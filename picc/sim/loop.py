@@ -2,16 +2,18 @@
 default) it does, in this order, what is due:
 
 1. **beacons** (every ``radio.beacon_period_s``): each vehicle beacons its position;
-2. **control period** (``timing.control_period_s``, 50 ms): the sensors are
-   refreshed; every vehicle's generated controller steps (takes in what its
-   bus delivered, runs its π-processes, steps its automaton, hands out its
-   frames); service requests are answered by the join rule; then each CAN
-   bus is advanced to the next control period;
-   then, in the same period, the **laws**: each vehicle's mode names a law
-   per axis, which the scenario binds to an implementation (MPC solves at
-   ``timing.mpc_period_s``, 100 ms, and holds its move between solves);
-   commands are computed from the sensors and clipped to the car's limits;
-   the metrics and the trace are recorded;
+2. **control period** (``timing.control_period_s``, 100 ms): every
+   vehicle's generated controller steps (takes in what its bus delivered,
+   runs its π-processes, steps its automaton, hands out its frames) on what
+   its sensors last reported; service requests are answered by the join
+   rule; then each CAN bus is advanced to the next control period; the trace
+   is recorded;
+   **law period** (``timing.law_period_s``, 50 ms; the control period is a
+   multiple of it): the sensors are refreshed, then the **laws**: each
+   vehicle's mode names a law per axis, which the scenario binds to an
+   implementation (MPC solves at ``timing.mpc_period_s``, 100 ms, and holds
+   its move between solves); commands are computed from the sensors and
+   clipped to the car's limits; the metrics are recorded;
 3. **plant**: one RK4 step of every vehicle at once — in effect: the plant
    is advanced lazily, up to the next step whose state is read, in one call
    of the compiled kernel (:meth:`plant.Integrator.advance`), which checks

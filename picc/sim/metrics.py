@@ -104,16 +104,16 @@ class Metrics:
     def near_pairs(self, s: Array, d: Array, v: Array, front: Array, rear: Array,
                    width: Array, a_max: Array, horizon_s: float,
                    ) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
-        """The pairs that could touch within ``horizon_s`` [s]: :meth:`_collide`'s
-        neighbours in road order, with its margins widened by how far the two can
+        """The pairs that could touch within ``horizon_s`` [s]: every pair of cars
+        (not only :meth:`_collide`'s next few in road order) within its margins
+        widened by how far the two can
         move towards each other meanwhile (along the road |v_i − v_j| T +
         ½ (a_i + a_j) T², across it (v_i + v_j + (a_i + a_j) T) T, with ``a_max``
         each car's largest acceleration or braking [m/s²]).  Every other pair
         stays apart, so checking these after every plant step misses no contact."""
         if len(s) < 2:
             return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
-        return kernel.near_pairs(s, d, v, front, rear, width, a_max, horizon_s,
-                                 PAIR_CANDIDATES)
+        return kernel.near_pairs(s, d, v, front, rear, width, a_max, horizon_s)
 
     def contacts(self, t0: float, dt: float, pi: NDArray[np.int64], pj: NDArray[np.int64],
                  hits: NDArray[np.bool_]) -> None:
