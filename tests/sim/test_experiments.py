@@ -160,3 +160,25 @@ def test_memory_transport_gives_the_same_joins(tmp_path) -> None:
     assert s["can"]["buses"] == 0 and s["can"]["pi_messages"] > 0
     assert s["joins"]["completed"] == 4 and s["collisions"] == 0
     assert [j["leader_at_end"] for j in s["per_join"]] == ["L", "F1", "F2", "F3"]
+
+
+def test_lossy_beacons_at_another_period_are_repeatable(tmp_path) -> None:
+    """Beacons every 20 ms (not a divisor of the 50 ms law period), 30 % lost:
+    the plant is then advanced beacon by beacon, and the same seed gives the
+    same trace.  (With this much loss two joins fail and two pairs collide, as
+    they did before the plant was compiled: docs/simulator.md, "Limits".)"""
+    text = Path("examples/platoon/homogeneous.toml").read_text(encoding="utf-8")
+    text = text.replace('spec = "platoon.pi"',
+                        f'spec = "{os.path.abspath("examples/platoon/platoon.pi")}"')
+    text = text.replace("beacon_period_s = 0.01", "beacon_period_s = 0.02\nbeacon_loss = 0.3")
+    path = tmp_path / "lossy_beacons.toml"
+    path.write_text(text, encoding="utf-8")
+    sc, ctl = _prepared(str(path))
+    assert (sc.beacon_period_s, sc.beacon_loss) == (0.02, 0.3)
+    a = run(sc, ctl, duration_s=JOIN_TIME_S)
+    b = run(sc, ctl, duration_s=JOIN_TIME_S)
+    assert report.trace_hash(a) == report.trace_hash(b)
+    s = report.summary(a)
+    assert s["joins"]["requested"] == 4
+    sent_max = len(sc.vehicles) * (round(JOIN_TIME_S / 0.02) + 1)
+    assert 0.6 * sent_max < a.beacons_sent < 0.8 * sent_max
