@@ -18,7 +18,9 @@ Commands are clipped to the car's limits first (``a_cmd`` to
 [−brake_max, accel_max], ``δ_cmd`` to ±δ_max) and held over a step.  A car does
 not reverse: the speed is clamped at 0 after each step and, standing still, the
 actuator cannot hold a braking acceleration.  Everything here is a pure
-function over numpy arrays; the loop owns time and calls :func:`rk4_step`.
+function over numpy arrays — the reference; the loop owns time and calls
+:meth:`Integrator.advance`, the same steps compiled (:mod:`picc.sim.kernel`,
+checked against :meth:`Integrator.step` in ``tests/sim/test_plant.py``).
 """
 
 from __future__ import annotations
