@@ -153,9 +153,14 @@ def scan(s: Array, d: Array, front: Array, rear: Array, width: Array, laser_rang
 @numba.njit(cache=True)
 def targets(i_all: NDArray[np.int64], tgt: NDArray[np.int64], t: float, s: Array, front: Array,
             rear: Array, b_s: Array, b_v: Array, b_u: Array, b_d: Array, b_t: Array,
-            radio: float, laser_hit: NDArray[np.int64], laser_gap: Array,
+            radio: float, laser_hit: NDArray[np.int64], laser_gap: Array, v: Array, d: Array,
             ) -> tuple[Array, Array, Array, Array]:
-    """Vectorised :meth:`Sensing.target_state` (see :func:`picc.sim.sensors.targets`)."""
+    """Vectorised :meth:`Sensing.target_state` (see :func:`picc.sim.sensors.targets`).
+
+    A vehicle the laser sees but has not heard yet (its first beacons lost) is
+    measured by the sensor itself: speed ``v`` and lateral position ``d``, as
+    the reference does -- never the empty (NaN) beacon slot, which would turn
+    into a NaN command and a NaN plant state."""
     m = len(tgt)
     gap = np.full(m, np.nan)
     vt = np.full(m, np.nan)
@@ -174,9 +179,9 @@ def targets(i_all: NDArray[np.int64], tgt: NDArray[np.int64], t: float, s: Array
             s_j = b_s[j] + b_v[j] * (t - b_t[j])
             gap[q] = (s_j - rear[j]) - (s[i] + front[i])
         if laser or heard:
-            vt[q] = b_v[j]
+            vt[q] = b_v[j] if np.isfinite(b_v[j]) else v[j]
             at[q] = b_u[j]
-            dt_[q] = b_d[j]
+            dt_[q] = b_d[j] if np.isfinite(b_d[j]) else d[j]
     return gap, vt, at, dt_
 
 
@@ -369,9 +374,9 @@ def law_inputs(lon_law: NDArray[np.int64], lon_tgt: NDArray[np.int64],
     lon = np.where(lon_law == 2, lon_tgt, -1)
     lat = np.where(lat_law == 2, lat_tgt, -1)
     gap, vt, at, _ = targets(idx, lon, t, s, front, rear, b_s, b_v, b_u, b_d, b_t, radio,
-                             laser_hit, laser_gap)
+                             laser_hit, laser_gap, v, d)
     _, _, _, d_t = targets(idx, lat, t, s, front, rear, b_s, b_v, b_u, b_d, b_t, radio,
-                           laser_hit, laser_gap)
+                           laser_hit, laser_gap, v, d)
     ahead_v = np.full(n, np.nan)
     d_ref = np.empty(n)
     head_err = np.empty(n)

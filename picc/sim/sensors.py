@@ -169,4 +169,5 @@ def targets(sen: Sensing, i_all: NDArray[np.int64], tgt: NDArray[np.int64]) -> t
     """Vectorised :meth:`Sensing.target_state` for vehicles ``i_all`` towards ``tgt``
     (−1: none): (gap, speed, accel, d) arrays, NaN where not sensed."""
     return kernel.targets(i_all, tgt, sen.t, sen.s, sen.front, sen.rear, sen.b_s, sen.b_v,
-                          sen.b_u, sen.b_d, sen.b_t, sen.radio, sen.laser_hit, sen.laser_gap)
+                          sen.b_u, sen.b_d, sen.b_t, sen.radio, sen.laser_hit, sen.laser_gap,
+                          sen.v, sen.d)

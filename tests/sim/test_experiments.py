@@ -7,6 +7,7 @@ import os
 from functools import cache
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from picc.diagnostics import Diagnostics, SourceMap
@@ -164,9 +165,10 @@ def test_memory_transport_gives_the_same_joins(tmp_path) -> None:
 
 def test_lossy_beacons_at_another_period_are_repeatable(tmp_path) -> None:
     """Beacons every 20 ms (not a divisor of the 50 ms law period), 30 % lost:
-    the plant is then advanced beacon by beacon, and the same seed gives the
-    same trace.  (With this much loss two joins fail and two pairs collide, as
-    they did before the plant was compiled: docs/simulator.md, "Limits".)"""
+    the plant is then advanced beacon by beacon, the same seed gives the same
+    trace, and the platoon copes: every join completes with no collision and
+    no non-finite state (a car seen by the laser before any of its beacons
+    arrived once fed NaN into the plant: docs/simulator.md, "Limits")."""
     text = Path("examples/platoon/homogeneous.toml").read_text(encoding="utf-8")
     text = text.replace('spec = "platoon.pi"',
                         f'spec = "{os.path.abspath("examples/platoon/platoon.pi")}"')
@@ -182,3 +184,7 @@ def test_lossy_beacons_at_another_period_are_repeatable(tmp_path) -> None:
     assert s["joins"]["requested"] == 4
     sent_max = len(sc.vehicles) * (round(JOIN_TIME_S / 0.02) + 1)
     assert 0.6 * sent_max < a.beacons_sent < 0.8 * sent_max
+    for key in ("x", "y", "v"):
+        assert np.isfinite(a.trace.array(key)).all(), key
+    assert s["collisions"] == 0
+    assert s["joins"]["completed"] == 4
