@@ -208,14 +208,18 @@ def mutated(draw: st.DrawFn) -> str:
 @settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(mutated())
 def test_mutated_example_only_gives_diagnostics(text: str) -> None:
-    diags = _front_end(text)
+    _assert_well_formed(_front_end(text))
+
+
+def _assert_well_formed(diags) -> None:
+    """Nothing raised, and every diagnostic has a code and a real position."""
     assert all(d.code[0] in "EFW" and d.span.line >= 1 and d.span.column >= 1 for d in diags)
 
 
 @settings(max_examples=150, deadline=None)
 @given(st.text(max_size=300))
 def test_random_text_only_gives_diagnostics(text: str) -> None:
-    _front_end(text)
+    _assert_well_formed(_front_end(text))
 
 
 PIECES = st.sampled_from(["behavior", "A", "B", "{", "}", "(", ")", "=", "'", "x", "y", ".",
@@ -227,4 +231,4 @@ PIECES = st.sampled_from(["behavior", "A", "B", "{", "}", "(", ")", "=", "'", "x
 @settings(max_examples=200, deadline=None)
 @given(st.lists(PIECES, max_size=60))
 def test_token_soup_only_gives_diagnostics(pieces: list[str]) -> None:
-    _front_end(" ".join(pieces))
+    _assert_well_formed(_front_end(" ".join(pieces)))
