@@ -20,6 +20,9 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument("scenario", metavar="SCENARIO.toml")
     p.add_argument("--out", metavar="DIR", help="write the trace (CSV), the CAN log "
                    "(candump .log), the summary (JSON) and plots (PNG) to DIR")
+    p.add_argument("--can-format", choices=("log", "asc", "blf"), default="log",
+                   help="the CAN log's format with --out: candump .log (default), "
+                   "Vector .asc or .blf")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
     p.add_argument("--seed", type=int, default=None, help="override the scenario's seed")
     p.add_argument("--duration", type=float, default=None, metavar="S",
@@ -81,7 +84,7 @@ def run(args: argparse.Namespace) -> int:
         out = Path(args.out)
         out.mkdir(parents=True, exist_ok=True)
         (out / "trace.csv").write_text(report.trace_csv(result), encoding="utf-8")
-        report.write_can_log(result, out / "can.log")
+        report.write_can_log(result, out / f"can.{args.can_format}")
         from picc.sim import plots
         plots.write_all(result, out)
         (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
@@ -91,7 +94,8 @@ def run(args: argparse.Namespace) -> int:
         else:
             print(report.text(summary))
             if args.out:
-                print(f"  wrote {args.out}/: trace.csv, can.log, summary.json, gap_speed.png, "
+                print(f"  wrote {args.out}/: trace.csv, can.{args.can_format}, summary.json, "
+                      "gap_speed.png, "
                       f"lateral.png{', joins.png' if result.joins else ''}")
         sys.stdout.flush()
     except BrokenPipeError:          # `picc simulate ... | head`

@@ -221,14 +221,15 @@ def trace_hash(r: Result) -> str:
 
 
 def write_can_log(r: Result, path: Path) -> int:
-    """The run's CAN frames as a candump ``.log`` (one channel per bus); returns the count."""
-    import can
-    with open(path, "w", encoding="ascii") as f:
-        writer = can.io.CanutilsLogWriter(f, channel="v2v0")
+    """The run's CAN frames, one channel per bus, in simulated time, in the format
+    the suffix names: candump ``.log``, Vector ``.asc`` or ``.blf``
+    (:class:`picc.can.logs.RunLog`); returns the count."""
+    from picc.can.logs import RunLog
+    with RunLog(path, channel="v2v0") as log:
         for g, msg in r.can_frames:
             msg.channel = f"v2v{g}"
-            writer.on_message_received(msg)
-    return len(r.can_frames)
+            log(msg)
+    return log.frames
 
 
 def text(s: dict[str, Any]) -> str:

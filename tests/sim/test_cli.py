@@ -42,6 +42,24 @@ def test_out_dir_files(tmp_path, capsys) -> None:
     assert (out / "gap_speed.png").read_bytes()[:4] == b"\x89PNG"
 
 
+def test_can_log_formats_carry_the_same_frames(tmp_path, capsys) -> None:
+    """--can-format asc / blf write Vector logs with the frames of the candump log,
+    in simulated time (read back by picc.can.logs)."""
+    from picc.can.logs import read_frames
+
+    frames = {}
+    for fmt in ("log", "asc", "blf"):
+        out = tmp_path / fmt
+        assert main(["simulate", "examples/platoon/homogeneous.toml", "--out", str(out),
+                     "--can-format", fmt, *SHORT]) == 0
+        assert f"can.{fmt}" in capsys.readouterr().out
+        frames[fmt] = [(round(m.timestamp, 6), m.arbitration_id, bytes(m.data))
+                       for m in read_frames(out / f"can.{fmt}")]
+    assert frames["log"], "the run sent no CAN frame"
+    assert frames["asc"] == frames["log"]
+    assert frames["blf"] == frames["log"]
+
+
 def test_bad_scenario_exits_1_with_located_errors(tmp_path, capsys) -> None:
     bad = tmp_path / "bad.toml"
     bad.write_text(f'[scenario]\nspec = "{os.path.abspath("examples/platoon/platoon.pi")}"\n'
