@@ -25,3 +25,24 @@ def test_controller_api_example_runs_as_documented(platoon, platoon_dir: Path) -
     finally:
         sys.path.remove(str(platoon_dir))
     assert out.getvalue() == expected.group(1)
+
+
+def test_readme_controller_example_runs(platoon, platoon_dir: Path) -> None:
+    """The README's "Using a generated controller" snippet runs on the generated
+    example: three periods of a leader driving and a follower keeping its gap."""
+    text = (ROOT / "README.md").read_text()
+    section = text.split("## Using a generated controller", 1)[1]
+    code = re.search(r"```python\n(.*?)```", section, re.DOTALL)
+    assert code
+    out = io.StringIO()
+    sys.path.insert(0, str(platoon_dir))
+    try:
+        with contextlib.redirect_stdout(out):
+            exec(compile(code.group(1), "README.md", "exec"), {"__name__": "readme_example"})  # noqa: S102 -- the documented example
+    finally:
+        sys.path.remove(str(platoon_dir))
+    lines = out.getvalue().splitlines()
+    assert len(lines) == 6                                   # 3 periods × 2 vehicles
+    assert all(line == "Leader Drive g_x None (('drive', ()),)" for line in lines[0::2])
+    assert lines[1] == "Follower Follow f_x Vid(1) ()"       # forks and unfolds first
+    assert lines[3] == lines[5] == "Follower Follow f_x Vid(1) (('keep_dist', ()),)"
