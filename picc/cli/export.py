@@ -7,10 +7,8 @@ from __future__ import annotations
 import argparse
 import sys
 
-from picc.diagnostics import Diagnostics, render_all
-from picc.verify.instance import InstanceError, load_scenario, parse_instance
+from picc.cli.instance_args import load_for, read_instance
 from picc.verify.promela import ExportError, export_promela
-from picc.verify.run import check_roles, load_table
 
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -28,25 +26,16 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    try:
-        instance = load_scenario(args.scenario) if args.scenario else parse_instance(args.instance)
-    except InstanceError as e:
-        print(f"picc export: error[V0001]: {e}", file=sys.stderr)
+    instance = read_instance(args, "export")
+    if instance is None:
         return 2
     if args.pool is not None and not 1 <= args.pool <= 250:
         print("picc export: error[V0004]: --pool must be 1..250 (SPIN has 255 channels)",
               file=sys.stderr)
         return 2
-    diags = Diagnostics()
-    table, sources = load_table(args.spec, diags)
-    if table is None:
-        if list(diags):
-            print(render_all(diags.sorted(), sources), file=sys.stderr)
-        return 2 if any(d.code == "F0001" for d in diags) else 1
-    problem = check_roles(table, instance)
-    if problem:
-        print(f"picc export: error[V0002]: {problem}", file=sys.stderr)
-        return 2
+    table = load_for(args.spec, instance, "export")
+    if isinstance(table, int):
+        return table
     try:
         text = export_promela(table, instance, services=args.services, pool=args.pool)
     except ExportError as e:

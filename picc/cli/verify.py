@@ -9,11 +9,10 @@ import argparse
 import json
 import sys
 
-from picc.diagnostics import Diagnostics, render_all
+from picc.cli.instance_args import load_for, read_instance
 from picc.verify.explore import Options
-from picc.verify.instance import InstanceError, load_scenario, parse_instance
 from picc.verify.properties import PropertyError
-from picc.verify.run import check_roles, load_table, properties_for, render_report, run_verify
+from picc.verify.run import properties_for, render_report, run_verify
 
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -37,24 +36,15 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    try:
-        instance = load_scenario(args.scenario) if args.scenario else parse_instance(args.instance)
-    except InstanceError as e:
-        print(f"picc verify: error[V0001]: {e}", file=sys.stderr)
+    instance = read_instance(args, "verify")
+    if instance is None:
         return 2
     if args.max_states < 1:
         print("picc verify: error[V0004]: --max-states must be at least 1", file=sys.stderr)
         return 2
-    diags = Diagnostics()
-    table, sources = load_table(args.spec, diags)
-    if table is None:
-        if list(diags):
-            print(render_all(diags.sorted(), sources), file=sys.stderr)
-        return 2 if any(d.code == "F0001" for d in diags) else 1
-    problem = check_roles(table, instance)
-    if problem:
-        print(f"picc verify: error[V0002]: {problem}", file=sys.stderr)
-        return 2
+    table = load_for(args.spec, instance, "verify")
+    if isinstance(table, int):
+        return table
     from picc.verify.model import Model
     try:
         props = properties_for(Model(table), instance, args.spec, args.props, args.property)

@@ -1,0 +1,38 @@
+"""What ``picc verify`` and ``picc export`` share: reading the instance and the
+spec it runs, with their errors printed the same way (V0001, V0002, and the
+spec's own diagnostics)."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from picc.diagnostics import Diagnostics, render_all
+from picc.runtime.ir import ProgramTable
+from picc.verify.instance import Instance, InstanceError, load_scenario, parse_instance
+from picc.verify.run import check_roles, load_table
+
+
+def read_instance(args: argparse.Namespace, command: str) -> Instance | None:
+    """The instance from ``--scenario`` or ``--instance``; None after printing V0001."""
+    try:
+        return load_scenario(args.scenario) if args.scenario else parse_instance(args.instance)
+    except InstanceError as e:
+        print(f"picc {command}: error[V0001]: {e}", file=sys.stderr)
+        return None
+
+
+def load_for(spec: str, instance: Instance, command: str) -> ProgramTable | int:
+    """The compiled spec, or the exit code after printing why it cannot run
+    ``instance``: 2 no such file or a role the spec lacks (V0002), 1 spec errors."""
+    diags = Diagnostics()
+    table, sources = load_table(spec, diags)
+    if table is None:
+        if list(diags):
+            print(render_all(diags.sorted(), sources), file=sys.stderr)
+        return 2 if any(d.code == "F0001" for d in diags) else 1
+    problem = check_roles(table, instance)
+    if problem:
+        print(f"picc {command}: error[V0002]: {problem}", file=sys.stderr)
+        return 2
+    return table
