@@ -58,17 +58,9 @@ def crc15(bits: list[int]) -> int:
 
 
 def stuff_count(bits: list[int]) -> int:
-    """How many stuff bits the transmitter inserts into ``bits``."""
-    count, run, last = 0, 0, -1
-    for b in bits:
-        if b == last:
-            run += 1
-        else:
-            last, run = b, 1
-        if run == 5:
-            count += 1
-            last, run = 1 - b, 1          # the stuff bit starts a new run
-    return count
+    """How many stuff bits the transmitter inserts into ``bits`` (bit by bit:
+    :func:`_stuff_step` from its "no bit yet" state)."""
+    return _stuff_step(10, bits)[1]
 
 
 def _crc15_table() -> tuple[int, ...]:
@@ -113,7 +105,7 @@ def _stuff_step(state: int, bits: list[int]) -> tuple[int, int]:
             last, run = b, 1
         if run == 5:
             count += 1
-            last, run = 1 - b, 1
+            last, run = 1 - b, 1          # the stuff bit starts a new run
     return 2 * (run - 1) + last, count
 
 
