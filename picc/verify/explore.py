@@ -31,12 +31,12 @@ from __future__ import annotations
 
 import resource
 import time
+from collections import deque
 from dataclasses import dataclass, field
 from typing import Any
 
 from picc.runtime.ir import (
     Bcast,
-    BRecv,
     Command,
     Query,
     Recv,
@@ -48,14 +48,15 @@ from picc.runtime.ir import (
 )
 from picc.runtime.values import Chan
 from picc.verify.model import STATEFUL_COMMANDS, Model
+from picc.verify.por import FutureAnalysis, private_names
 from picc.verify.properties import (
     Property,
     blocked_threads,
     committed_count,
     orphans_in,
 )
-from picc.verify.state import SERV, THREADS, GState, canonical
-from picc.verify.step import Label, Semantics
+from picc.verify.state import AUTO, JOIN, LATCH, MODE, SERV, THREADS, GState, canonical
+from picc.verify.step import JOIN_SERVICES, Label, Semantics
 
 
 @dataclass
@@ -72,6 +73,7 @@ class Violation:
     state: int                         # index of the (canonical) state
     step: Label | None = None          # the offending last step, when it is one
     reason: str = ""
+    path: list[GState] | None = None   # a shortest path to it, when one was searched
 
 
 @dataclass
@@ -116,6 +118,8 @@ class Explorer:
             p.kind != "eventually" or p.name == "joiners_become_followers" for p in props)
         self.broadcasts = any(isinstance(st.op, Bcast) for bt in model.behaviors.values()
                               for st in bt.states)
+        self.future = FutureAnalysis(model)
+        self._reads_ldr: dict[str, bool] = {}
 
     def _b_ready(self, veh: Any) -> int:
         return sum(1 for t in veh[THREADS] for inp in self.sem.inputs(t) if inp[0] == "brecv")
@@ -152,78 +156,155 @@ class Explorer:
                 if not steps or not self._invisible(state, steps):
                     continue
                 return steps
-        if self.vehicle_por:
-            for a in range(len(state)):
-                vsteps = self.vehicle_ample(state, a)
-                if vsteps and self._invisible(state, vsteps):
-                    return vsteps
+            # then the vehicle's own steps: a vehicle's work is done before the
+            # next vehicle's, as a control period does it
+            vsteps = self.vehicle_ample(state, a, self.vehicle_por)
+            if vsteps and self._invisible(state, vsteps):
+                return vsteps
         return None
 
-    # a vehicle's own steps (automaton, signals, leader register), taken alone
-    # when no other thread of the vehicle can ever interfere with them
-    def _dormant(self, state: GState, a: int, j: int, bcast_possible: bool) -> bool:
-        """Thread ``j`` of vehicle ``a`` will never touch the vehicle's shared state
-        before one of the candidate steps does."""
-        u = state[a][THREADS][j]
-        beh, st, frame = u
-        info = self.m.info[beh]
-        if self.sem.frozen(u) or not self.m.touches[beh][st]:
-            return True
-        op = self.m.behaviors[beh].states[st].op
-        if isinstance(op, Replicate):
-            gbeh = op.target[0] if op.target is not None else beh
-            gop = self.m.behaviors[gbeh].states[op.guard].op
-            if isinstance(gop, BRecv):
-                return not bcast_possible
-            if isinstance(gop, Recv):
-                if op.target is None:
-                    chan = frame[gop.chan]
-                else:
-                    arg = op.args[gop.chan] if gop.chan < len(op.args) else None
-                    chan = frame[arg] if isinstance(arg, int) and arg < len(frame) else None
-                return self._private(state, chan, u)
-            return False
-        if isinstance(op, Recv):
-            return self._private(state, frame[op.chan], u)
-        del info
-        return False
-
-    def _private(self, state: GState, chan: Any, owner: Any) -> bool:
-        """Nobody but ``owner`` holds ``chan``: an input on it never completes."""
-        if type(chan) is not Chan:
-            return True
-        for veh in state:
-            for sv in veh[SERV]:
-                if sv[1] == chan or chan in sv[2]:
-                    return False
-            for u in veh[THREADS]:
-                if u is not owner and chan in u[2]:
-                    return False
-        return True
-
-    def vehicle_ample(self, state: GState, a: int) -> list[tuple[Label, GState]] | None:
+    # a vehicle's own steps (automaton, signals, leader register, service
+    # answers, synchronisations on its private names), taken alone when nothing
+    # the vehicle may do before them depends on them (picc/verify/por.py)
+    def vehicle_ample(self, state: GState, a: int, own_state: bool
+                      ) -> list[tuple[Label, GState]] | None:
+        """An ample set of vehicle ``a``'s own steps, or None.  ``own_state``:
+        steps that change modes or the leader register are allowed (the
+        properties do not observe them)."""
         veh = state[a]
         sem = self.sem
         threads = veh[THREADS]
-        guards = list(sem.guard_steps(state, a))
+        steps = self._answer_ample(state, a)
+        if steps:
+            return steps
         bcast_possible = any(self.m.bcasts[u[0]][u[1]] and not sem.frozen(u)
                              for w in state for u in w[THREADS])
+
+        def may(excluded: tuple[int, ...], auto_frozen: bool) -> tuple[frozenset[Any], frozenset[Any]]:
+            return self.future.may_do(state, a, frozenset(excluded), auto_frozen,
+                                      bcast_possible, sem.frozen)
+
+        steps = self._private_sync_ample(state, a, may)
+        if steps or not own_state:
+            return steps
+        auto, mode = veh[AUTO], veh[MODE]
+        trs = (self.m.table.automata[auto].modes[mode].transitions
+               if auto is not None and mode is not None and auto in self.m.table.automata else ())
+        guards = [tr for tr in trs if tr.signal is None]
         if guards:
-            if all(self._dormant(state, a, j, bcast_possible) for j in range(len(threads))):
-                return guards
-            return None
+            emits = {e for tr in guards for e in tr.emits}
+            reads_ldr = any(tr.become or any(src == "ldr" for _, src in tr.resets) for tr in guards)
+            eff, _ = may((), True)
+            if not any(e[0] in ("sigout", "role") or e[0] == "sigin" and e[1] in emits
+                       or e[0] == "set_ldr" and reads_ldr for e in eff):
+                return list(sem.guard_steps(state, a))
+        for i, t in enumerate(threads):
+            if sem.frozen(t):
+                continue
+            op = self.m.behaviors[t[0]].states[t[1]].op
+            if isinstance(op, SigOut):
+                if guards:
+                    continue          # the environment may move the automaton first
+                fired = [tr for tr in trs if tr.signal == op.name]
+                emits = {e for tr in fired for e in tr.emits}
+                reads_ldr = any(tr.become or any(src == "ldr" for _, src in tr.resets)
+                                for tr in fired)
+                eff, _ = may((i,), True)
+                bad = any(e[0] in ("sigout", "role") or e[0] == "sigin" and e[1] in emits
+                          or e[0] == "set_ldr" and reads_ldr for e in eff)
+            elif isinstance(op, SigIn):
+                if guards or op.name not in veh[LATCH]:
+                    continue
+                eff, _ = may((i,), True)
+                bad = any(e[0] in ("sigout", "role") or e == ("sigin", op.name) for e in eff)
+            elif isinstance(op, Query) and op.name == "get_ldr":
+                eff, _ = may((i,), False)
+                bad = ("set_ldr",) in eff
+            elif isinstance(op, Command) and op.name in STATEFUL_COMMANDS:
+                if auto is not None and self._auto_reads_ldr(auto):
+                    continue
+                eff, _ = may((i,), False)
+                bad = any(e[0] in ("sigout", "role", "get_ldr", "set_ldr") for e in eff)
+            else:
+                continue
+            if not bad:
+                return list(sem.thread_steps(state, a, i, t)) or None
+        return None
+
+    def _auto_reads_ldr(self, auto: str) -> bool:
+        hit = self._reads_ldr.get(auto)
+        if hit is None:
+            at = self.m.table.automata.get(auto)
+            hit = at is not None and any(
+                tr.become or any(src == "ldr" for _, src in tr.resets)
+                for md in at.modes.values() for tr in md.transitions)
+            self._reads_ldr[auto] = hit
+        return hit
+
+    def _answer_ample(self, state: GState, a: int) -> list[tuple[Label, GState]] | None:
+        """The answers to one service request whose reply name only the waiting
+        thread holds, and whose answers read nothing that may change (a join
+        rule that has picked already, or every answer): they commute with
+        every other step."""
+        veh = state[a]
+        for k, (name, reply, _args) in enumerate(veh[SERV]):
+            if name in JOIN_SERVICES and self.opts.services == "rule" and veh[JOIN] is None:
+                continue
+            if type(reply) is not Chan or any(sv[1] == reply or reply in sv[2]
+                                              for j, sv in enumerate(veh[SERV]) if j != k):
+                continue
+            holders = [(d, u) for d, w in enumerate(state) for u in w[THREADS] if reply in u[2]]
+            if len(holders) != 1 or holders[0][0] != a:
+                continue
+            u = holders[0][1]
+            op = self.m.behaviors[u[0]].states[u[1]].op
+            if not isinstance(op, Recv) or u[2][op.chan] != reply:
+                continue
+            steps = [st for st in self.sem.env_steps(state, a)
+                     if st[0][0] == "answer" and st[0][2] == name and st[0][3] == _args
+                     and st[1][a][SERV] == veh[SERV][:k] + veh[SERV][k + 1:]]
+            if steps:
+                return steps
+        return None
+
+    def _private_sync_ample(self, state: GState, a: int, may: Any
+                            ) -> list[tuple[Label, GState]] | None:
+        """Every synchronisation on one name only vehicle ``a`` holds, when no
+        thread of the vehicle may come to compete for it first (the order in
+        which a lock serves its waiters is then settled here alone)."""
+        veh = state[a]
+        threads = veh[THREADS]
+        private = None
+        by_chan: dict[Chan, list[int]] = {}
         for i, t in enumerate(threads):
             op = self.m.behaviors[t[0]].states[t[1]].op
-            internal = (isinstance(op, (SigIn, SigOut))
-                        or isinstance(op, Query) and op.name == "get_ldr"
-                        or isinstance(op, Command) and op.name in STATEFUL_COMMANDS)
-            if not internal or sem.frozen(t):
+            if isinstance(op, (Send, Recv)):
+                c = t[2][op.chan] if op.chan < len(t[2]) else None
+                if type(c) is Chan:
+                    by_chan.setdefault(c, []).append(i)
+        for c, idx in by_chan.items():
+            senders = [i for i in idx if isinstance(
+                self.m.behaviors[threads[i][0]].states[threads[i][1]].op, Send)]
+            if not senders or len(senders) == len(idx):
                 continue
-            if not all(j == i or self._dormant(state, a, j, bcast_possible)
-                       for j in range(len(threads))):
-                return None
-            steps = list(sem.thread_steps(state, a, i, t))
-            return steps or None
+            if private is None:
+                private = private_names(self.m, state, a)
+            if c not in private:
+                continue
+            # every thread at an operation on c takes part; none may be at a
+            # choice or a replicated input on c
+            if any(c in u[2] and i not in idx and any(
+                    inp[0] == "recv" and inp[1] == c for inp in self.sem.inputs(u))
+                   for i, u in enumerate(threads)):
+                continue
+            _, names = may(tuple(idx), False)
+            if c in names:
+                continue
+            steps: list[tuple[Label, GState]] = []
+            for i in senders:
+                steps.extend(self.sem.thread_steps(state, a, i, threads[i]))
+            if steps and self._invisible(state, steps):
+                return steps
         return None
 
     def _invisible(self, state: GState, steps: list[tuple[Label, GState]]) -> bool:
@@ -358,7 +439,10 @@ class Explorer:
             for p in self.props:
                 if p.name not in found:
                     res.unknown.add(p.name)
+        budget = 2 * len(store) + 1000
         for name, v in found.items():
+            if v.prop.kind != "eventually":
+                self._shortest(v, budget)
             res.verdicts[name] = v
         res.states = len(store)
         res.transitions = transitions
@@ -367,6 +451,50 @@ class Explorer:
         res.seconds = time.perf_counter() - t0
         res.max_rss_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
         return res
+
+    def _shortest(self, v: Violation, budget: int) -> None:
+        """Search breadth-first (same reductions) for a shortest path to a state
+        violating ``v``'s property, so that the counterexample shows only what
+        the violation needs; keeps the depth-first one if none is found within
+        ``budget`` states."""
+        sem = self.sem
+        init = self.canon(sem.initial())
+        parent: dict[GState, GState | None] = {init: None}
+        queue: deque[GState] = deque([init])
+        kind = v.prop.kind
+        while queue and len(parent) < budget:
+            s = queue.popleft()
+            if kind == "invariant" and v.prop.pred is not None and not v.prop.pred(s):
+                hit: Label | None = None
+            else:
+                steps = self.ample(s) if self.opts.por else None
+                if steps is None:
+                    steps = list(sem.successors(s))
+                cs = [(lab, self.canon(s2)) for lab, s2 in steps]
+                hit = None
+                found = False
+                if kind == "orphan" and v.step is not None:
+                    hit = next((lab for lab, _ in cs if lab[0] == "sigout" and lab[5] is None),
+                               None)
+                    found = hit is not None
+                elif kind in ("deadlock", "orphan") and all(c == s for _, c in cs):
+                    found = bool(blocked_threads(self.m, s) if kind == "deadlock"
+                                 else orphans_in(self.m, s))
+                if not found:
+                    for _, c in cs:
+                        if c not in parent:
+                            parent[c] = s
+                            queue.append(c)
+                    continue
+            path: list[GState] = []
+            cur: GState | None = s
+            while cur is not None:
+                path.append(cur)
+                cur = parent[cur]
+            v.path = path[::-1]
+            if hit is not None:
+                v.step = hit
+            return
 
     def _prop(self, name: str) -> Property:
         return next(p for p in self.props if p.name == name)

@@ -106,6 +106,7 @@ class Model:
         self.touches = self._reach(self._touching)
         self.bcasts = self._reach(lambda b, op: isinstance(op, Bcast))
         self.auto_vars = {a: t.variables for a, t in table.automata.items()}
+        self.escapes = self._escapes()
 
     # ----------------------------------------------------------- analyses
     @staticmethod
@@ -240,6 +241,49 @@ class Model:
                         hit.add((b, i))
                         changed = True
         return {b: [(b, i) in hit for i in range(len(bi.table.states))]
+                for b, bi in self.info.items()}
+
+    def _escapes(self) -> dict[str, list[frozenset[int]]]:
+        """Per state: the frame slots whose value may yet be put in a message
+        (an output's or a broadcast's arguments), following the value through
+        calls, forks and replicated copies; a binding input, query or ``new``
+        ends the slot's old value.  A name in no such slot never leaves the
+        threads that hold it (used by :mod:`picc.verify.por`)."""
+        esc: dict[tuple[str, int], set[int]] = {
+            (b, i): set() for b, bi in self.info.items() for i in range(len(bi.table.states))}
+
+        def mapped(tbeh: str, entry: int, args: tuple[object, ...]) -> set[int]:
+            inner = esc[(tbeh, entry)]
+            return {a for j, a in enumerate(args)
+                    if j in inner and isinstance(a, int) and not isinstance(a, bool)}
+
+        changed = True
+        while changed:
+            changed = False
+            for b, bi in self.info.items():
+                for i, st in enumerate(bi.table.states):
+                    op = st.op
+                    new: set[int]
+                    if isinstance(op, (Send, Bcast)):
+                        new = _slots(op.args) | esc[(b, op.next)]
+                    elif isinstance(op, Call):
+                        tb, td = op.target
+                        new = mapped(tb, self.behaviors[tb].definitions[td].entry, op.args)
+                    elif isinstance(op, Replicate):
+                        if op.target is None:
+                            new = set(esc[(b, op.guard)])
+                        else:
+                            new = mapped(op.target[0], op.guard, op.args)
+                    else:
+                        _, defined, succ = uses_defs_succ(op)
+                        new = set()
+                        for j in succ:
+                            new |= esc[(b, j)]
+                        new -= defined
+                    if not new <= esc[(b, i)]:
+                        esc[(b, i)] |= new
+                        changed = True
+        return {b: [frozenset(esc[(b, i)]) for i in range(len(bi.table.states))]
                 for b, bi in self.info.items()}
 
     # ----------------------------------------------------------- helpers

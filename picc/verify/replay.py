@@ -26,6 +26,7 @@ from picc.runtime.engine import Vehicle
 from picc.runtime.ir import AutomatonTable, ModeTable, ProgramTable, TransitionTable
 from picc.runtime.memory import MemoryTransport
 from picc.runtime.trace import Event
+from picc.runtime.transport import Offer
 from picc.runtime.values import Vid
 from picc.verify.conformance import _matches, observed
 from picc.verify.instance import Instance
@@ -75,6 +76,30 @@ def _is_lit(values: tuple[Any, ...]) -> tuple[Any, ...]:
     return tuple(values)
 
 
+class _HeldBus(MemoryTransport):
+    """The in-memory bus with offers held back (a bus may delay any frame) until
+    the replay releases the one the counterexample's next synchronisation
+    takes: a receiver with several offers waiting then takes them in the
+    counterexample's order, not in the order they were sent."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.held: list[tuple[Any, Any, Any]] = []
+
+    def _route(self, src: Any, m: Any, now: float) -> None:
+        if type(m) is Offer:
+            self.held.append((src, m, now))
+            return
+        super()._route(src, m, now)
+
+    def release(self, sender: int, receiver: int, chan: Any) -> None:
+        for k, (src, m, now) in enumerate(self.held):
+            if m.src == sender and m.dst == receiver and m.chan == chan:
+                del self.held[k]
+                super()._route(src, m, now)
+                return
+
+
 @dataclass
 class Replay:
     """What the engine did under the counterexample's schedule."""
@@ -85,6 +110,7 @@ class Replay:
     diverged: Event | None = None       # the first engine event out of the counterexample's order
     threads: dict[int, list[str]] = field(default_factory=dict)   # vehicle -> thread states
     committed: dict[int, int] = field(default_factory=dict)       # vehicle -> committed threads
+    peak: dict[int, int] = field(default_factory=dict)  # vehicle -> most committed threads at once
     skipped: list[Label] = field(default_factory=list)  # steps the engine did not take in time
 
     @property
@@ -106,7 +132,7 @@ def replay(table: ProgramTable, instance: Instance, labels: list[Label], *,
     sem.initial()
     labels = sem.startup_labels + list(labels)
     prog = controlled(table)
-    net = MemoryTransport()
+    net = _HeldBus()
     oracles = {v.addr: _Oracle() for v in instance.vehicles}
     vehicles = {v.addr: Vehicle(prog, v.addr, v.role, net.endpoint(v.addr),
                                 leader=Vid(v.leader) if v.leader is not None else None)
@@ -125,10 +151,17 @@ def replay(table: ProgramTable, instance: Instance, labels: list[Label], *,
     pos = 0                       # next script entry
     diverged: Event | None = None
 
+    peak = {a: 0 for a in vehicles}
+
+    def committed_now(v: Vehicle) -> int:
+        return sum(1 for t in v.threads if t.status_name != "done"
+                   and model.info[t.behavior].committed[t.pc])
+
     def step(addr: int) -> None:
         nonlocal now, diverged
         now += 0.01
         out = vehicles[addr].step(now, oracles[addr])
+        peak[addr] = max(peak[addr], committed_now(vehicles[addr]))
         requests[addr].extend((r.token, tuple(r.args)) for r in out.requests)
         for e in observed(model, out.events):
             events.append(e)
@@ -189,8 +222,12 @@ def replay(table: ProgramTable, instance: Instance, labels: list[Label], *,
             pos += 1
             continue
         owner = _expected_event(lab)[0]
+        if lab[0] == "bcast":
+            for r in lab[5]:      # receivers get a period to have their listeners ready
+                step(r)
         if lab[0] == "send" and lab[1] != owner:
             step(lab[1])          # the sender's offer goes out first
+            net.release(lab[1], owner, lab[5])
         step(owner)
         while pos < len(script) and script[pos][0] != "guard" and done(script[pos]):
             pos += 1
@@ -199,7 +236,6 @@ def replay(table: ProgramTable, instance: Instance, labels: list[Label], *,
             step(a)
     threads = {a: [f"{t.behavior}.{t.state.name}" for t in v.threads if t.status_name != "done"]
                for a, v in vehicles.items()}
-    committed = {a: sum(1 for t in v.threads if t.status_name != "done"
-                        and model.info[t.behavior].committed[t.pc]) for a, v in vehicles.items()}
+    committed = {a: committed_now(v) for a, v in vehicles.items()}
     return Replay(events, len(expected), sum(seen.values()), diverged, threads, committed,
-                  self_stuck)
+                  peak, self_stuck)

@@ -128,7 +128,7 @@ def run_verify(table: ProgramTable, instance: Instance, props: list[Property],
             holds: bool | None = None if p.name in result.unknown else True
             verdicts.append(Verdict(p.name, p.text, holds))
             continue
-        path = [result.store[i] for i in result.path(v.state)]
+        path = v.path if v.path is not None else [result.store[i] for i in result.path(v.state)]
         concrete, last = concretise(sem, explorer.canon, path)
         labels = [lab for lab, _ in concrete]
         reason = v.reason

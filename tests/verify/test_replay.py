@@ -29,7 +29,7 @@ def test_two_joiners_on_one_follower_replay_on_the_engine() -> None:
     t = table(PLATOON)
     rp = replay(t, parse_instance(inst), v.labels)
     assert rp.matched == rp.expected           # every π event of the counterexample happened
-    assert max(rp.committed.values()) == 2      # and a follower is committed to both joiners
+    assert max(rp.peak.values()) == 2           # and a follower is committed to both joiners
     # what the engine did is a path of the verified model
     sem = semantics_for_traces(Model(t), parse_instance(inst))
     assert accepts(sem, rp.events).accepted
