@@ -119,6 +119,7 @@ class Explorer:
         self.broadcasts = any(isinstance(st.op, Bcast) for bt in model.behaviors.values()
                               for st in bt.states)
         self.future = FutureAnalysis(model)
+        self.watch_commits = any(p.name == "exclusive_cooperation" for p in props)
         self._reads_ldr: dict[str, bool] = {}
 
     def _b_ready(self, veh: Any) -> int:
@@ -153,13 +154,13 @@ class Explorer:
                         continue
                 else:
                     continue
-                if not steps or not self._invisible(state, steps):
+                if not steps or not self._invisible(state, steps, (a, i)):
                     continue
                 return steps
             # then the vehicle's own steps: a vehicle's work is done before the
             # next vehicle's, as a control period does it
             vsteps = self.vehicle_ample(state, a, self.vehicle_por)
-            if vsteps and self._invisible(state, vsteps):
+            if vsteps:
                 return vsteps
         return None
 
@@ -168,7 +169,7 @@ class Explorer:
     # the vehicle may do before them depends on them (picc/verify/por.py)
     def vehicle_ample(self, state: GState, a: int, own_state: bool
                       ) -> list[tuple[Label, GState]] | None:
-        """An ample set of vehicle ``a``'s own steps, or None.  ``own_state``:
+        """An invisible ample set of vehicle ``a``'s own steps, or None.  ``own_state``:
         steps that change modes or the leader register are allowed (the
         properties do not observe them)."""
         veh = state[a]
@@ -177,8 +178,7 @@ class Explorer:
         steps = self._answer_ample(state, a)
         if steps:
             return steps
-        bcast_possible = any(self.m.bcasts[u[0]][u[1]] and not sem.frozen(u)
-                             for w in state for u in w[THREADS])
+        bcast_possible = self._bcast_possible(state)
 
         def may(excluded: tuple[int, ...], auto_frozen: bool) -> tuple[frozenset[Any], frozenset[Any]]:
             return self.future.may_do(state, a, frozenset(excluded), auto_frozen,
@@ -197,7 +197,9 @@ class Explorer:
             eff, _ = may((), True)
             if not any(e[0] in ("sigout", "role") or e[0] == "sigin" and e[1] in emits
                        or e[0] == "set_ldr" and reads_ldr for e in eff):
-                return list(sem.guard_steps(state, a))
+                steps = list(sem.guard_steps(state, a))
+                if self._invisible(state, steps):
+                    return steps
         for i, t in enumerate(threads):
             if sem.frozen(t):
                 continue
@@ -221,14 +223,19 @@ class Explorer:
                 eff, _ = may((i,), False)
                 bad = ("set_ldr",) in eff
             elif isinstance(op, Command) and op.name in STATEFUL_COMMANDS:
-                if auto is not None and self._auto_reads_ldr(auto):
+                # signals the threads send are in `bad`; the environment's moves
+                # (guards) must not read the register
+                if guards and auto is not None and self._auto_reads_ldr(auto):
                     continue
                 eff, _ = may((i,), False)
                 bad = any(e[0] in ("sigout", "role", "get_ldr", "set_ldr") for e in eff)
             else:
                 continue
             if not bad:
-                return list(sem.thread_steps(state, a, i, t)) or None
+                steps = list(sem.thread_steps(state, a, i, t))
+                if steps and self._invisible(state, steps, (a, i)):
+                    return steps
+                return None
         return None
 
     def _auto_reads_ldr(self, auto: str) -> bool:
@@ -263,7 +270,7 @@ class Explorer:
             steps = [st for st in self.sem.env_steps(state, a)
                      if st[0][0] == "answer" and st[0][2] == name and st[0][3] == _args
                      and st[1][a][SERV] == veh[SERV][:k] + veh[SERV][k + 1:]]
-            if steps:
+            if steps and self._invisible(state, steps, (a, veh[THREADS].index(u))):
                 return steps
         return None
 
@@ -303,20 +310,48 @@ class Explorer:
             steps: list[tuple[Label, GState]] = []
             for i in senders:
                 steps.extend(self.sem.thread_steps(state, a, i, threads[i]))
-            if steps and self._invisible(state, steps):
+            who = (a, senders[0]) if len(senders) == 1 else None
+            if steps and self._invisible(state, steps, who):
                 return steps
         return None
 
-    def _invisible(self, state: GState, steps: list[tuple[Label, GState]]) -> bool:
+    def _invisible(self, state: GState, steps: list[tuple[Label, GState]],
+                   who: tuple[int, int] | None = None) -> bool:
+        """No step of the set changes what a property or a broadcast observes,
+        here or after anything that may happen before it.
+
+        A thread entering (or leaving) a committed state is invisible to
+        exclusive_cooperation when the vehicle has no (other) committed thread
+        and none of its other threads may come to one first (``who``: the
+        thread, vehicle and index, whose steps these are)."""
+        bcast = None
         for _, s2 in steps:
             for d, (v1, v2) in enumerate(zip(state, s2)):
                 if v1 is v2:
                     continue
-                if committed_count(self.m, v1) != committed_count(self.m, v2):
-                    return False
+                if self.watch_commits:
+                    c1, c2 = committed_count(self.m, v1), committed_count(self.m, v2)
+                    if c1 != c2:
+                        if who is None or who[0] != d or max(c1, c2) > 1:
+                            return False
+                        if not self._no_other_commit(state, d, who[1]):
+                            return False
                 if self.broadcasts and self._b_ready(v1) != self._b_ready(v2):
-                    return False      # readiness for r(...) decides what a broadcast reaches
+                    # readiness for r(...) decides what a broadcast reaches
+                    if bcast is None:
+                        bcast = self._bcast_possible(state)
+                    if bcast:
+                        return False
         return True
+
+    def _bcast_possible(self, state: GState) -> bool:
+        return any(self.m.bcasts[u[0]][u[1]] and not self.sem.frozen(u)
+                   for w in state for u in w[THREADS])
+
+    def _no_other_commit(self, state: GState, a: int, i: int) -> bool:
+        eff, _ = self.future.may_do(state, a, frozenset((i,)), False,
+                                    self._bcast_possible(state), self.sem.frozen)
+        return ("commit",) not in eff
 
     def sync_candidate(self, state: GState, a: int, i: int, t: Any) -> bool:
         """An output on a channel that only it and one plain input hold, or to a

@@ -109,7 +109,8 @@ class FutureAnalysis:
         steps of ``A`` or by signals the threads send (so a signal input passes
         only if the signal is latched); ``frozen(thread)``: inert threads that
         never step.  Effects: ``("sigout", s)``, ``("sigin", s)``,
-        ``("role",)``, ``("set_ldr",)``, ``("get_ldr",)``; names: every private
+        ``("role",)``, ``("set_ldr",)``, ``("get_ldr",)``, ``("commit",)`` (a
+        thread comes to a committed state); names: every private
         name some moving thread comes to an operation on.
         """
         veh = state[a]
@@ -157,11 +158,15 @@ class FutureAnalysis:
         send_nodes: dict[Any, set[Any]] = {}
         recv_nodes: dict[Any, set[Any]] = {}
 
+        committed = {b: m.info[b].committed for b in m.info}
+
         def add(beh: str, st: int, frame: tuple[Any, ...]) -> None:
             n = (beh, st, frame)
             if n not in seen:
                 seen.add(n)
                 nodes.append(n)
+                if committed[beh][st]:
+                    effects.add(("commit",))
 
         def val(frame: tuple[Any, ...], o: Any) -> Any:
             if isinstance(o, Lit):
@@ -189,6 +194,7 @@ class FutureAnalysis:
 
         for s in starts:
             add(*s)
+        effects.discard(("commit",))     # only threads that come to be committed count
 
         def size() -> tuple[int, ...]:
             return (len(seen), len(effects), len(replies),
