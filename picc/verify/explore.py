@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import resource
 import time
+from array import array
 from collections import deque
 from dataclasses import dataclass, field
 from typing import Any
@@ -128,40 +129,53 @@ class Explorer:
     def canon(self, s: GState) -> GState:
         return canonical(s, self.classes)
 
+    def canon_moved(self, lab: Label, s: GState) -> tuple[GState, int]:
+        """The canonical form of ``s`` reached by step ``lab``, and the position
+        there of the vehicle that moved (a receiver, for a message)."""
+        who = [(lab[2] if lab[0] == "send" else lab[1]) - 1]
+        return canonical(s, self.classes, who), who[0]
+
     # ------------------------------------------------------------ POR
-    def ample(self, state: GState) -> list[tuple[Label, GState]] | None:
-        """A set of steps of one thread (or one private synchronisation) that is
-        independent of every other step and invisible, or None."""
-        sem = self.sem
-        for a, veh in enumerate(state):
-            for i, t in enumerate(veh[THREADS]):
-                if sem.frozen(t):
-                    continue
-                if sem.local_only(state, a, i):
-                    steps = list(sem.thread_steps(state, a, i, t))
-                elif self.sync_candidate(state, a, i, t):
-                    steps = list(sem.thread_steps(state, a, i, t))
-                    if len(steps) != 1:
-                        continue
-                    lab = steps[0][0]
-                    if (self._holders(state, t) > 2 and not isinstance(
-                            self.m.behaviors[lab[7]].states[lab[8]].op, Replicate)):
-                        continue
-                    # names it hands over must be its own: the peer tables it
-                    # rewrites for them are read by no other thread's output
-                    if any(sum(1 for w in state for u in w[THREADS] if c in u[2]) > 1
-                           for c in lab[6] if type(c) is Chan):
-                        continue
-                else:
-                    continue
-                if not steps or not self._invisible(state, steps, (a, i)):
-                    continue
+    def ample(self, state: GState, first: int = 0) -> list[tuple[Label, GState]] | None:
+        """An invisible set of steps independent of every other step — of one
+        thread, one private synchronisation, or one vehicle's own state — or
+        None.  Vehicle ``first`` (position) is tried first: going on with the
+        vehicle that moved last keeps a vehicle's work together, as a control
+        period does, which symmetry's reordering of vehicles would scatter."""
+        n = len(state)
+        for a in [first] + [x for x in range(n) if x != first]:
+            steps = self._thread_ample(state, a)
+            if steps is None:
+                steps = self.vehicle_ample(state, a, self.vehicle_por)
+            if steps:
                 return steps
-            # then the vehicle's own steps: a vehicle's work is done before the
-            # next vehicle's, as a control period does it
-            vsteps = self.vehicle_ample(state, a, self.vehicle_por)
-            if vsteps:
-                return vsteps
+        return None
+
+    def _thread_ample(self, state: GState, a: int) -> list[tuple[Label, GState]] | None:
+        sem = self.sem
+        veh = state[a]
+        for i, t in enumerate(veh[THREADS]):
+            if sem.frozen(t):
+                continue
+            if sem.local_only(state, a, i):
+                steps = list(sem.thread_steps(state, a, i, t))
+            elif self.sync_candidate(state, a, i, t):
+                steps = list(sem.thread_steps(state, a, i, t))
+                if len(steps) != 1:
+                    continue
+                lab = steps[0][0]
+                if (self._holders(state, t) > 2 and not isinstance(
+                        self.m.behaviors[lab[7]].states[lab[8]].op, Replicate)):
+                    continue
+                # names it hands over must be its own: the peer tables it
+                # rewrites for them are read by no other thread's output
+                if any(sum(1 for w in state for u in w[THREADS] if c in u[2]) > 1
+                       for c in lab[6] if type(c) is Chan):
+                    continue
+            else:
+                continue
+            if steps and self._invisible(state, steps, (a, i)):
+                return steps
         return None
 
     # a vehicle's own steps (automaton, signals, leader register, service
@@ -391,6 +405,7 @@ class Explorer:
         found: dict[str, Violation] = {}
 
         init = self.canon(sem.initial())
+        interned: dict[Any, Any] = {}    # equal vehicles of different states share one tuple
         index: dict[GState, int] = {init: 0}
         store = [init]
         parents = [-1]
@@ -399,37 +414,39 @@ class Explorer:
         transitions = 0
         max_states = self.opts.max_states
 
-        def expand(k: int) -> list[tuple[Label, GState]]:
+        first = array("I", [0])           # per state: the vehicle to try first (POR)
+
+        def expand(k: int) -> list[tuple[Label, GState, int]]:
             nonlocal transitions
             s = store[k]
             for p in invariants:
                 if p.name not in found and p.pred is not None and not p.pred(s):
                     found[p.name] = Violation(p, k)
-            steps = self.ample(s) if self.opts.por else None
-            cs: list[tuple[Label, GState]] = []
+            steps = self.ample(s, first[k]) if self.opts.por else None
+            cs: list[tuple[Label, GState, int]] = []
             if steps is not None:
-                cs = [(lab, self.canon(s2)) for lab, s2 in steps]
-                for _, c in cs:       # cycle proviso: never close a cycle with an ample set
+                cs = [(lab, *self.canon_moved(lab, s2)) for lab, s2 in steps]
+                for _, c, _ in cs:    # cycle proviso: never close a cycle with an ample set
                     j = index.get(c)
                     if j is not None and on_stack[j]:
                         steps = None
                         break
             if steps is None:
-                cs = [(lab, self.canon(s2)) for lab, s2 in sem.successors(s)]
+                cs = [(lab, *self.canon_moved(lab, s2)) for lab, s2 in sem.successors(s)]
             transitions += len(cs)
             if "orphan" in want and "no_orphan_message" not in found:
-                for lab, _ in cs:
+                for lab, _, _ in cs:
                     if lab[0] == "sigout" and lab[5] is None:
                         found["no_orphan_message"] = Violation(
                             self._prop("no_orphan_message"), k, lab,
                             f"signal `{lab[4]}` sent to the automaton in a mode with no "
                             "transition for it: it is dropped")
                         break
-            if all(c == s for _, c in cs):
+            if all(c == s for _, c, _ in cs):
                 self._terminal(k, s, found)
             return cs
 
-        stack: list[tuple[int, list[tuple[Label, GState]], int]] = [(0, expand(0), 0)]
+        stack: list[tuple[int, list[tuple[Label, GState, int]], int]] = [(0, expand(0), 0)]
         on_stack[0] = 1
         safety = [p.name for p in self.props if p.kind != "eventually"]
         while stack:
@@ -443,17 +460,19 @@ class Explorer:
                 on_stack[k] = 0
                 continue
             stack[-1] = (k, cs, pos + 1)
-            c = cs[pos][1]
+            _, c, moved = cs[pos]
             j = index.get(c)
             if j is None:
                 if len(store) >= max_states:
                     res.complete = False
                     continue
                 j = len(store)
+                c = tuple([interned.setdefault(v, v) for v in c])
                 index[c] = j
                 store.append(c)
                 parents.append(k)
                 on_stack.append(1)
+                first.append(moved)
                 if need_graph:
                     succ.append([])
                     succ[k].append(j)

@@ -116,22 +116,69 @@ def signature(veh: Vehicle) -> tuple[Any, ...]:
             veh[JOIN] is None)
 
 
-def canonical(state: GState, classes: Sequence[Sequence[int]] = ()) -> GState:
+def _colours(keys: Sequence[Any]) -> list[int]:
+    rank = {k: r for r, k in enumerate(sorted(set(keys)))}
+    return [rank[k] for k in keys]
+
+
+def _refine(state: GState, sigs: list[tuple[Any, ...]]) -> list[int]:
+    """Vehicles' signatures refined by whom they point at — their leader
+    register and their join rule's pick — and who points at them (colour
+    refinement: only what a permutation of vehicles preserves is read), so that
+    vehicles alike in themselves but placed differently are told apart."""
+    n = len(state)
+
+    def ref(v: Any) -> int:
+        if type(v) is Vid:
+            return v.addr - 1 if 0 < v.addr <= n else -1
+        if type(v) is int and 0 < v <= n:
+            return v - 1
+        return -1
+
+    out_edges = [(ref(veh[LDR]), ref(veh[JOIN])) for veh in state]
+    into: list[list[tuple[int, int]]] = [[] for _ in range(n)]
+    for p, (ldr, join) in enumerate(out_edges):
+        if ldr >= 0:
+            into[ldr].append((0, p))
+        if join >= 0:
+            into[join].append((1, p))
+    colours = _colours(sigs)
+    for _ in range(n):
+        keys = [(colours[p],
+                 colours[ldr] if ldr >= 0 else -1, colours[join] if join >= 0 else -1,
+                 tuple(sorted((kind, colours[q]) for kind, q in into[p])))
+                for p, (ldr, join) in enumerate(out_edges)]
+        new = _colours(keys)
+        if len(set(new)) == len(set(colours)):
+            break
+        colours = new
+    return colours
+
+
+def canonical(state: GState, classes: Sequence[Sequence[int]] = (),
+              moved: list[int] | None = None) -> GState:
     """The canonical representative of ``state`` (see the module doc).
 
     ``classes`` are the symmetry classes: lists of vehicle positions that may
-    be permuted (empty: no symmetry reduction).
+    be permuted (empty: no symmetry reduction).  With ``moved`` (positions),
+    each entry is replaced by that vehicle's position in the result.
     """
     n = len(state)
     order = list(range(n))
     ids: dict[int, int] | None = None
     if classes:
+        sigs = [signature(v) for v in state]
+        key: Sequence[Any] = sigs
+        if any(len({sigs[p] for p in cls}) < len(cls) for cls in classes):
+            key = _refine(state, sigs)
         for cls in classes:
-            ranked = sorted(cls, key=lambda p: signature(state[p]))
+            ranked = sorted(cls, key=lambda p: key[p])
             for slot, p in zip(cls, ranked):
                 order[slot] = p
         if order != list(range(n)):
             ids = {order[new] + 1: new + 1 for new in range(n)}
+            if moved is not None:
+                moved[:] = [ids[p + 1] - 1 for p in moved]
     names: dict[Chan, Chan] = {}
 
     def ren(v: Any) -> Any:
