@@ -28,6 +28,9 @@ CORPUS = [
     (spec("loop"), "Leader, Follower x2"),
     (spec("dropped"), "Leader"),
     (spec("signals"), "Leader"),
+    (spec("lockorder"), "Leader"),
+    (spec("race"), "Leader"),
+    (spec("gated"), "Leader"),
     (PLATOON, "Leader, Follower, Joiner"),
     (PLATOON, "Leader, Follower x2, Joiner@2 x2"),
 ]

@@ -18,6 +18,9 @@ CORPUS = [
     ("loop", "Leader, Follower x2", (H, H, H), {}),
     ("dropped", "Leader", (H, H, F), {"no_orphan_message": 2}),
     ("signals", "Leader", (H, H, H), {}),
+    # only one of two orders fails: the reductions must keep both
+    ("lockorder", "Leader", (F, H, F), {"no_deadlock": 1, "no_orphan_message": 1}),
+    ("race", "Leader", (F, H, F), {"no_deadlock": 2, "no_orphan_message": 1}),
 ]
 NAMES = ("no_deadlock", "exclusive_cooperation", "no_orphan_message")
 
