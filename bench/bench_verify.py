@@ -2,9 +2,10 @@
 
 For k = 1..K joiners: ``Leader, Follower xk, Joiner@2, ..., Joiner@(k+1)`` —
 each joiner's join rule picks a different follower, as in the paper's
-experiment (four joiners, a five-vehicle platoon) — on the corrected protocol
-``examples/platoon/platoon_locked.pi`` (the published one fails early, which
-says nothing about speed).  Each instance runs
+experiment (four joiners, a five-vehicle platoon) — on the paper's protocol
+(``examples/platoon/platoon.pi``, the corrected transcription: with distinct
+picks it verifies clean) and on the locked correction
+``examples/platoon/platoon_locked.pi``.  Each instance runs
 
 * ``picc verify`` with symmetry and partial-order reduction, and without
   (``--no-symmetry --no-por``), each in its own process (time, peak RSS);
@@ -12,7 +13,7 @@ says nothing about speed).  Each instance runs
   ``pan`` (the total counts all three).
 
 Runs are capped (``--max-states``, ``--timeout``); a capped run prints
-``>N``.  Usage: ``python bench/bench_verify.py [--joiners K] [--spec FILE]``.
+``>N``.  Usage: ``python bench/bench_verify.py [--joiners K] [--spec FILE]...``.
 """
 
 from __future__ import annotations
@@ -67,17 +68,25 @@ def fmt_states(n: object, complete: bool) -> str:
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--joiners", type=int, default=4)
-    ap.add_argument("--spec", default=os.path.join(ROOT, "examples", "platoon", "platoon_locked.pi"))
-    ap.add_argument("--max-states", type=int, default=400_000)
-    ap.add_argument("--timeout", type=float, default=900.0)
+    ap.add_argument("--spec", action="append", default=None,
+                    help="spec to measure (repeatable; default: platoon.pi and platoon_locked.pi)")
+    ap.add_argument("--max-states", type=int, default=3_000_000)
+    ap.add_argument("--timeout", type=float, default=1800.0)
     ap.add_argument("--spin-memlim", type=int, default=2048, metavar="MB",
                     help="memory bound for pan (default 2048 MB)")
     ap.add_argument("--unreduced-up-to", type=int, default=1,
                     help="run picc without reductions for k up to this (default 1)")
     args = ap.parse_args()
-    table, _ = load_table(args.spec, Diagnostics())
+    specs = args.spec or [os.path.join(ROOT, "examples", "platoon", n)
+                          for n in ("platoon.pi", "platoon_locked.pi")]
+    for spec in specs:
+        bench_spec(spec, args)
+
+
+def bench_spec(spec: str, args: argparse.Namespace) -> None:
+    table, _ = load_table(spec, Diagnostics())
     assert table is not None
-    print(f"spec {os.path.relpath(args.spec, ROOT)}; caps: {args.max_states} states, "
+    print(f"spec {os.path.relpath(spec, ROOT)}; caps: {args.max_states} states, "
           f"{args.timeout:.0f} s per run, pan {args.spin_memlim} MB")
     print(f"{'k':>2} {'tool':<16} {'states':>10} {'trans':>10} {'time s':>8} {'states/s':>9} "
           f"{'MB':>6}  verdict")
@@ -89,7 +98,7 @@ def main() -> None:
         for reduced in (True, False):
             if not reduced and k > args.unreduced_up_to:
                 continue
-            d = run_picc(args.spec, inst, reduced, args.max_states, args.timeout)
+            d = run_picc(spec, inst, reduced, args.max_states, args.timeout)
             name = "picc sym+por" if reduced else "picc no-reduct."
             if d.get("timeout"):
                 print(f"{k:>2} {name:<16} {'timeout':>10}")
@@ -102,7 +111,7 @@ def main() -> None:
                 f"{p['name']}={p['verdict']}" for p in d["properties"] if p["verdict"] != "holds")
             print(f"{k:>2} {name:<16} {fmt_states(d['states'], complete):>10} "
                   f"{d['transitions']:>10} {secs:>8.2f} {rate:>9.0f} {float(d['max_rss_mb']):>6.0f}  "
-                  f"{verdict}")
+                  f"{verdict}", flush=True)
             if reduced and complete:
                 picc_total = secs
         if not available():
@@ -121,7 +130,7 @@ def main() -> None:
         rate = r.states / max(r.pan_s, 1e-9)
         print(f"{k:>2} {'spin (total)':<16} {fmt_states(r.states, done):>10} {r.transitions:>10} "
               f"{r.total_s:>8.2f} {rate:>9.0f} {'':>6}  {verdict} "
-              f"(spin {r.spin_s:.2f} + gcc {r.gcc_s:.2f} + pan {r.pan_s:.2f} s)")
+              f"(spin {r.spin_s:.2f} + gcc {r.gcc_s:.2f} + pan {r.pan_s:.2f} s)", flush=True)
         if done and picc_total is not None:
             print(f"   picc / SPIN total time = {picc_total / r.total_s:.2f}")
             largest_both = (k, picc_total, r.total_s)
@@ -129,6 +138,7 @@ def main() -> None:
         k, p, s = largest_both
         print(f"largest instance both finished: k={k}: picc {p:.2f} s vs SPIN {s:.2f} s, "
               f"ratio {p / s:.2f} (target <= 10)")
+    print()
 
 
 if __name__ == "__main__":

@@ -40,7 +40,7 @@ def _states(model: Model, s: GState) -> list[str]:
 
 
 def test_the_lock_names_are_the_vehicles_own() -> None:
-    ex, sem, model = _explorer()
+    _, sem, model = _explorer()
     s = sem.initial()
     assert len(private_names(model, s, 0)) == 2          # acq and rel
 
@@ -49,7 +49,7 @@ def test_a_thread_queued_behind_the_lock_cannot_interfere() -> None:
     ex, sem, model = _explorer()
     s = _after_acquire(sem, model, "Hold")
     assert _states(model, s) == ["Hold.1", "Later", "Lock.1"]
-    eff, names = ex.future.may_do(s, 0, frozenset(), True, False, sem.frozen)
+    eff, _ = ex.future.may_do(s, 0, frozenset(), True, False, sem.frozen)
     assert ("sigout", "align_start") not in eff
     steps = ex.vehicle_ample(s, 0, True)
     assert steps is not None and [lab[0] for lab, _ in steps] == ["guard"]
