@@ -42,3 +42,18 @@ def test_locked_two_joiners_same_follower_verify_clean() -> None:
     report = verify(LOCKED, "Leader, Follower x2, Joiner@2 x2")
     assert verdicts(report) == {n: True for n in ALL}
     assert report.result.complete
+
+
+def test_published_joiners_at_their_own_followers_verify_clean() -> None:
+    # the paper's experiment, each joiner picking its own follower (bench/
+    # bench_verify.py runs it with four joiners): no follower is shared
+    report = verify(PLATOON, "Leader, Follower x2, Joiner@2, Joiner@3")
+    assert verdicts(report) == {n: True for n in ALL}
+    assert report.result.complete
+
+
+def test_locked_three_joiners_verify_clean() -> None:
+    report = verify(LOCKED, "Leader, Follower x3, Joiner@2, Joiner@3, Joiner@4")
+    assert verdicts(report) == {n: True for n in ALL}
+    assert report.result.complete
+
