@@ -57,3 +57,14 @@ def test_locked_three_joiners_verify_clean() -> None:
     assert verdicts(report) == {n: True for n in ALL}
     assert report.result.complete
 
+
+
+def test_reductions_keep_the_verdicts_on_the_one_joiner_instances() -> None:
+    # every property, the eventually-check included, with and without symmetry
+    # and partial-order reduction (the full state spaces: 990 and 1890 states)
+    for path in (PLATOON, LOCKED):
+        full = verify(path, "Leader, Follower, Joiner", symmetry=False, por=False)
+        reduced = verify(path, "Leader, Follower, Joiner")
+        assert full.result.complete and reduced.result.complete
+        assert verdicts(full) == verdicts(reduced) == {n: True for n in ALL}
+        assert reduced.result.states * 10 < full.result.states
