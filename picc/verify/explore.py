@@ -11,20 +11,16 @@ Reductions (each can be switched off, for measurement and cross-checks):
   property is invariant under such permutations);
 * **partial-order reduction** — *inert* threads (only stateless commands
   forever, e.g. ``Leader = 'drive . Leader``) never take a step: their steps
-  commute with every other step and no property observes them; and where one
-  thread can make a step that touches only itself (``tau``, ``new``, ``||``,
-  match, a call within the behavior, ``get_id``, a stateless command, a
-  service request), or a synchronisation on a channel only the two partners
-  hold (or into a replicated input, whose copies commute), and that changes
-  no property's view, that step alone is the ample set (C0–C2), unless one of its successors is on the depth-first stack, in which case
-  the state is expanded fully (the cycle proviso C3);
-* a vehicle's own steps — its automaton's guarded transitions, a thread's
-  signal to or from the automaton, ``get_ldr``/``set_ldr`` — are taken alone
-  when every other thread of that vehicle is *dormant*: its future (copies it
-  may spawn included) never touches the vehicle's shared state, or it waits
-  on a channel nobody else holds (names spread only from holders, so it never
-  moves), or it is a broadcast listener and no thread can broadcast any more.
-  Used with the built-in properties only (they do not observe modes).
+  commute with every other step and no property observes them.  A state is
+  expanded by one invisible ample set alone when there is one: a step of one
+  thread that touches only itself, a synchronisation on a channel only its two
+  partners hold (or into a replicated input, whose copies commute), the
+  answer to a service request only its thread waits for, every
+  synchronisation on a name private to one vehicle, or a vehicle's own steps
+  (automaton moves, signals, the leader register) — the last two when nothing
+  the vehicle's other threads may do first depends on them
+  (:mod:`picc.verify.por`).  Unless one of its successors is on the
+  depth-first stack: the state is then expanded fully (the cycle proviso).
 """
 
 from __future__ import annotations
@@ -207,7 +203,7 @@ class Explorer:
         guards = [tr for tr in trs if tr.signal is None]
         if guards:
             emits = {e for tr in guards for e in tr.emits}
-            reads_ldr = any(tr.become or any(src == "ldr" for _, src in tr.resets) for tr in guards)
+            reads_ldr = any(_reads_ldr(tr) for tr in guards)
             eff, _ = may((), True)
             if not any(e[0] in ("sigout", "role") or e[0] == "sigin" and e[1] in emits
                        or e[0] == "set_ldr" and reads_ldr for e in eff):
@@ -223,8 +219,7 @@ class Explorer:
                     continue          # the environment may move the automaton first
                 fired = [tr for tr in trs if tr.signal == op.name]
                 emits = {e for tr in fired for e in tr.emits}
-                reads_ldr = any(tr.become or any(src == "ldr" for _, src in tr.resets)
-                                for tr in fired)
+                reads_ldr = any(_reads_ldr(tr) for tr in fired)
                 eff, _ = may((i,), True)
                 bad = any(e[0] in ("sigout", "role") or e[0] == "sigin" and e[1] in emits
                           or e[0] == "set_ldr" and reads_ldr for e in eff)
@@ -249,16 +244,14 @@ class Explorer:
                 steps = list(sem.thread_steps(state, a, i, t))
                 if steps and self._invisible(state, steps, (a, i)):
                     return steps
-                return None
         return None
 
     def _auto_reads_ldr(self, auto: str) -> bool:
         hit = self._reads_ldr.get(auto)
         if hit is None:
             at = self.m.table.automata.get(auto)
-            hit = at is not None and any(
-                tr.become or any(src == "ldr" for _, src in tr.resets)
-                for md in at.modes.values() for tr in md.transitions)
+            hit = at is not None and any(_reads_ldr(tr) for md in at.modes.values()
+                                         for tr in md.transitions)
             self._reads_ldr[auto] = hit
         return hit
 
@@ -268,7 +261,7 @@ class Explorer:
         rule that has picked already, or every answer): they commute with
         every other step."""
         veh = state[a]
-        for k, (name, reply, _args) in enumerate(veh[SERV]):
+        for k, (name, reply, args) in enumerate(veh[SERV]):
             if name in JOIN_SERVICES and self.opts.services == "rule" and veh[JOIN] is None:
                 continue
             if type(reply) is not Chan or any(sv[1] == reply or reply in sv[2]
@@ -282,7 +275,7 @@ class Explorer:
             if not isinstance(op, Recv) or u[2][op.chan] != reply:
                 continue
             steps = [st for st in self.sem.env_steps(state, a)
-                     if st[0][0] == "answer" and st[0][2] == name and st[0][3] == _args
+                     if st[0][0] == "answer" and st[0][2] == name and st[0][3] == args
                      and st[1][a][SERV] == veh[SERV][:k] + veh[SERV][k + 1:]]
             if steps and self._invisible(state, steps, (a, veh[THREADS].index(u))):
                 return steps
@@ -593,6 +586,12 @@ class Explorer:
             if not good[i]:
                 return i
         return None
+
+
+def _reads_ldr(tr: Any) -> bool:
+    """An automaton transition reads the leader register (a reset from ``ldr``,
+    or a new automaton whose start does)."""
+    return bool(tr.become) or any(src == "ldr" for _, src in tr.resets)
 
 
 def verify(model: Model, sem: Semantics, props: list[Property], opts: Options) -> tuple[Result, Explorer]:

@@ -103,7 +103,6 @@ class Model:
         self._inert()
         self._committed()
         self._servers()
-        self.touches = self._reach(self._touching)
         self.bcasts = self._reach(lambda b, op: isinstance(op, Bcast))
         self.auto_vars = {a: t.variables for a, t in table.automata.items()}
         self.escapes = self._escapes()
@@ -203,19 +202,6 @@ class Model:
                         ok = False
                 if ok and isinstance(bi.table.states[d.entry].op, (Recv, BRecv, SigIn)):
                     bi.server[d.entry] = True
-
-    def _touching(self, beh: str, op: Op) -> bool:
-        """Operations that touch the vehicle's shared state (automaton, latched
-        signals, leader register, service requests, role)."""
-        if isinstance(op, (SigOut, SigIn, Service)):
-            return True
-        if isinstance(op, Query):
-            return op.name == "get_ldr"
-        if isinstance(op, Command):
-            return op.name in STATEFUL_COMMANDS
-        if isinstance(op, Call):
-            return op.target[0] != beh
-        return False
 
     def _reach(self, pred: object) -> dict[str, list[bool]]:
         """Per state: can a thread there (or a copy it spawns) reach an

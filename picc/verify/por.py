@@ -38,7 +38,6 @@ from picc.runtime.ir import (
     BRecv,
     Call,
     Command,
-    End,
     Fork,
     Fresh,
     Lit,
@@ -135,128 +134,131 @@ class FutureAnalysis:
                replies)
         hit = self._cache.get(key)
         if hit is None:
-            effects, names = self._explore(starts, set(replies), veh[LATCH], auto_frozen,
-                                           bcast_possible)
-            hit = (frozenset(effects), frozenset(names))
+            run = _AbstractRun(self.m, set(replies), veh[LATCH], auto_frozen, bcast_possible)
+            run.explore(starts)
+            hit = (frozenset(run.effects), frozenset(run.names))
             if len(self._cache) > 200_000:
                 self._cache.clear()
             self._cache[key] = hit
         back = {k: c for c, k in local.items()}
         return hit[0], frozenset(back[k] for k in hit[1])
 
-    def _explore(self, starts: list[tuple[str, int, tuple[Any, ...]]], replies: set[Any],
-                 latch: tuple[str, ...], auto_frozen: bool, bcast_possible: bool
-                 ) -> tuple[set[Effect], set[int]]:
-        m = self.m
-        seen: set[tuple[str, int, tuple[Any, ...]]] = set()
-        nodes: list[tuple[str, int, tuple[Any, ...]]] = []
-        blocked: list[tuple[str, int, tuple[Any, ...]]] = []
-        effects: set[Effect] = set()
-        names: set[int] = set()
-        # nodes waiting at a private operation, by name and direction, with the count
-        # of distinct nodes (a node is never its own partner)
-        send_nodes: dict[Any, set[Any]] = {}
-        recv_nodes: dict[Any, set[Any]] = {}
 
-        committed = {b: m.info[b].committed for b in m.info}
+Node = tuple[str, int, tuple[Any, ...]]         # (behavior, state, abstract frame)
 
-        def add(beh: str, st: int, frame: tuple[Any, ...]) -> None:
-            n = (beh, st, frame)
-            if n not in seen:
-                seen.add(n)
-                nodes.append(n)
-                if committed[beh][st]:
-                    effects.add(("commit",))
 
-        def val(frame: tuple[Any, ...], o: Any) -> Any:
-            if isinstance(o, Lit):
-                return UNKNOWN
-            return frame[o] if o < len(frame) else UNKNOWN
+class _AbstractRun:
+    """One abstract run of a vehicle's threads (see the module doc)."""
 
-        def bind(frame: tuple[Any, ...], slots: tuple[int, ...]) -> tuple[Any, ...]:
-            f = list(frame)
-            for s in slots:
-                if s < len(f):
-                    f[s] = UNKNOWN
-            return tuple(f)
+    def __init__(self, model: Model, replies: set[Any], latch: tuple[str, ...],
+                 auto_frozen: bool, bcast_possible: bool) -> None:
+        self.m = model
+        self.replies = replies              # reply names the environment may answer on
+        self.latch = latch
+        self.auto_frozen = auto_frozen
+        self.bcast_possible = bcast_possible
+        self.seen: set[Node] = set()
+        self.fresh: list[Node] = []          # nodes added, not looked at yet
+        self.effects: set[Effect] = set()
+        self.names: set[int] = set()         # private names some node comes to use
+        # nodes at an output / input on each private name (a node is never its
+        # own partner)
+        self.senders: dict[Any, set[Node]] = {}
+        self.receivers: dict[Any, set[Node]] = {}
 
-        def enter(beh: str, dname: str, args: tuple[Any, ...]) -> tuple[str, int, tuple[Any, ...]]:
-            d = m.behaviors[beh].definitions[dname]
-            frame = tuple(list(args[: len(d.slots)]) + [UNKNOWN] * (len(d.slots) - len(args)))
-            return beh, d.entry, frame
-
-        def partner(node: Any, chan: Any, want_send: bool) -> bool:
-            """Some other node may reach the matching operation on ``chan``."""
-            if chan == UNKNOWN:
-                return True
-            pool = send_nodes if want_send else recv_nodes
-            return bool(pool.get(chan, set()) - {node})
-
-        for s in starts:
-            add(*s)
-        effects.discard(("commit",))     # only threads that come to be committed count
-
-        def size() -> tuple[int, ...]:
-            return (len(seen), len(effects), len(replies),
-                    sum(len(v) for v in send_nodes.values()),
-                    sum(len(v) for v in recv_nodes.values()))
-
-        changed = True
-        while changed:
-            before = size()
-            work, blocked = nodes + blocked, []
-            nodes.clear()
+    def explore(self, starts: list[Node]) -> None:
+        for n in starts:
+            self.add(*n)
+        self.effects.discard(("commit",))    # only threads that come to be committed count
+        waiting: list[Node] = []
+        while True:
+            before = self._size()
+            work, waiting = self.fresh + waiting, []
+            self.fresh = []
             for node in work:
-                beh, st, frame = node
-                op = m.behaviors[beh].states[st].op
-                # register where it waits before deciding whether it passes
-                if isinstance(op, Send):
-                    c = val(frame, op.chan)
-                    if c != UNKNOWN:
-                        send_nodes.setdefault(c, set()).add(node)
-                        names.add(c)
-                elif isinstance(op, Recv):
-                    c = val(frame, op.chan)
-                    if c != UNKNOWN:
-                        recv_nodes.setdefault(c, set()).add(node)
-                        names.add(c)
-                if not self._step(node, op, frame, beh, add, enter, val, bind, partner, replies,
-                                  latch, auto_frozen, bcast_possible, effects, recv_nodes,
-                                  names):
-                    blocked.append(node)
-            changed = size() != before
-        return effects, names
+                if not self.step(node):
+                    waiting.append(node)
+            if self._size() == before:
+                return
 
-    def _step(self, node: Any, op: Any, frame: tuple[Any, ...], beh: str, add: Any, enter: Any,
-              val: Any, bind: Any, partner: Any, replies: set[Any], latch: tuple[str, ...],
-              auto_frozen: bool, bcast_possible: bool, effects: set[Effect],
-              recv_nodes: dict[Any, set[Any]], names: set[int]) -> bool:
-        """Advance ``node`` past ``op`` if it may pass; False while it may not."""
-        m = self.m
+    def _size(self) -> tuple[int, ...]:
+        return (len(self.seen), len(self.effects), len(self.replies),
+                sum(len(v) for v in self.senders.values()),
+                sum(len(v) for v in self.receivers.values()))
+
+    # ---------------------------------------------------------------- helpers
+    def add(self, beh: str, st: int, frame: tuple[Any, ...]) -> None:
+        n = (beh, st, frame)
+        if n not in self.seen:
+            self.seen.add(n)
+            self.fresh.append(n)
+            if self.m.info[beh].committed[st]:
+                self.effects.add(("commit",))
+
+    @staticmethod
+    def val(frame: tuple[Any, ...], o: Any) -> Any:
+        if isinstance(o, Lit):
+            return UNKNOWN
+        return frame[o] if o < len(frame) else UNKNOWN
+
+    @staticmethod
+    def bind(frame: tuple[Any, ...], slots: tuple[int, ...]) -> tuple[Any, ...]:
+        f = list(frame)
+        for s in slots:
+            if s < len(f):
+                f[s] = UNKNOWN
+        return tuple(f)
+
+    def enter(self, beh: str, dname: str, args: tuple[Any, ...]) -> Node:
+        d = self.m.behaviors[beh].definitions[dname]
+        frame = tuple(list(args[: len(d.slots)]) + [UNKNOWN] * (len(d.slots) - len(args)))
+        return beh, d.entry, frame
+
+    def waits(self, pool: dict[Any, set[Node]], chan: Any, node: Node) -> None:
+        if chan != UNKNOWN:
+            pool.setdefault(chan, set()).add(node)
+            self.names.add(chan)
+
+    def partner(self, pool: dict[Any, set[Node]], chan: Any, node: Node) -> bool:
+        """Some other node may reach the matching operation on ``chan``."""
+        return chan == UNKNOWN or bool(pool.get(chan, set()) - {node})
+
+    def signal_in(self, name: str) -> bool:
+        if self.auto_frozen and name not in self.latch:
+            return False
+        self.effects.add(("sigin", name))
+        return True
+
+    # ------------------------------------------------------------------- step
+    def step(self, node: Node) -> bool:
+        """Advance ``node`` past its operation if it may pass; False while it
+        may not (a replicated input always waits on, for the next copy)."""
+        beh, st, frame = node
+        op = self.m.behaviors[beh].states[st].op
+        val, add = self.val, self.add
         if isinstance(op, (Tau, Bcast)):
             add(beh, op.next, frame)
         elif isinstance(op, Command):
             if op.name == "set_ldr":
-                effects.add(("set_ldr",))
+                self.effects.add(("set_ldr",))
             add(beh, op.next, frame)
         elif isinstance(op, Query):
             if op.name == "get_ldr":
-                effects.add(("get_ldr",))
-            add(beh, op.next, bind(frame, op.binds))
+                self.effects.add(("get_ldr",))
+            add(beh, op.next, self.bind(frame, op.binds))
         elif isinstance(op, Service):
-            replies.add(val(frame, op.reply))
+            self.replies.add(val(frame, op.reply))
             add(beh, op.next, frame)
         elif isinstance(op, SigOut):
-            effects.add(("sigout", op.name))
+            self.effects.add(("sigout", op.name))
             add(beh, op.next, frame)
         elif isinstance(op, SigIn):
-            if auto_frozen and op.name not in latch:
+            if not self.signal_in(op.name):
                 return False
-            effects.add(("sigin", op.name))
             add(beh, op.next, frame)
         elif isinstance(op, Fresh):
-            add(beh, op.next, bind(frame, op.slots))
-        elif isinstance(op, Fork):
+            add(beh, op.next, self.bind(frame, op.slots))
+        elif isinstance(op, (Fork, Select)):
             for b in op.branches:
                 add(beh, b, frame)
         elif isinstance(op, Match):
@@ -264,55 +266,51 @@ class FutureAnalysis:
                 add(beh, t, frame)
             if op.default is not None:
                 add(beh, op.default, frame)
-        elif isinstance(op, Select):
-            for b in op.branches:
-                add(beh, b, frame)
         elif isinstance(op, Call):
             tbeh, tdef = op.target
             if tbeh != beh and tdef == tbeh:
-                effects.add(("role",))
-            add(*enter(tbeh, tdef, tuple(val(frame, o) for o in op.args)))
-        elif isinstance(op, End):
-            pass
+                self.effects.add(("role",))
+            add(*self.enter(tbeh, tdef, tuple(val(frame, o) for o in op.args)))
         elif isinstance(op, Send):
-            if not partner(node, val(frame, op.chan), False):
+            c = val(frame, op.chan)
+            self.waits(self.senders, c, node)
+            if not self.partner(self.receivers, c, node):
                 return False
             add(beh, op.next, frame)
         elif isinstance(op, Recv):
             c = val(frame, op.chan)
-            if not (c in replies or partner(node, c, True)):
+            self.waits(self.receivers, c, node)
+            if not (c in self.replies or self.partner(self.senders, c, node)):
                 return False
-            add(beh, op.next, bind(frame, op.binds))
+            add(beh, op.next, self.bind(frame, op.binds))
         elif isinstance(op, BRecv):
-            if not bcast_possible:
+            if not self.bcast_possible:
                 return False
-            add(beh, op.next, bind(frame, op.binds))
+            add(beh, op.next, self.bind(frame, op.binds))
         elif isinstance(op, Replicate):
-            if op.target is None:
-                gbeh, gframe = beh, frame
-            else:
-                gbeh, gdef = op.target
-                _, _, gframe = enter(gbeh, gdef, tuple(val(frame, o) for o in op.args))
-            gop = m.behaviors[gbeh].states[op.guard].op
-            gnode = (gbeh, op.guard, gframe)
-            if isinstance(gop, Recv):
-                c = val(gframe, gop.chan)
-                if c != UNKNOWN:
-                    recv_nodes.setdefault(c, set()).add(node)
-                    names.add(c)
-                if not (c in replies or partner(node, c, True)):
-                    return False
-                add(gbeh, gop.next, bind(gframe, gop.binds))
-            elif isinstance(gop, BRecv):
-                if not bcast_possible:
-                    return False
-                add(gbeh, gop.next, bind(gframe, gop.binds))
-            elif isinstance(gop, SigIn):
-                if auto_frozen and gop.name not in latch:
-                    return False
-                effects.add(("sigin", gop.name))
-                add(gbeh, gop.next, gframe)
-            else:
-                add(*gnode)
-            return False          # the listener itself stays, waiting for the next one
+            self._replicate(node, op, frame)
+            return False
         return True
+
+    def _replicate(self, node: Node, op: Replicate, frame: tuple[Any, ...]) -> None:
+        """Spawn the copy a replicated input may start, if its input may pass."""
+        beh = node[0]
+        if op.target is None:
+            gbeh, gframe = beh, frame
+        else:
+            gbeh, gdef = op.target
+            _, _, gframe = self.enter(gbeh, gdef, tuple(self.val(frame, o) for o in op.args))
+        gop = self.m.behaviors[gbeh].states[op.guard].op
+        if isinstance(gop, Recv):
+            c = self.val(gframe, gop.chan)
+            self.waits(self.receivers, c, node)
+            if c in self.replies or self.partner(self.senders, c, node):
+                self.add(gbeh, gop.next, self.bind(gframe, gop.binds))
+        elif isinstance(gop, BRecv):
+            if self.bcast_possible:
+                self.add(gbeh, gop.next, self.bind(gframe, gop.binds))
+        elif isinstance(gop, SigIn):
+            if self.signal_in(gop.name):
+                self.add(gbeh, gop.next, gframe)
+        else:
+            self.add(gbeh, op.guard, gframe)
