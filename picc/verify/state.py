@@ -15,8 +15,9 @@ Values are those of :mod:`picc.runtime.values` (``Chan``, ``Vid``, bools) and
 ``None`` for an empty slot.
 
 Canonical form (:func:`canonical`): vehicles of one symmetry class are
-ordered by a signature that ignores names and identities, vehicle ids are
-permuted accordingly; fresh names are renamed ``Chan(0, k)`` by first
+ordered by a signature that ignores names and identities (vehicles tied on it
+told apart by whom their leader register and join pick point at, and who
+points at them), vehicle ids are permuted accordingly; fresh names are renamed ``Chan(0, k)`` by first
 occurrence; threads, requests and peers are sorted; peer entries for names the
 vehicle no longer holds are dropped.  Two states with the same canonical form
 are equal up to renaming of fresh names and permutation of symmetric vehicles,
