@@ -10,7 +10,7 @@
    π-level ``encode_offer``/``decode_frame`` the endpoint uses.  The ratio
    cantools / generated is the figure.
 3. Bus load for the paper's nine-vehicle scenario (a five-vehicle platoon,
-   four joiners: ``shared/reference/vehicles-and-control.md``) at 500 kbit/s:
+   four joiners: ``docs/sources.md``, "The paper's experiments") at 500 kbit/s:
    nine vehicles beaconing at 10 Hz (two 8-byte frames each) plus the π
    traffic of the four joins, run by ``picc.runtime`` over the simulated bus.
    Assumptions: all beacons of a period are queued at the same instant (the

@@ -3,7 +3,7 @@
 In memory only (``picc graph`` writes the files and runs ``dot``).  The text
 is deterministic: nodes and edges in source order, no timestamps.
 
-- An automaton reads like the paper's figures (``figures/follow_ha.tex``):
+- An automaton reads like the paper's figures (Figure 5, the follower's automaton):
   modes are ellipses with the mode's name over its flows (``ẋ = f_x(L)``),
   the initial mode has an arrow from a point labelled with the initial
   resets, edges are labelled ``trigger [guard] / resets, emits`` and a

@@ -8,7 +8,7 @@ Three families (docs/can.md):
   inputs use, ``PI_BCAST_<n>`` for each broadcast arity;
 * **beacons** (V2V medium, broadcast, 10 Hz): ``PI_BEACON_KIN`` and
   ``PI_BEACON_POSE``, scaled integer fields after ETSI CAM / SAE J2735 BSM /
-  Plexe's ``PlatooningBeacon`` (``shared/reference/can.md``);
+  Plexe's ``PlatooningBeacon`` (``docs/sources.md``, "Vehicle-to-vehicle message sets");
 * **in-vehicle** (the vehicle's own bus): sensor frames from the car
   (``VEH_MOTION``, ``VEH_RANGE``, ``VEH_SERVICE_ANS``) and command frames from
   the controller (``CTRL_TARGET``, ``CTRL_COMMAND``, ``CTRL_SERVICE_REQ``).

@@ -1,5 +1,5 @@
-"""The DBC of a message catalogue, built with cantools (``shared/reference/can.md``,
-"cantools facts"): nodes are passed explicitly (else ``BU_`` stays empty),
+"""The DBC of a message catalogue, built with cantools (``docs/sources.md``,
+"cantools"): nodes are passed explicitly (else ``BU_`` stays empty),
 cycle times become ``GenMsgCycleTime``, choices become value tables, names
 over 32 characters are kept by cantools in long-name attributes, and a
 catalogue with CAN FD frames sets the database attribute ``BusType = "CAN FD"``

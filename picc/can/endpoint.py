@@ -27,7 +27,7 @@ and dropped; nothing a peer sends can raise out of :meth:`CanEndpoint.poll`.
 Time is whatever ``now`` the caller passes: simulated time over
 :mod:`picc.can.simbus`, ``time.monotonic()`` over a real bus; the endpoint
 never reads a clock or starts a thread (python-can's ``Notifier`` and
-``send_periodic`` run on wall-clock time, ``shared/reference/can.md``).
+``send_periodic`` run on wall-clock time, ``docs/sources.md``).
 """
 
 from __future__ import annotations

@@ -1,7 +1,7 @@
 """CAN frame physics: the exact bit length of a concrete frame (with its bit
 stuffing), the worst case, and arbitration.
 
-Facts from ``shared/reference/can.md`` ("Frame physics"):
+Facts from ``docs/sources.md`` ("CAN frame physics"):
 
 * classic frame, before stuffing, with the 3-bit inter-frame space:
   ``47 + 8n`` bits (11-bit ID) or ``67 + 8n`` (29-bit ID);

@@ -1,6 +1,6 @@
 """J1939-style 29-bit identifiers, allocated by a fixed rule.
 
-Layout (``shared/reference/can.md``, "J1939-style 29-bit identifiers")::
+Layout (``docs/sources.md``, "J1939 identifiers")::
 
     bits 28-26  priority (0 = highest)
     bit  25     reserved (0)

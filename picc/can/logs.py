@@ -1,5 +1,5 @@
 """Logs of a run's traffic through python-can's ``can.Logger`` / ``can.LogReader``
-(format by suffix, ``shared/reference/can.md``, "Log formats"): candump
+(format by suffix, ``docs/sources.md``, "Log formats"): candump
 ``.log`` (the default: lossless, read by can-utils and ``cantools decode``),
 Vector ``.asc`` and ``.blf``.
 

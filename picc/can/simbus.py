@@ -1,7 +1,7 @@
 """A simulated-time CAN bus: the V2V medium between vehicles and each
 vehicle's own bus, for the simulator and for python-can users.
 
-Design around python-can's facts (``shared/reference/can.md``): time is the
+Design around python-can's facts (``docs/sources.md``, "python-can"): time is the
 bus's own (``advance(until)`` moves it; nothing runs on wall-clock time),
 every delivered frame is a fresh copy stamped with the simulated time it
 arrives (``msg.timestamp``), and a node's :meth:`SimNode.recv` drains and

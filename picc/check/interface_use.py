@@ -1,6 +1,6 @@
 """Interface names used in their kind's direction, with the declared arity.
 
-``shared/design/semantics.md``: a command is an output, a query an input, a
+``docs/semantics.md``: a command is an output, a query an input, a
 service an output whose first object is the reply channel (the answer comes
 back on it), a signal either (automata are checked against signals by the
 automaton checks).  ``b`` only sends, ``r`` only receives.

@@ -7,7 +7,7 @@ interface a transport provides to each vehicle.
   ``chan``, then answers with
 * :class:`Taken` — from the receiver back to the offerer: the offer ``seq``
   has been received; the offering thread continues.  This pair is the
-  synchronous point-to-point communication of ``shared/design/semantics.md``.
+  synchronous point-to-point communication of ``docs/semantics.md``.
 * :class:`Broadcast` — asynchronous, to every other vehicle in radio range.
 
 A transport must deliver each Offer and Taken exactly once and in order per

@@ -1,6 +1,7 @@
 """picc's simulator: the physical side of the paper's experiments (Section 5).
 
-Kept apart, as ``shared/design/house-style.md`` asks:
+Kept apart, so that a controller is composed with the plant and never
+subclassed from it, and only the loop owns time:
 
 * :mod:`picc.sim.plant` — the kinematic bicycle model, pure functions over numpy arrays;
 * :mod:`picc.sim.road`, :mod:`picc.sim.cars` — the world's geometry and the car catalogue;

@@ -1,6 +1,6 @@
 """The car catalogue: the three cars of the paper's experiments.
 
-Figures from ``shared/reference/vehicles-and-control.md`` (the Webots PROTO
+Figures from ``docs/sources.md``, "The three cars" (the Webots PROTO
 files of the Toyota Prius, BMW X5 and Citroën C-Zero).  Where the reference
 gives no figure, the value is a documented assumption (``docs/simulator.md``,
 "The cars"):

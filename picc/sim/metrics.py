@@ -1,4 +1,4 @@
-"""Metrics of a platoon study (``shared/reference/vehicles-and-control.md``,
+"""Metrics of a platoon study (``docs/sources.md``,
 "Metrics a platoon study reports"), accumulated by the loop every law period.
 
 * collisions: overlap of the cars' oriented rectangles (separating-axis test

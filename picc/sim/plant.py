@@ -1,6 +1,6 @@
 """The plant: CommonRoad's kinematic single-track (KS) model, rear-axle reference.
 
-State, one column per vehicle, rows (``shared/reference/vehicles-and-control.md``,
+State, one column per vehicle, rows (``docs/sources.md``,
 "Kinematic bicycle model")::
 
     X[0] x [m]   X[1] y [m]   X[2] v [m/s]   X[3] ψ heading [rad]

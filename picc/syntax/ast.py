@@ -1,6 +1,6 @@
 """The AST of a .pi spec: small frozen dataclasses, each with its source span.
 
-Process part (``shared/design/notation.md``) first, then interfaces, automata
+Process part (``docs/language.md``) first, then interfaces, automata
 and roles.  Nothing here refers to lark; the parser converts.
 """
 

@@ -1,6 +1,6 @@
 """One step of the closed system: every transition a global state has.
 
-The rules follow ``shared/design/semantics.md`` and ``docs/semantics.md``:
+The rules follow ``docs/semantics.md``:
 
 * a thread's local operations (command, query, service request, signal to the
   automaton, ``tau``, ``new``, ``||``, match, call, end) each make one step;

@@ -83,7 +83,7 @@ def test_integer_crc_and_stuffing_equal_the_list_ones(bits: list[int]) -> None:
 
 
 def test_reference_formulas() -> None:
-    # shared/reference/can.md: 47 + 8n / 67 + 8n unstuffed, 135 / 160 worst case at n = 8
+    # docs/sources.md, "CAN frame physics": 47 + 8n / 67 + 8n unstuffed, 135 / 160 worst case at n = 8
     assert unstuffed_bits(8, extended=False) == 111 and unstuffed_bits(8) == 131
     assert worst_case_bits(8, extended=False) == 135 and worst_case_bits(8) == 160
 

@@ -1,5 +1,5 @@
 """The car catalogue holds the reference page's figures
-(shared/reference/vehicles-and-control.md, "The three cars")."""
+(docs/sources.md, "The three cars")."""
 
 from __future__ import annotations
 

@@ -1,5 +1,5 @@
 """g_x: cruise along the road at a reference speed, Plexe's cruise law
-(``shared/reference/vehicles-and-control.md``): u = clamp(k_p (v_ref − v), ±1.5 m/s²),
+(``docs/sources.md``, "Longitudinal controllers"): u = clamp(k_p (v_ref − v), ±1.5 m/s²),
 k_p = 1; while the reference profile changes, its own acceleration is the
 command, so that a braking profile of 8 m/s² brakes at 8 m/s².
 
