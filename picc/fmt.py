@@ -17,7 +17,11 @@ same AST (spans aside).  Canonical means:
   in a transition the resets, then the emitted signals;
 * consecutive signals of an interface on one ``signal`` line.
 
-Comments are not part of the AST, so ``picc fmt`` does not keep them.
+Comments are not part of the AST; ``format_spec(spec, source)`` puts the
+source's comments back (:mod:`picc.fmt_comments`): each printed line is
+tagged with the source line it comes from, an own-line comment goes before
+the line printed for what follows it in the source, an end-of-line comment
+after the line printed for the code it ends.
 """
 
 from __future__ import annotations
@@ -29,6 +33,10 @@ from contextlib import contextmanager
 from picc.syntax import ast
 
 INDENT = "    "
+
+# A printed line: the source line it comes from, whether it closes a block
+# (``}``), and its text.  Blank lines between items have no source line.
+Line = tuple[int, bool, str]
 
 # ------------------------------------------------------------------ values
 
@@ -105,13 +113,18 @@ def _head(d: ast.Definition) -> str:
     return d.name.text
 
 
-def behavior(b: ast.Behavior) -> str:
+def _behavior_lines(b: ast.Behavior) -> list[Line]:
     heads = [_head(d) for d in b.definitions]
     width = max((len(h) for h in heads), default=0)
-    lines = [f"behavior {b.name.text} {{"]
-    lines += [f"{INDENT}{h.ljust(width)} = {process(d.body)}" for h, d in zip(heads, b.definitions)]
-    lines.append("}")
-    return "\n".join(lines)
+    lines: list[Line] = [(b.span.line, False, f"behavior {b.name.text} {{")]
+    lines += [(d.span.line, False, f"{INDENT}{h.ljust(width)} = {process(d.body)}")
+              for h, d in zip(heads, b.definitions)]
+    lines.append((b.span.end_line, True, "}"))
+    return lines
+
+
+def behavior(b: ast.Behavior) -> str:
+    return _text(_behavior_lines(b))
 
 
 # -------------------------------------------------------------- interfaces
@@ -134,9 +147,9 @@ def member(m: ast.Member) -> str:
     return f"{m.kind} {m.name.text}{params}"
 
 
-def interface(i: ast.Interface) -> str:
+def _interface_lines(i: ast.Interface) -> list[Line]:
     ext = f" extends {', '.join(e.text for e in i.extends)}" if i.extends else ""
-    lines = [f"interface {i.name.text}{ext} {{"]
+    lines: list[Line] = [(i.span.line, False, f"interface {i.name.text}{ext} {{")]
     k = 0
     while k < len(i.members):
         m = i.members[k]
@@ -145,12 +158,16 @@ def interface(i: ast.Interface) -> str:
             while k < len(i.members) and i.members[k].kind == "signal":
                 names.append(i.members[k].name.text)
                 k += 1
-            lines.append(f"{INDENT}signal {', '.join(names)}")
+            lines.append((m.span.line, False, f"{INDENT}signal {', '.join(names)}"))
             continue
-        lines.append(INDENT + member(m))
+        lines.append((m.span.line, False, INDENT + member(m)))
         k += 1
-    lines.append("}")
-    return "\n".join(lines)
+    lines.append((i.span.end_line, True, "}"))
+    return lines
+
+
+def interface(i: ast.Interface) -> str:
+    return _text(_interface_lines(i))
 
 
 # ----------------------------------------------------------------- automata
@@ -241,39 +258,52 @@ def _flow(f: ast.Flow) -> str:
     return f"{f.variable.text}' = {f.law.text}{args}"
 
 
-def automaton(a: ast.Automaton) -> str:
-    lines = [f"automaton {a.name.text} {{"]
+def _automaton_lines(a: ast.Automaton) -> list[Line]:
+    lines: list[Line] = [(a.span.line, False, f"automaton {a.name.text} {{")]
     for p in a.params:
         unit = f": {p.unit}" if p.unit else ""
-        lines.append(f"{INDENT}param {p.name.text}{unit} = {p.default.text}")
+        lines.append((p.span.line, False, f"{INDENT}param {p.name.text}{unit} = {p.default.text}"))
     if a.variables:
-        lines.append(f"{INDENT}var {', '.join(v.text for v in a.variables)}")
+        lines.append((a.variables[0].span.line, False,
+                      f"{INDENT}var {', '.join(v.text for v in a.variables)}"))
     for i in ((a.initial,) if a.initial else ()) + tuple(getattr(a, "more_initials", ())):
-        lines.append(INDENT + _initial(i))
+        lines.append((i.span.line, False, INDENT + _initial(i)))
     for m in a.modes:
-        lines.append(f"{INDENT}mode {m.name.text} {{")
-        lines += [INDENT * 2 + _flow(f) for f in m.flows]
-        lines += [INDENT * 2 + _transition(t) for t in m.transitions]
-        lines.append(INDENT + "}")
-    lines.append("}")
-    return "\n".join(lines)
+        lines.append((m.span.line, False, f"{INDENT}mode {m.name.text} {{"))
+        lines += [(f.span.line, False, INDENT * 2 + _flow(f)) for f in m.flows]
+        lines += [(t.span.line, False, INDENT * 2 + _transition(t)) for t in m.transitions]
+        lines.append((m.span.end_line, True, INDENT + "}"))
+    lines.append((a.span.end_line, True, "}"))
+    return lines
+
+
+def automaton(a: ast.Automaton) -> str:
+    return _text(_automaton_lines(a))
 
 
 # -------------------------------------------------------------------- items
 
 
-def item(i: ast.Item) -> str:
+def _text(lines: list[Line]) -> str:
+    return "\n".join(text for _, _, text in lines)
+
+
+def _item_lines(i: ast.Item) -> list[Line]:
     if isinstance(i, ast.Behavior):
-        return behavior(i)
+        return _behavior_lines(i)
     if isinstance(i, ast.Interface):
-        return interface(i)
+        return _interface_lines(i)
     if isinstance(i, ast.Automaton):
-        return automaton(i)
+        return _automaton_lines(i)
     if isinstance(i, ast.Role):
-        return f"role {i.behavior.text} : {i.automaton.text}"
+        return [(i.span.line, False, f"role {i.behavior.text} : {i.automaton.text}")]
     if isinstance(i, ast.Import):
-        return f'import "{i.path}"'
+        return [(i.span.line, False, f'import "{i.path}"')]
     raise TypeError(f"not an item: {i!r}")
+
+
+def item(i: ast.Item) -> str:
+    return _text(_item_lines(i))
 
 
 @contextmanager
@@ -287,16 +317,27 @@ def _deep() -> Iterator[None]:
         sys.setrecursionlimit(old)
 
 
-def format_spec(spec: ast.Spec) -> str:
-    """The whole spec in canonical notation, ending with a newline."""
+def spec_lines(spec: ast.Spec) -> list[Line]:
+    """The whole spec's printed lines, blank lines between items included."""
     with _deep():
-        parts = [item(i) for i in spec.items]
+        parts = [_item_lines(i) for i in spec.items]
     if not parts:
-        return ""
+        return []
     # a role or an import after another of its kind stays on the next line
-    out = [parts[0]]
-    for prev, cur, text in zip(spec.items, spec.items[1:], parts[1:]):
+    out = list(parts[0])
+    for prev, cur, lines in zip(spec.items, spec.items[1:], parts[1:]):
         same_small = type(prev) is type(cur) and isinstance(cur, (ast.Role, ast.Import))
-        out.append("\n" if same_small else "\n\n")
-        out.append(text)
-    return "".join(out) + "\n"
+        if not same_small:
+            out.append((0, False, ""))
+        out += lines
+    return out
+
+
+def format_spec(spec: ast.Spec, source: str | None = None) -> str:
+    """The whole spec in canonical notation, ending with a newline; with the
+    ``source`` it was parsed from, the source's comments are kept."""
+    lines = spec_lines(spec)
+    if source is not None:
+        from picc.fmt_comments import with_comments
+        return with_comments(lines, source)
+    return _text(lines) + "\n" if lines else ""

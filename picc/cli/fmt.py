@@ -3,7 +3,7 @@
 Prints to standard output by default; ``--check`` prints nothing and exits 1
 when the file is not already in canonical form; ``--write`` rewrites the file
 in place.  A spec with syntax errors is not formatted (its diagnostics are
-printed and the exit code is 1).  Comments are not kept.
+printed and the exit code is 1).  Comments are kept where they were.
 """
 
 from __future__ import annotations
@@ -38,7 +38,7 @@ def run(args: argparse.Namespace) -> int:
     if text is None or diags.has_errors:
         print(render_all(diags.sorted(), sources), file=sys.stderr)
         return 2 if any(d.code == "F0001" for d in diags) else 1
-    out = format_spec(spec)
+    out = format_spec(spec, text)
     if args.check:
         if out != text:
             print(f"{args.spec}: not in canonical form (run `picc fmt --write {args.spec}`)",

@@ -122,7 +122,8 @@ def test_generated_specs_round_trip(spec: ast.Spec) -> None:
 def test_fmt_prints_to_stdout(capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["fmt", str(ROOT / "examples/platoon/platoon.pi")]) == 0
     out = capsys.readouterr().out
-    assert out.startswith("behavior Leader {\n    Leader = 'drive . Leader\n}\n")
+    assert out.startswith("# The platoon protocol of Campbell")      # comments are kept
+    assert "\nbehavior Leader {\n    Leader = 'drive . Leader\n}\n" in out
     assert "Joiner       = (new x)('b<x> || !Listen(x))" in out
 
 
