@@ -27,6 +27,9 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument("--seed", type=int, default=None, help="override the scenario's seed")
     p.add_argument("--duration", type=float, default=None, metavar="S",
                    help="override the scenario's duration [s]")
+    p.add_argument("--plant", choices=("bicycle", "sumo"), default=None,
+                   help="override the scenario's plant: the bundled bicycle model or SUMO "
+                   "(needs the sumo extra: pip install -e '.[sumo]')")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
 
@@ -66,6 +69,15 @@ def run(args: argparse.Namespace) -> int:
     diags = Diagnostics()
     sources = SourceMap()
     prepared = prepare(args.scenario, diags, sources)
+    if prepared is not None and args.plant is not None and args.plant != prepared[0].plant:
+        from dataclasses import replace
+
+        from picc.sim.sumo import available
+        why = available() if args.plant == "sumo" else None
+        if why is not None:
+            print(f"picc simulate: --plant sumo: {why}", file=sys.stderr)
+            return 2
+        prepared = (replace(prepared[0], plant=args.plant), prepared[1])
     if diags.items:
         print(render_all(diags.sorted(), sources), file=sys.stderr)
     if prepared is None:

@@ -199,7 +199,6 @@ def run(sc: Scenario, ctl: Controllers, *, seed: int | None = None,
     road = sc.road
     cars = [v.car for v in vs]
     P = plant.PlantParams.of(cars)
-    integ = plant.Integrator(P)
     front = np.array([c.front_m for c in cars])
     rear = np.array([c.rear_overhang_m for c in cars])
     width = np.array([c.width_m for c in cars])
@@ -211,6 +210,7 @@ def run(sc: Scenario, ctl: Controllers, *, seed: int | None = None,
     xs, ys, hs = zip(*(road.cartesian(v.s_m, v.d_m) for v in vs))
     X = plant.initial_state(np.array(xs), np.array(ys), np.array([v.speed_m_s for v in vs]),
                             np.array(hs))
+    integ = plant.make(sc, P, X, seed, sc.duration_s if duration_s is None else duration_s)
     s_arr, d_arr, th_arr, k_arr = road.frenet(X[0], X[1])
     state = {"s": s_arr}
 
@@ -404,6 +404,7 @@ def run(sc: Scenario, ctl: Controllers, *, seed: int | None = None,
             steer = lateral.compute(lat_inp)
             target, saturated = kernel.command(a_cmd, steer, P.accel_max, P.brake_max,
                                                P.steer_max)
+            integ.lane_reference(ref)
             a_t = target[1]
             pairs = metrics.near_pairs(s_arr, d_arr, X[plant.V], front, rear, width, a_max,
                                        sc.law_period_s)
@@ -424,6 +425,7 @@ def run(sc: Scenario, ctl: Controllers, *, seed: int | None = None,
     bus_stats = [b.stats() for b in advance]
     for b in advance:
         b.close()
+    integ.close()
     return Result(
         scenario=sc, seed=seed, sim_time_s=steps * dt, wall_time_s=time.perf_counter() - wall0,
         setup_s=setup_s,

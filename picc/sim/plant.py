@@ -27,6 +27,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any, Protocol
 
 import numpy as np
 from numpy.typing import NDArray
@@ -150,6 +151,13 @@ class Integrator:
         return out
 
 
+    def lane_reference(self, d_ref: Array) -> None:
+        """The lateral law's lane reference: the bicycle model steers to it through
+        the steering command instead, so there is nothing to do."""
+
+    def close(self) -> None:
+        """Nothing to release."""
+
     def advance(self, X: Array, target: Array, dt: float, k: int,
                 pairs: tuple[NDArray[np.int64], NDArray[np.int64]] | None = None,
                 shape: tuple[Array, Array, Array] | None = None,
@@ -167,6 +175,30 @@ class Integrator:
             (pi, pj), (front, rear, width) = pairs, shape
         return advance(np.ascontiguousarray(X), np.ascontiguousarray(target), self.inv_wb,
                        self.inv_lag, self.rate, dt, k, pi, pj, front, rear, width)
+
+
+class Plant(Protocol):
+    """What the loop drives: :class:`Integrator` (the bundled model) or
+    :class:`picc.sim.sumo.SumoPlant` (``[scenario] plant = "sumo"``)."""
+
+    def advance(self, X: Array, target: Array, dt: float, k: int,
+                pairs: tuple[NDArray[np.int64], NDArray[np.int64]] | None = None,
+                shape: tuple[Array, Array, Array] | None = None,
+                ) -> tuple[Array, NDArray[np.bool_]]: ...
+
+    def lane_reference(self, d_ref: Array) -> None: ...
+
+    def close(self) -> None: ...
+
+
+def make(sc: Any, P: PlantParams, X0: Array, seed: int, duration_s: float) -> Plant:
+    """The plant the scenario ``sc`` names, starting from the state ``X0``, for a
+    run of ``duration_s`` with ``seed``."""
+    if sc.plant == "sumo":
+        from picc.sim import sumo
+        return sumo.make(sc.road, [v.car for v in sc.vehicles], [v.lane for v in sc.vehicles],
+                         X0, sc.plant_dt_s, duration_s, seed, sc.sumo)
+    return Integrator(P)
 
 
 def rk4_step(X: Array, a_t: Array, d_t: Array, P: PlantParams, dt: float) -> Array:

@@ -28,6 +28,12 @@ PHASES = (("negotiate", "#bbbbbb"), ("align", "#7fb2e5"), ("wait for space", "#f
           ("merge", "#72c06a"))
 
 
+def _title(r: Result) -> str:
+    """The scenario's name, and the plant when it is not the bundled one."""
+    plant = r.scenario.plant
+    return r.scenario.name if plant == "bicycle" else f"{r.scenario.name} (on {plant.upper()})"
+
+
 def _spans(modes: list[str], t: np.ndarray) -> list[tuple[float, float, str]]:
     out = []
     start = 0
@@ -76,7 +82,7 @@ def gap_speed(r: Result, path: Path) -> None:
                for m in MODE_COLOURS if m in seen]
     fig.legend(handles=handles, loc="lower center", ncol=len(handles), fontsize=9,
                frameon=False, title="mode", title_fontsize=9)
-    fig.suptitle(f"{r.scenario.name}: gaps and speeds", fontsize=12)
+    fig.suptitle(f"{_title(r)}: gaps and speeds", fontsize=12)
     fig.tight_layout(rect=(0, 0.04, 1, 0.98))
     fig.savefig(path, dpi=90)
     plt.close(fig)
@@ -96,7 +102,7 @@ def lateral(r: Result, path: Path) -> None:
         ax.plot(t, d[:, i], lw=1.4, color=cmap(i % 10), label=name)
     ax.set_xlabel("time [s]")
     ax.set_ylabel("lateral offset d [m]")
-    ax.set_title(f"{r.scenario.name}: lateral position (lane changes)")
+    ax.set_title(f"{_title(r)}: lateral position (lane changes)")
     ax.legend(ncol=min(len(r.names), 9), fontsize=8, loc="upper center",
               bbox_to_anchor=(0.5, -0.12), frameon=False)
     ax.grid(alpha=0.3)
@@ -122,7 +128,7 @@ def joins(r: Result, path: Path) -> None:
     ax.invert_yaxis()
     ax.set_xlim(0, end * 1.12)
     ax.set_xlabel("time [s]")
-    ax.set_title(f"{r.scenario.name}: join timeline (hatched: not finished)")
+    ax.set_title(f"{_title(r)}: join timeline (hatched: not finished)")
     ax.legend(handles=[Patch(color=c, label=lbl) for lbl, c in PHASES], ncol=4, fontsize=8,
               loc="lower right")
     ax.grid(axis="x", alpha=0.3)

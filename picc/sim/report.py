@@ -106,6 +106,7 @@ def summary(r: Result) -> dict[str, Any]:
         "wall_time_s": _f(r.wall_time_s),
         "real_time_factor": _f(r.sim_time_s / r.wall_time_s if r.wall_time_s > 0 else None, 1),
         "vehicles": len(sc.vehicles),
+        "plant": sc.plant,
         "timing": {"plant_dt_s": sc.plant_dt_s, "control_period_s": sc.control_period_s,
                    "law_period_s": sc.law_period_s,
                    "mpc_period_s": sc.mpc_period_s, "beacon_period_s": sc.beacon_period_s},
@@ -204,8 +205,13 @@ def trace_csv(r: Result) -> str:
                         repr(round(float(cols["a"][p][i]), 4)),
                         repr(round(float(cols["a_cmd"][p][i]), 4)),
                         "" if not np.isfinite(g) else repr(round(float(g), 4)),
-                        repr(round(float(cols["steer"][p][i]), 5))])
+                        _cell(cols["steer"][p][i], 5)])
     return buf.getvalue()
+
+
+def _cell(x: float, nd: int) -> str:
+    """A trace value, empty where it is not known (SUMO has no steering angle)."""
+    return repr(round(float(x), nd)) if np.isfinite(x) else ""
 
 
 def trace_hash(r: Result) -> str:
@@ -236,7 +242,8 @@ def text(s: dict[str, Any]) -> str:
     """The summary as people read it."""
     out = []
     j = s["joins"]
-    out.append(f"{s['scenario']}: {s['vehicles']} vehicles, {s['sim_time_s']:g} s simulated in "
+    out.append(f"{s['scenario']}: {s['vehicles']} vehicles on the {s.get('plant', 'bicycle')} plant, "
+               f"{s['sim_time_s']:g} s simulated in "
                f"{s['wall_time_s']:.2f} s ({s['real_time_factor']:g}x real time), seed {s['seed']}")
     out.append(f"  joins: {j['completed']}/{j['requested']} completed, {j['aborted']} aborted, "
                f"{j['unfinished']} unfinished")

@@ -74,6 +74,8 @@ class Scenario:
     floor_m: float = 2.0
     transport: str = "can"
     law_period_s: float = 0.05
+    plant: str = "bicycle"                  # or "sumo" (picc.sim.sumo)
+    sumo: dict[str, Any] = field(default_factory=dict)    # the [sumo] table, checked
 
     def by_name(self) -> dict[str, int]:
         return {v.name: i for i, v in enumerate(self.vehicles)}
@@ -178,7 +180,8 @@ def _toml_type(v: object) -> str:
 
 
 TOP = ("scenario", "road", "timing", "radio", "sensors", "can", "safety", "cars",
-       "defaults", "vehicles", "platoons")
+       "defaults", "vehicles", "platoons", "sumo")
+PLANTS = ("bicycle", "sumo")
 VEHICLE_KEYS = ("name", "car", "role", "lane", "s_m", "d_m", "speed_m_s", "laws", "params",
                 "leader", "speed_profile", "target_lane", "group", "address")
 PLATOON_KEYS = ("name", "car", "cars", "lane", "s_m", "speed_m_s", "size", "spacing_m",
@@ -217,7 +220,7 @@ def load_scenario(path: str, diags: Diagnostics, sources: SourceMap,
     c = _Checker(path, text, diags)
     c.table(data, (), TOP)
     sc = c.sub(data, "scenario", ())
-    c.table(sc, ("scenario",), ("name", "spec", "duration_s", "seed", "transport"))
+    c.table(sc, ("scenario",), ("name", "spec", "duration_s", "seed", "transport", "plant"))
     name = c.string(sc, "name", ("scenario",), os.path.splitext(os.path.basename(path))[0])
     spec_rel = c.string(sc, "spec", ("scenario",), None)
     spec_path = os.path.normpath(os.path.join(os.path.dirname(path), spec_rel)) if spec_rel else ""
@@ -228,6 +231,19 @@ def load_scenario(path: str, diags: Diagnostics, sources: SourceMap,
     transport = c.string(sc, "transport", ("scenario",), "can")
     if transport not in ("can", "memory"):
         c.err("S0003", ("scenario", "transport"), "`scenario.transport` must be \"can\" or \"memory\"")
+    plant_name = c.string(sc, "plant", ("scenario",), "bicycle")
+    if plant_name not in PLANTS:
+        c.err("S0003", ("scenario", "plant"), "`scenario.plant` must be \"bicycle\" (the bundled "
+              "model) or \"sumo\"")
+    elif plant_name == "sumo":
+        from picc.sim.sumo import available
+        why = available()
+        if why is not None:
+            c.err("S0030", ("scenario", "plant"), why)
+    su = c.sub(data, "sumo", ())
+    c.table(su, ("sumo",), ("lane_change_s",))
+    sumo_opts = {"lane_change_s": c.num(su, "lane_change_s", ("sumo",), 5.0, lo=0,
+                                        strict_lo=True, hi=60.0, unit="s")}
 
     rd = c.sub(data, "road", ())
     c.table(rd, ("road",), ("lanes", "lane_width_m", "sections"))
@@ -337,7 +353,7 @@ def load_scenario(path: str, diags: Diagnostics, sources: SourceMap,
     return Scenario(path, name, spec_path, duration, seed, road, _addressed(vehicles),
                     plant_dt, periods["control_period_s"], periods["mpc_period_s"], radio,
                     beacon_p, beacon_loss, laser, bitrate, list(faults), floor, transport,
-                    periods["law_period_s"])
+                    periods["law_period_s"], plant=plant_name, sumo=sumo_opts)
 
 
 def _cars(c: _Checker, table: dict[str, Any]) -> dict[str, Car]:
