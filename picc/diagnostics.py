@@ -16,9 +16,10 @@ test case in ``tests/corpus``.
 from __future__ import annotations
 
 import json
+import re
+from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
 from enum import Enum
-from typing import Iterable, Iterator
 
 
 @dataclass(frozen=True, slots=True)
@@ -127,6 +128,37 @@ class Diagnostics:
         return len(self.items)
 
 
+# The one line-splitting rule of picc's front end (specs, scenarios, logs): a
+# line ends at LF, CRLF or a lone CR, and nowhere else.  Form feed, vertical
+# tab, the information separators U+001C-U+001E, NEL and U+2028/U+2029 are
+# not line ends (``str.splitlines`` would split there); the lexer counts
+# lines by the same rule (``normalize_line_ends`` turns a lone CR into LF, one
+# character for one, so offsets and columns do not move).
+LINE_END = re.compile(r"\r\n|\r|\n")
+_LONE_CR = re.compile(r"\r(?!\n)")
+
+
+def split_lines(text: str) -> list[str]:
+    """``text``'s lines by :data:`LINE_END`, without their ends; a final line
+    end does not start another line (as ``str.splitlines``)."""
+    lines = LINE_END.split(text)
+    if lines[-1] == "":
+        lines.pop()
+    return lines
+
+
+def normalize_line_ends(text: str) -> str:
+    """Lone CRs as LF (the same length): what the lexer and TOML reader see."""
+    return _LONE_CR.sub("\n", text) if "\r" in text else text
+
+
+def line_col(text: str, offset: int) -> tuple[int, int]:
+    """Line and column (from 1) of ``offset`` in ``text``, lines by :data:`LINE_END`."""
+    head = normalize_line_ends(text[:offset])
+    line = head.count("\n") + 1
+    return line, offset - (head.rfind("\n") + 1) + 1
+
+
 class SourceMap:
     """The text of every file a run read, for rendering source lines under diagnostics."""
 
@@ -134,7 +166,12 @@ class SourceMap:
         self._lines: dict[str, list[str]] = {}
 
     def add(self, path: str, text: str) -> None:
-        self._lines[path] = text.splitlines()
+        self._lines[path] = split_lines(text)
+
+    def line_count(self, path: str) -> int | None:
+        """How many lines ``path`` has (None if it was not read)."""
+        lines = self._lines.get(path)
+        return None if lines is None else len(lines)
 
     def line(self, path: str, number: int) -> str | None:
         lines = self._lines.get(path)
@@ -144,6 +181,16 @@ class SourceMap:
 
 
 MAX_SHOWN_LINE = 200  # characters of a source line shown under a diagnostic
+
+# Characters a terminal would not show as one column where they stand: control
+# characters (a tab is shown as one space), line and paragraph separators, and
+# the bidirectional overrides that could make the shown line lie about its
+# order.  Each is shown as U+FFFD, so the caret stays under its column.
+_UNSHOWABLE = re.compile("[\x00-\x08\x0a-\x1f\x7f-\x9f\u2028\u2029\u202a-\u202e\u2066-\u2069]")
+
+
+def _showable(text: str) -> str:
+    return _UNSHOWABLE.sub("\ufffd", text.expandtabs(1))
 
 
 def render(d: Diagnostic, sources: SourceMap | None = None) -> str:
@@ -166,7 +213,7 @@ def render(d: Diagnostic, sources: SourceMap | None = None) -> str:
             text = text[offset:offset + MAX_SHOWN_LINE]
         width = min(width, max(len(text) - (start - offset), 1))
         out.append(f"{pad} |")
-        out.append(f"{gutter} | {text.expandtabs(1)}")
+        out.append(f"{gutter} | {_showable(text)}")
         out.append(f"{pad} | {' ' * (start - offset)}{'^' * width}")
     for note in d.notes:
         where = f" ({note.span})" if note.span else ""

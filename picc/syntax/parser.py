@@ -26,7 +26,7 @@ from lark.exceptions import (
     VisitError,
 )
 
-from picc.diagnostics import Diagnostics, Span
+from picc.diagnostics import Diagnostics, Span, normalize_line_ends, split_lines
 from picc.syntax import ast
 
 RESERVED = frozenset({"True", "False", "T", "F", "new", "tau", "behavior"})
@@ -424,7 +424,7 @@ class _ToAst:
         c = [x for x in c if x is not None]
         actions = [a for a in c[1:] if isinstance(a, (ast.Reset, ast.Emit))]
         target, become = next(a for a in c[1:] if isinstance(a, tuple))
-        prio = int(c[-1].value) if isinstance(c[-1], ast.Number) else None
+        prio = int(c[-1].text) if isinstance(c[-1], ast.Number) else None   # exact, not via float
         return ast.Transition(signal, guard,
                               tuple(a for a in actions if isinstance(a, ast.Reset)),
                               tuple(a for a in actions if isinstance(a, ast.Emit)),
@@ -547,7 +547,7 @@ def _error_span(e: UnexpectedInput, path: str, text: str) -> Span:
     line = getattr(e, "line", None) or 1
     col = getattr(e, "column", None) or 1
     if line < 1 or col < 1:
-        lines = text.splitlines() or [""]
+        lines = split_lines(text) or [""]
         line, col = len(lines), len(lines[-1]) + 1
     return Span(path, line, col, line, col + 1)
 
@@ -569,6 +569,7 @@ def no_gc() -> Iterator[None]:
 
 def parse(text: str, path: str, diags: Diagnostics) -> ast.Spec:
     """Parse a whole spec, reporting every syntax error; returns what could be read."""
+    text = normalize_line_ends(text)     # one line-splitting rule: picc.diagnostics.LINE_END
     with _LOCK, no_gc():
         parser, builder = _lark()
         builder.path = path
@@ -591,6 +592,17 @@ _PARSE_BUDGET = 32_000_000
 def _parse_locked(parser: Lark, builder: _ToAst, text: str, path: str,
                   diags: Diagnostics) -> ast.Spec:
     line_starts = [0] + [m.end() for m in re.finditer(r"\n", text)]
+    last_line = split_lines(text)[-1] if text else ""
+    n_lines = max(len(split_lines(text)), 1)
+
+    def inside(span: Span) -> Span:
+        """``span``, moved to the end of the file if it lies past it (recovery
+        appends closing braces: nothing may point at them)."""
+        if span.line < n_lines or span.line == n_lines and span.column <= len(last_line) + 1:
+            return span
+        col = len(last_line) + 1
+        return Span(span.path, n_lines, col, n_lines, col + 1)
+
     max_attempts = max(3, min(MAX_SYNTAX_ERRORS, _PARSE_BUDGET // max(len(text), 1)))
     attempts = 0
     seen: set[tuple[str, int, int]] = set()
@@ -598,6 +610,7 @@ def _parse_locked(parser: Lark, builder: _ToAst, text: str, path: str,
 
     def report(code: str, message: str, span: Span) -> None:
         nonlocal ended_early
+        span = inside(span)
         if code == "E0003":          # the file ends once: one such error is enough
             if ended_early:
                 return
@@ -661,7 +674,7 @@ def _parse_locked(parser: Lark, builder: _ToAst, text: str, path: str,
         attempts += 1
         if attempts >= max_attempts:
             diags.error("E0009", f"too many syntax errors ({attempts}); the rest of the "
-                        "file was not read", span)
+                        "file was not read", inside(span))
             return ast.Spec(path, ())
         if region is None:
             region = _region(text, _offset(text, span.line, span.column, line_starts))

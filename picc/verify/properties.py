@@ -52,6 +52,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
+from picc.diagnostics import split_lines
 from picc.runtime.ir import Replicate, Send
 from picc.verify.model import Model
 from picc.verify.state import AUTO, LDR, MODE, ROLE, SERV, THREADS, GState
@@ -306,7 +307,7 @@ _LINE = re.compile(r"^\s*property\s+([a-z_][a-z0-9_]*)\s*:\s*(always|never|event
 def parse_properties(text: str, path: str, initial_roles: tuple[str, ...]) -> list[Property]:
     """The properties of a sidecar file (see the module doc)."""
     out: list[Property] = []
-    for n, raw in enumerate(text.splitlines(), 1):
+    for n, raw in enumerate(split_lines(text), 1):
         line = raw.split("#", 1)[0]
         if not line.strip():
             continue
