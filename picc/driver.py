@@ -13,7 +13,8 @@ from pathlib import Path
 
 from picc.check import run_checks
 from picc.check.model import Program, build_program
-from picc.diagnostics import Diagnostics, SourceMap, Span
+from picc.diagnostics import Diagnostics, SourceMap, Span, line_col
+from picc.paths import path_problem
 from picc.runtime.ir import ProgramTable
 from picc.syntax import ast
 from picc.syntax.parser import no_gc, parse
@@ -39,38 +40,38 @@ def _file_span(path: str) -> Span:
     return Span(path, 1, 1, 1, 1)
 
 
-def read_text(path: str, diags: Diagnostics) -> str | None:
-    """The file's text, or None with a diagnostic saying why it cannot be read."""
-    p = Path(path)
+def read_text(path: str, diags: Diagnostics, *, limit: int = MAX_SPEC_BYTES,
+              what: str = "a .pi spec") -> str | None:
+    """The file's text, or None with a diagnostic saying why it cannot be read.
+    At most ``limit`` bytes are read (a larger file is refused first)."""
     span = _file_span(path)
-    if not p.exists():
-        diags.error("F0001", "no such file", span)
+    problem = path_problem(path, what)
+    if problem is not None:
+        diags.error(problem[0], problem[1], span)
         return None
-    if p.is_dir():
-        diags.error("F0002", "is a directory, not a .pi file", span)
-        return None
-    if not p.is_file():   # a FIFO, socket or device: reading could block forever
-        diags.error("F0007", "is not a regular file (a pipe, socket or device); "
-                    "picc reads specs from files", span)
-        return None
+    p = Path(path)
     try:
         size = p.stat().st_size
-        if size > MAX_SPEC_BYTES:
-            diags.error("F0005", f"file is {size / 1e6:.1f} MB; picc reads specs of at most "
-                        f"{MAX_SPEC_BYTES // (1024 * 1024)} MiB", span)
+        if size > limit:
+            diags.error("F0005", f"file is {size / 1e6:.1f} MB; picc reads {what.split(' ', 1)[1]}s "
+                        f"of at most {limit / (1024 * 1024):g} MiB", span)
             return None
-        data = p.read_bytes()
+        with p.open("rb") as f:
+            data = f.read(limit + 1)          # bounded even if the file grows meanwhile
+        if len(data) > limit:
+            diags.error("F0005", f"file is over {limit / (1024 * 1024):g} MiB", span)
+            return None
     except OSError as e:
         diags.error("F0003", f"cannot read the file: {e.strerror or e}", span)
         return None
     if b"\x00" in data:
-        diags.error("F0004", "this is a binary file, not a .pi spec (it contains NUL bytes)", span)
+        diags.error("F0004", f"this is a binary file, not {what} (it contains NUL bytes)", span)
         return None
     try:
         text = data.decode("utf-8")
     except UnicodeDecodeError as e:
-        line = data[: e.start].count(b"\n") + 1
-        col = e.start - (data.rfind(b"\n", 0, e.start) + 1) + 1
+        head = data[: e.start].decode("utf-8")
+        line, col = line_col(head, len(head))
         diags.error("F0006", f"the file is not valid UTF-8 (byte 0x{data[e.start]:02x})",
                     Span(path, line, col, line, col + 1))
         return None

@@ -7,6 +7,7 @@ import sys
 
 from picc.diagnostics import render_all, to_json
 from picc.driver import check_file
+from picc.paths import USAGE_CODES
 
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -32,7 +33,7 @@ def run(args: argparse.Namespace) -> int:
 
         print(explain_roles(result.program), end="")
     if result.diags.has_errors:
-        if any(d.code == "F0001" for d in diags):
+        if any(d.code in USAGE_CODES for d in diags):
             return 2
         return 1
     if args.format == "text":

@@ -14,6 +14,7 @@ from pathlib import Path
 
 from picc.diagnostics import Diagnostics, SourceMap, render_all
 from picc.driver import read_text
+from picc.paths import USAGE_CODES
 from picc.fmt import format_spec
 from picc.syntax.parser import parse
 
@@ -37,7 +38,7 @@ def run(args: argparse.Namespace) -> int:
         spec = parse(text, args.spec, diags)
     if text is None or diags.has_errors:
         print(render_all(diags.sorted(), sources), file=sys.stderr)
-        return 2 if any(d.code == "F0001" for d in diags) else 1
+        return 2 if any(d.code in USAGE_CODES for d in diags) else 1
     out = format_spec(spec, text)
     if args.check:
         if out != text:

@@ -17,6 +17,7 @@ from pathlib import Path
 
 from picc.diagnostics import render_all
 from picc.driver import check_file
+from picc.paths import USAGE_CODES
 from picc.graph import graphs
 
 INSTALL_HINT = ("install Graphviz: `apt-get install graphviz` (Debian, Ubuntu), "
@@ -42,7 +43,7 @@ def run(args: argparse.Namespace) -> int:
     if diags:
         print(render_all(diags, result.sources), file=sys.stderr)
     if result.program is None or result.diags.has_errors:
-        if any(d.code == "F0001" for d in diags):
+        if any(d.code in USAGE_CODES for d in diags):
             return 2
         print(f"picc graph: {args.spec} has errors; nothing drawn", file=sys.stderr)
         return 1

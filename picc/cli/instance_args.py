@@ -8,6 +8,7 @@ import argparse
 import sys
 
 from picc.diagnostics import Diagnostics, render_all
+from picc.paths import USAGE_CODES
 from picc.runtime.ir import ProgramTable
 from picc.verify.instance import Instance, InstanceError, load_scenario, parse_instance
 from picc.verify.run import check_roles, load_table
@@ -30,7 +31,7 @@ def load_for(spec: str, instance: Instance, command: str) -> ProgramTable | int:
     if table is None:
         if list(diags):
             print(render_all(diags.sorted(), sources), file=sys.stderr)
-        return 2 if any(d.code == "F0001" for d in diags) else 1
+        return 2 if any(d.code in USAGE_CODES for d in diags) else 1
     problem = check_roles(table, instance)
     if problem:
         print(f"picc {command}: error[V0002]: {problem}", file=sys.stderr)

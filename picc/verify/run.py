@@ -84,6 +84,9 @@ def load_table(path: str, diags: Diagnostics) -> tuple[ProgramTable | None, Sour
     return table, checked.sources
 
 
+MAX_PROPS_BYTES = 1024 * 1024      # a properties file is a few lines; /dev/zero is refused
+
+
 def properties_for(model: Model, instance: Instance, spec_path: str, props_path: str | None,
                    only: list[str] | None) -> list[Property]:
     roles = tuple(v.role for v in instance.vehicles)
@@ -93,11 +96,13 @@ def properties_for(model: Model, instance: Instance, spec_path: str, props_path:
         guess = os.path.splitext(spec_path)[0] + ".props"
         side = guess if os.path.exists(guess) else None
     if side is not None:
-        try:
-            with open(side, encoding="utf-8") as f:
-                text = f.read()
-        except OSError as e:
-            raise PropertyError(f"{side}: cannot read the properties: {e.strerror or e}") from None
+        from picc.diagnostics import Diagnostics
+        from picc.driver import read_text
+        diags = Diagnostics()
+        text = read_text(side, diags, limit=MAX_PROPS_BYTES, what="a properties file")
+        if text is None:
+            d = diags.items[0]
+            raise PropertyError(f"{d.span}: cannot read the properties: {d.message}")
         props += parse_properties(text, side, roles)
     if only:
         names = {p.name for p in props}

@@ -36,7 +36,7 @@ def test_bad_spec_has_exactly_the_expected_diagnostics(path: Path) -> None:
 def _process_codes() -> set[str]:
     """Every code the front end (issue 2) emits, read from its sources."""
     root = Path(__file__).resolve().parents[2] / "picc"
-    files = [root / "driver.py", root / "syntax" / "parser.py"]
+    files = [root / "driver.py", root / "paths.py", root / "syntax" / "parser.py"]
     files += [p for p in (root / "check").glob("*.py")]
     codes: set[str] = set()
     for f in files:
@@ -46,14 +46,17 @@ def _process_codes() -> set[str]:
 
 def test_every_front_end_code_has_a_bad_case() -> None:
     covered = {code for p in bad_files() for code, _, _ in expected(p)}
-    covered |= {"F0001", "F0002", "F0003", "F0004", "F0005", "F0006", "F0007"} & _file_cases()
+    covered |= {"F0001", "F0002", "F0003", "F0004", "F0005", "F0006", "F0007",
+                "F0008"} & _file_cases()
     missing = _process_codes() - covered
     assert not missing, f"codes with no corpus case: {sorted(missing)}"
 
 
 def _file_cases() -> set[str]:
-    """File errors are exercised by tests/frontend/test_bad_input.py, not the corpus."""
-    text = (Path(__file__).parent / "test_bad_input.py").read_text()
+    """File errors are exercised by tests/frontend/test_bad_input.py and
+    test_hardening.py, not the corpus."""
+    text = "".join((Path(__file__).parent / name).read_text()
+                   for name in ("test_bad_input.py", "test_hardening.py"))
     return set(re.findall(r"(?:error\[|\")(F000\d)[\]\"]", text))
 
 
