@@ -15,6 +15,7 @@ import sys
 from pathlib import Path
 
 from picc.diagnostics import Diagnostics, SourceMap, Span, render_all
+from picc.paths import USAGE_CODES, path_problem
 
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -37,38 +38,42 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.set_defaults(func=usage)
 
 
-def _fail(code: str, path: str, message: str) -> int:
+def _fail(code: str, message: str, path: str, line: int = 1, col: int = 1) -> int:
     diags = Diagnostics()
-    diags.error(code, message, Span(path, 1, 1, 1, 1))
+    diags.error(code, message, Span(path, line, col, line, col + 1))
     print(render_all(diags.items, SourceMap()), file=sys.stderr)
-    return 1
+    return 2 if code in USAGE_CODES else 1
 
 
 def _inputs(log: str, dbc: str | None) -> tuple[list, object] | int:
     from picc.can.dbc import load_dbc
-    from picc.can.logs import SUFFIXES, read_frames
+    from picc.can.logs import SUFFIXES, LogError, read_frames
 
-    if not Path(log).is_file():
-        return _fail("F0001", log, "no such file")
+    problem = path_problem(log, "a CAN log")
+    if problem is not None:
+        return _fail(*problem, path=log)
     if Path(log).suffix.lower() not in SUFFIXES:
-        return _fail("E0510", log, f"not a CAN log picc reads ({', '.join(SUFFIXES)})")
+        return _fail("E0510", f"not a CAN log picc reads ({', '.join(SUFFIXES)})", log)
     db = None
     if dbc is not None:
-        if not Path(dbc).is_file():
-            return _fail("F0001", dbc, "no such file")
+        problem = path_problem(dbc, "a DBC file")
+        if problem is not None:
+            return _fail(*problem, path=dbc)
         try:
             db = load_dbc(dbc)
         except Exception as e:  # noqa: BLE001 - cantools raises many kinds
-            return _fail("E0511", dbc, f"cannot read the DBC: {e}")
+            return _fail("E0511", f"cannot read the DBC: {e}", dbc)
     try:
         frames = read_frames(log)
-    except Exception as e:  # noqa: BLE001 - python-can readers raise many kinds
-        return _fail("E0510", log, f"cannot read the log: {e}")
+    except LogError as e:
+        return _fail("E0512", e.message, log, e.line, e.column)
+    except Exception as e:  # noqa: BLE001 - python-can's .asc/.blf readers raise many kinds
+        return _fail("E0510", f"cannot read the log ({type(e).__name__}: {e})", log)
     return frames, db
 
 
 def run_decode(args: argparse.Namespace) -> int:
-    from picc.can.logs import decode_frames
+    from picc.can.logs import decode_one
 
     got = _inputs(args.log, args.dbc)
     if isinstance(got, int):
@@ -76,16 +81,17 @@ def run_decode(args: argparse.Namespace) -> int:
     frames, db = got
     unknown = 0
     out = sys.stdout
-    for frame, name, sig in decode_frames(frames, db):  # type: ignore[arg-type]
+    for frame in frames:
+        name, sig, why = decode_one(db, frame)  # type: ignore[arg-type]
         head = f"({frame.timestamp:.6f}) {frame.arbitration_id:08X} [{len(frame.data)}]"
         if name is None:
             unknown += 1
-            out.write(f"{head} {bytes(frame.data).hex(' ').upper()}  (not in the DBC)\n")
+            out.write(f"{head} {bytes(frame.data).hex(' ').upper()}  ({why})\n")
             continue
         fields = ", ".join(f"{k}: {v}" for k, v in sig.items())
         sa, ps = frame.arbitration_id & 0xFF, frame.arbitration_id >> 8 & 0xFF
         out.write(f"{head} {name} SA={sa} PS={ps} {{{fields}}}\n")
-    print(f"{len(frames)} frames, {unknown} not in the DBC", file=sys.stderr)
+    print(f"{len(frames)} frames, {unknown} not decoded with the DBC", file=sys.stderr)
     return 0
 
 

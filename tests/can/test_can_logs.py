@@ -159,7 +159,7 @@ def test_picc_can_decode_and_msc(run, capsys, tmp_path) -> None:
 def test_picc_can_bad_input(tmp_path, capsys) -> None:
     assert main(["can"]) == 2                                 # usage: no action
     capsys.readouterr()
-    assert main(["can", "msc", str(tmp_path / "missing.log")]) == 1
+    assert main(["can", "msc", str(tmp_path / "missing.log")]) == 2      # usage, as in check
     assert "error[F0001]" in capsys.readouterr().err
     bad = tmp_path / "x.txt"
     bad.write_text("hello")
@@ -169,7 +169,7 @@ def test_picc_can_bad_input(tmp_path, capsys) -> None:
     junk.write_text("(0.1) can0 zzz#\nnot a frame\n")
     code = main(["can", "msc", str(junk)])
     err = capsys.readouterr().err
-    assert code in (0, 1) and "Traceback" not in err
+    assert code == 1 and f"{junk}:1:12: error[E0512]: `zzz` is not a CAN ID" in err
     dbc = tmp_path / "bad.dbc"
     dbc.write_text("BO_ nonsense")
     assert main(["can", "decode", str(junk), "--dbc", str(dbc)]) == 1
