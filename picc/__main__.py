@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import sys
+from picc.cli.main import main_exit
 
-from picc.cli.main import main
-
-sys.exit(main())
+main_exit()

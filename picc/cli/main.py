@@ -1,12 +1,20 @@
-"""``picc``: the entry point.  Exit codes: 0 success, 1 the input has errors, 2 usage."""
+"""``picc``: the entry point.
+
+Exit codes: 0 success, 1 the input has errors, 2 usage; 130 interrupted
+(Ctrl-C: one line on stderr, no traceback); 141 standard output was closed
+(``picc ... | head``: the status a shell gives a program stopped by a closed
+pipe, with nothing on stderr).
+"""
 
 from __future__ import annotations
 
 import argparse
+import ctypes
 import importlib
+import os
 import sys
 import threading
-from typing import Sequence
+from collections.abc import Sequence
 
 from picc import __version__
 
@@ -23,6 +31,12 @@ SUBCOMMANDS: tuple[str, ...] = (
 )
 
 EXIT_OK, EXIT_INPUT, EXIT_USAGE = 0, 1, 2
+EXIT_INTERRUPTED = 130          # 128 + SIGINT
+EXIT_CLOSED_PIPE = 141          # 128 + SIGPIPE
+
+# How long an interrupted command may take to unwind (close its progress bar,
+# its files) before picc exits without it.
+_UNWIND_S = 2.0
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -37,30 +51,81 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _run(argv: Sequence[str] | None, result: list[int]) -> None:
-    parser = build_parser()
     try:
-        args = parser.parse_args(argv)
-    except SystemExit as e:   # argparse: --help, --version, usage errors
-        result.append(int(e.code) if isinstance(e.code, int) else EXIT_USAGE)
-        return
-    if args.command is None:
-        parser.print_help(sys.stderr)
-        result.append(EXIT_USAGE)
-        return
-    result.append(args.func(args))
+        parser = build_parser()
+        try:
+            args = parser.parse_args(argv)
+        except SystemExit as e:   # argparse: --help, --version, usage errors
+            result.append(int(e.code) if isinstance(e.code, int) else EXIT_USAGE)
+            return
+        if args.command is None:
+            parser.print_help(sys.stderr)
+            result.append(EXIT_USAGE)
+            return
+        result.append(args.func(args))
+        sys.stdout.flush()
+    except BrokenPipeError:
+        _silence_stdout()
+        result.append(EXIT_CLOSED_PIPE)
+    except KeyboardInterrupt:
+        result.append(EXIT_INTERRUPTED)
+
+
+def _silence_stdout() -> None:
+    """Point stdout at /dev/null, so that flushing it at exit fails no more."""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        os.close(devnull)
+    except (OSError, ValueError):   # no file descriptor (stdout replaced in-process)
+        pass
+
+
+def _interrupt(worker: threading.Thread) -> None:
+    """Raise KeyboardInterrupt in the worker and give it a moment to unwind."""
+    ident = worker.ident
+    if ident is not None:
+        ctypes.pythonapi.PyThreadState_SetAsyncExc(ctypes.c_ulong(ident),
+                                                   ctypes.py_object(KeyboardInterrupt))
+    worker.join(_UNWIND_S)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run picc; deep specs get a large stack, so the run happens on its own thread."""
+    """Run picc; deep specs get a large stack, so the run happens on its own thread.
+
+    The main thread only waits: Ctrl-C reaches it, which interrupts the worker
+    and ends with EXIT_INTERRUPTED and one line on stderr.
+    """
     sys.setrecursionlimit(100_000)
     threading.stack_size(512 * 1024 * 1024)
     result: list[int] = []
-    worker = threading.Thread(target=_run, args=(argv, result))
-    worker.start()
-    worker.join()
+    worker = threading.Thread(target=_run, args=(argv, result), name="picc", daemon=True)
+    try:
+        worker.start()
+        while worker.is_alive():
+            worker.join(0.2)
+    except KeyboardInterrupt:
+        try:
+            _interrupt(worker)
+        except KeyboardInterrupt:   # a second Ctrl-C: stop unwinding
+            pass
+        print("picc: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    if result and result[0] == EXIT_INTERRUPTED:   # interrupted inside the worker
+        print("picc: interrupted", file=sys.stderr)
+    try:
+        sys.stdout.flush()
+    except BrokenPipeError:
+        _silence_stdout()
+        return EXIT_CLOSED_PIPE
     return result[0] if result else EXIT_INPUT
 
 
 def main_exit() -> None:
     """Console-script entry point."""
-    sys.exit(main())
+    try:
+        code = main()
+    except KeyboardInterrupt:
+        print("picc: interrupted", file=sys.stderr)
+        code = EXIT_INTERRUPTED
+    sys.exit(code)

@@ -100,17 +100,12 @@ def run(args: argparse.Namespace) -> int:
         from picc.sim import plots
         plots.write_all(result, out)
         (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
-    try:
-        if args.json:
-            print(json.dumps(summary, indent=2))
-        else:
-            print(report.text(summary))
-            if args.out:
-                print(f"  wrote {args.out}/: trace.csv, can.{args.can_format}, summary.json, "
-                      "gap_speed.png, "
-                      f"lateral.png{', joins.png' if result.joins else ''}")
-        sys.stdout.flush()
-    except BrokenPipeError:          # `picc simulate ... | head`
-        devnull = os.open(os.devnull, os.O_WRONLY)
-        os.dup2(devnull, sys.stdout.fileno())
+    if args.json:
+        print(json.dumps(summary, indent=2))
+    else:
+        print(report.text(summary))
+        if args.out:
+            print(f"  wrote {args.out}/: trace.csv, can.{args.can_format}, summary.json, "
+                  "gap_speed.png, "
+                  f"lateral.png{', joins.png' if result.joins else ''}")
     return 0

@@ -1,0 +1,105 @@
+"""A closed standard output ends a command quietly with status 141, and Ctrl-C
+stops it at once with status 130 and one line: real subprocesses, real pipes,
+real signals."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from tests.cli.conftest import ROOT
+
+SPEC = str(ROOT / "examples/platoon/platoon.pi")
+SCENARIO = str(ROOT / "examples/platoon/homogeneous.toml")
+
+
+def _commands(run: Path) -> dict[str, list[str]]:
+    return {
+        "check": ["check", "--format", "json", SPEC],
+        "fmt": ["fmt", SPEC],
+        "graph": ["graph", SPEC],
+        "can-decode": ["can", "decode", str(run / "can.log"), "--dbc",
+                       str(run / "platoon" / "platoon.dbc")],
+        "can-msc": ["can", "msc", str(run / "can.log")],
+        "simulate": ["simulate", SCENARIO, "--duration", "2", "--no-progress"],
+        "verify": ["verify", SPEC, "--instance", "Leader, Follower, Joiner"],
+        "export": ["export", "--promela", SPEC, "--instance", "Leader, Follower, Joiner"],
+        "help": ["--help"],
+    }
+
+
+NAMES = list(_commands(Path(".")))
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_a_closed_stdout_ends_quietly(name: str, homogeneous_run: Path,
+                                      picc_env: dict[str, str]) -> None:
+    read, write = os.pipe()
+    os.close(read)                       # the reader is gone before picc writes a byte
+    try:
+        proc = subprocess.run([sys.executable, "-m", "picc", *_commands(homogeneous_run)[name]],
+                              cwd=ROOT, env=picc_env, stdout=write, stderr=subprocess.PIPE,
+                              text=True, timeout=120, check=False)
+    finally:
+        os.close(write)
+    assert proc.stderr == "", proc.stderr
+    # argparse swallows the error of --help's own write: quiet, and status 0
+    assert proc.returncode == (0 if name == "help" else 141)
+
+
+def test_head_reads_one_line_and_nothing_complains(homogeneous_run: Path,
+                                                   picc_env: dict[str, str]) -> None:
+    cmd = [sys.executable, "-m", "picc", *_commands(homogeneous_run)["can-decode"]]
+    pipeline = subprocess.run(
+        " ".join(f"'{c}'" for c in cmd) + " | head -1; echo \"status ${PIPESTATUS[0]}\"",
+        shell=True, executable="/bin/bash", cwd=ROOT, env=picc_env, capture_output=True,
+        text=True, timeout=120, check=False)
+    lines = pipeline.stdout.splitlines()
+    assert len(lines) == 2 and lines[1] == "status 141", pipeline.stdout
+    assert pipeline.stderr == ""
+
+
+def _interrupt_after(args: list[str], env: dict[str, str], seconds: float
+                     ) -> tuple[int, str, float]:
+    proc = subprocess.Popen([sys.executable, "-m", "picc", *args], cwd=ROOT, env=env,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    try:
+        time.sleep(seconds)
+        assert proc.poll() is None, "finished before it could be interrupted"
+        sent = time.monotonic()
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=30)
+        return proc.returncode, err, time.monotonic() - sent
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+
+
+LONG = {
+    # the paper's four-joiner experiment: minutes of exploration
+    "verify": ["verify", SPEC, "--instance",
+               "Leader, Follower x4, Joiner@2, Joiner@3, Joiner@4, Joiner@5"],
+    # an hour of simulated driving
+    "simulate": ["simulate", SCENARIO, "--duration", "3600", "--no-progress"],
+}
+
+
+@pytest.mark.parametrize("name", sorted(LONG))
+def test_ctrl_c_stops_a_long_command_with_one_line(name: str, picc_env: dict[str, str]) -> None:
+    code, err, took = _interrupt_after(LONG[name], picc_env, 4.0)
+    assert code == 130
+    assert err == "picc: interrupted\n", err
+    assert took < 10          # generous on a loaded machine; at once on an idle one
+
+
+def test_ctrl_c_while_starting_up(picc_env: dict[str, str]) -> None:
+    code, err, _ = _interrupt_after(LONG["verify"], picc_env, 0.8)
+    assert code == 130
+    assert "Traceback" not in err and err.strip() == "picc: interrupted", err
