@@ -26,11 +26,28 @@ The model follows the verifier's semantics (``picc/verify/step.py``):
   following the join rule.
 * **start-up**: no communication before every vehicle has done its local
   start-up steps (``timeout`` in ``init``), as in the verifier.
-* **properties**: *invalid end state* is a deadlock (replicated listeners,
-  server loops and the automaton processes carry ``end`` labels; inert
-  threads such as ``Leader = 'drive . Leader`` are left out, as the verifier
-  freezes them); ``assert`` fails on a dropped signal (an orphan message) and
-  on a vehicle with two committed threads (exclusive cooperation).
+* **committed threads**: ``committed[v]`` counts vehicle v's threads in
+  committed states; it changes in the same atomic step as the operation that
+  moves the thread.  A rendezvous passes control to the receiver, so a
+  sender's change travels in the message (its last two fields: the sending
+  vehicle and the change) and the receiver applies it in the atomic step that
+  takes the message — a lock released with ``'rel`` is free only once its
+  holder is no longer committed.
+* **properties**: *invalid end state* is a deadlock: ``end`` labels sit
+  wherever picc's model counts a waiting thread as idle — replicated
+  listeners and server loops at their entry, whatever the entry waits on (a
+  point-to-point input, a broadcast input ``r(...)``, an automaton signal) —
+  and on the environment's processes; inert threads such as ``Leader =
+  'drive . Leader`` are left out, as the verifier freezes them.  ``assert``
+  fails on a vehicle with two committed threads (exclusive_cooperation), on
+  a dropped signal and, in a state where nothing can move (``timeout``), on
+  an output or a service request left waiting (no_orphan_message).  Which
+  assertions a run checks is the global ``chk`` (bits ``CHECK_EXCLUSIVE``,
+  ``CHECK_ORPHAN``; all by default), which pan reads from the environment
+  variable ``PICC_CHECK``: one pan checks each property in a run of its own.
+* **events**: every step that shows in the π-calculus prints ``@E ...``
+  (see :mod:`picc.verify.trail`), so a trail replayed with ``spin -t`` can be
+  matched against picc's model.
 """
 
 from __future__ import annotations
@@ -59,6 +76,10 @@ from picc.runtime.ir import (
 from picc.verify.instance import Instance
 from picc.verify.model import Model
 from picc.verify.step import JOIN_SERVICES
+
+# bits of the model's ``chk``: which assertions a run of pan checks
+CHECK_EXCLUSIVE = 1
+CHECK_ORPHAN = 2
 
 
 class ExportError(ValueError):
@@ -113,28 +134,75 @@ class _Exporter:
     def committed(self, beh: str, st: int) -> bool:
         return self.m.info[beh].committed[st]
 
-    def move(self, beh: str, src: int | None, dst: int | None) -> str:
-        """Bookkeeping of committed threads when a thread goes from src to dst."""
+    def delta(self, beh: str, src: int | None, dst: int | None) -> int:
+        """How a thread going from src to dst (None: gone) changes its vehicle's
+        count of committed threads."""
         a = src is not None and self.committed(beh, src)
         b = dst is not None and self.committed(beh, dst)
-        if a and not b:
+        return int(b) - int(a)
+
+    def move(self, beh: str, src: int | None, dst: int | None) -> str:
+        """Bookkeeping of committed threads when a thread goes from src to dst;
+        placed in the same atomic step as the operation that moves the thread."""
+        d = self.delta(beh, src, dst)
+        if d < 0:
             return "committed[me]--; "
-        if b and not a:
-            return "committed[me]++; assert(committed[me] <= 1); "
+        if d > 0:
+            return "committed[me]++; " + self.excl("committed[me] <= 1")
         return ""
+
+    @staticmethod
+    def excl(cond: str) -> str:
+        return f"assert(!(chk & {CHECK_EXCLUSIVE}) || {cond}); "
+
+    @staticmethod
+    def orphan() -> str:
+        return f"assert(!(chk & {CHECK_ORPHAN})); "
 
     def pad(self, vals: list[str]) -> str:
         return ", ".join((vals + ["0"] * self.arity)[: self.arity])
 
-    def binds(self, binds: tuple[int, ...]) -> str:
-        names = [f"f{b}" for b in binds]
-        return ", ".join((names + ["_"] * self.arity)[: self.arity])
+    def message(self, vals: list[str], delta: int) -> str:
+        """A message: the values, the sending vehicle and the change of its
+        committed count, which the receiver applies in the step that takes it
+        (a rendezvous passes control to the receiver: a change the sender made
+        after the send would let a third process run in between)."""
+        return f"{self.pad(vals)}, me, {delta}"
 
-    def goto(self, beh: str, src: int, dst: int) -> str:
-        """Continue at ``dst``; an inert state ends the process (it only loops)."""
+    def fields(self) -> str:
+        return ", ".join([f"m{k}" for k in range(self.arity)] + ["ra", "rd"])
+
+    @staticmethod
+    def binds_into(binds: tuple[int, ...], prefix: str = "f") -> str:
+        return "".join(f"{prefix}{b} = m{k}; " for k, b in enumerate(binds))
+
+    def adjust(self) -> str:
+        return ("committed[ra] = committed[ra] + rd; "
+                + self.excl("rd <= 0 || committed[ra] <= 1"))
+
+    def print_sync(self, chan: str) -> str:
+        fmt = " %d" * (self.arity + 3)
+        vals = ", ".join(["ra", "me", chan] + [f"m{k}" for k in range(self.arity)])
+        return f'printf("@E send{fmt}\\n", {vals}); '
+
+    def print_event(self, kind: str, vals: list[str]) -> str:
+        fmt = " %d" * (len(vals) + 1)
+        return f'printf("@E {kind}{fmt}\\n", {", ".join(["me"] + vals)}); '
+
+    def dest(self, beh: str, dst: int) -> tuple[int | None, str]:
+        """Where a thread goes on at ``dst``: an inert state ends the process (it
+        only loops, and the verifier freezes it)."""
         if self.m.info[beh].inert[dst] and not isinstance(self.m.behaviors[beh].states[dst].op, End):
-            return self.move(beh, src, None) + "goto END"
-        return self.move(beh, src, dst) + f"goto S{dst}"
+            return None, "goto END"
+        return dst, f"goto S{dst}"
+
+    def step(self, beh: str, src: int, dst: int) -> tuple[str, str]:
+        """(bookkeeping inside the step's atomic block, the jump after it)."""
+        target, jump = self.dest(beh, dst)
+        return self.move(beh, src, target), jump
+
+    def send_delta(self, beh: str, src: int, dst: int) -> int:
+        return self.delta(beh, src, self.dest(beh, dst)[0])
 
     def auto_start(self, auto: str | None, carry: bool) -> str:
         if auto is None or auto not in self.t.automata:
@@ -169,78 +237,100 @@ class _Exporter:
             code += f"mode[me] = {self.modes[(auto, tr.target)]}; "     # type: ignore[attr-defined]
         return code
 
+    def local(self, lab: str, beh: str, i: int, dst: int, code: str, pre: str = "") -> None:
+        """A step that only the thread itself takes: ``code`` and the bookkeeping
+        in one atomic block, then the jump."""
+        mv, jump = self.step(beh, i, dst)
+        self.emit(f"{lab}: {pre}atomic {{ {code}{mv}skip }}; {jump};")
+
     # ------------------------------------------------------------ states
     def state(self, beh: str, i: int) -> None:
         bt = self.m.behaviors[beh]
         st = bt.states[i]
         op = st.op
         lab = f"S{i}"
+        server = self.m.info[beh].server[i]
+        end = f"end_S{i}: " if server else ""
         self.emit(f"  /* {st.name}, line {st.line} */")
         if isinstance(op, Send):
             c = f"f{op.chan}"
             vals = [self.operand(a) for a in op.args]
-            self.emit(f"{lab}: started; ({c} >= 100); cc = {c} - 100; cc ! {self.pad(vals)}; "
-                      f"{self.goto(beh, i, op.next)};")
+            _, jump = self.step(beh, i, op.next)
+            self.emit(f"{lab}: nout++; started; ({c} >= 100); cc = {c} - 100; "
+                      f"cc ! {self.message(vals, self.send_delta(beh, i, op.next))}; nout--; "
+                      f"{jump};")
         elif isinstance(op, Recv):
             c = f"f{op.chan}"
-            end = f"end_S{i}: " if self.m.info[beh].server[i] else ""
-            self.emit(f"{lab}: ({c} >= 100); cc = {c} - 100; {end}cc ? {self.binds(op.binds)}; "
-                      f"{self.goto(beh, i, op.next)};")
+            mv, jump = self.step(beh, i, op.next)
+            self.emit(f"{lab}: ({c} >= 100); cc = {c} - 100; {end}atomic {{ cc ? {self.fields()}; "
+                      f"{self.binds_into(op.binds)}{self.adjust()}{self.print_sync(c)}{mv}}}; "
+                      f"{jump};")
         elif isinstance(op, BRecv):
-            self.emit(f"{lab}: bready[me]++; bq[me] ? {self.binds(op.binds)}; "
-                      f"{self.goto(beh, i, op.next)};")
+            mv, jump = self.step(beh, i, op.next)
+            self.emit(f"{lab}: bready[me]++; {end}atomic {{ bq[me] ? {self.fields()}; "
+                      f"{self.binds_into(op.binds)}{mv}skip }}; {jump};")
         elif isinstance(op, Bcast):
-            msg = self.pad([self.operand(a) for a in op.args])
+            vals = [self.operand(a) for a in op.args]
+            msg = self.message(vals, 0)
             body = ""
             for d in range(1, self.nv + 1):
                 body += (f"if :: me != {d} -> k = brepl[{d}] + bready[{d}]; bready[{d}] = 0; "
                          f"do :: k > 0 -> bq[{d}] ! {msg}; k-- :: else -> break od "
                          f":: else -> skip fi; ")
-            self.emit(f"{lab}: started; atomic {{ {body}}}; {self.goto(beh, i, op.next)};")
+            self.local(lab, beh, i, op.next, body + self.print_event("bcast", self.pad(vals).split(", ")),
+                       "started; ")
         elif isinstance(op, Command):
-            code = "skip"
+            code = "skip; "
             if op.name == "set_ldr" and op.args:
-                code = f"ldr[me] = {self.operand(op.args[0])}"
-            self.emit(f"{lab}: {code}; {self.goto(beh, i, op.next)};")
+                code = (f"ldr[me] = {self.operand(op.args[0])}; "
+                        + self.print_event("set_ldr", [self.operand(op.args[0])]))
+            self.local(lab, beh, i, op.next, code)
         elif isinstance(op, Query):
             if op.name == "get_id":
-                code = "; ".join(f"f{b} = 10 + me" for b in op.binds) or "skip"
+                code = "".join(f"f{b} = 10 + me; " for b in op.binds)
             elif op.name == "get_ldr":
-                code = "; ".join(f"f{b} = ldr[me]" for b in op.binds) or "skip"
+                code = "".join(f"f{b} = ldr[me]; " for b in op.binds)
             else:
-                code = "; ".join(
-                    "if " + " ".join(f":: f{b} = {10 + v}" for v in range(1, self.nv + 1)) + " fi"
-                    for b in op.binds) or "skip"
-            self.emit(f"{lab}: {code}; {self.goto(beh, i, op.next)};")
+                code = "".join(
+                    "if " + " ".join(f":: f{b} = {10 + v}" for v in range(1, self.nv + 1)) + " fi; "
+                    for b in op.binds)
+                code += self.print_event("query", [f"f{b}" for b in op.binds])
+            self.local(lab, beh, i, op.next, code)
         elif isinstance(op, Service):
             arg = self.operand(op.args[0]) if op.args else "0"
             kind = "Svc_join" if op.name in JOIN_SERVICES and self.services == "rule" else "Svc_any"
-            self.emit(f"{lab}: started; run {kind}(me, {self.operand(op.reply)}, {arg}); "
-                      f"{self.goto(beh, i, op.next)};")
+            self.local(lab, beh, i, op.next,
+                       f"nserv++; run {kind}(me, {self.operand(op.reply)}, {arg}); ", "started; ")
         elif isinstance(op, SigOut):
+            sig = signal_names(self.t).index(op.name)
+            fired = self.print_event("sigout", [str(sig)])
+            dropped = self.print_event("sigdrop", [str(sig)]) + self.orphan()
             arms = ""
             for (auto, mode), num in self.modes.items():
                 trs = [tr for tr in self.t.automata[auto].modes[mode].transitions
                        if tr.signal == op.name]
                 if not trs:
                     continue
-                fires = " ".join(f":: {self.fire(auto, mode, tr)}" for tr in trs)
+                fires = " ".join(f":: {self.fire(auto, mode, tr)}{fired}" for tr in trs)
                 guarded = all(tr.guard is not None or tr.guard_text for tr in trs)
                 if guarded:
-                    fires += " :: assert(0) /* dropped: every guard false */"
+                    fires += f" :: {dropped}/* every guard false */"
                 arms += f":: mode[me] == {num} -> if {fires} fi "
-            arms += ":: else -> assert(0) /* signal dropped: no transition for it */ "
-            self.emit(f"{lab}: started; atomic {{ if {arms}fi }}; {self.goto(beh, i, op.next)};")
+            arms += f":: else -> {dropped}/* no transition for it */ "
+            self.local(lab, beh, i, op.next, f"if {arms}fi; ", "started; ")
         elif isinstance(op, SigIn):
             k = f"me * NSIG + {self.signals.index(op.name)}"
-            self.emit(f"{lab}: started; atomic {{ latch[{k}] == 1 -> latch[{k}] = 0 }}; "
-                      f"{self.goto(beh, i, op.next)};")
+            mv, jump = self.step(beh, i, op.next)
+            self.emit(f"{lab}: started; {end}atomic {{ latch[{k}] == 1 -> latch[{k}] = 0; {mv}}}; "
+                      f"{jump};")
         elif isinstance(op, Tau):
-            self.emit(f"{lab}: skip; {self.goto(beh, i, op.next)};")
+            self.local(lab, beh, i, op.next, "")
         elif isinstance(op, Fresh):
-            code = " ".join(f"assert(nfresh < NPOOL /* pool of fresh names exhausted */); "
-                            f"cc = pool[nfresh]; f{s} = cc; f{s} = f{s} + 100; nfresh++;" for s in op.slots)
-            self.emit(f"{lab}: atomic {{ {code} }}; {self.goto(beh, i, op.next)};")
+            code = "".join(f"assert(nfresh < NPOOL /* pool of fresh names exhausted */); "
+                           f"cc = pool[nfresh]; f{s} = cc; f{s} = f{s} + 100; nfresh++; "
+                           for s in op.slots)
+            code += self.print_event("fresh", [f"f{s}" for s in op.slots])
+            self.local(lab, beh, i, op.next, code)
         elif isinstance(op, Fork):
             runs = ""
             for b in op.branches[1:]:
@@ -249,38 +339,54 @@ class _Exporter:
                 frame = [f"f{k}" for k in range(self.nslots[beh])]
                 runs += (self.move(beh, None, b)
                          + f"run B_{_ident(beh)}(me, {b}, {self.frame_args(beh, frame)}); ")
-            self.emit(f"{lab}: atomic {{ {runs}skip }}; {self.goto(beh, i, op.branches[0])};")
+            self.local(lab, beh, i, op.branches[0], runs)
         elif isinstance(op, Replicate):
             self.replicate(beh, i, op)
         elif isinstance(op, Match):
             arms = ""
             prior: list[str] = []
+            subject = self.operand(op.subject)
             for pat, tgt in op.arms:
-                cond = " && ".join(prior + [f"{self.operand(op.subject)} == {self.operand(pat)}"])
-                arms += f":: ({cond}) -> {self.goto(beh, i, tgt)} "
-                prior.append(f"{self.operand(op.subject)} != {self.operand(pat)}")
-            other = (self.goto(beh, i, op.default) if op.default is not None
-                     else self.move(beh, i, None) + "goto END")
-            arms += f":: else -> {other} "
+                cond = " && ".join(prior + [f"{subject} == {self.operand(pat)}"])
+                mv, jump = self.step(beh, i, tgt)
+                arms += f":: atomic {{ ({cond}) -> {mv}skip }}; {jump} "
+                prior.append(f"{subject} != {self.operand(pat)}")
+            cond = " && ".join(prior) or "true"
+            if op.default is not None:
+                mv, jump = self.step(beh, i, op.default)
+            else:
+                mv, jump = self.move(beh, i, None), "goto END"
+            arms += f":: atomic {{ ({cond}) -> {mv}skip }}; {jump} "
             self.emit(f"{lab}: if {arms}fi;")
         elif isinstance(op, Select):
-            arms = ""
-            for b in op.branches:
-                bop = bt.states[b].op
-                if isinstance(bop, Recv):
-                    c = f"f{bop.chan}"
-                    arms += (f":: ({c} >= 100) -> cc = {c} - 100; cc ? {self.binds(bop.binds)}; "
-                             f"{self.goto(beh, i, bop.next)} ")
-                elif isinstance(bop, (Tau, Match)):
-                    arms += f":: skip -> goto S{b} "
-                else:
-                    raise ExportError(f"{beh}.{st.name} (line {st.line}): a choice branch on "
-                                      f"{type(bop).__name__} is not exported to Promela")
-            self.emit(f"{lab}: if {arms}fi;")
+            self.select(beh, i, op)
         elif isinstance(op, Call):
             self.call(beh, i, op)
         elif isinstance(op, End):
-            self.emit(f"{lab}: {self.move(beh, i, None)}goto END;")
+            self.emit(f"{lab}: atomic {{ {self.move(beh, i, None)}skip }}; goto END;")
+
+    def select(self, beh: str, i: int, op: Select) -> None:
+        """A choice: each input branch's receive is the guard of its option, so
+        the choice is made by the partner that comes first."""
+        bt = self.m.behaviors[beh]
+        setup = ""
+        arms = ""
+        for k, b in enumerate(op.branches):
+            bop = bt.states[b].op
+            if isinstance(bop, Recv):
+                c = f"f{bop.chan}"
+                setup += f"cs{k} = ({c} >= 100 -> {c} - 100 : dead); "
+                mv, jump = self.step(beh, i, bop.next)
+                arms += (f":: atomic {{ cs{k} ? {self.fields()} -> "
+                         f"{self.binds_into(bop.binds)}{self.adjust()}{self.print_sync(c)}{mv}}}; "
+                         f"{jump} ")
+            elif isinstance(bop, (Tau, Match)):
+                arms += f":: skip -> goto S{b} "
+            else:
+                st = bt.states[i]
+                raise ExportError(f"{beh}.{st.name} (line {st.line}): a choice branch on "
+                                  f"{type(bop).__name__} is not exported to Promela")
+        self.emit(f"S{i}: {setup}if {arms}fi;")
 
     def new_frame(self, tbeh: str, tdef: str, args: list[str]) -> list[str]:
         d = self.m.behaviors[tbeh].definitions[tdef]
@@ -293,24 +399,26 @@ class _Exporter:
         entry = self.m.behaviors[tbeh].definitions[tdef].entry
         st = self.m.behaviors[beh].states[i]
         if tbeh == beh:
-            tmp = "; ".join(f"t{k} = {v}" for k, v in enumerate(frame)) or "skip"
-            assign = "; ".join(f"f{k} = t{k}" for k in range(len(frame))) or "skip"
-            clear = "; ".join(f"f{k} = 0" for k in range(len(frame), self.nslots[beh]))
-            self.emit(f"S{i}: atomic {{ {tmp}; {assign}; {clear + ';' if clear else ''} "
-                      f"}}; {self.goto(beh, i, entry)};")
+            tmp = "".join(f"t{k} = {v}; " for k, v in enumerate(frame))
+            assign = "".join(f"f{k} = t{k}; " for k in range(len(frame)))
+            clear = "".join(f"f{k} = 0; " for k in range(len(frame), self.nslots[beh]))
+            self.local(f"S{i}", beh, i, entry, tmp + assign + clear)
             return
         change = ""
         if tdef == tbeh:
             new_auto = self.t.roles.get(tbeh)
-            change = f"role[me] = {self.roles[tbeh]}; "
+            change = f"role[me] = {self.roles[tbeh]}; " + self.print_event(
+                "role", [str(self.roles[tbeh])])
             if new_auto is not None:
                 ids = [n for (a, _), n in self.modes.items() if a == new_auto]
                 same = " || ".join(f"mode[me] == {n}" for n in ids) or "false"
                 change += (f"if :: ({same}) -> skip :: else -> {self.auto_start(new_auto, True)}"
                            f"latch_clear(me) fi; ")
-        inert = self.m.info[tbeh].inert[entry]
-        run = "" if inert else f"run B_{_ident(tbeh)}(me, {entry}, {self.frame_args(tbeh, frame)}); "
-        self.emit(f"S{i}: atomic {{ {self.move(beh, i, None)}{change}{run}}}; goto END; "
+        target, _ = self.dest(tbeh, entry)
+        run = "" if target is None else (
+            self.move(tbeh, None, entry)
+            + f"run B_{_ident(tbeh)}(me, {entry}, {self.frame_args(tbeh, frame)}); ")
+        self.emit(f"S{i}: atomic {{ {self.move(beh, i, None)}{change}{run}skip }}; goto END; "
                   f"/* {st.name} */")
 
     def replicate(self, beh: str, i: int, op: Replicate) -> None:
@@ -321,31 +429,27 @@ class _Exporter:
             gframe = self.new_frame(gbeh, gdef, [self.operand(a) for a in op.args])
         gop = self.m.behaviors[gbeh].states[op.guard].op
         frame = (gframe + ["0"] * self.nslots[gbeh])[: self.nslots[gbeh]]
-        setup = "; ".join(f"g{k} = {v}" for k, v in enumerate(frame))
-        if isinstance(gop, (Recv, BRecv)):
-            binds = dict(enumerate(gop.binds))
-            recv = ", ".join(
-                [f"g{binds[k]}" if k in binds else "_" for k in range(self.arity)])
+        setup = "".join(f"g{k} = {v}; " for k, v in enumerate(frame))
         if isinstance(gop, Recv):
-            wait = f"cc ? {recv}"
+            wait = f"cc ? {self.fields()}; " + self.binds_into(gop.binds, "g") + self.adjust()
+            wait += self.print_sync(f"g{gop.chan}")
             pre = f"cc = g{gop.chan} - 100; "
         elif isinstance(gop, BRecv):
-            wait = f"bq[me] ? {recv}"
+            wait = f"bq[me] ? {self.fields()}; " + self.binds_into(gop.binds, "g")
             pre = "brepl[me]++; "
         elif isinstance(gop, SigIn):
             k = f"me * NSIG + {self.signals.index(gop.name)}"
-            wait = f"latch[{k}] == 1 -> latch[{k}] = 0"
+            wait = f"latch[{k}] == 1 -> latch[{k}] = 0; "
             pre = ""
         else:
             raise ExportError(f"replication guarded by {type(gop).__name__} is not exported")
         nxt = gop.next
-        spawn = (self.move(gbeh, None, nxt)
-                 + f"run B_{_ident(gbeh)}(me, {nxt}, "
-                 + ", ".join(f"g{k}" for k in range(self.nslots[gbeh])) + ")")
-        self.emit(f"S{i}: atomic {{ {setup}; {pre}}};")
-        self.emit(f"end_R{i}: atomic {{ {wait}; {spawn}; "
-                  + "; ".join(f"g{k} = {v}" for k, v in enumerate(frame))
-                  + f" }}; goto end_R{i};")
+        target, _ = self.dest(gbeh, nxt)
+        spawn = "" if target is None else (
+            self.move(gbeh, None, nxt) + f"run B_{_ident(gbeh)}(me, {nxt}, "
+            + ", ".join(f"g{k}" for k in range(self.nslots[gbeh])) + "); ")
+        self.emit(f"S{i}: atomic {{ {setup}{pre}skip }};")
+        self.emit(f"end_R{i}: atomic {{ {wait}{spawn}{setup}skip }}; goto end_R{i};")
 
     # ------------------------------------------------------------ whole model
     def behavior(self, beh: str) -> None:
@@ -353,8 +457,12 @@ class _Exporter:
         n = self.nslots[beh]
         params = "; ".join(f"int f{k}" for k in range(n))
         self.emit(f"proctype B_{_ident(beh)}(int me; int st; {params}) {{")
-        self.emit("  chan cc; int k; " + " ".join(f"int t{k};" for k in range(n))
-                  + " " + " ".join(f"int g{k};" for k in range(max(self.nslots.values()))))
+        nsel = max([0] + [len(st.op.branches) for st in bt.states if isinstance(st.op, Select)])
+        self.emit("  chan cc; int k; int ra; int rd; "
+                  + " ".join([f"int m{k};" for k in range(self.arity)]
+                             + [f"int t{k};" for k in range(n)]
+                             + [f"int g{k};" for k in range(max(self.nslots.values()))]
+                             + [f"chan cs{k};" for k in range(nsel)]))
         self.emit("  if")
         for i in range(len(bt.states)):
             self.emit(f"  :: st == {i} -> goto S{i}")
@@ -373,10 +481,14 @@ class _Exporter:
         e(f"#define NV {nv}")
         e(f"#define NSIG {max(1, len(self.signals))}")
         e(f"#define NPOOL {self.pool}")
-        fields = ", ".join(["int"] * self.arity)
+        fields = ", ".join(["int"] * (self.arity + 2))
         e(f"chan pool[NPOOL] = [0] of {{ {fields} }};")
         e(f"chan bq[NV + 1] = [{4 * nv}] of {{ {fields} }};")
+        e(f"chan dead = [0] of {{ {fields} }};     /* an input on a value that is no channel */")
         e("int nfresh = 0; bit started = 0;")
+        e("int nout = 0; int nserv = 0;  /* threads at an output, unanswered service requests */")
+        e(f"byte chk = {CHECK_EXCLUSIVE | CHECK_ORPHAN};  /* which assertions are checked "
+          "(environment variable PICC_CHECK) */")
         e("int role[NV + 1]; int mode[NV + 1]; int ldr[NV + 1]; int joinpick[NV + 1];")
         e("int committed[NV + 1]; int bready[NV + 1]; int brepl[NV + 1];")
         e("bit latch[(NV + 1) * NSIG];")
@@ -412,17 +524,29 @@ class _Exporter:
         e(f"  atomic {{ if :: joinpick[me] == 0 -> if {picks} :: else -> if {other} fi fi "
           ":: else -> skip fi };")
         e("  c = reply - 100;")
-        e(f"  if :: arg == 10 + joinpick[me] -> c ! {self.pad(['2'])} "
-          f":: else -> c ! {self.pad(['1'])} fi")
+        e(f"end_s: if :: arg == 10 + joinpick[me] -> c ! {self.pad(['2'])}, 0, 0 "
+          f":: else -> c ! {self.pad(['1'])}, 0, 0 fi;")
+        e("  nserv--")
         e("}")
         e()
         e("proctype Svc_any(int me; int reply; int arg) {")
         e("  chan c;")
-        e(f"  c = reply - 100; if :: c ! {self.pad(['1'])} :: c ! {self.pad(['2'])} fi")
+        e("  c = reply - 100;")
+        e(f"end_s: if :: c ! {self.pad(['1'])}, 0, 0 :: c ! {self.pad(['2'])}, 0, 0 fi;")
+        e("  nserv--")
+        e("}")
+        e()
+        e("/* In a state where nothing can move (SPIN's timeout), no output and no")
+        e("   service request may be left waiting (no_orphan_message). */")
+        e("proctype Watch() {")
+        e("  started;")
+        e(f"end_w: timeout -> assert(!(chk & {CHECK_ORPHAN}) || (nout == 0 && nserv == 0))")
         e("}")
         e()
         e("init {")
+        e('  c_code { if (getenv("PICC_CHECK")) now.chk = atoi(getenv("PICC_CHECK")); };')
         e("  atomic {")
+        e("    run Watch();")
         for v in self.inst.vehicles:
             bt = self.m.behaviors[v.role]
             e(f"    role[{v.addr}] = {self.roles[v.role]};")
@@ -441,6 +565,15 @@ class _Exporter:
         e("  timeout -> started = 1")
         e("}")
         return "\n".join(self.out) + "\n"
+
+
+def signal_names(table: ProgramTable) -> list[str]:
+    """Every signal name of the spec, in the order the export's ``@E sigout``
+    lines number them."""
+    return sorted({s for at in table.automata.values() for s in at.outputs}
+                  | {s for bt in table.behaviors.values() for s in bt.signals_in}
+                  | {st.op.name for bt in table.behaviors.values() for st in bt.states
+                     if isinstance(st.op, SigOut)})
 
 
 def default_pool(table: ProgramTable, instance: Instance) -> int:

@@ -11,9 +11,9 @@ import re
 import shutil
 import subprocess
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
-from picc.verify.promela import PAN_FLAGS
+from picc.verify.promela import CHECK_EXCLUSIVE, CHECK_ORPHAN, PAN_FLAGS
 
 
 @dataclass
@@ -26,6 +26,7 @@ class SpinResult:
     gcc_s: float
     pan_s: float
     output: str
+    events: list[str] = field(default_factory=list)
 
     @property
     def total_s(self) -> float:
@@ -36,26 +37,7 @@ def available() -> bool:
     return shutil.which("spin") is not None and shutil.which("gcc") is not None
 
 
-def run_spin(model: str, workdir: str, *, timeout: float = 600.0, optimise: bool = True,
-             memlim_mb: int = 2048) -> SpinResult:
-    """Check ``model``; ``optimise`` compiles pan with -O2 (else -O0: faster to
-    build); pan stops at ``memlim_mb`` of memory (reported as out of memory)."""
-    os.makedirs(workdir, exist_ok=True)
-    path = os.path.join(workdir, "model.pml")
-    with open(path, "w", encoding="utf-8") as f:
-        f.write(model)
-    t0 = time.perf_counter()
-    subprocess.run(["spin", "-a", "model.pml"], cwd=workdir, check=True, capture_output=True,
-                   timeout=timeout)
-    t1 = time.perf_counter()
-    flags = [f for f in PAN_FLAGS if not f.startswith("-DMEMLIM")] + [f"-DMEMLIM={memlim_mb}"]
-    subprocess.run(["gcc", "-O2" if optimise else "-O0", *flags, "-o", "pan", "pan.c"], cwd=workdir, check=True,
-                   capture_output=True, timeout=timeout)
-    t2 = time.perf_counter()
-    proc = subprocess.run(["./pan", "-m10000000", "-w24"], cwd=workdir, capture_output=True,
-                          text=True, timeout=timeout, check=False)
-    t3 = time.perf_counter()
-    out = proc.stdout + proc.stderr
+def _parse(out: str, times: tuple[float, float, float]) -> SpinResult:
     m = re.search(r"errors: (\d+)", out)
     errors = int(m.group(1)) if m else -1
     kind = ""
@@ -69,4 +51,92 @@ def run_spin(model: str, workdir: str, *, timeout: float = 600.0, optimise: bool
     ms = re.search(r"(\d+) states, stored", out)
     mt = re.search(r"(\d+) transitions", out)
     return SpinResult(errors, kind, int(ms.group(1)) if ms else 0, int(mt.group(1)) if mt else 0,
-                      t1 - t0, t2 - t1, t3 - t2, out)
+                      times[0], times[1], times[2], out)
+
+
+def build_pan(model: str, workdir: str, *, timeout: float = 600.0, optimise: bool = True,
+              memlim_mb: int = 2048) -> tuple[float, float]:
+    """Write ``model`` to ``workdir/model.pml``, run ``spin -a`` and compile
+    ``pan`` (-O2 with ``optimise``, else -O0: faster to build); pan stops at
+    ``memlim_mb`` of memory.  Returns the seconds of spin and of gcc."""
+    os.makedirs(workdir, exist_ok=True)
+    path = os.path.join(workdir, "model.pml")
+    with open(path, "w", encoding="utf-8") as f:
+        f.write(model)
+    t0 = time.perf_counter()
+    subprocess.run(["spin", "-a", "model.pml"], cwd=workdir, check=True, capture_output=True,
+                   timeout=timeout)
+    t1 = time.perf_counter()
+    flags = [f for f in PAN_FLAGS if not f.startswith("-DMEMLIM")] + [f"-DMEMLIM={memlim_mb}"]
+    subprocess.run(["gcc", "-O2" if optimise else "-O0", *flags, "-o", "pan", "pan.c"],
+                   cwd=workdir, check=True, capture_output=True, timeout=timeout)
+    return t1 - t0, time.perf_counter() - t1
+
+
+def run_pan(workdir: str, *, check: int | None = None, flags: tuple[str, ...] = (),
+            timeout: float = 600.0, hash_bits: int = 24,
+            build: tuple[float, float] = (0.0, 0.0)) -> SpinResult:
+    """Run a built ``pan``; ``check`` sets the model's ``chk`` (which of its
+    assertions are checked, see :mod:`picc.verify.promela`)."""
+    env = dict(os.environ)
+    if check is not None:
+        env["PICC_CHECK"] = str(check)
+    for old in os.listdir(workdir):
+        if old.endswith(".trail"):
+            os.remove(os.path.join(workdir, old))
+    t0 = time.perf_counter()
+    try:
+        proc = subprocess.run(["./pan", "-m1000000", f"-w{hash_bits}", *flags], cwd=workdir,
+                              capture_output=True, text=True, timeout=timeout, check=False,
+                              env=env)
+        out = proc.stdout + proc.stderr
+    except subprocess.TimeoutExpired:
+        out = "pan: timed out"
+    res = _parse(out, (build[0], build[1], time.perf_counter() - t0))
+    if out == "pan: timed out":
+        res.kind = "timeout"
+    return res
+
+
+def run_spin(model: str, workdir: str, *, timeout: float = 600.0, optimise: bool = True,
+             memlim_mb: int = 2048) -> SpinResult:
+    """Check ``model`` for every error at once (the first one found stops it)."""
+    times = build_pan(model, workdir, timeout=timeout, optimise=optimise, memlim_mb=memlim_mb)
+    return run_pan(workdir, timeout=timeout, build=times)
+
+
+# per property: the model's chk bits and pan's flags (-E: no invalid end states)
+PROPERTY_RUNS = {
+    "no_deadlock": (0, ()),
+    "exclusive_cooperation": (CHECK_EXCLUSIVE, ("-E",)),
+    "no_orphan_message": (CHECK_ORPHAN, ("-E",)),
+}
+
+
+def check_properties(model: str, workdir: str, names: list[str] | None = None, *,
+                     timeout: float = 300.0, optimise: bool = False, hash_bits: int = 20,
+                     memlim_mb: int = 2048) -> dict[str, SpinResult]:
+    """Build pan once and check each property in a run of its own: a deadlock
+    is SPIN's invalid end state (no assertion checked), the others are the
+    model's assertions for that property alone (invalid end states ignored).
+    A failing run's trail is kept in ``SpinResult.events`` (its ``@E`` lines,
+    see :func:`trail_events`)."""
+    times = build_pan(model, workdir, timeout=timeout, optimise=optimise, memlim_mb=memlim_mb)
+    out: dict[str, SpinResult] = {}
+    for name in names or list(PROPERTY_RUNS):
+        check, flags = PROPERTY_RUNS[name]
+        res = run_pan(workdir, check=check, flags=flags, timeout=timeout, hash_bits=hash_bits,
+                      build=times)
+        if res.errors > 0:
+            res.events = trail_events(workdir, timeout=timeout)
+        out[name] = res
+    return out
+
+
+def trail_events(workdir: str, *, timeout: float = 120.0) -> list[str]:
+    """The ``@E`` lines (the model's printed π events) of SPIN's replay of the
+    trail pan wrote in ``workdir``."""
+    proc = subprocess.run(["spin", "-t", "model.pml"], cwd=workdir, capture_output=True,
+                          text=True, timeout=timeout, check=False)
+    return [line.strip()[3:] for line in proc.stdout.splitlines()
+            if line.strip().startswith("@E ")]

@@ -1,20 +1,25 @@
-"""SPIN agrees with picc: for every spec of the verifier's test corpus, the
-exported Promela model is checked by SPIN (``spin -a``, gcc, ``pan``) and its
-verdict — errors found or not — is the verifier's.  A deadlock is SPIN's
-invalid end state; a dropped signal or a vehicle with two committed threads
-is an assertion violation."""
+"""SPIN agrees with picc, property by property: for every spec of the
+verifier's corpus the exported Promela model is checked by SPIN (``spin -a``,
+gcc -O0, one ``pan`` run per property: a deadlock is SPIN's invalid end state,
+exclusive_cooperation and no_orphan_message are the model's assertions for
+that property alone), and each verdict is picc's.  On a violation, SPIN's
+trail is replayed (``spin -t``) and must be a path of picc's model that ends
+where the property fails (:mod:`picc.verify.trail`)."""
 
 from __future__ import annotations
 
+import glob
 import os
 
 import pytest
 
 from picc.verify.instance import parse_instance
+from picc.verify.model import Model
 from picc.verify.promela import export_promela
-from picc.verify.spin import available, run_spin
+from picc.verify.spin import available, check_properties
+from picc.verify.trail import accepts_trail, trail_semantics
 
-from .helpers import PLATOON, spec, table, verify
+from .helpers import LOCKED, PLATOON, SPECS, spec, table, verify
 
 pytestmark = pytest.mark.skipif(not available(), reason="spin or gcc is not installed "
                                 "(.ci/run installs Debian's spin package)")
@@ -31,25 +36,43 @@ CORPUS = [
     (spec("lockorder"), "Leader"),
     (spec("race"), "Leader"),
     (spec("gated"), "Leader"),
+    # the export's two old defects: a lock released and the committed count
+    # decremented in two statements; end labels only on point-to-point inputs
+    (spec("lockcommit"), "Leader"),
+    (spec("bserver"), "Leader, Follower"),
+    (spec("bserver"), "Leader, Follower x2"),
+    (spec("sigserver"), "Leader"),
     (PLATOON, "Leader, Follower, Joiner"),
     (PLATOON, "Leader, Follower x2, Joiner@2 x2"),
+    (LOCKED, "Leader, Follower, Joiner"),
 ]
+
+
+def test_corpus_covers_every_spec() -> None:
+    named = {os.path.basename(p) for p, _ in CORPUS}
+    assert {os.path.basename(p) for p in glob.glob(os.path.join(SPECS, "*.pi"))} <= named
+
+
+def compare(path: str, instance: str, workdir: str) -> None:
+    report = verify(path, instance, only=SAFETY)
+    picc = {v.name: v.holds for v in report.verdicts}
+    t = table(path)
+    inst = parse_instance(instance)
+    spin = check_properties(export_promela(t, inst), workdir, SAFETY, timeout=120)
+    for name in SAFETY:
+        r = spin[name]
+        assert r.kind not in ("out of memory", "timeout", "depth limit"), (name, r.output[-1500:])
+        assert r.errors >= 0, r.output[-1500:]
+        assert (r.errors == 0) == picc[name], (
+            f"{name}: picc {'holds' if picc[name] else 'fails'}, SPIN {r.kind or 'no error'}\n"
+            + r.output[-1500:])
+        if r.errors:
+            assert r.kind == ("invalid end state" if name == "no_deadlock" else "assertion")
+            check = accepts_trail(trail_semantics(Model(t), inst), r.events, name)
+            assert check.accepted, (name, check.reason, r.events)
 
 
 @pytest.mark.parametrize("path,instance", CORPUS,
                          ids=[f"{os.path.basename(p)}[{i}]" for p, i in CORPUS])
-def test_spin_agrees(path: str, instance: str, tmp_path: object) -> None:
-    report = verify(path, instance, only=SAFETY)
-    picc_fails = report.failed
-    model = export_promela(table(path), parse_instance(instance))
-    result = run_spin(model, str(tmp_path), timeout=300, optimise=False)
-    assert result.kind != "out of memory", result.output[-2000:]
-    assert result.errors >= 0, result.output[-2000:]
-    assert (result.errors > 0) == picc_fails, (
-        f"picc: {[(v.name, v.holds) for v in report.verdicts]}; spin: {result.kind}\n"
-        + result.output[-1500:])
-    failing = {v.name for v in report.verdicts if v.holds is False}
-    if result.kind == "invalid end state":
-        assert "no_deadlock" in failing
-    if result.kind == "assertion":
-        assert failing & {"exclusive_cooperation", "no_orphan_message"}
+def test_spin_agrees_per_property(path: str, instance: str, tmp_path: object) -> None:
+    compare(path, instance, str(tmp_path))
