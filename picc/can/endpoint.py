@@ -287,7 +287,8 @@ class CanEndpoint:
             self.log(msg)  # type: ignore[operator]
         dropped = self.stats.dropped
         if msg.is_error_frame or msg.is_remote_frame or not msg.is_extended_id:
-            dropped["unknown_id"] += 1
+            dropped["error_frame" if msg.is_error_frame else "remote_frame"
+                    if msg.is_remote_frame else "standard_id"] += 1
             return
         can_id = msg.arbitration_id
         try:

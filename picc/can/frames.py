@@ -214,6 +214,36 @@ def frame_bits(can_id: int, data: bytes, extended: bool = True, fd: bool = False
     return FrameBits(len(region) + dyn + tail_data + tail_nominal, 0, dyn + fixed)
 
 
+# An error frame: a 6-bit error flag, up to 6 more dominant bits as the other
+# nodes answer it, the 8-bit error delimiter and the 3-bit inter-frame space.
+ERROR_FRAME_BITS = FrameBits(6 + 6 + 8 + 3, 0, 0)
+
+
+def remote_frame_bits(can_id: int, extended: bool = True, dlc: int = 0) -> FrameBits:
+    """The exact length of a classic remote frame (RTR recessive, no data
+    field; the DLC is the length asked for)."""
+    head = header_bits(can_id, extended, dlc & 0xF)
+    head[32 if extended else 12] = 1                 # RTR recessive
+    region = head + _bits(crc15(head), 15)
+    stuffed = stuff_count(region)
+    return FrameBits(len(region) + stuffed + 13, 0, stuffed)
+
+
+def any_frame_bits(can_id: int, data: bytes, extended: bool = True, fd: bool = False,
+                   brs: bool = True, remote: bool = False, error: bool = False,
+                   dlc: int = 0) -> FrameBits:
+    """:func:`frame_bits` for every frame a python-can bus carries: remote and
+    error frames too, and a CAN FD payload of a length between the DLC steps
+    (13 bytes) timed as the controller sends it, padded to the next (16)."""
+    if error:
+        return ERROR_FRAME_BITS
+    if remote:
+        return remote_frame_bits(can_id, extended, dlc)
+    if fd and len(data) not in FD_LENGTHS:
+        data = data + bytes(fd_length(len(data)) - len(data))
+    return frame_bits(can_id, data, extended, fd, brs)
+
+
 def frame_time_s(bits: FrameBits, bitrate: float, data_bitrate: float | None = None) -> float:
     """How long the frame occupies the bus [s]."""
     return bits.nominal / bitrate + (bits.data / (data_bitrate or bitrate) if bits.data else 0.0)

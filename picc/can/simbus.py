@@ -45,7 +45,15 @@ from typing import Any
 import can
 
 from picc.can.endpoint import CanEndpoint, Reliability
-from picc.can.frames import arbitration_key, frame_bits, frame_time_s
+from picc.can.frames import (
+    FD_LENGTHS,
+    FrameBits,
+    any_frame_bits,
+    arbitration_key,
+    fd_length,
+    frame_bits,
+    frame_time_s,
+)
 from picc.can.logs import RunLog
 
 Position = Callable[[int], "float | tuple[float, float]"]
@@ -82,6 +90,9 @@ class BusStats:
     duplicated: int = 0
     corrupted: int = 0
     foreign_source: int = 0               # 29-bit frames whose SA is not the sender's address
+    remote_frames: int = 0
+    error_frames: int = 0
+    malformed: int = 0                    # frames no controller could put on a bus: dropped
     frames_by_id: dict[int, int] = field(default_factory=dict)
 
 
@@ -101,9 +112,24 @@ class SimNode(can.BusABC):
         self.simbus._attach(self)
 
     def send(self, msg: can.Message, timeout: float | None = None) -> None:
-        """Queue ``msg`` at simulated time ``max(bus.now, msg.timestamp)``."""
-        if msg.is_fd and len(msg.data) > 64 or not msg.is_fd and len(msg.data) > 8:
-            raise can.CanOperationError(f"{len(msg.data)} data bytes do not fit the frame")
+        """Queue ``msg`` at simulated time ``max(bus.now, msg.timestamp)``.
+
+        As a CAN controller's driver does, this refuses what no bus can carry
+        (more than 8 data bytes classic, 64 FD; an ID beyond 11 or 29 bits)
+        with :class:`can.CanOperationError`, and pads a CAN FD payload between
+        the DLC steps (13 bytes) with zeros to the next (16), as SocketCAN does.
+        Remote and error frames are carried (receivers see their flags)."""
+        n = len(msg.data) if msg.data is not None else 0
+        if msg.is_fd and n > 64 or not msg.is_fd and n > 8:
+            raise can.CanOperationError(f"{n} data bytes do not fit the frame")
+        limit = 0x1FFFFFFF if msg.is_extended_id else 0x7FF
+        if not 0 <= msg.arbitration_id <= limit and not msg.is_error_frame:
+            raise can.CanOperationError(f"ID {msg.arbitration_id:#x} does not fit "
+                                        f"{'29' if msg.is_extended_id else '11'} bits")
+        if msg.is_fd and n not in FD_LENGTHS:
+            msg = copy.copy(msg)
+            msg.data = bytearray(bytes(msg.data) + bytes(fd_length(n) - n))
+            msg.dlc = len(msg.data)
         self.simbus._enqueue(self, msg)
 
     def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
@@ -238,12 +264,26 @@ class SimBus:
                   entry: tuple[float, int, tuple[int, int, int], SimNode, can.Message]) -> None:
         ready_t, _, _, sender, msg = entry
         can_id = msg.arbitration_id
-        data = bytes(msg.data)
-        bits = frame_bits(can_id, data, msg.is_extended_id, msg.is_fd, msg.bitrate_switch)
+        data = bytes(msg.data or b"")
+        s = self._stats
+        special = msg.is_remote_frame or msg.is_error_frame
+        try:
+            if special:
+                bits = any_frame_bits(can_id & 0x1FFFFFFF, data, msg.is_extended_id, False,
+                                      False, msg.is_remote_frame, msg.is_error_frame,
+                                      msg.dlc)
+            else:
+                bits = frame_bits(can_id, data, msg.is_extended_id, msg.is_fd,
+                                  msg.bitrate_switch)
+        except ValueError:            # queued around send(): nothing a bus could carry
+            s.malformed += 1
+            return
         dur = frame_time_s(bits, self.bitrate, self.data_bitrate if msg.bitrate_switch else None)
         end = start + dur
         self._free_at = end
-        s = self._stats
+        if special:
+            self._special(start, end, dur, bits, sender, msg)
+            return
         s.frames += 1
         s.bits += bits.total
         s.stuff_bits += bits.stuff
@@ -309,6 +349,35 @@ class SimBus:
                 self._order += 1
                 heapq.heappush(self._deliveries, (at + i * dur, self._order, node, out))
                 s.deliveries += 1
+
+    def _special(self, start: float, end: float, dur: float, bits: FrameBits, sender: SimNode,
+                 msg: can.Message) -> None:
+        """A remote or error frame: it takes the bus and reaches every node
+        (no faults drawn: it carries no data to lose or corrupt)."""
+        s = self._stats
+        s.frames += 1
+        s.bits += bits.total
+        s.busy_s += dur
+        if msg.is_error_frame:
+            s.error_frames += 1
+        else:
+            s.remote_frames += 1
+        self._window_busy[math.floor(start / self.window_s + 1e-12)] = \
+            self._window_busy.get(math.floor(start / self.window_s + 1e-12), 0.0) + dur
+        for listener in self._listeners:
+            logged = copy.copy(msg)
+            logged.timestamp = start
+            listener(logged)
+        for node in self._nodes:
+            if node is sender and not node.receive_own_messages:
+                continue
+            out = copy.copy(msg)
+            out.timestamp = end
+            out.is_rx = node is not sender
+            out.channel = self.name
+            self._order += 1
+            heapq.heappush(self._deliveries, (end, self._order, node, out))
+            s.deliveries += 1
 
     def _pos(self, address: int | None) -> float | tuple[float, float] | None:
         if self.radio_range_m is None or self.position is None or address is None:

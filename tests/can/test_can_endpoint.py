@@ -47,7 +47,8 @@ def test_bad_frames_are_counted_and_dropped() -> None:
     bus.advance(0.1)
     got = b.poll(0.1)
     assert got == [Offer(1, 2, 0, Chan(1, 1), (True,))]
-    assert dict(b.stats.dropped) == {"unknown_id": 2, "length": 1, "crc": 1, "own_address": 1}
+    assert dict(b.stats.dropped) == {"standard_id": 1, "unknown_id": 1, "length": 1, "crc": 1,
+                                     "own_address": 1}
     # the bus knows node 99 sent frames claiming other source addresses
     assert bus.stats().foreign_source == 5
     bus.close()
