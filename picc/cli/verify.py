@@ -1,7 +1,8 @@
 """``picc verify SPEC.pi``: explore every interleaving of an instance and check
 its properties.  Exit 0: every property holds; 1: one fails (its counterexample
 is printed) or the spec has errors; 2: usage, or a property is unknown because
-the state limit was reached."""
+the state limit or the memory bound was reached.  On a terminal a progress
+line (states, states/s, depth, memory) is rewritten on stderr as it goes."""
 
 from __future__ import annotations
 
@@ -10,7 +11,7 @@ import json
 import sys
 
 from picc.cli.instance_args import load_for, read_instance
-from picc.verify.explore import Options
+from picc.verify.explore import Options, Progress
 from picc.verify.properties import PropertyError
 from picc.verify.run import properties_for, render_report, run_verify
 
@@ -27,12 +28,22 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
                    help="check only this property (repeatable)")
     p.add_argument("--props", metavar="FILE", help="user properties (default: SPEC.props if present)")
     p.add_argument("--max-states", type=int, default=2_000_000, metavar="N")
+    p.add_argument("--max-memory", type=int, default=None, metavar="MB",
+                   help="stop with verdict unknown (exit 2) beyond this resident memory "
+                        "(default: half the machine's memory, at most 80%% of what is free)")
     p.add_argument("--services", choices=("rule", "any"), default="rule",
                    help="answer join_ok by the join rule (default) or with every possible answer")
     p.add_argument("--no-symmetry", action="store_true", help="switch symmetry reduction off")
     p.add_argument("--no-por", action="store_true", help="switch partial-order reduction off")
     p.add_argument("--json", action="store_true", help="print the report as JSON")
     p.set_defaults(func=run)
+
+
+def _progress_line(p: Progress) -> None:
+    """On a terminal: one line, rewritten in place, of how far the search is."""
+    sys.stderr.write(f"\r\x1b[K  {p.states:,} states, {p.states_per_s:,.0f} states/s, "
+                     f"depth {p.depth:,}, {p.rss_mb:,.0f} MB")
+    sys.stderr.flush()
 
 
 def run(args: argparse.Namespace) -> int:
@@ -51,9 +62,17 @@ def run(args: argparse.Namespace) -> int:
     except PropertyError as e:
         print(f"picc verify: error[V0003]: {e}", file=sys.stderr)
         return 2
+    if args.max_memory is not None and args.max_memory < 1:
+        print("picc verify: error[V0004]: --max-memory must be at least 1 (MB)", file=sys.stderr)
+        return 2
+    progress = _progress_line if sys.stderr.isatty() else None
     opts = Options(symmetry=not args.no_symmetry, por=not args.no_por,
-                   max_states=args.max_states, services=args.services)
+                   max_states=args.max_states, services=args.services,
+                   max_memory_mb=args.max_memory, progress=progress)
     report = run_verify(table, instance, props, opts, args.spec)
+    if progress is not None:
+        sys.stderr.write("\r\x1b[K")
+        sys.stderr.flush()
     if args.json:
         print(json.dumps(report.to_json(), indent=2))
     else:

@@ -25,8 +25,10 @@ Reductions (each can be switched off, for measurement and cross-checks):
 
 from __future__ import annotations
 
+import os
 import resource
 import time
+from collections.abc import Callable
 from array import array
 from collections import deque
 from dataclasses import dataclass, field
@@ -56,12 +58,49 @@ from picc.verify.state import AUTO, JOIN, LATCH, MODE, SERV, THREADS, GState, ca
 from picc.verify.step import JOIN_SERVICES, Label, Semantics
 
 
+def default_memory_mb() -> int:
+    """The default memory bound: half the machine's memory, and no more than
+    80 % of what is available when the run starts (the machine may be shared)."""
+    total = avail = 0
+    try:
+        total = os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE") // (1 << 20)
+        with open("/proc/meminfo", encoding="ascii") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    avail = int(line.split()[1]) // 1024
+    except (OSError, ValueError):
+        pass
+    bounds = [b for b in (total // 2, avail * 4 // 5) if b > 0]
+    return max(256, min(bounds)) if bounds else 4096
+
+
+def rss_mb() -> float:
+    """The process's resident memory now (peak where /proc is missing)."""
+    try:
+        with open("/proc/self/statm", encoding="ascii") as f:
+            return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / (1 << 20)
+    except (OSError, ValueError, IndexError):
+        return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+
+
+@dataclass
+class Progress:
+    states: int
+    states_per_s: float
+    depth: int
+    rss_mb: float
+
+
 @dataclass
 class Options:
     symmetry: bool = True
     por: bool = True
     max_states: int = 2_000_000
     services: str = "rule"
+    max_memory_mb: int | None = None            # None: default_memory_mb()
+    progress: Callable[[Progress], None] | None = None
+    check_every: int = 1024                     # new states between memory/progress checks
+    progress_every_s: float = 0.5
 
 
 @dataclass
@@ -81,6 +120,7 @@ class Result:
     max_rss_mb: float = 0.0
     complete: bool = True
     stopped: bool = False              # stopped once every property had a counterexample
+    limit: str = ""                    # "states" or "memory": the bound that stopped it
     verdicts: dict[str, Violation | None] = field(default_factory=dict)
     unknown: set[str] = field(default_factory=set)
     parents: list[int] = field(default_factory=list)
@@ -408,6 +448,10 @@ class Explorer:
         max_states = self.opts.max_states
 
         first = array("I", [0])           # per state: the vehicle to try first (POR)
+        max_mb = self.opts.max_memory_mb or default_memory_mb()
+        progress = self.opts.progress
+        next_check = self.opts.check_every
+        last_report = t0
 
         def expand(k: int) -> list[tuple[Label, GState, int]]:
             nonlocal transitions
@@ -458,7 +502,20 @@ class Explorer:
             if j is None:
                 if len(store) >= max_states:
                     res.complete = False
+                    res.limit = "states"
                     continue
+                if len(store) >= next_check:
+                    next_check += self.opts.check_every
+                    mb = rss_mb()
+                    if mb > max_mb:
+                        res.complete = False
+                        res.limit = "memory"
+                        break
+                    now = time.perf_counter()
+                    if progress is not None and now - last_report >= self.opts.progress_every_s:
+                        last_report = now
+                        progress(Progress(len(store), len(store) / max(now - t0, 1e-9),
+                                          len(stack), mb))
                 j = len(store)
                 c = tuple([interned.setdefault(v, v) for v in c])
                 index[c] = j

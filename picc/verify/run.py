@@ -57,6 +57,7 @@ class Report:
             "spec": self.spec, "instance": self.instance.describe(),
             "states": r.states, "transitions": r.transitions, "seconds": round(r.seconds, 4),
             "max_rss_mb": round(r.max_rss_mb, 1), "complete": r.complete, "stopped": r.stopped,
+            "limit": r.limit or None,
             "reductions": {"symmetry": self.options.symmetry, "por": self.options.por},
             "properties": [
                 {"name": v.name, "text": v.text,
@@ -159,7 +160,8 @@ def render_report(report: Report, *, msc: bool = True) -> str:
            f"  {r.states} states, {r.transitions} transitions, {r.seconds:.2f} s, "
            f"{r.max_rss_mb:.0f} MB peak RSS"
            + ("" if r.complete else " (stopped at the first counterexample of every property)"
-              if r.stopped else " (state limit reached: exploration incomplete)")
+              if r.stopped else " (memory bound reached: exploration incomplete)"
+              if r.limit == "memory" else " (state limit reached: exploration incomplete)")
            + f"  [symmetry {'on' if report.options.symmetry else 'off'}, "
              f"partial-order reduction {'on' if report.options.por else 'off'}]"]
     for v in report.verdicts:
