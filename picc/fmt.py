@@ -57,6 +57,8 @@ def prefix(p: ast.Prefix) -> str:
     if isinstance(p, ast.Input):
         return (f"{p.channel.text}({', '.join(b.text for b in p.binders)})" if p.binders
                 else p.channel.text)
+    if isinstance(p, ast.After):
+        return f"after({p.text})"
     return "tau"
 
 

@@ -4,7 +4,7 @@ controller sends or receives, with its identifier rule and bit layout.
 Three families (docs/can.md):
 
 * **π protocol** (V2V medium, addressed): ``PI_ACK`` (link acknowledgement),
-  ``PI_TAKEN``, ``PI_OFFER_<n>`` for each arity ``n`` the spec's outputs and
+  ``PI_TAKEN``, ``PI_WITHDRAW``, ``PI_OFFER_<n>`` for each arity ``n`` the spec's outputs and
   inputs use, ``PI_BCAST_<n>`` for each broadcast arity;
 * **beacons** (V2V medium, broadcast, 10 Hz): ``PI_BEACON_KIN`` and
   ``PI_BEACON_POSE``, scaled integer fields after ETSI CAM / SAE J2735 BSM /
@@ -226,6 +226,15 @@ def taken_type() -> MessageType:
                 "π Taken: the receiver took the offer; the offering thread continues")
 
 
+def withdraw_type() -> MessageType:
+    fields = _head() + [Field("OFFER_SEQ", 12, 16, comment="the offer given up: its number "
+                              "in the offerer's stream to this vehicle (mod 65536)")]
+    return _msg("PI_WITHDRAW", "withdraw", 0, ids.PRIO_PROTOCOL, ids.PF_WITHDRAW, BUS_V2V,
+                fields, (NODE_CONTROLLER,), (NODE_CONTROLLER,), None,
+                "π Withdraw: the offerer took another branch (a timeout) and gives up "
+                "the offer; the receiver drops it unless a thread took it already")
+
+
 def beacon_types(roles: tuple[str, ...]) -> list[MessageType]:
     role_choices = tuple(enumerate(roles)) + ((15, "NONE"),)
     kin = [
@@ -383,7 +392,8 @@ def build_catalogue(program: ir.ProgramTable, diags: Diagnostics) -> Catalogue |
             ok = False
     if not ok:
         return None
-    messages = [ack_type(), taken_type()]
+    messages = [ack_type(), taken_type(), withdraw_type()]
+
     def origin(beh: ir.BehaviorTable, line: int) -> str:
         # the file name only: generated output must not depend on where the spec is
         return f"{PurePath(beh.path or program.spec_path).name}:{line}"

@@ -40,7 +40,7 @@ from typing import NamedTuple
 
 import can
 
-from picc.runtime.transport import Broadcast, Message, Offer, Taken
+from picc.runtime.transport import Broadcast, Message, Offer, Taken, Withdraw
 from picc.runtime.values import Value
 
 
@@ -97,7 +97,7 @@ class EndpointStats:
 class _InFlight:
     __slots__ = ("attempts", "can_id", "data", "first", "index", "last", "message", "rto")
 
-    def __init__(self, index: int, message: Offer | Taken, can_id: int, data: bytes,
+    def __init__(self, index: int, message: Offer | Taken | Withdraw, can_id: int, data: bytes,
                  now: float, rto: float) -> None:
         self.index = index
         self.message = message
@@ -116,7 +116,7 @@ class _Out:
 
     def __init__(self) -> None:
         self.next_index = 0
-        self.queue: deque[tuple[int, Offer | Taken]] = deque()
+        self.queue: deque[tuple[int, Offer | Taken | Withdraw]] = deque()
         self.inflight: _InFlight | None = None
         self.dead = False
 
@@ -142,9 +142,12 @@ class CanEndpoint:
         self._expect: dict[int, int] = {}  # peer -> next stream index expected from it
         # offers I made still waiting for Taken: (peer, index mod 65536) -> runtime seq
         self._pending: dict[tuple[int, int], int] = {}
+        # offers I withdrew, oldest first, so that a Taken that crossed the
+        # Withdraw still reaches the runtime (which counts it as late)
+        self._withdrawn: dict[tuple[int, int], int] = {}
         self._bcast_seq = 0
         self._bcast_seen: dict[int, deque[tuple[int, float]]] = {}
-        self._failed: list[Offer | Taken] = []
+        self._failed: list[Offer | Taken | Withdraw] = []
         self._inbox: list[Message] = []
         self._halves: dict[int, tuple[int, tuple[float, ...]]] = {}
         self._beacons: dict[int, Beacon] = {}
@@ -178,6 +181,15 @@ class CanEndpoint:
                 self.stats.unencodable += 1
                 self._fail(message)
                 return
+        if isinstance(message, Withdraw):
+            key = next((k for k, v in self._pending.items()
+                        if k[0] == peer and v == message.seq), None)
+            if key is None:
+                return                  # the offer never went out (or failed): nothing to undo
+            self._withdrawn[key] = self._pending.pop(key)
+            if len(self._withdrawn) > 1024:
+                del self._withdrawn[next(iter(self._withdrawn))]
+            message = Withdraw(message.src, peer, key[1])
         index = out.next_index
         out.next_index += 1
         if isinstance(message, Offer):
@@ -227,6 +239,8 @@ class CanEndpoint:
         index, m = out.queue.popleft()
         if isinstance(m, Offer):
             can_id, data = self.codec.encode_offer(self.address, peer, index, m.chan, m.values)
+        elif isinstance(m, Withdraw):
+            can_id, data = self.codec.encode_withdraw(self.address, peer, index, m.seq)
         else:
             can_id, data = self.codec.encode_taken(self.address, peer, index, m.seq)
         out.inflight = _InFlight(index, m, can_id, data, now, rel.rto_s)
@@ -240,7 +254,7 @@ class CanEndpoint:
         while out.queue:
             self._fail(out.queue.popleft()[1])
 
-    def _fail(self, m: Offer | Taken) -> None:
+    def _fail(self, m: Offer | Taken | Withdraw) -> None:
         if isinstance(m, Offer):
             self._pending = {k: v for k, v in self._pending.items()
                              if not (k[0] == m.dst and v == m.seq)}
@@ -270,7 +284,7 @@ class CanEndpoint:
         self.stats.delivered += len(got)
         return got
 
-    def failed(self) -> Sequence[Offer | Taken]:
+    def failed(self) -> Sequence[Offer | Taken | Withdraw]:
         """Messages given up on since the last call (the peer went silent for good)."""
         if not self._failed:
             return ()
@@ -305,7 +319,7 @@ class CanEndpoint:
         if kind in ("beacon_kin", "beacon_pose"):
             self._receive_beacon(kind, sa, payload, now)  # type: ignore[arg-type]
             return
-        if kind not in ("ack", "taken", "offer"):
+        if kind not in ("ack", "taken", "offer", "withdraw"):
             dropped["not_v2v"] += 1              # an in-vehicle frame on the V2V medium
             return
         if da != self.address:
@@ -333,8 +347,14 @@ class CanEndpoint:
         if kind == "offer":
             chan, values = payload  # type: ignore[misc]
             self._inbox.append(Offer(sa, self.address, expect, chan, values))
+        elif kind == "withdraw":
+            # the offer numbered ``payload`` in the peer's stream (my Offer.seq)
+            self._inbox.append(Withdraw(sa, self.address, payload))  # type: ignore[arg-type]
         else:
-            mine = self._pending.pop((sa, payload), None)  # type: ignore[arg-type]
+            key = (sa, payload)
+            mine = self._pending.pop(key, None)  # type: ignore[arg-type]
+            if mine is None:
+                mine = self._withdrawn.pop(key, None)  # type: ignore[arg-type]
             if mine is None:
                 dropped["stale_taken"] += 1
                 return

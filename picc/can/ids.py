@@ -39,6 +39,7 @@ MAX_VEHICLES = 254            # addresses 0..253
 # PDU1 (addressed) PF blocks for the π protocol
 PF_ACK = 0x10                 # link-level acknowledgement
 PF_TAKEN = 0x11               # the π-level Taken
+PF_WITHDRAW = 0x12            # the π-level Withdraw (an output branch gave up its offer)
 PF_OFFER = 0x20               # PF_OFFER + n: an offer of n values   (0x20..0x3F)
 PF_BCAST = 0x40               # PF_BCAST + n: a broadcast of n values (0x40..0x5F)
 MAX_ARITY_PF = 0x1F           # arities 0..31 have a PF slot

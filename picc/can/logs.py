@@ -210,7 +210,7 @@ def read_frames(path: str | Path) -> list[can.Message]:
 def generic_catalogue() -> cat.Catalogue:
     """The π protocol frames of every arity (their layout is fixed by the rule),
     beacons and in-vehicle frames: enough to read any picc log without its DBC."""
-    msgs = [cat.ack_type(), cat.taken_type()]
+    msgs = [cat.ack_type(), cat.taken_type(), cat.withdraw_type()]
     msgs += [cat.offer_type(n) for n in range(19)]
     msgs += [cat.bcast_type(n) for n in range(20)]
     msgs += cat.beacon_types(())
@@ -306,7 +306,7 @@ def pi_events(frames: Iterable[can.Message],
             label = "<" + ", ".join(show(_value(sig, i)) for i in range(1, n + 1)) + ">"  # type: ignore[arg-type]
             events.append(MscEvent(t, "bcast", src, None, label))
             continue
-        if name == "PI_TAKEN" or name.startswith("PI_OFFER_"):
+        if name in ("PI_TAKEN", "PI_WITHDRAW") or name.startswith("PI_OFFER_"):
             pair = (src, dst)
             if seq != expect[pair] & 0xF:                 # a retransmission
                 k = last.get(pair)
@@ -318,6 +318,9 @@ def pi_events(frames: Iterable[can.Message],
             if name == "PI_TAKEN":
                 label = f"#{sig['OFFER_SEQ']}"
                 kind = "taken"
+            elif name == "PI_WITHDRAW":
+                label = f"withdraw #{sig['OFFER_SEQ']}"
+                kind = "withdraw"
             else:
                 n = int(name.rsplit("_", 1)[1])
                 chan = show(Chan(int(sig["CHAN_OWNER"]), int(sig["CHAN_SERIAL"])))  # type: ignore[call-overload]

@@ -12,10 +12,10 @@ from __future__ import annotations
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 
-from picc.runtime.transport import Broadcast, Message, Offer, Taken
+from picc.runtime.transport import Broadcast, Message, Offer, Taken, Withdraw
 from picc.runtime.values import show
 
-KINDS = ("offer", "taken", "bcast", "note")
+KINDS = ("offer", "taken", "withdraw", "bcast", "note")
 
 
 @dataclass(frozen=True, slots=True)
@@ -39,6 +39,8 @@ def label_of(m: Message) -> str:
         return f"{show(m.chan)}<{vals}>" if m.values else show(m.chan)
     if isinstance(m, Taken):
         return f"#{m.seq}"
+    if isinstance(m, Withdraw):
+        return f"withdraw #{m.seq}"
     return "<" + ", ".join(show(v) for v in m.values) + ">"
 
 
@@ -49,8 +51,9 @@ def events_from_messages(messages: Iterable[tuple[float, Message]]) -> list[MscE
         if isinstance(m, Broadcast):
             out.append(MscEvent(t, "bcast", m.src, None, label_of(m)))
         else:
-            out.append(MscEvent(t, "offer" if isinstance(m, Offer) else "taken",
-                                m.src, m.dst, label_of(m)))
+            kind = ("offer" if isinstance(m, Offer) else
+                    "withdraw" if isinstance(m, Withdraw) else "taken")
+            out.append(MscEvent(t, kind, m.src, m.dst, label_of(m)))
     return out
 
 
@@ -120,7 +123,7 @@ def render_png(events: Sequence[MscEvent], path: str, vehicles: Sequence[int] | 
         s = x[e.src]
         targets = [x[v] for v in lanes if v != e.src] if e.dst is None else (
             [x[e.dst]] if e.dst in x else [])
-        style = {"offer": "-", "taken": "--", "bcast": ":"}.get(e.kind, "-")
+        style = {"offer": "-", "taken": "--", "withdraw": "-.", "bcast": ":"}.get(e.kind, "-")
         color = {"offer": "tab:blue", "taken": "tab:green", "bcast": "tab:orange"}.get(
             e.kind, "black")
         for d in targets:

@@ -7,8 +7,8 @@ stops the others: one bad definition does not hide the next.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from types import ModuleType
-from typing import Callable
 
 from picc.check.model import Program
 from picc.diagnostics import Diagnostics
@@ -20,6 +20,8 @@ PASSES: tuple[str, ...] = (
     # processes (issue 2): blocks, binders, names, calls, interface use, guards
     "behaviors", "binders", "free_names", "calls", "interface_use",
     "replication", "recursion", "choice", "unused", "reachability",
+    # time (issue 11): after(t) takes a positive finite number of seconds
+    "timeouts",
     # automata, interfaces and roles (issue 3), after the process checks:
     "interfaces", "automata", "units", "roles",
 )

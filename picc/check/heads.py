@@ -1,7 +1,7 @@
 """How each process starts once calls are unfolded; shared by the guard checks.
 
 Not a check itself.  A process's *head kinds* are what its first step can be:
-``input``, ``output``, ``tau`` (a prefix), ``match``, ``par`` (a parallel
+``input``, ``output``, ``tau``, ``after`` (a prefix), ``match``, ``par`` (a parallel
 composition), ``repl`` (a replication) or ``nil`` (``0``).  A choice has the
 kinds of all its branches, ``(new x) P`` those of P, and a call those of the
 definition it unfolds to.  Kinds of definitions are computed once for the
@@ -30,6 +30,7 @@ DESCRIBE = {
     "input": "an input",
     "output": "an output",
     "tau": "`tau`",
+    "after": "`after(t)`",
     "match": "a match",
     "par": "a parallel composition",
     "repl": "a replication",
@@ -77,6 +78,8 @@ def _prefix_kind(prefix: ast.Prefix) -> str:
         return "input"
     if isinstance(prefix, ast.Output):
         return "output"
+    if isinstance(prefix, ast.After):
+        return "after"
     return "tau"
 
 

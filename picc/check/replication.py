@@ -2,7 +2,8 @@
 
 ``!P`` makes a copy of P each time P's first input receives, so P must start
 with an input in every way it can start (``!r(x) . P``, ``!Listen(x)`` where
-``Listen`` starts with an input, ``!(a(x) . P + c(y) . Q)``).
+``Listen`` starts with an input, ``!(a(x) . P + c(y) . Q)``).  A timeout is a
+guard too: ``!after(1.0) . P`` starts a copy of P each second of control time.
 """
 
 from __future__ import annotations
@@ -25,7 +26,7 @@ def run(program: Program, diags: Diagnostics) -> None:
     for info in analyse(program).defs:
         for repl in info.repls:
             kinds = h.kinds_of(info.behavior, repl.body)
-            bad = sorted(k for k in kinds if k != "input")
+            bad = sorted(k for k in kinds if k not in ("input", "after"))
             if not kinds or not bad:
                 continue
             what = " or ".join(DESCRIBE[k] for k in bad)

@@ -62,6 +62,7 @@ class DefInfo:
     calls: list[tuple[ast.Call, tuple[str, ast.Definition] | None]] = field(default_factory=list)
     repls: list[ast.Repl] = field(default_factory=list)
     choices: list[ast.Choice] = field(default_factory=list)
+    timeouts: list[ast.After] = field(default_factory=list)
 
 
 @dataclass(slots=True)
@@ -193,6 +194,8 @@ def _walk(program: Program, behavior: str, d: ast.Definition) -> DefInfo:
                 else:
                     stack.append(node.body)  # type: ignore[attr-defined]
             else:
+                if pt is ast.After:
+                    info.timeouts.append(prefix)
                 stack.append(node.body)  # type: ignore[attr-defined]
         elif t is ast.Call:
             for v in node.args:  # type: ignore[attr-defined]

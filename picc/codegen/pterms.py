@@ -4,6 +4,7 @@ beside it in the generated table (``y(nldr)``, ``'set_ldr<nldr>``, ``Align(y)``)
 from __future__ import annotations
 
 from picc.runtime.ir import (
+    After,
     Bcast,
     BRecv,
     Call,
@@ -68,6 +69,8 @@ def show(op: Op, slots: tuple[str, ...], states: tuple[State, ...]) -> str:
         return f"{op.name}  [signal from the automaton]"
     if isinstance(op, Tau):
         return "tau"
+    if isinstance(op, After):
+        return f"after({op.seconds!r})"
     if isinstance(op, Fresh):
         return f"(new {', '.join(_v(s, slots) for s in op.slots)})"
     if isinstance(op, Fork):

@@ -101,6 +101,7 @@ class ControllerView:
     automata: tuple[tuple[str, str], ...]
     roles: tuple[tuple[str, str], ...]
     interface: tuple[tuple[str, str], ...]
+    types: tuple[tuple[str, str], ...]      # (literal name, source of its object types)
     spec_path: str
     spec_hash: str
     role_names: str                         # behaviors a vehicle can start in (no params)
@@ -240,6 +241,7 @@ def controller_view(table: ProgramTable, hdr: Header, bmods: dict[str, str],
         tuple((literal(n), amods[n]) for n in table.automata),
         tuple((literal(b), literal(a)) for b, a in table.roles.items()),
         tuple((literal(n), literal(table.interface[n])) for n in sorted(table.interface)),
+        tuple((literal(n), pysource.value(table.types[n])) for n in sorted(table.types)),
         literal(os.path.basename(spec_path)),
         literal(table.spec_hash),
         pysource.value(tuple(n for n, b in table.behaviors.items() if not b.entry.params)),

@@ -45,6 +45,7 @@ def run(ctx: LowerContext) -> None:
         automata=dict(ctx.automata),
         roles=roles,
         interface=dict(ctx.interface),
+        types=dict(ctx.types),
         spec_path=ctx.program.path,
         spec_hash=spec_hash(text),
     )

@@ -1,5 +1,5 @@
 """Pass: the kind of every π name of the interface in force (command, query,
-service, signal), sorted by name."""
+service, signal), sorted by name, and the declared types of their objects."""
 
 from __future__ import annotations
 
@@ -12,3 +12,6 @@ def run(ctx: LowerContext) -> None:
         kind = ctx.program.members[name].kind
         if kind in PI_KINDS:
             ctx.interface[name] = kind
+            params = tuple(ctx.program.members[name].params)
+            if params and kind != "signal":
+                ctx.types[name] = params

@@ -51,6 +51,7 @@ class LowerContext:
     diags: Diagnostics
     spec_text: str | None = None
     interface: dict[str, str] = field(default_factory=dict)                 # name -> kind
+    types: dict[str, tuple[str, ...]] = field(default_factory=dict)         # name -> object types
     calls: dict[SpanKey, tuple[str, str]] = field(default_factory=dict)     # call span -> target
     frames: dict[tuple[str, str], Frame] = field(default_factory=dict)      # (behavior, def)
     behaviors: dict[str, BehaviorTable] = field(default_factory=dict)

@@ -20,6 +20,7 @@ from dataclasses import dataclass, field
 from picc.diagnostics import Span
 from picc.lower.context import Frame, LowerContext, LoweringFailed, key
 from picc.runtime.ir import (
+    After,
     Bcast,
     BehaviorTable,
     BRecv,
@@ -46,7 +47,7 @@ from picc.runtime.ir import (
 )
 from picc.syntax import ast
 
-INPUT_OPS = (Recv, BRecv, SigIn)      # what may guard a replication
+INPUT_OPS = (Recv, BRecv, SigIn, After)      # what may guard a replication
 MAX_CALL_CHAIN = 1000                 # A = B(x), B = C(x)... followed for `!A`
 
 Env = dict[str, int]
@@ -150,6 +151,8 @@ class _Lowerer:
     def prefix_op(self, prefix: ast.Prefix, env: Env, frame: Frame, nxt: int) -> Op:
         if isinstance(prefix, ast.Tau):
             return Tau(nxt)
+        if isinstance(prefix, ast.After):
+            return After(prefix.seconds, nxt)
         chan = prefix.channel
         name = chan.text
         if isinstance(prefix, ast.Output):
@@ -225,12 +228,21 @@ class _Lowerer:
         if isinstance(proc, ast.Par):
             return Fork(tuple(ch))
         if isinstance(proc, ast.Choice):
+            timed = any(isinstance(b, ast.Seq) and isinstance(b.prefix, ast.After)
+                        for b in proc.branches)
+            sends = 0
             for branch in proc.branches:
                 ok = (isinstance(branch, ast.Match) or isinstance(branch, ast.Seq)
-                      and isinstance(branch.prefix, (ast.Input, ast.Tau)))
+                      and isinstance(branch.prefix, (ast.Input, ast.Tau, ast.After)))
+                if (not ok and timed and isinstance(branch, ast.Seq)
+                        and isinstance(branch.prefix, ast.Output)
+                        and branch.prefix.channel.text in env):
+                    sends += 1
+                    ok = sends == 1
                 if not ok:
                     self.error("E0408", "each branch of a choice must start with an input, "
-                               "`tau` or a match", branch.span)
+                               "`tau`, a match or `after(t)` (or be one output beside an "
+                               "`after(t)` branch)", branch.span)
             return Select(tuple(ch))
         if isinstance(proc, ast.Restrict):
             return Fresh(tuple(frame.binders[key(n.span)] for n in proc.names), ch[0])
@@ -251,9 +263,11 @@ class _Lowerer:
                 called = self.ctx.calls[key(proc.body.span)]
                 build.replicate_calls.append((index, called, self.operands(proc.body.args, env)))
                 return None                      # filled in once every behavior is built
-            if not (isinstance(proc.body, ast.Seq) and isinstance(proc.body.prefix, ast.Input)):
+            if not (isinstance(proc.body, ast.Seq)
+                    and isinstance(proc.body.prefix, (ast.Input, ast.After))):
                 self.error("E0409", "replication must be input-guarded: `!x(y) . P`, "
-                           "`!r(x) . P`, or `!A(...)` where A starts with an input", proc.span)
+                           "`!r(x) . P`, `!after(t) . P`, or `!A(...)` where A starts with an "
+                           "input", proc.span)
                 return End()
             return Replicate(ch[0])
         raise AssertionError(f"unknown process {type(proc).__name__}")

@@ -21,7 +21,7 @@ from picc.runtime.io import (
 from picc.runtime.ir import Observations, ProgramTable
 from picc.runtime.memory import MemoryEndpoint, MemoryTransport
 from picc.runtime.trace import EVENT_KINDS, Event, format_event
-from picc.runtime.transport import Broadcast, Endpoint, Message, Offer, Taken
+from picc.runtime.transport import Broadcast, Endpoint, Message, Offer, Taken, Withdraw
 from picc.runtime.values import Chan, Value, Vid, show
 
 __all__ = [
@@ -49,6 +49,7 @@ __all__ = [
     "Value",
     "Vehicle",
     "Vid",
+    "Withdraw",
     "format_event",
     "show",
 ]

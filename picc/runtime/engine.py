@@ -35,6 +35,7 @@ from picc.runtime.io import (
     make_output,
 )
 from picc.runtime.ir import (
+    After,
     Bcast,
     BehaviorTable,
     BRecv,
@@ -58,8 +59,9 @@ from picc.runtime.ir import (
     State,
     Tau,
 )
+from picc.runtime.kinds import Kinds, fits, receive_kinds
 from picc.runtime.trace import Event
-from picc.runtime.transport import Broadcast, Endpoint, Message, Offer, Taken
+from picc.runtime.transport import Broadcast, Endpoint, Message, Offer, Taken, Withdraw
 from picc.runtime.values import Chan, Value, Vid
 
 _tnew = tuple.__new__     # Event(...) without NamedTuple's argument handling
@@ -78,12 +80,17 @@ _BRANCH = 1     # a branch of a Select
 _REPLICA = 2    # the guard of a Replicate: each receipt spawns a copy
 
 MAX_THREADS = 100_000   # more live threads than this in one vehicle is a runaway replication
+# a timeout due at t fires in a period whose time is within this of t or later
+# (control time is a sum of float periods: 20 x 0.1 s is 2.0000000000000004 s)
+TIME_EPS = 1e-9
+_MAX_WITHDRAWN = 4096   # withdrawn offers remembered, to tell a late Taken from a stray one
 
 
 class Thread:
     """A π thread: behavior, state index, frame.  Inspect with :attr:`Vehicle.threads`."""
 
-    __slots__ = ("behavior", "frame", "gen", "pc", "polled", "rep", "states", "status", "tid")
+    __slots__ = ("behavior", "frame", "gen", "offer", "pc", "polled", "rep", "since", "states",
+                 "status", "tid")
 
     def __init__(self, tid: int, behavior: str, states: tuple[State, ...], pc: int,
                  frame: list[Value | None], status: int) -> None:
@@ -97,6 +104,11 @@ class Thread:
         # a replicator's guard: (behavior, states, guard index, frame template)
         self.rep: tuple[str, tuple[State, ...], int, list[Value | None]] | None = None
         self.polled = -1        # the period in which it last took a broadcast
+        # when the thread's current timed state (a delay, a choice with a timeout)
+        # became current; None when it is at no timed state
+        self.since: float | None = None
+        # its offer waiting for Taken: (runtime seq, index of the Send state, peer)
+        self.offer: tuple[int, int, int] | None = None
 
     @property
     def state(self) -> State:
@@ -183,9 +195,13 @@ class Vehicle:
         self._peers: dict[Chan, int] = {}
         self._offers: dict[Chan, deque[Offer]] = {}
         self._recv_wait: dict[Chan, list[_Reg]] = {}
-        # local senders waiting for a receiver; a None thread is a service answer
-        self._send_wait: dict[Chan, deque[tuple[Thread | None, int, tuple[Value, ...]]]] = {}
+        # local senders waiting for a receiver: (thread, gen, values, index of the
+        # Send state); a None thread is a service answer
+        self._send_wait: dict[Chan, deque[tuple[Thread | None, int, tuple[Value, ...], int]]] = {}
         self._taken_wait: dict[int, Thread] = {}
+        self._withdrawn: dict[int, None] = {}     # seqs of offers withdrawn, oldest first
+        self._ntimed = 0                          # threads with a timer running
+        self._kinds: dict[tuple[str, int], Kinds] = receive_kinds(program)
         self._sig_wait: dict[str, list[_Reg]] = {}
         self._latched: dict[str, int] = {}
         self._services: dict[int, Chan] = {}
@@ -289,7 +305,7 @@ class Vehicle:
         z = self._services.pop(token, None)
         if z is None:
             raise ValueError(f"vehicle {self.address}: no pending service request {token}")
-        self._send_wait.setdefault(z, deque()).append((None, 0, tuple(values)))
+        self._send_wait.setdefault(z, deque()).append((None, 0, tuple(values), -1))
         self._wake_receivers(z)
 
     # ------------------------------------------------------------ 1. take in
@@ -304,6 +320,9 @@ class Vehicle:
                     if m.dst != addr:
                         self.stats.misrouted += 1
                         continue
+                    if m.src == addr:
+                        self.stats.own_frames += 1     # a vehicle never takes its own offer
+                        continue
                     q = self._offers.get(m.chan)
                     if q is None:
                         q = self._offers[m.chan] = deque()
@@ -312,20 +331,49 @@ class Vehicle:
                 elif tp is Taken:
                     assert isinstance(m, Taken)
                     t = self._taken_wait.pop(m.seq, None) if m.dst == addr else None
-                    if t is None:
-                        self.stats.misrouted += 1
+                    if t is None or t.offer is None:
+                        if m.dst == addr and m.seq in self._withdrawn:
+                            del self._withdrawn[m.seq]
+                            self.stats.late_taken += 1    # taken as its sender gave up
+                        else:
+                            self.stats.misrouted += 1
                         continue
-                    op = t.states[t.pc].op
+                    idx = t.offer[1]
+                    t.offer = None
+                    self._leave(t)
+                    op = t.states[idx].op
                     assert isinstance(op, Send)
                     t.pc = op.next
+                    t.gen += 1
                     t.status = READY
                 elif tp is Broadcast:
                     assert isinstance(m, Broadcast)
                     if m.src != addr:
                         self._deliver_broadcast(m)
+                    else:
+                        self.stats.own_frames += 1
+                elif tp is Withdraw:
+                    assert isinstance(m, Withdraw)
+                    if m.dst != addr:
+                        self.stats.misrouted += 1
+                    else:
+                        self._withdraw_offer(m)
         failed = self.endpoint.failed()
         if failed:
             self.stats.undeliverable += len(failed)
+
+    def _withdraw_offer(self, m: Withdraw) -> None:
+        """The offerer gave up its offer ``m.seq``: drop it if no thread took it yet."""
+        seq = m.seq & 0xFFFF
+        for chan, q in self._offers.items():
+            for o in q:
+                if o.src == m.src and o.seq & 0xFFFF == seq:
+                    q.remove(o)
+                    if not q:
+                        del self._offers[chan]
+                    self.stats.offers_withdrawn += 1
+                    return
+        self.stats.late_withdrawals += 1      # already taken: the receiver went on with it
 
     def _wake_receivers(self, chan: Chan) -> None:
         regs = self._recv_wait.pop(chan, None)
@@ -346,6 +394,8 @@ class Vehicle:
             tp = type(op)
             if tp is BRecv:
                 assert isinstance(op, BRecv)
+                if not self._fits(t.behavior, t.pc, m.values):
+                    continue
                 self._bind(t.frame, op.binds, m.values)
                 t.pc = op.next
                 t.status = READY
@@ -357,6 +407,8 @@ class Vehicle:
                 if type(gop) is not BRecv:
                     continue
                 assert isinstance(gop, BRecv)
+                if not self._fits(rep[0], rep[2], m.values):
+                    continue
                 frame = rep[3].copy()
                 self._bind(frame, gop.binds, m.values)
                 t = self._spawn(rep[0], rep[1], gop.next, frame, READY)
@@ -367,8 +419,12 @@ class Vehicle:
                     bop = t.states[b].op
                     if type(bop) is BRecv:
                         assert isinstance(bop, BRecv)
+                        if not self._fits(t.behavior, b, m.values):
+                            continue
+                        self._leave(t)
                         self._bind(t.frame, bop.binds, m.values)
                         t.pc = bop.next
+                        t.gen += 1
                         t.status = READY
                         t.polled = period
                         st = t.states[b]
@@ -401,14 +457,119 @@ class Vehicle:
                 if t.status == YIELDED:
                     t.status = READY
             yielded.clear()
-        progress = True
         run = self._run_thread
-        while progress:
-            progress = False
-            for t in threads:           # sees the threads appended while it runs
-                if t.status == READY:
-                    run(t)
-                    progress = True
+        while True:
+            progress = True
+            while progress:
+                progress = False
+                for t in threads:           # sees the threads appended while it runs
+                    if t.status == READY:
+                        run(t)
+                        progress = True
+            # nothing else can move: timeouts that are due fire now (an answer that
+            # arrived this period was taken above, so it wins over the timeout)
+            if not self._ntimed or not self._fire_timeouts():
+                break
+
+    def _fire_timeouts(self) -> bool:
+        """Fire every due timeout of a blocked thread, in creation order."""
+        due = self.now + TIME_EPS
+        fired = False
+        for t in list(self._threads):
+            since = t.since
+            if since is None or t.status != BLOCKED:
+                continue
+            st = t.states[t.pc]
+            op = st.op
+            tp = type(op)
+            if tp is After:
+                assert isinstance(op, After)
+                if since + op.seconds > due:
+                    continue
+                self._leave(t)
+                t.pc = op.next
+            elif tp is Select:
+                assert isinstance(op, Select)
+                best: After | None = None
+                at = st
+                for b in op.branches:
+                    bop = t.states[b].op
+                    if (isinstance(bop, After) and since + bop.seconds <= due
+                            and (best is None or bop.seconds < best.seconds)):
+                        best, at = bop, t.states[b]
+                if best is None:
+                    continue
+                self._leave(t)
+                t.pc = best.next
+                st = at
+            elif tp is Replicate:
+                assert isinstance(op, Replicate)
+                rep = t.rep if t.rep is not None else self._replicator(t, op)
+                gop = rep[1][rep[2]].op
+                assert isinstance(gop, After)
+                if since + gop.seconds > due:
+                    continue
+                t.since = self.now                  # the next copy a period later
+                nt = self._spawn(rep[0], rep[1], gop.next, rep[3].copy(), READY)
+                self.stats.timeouts += 1
+                if self.trace:
+                    self._event("timeout", nt, rep[1][rep[2]])
+                fired = True
+                continue
+            else:
+                continue
+            t.gen += 1
+            t.status = READY
+            self.stats.timeouts += 1
+            if self.trace:
+                self._event("timeout", t, st)
+            fired = True
+        return fired
+
+    def _leave(self, t: Thread) -> None:
+        """``t`` leaves its timed state or choice: stop its timer; withdraw an
+        offer of a choice's output branch that another branch overtook."""
+        if t.since is not None:
+            t.since = None
+            self._ntimed -= 1
+        o = t.offer
+        if o is not None:
+            t.offer = None
+            seq, idx, dst = o
+            self._taken_wait.pop(seq, None)
+            self._out.append(Withdraw(self.address, dst, seq))
+            w = self._withdrawn
+            w[seq] = None
+            if len(w) > _MAX_WITHDRAWN:
+                del w[next(iter(w))]
+            self.stats.withdrawals += 1
+            if self.trace:
+                st = t.states[idx]
+                self._events.append(_tnew(Event, ("withdraw", self.now, self.address,
+                                                  t.behavior, st.name, st.line, t.tid, None,
+                                                  None, dst, ())))
+
+    def _start_timer(self, t: Thread) -> None:
+        if t.since is None:
+            t.since = self.now
+            self._ntimed += 1
+
+    def _fits(self, behavior: str, idx: int, values: tuple[Value, ...]) -> bool:
+        """Whether the receiving state ``idx`` can take ``values``; counts a refusal."""
+        k = self._kinds.get((behavior, idx))
+        if k is None or fits(k, values):
+            return True
+        self.stats.rejected += 1
+        return False
+
+    def _bad_use(self, t: Thread, st: State, what: str, v: object) -> None:
+        """A value reached a use it does not fit (a spec that uses a name in two
+        ways): the thread ends, counted -- the vehicle goes on."""
+        self.stats.bad_values += 1
+        self.stats.last_bad_value = f"{st.name} (line {st.line}): {what} {v!r}"
+        t.status = DONE
+        self._ndone += 1
+        self._leave(t)
 
     def _run_thread(self, t: Thread) -> None:
         states = t.states
@@ -451,13 +612,20 @@ class Vehicle:
                 c = frame[op.chan]
                 vals = _vals(op.args, frame) if op.args else ()
                 t.pc = pc
-                if self._send(t, st, op, c, vals):      # type: ignore[arg-type]
+                if type(c) is not Chan:
+                    self._bad_use(t, st, "output on", c)
+                    return
+                if self._send(t, st, op, c, vals, pc):      # type: ignore[arg-type]
                     pc = op.next
                 else:
                     return
             elif tp is Recv:
                 assert isinstance(op, Recv)
-                if self._recv(t, st, op, frame):
+                if type(frame[op.chan]) is not Chan:
+                    t.pc = pc
+                    self._bad_use(t, st, "input on", frame[op.chan])
+                    return
+                if self._recv(t, st, op, frame, pc):
                     pc = op.next
                 else:
                     t.pc = pc
@@ -536,9 +704,9 @@ class Vehicle:
                 return
             elif tp is Select:
                 assert isinstance(op, Select)
+                t.pc = pc
                 nxt = self._select(t, st, op, frame)
                 if nxt is None:
-                    t.pc = pc
                     return
                 pc = nxt
             elif tp is Service:
@@ -547,8 +715,9 @@ class Vehicle:
                 self._token += 1
                 z = frame[op.reply]
                 if type(z) is not Chan:
-                    raise RuntimeError(f"{st.name} (line {st.line}): service {op.name} needs a "
-                                       f"reply channel, got {z!r}")
+                    t.pc = pc
+                    self._bad_use(t, st, f"service {op.name} with the reply channel", z)
+                    return
                 self._services[self._token] = z
                 self._requests.append(ServiceRequest(self._token, op.name, vals))
                 self.stats.requests += 1
@@ -559,6 +728,12 @@ class Vehicle:
                 # broadcasts are taken only when they arrive (step 1)
                 t.pc = pc
                 self._block(t)
+                return
+            elif tp is After:
+                # a delay: the timer fires it once the run phase is quiet
+                t.pc = pc
+                self._block(t)
+                self._start_timer(t)
                 return
             elif tp is End:
                 t.status = DONE
@@ -612,36 +787,52 @@ class Vehicle:
         waiting = self._send_wait.get(chan)
         if waiting:
             # senders that waited for a local receiver: now the name has a peer
-            keep: deque[tuple[Thread | None, int, tuple[Value, ...]]] = deque()
+            keep: deque[tuple[Thread | None, int, tuple[Value, ...], int]] = deque()
             for entry in waiting:
-                t, gen, vals = entry
+                t, gen, vals, idx = entry
                 if t is None:
                     keep.append(entry)
-                elif t.gen == gen and t.status == BLOCKED:
-                    self._offer(t, chan, vals, addr)
+                elif t.gen == gen and t.status == BLOCKED and t.offer is None:
+                    self._offer(t, chan, vals, addr, idx)
             if keep:
                 self._send_wait[chan] = keep
             else:
                 del self._send_wait[chan]
 
-    def _offer(self, t: Thread, chan: Chan, vals: tuple[Value, ...], dst: int) -> None:
+    def _offer(self, t: Thread, chan: Chan, vals: tuple[Value, ...], dst: int, idx: int) -> None:
+        """Offer ``vals`` on ``chan`` to ``dst`` for the Send state ``idx`` of ``t``."""
         if self.trace:
-            st = t.states[t.pc]
+            st = t.states[idx]
             self._events.append(_tnew(Event, ("send", self.now, self.address, t.behavior, st.name,
                                       st.line, t.tid, None, chan, dst, vals)))
         self._seq += 1
         self._out.append(Offer(self.address, dst, self._seq, chan, vals))
         self._taken_wait[self._seq] = t
+        t.offer = (self._seq, idx, dst)
         self.stats.offers += 1
         for v in vals:
             if type(v) is Chan:
                 self._peers[v] = dst
 
-    def _send(self, t: Thread, st: State, op: Send, c: Chan, vals: tuple[Value, ...]) -> bool:
+    def _send(self, t: Thread, st: State, op: Send, c: Chan, vals: tuple[Value, ...],
+              idx: int) -> bool:
         """An output; True if it completed (local synchronisation)."""
-        if type(c) is not Chan:
-            raise RuntimeError(f"{st.name} (line {st.line}): output on {c!r}, not a channel")
         self.stats.sends += 1
+        if self._send_local(t, st, c, vals):
+            return True
+        d = self._peers.get(c)
+        self._block(t)
+        if d is not None:
+            self._offer(t, c, vals, d, idx)
+        else:
+            q = self._send_wait.get(c)
+            if q is None:
+                q = self._send_wait[c] = deque()
+            q.append((t, t.gen, vals, idx))
+        return False
+
+    def _send_local(self, t: Thread, st: State, c: Chan, vals: tuple[Value, ...]) -> bool:
+        """Synchronise with a thread of this vehicle waiting to input on ``c``."""
         regs = self._recv_wait.get(c)
         if regs:
             while regs:
@@ -660,15 +851,6 @@ class Vehicle:
                 self._deliver_local(r, c, vals)
                 return True
             del self._recv_wait[c]
-        d = self._peers.get(c)
-        self._block(t)
-        if d is not None:
-            self._offer(t, c, vals, d)
-        else:
-            q = self._send_wait.get(c)
-            if q is None:
-                q = self._send_wait[c] = deque()
-            q.append((t, t.gen, vals))
         return False
 
     def _deliver_local(self, r: _Reg, c: Chan, vals: tuple[Value, ...]) -> None:
@@ -686,21 +868,28 @@ class Vehicle:
             if self.trace:
                 self._event("recv", nt, ist, chan=c, peer=self.address, values=vals)
         else:
+            self._leave(rt)
             self._bind(rt.frame, iop.binds, vals)
             rt.pc = iop.next
             rt.status = READY
             if self.trace:
                 self._event("recv", rt, ist, chan=c, peer=self.address, values=vals)
 
-    def _take(self, c: Chan) -> tuple[tuple[Value, ...], int | None, int] | None:
-        """An output waiting on ``c`` for an input: a remote offer (oldest first),
-        else a local sender or a service answer.  Returns (values, remote peer,
-        how: 0 remote, 1 local, 2 answer)."""
+    def _take(self, c: Chan, kinds: Kinds | None) -> tuple[tuple[Value, ...], int | None,
+                                                           int] | None:
+        """An output waiting on ``c`` for an input that needs ``kinds``: a remote
+        offer (oldest first), else a local sender or a service answer.  Returns
+        (values, remote peer, how: 0 remote, 1 local, 2 answer).  A remote offer
+        or an answer whose values do not fit is dropped and counted."""
         q = self._offers.get(c)
-        if q:
+        while q:
             o = q.popleft()
             if not q:
                 del self._offers[c]
+            if kinds is not None and not fits(kinds, o.values):
+                self.stats.rejected += 1          # never answered: its sender may time out
+                q = self._offers.get(c)
+                continue
             self._out.append(Taken(self.address, o.src, o.seq))
             self._set_peer(c, o.src)
             for v in o.values:
@@ -709,39 +898,43 @@ class Vehicle:
             return o.values, o.src, 0
         w = self._send_wait.get(c)
         while w:
-            st_, gen, vals = w.popleft()
+            st_, gen, vals, idx = w.popleft()
             if not w:
                 del self._send_wait[c]
             if st_ is None:
+                if kinds is not None and not fits(kinds, vals):
+                    self.stats.rejected += 1
+                    w = self._send_wait.get(c)
+                    continue
                 self.stats.answers += 1
                 return vals, None, 2
-            if st_.gen == gen and st_.status == BLOCKED:
-                op = st_.states[st_.pc].op
+            if st_.gen == gen and st_.status == BLOCKED and st_.offer is None:
+                op = st_.states[idx].op
                 assert isinstance(op, Send)
+                self._leave(st_)
                 if self.trace:
-                    sst = st_.states[st_.pc]
+                    sst = st_.states[idx]
                     self._events.append(_tnew(Event, ("send", self.now, self.address, st_.behavior,
                                               sst.name, sst.line, st_.tid, None, c,
                                               self.address, vals)))
                 st_.pc = op.next
+                st_.gen += 1
                 st_.status = READY
                 self.stats.local_syncs += 1
                 return vals, self.address, 1
         return None
 
-    def _recv(self, t: Thread, st: State, op: Recv, frame: list[Value | None]) -> bool:
+    def _recv(self, t: Thread, st: State, op: Recv, frame: list[Value | None], idx: int) -> bool:
         c = frame[op.chan]
-        if type(c) is not Chan:
-            raise RuntimeError(f"{st.name} (line {st.line}): input on {c!r}, not a channel")
-        got = self._take(c)
+        got = self._take(c, self._kinds.get((t.behavior, idx)))  # type: ignore[arg-type]
         if got is None:
             return False
         vals, peer, how = got
         self._bind(frame, op.binds, vals)
         self.stats.receives += 1
         if self.trace:
-            self._event("answer" if how == 2 else "recv", t, st, chan=c, peer=peer,
-                        values=vals)
+            self._event("answer" if how == 2 else "recv", t, st, chan=c,  # type: ignore[arg-type]
+                        peer=peer, values=vals)
         return True
 
     def _query(self, name: str) -> tuple[Value, ...]:
@@ -764,23 +957,33 @@ class Vehicle:
 
     def _select(self, t: Thread, st: State, op: Select, frame: list[Value | None]) -> int | None:
         """Commit to the first branch able to proceed; its state after the
-        branch's first action, or None (blocked, registered on its inputs)."""
+        branch's first action, or None (blocked, registered on its inputs, its
+        output offered, its timer running).  Timeout branches are never taken
+        here: they fire once the period's run phase is quiet (:meth:`_fire_timeouts`)."""
         states = t.states
+        send_at = -1
+        timed = False
         for b in op.branches:
             bst = states[b]
             bop = bst.op
             tb = type(bop)
             if tb is Tau:
                 assert isinstance(bop, Tau)
+                self._leave(t)
                 return bop.next
             if tb is Match:
                 assert isinstance(bop, Match)
                 nxt = self._match(bop, frame)
                 if nxt is not None:
+                    self._leave(t)
                     return nxt
             elif tb is Recv:
                 assert isinstance(bop, Recv)
-                if self._recv(t, bst, bop, frame):
+                if type(frame[bop.chan]) is not Chan:
+                    self.stats.bad_values += 1      # this branch can never proceed
+                    continue
+                if self._recv(t, bst, bop, frame, b):
+                    self._leave(t)
                     return bop.next
             elif tb is SigIn:
                 assert isinstance(bop, SigIn)
@@ -789,19 +992,52 @@ class Vehicle:
                     self.stats.signals_in += 1
                     if self.trace:
                         self._event("sig_in", t, bst, name=bop.name)
+                    self._leave(t)
                     return bop.next
+            elif tb is Send:
+                assert isinstance(bop, Send)
+                c = frame[bop.chan]
+                if type(c) is not Chan:
+                    self.stats.bad_values += 1
+                    continue
+                if t.offer is None:
+                    vals = _vals(bop.args, frame) if bop.args else ()
+                    if self._send_local(t, bst, c, vals):   # type: ignore[arg-type]
+                        self.stats.sends += 1
+                        self._leave(t)
+                        return bop.next
+                    send_at = b
+            elif tb is After:
+                timed = True
             elif tb is not BRecv:
                 raise RuntimeError(f"{bst.name} (line {bst.line}): a choice branch must start "
-                                   f"with an input, tau or a match")
+                                   f"with an input, tau, a match or after(t)")
         self._block(t)
+        if timed:
+            self._start_timer(t)
         for b in op.branches:
             bop = states[b].op
             if type(bop) is Recv:
                 assert isinstance(bop, Recv)
-                self._register(self._recv_wait, frame[bop.chan], t, states, b, _BRANCH)
+                if type(frame[bop.chan]) is Chan:
+                    self._register(self._recv_wait, frame[bop.chan], t, states, b, _BRANCH)
             elif type(bop) is SigIn:
                 assert isinstance(bop, SigIn)
                 self._register(self._sig_wait, bop.name, t, states, b, _BRANCH)
+        if send_at >= 0:
+            bop = states[send_at].op
+            assert isinstance(bop, Send)
+            c = frame[bop.chan]
+            vals = _vals(bop.args, frame) if bop.args else ()
+            d = self._peers.get(c)  # type: ignore[arg-type]
+            self.stats.sends += 1
+            if d is not None:
+                self._offer(t, c, vals, d, send_at)  # type: ignore[arg-type]
+            else:
+                q = self._send_wait.get(c)  # type: ignore[arg-type]
+                if q is None:
+                    q = self._send_wait[c] = deque()  # type: ignore[index]
+                q.append((t, t.gen, vals, send_at))
         return None
 
     def _replicator(self, t: Thread, op: Replicate) -> tuple[str, tuple[State, ...], int,
@@ -829,10 +1065,11 @@ class Vehicle:
             assert isinstance(gop, Recv)
             c = template[gop.chan]
             if type(c) is not Chan:
-                raise RuntimeError(f"{gst.name} (line {gst.line}): input on {c!r}, "
-                                   f"not a channel")
+                self._bad_use(t, gst, "replicated input on", c)
+                return
+            kinds = self._kinds.get((behavior, g))
             while True:
-                got = self._take(c)
+                got = self._take(c, kinds)
                 if got is None:
                     break
                 vals, peer, how = got
@@ -853,6 +1090,8 @@ class Vehicle:
                 if self.trace:
                     self._event("sig_in", nt, gst, name=gop.name)
             self._register(self._sig_wait, gop.name, t, states, g, _REPLICA)
+        elif tg is After:
+            self._start_timer(t)            # each time it fires, a copy starts
         elif tg is not BRecv:
             raise RuntimeError(f"{gst.name} (line {gst.line}): replication must be "
                                f"input-guarded")

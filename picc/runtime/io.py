@@ -168,6 +168,15 @@ class Stats:
     undeliverable: int = 0       # offers/takens the transport gave up on
     misrouted: int = 0           # messages for another address, or stale Taken
     arity_mismatches: int = 0    # messages with a different number of values than binds
+    rejected: int = 0            # received values that did not fit their use: dropped
+    bad_values: int = 0          # a value reached a use it does not fit: the thread ended
+    own_frames: int = 0          # messages claiming this vehicle's own address: dropped
+    timeouts: int = 0            # after(t) fired (a timeout branch, a delay, a replication)
+    withdrawals: int = 0         # offers of an output branch withdrawn (another branch won)
+    late_taken: int = 0          # Taken for an offer already withdrawn (taken as we gave up)
+    offers_withdrawn: int = 0    # offers to this vehicle withdrawn before a thread took them
+    late_withdrawals: int = 0    # withdrawals of offers a thread had already taken
+    last_bad_value: str = ""     # where the last bad value was met, for the report
 
-    def as_dict(self) -> dict[str, int]:
+    def as_dict(self) -> dict[str, int | str]:
         return {f.name: getattr(self, f.name) for f in fields(self)}

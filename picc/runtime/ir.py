@@ -17,8 +17,9 @@ Every state and mode carries the spec line it comes from.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-from typing import Callable, Mapping, Protocol, Union
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from typing import Protocol, Union
 
 
 @dataclass(frozen=True, slots=True)
@@ -121,6 +122,20 @@ class Tau:
 
 
 @dataclass(frozen=True, slots=True)
+class After:
+    """``after(t)``: ``seconds`` of control time.
+
+    As a state of its own it is a delay: the thread waits until ``seconds``
+    have passed since it reached the state, then goes to ``next``.  As a branch
+    of a :class:`Select` it is a timeout: taken when ``seconds`` have passed
+    since the choice became current and no other branch was taken first.
+    """
+
+    seconds: float
+    next: int
+
+
+@dataclass(frozen=True, slots=True)
 class Fresh:
     """``(new x, y)``: store fresh names in the slots."""
 
@@ -163,8 +178,11 @@ class Match:
 
 @dataclass(frozen=True, slots=True)
 class Select:
-    """``P + Q``: each branch state starts with an input, ``tau`` or a match; the
-    first branch able to proceed (in order) commits, the others are dropped."""
+    """``P + Q``: each branch state starts with an input, ``tau``, a match or an
+    :class:`After`; the first branch able to proceed (in order) commits, the
+    others are dropped.  At most one branch may be a :class:`Send`, and only
+    beside an :class:`After` branch: the output is offered while the choice is
+    current and withdrawn when another branch commits first."""
 
     branches: tuple[int, ...]
 
@@ -184,7 +202,7 @@ class End:
     """``0``: the thread ends."""
 
 
-Op = Union[Send, Recv, Bcast, BRecv, Command, Query, Service, SigOut, SigIn, Tau,
+Op = Union[Send, Recv, Bcast, BRecv, Command, Query, Service, SigOut, SigIn, Tau, After,
            Fresh, Fork, Replicate, Match, Select, Call, End]
 
 
@@ -302,7 +320,12 @@ class AutomatonTable:
 @dataclass(frozen=True, slots=True)
 class ProgramTable:
     """A whole compiled spec: behaviors, automata, roles (behavior -> automaton),
-    the interface kinds of its free names, and the spec's hash."""
+    the interface kinds of its free names, and the spec's hash.
+
+    ``types`` gives the declared types (``vehicle``, ``bool``, ``name``) of the
+    objects of each command and service (after a service's reply channel) and
+    of the results of each query: what :mod:`picc.runtime.kinds` checks received
+    values against."""
 
     behaviors: Mapping[str, BehaviorTable]
     automata: Mapping[str, AutomatonTable]
@@ -310,3 +333,4 @@ class ProgramTable:
     interface: Mapping[str, str]          # name -> command | query | service | signal
     spec_path: str
     spec_hash: str
+    types: Mapping[str, tuple[str, ...]] = field(default_factory=dict)

@@ -7,7 +7,7 @@ same ``now``, what is sent in period *k* arrives in period *k + 1*, whatever
 order the vehicles step in.  Messages sent at the same ``now`` arrive ordered
 by sender address (as if the bus arbitrated by address), each sender's in the
 order it sent them — so a run does not depend on the order in which the
-vehicles are stepped within a period.  Offers and Takens go to ``dst`` only (an unknown
+vehicles are stepped within a period.  Offers, Takens and Withdraws go to ``dst`` only (an unknown
 ``dst`` makes the message *failed* at the sender); a broadcast goes to every
 other attached endpoint within ``radio_range_m`` of the sender (all of them
 when no range or no ``position`` function is given), positions taken when
@@ -18,7 +18,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 
-from picc.runtime.transport import Broadcast, Message, Offer, Taken
+from picc.runtime.transport import Broadcast, Message, Offer, Taken, Withdraw
 
 
 class MemoryEndpoint:
@@ -30,7 +30,7 @@ class MemoryEndpoint:
         self.address = address
         self.transport = transport
         self._inbox: list[tuple[float, int, int, Message]] = []   # (sent, src, n, message)
-        self._failed: list[Offer | Taken] = []
+        self._failed: list[Offer | Taken | Withdraw] = []
 
     def send(self, message: Message, now: float) -> None:
         self.transport._route(self, message, now)
@@ -52,7 +52,7 @@ class MemoryEndpoint:
             ready.sort(key=lambda e: (e[0], e[1], e[2]))
         return [e[3] for e in ready]
 
-    def failed(self) -> Sequence[Offer | Taken]:
+    def failed(self) -> Sequence[Offer | Taken | Withdraw]:
         if not self._failed:
             return ()
         out, self._failed = self._failed, []
@@ -92,7 +92,7 @@ class MemoryTransport:
                     continue
                 ep._inbox.append(entry)
             return
-        assert isinstance(m, (Offer, Taken))
+        assert isinstance(m, (Offer, Taken, Withdraw))
         dst = self.endpoints.get(m.dst)
         if dst is None:
             src._failed.append(m)

@@ -26,6 +26,8 @@ EVENT_KINDS = (
     "sig_in",    # an automaton signal taken by a thread
     "role",      # the vehicle's role changed (``name`` = new role)
     "fresh",     # fresh names made (``values``)
+    "timeout",   # an after(t) fired: a choice's timeout branch, a delay, a timed replication
+    "withdraw",  # an output branch's offer to ``peer`` given up (another branch was taken)
 )
 
 

@@ -9,17 +9,20 @@ interface a transport provides to each vehicle.
   has been received; the offering thread continues.  This pair is the
   synchronous point-to-point communication of ``docs/semantics.md``.
 * :class:`Broadcast` — asynchronous, to every other vehicle in radio range.
+* :class:`Withdraw` — from the offerer: an offer made by an output branch of a
+  choice is given up because another branch (a timeout) was taken first.
 
-A transport must deliver each Offer and Taken exactly once and in order per
-pair of vehicles (the CAN transport does it with acknowledgements,
+A transport must deliver each Offer, Taken and Withdraw exactly once and in
+order per pair of vehicles (the CAN transport does it with acknowledgements,
 retransmission and duplicate detection); a Broadcast at most once.  A vehicle
 never receives its own broadcast.
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Protocol, Sequence, Union
+from typing import Protocol, Union
 
 from picc.runtime.values import Chan, Value
 
@@ -52,7 +55,19 @@ class Broadcast:
     values: tuple[Value, ...]
 
 
-Message = Union[Offer, Taken, Broadcast]
+@dataclass(frozen=True, slots=True)
+class Withdraw:
+    """``src`` gives up its offer number ``seq`` to ``dst``: another branch of the
+    choice the offer was made from was taken first (a timeout, an input).
+    ``dst`` drops the offer if no thread took it yet; if one did, its Taken is
+    already on the way and ``src`` counts it as late."""
+
+    src: int
+    dst: int
+    seq: int
+
+
+Message = Union[Offer, Taken, Broadcast, Withdraw]
 
 
 class Endpoint(Protocol):
@@ -68,6 +83,6 @@ class Endpoint(Protocol):
         """The messages delivered to this vehicle since the last poll, in order."""
         ...
 
-    def failed(self) -> Sequence[Offer | Taken]:
+    def failed(self) -> Sequence[Offer | Taken | Withdraw]:
         """Messages the transport gave up on (peer silent for good); drained on read."""
         ...

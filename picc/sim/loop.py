@@ -38,7 +38,7 @@ from numpy.typing import NDArray
 
 from picc.runtime.io import StepOutput
 from picc.runtime.memory import MemoryTransport
-from picc.runtime.transport import Broadcast, Endpoint, Message, Offer, Taken
+from picc.runtime.transport import Broadcast, Endpoint, Message, Offer, Taken, Withdraw
 from picc.runtime.values import Vid
 from picc.sim import kernel, plant
 from picc.sim.compiled import Controllers
@@ -79,7 +79,7 @@ class CountingEndpoint:
         self.received += len(got)
         return got
 
-    def failed(self) -> Sequence[Offer | Taken]:
+    def failed(self) -> Sequence[Offer | Taken | Withdraw]:
         return self.inner.failed()
 
 

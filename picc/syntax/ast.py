@@ -60,7 +60,20 @@ class Tau:
     span: Span
 
 
-Prefix = Union[Output, Input, Tau]
+@dataclass(frozen=True, slots=True)
+class After:
+    """``after(t)``: a timeout branch of a choice, or a delay before what follows.
+
+    ``seconds`` is the value written (``nan`` when the argument is a name);
+    ``text`` is the argument as written, for diagnostics and ``picc fmt``.
+    """
+
+    seconds: float
+    text: str
+    span: Span
+
+
+Prefix = Union[Output, Input, Tau, After]
 
 # -------------------------------------------------------------- processes
 

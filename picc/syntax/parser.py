@@ -29,7 +29,7 @@ from lark.exceptions import (
 from picc.diagnostics import Diagnostics, Span, normalize_line_ends, split_lines
 from picc.syntax import ast
 
-RESERVED = frozenset({"True", "False", "T", "F", "new", "tau", "behavior"})
+RESERVED = frozenset({"True", "False", "T", "F", "new", "tau", "after", "behavior"})
 MAX_IDENT = 255          # characters in one identifier
 MAX_DEPTH = 1000         # nesting of processes or expressions
 MAX_SYNTAX_ERRORS = 50   # after this many, stop resynchronising
@@ -44,6 +44,7 @@ _TERMINAL_WORDS = {
     "FALSE": "False",
     "NEW": "`new`",
     "TAU": "`tau`",
+    "AFTER": "`after`",
     "ZERO": "`0`",
     "PAR_OP": "`||`",
     "SIGNED_NUMBER": "a number",
@@ -245,6 +246,19 @@ class _ToAst:
 
     def tau(self, c: list[Token]) -> ast.Tau:
         return ast.Tau(_tspan(self.path, c[0]))
+
+    def after(self, c: list[Any]) -> ast.After:
+        seconds, text, tok = c[1]
+        return ast.After(seconds, text, _tspan(self.path, c[0]).to(_tspan(self.path, tok)))
+
+    def after_number(self, c: list[Token]) -> tuple[float, str, Token]:
+        return (float(c[0]), str(c[0]), c[0])
+
+    def after_negative(self, c: list[Token]) -> tuple[float, str, Token]:
+        return (-float(c[0]), "-" + str(c[0]), c[0])
+
+    def after_name(self, c: list[Token]) -> tuple[float, str, Token]:
+        return (float("nan"), str(c[0]), c[0])
 
     # -- processes
     def seq(self, c: list[Any]) -> ast.Seq:

@@ -56,6 +56,9 @@ MESSAGES: dict[str, tuple[int, int, tuple[str, ...]]] = {
     'PI_TAKEN': (0x8110000, 4, (
         'CRC', 'SEQ', 'OFFER_SEQ',
     )),
+    'PI_WITHDRAW': (0x8120000, 4, (
+        'CRC', 'SEQ', 'OFFER_SEQ',
+    )),
     'PI_OFFER_0': (0x8200000, 5, (
         'CRC', 'SEQ', 'CHAN_OWNER', 'CHAN_SERIAL',
     )),
@@ -218,6 +221,35 @@ def pack_pi_taken(
 
 def unpack_pi_taken(data: bytes) -> tuple[int, ...]:
     """Raw field values of PI_TAKEN, in the order of ``MESSAGES``."""
+    v = int.from_bytes(data, "little")
+    return (
+        v & 0xff,
+        v >> 8 & 0xf,
+        v >> 12 & 0xffff,
+    )
+
+
+# ---------------------------------------------------------- PI_WITHDRAW
+# π Withdraw: the offerer took another branch (a timeout) and gives up the offer; the receiver
+# drops it unless a thread took it already
+PI_WITHDRAW_ID = 0x8120000
+PI_WITHDRAW_LEN = 4
+
+def pack_pi_withdraw(
+    crc: int,
+    seq: int,
+    offer_seq: int,
+) -> bytes:
+    """PI_WITHDRAW from raw field values."""
+    return (
+(crc & 0xff)
+| (seq & 0xf) << 8
+| (offer_seq & 0xffff) << 12
+    ).to_bytes(4, "little")
+
+
+def unpack_pi_withdraw(data: bytes) -> tuple[int, ...]:
+    """Raw field values of PI_WITHDRAW, in the order of ``MESSAGES``."""
     v = int.from_bytes(data, "little")
     return (
         v & 0xff,
@@ -892,6 +924,13 @@ def encode_taken(src: int, dst: int, seq: int, offer_index: int) -> tuple[int, b
     return can_id, _seal(can_id, (seq & 0xF) << 8 | (offer_index & 0xFFFF) << 12, PI_TAKEN_LEN)
 
 
+def encode_withdraw(src: int, dst: int, seq: int, offer_index: int) -> tuple[int, bytes]:
+    """PI_WITHDRAW: ``src`` gives up its offer number ``offer_index`` to ``dst``."""
+    can_id = PI_WITHDRAW_ID | dst << 8 | src
+    return can_id, _seal(can_id, (seq & 0xF) << 8 | (offer_index & 0xFFFF) << 12,
+                         PI_WITHDRAW_LEN)
+
+
 def _encode_pi_offer_0(src: int, dst: int, seq: int, chan: Chan,
                           values: tuple[Value, ...]) -> tuple[int, bytes]:
     can_id = PI_OFFER_0_ID | dst << 8 | src
@@ -966,6 +1005,14 @@ def _dec_pi_taken(can_id: int, data: bytes) -> tuple[str, int, int, int, object]
     if v >> 28:
         raise DecodeError("field", "unused bits set")
     return "taken", can_id & 0xFF, can_id >> 8 & 0xFF, v >> 8 & 0xF, v >> 12 & 0xFFFF
+
+
+def _dec_pi_withdraw(can_id: int, data: bytes) -> tuple[str, int, int, int, object]:
+    _check(can_id, data)
+    v = int.from_bytes(data, "little")
+    if v >> 28:
+        raise DecodeError("field", "unused bits set")
+    return "withdraw", can_id & 0xFF, can_id >> 8 & 0xFF, v >> 8 & 0xF, v >> 12 & 0xFFFF
 
 
 def _dec_pi_offer_0(can_id: int, data: bytes) -> tuple[str, int, int, int, object]:
@@ -1096,6 +1143,7 @@ def _dec_veh_service_ans(can_id: int, data: bytes) -> tuple[str, int, int, int, 
 _DECODERS = {
     0x10: (1, 2, _dec_pi_ack),
     0x11: (2, 4, _dec_pi_taken),
+    0x12: (2, 4, _dec_pi_withdraw),
     0x20: (2, 5, _dec_pi_offer_0),
     0x21: (2, 8, _dec_pi_offer_1),
     0x41: (3, 5, _dec_pi_bcast_1),

@@ -58,6 +58,13 @@ PROGRAM = ProgramTable(
     },
     spec_path='platoon.pi',
     spec_hash='2570d4dc0a4bffe1',
+    types={
+        'check_join': ('vehicle',),
+        'get_id': ('vehicle',),
+        'get_ldr': ('vehicle',),
+        'join_ok': ('vehicle',),
+        'set_ldr': ('vehicle',),
+    },
 )
 
 ROLES: tuple[str, ...] = ('Leader', 'Follower', 'Joiner')
