@@ -129,6 +129,10 @@ class _DefInfo:
     free_out: list[str] = field(default_factory=list)
     free_in: list[str] = field(default_factory=list)
     calls: list[ast.Call] = field(default_factory=list)
+    timeouts: list[str] = field(default_factory=list)   # "after 2.0 s", in source order
+    delays: list[str] = field(default_factory=list)     # after(t) as a prefix, or under !
+    # the call -> the after(t) it comes after in its definition, if any
+    timed_calls: dict[int, str] = field(default_factory=dict)
 
 
 def _add(xs: list[str], x: str) -> None:
@@ -136,33 +140,62 @@ def _add(xs: list[str], x: str) -> None:
         xs.append(x)
 
 
+def _subprocesses(p: ast.Process) -> list[ast.Process]:
+    out, stack = [], [p]
+    while stack:
+        q = stack.pop()
+        out.append(q)
+        if isinstance(q, (ast.Seq, ast.Repl, ast.Restrict)):
+            stack.append(q.body)
+        elif isinstance(q, ast.Par):
+            stack.extend(q.parts)
+        elif isinstance(q, ast.Choice):
+            stack.extend(q.branches)
+        elif isinstance(q, ast.Match):
+            stack.extend(a.body for a in q.arms)
+    return out
+
+
 def _walk(d: ast.Definition) -> _DefInfo:
     info = _DefInfo()
-    stack: list[tuple[ast.Process, frozenset[str]]] = [
-        (d.body, frozenset(p.text for p in d.params))]
+    subs = _subprocesses(d.body)
+    choices = {id(b) for p in subs if isinstance(p, ast.Choice) for b in p.branches}
+    repeats = {id(p.body) for p in subs if isinstance(p, ast.Repl)}
+    stack: list[tuple[ast.Process, frozenset[str], str]] = [
+        (d.body, frozenset(p.text for p in d.params), "")]
     while stack:
-        p, bound = stack.pop()
+        p, bound, timer = stack.pop()
         if isinstance(p, ast.Seq):
             pre, inner = p.prefix, bound
-            if isinstance(pre, ast.Output):
+            if isinstance(pre, ast.After):
+                timer = f"after {pre.text} s"
+                if id(p) in choices:
+                    _add(info.timeouts, timer)
+                elif id(p) in repeats:
+                    _add(info.delays, f"repeats every {pre.text} s")
+                else:
+                    _add(info.delays, f"waits {pre.text} s")
+            elif isinstance(pre, ast.Output):
                 c = pre.channel.text
                 _add(info.sends if c in bound else info.free_out, c)
             elif isinstance(pre, ast.Input):
                 c = pre.channel.text
                 _add(info.receives if c in bound else info.free_in, c)
                 inner = bound | {b.text for b in pre.binders}
-            stack.append((p.body, inner))
+            stack.append((p.body, inner, timer))
         elif isinstance(p, (ast.Par, ast.Choice)):
             parts = p.parts if isinstance(p, ast.Par) else p.branches
-            stack.extend((q, bound) for q in reversed(parts))
+            stack.extend((q, bound, timer) for q in reversed(parts))
         elif isinstance(p, ast.Repl):
-            stack.append((p.body, bound))
+            stack.append((p.body, bound, timer))
         elif isinstance(p, ast.Restrict):
-            stack.append((p.body, bound | {n.text for n in p.names}))
+            stack.append((p.body, bound | {n.text for n in p.names}, timer))
         elif isinstance(p, ast.Match):
-            stack.extend((a.body, bound) for a in reversed(p.arms))
+            stack.extend((a.body, bound, timer) for a in reversed(p.arms))
         elif isinstance(p, ast.Call):
             info.calls.append(p)
+            if timer:
+                info.timed_calls[id(p)] = timer
     return info
 
 
@@ -194,6 +227,10 @@ def behavior_dot(prog: Program, b: ast.Behavior) -> str:
             lines.append("sends on " + ", ".join(info.sends))
         if info.receives:
             lines.append("receives on " + ", ".join(info.receives))
+        if info.timeouts:
+            lines.append("times out " + ", ".join(info.timeouts))
+        if info.delays:
+            lines.append(", ".join(info.delays))
         extra = ", peripheries=2" if d.name.text == name else ""
         out.append(f"        {ids[d.name.text]} [label={quote(chr(10).join(lines))}{extra}];")
     out.append("    }")
@@ -204,6 +241,8 @@ def behavior_dot(prog: Program, b: ast.Behavior) -> str:
         src = ids[d.name.text]
         for c in info.calls:
             label = ", ".join(_value_text(v) for v in c.args)
+            if id(c) in info.timed_calls:
+                label = f"{info.timed_calls[id(c)]}: {label}" if label else info.timed_calls[id(c)]
             target = prog.resolve(name, c.name.text)
             if target is not None and target[0] == name:
                 dst = ids[c.name.text]

@@ -23,9 +23,9 @@ def run(program: Program, diags: Diagnostics) -> None:
     for info in analyse(program).defs:
         for after in info.timeouts:
             t, text = after.seconds, after.text
-            if math.isnan(t):
+            if t is None:
                 why = f"`{text}` is a name; write the number of seconds, as in `after(2.0)`"
-            elif math.isinf(t) or t > MAX_SECONDS:
+            elif math.isinf(t) or math.isnan(t) or t > MAX_SECONDS:
                 why = f"`{text}` is too large (at most {MAX_SECONDS:g} s)"
             elif t <= 0:
                 why = f"`{text}` is not greater than zero"

@@ -152,6 +152,7 @@ class _Lowerer:
         if isinstance(prefix, ast.Tau):
             return Tau(nxt)
         if isinstance(prefix, ast.After):
+            assert prefix.seconds is not None           # E0115 in the checks
             return After(prefix.seconds, nxt)
         chan = prefix.channel
         name = chan.text

@@ -64,11 +64,11 @@ class Tau:
 class After:
     """``after(t)``: a timeout branch of a choice, or a delay before what follows.
 
-    ``seconds`` is the value written (``nan`` when the argument is a name);
+    ``seconds`` is the value written (None when the argument is a name);
     ``text`` is the argument as written, for diagnostics and ``picc fmt``.
     """
 
-    seconds: float
+    seconds: float | None
     text: str
     span: Span
 

@@ -251,14 +251,14 @@ class _ToAst:
         seconds, text, tok = c[1]
         return ast.After(seconds, text, _tspan(self.path, c[0]).to(_tspan(self.path, tok)))
 
-    def after_number(self, c: list[Token]) -> tuple[float, str, Token]:
+    def after_number(self, c: list[Token]) -> tuple[float | None, str, Token]:
         return (float(c[0]), str(c[0]), c[0])
 
     def after_negative(self, c: list[Token]) -> tuple[float, str, Token]:
         return (-float(c[0]), "-" + str(c[0]), c[0])
 
-    def after_name(self, c: list[Token]) -> tuple[float, str, Token]:
-        return (float("nan"), str(c[0]), c[0])
+    def after_name(self, c: list[Token]) -> tuple[None, str, Token]:
+        return (None, str(c[0]), c[0])
 
     # -- processes
     def seq(self, c: list[Any]) -> ast.Seq:

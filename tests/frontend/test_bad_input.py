@@ -223,7 +223,7 @@ def test_random_text_only_gives_diagnostics(text: str) -> None:
 
 
 PIECES = st.sampled_from(["behavior", "A", "B", "{", "}", "(", ")", "=", "'", "x", "y", ".",
-                          "||", "+", "!", "new", "tau", "0", ":", "[", "]", "=>", ",", "<",
+                          "||", "+", "!", "new", "tau", "after", "2.0", "0", ":", "[", "]", "=>", ",", "<",
                           ">", "True", "_", "b", "r", "\n", "get_id", "drive", "interface",
                           "command", "automaton", "mode", "role", "import", '"f.pi"'])
 

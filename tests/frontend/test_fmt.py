@@ -62,6 +62,8 @@ PREFIXES = st.one_of(
     st.builds(ast.Output, ident(NAMES), st.lists(VALUES, max_size=3).map(tuple), st.just(S)),
     st.builds(ast.Input, ident(NAMES), st.lists(ident(NAMES), max_size=3).map(tuple), st.just(S)),
     st.just(ast.Tau(S)),
+    st.sampled_from(["2.0", "0.5", "1", "1e3", "0.25", "x", "-1"]).map(
+        lambda t: ast.After(None if t == "x" else float(t), t, S)),
 )
 
 
