@@ -57,9 +57,17 @@ JOIN_SERVICES = ("join_ok", "check_join")
 
 
 class CountingEndpoint:
-    """Wraps a vehicle's endpoint and counts the π messages it hands out and gets."""
+    """Wraps a vehicle's endpoint and counts the π messages it hands out and gets.
 
-    __slots__ = ("address", "inner", "received", "sent", "sent_to")
+    While ``silent`` (a scenario event: the vehicle's radio is off) what it
+    sends is counted apart: the radio itself is cut by :func:`_transports`,
+    which puts the vehicle out of everyone's range, so its frames reach nobody
+    and nobody's reach it (the CAN layer retransmits as over any lossy link
+    and gives up after ``Reliability.give_up_s``).
+    """
+
+    __slots__ = ("address", "inner", "received", "sent", "sent_to", "sent_while_silent",
+                 "silent")
 
     def __init__(self, inner: Endpoint) -> None:
         self.inner = inner
@@ -67,8 +75,12 @@ class CountingEndpoint:
         self.sent = 0
         self.received = 0
         self.sent_to: dict[int, int] = {}
+        self.silent = False
+        self.sent_while_silent = 0
 
     def send(self, message: Message, now: float) -> None:
+        if self.silent:
+            self.sent_while_silent += 1
         self.sent += 1
         if not isinstance(message, Broadcast):
             self.sent_to[message.dst] = self.sent_to.get(message.dst, 0) + 1
@@ -150,18 +162,29 @@ class Result:
     mpc_failures: int
     unanswered_services: list[tuple[float, int, str]]
     d_x: Array
+    events: list[tuple[float, int, str]] = field(default_factory=list)   # (t, vehicle, kind)
+    pi_stats: list[dict[str, Any]] = field(default_factory=list)       # each controller's Stats
+    sent_while_silent: list[int] = field(default_factory=list)
+
+
+# a silent vehicle is placed this far down the road for the radio's range test,
+# each at its own distance (so that two silent vehicles do not hear each other)
+_OUT_OF_RANGE_M = 1e15
 
 
 def _transports(sc: Scenario, ctl: Controllers | None, s_now: Callable[[], Array],
                 index: dict[tuple[int, int], int], seed: int, keep_frames: bool,
-                frames: list[Any]) -> tuple[dict[int, Any], list[Any]]:
+                frames: list[Any], silent: NDArray[np.bool_]) -> tuple[dict[int, Any], list[Any]]:
     """One bus (V2V medium) per group of vehicles."""
     groups = sorted({v.group for v in sc.vehicles})
     buses: dict[int, Any] = {}
     advance: list[Any] = []
     for g in groups:
         def position(addr: int, g: int = g) -> float:
-            return float(s_now()[index[(g, addr)]])
+            i = index[(g, addr)]
+            if silent[i]:                   # radio off: out of everyone's range
+                return _OUT_OF_RANGE_M * (i + 1)
+            return float(s_now()[i])
         if sc.transport == "memory" or ctl is None:
             tr = MemoryTransport(sc.radio_range_m, position)
             tr.keep_log = False
@@ -217,7 +240,11 @@ def run(sc: Scenario, ctl: Controllers, *, seed: int | None = None,
     sensing = Sensing(road, front, rear, width, groups, addrs, sc.radio_range_m,
                       sc.laser_range_m, sc.beacon_loss, rng)
     frames: list[Any] = []
-    buses, advance = _transports(sc, ctl, lambda: state["s"], index, seed, keep_frames, frames)
+    silent = np.zeros(n, dtype=bool)
+    buses, advance = _transports(sc, ctl, lambda: state["s"], index, seed, keep_frames, frames,
+                                 silent)
+    events = list(sc.events)
+    happened: list[tuple[float, int, str]] = []
 
     # parameters: d_x per vehicle (scenario override, else the spec's default)
     program = ctl.program
@@ -322,6 +349,12 @@ def run(sc: Scenario, ctl: Controllers, *, seed: int | None = None,
         law = k % k_law == 0
         control = law and k % k_ctl == 0
         fr = None
+        while events and events[0].t_s <= t + 1e-9:
+            ev = events.pop(0)
+            silent[ev.vehicle] = ev.kind == "silent"
+            eps[ev.vehicle].silent = bool(silent[ev.vehicle])
+            sensing.mute(ev.vehicle, bool(silent[ev.vehicle]), t)
+            happened.append((t, ev.vehicle, ev.kind))
         if k % k_bcn == 0:
             # without loss only the last beacon before a law period is ever
             # read, so the others are counted but not built
@@ -331,7 +364,7 @@ def run(sc: Scenario, ctl: Controllers, *, seed: int | None = None,
                 fr = road.frenet(X[0], X[1])
                 sensing.beacon(t, fr[0], fr[1], X[plant.V], X[plant.A], a_t, is_leader)
             else:
-                sensing.beacons_sent += n
+                sensing.beacons_sent += n - sensing.muted
         if law:
             sync(k)
             s_arr, d_arr, th_arr, k_arr = fr if fr is not None else road.frenet(X[0], X[1])
@@ -436,7 +469,8 @@ def run(sc: Scenario, ctl: Controllers, *, seed: int | None = None,
         sent_to=[dict(e.sent_to) for e in eps],
         beacons_sent=sensing.beacons_sent, plant_steps=steps, control_periods=periods,
         mpc_solves=mpc.solves, mpc_failures=mpc.failures, unanswered_services=unanswered,
-        d_x=d_x)
+        d_x=d_x, events=happened, pi_stats=[c.stats.as_dict() for c in controllers],
+        sent_while_silent=[e.sent_while_silent for e in eps])
 
 
 def _apply(i: int, out: StepOutput, lon_law: NDArray[np.int64], lat_law: NDArray[np.int64],

@@ -137,11 +137,28 @@ def summary(r: Result) -> dict[str, Any]:
                     "load_at_bitrate": _f(beacon_rate * BEACON_BITS / sc.bitrate, 3)},
         "mpc": {"solves": r.mpc_solves, "failures": r.mpc_failures},
         "unanswered_services": len(r.unanswered_services),
+        "events": [{"t_s": _f(t), "vehicle": r.names[i], "kind": kind}
+                   for t, i, kind in r.events],
+        "pi": _pi_totals(r),
         "trace_sha256": trace_hash(r),
         "notes": notes,
         "per_vehicle": vehicles,
         "per_join": joins,
     }
+
+
+# the controllers' counters the summary adds up (picc.runtime.io.Stats)
+PI_COUNTERS = ("timeouts", "withdrawals", "late_taken", "offers_withdrawn", "late_withdrawals",
+               "rejected", "bad_values", "own_frames", "misrouted", "undeliverable",
+               "broadcasts_lost")
+
+
+def _pi_totals(r: Result) -> dict[str, int]:
+    """The controllers' π-level counters, summed over the vehicles, and the
+    π messages sent into a radio that was off."""
+    out = {k: sum(int(s.get(k, 0)) for s in r.pi_stats) for k in PI_COUNTERS}
+    out["sent_while_silent"] = sum(r.sent_while_silent)
+    return out
 
 
 GAP_LOST_FRACTION = 0.3      # a follower "could not keep its gap" below (1 − this)·d_x

@@ -29,6 +29,18 @@ DEFAULT_LAWS = {"g_x": "cruise", "f_x": "pid", "g_y": "lane", "f_y": "lane"}
 PROFILE_KINDS = ("constant", "brake", "sine")
 MAX_PER_GROUP = 254
 FAULT_KINDS = ("loss", "delay", "duplicate", "corrupt")
+EVENT_KINDS = ("silent", "resume")
+
+
+@dataclass(frozen=True)
+class ScenarioEvent:
+    """``[[events]]``: at ``t_s`` the radio of vehicle ``vehicle`` (its index)
+    stops (``silent``: it sends and receives no π message and no beacon, and
+    keeps driving on its laws) or starts again (``resume``)."""
+
+    t_s: float
+    vehicle: int
+    kind: str
 
 
 @dataclass(frozen=True)
@@ -76,6 +88,7 @@ class Scenario:
     law_period_s: float = 0.05
     plant: str = "bicycle"                  # or "sumo" (picc.sim.sumo)
     sumo: dict[str, Any] = field(default_factory=dict)    # the [sumo] table, checked
+    events: list[ScenarioEvent] = field(default_factory=list)
 
     def by_name(self) -> dict[str, int]:
         return {v.name: i for i, v in enumerate(self.vehicles)}
@@ -180,7 +193,7 @@ def _toml_type(v: object) -> str:
 
 
 TOP = ("scenario", "road", "timing", "radio", "sensors", "can", "safety", "cars",
-       "defaults", "vehicles", "platoons", "sumo")
+       "defaults", "vehicles", "platoons", "sumo", "events")
 PLANTS = ("bicycle", "sumo")
 VEHICLE_KEYS = ("name", "car", "role", "lane", "s_m", "d_m", "speed_m_s", "laws", "params",
                 "leader", "speed_profile", "target_lane", "group", "address")
@@ -348,12 +361,49 @@ def load_scenario(path: str, diags: Diagnostics, sources: SourceMap,
         else:
             roles, role_params = info
     _cross_checks(c, vehicles, where_of, road, roles, role_params)
+    events = _events(c, data.get("events", []), vehicles, duration)
     if diags.has_errors:
         return None
     return Scenario(path, name, spec_path, duration, seed, road, _addressed(vehicles),
                     plant_dt, periods["control_period_s"], periods["mpc_period_s"], radio,
                     beacon_p, beacon_loss, laser, bitrate, list(faults), floor, transport,
-                    periods["law_period_s"], plant=plant_name, sumo=sumo_opts)
+                    periods["law_period_s"], plant=plant_name, sumo=sumo_opts, events=events)
+
+
+def _events(c: _Checker, raw: object, vehicles: list[VehicleSpec],
+            duration: float) -> list[ScenarioEvent]:
+    """``[[events]]``: ``{ t_s, vehicle, kind = "silent" | "resume", duration_s }``;
+    a ``silent`` event with ``duration_s`` resumes by itself after that long."""
+    if not isinstance(raw, list) or not all(isinstance(e, dict) for e in raw):
+        c.err("S0003", ("events",), "`events` must be an array of tables ([[events]])")
+        return []
+    names = {v.name: i for i, v in enumerate(vehicles)}
+    out: list[ScenarioEvent] = []
+    for k, e in enumerate(raw):
+        where: Path = ("events", k)
+        c.table(e, where, ("t_s", "vehicle", "kind", "duration_s"))
+        t = c.num(e, "t_s", where, None, lo=0, unit="s")
+        if math.isfinite(duration) and math.isfinite(t) and t > duration:
+            c.err("S0003", (*where, "t_s"), f"`t_s` ({t:g} s) is after the end of the run "
+                  f"(`scenario.duration_s` = {duration:g} s)")
+        who = c.string(e, "vehicle", where, None)
+        kind = c.string(e, "kind", where, None)
+        if kind and kind not in EVENT_KINDS:
+            c.err("S0003", (*where, "kind"), f"unknown event `{kind}` (known: "
+                  f"{', '.join(EVENT_KINDS)})")
+        if who and who not in names and vehicles:
+            c.err("S0016", (*where, "vehicle"), f"no vehicle named `{who}` (vehicles: "
+                  f"{', '.join(sorted(names))})")
+        span = c.num(e, "duration_s", where, math.inf, lo=0, strict_lo=True, unit="s")
+        if "duration_s" in e and kind != "silent":
+            c.err("S0003", (*where, "duration_s"), "`duration_s` goes with kind = \"silent\" "
+                  "(how long the radio stays off)")
+        if who in names and kind in EVENT_KINDS and math.isfinite(t):
+            out.append(ScenarioEvent(t, names[who], kind))
+            if kind == "silent" and math.isfinite(span):
+                out.append(ScenarioEvent(t + span, names[who], "resume"))
+    out.sort(key=lambda ev: ev.t_s)         # stable: same-time events keep their order
+    return out
 
 
 def _cars(c: _Checker, table: dict[str, Any]) -> dict[str, Car]:

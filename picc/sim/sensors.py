@@ -34,6 +34,7 @@ from picc.sim.road import Road
 
 Array = NDArray[np.float64]
 LASER_CANDIDATES = 4
+BEACON_EXPIRY_S = 1.0      # a silent vehicle's last beacon is forgotten once this old
 NAN = float("nan")
 
 
@@ -65,6 +66,10 @@ class Sensing:
         self.b_t = np.full(n, -np.inf)
         self.b_leader = np.zeros(n, dtype=bool)
         self.beacons_sent = 0
+        # vehicles whose radio is off (scenario events): they send no beacon,
+        # and the others forget their last one once it is BEACON_EXPIRY_S old
+        self.silent = np.zeros(n, dtype=bool)
+        self.muted = 0
         # present truth, refreshed each period
         self.t = 0.0
         self.s = np.zeros(n)
@@ -78,10 +83,23 @@ class Sensing:
         """The vehicles' present positions [m] and speeds [m/s] (own odometry)."""
         self.t, self.s, self.d, self.v = t, s, d, v
 
+    def mute(self, i: int, silent: bool, t: float) -> None:
+        """Vehicle ``i``'s radio goes off (``silent``) or on again at ``t``."""
+        if bool(self.silent[i]) != silent:
+            self.muted += 1 if silent else -1
+        self.silent[i] = silent
+
     def beacon(self, t: float, s: Array, d: Array, v: Array, a: Array, u: Array,
                leader: NDArray[np.bool_]) -> None:
         """Every vehicle beacons now (position, speed, actual and controller
         acceleration, leader flag); lost beacons keep the previous one."""
+        if self.muted:
+            self._beacon_some(t, s, d, v, a, u, leader, ~self.silent)
+            stale = self.silent & (t - self.b_t > BEACON_EXPIRY_S)
+            if stale.any():                 # a radio off for long: no longer heard
+                self.b_s = np.where(stale, np.nan, self.b_s)
+                self.b_t = np.where(stale, -np.inf, self.b_t)
+            return
         if self.loss == 0.0:
             self.b_s, self.b_d, self.b_v, self.b_a = s, d, v.copy(), a.copy()
             self.b_u = u.copy()
@@ -89,7 +107,12 @@ class Sensing:
             self.b_leader = leader.copy()
             self.beacons_sent += len(s)
             return
-        sent = self.rng.random(len(s)) >= self.loss
+        self._beacon_some(t, s, d, v, a, u, leader, self.rng.random(len(s)) >= self.loss)
+
+    def _beacon_some(self, t: float, s: Array, d: Array, v: Array, a: Array, u: Array,
+                     leader: NDArray[np.bool_], sent: NDArray[np.bool_]) -> None:
+        if self.muted and self.loss > 0.0:
+            sent = sent & (self.rng.random(len(s)) >= self.loss)
         self.b_s = np.where(sent, s, self.b_s)
         self.b_d = np.where(sent, d, self.b_d)
         self.b_v = np.where(sent, v, self.b_v)
