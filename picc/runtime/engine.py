@@ -84,6 +84,10 @@ MAX_THREADS = 100_000   # more live threads than this in one vehicle is a runawa
 # (control time is a sum of float periods: 20 x 0.1 s is 2.0000000000000004 s)
 TIME_EPS = 1e-9
 _MAX_WITHDRAWN = 4096   # withdrawn offers remembered, to tell a late Taken from a stray one
+# offers stored for channels no thread inputs on yet, at most: a peer (or a
+# forger) flooding offers nobody reads cannot grow a vehicle's memory without
+# bound; past it a new offer is dropped and counted (``offers_overflow``)
+MAX_PENDING_OFFERS = 1024
 
 
 class Thread:
@@ -201,6 +205,7 @@ class Vehicle:
         self._taken_wait: dict[int, Thread] = {}
         self._withdrawn: dict[int, None] = {}     # seqs of offers withdrawn, oldest first
         self._ntimed = 0                          # threads with a timer running
+        self._npending = 0                        # offers stored in _offers
         self._kinds: dict[tuple[str, int], Kinds] = receive_kinds(program)
         self._sig_wait: dict[str, list[_Reg]] = {}
         self._latched: dict[str, int] = {}
@@ -323,10 +328,14 @@ class Vehicle:
                     if m.src == addr:
                         self.stats.own_frames += 1     # a vehicle never takes its own offer
                         continue
+                    if self._npending >= MAX_PENDING_OFFERS:
+                        self.stats.offers_overflow += 1
+                        continue
                     q = self._offers.get(m.chan)
                     if q is None:
                         q = self._offers[m.chan] = deque()
                     q.append(m)
+                    self._npending += 1
                     self._wake_receivers(m.chan)
                 elif tp is Taken:
                     assert isinstance(m, Taken)
@@ -369,6 +378,7 @@ class Vehicle:
             for o in q:
                 if o.src == m.src and o.seq & 0xFFFF == seq:
                     q.remove(o)
+                    self._npending -= 1
                     if not q:
                         del self._offers[chan]
                     self.stats.offers_withdrawn += 1
@@ -884,6 +894,7 @@ class Vehicle:
         q = self._offers.get(c)
         while q:
             o = q.popleft()
+            self._npending -= 1
             if not q:
                 del self._offers[c]
             if kinds is not None and not fits(kinds, o.values):

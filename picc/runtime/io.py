@@ -175,6 +175,7 @@ class Stats:
     withdrawals: int = 0         # offers of an output branch withdrawn (another branch won)
     late_taken: int = 0          # Taken for an offer already withdrawn (taken as we gave up)
     offers_withdrawn: int = 0    # offers to this vehicle withdrawn before a thread took them
+    offers_overflow: int = 0     # offers dropped: MAX_PENDING_OFFERS already waited unread
     late_withdrawals: int = 0    # withdrawals of offers a thread had already taken
     last_bad_value: str = ""     # where the last bad value was met, for the report
 

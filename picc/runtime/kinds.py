@@ -18,7 +18,8 @@ state tables until the slot is bound again --
 * ``"chan"``: the channel of an output or an input, the reply channel of a
   service, or an interface argument of type ``name``;
 * ``"vehicle"`` / ``"bool"``: an interface argument of that type (``'set_ldr<v>``,
-  ``'join_ok<z, id>``);
+  ``'join_ok<z, id>``); ``"bool"`` also for the subject of a match whose arms
+  are all ``True``/``False``;
 * ``""``: anything (sent on, matched, never used, or used in two ways).
 
 Uses reached through calls count: an argument needs what the callee's
@@ -37,6 +38,7 @@ from picc.runtime.ir import (
     Command,
     Fork,
     Fresh,
+    Lit,
     Match,
     Op,
     ProgramTable,
@@ -108,7 +110,10 @@ def _local(op: Op, types: Mapping[str, tuple[str, ...]]) -> tuple[list[tuple[int
     if tp is Match:
         assert isinstance(op, Match)
         nxt = tuple(t for _, t in op.arms)
-        return [], (), nxt + ((op.default,) if op.default is not None else ())
+        # matched against True/False only: the subject is used as a boolean
+        uses = ([(op.subject, BOOL)] if type(op.subject) is int and op.arms
+                and all(type(v) is Lit for v, _ in op.arms) else [])
+        return uses, (), nxt + ((op.default,) if op.default is not None else ())
     if tp is Replicate:
         assert isinstance(op, Replicate)
         return [], (), (op.guard,) if op.target is None else ()
