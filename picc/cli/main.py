@@ -17,6 +17,7 @@ import threading
 from collections.abc import Sequence
 
 from picc import __version__
+from picc.cli import interrupt
 
 # Each is a module of picc.cli with register(subparsers) and run(args) -> int.
 SUBCOMMANDS: tuple[str, ...] = (
@@ -28,6 +29,8 @@ SUBCOMMANDS: tuple[str, ...] = (
     "simulate",
     "verify",
     "export",
+    "run",
+    "hub",
 )
 
 EXIT_OK, EXIT_INPUT, EXIT_USAGE = 0, 1, 2
@@ -50,7 +53,14 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def _run(argv: Sequence[str] | None, result: list[int]) -> None:
+def _run(argv: Sequence[str] | None, result: list[int], done: threading.Event) -> None:
+    try:
+        _command(argv, result)
+    finally:
+        done.set()
+
+
+def _command(argv: Sequence[str] | None, result: list[int]) -> None:
     try:
         parser = build_parser()
         try:
@@ -99,18 +109,21 @@ def main(argv: Sequence[str] | None = None) -> int:
     sys.setrecursionlimit(100_000)
     threading.stack_size(512 * 1024 * 1024)
     result: list[int] = []
-    worker = threading.Thread(target=_run, args=(argv, result), name="picc", daemon=True)
+    done = threading.Event()
+    worker = threading.Thread(target=_run, args=(argv, result, done), name="picc", daemon=True)
+    interrupt.install()
     try:
         worker.start()
-        while worker.is_alive():
-            worker.join(0.2)
-    except KeyboardInterrupt:
-        try:
-            _interrupt(worker)
-        except KeyboardInterrupt:   # a second Ctrl-C: stop unwinding
+        while not done.wait(0.2):     # an Event, not join: see picc.cli.interrupt
             pass
-        print("picc: interrupted", file=sys.stderr)
-        return EXIT_INTERRUPTED
+    except KeyboardInterrupt:
+        if not interrupt.stop_gracefully(done):    # picc run, picc hub stop by themselves
+            try:
+                _interrupt(worker)
+            except KeyboardInterrupt:   # a second Ctrl-C: stop unwinding
+                pass
+            print("picc: interrupted", file=sys.stderr)
+            return EXIT_INTERRUPTED
     if result and result[0] == EXIT_INTERRUPTED:   # interrupted inside the worker
         print("picc: interrupted", file=sys.stderr)
     try:

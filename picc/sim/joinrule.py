@@ -21,12 +21,35 @@ the lane next to it towards the lane of the nearest leader).
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from picc.runtime.values import Value, Vid
 from picc.sim.sensors import Sensing
+
+if TYPE_CHECKING:
+    from picc.sim.scenario import VehicleSpec
+
+
+def target_lanes(vs: Sequence[VehicleSpec]) -> dict[int, int]:
+    """Each joiner's target lane: its ``target_lane``, else the lane of the
+    nearest leader of its group, else the lane to its right."""
+    out: dict[int, int] = {}
+    for i, v in enumerate(vs):
+        if v.role != "Joiner":
+            continue
+        tl = v.target_lane
+        if tl is None:
+            leaders = [j for j, w in enumerate(vs) if w.role == "Leader" and w.group == v.group]
+            if leaders:
+                tl = vs[min(leaders, key=lambda j: abs(vs[j].s_m - v.s_m))].lane
+            else:
+                tl = max(v.lane - 1, 0)
+        out[i] = tl
+    return out
 
 
 @dataclass

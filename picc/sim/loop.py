@@ -42,7 +42,7 @@ from picc.runtime.transport import Broadcast, Endpoint, Message, Offer, Taken, W
 from picc.runtime.values import Vid
 from picc.sim import kernel, plant
 from picc.sim.compiled import Controllers
-from picc.sim.joinrule import JoinRule
+from picc.sim.joinrule import JoinRule, target_lanes
 from picc.sim.laws.base import LatInputs, LongInputs
 from picc.sim.laws.cruise import Cruise
 from picc.sim.laws.lateral import LaneFollow
@@ -287,18 +287,7 @@ def run(sc: Scenario, ctl: Controllers, *, seed: int | None = None,
 
     # joins
     joiners = [i for i, v in enumerate(vs) if v.role == "Joiner"]
-    target_lane: dict[int, int] = {}
-    for i in joiners:
-        tl = vs[i].target_lane
-        if tl is None:
-            leaders = [j for j, w in enumerate(vs) if w.role == "Leader" and w.group == vs[i].group]
-            if leaders:
-                j = min(leaders, key=lambda j: abs(vs[j].s_m - vs[i].s_m))
-                tl = vs[j].lane
-            else:
-                tl = max(vs[i].lane - 1, 0)
-        target_lane[i] = tl
-    rule = JoinRule(sensing, target_lane)
+    rule = JoinRule(sensing, target_lanes(vs))
     joins = {i: JoinRecord(i) for i in joiners}
     unanswered: list[tuple[float, int, str]] = []
 
