@@ -187,8 +187,8 @@ def pack_pi_ack(
 ) -> bytes:
     """PI_ACK from raw field values."""
     return (
-(crc & 0xff)
-| (seq & 0xf) << 8
+        (crc & 0xff)
+        | (seq & 0xf) << 8
     ).to_bytes(2, "little")
 
 
@@ -213,9 +213,9 @@ def pack_pi_taken(
 ) -> bytes:
     """PI_TAKEN from raw field values."""
     return (
-(crc & 0xff)
-| (seq & 0xf) << 8
-| (offer_seq & 0xffff) << 12
+        (crc & 0xff)
+        | (seq & 0xf) << 8
+        | (offer_seq & 0xffff) << 12
     ).to_bytes(4, "little")
 
 
@@ -242,9 +242,9 @@ def pack_pi_withdraw(
 ) -> bytes:
     """PI_WITHDRAW from raw field values."""
     return (
-(crc & 0xff)
-| (seq & 0xf) << 8
-| (offer_seq & 0xffff) << 12
+        (crc & 0xff)
+        | (seq & 0xf) << 8
+        | (offer_seq & 0xffff) << 12
     ).to_bytes(4, "little")
 
 
@@ -273,10 +273,10 @@ def pack_pi_offer_0(
 ) -> bytes:
     """PI_OFFER_0 from raw field values."""
     return (
-(crc & 0xff)
-| (seq & 0xf) << 8
-| (chan_owner & 0xff) << 12
-| (chan_serial & 0xffff) << 20
+        (crc & 0xff)
+        | (seq & 0xf) << 8
+        | (chan_owner & 0xff) << 12
+        | (chan_serial & 0xffff) << 20
     ).to_bytes(5, "little")
 
 
@@ -309,13 +309,13 @@ def pack_pi_offer_1(
 ) -> bytes:
     """PI_OFFER_1 from raw field values."""
     return (
-(crc & 0xff)
-| (seq & 0xf) << 8
-| (chan_owner & 0xff) << 12
-| (chan_serial & 0xffff) << 20
-| (v1_tag & 0x3) << 36
-| (v1_addr & 0xff) << 38
-| (v1_serial & 0xffff) << 46
+        (crc & 0xff)
+        | (seq & 0xf) << 8
+        | (chan_owner & 0xff) << 12
+        | (chan_serial & 0xffff) << 20
+        | (v1_tag & 0x3) << 36
+        | (v1_addr & 0xff) << 38
+        | (v1_serial & 0xffff) << 46
     ).to_bytes(8, "little")
 
 
@@ -348,11 +348,11 @@ def pack_pi_bcast_1(
 ) -> bytes:
     """PI_BCAST_1 from raw field values."""
     return (
-(crc & 0xff)
-| (seq & 0xf) << 8
-| (v1_tag & 0x3) << 12
-| (v1_addr & 0xff) << 14
-| (v1_serial & 0xffff) << 22
+        (crc & 0xff)
+        | (seq & 0xf) << 8
+        | (v1_tag & 0x3) << 12
+        | (v1_addr & 0xff) << 14
+        | (v1_serial & 0xffff) << 22
     ).to_bytes(5, "little")
 
 
@@ -381,10 +381,10 @@ def pack_ctrl_target(
 ) -> bytes:
     """CTRL_TARGET from raw field values."""
     return (
-(longitudinalaccelerationtarget_mps2 & 0xffff)
-| (lateraloffsettarget_m & 0xffff) << 16
-| (mode & 0xff) << 32
-| (role & 0xf) << 40
+        (longitudinalaccelerationtarget_mps2 & 0xffff)
+        | (lateraloffsettarget_m & 0xffff) << 16
+        | (mode & 0xff) << 32
+        | (role & 0xf) << 40
     ).to_bytes(6, "little")
 
 
@@ -463,10 +463,10 @@ def pack_ctrl_command(
 ) -> bytes:
     """CTRL_COMMAND from raw field values."""
     return (
-(command & 0xff)
-| (v1_tag & 0x3) << 8
-| (v1_addr & 0xff) << 10
-| (v1_serial & 0xffff) << 18
+        (command & 0xff)
+        | (v1_tag & 0x3) << 8
+        | (v1_addr & 0xff) << 10
+        | (v1_serial & 0xffff) << 18
     ).to_bytes(5, "little")
 
 
@@ -494,10 +494,10 @@ def pack_veh_motion(
 ) -> bytes:
     """VEH_MOTION from raw field values."""
     return (
-(speed_mps & 0xffff)
-| (acceleration_mps2 & 0xffff) << 16
-| (yawrate_radps & 0xffff) << 32
-| (steeringangle_rad & 0xffff) << 48
+        (speed_mps & 0xffff)
+        | (acceleration_mps2 & 0xffff) << 16
+        | (yawrate_radps & 0xffff) << 32
+        | (steeringangle_rad & 0xffff) << 48
     ).to_bytes(8, "little")
 
 
@@ -577,11 +577,11 @@ def pack_veh_range(
 ) -> bytes:
     """VEH_RANGE from raw field values."""
     return (
-(gap_m & 0xffff)
-| (rangerate_mps & 0xffff) << 16
-| (lateraloffset_m & 0xffff) << 32
-| (lane & 0xf) << 48
-| (targetvalid & 0x1) << 52
+        (gap_m & 0xffff)
+        | (rangerate_mps & 0xffff) << 16
+        | (lateraloffset_m & 0xffff) << 32
+        | (lane & 0xf) << 48
+        | (targetvalid & 0x1) << 52
     ).to_bytes(7, "little")
 
 
@@ -670,10 +670,10 @@ def pack_veh_service_ans(
 ) -> bytes:
     """VEH_SERVICE_ANS from raw field values."""
     return (
-(token & 0xff)
-| (v1_tag & 0x3) << 8
-| (v1_addr & 0xff) << 10
-| (v1_serial & 0xffff) << 18
+        (token & 0xff)
+        | (v1_tag & 0x3) << 8
+        | (v1_addr & 0xff) << 10
+        | (v1_serial & 0xffff) << 18
     ).to_bytes(5, "little")
 
 
@@ -702,11 +702,11 @@ def pack_ctrl_service_req(
 ) -> bytes:
     """CTRL_SERVICE_REQ from raw field values."""
     return (
-(service & 0xff)
-| (token & 0xff) << 8
-| (v1_tag & 0x3) << 16
-| (v1_addr & 0xff) << 18
-| (v1_serial & 0xffff) << 26
+        (service & 0xff)
+        | (token & 0xff) << 8
+        | (v1_tag & 0x3) << 16
+        | (v1_addr & 0xff) << 18
+        | (v1_serial & 0xffff) << 26
     ).to_bytes(6, "little")
 
 
@@ -735,10 +735,10 @@ def pack_pi_beacon_kin(
 ) -> bytes:
     """PI_BEACON_KIN from raw field values."""
     return (
-(gendeltatime_ms & 0xffff)
-| (positionx_m & 0xffffff) << 16
-| (speed_mps & 0xffff) << 40
-| (acceleration_mps2 & 0xff) << 56
+        (gendeltatime_ms & 0xffff)
+        | (positionx_m & 0xffffff) << 16
+        | (speed_mps & 0xffff) << 40
+        | (acceleration_mps2 & 0xff) << 56
     ).to_bytes(8, "little")
 
 
@@ -819,12 +819,12 @@ def pack_pi_beacon_pose(
 ) -> bytes:
     """PI_BEACON_POSE from raw field values."""
     return (
-(gendeltatime_ms & 0xffff)
-| (positiony_m & 0xffff) << 16
-| (heading_deg & 0xffff) << 32
-| (vehiclelength_m & 0xff) << 48
-| (lane & 0xf) << 56
-| (role & 0xf) << 60
+        (gendeltatime_ms & 0xffff)
+        | (positiony_m & 0xffff) << 16
+        | (heading_deg & 0xffff) << 32
+        | (vehiclelength_m & 0xff) << 48
+        | (lane & 0xf) << 56
+        | (role & 0xf) << 60
     ).to_bytes(8, "little")
 
 
