@@ -31,6 +31,8 @@ SUBCOMMANDS: tuple[str, ...] = (
     "export",
     "run",
     "hub",
+    "sweep",
+    "falsify",
 )
 
 EXIT_OK, EXIT_INPUT, EXIT_USAGE = 0, 1, 2

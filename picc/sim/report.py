@@ -142,6 +142,7 @@ def summary(r: Result) -> dict[str, Any]:
         "pi": _pi_totals(r),
         "trace_sha256": trace_hash(r),
         "notes": notes,
+        **({"requirements": _requirements(r)} if sc.requirements else {}),
         "per_vehicle": vehicles,
         "per_join": joins,
     }
@@ -195,6 +196,11 @@ def diagnose(r: Result) -> list[str]:
                      + (f" to {r.names[ldr]}" if ldr >= 0 else "")
                      + f" (min {m.veh_min_gap[i]:.2f} m): " + "; ".join(why) + tail)
     return notes
+
+
+def _requirements(r: Result) -> dict[str, Any]:
+    from picc.campaign.stl import evaluate
+    return evaluate(r)
 
 
 def trace_csv(r: Result) -> str:
@@ -292,6 +298,10 @@ def text(s: dict[str, Any]) -> str:
                    f"{(v['leader_at_end'] or '-'):<7}{g(v['min_gap_m'], 8)}{g(v['spacing_error_max_m'], 8)}"
                    f"{g(v['string_ratio'], 7)}{g(v['peak_brake_m_s2'], 7)}{g(v['peak_jerk_m_s3'], 6, 1)}"
                    f"{g(v['saturated_s'], 5, 1)}")
+    for name, req in s.get("requirements", {}).items():
+        rob = req["robustness"]
+        out.append(f"  requirement {name}: {'satisfied' if req['satisfied'] else 'VIOLATED'}, "
+                   f"robustness {'-' if rob is None else f'{rob:.4g}'} ({req['formula']})")
     for note in s.get("notes", []):
         out.append(f"  note: {note}")
     return "\n".join(out)

@@ -89,6 +89,7 @@ class Scenario:
     plant: str = "bicycle"                  # or "sumo" (picc.sim.sumo)
     sumo: dict[str, Any] = field(default_factory=dict)    # the [sumo] table, checked
     events: list[ScenarioEvent] = field(default_factory=list)
+    requirements: dict[str, str] = field(default_factory=dict)
 
     def by_name(self) -> dict[str, int]:
         return {v.name: i for i, v in enumerate(self.vehicles)}
@@ -193,7 +194,7 @@ def _toml_type(v: object) -> str:
 
 
 TOP = ("scenario", "road", "timing", "radio", "sensors", "can", "safety", "cars",
-       "defaults", "vehicles", "platoons", "sumo", "events")
+       "defaults", "vehicles", "platoons", "sumo", "events", "requirements")
 PLANTS = ("bicycle", "sumo")
 VEHICLE_KEYS = ("name", "car", "role", "lane", "s_m", "d_m", "speed_m_s", "laws", "params",
                 "leader", "speed_profile", "target_lane", "group", "address")
@@ -362,12 +363,14 @@ def load_scenario(path: str, diags: Diagnostics, sources: SourceMap,
             roles, role_params = info
     _cross_checks(c, vehicles, where_of, road, roles, role_params)
     events = _events(c, data.get("events", []), vehicles, duration)
+    requirements = _requirements(c, c.sub(data, "requirements", ()), vehicles, ctl_p)
     if diags.has_errors:
         return None
     return Scenario(path, name, spec_path, duration, seed, road, _addressed(vehicles),
                     plant_dt, periods["control_period_s"], periods["mpc_period_s"], radio,
                     beacon_p, beacon_loss, laser, bitrate, list(faults), floor, transport,
-                    periods["law_period_s"], plant=plant_name, sumo=sumo_opts, events=events)
+                    periods["law_period_s"], plant=plant_name, sumo=sumo_opts, events=events,
+                    requirements=requirements)
 
 
 def _events(c: _Checker, raw: object, vehicles: list[VehicleSpec],
@@ -403,6 +406,29 @@ def _events(c: _Checker, raw: object, vehicles: list[VehicleSpec],
             if kind == "silent" and math.isfinite(span):
                 out.append(ScenarioEvent(t + span, names[who], "resume"))
     out.sort(key=lambda ev: ev.t_s)         # stable: same-time events keep their order
+    return out
+
+
+def _requirements(c: _Checker, table: dict[str, Any], vehicles: list[VehicleSpec],
+                  period_s: float) -> dict[str, str]:
+    """``[requirements]``: name = "STL formula" over the trace's signals (S0030)."""
+    out: dict[str, str] = {}
+    if not table:
+        return out
+    from picc.campaign.stl import check
+    names = [v.name for v in vehicles]
+    period = period_s if math.isfinite(period_s) and period_s > 0 else 0.1
+    for key, formula in table.items():
+        at = ("requirements", key)
+        if not isinstance(formula, str):
+            c.err("S0003", at, f"`requirements.{key}` must be an STL formula in a string, "
+                  f"not {_toml_type(formula)}")
+            continue
+        why = check(formula, names, period)
+        if why is not None:
+            c.err("S0030", at, f"requirement `{key}`: {why}")
+            continue
+        out[key] = formula
     return out
 
 

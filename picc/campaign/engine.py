@@ -1,0 +1,179 @@
+"""Running a campaign's runs: on Dask distributed (an embedded ``LocalCluster``
+of worker processes, or an existing cluster by its scheduler's address), or
+in this process; recording each run as it finishes, resuming, and the table.
+
+Each finished run is appended at once to ``runs.jsonl`` in the output folder
+(one JSON record a line, flushed), so a campaign that is stopped loses only
+the runs in flight; the same command again skips every run whose key (a hash
+of the campaign's files and the run's overrides) is already recorded there.
+Runs whose worker was lost are recorded with status ``lost`` and are run
+again on resume.  The table (``results.parquet``, ``results.csv``) is built
+from the records, one row per run in the campaign's order, so it does not
+depend on which worker ran what or when.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import logging
+import os
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Any
+
+from .spec import Campaign, Run
+from .worker import Base, run_one
+
+RUNS_FILE = "runs.jsonl"
+FIGURES = ("sim_time_s", "vehicles", "joins_requested", "joins_completed", "joins_aborted",
+           "joins_unfinished", "collisions", "min_gap_m", "time_below_floor_s",
+           "min_time_headway_s", "min_ttc_s", "spacing_error_max_m", "join_time_max_s",
+           "can_frames", "can_lost", "can_max_bus_load", "can_latency_max_s", "pi_messages",
+           "mpc_failures", "unanswered_services", "trace_sha256")
+FINAL = ("ok", "error")
+
+
+def base_of(c: Campaign) -> Base:
+    return Base(c.digest, c.scenario_path, c.base, c.files)
+
+
+def read_records(out: Path) -> dict[str, dict[str, Any]]:
+    """The last record of each run key in ``out/runs.jsonl`` (a torn last line is skipped)."""
+    recs: dict[str, dict[str, Any]] = {}
+    p = out / RUNS_FILE
+    if not p.is_file():
+        return recs
+    with p.open(encoding="utf-8") as f:
+        for line in f:
+            try:
+                rec = json.loads(line)
+            except json.JSONDecodeError:
+                continue
+            if isinstance(rec, dict) and isinstance(rec.get("key"), str):
+                recs[rec["key"]] = rec
+    return recs
+
+
+class Recorder:
+    """Appends records to ``runs.jsonl`` as they come."""
+
+    def __init__(self, out: Path) -> None:
+        out.mkdir(parents=True, exist_ok=True)
+        self.f = (out / RUNS_FILE).open("a", encoding="utf-8")
+
+    def __call__(self, rec: dict[str, Any]) -> None:
+        self.f.write(json.dumps(rec, sort_keys=True) + "\n")
+        self.f.flush()
+
+    def close(self) -> None:
+        self.f.close()
+
+
+@contextmanager
+def cluster(workers: int | None, scheduler: str | None) -> Iterator[Any]:
+    """A Dask client: on ``scheduler``'s cluster, else on an embedded LocalCluster
+    of ``workers`` single-threaded worker processes (default: one per core)."""
+    from distributed import Client, LocalCluster
+    if scheduler:
+        client = Client(scheduler, timeout="20s")
+        try:
+            yield client
+        finally:
+            client.close()
+        return
+    n = workers or os.cpu_count() or 1
+    with LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                      dashboard_address=None, silence_logs=logging.ERROR) as lc, \
+            Client(lc) as client:
+        yield client
+
+
+def execute(base: Base, runs: Sequence[Run], client: Any | None,
+            on_record: Callable[[dict[str, Any]], None]) -> None:
+    """Run ``runs``: on ``client``'s cluster, or in this process when it is None.
+
+    At most a few times as many runs as the cluster has threads are in flight
+    at once (a million-run campaign is not a million futures on the
+    scheduler); the campaign's base goes to every worker once."""
+    if client is None:
+        for r in runs:
+            on_record(run_one(base, r.index, r.key, r.overrides))
+        return
+    from distributed import as_completed
+    threads = max(1, sum(client.nthreads().values())) if client.nthreads() else 1
+    window = max(16, 4 * threads)
+    base_f = client.scatter(base, broadcast=True, hash=False)
+    pending = iter(runs)
+    by_future: dict[Any, Run] = {}
+
+    def submit(r: Run) -> Any:
+        fut = client.submit(run_one, base_f, r.index, r.key, r.overrides,
+                            key=f"picc-run-{r.key}-{r.index}", pure=False, retries=0)
+        by_future[fut] = r
+        return fut
+
+    first = [submit(r) for r, _ in zip(pending, range(window))]
+    ac = as_completed(first)
+    try:
+        for fut in ac:
+            r = by_future.pop(fut)
+            try:
+                rec = fut.result()
+            except Exception as e:  # noqa: BLE001 - the worker died or the task could not run
+                rec = {"index": r.index, "key": r.key, "status": "lost",
+                       "error": f"{type(e).__name__}: {e}"}
+            on_record(rec)
+            nxt = next(pending, None)
+            if nxt is not None:
+                ac.add(submit(nxt))
+    finally:
+        for fut in list(by_future):
+            fut.cancel()
+
+
+def _cell(v: Any) -> Any:
+    if v is None or isinstance(v, (bool, int, float, str)):
+        return v
+    return json.dumps(v, sort_keys=True)
+
+
+def table(c: Campaign, runs: Sequence[Run], recs: dict[str, dict[str, Any]]
+          ) -> tuple[list[str], list[list[Any]]]:
+    """The campaign's table: one row per run, in the campaign's order."""
+    reqs: set[str] = set()
+    for r in runs:
+        rec = recs.get(r.key, {})
+        reqs.update(k for k in rec if k.startswith("req_"))
+    cols = ["run", *(a.name for a in c.axes), "status", "error", *FIGURES, *sorted(reqs)]
+    rows = []
+    for r in runs:
+        rec = recs.get(r.key) or {"status": "not run", "error": None}
+        row: list[Any] = [r.index, *(_cell(v) for v in r.values), rec.get("status"),
+                          rec.get("error")]
+        row.extend(_cell(rec.get(k)) for k in (*FIGURES, *sorted(reqs)))
+        rows.append(row)
+    return cols, rows
+
+
+def write_table(out: Path, cols: list[str], rows: list[list[Any]]) -> None:
+    """``results.parquet`` (pyarrow) and ``results.csv``."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+    arrays = {}
+    for k, name in enumerate(cols):
+        vals = [row[k] for row in rows]
+        kinds = {type(v) for v in vals if v is not None}
+        if kinds <= {int, float} and float in kinds:
+            vals = [None if v is None else float(v) for v in vals]
+        elif len(kinds) > 1:
+            vals = [None if v is None else str(v) for v in vals]
+        arrays[name] = pa.array(vals)
+    pq.write_table(pa.table(arrays), out / "results.parquet")
+    with (out / "results.csv").open("w", newline="", encoding="utf-8") as f:
+        w = csv.writer(f, lineterminator="\n")
+        w.writerow(cols)
+        for row in rows:
+            w.writerow(["" if v is None else (repr(v) if isinstance(v, float) else v)
+                        for v in row])
