@@ -418,6 +418,7 @@ def _requirements(c: _Checker, table: dict[str, Any], vehicles: list[VehicleSpec
     from picc.campaign.stl import check
     names = [v.name for v in vehicles]
     period = period_s if math.isfinite(period_s) and period_s > 0 else 0.1
+    vehicles_ok = not c.diags.has_errors      # else a vehicle's signals may be missing
     for key, formula in table.items():
         at = ("requirements", key)
         if not isinstance(formula, str):
@@ -425,7 +426,7 @@ def _requirements(c: _Checker, table: dict[str, Any], vehicles: list[VehicleSpec
                   f"not {_toml_type(formula)}")
             continue
         why = check(formula, names, period)
-        if why is not None:
+        if why is not None and (vehicles_ok or not why.startswith("unknown signal")):
             c.err("S0030", at, f"requirement `{key}`: {why}")
             continue
         out[key] = formula

@@ -1,0 +1,372 @@
+"""picc sweep / picc falsify / [requirements]: campaigns on a real Dask
+cluster and on the embedded one, resume, failing runs, STL robustness with
+answers worked out by hand, falsification and its replay."""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pyarrow.parquet as pq
+import pytest
+
+from picc.campaign.overrides import OverrideError, apply, parse_path, set_value
+from picc.campaign.spec import load_campaign
+from picc.campaign.stl import check, robustness, signal_names
+from picc.cli.main import main
+from picc.diagnostics import Diagnostics, SourceMap, render_all
+from picc.sim.scenario import load_scenario
+
+DATA = Path(__file__).parent / "data"
+PAIR = DATA / "pair.toml"
+BIN = Path(sys.executable).parent
+
+
+def campaign(tmp: Path, body: str, name: str = "c.toml") -> Path:
+    p = tmp / name
+    p.write_text(f'[campaign]\nname = "t"\nscenario = "{PAIR}"\n' + body, encoding="utf-8")
+    return p
+
+
+def csv_rows(path: Path) -> list[dict[str, str]]:
+    with path.open(encoding="utf-8") as f:
+        return list(csv.DictReader(f))
+
+
+# ------------------------------------------------------------------ STL
+
+T = [0.0, 0.1, 0.2, 0.3, 0.4]
+
+
+@pytest.mark.parametrize("formula, sigs, expected", [
+    # always: the least margin, min(5, 4, 3, 2.5, 3) - 2
+    ("always (gap >= 2.0)", {"gap": [5, 4, 3, 2.5, 3]}, 0.5),
+    ("always (gap >= 3.0)", {"gap": [5, 4, 3, 2.5, 3]}, -0.5),
+    # eventually within 0.2 s sees samples 0, 0.1, 0.2: max(-1, -1, 1)
+    ("eventually[0:0.2] (all_joined)", {"all_joined": [-1, -1, 1, 1, 1]}, 1.0),
+    ("eventually[0:0.1] (all_joined)", {"all_joined": [-1, -1, 1, 1, 1]}, -1.0),
+    # a conjunction is the least of its parts: min(0.5, 1)
+    ("always (gap >= 2.0) and eventually[0:0.3] (all_joined)",
+     {"gap": [5, 4, 3, 2.5, 3], "all_joined": [-1, -1, 1, 1, 1]}, 0.5),
+    # a bounded always looks at its window only: min(5, 4) - 2 over [0, 0.1]
+    ("always[0:0.1] (gap >= 2.0)", {"gap": [5, 4, 3, 2.5, 3]}, 2.0),
+    # speeds: 20 - max(speed) as long as it never exceeds 20
+    ("always (speed_L <= 20)", {"speed_L": [18, 19, 17, 16, 15]}, 1.0),
+])
+def test_robustness_matches_the_hand_computed_value(formula, sigs, expected):
+    assert robustness(formula, T, sigs, 0.1) == pytest.approx(expected, abs=1e-12)
+
+
+def test_formula_checks_name_the_problem():
+    names = ["L", "p1.0"]
+    assert "gap_p1_0" in signal_names(names)
+    assert check("always (gap_p1_0 >= 2)", names) is None
+    assert "unknown signal `gapp`" in check("always (gapp >= 2)", names)
+    assert "not an STL formula" in check("always (gap >= ", names)
+    assert check("   ", names) == "an empty formula"
+
+
+def test_requirement_robustness_on_a_run_with_a_hand_computable_gap(tmp_path, capsys):
+    """Two leaders cruising at 25 m/s, rear axles 30 m apart: the gap is
+    30 − 3.55 (the Prius' front from its rear axle) − 0.75 (its rear overhang)
+    = 25.7 m all along, so `always (gap >= 2)` has robustness 23.7, and
+    `eventually[0:1] (speed_B < 20)` has 20 − 25 = −5."""
+    sc = tmp_path / "two.toml"
+    sc.write_text(f"""
+[scenario]
+spec = "{DATA.parent.parent.parent / 'examples/platoon/platoon.pi'}"
+duration_s = 2.0
+[defaults]
+speed_m_s = 25.0
+[[vehicles]]
+name = "A"
+car = "prius"
+role = "Leader"
+s_m = 130.0
+[[vehicles]]
+name = "B"
+car = "prius"
+role = "Leader"
+s_m = 100.0
+[requirements]
+gap = "always (gap >= 2.0)"
+slow = "eventually[0:1] (speed_B < 20)"
+joined = "always (all_joined)"
+""", encoding="utf-8")
+    assert main(["simulate", str(sc), "--json"]) == 0
+    reqs = json.loads(capsys.readouterr().out)["requirements"]
+    assert reqs["gap"]["robustness"] == pytest.approx(23.7, abs=1e-9)
+    assert reqs["gap"]["satisfied"] is True
+    assert reqs["slow"]["robustness"] == pytest.approx(-5.0, abs=1e-9)
+    assert reqs["slow"]["satisfied"] is False
+    assert reqs["joined"]["robustness"] == 1.0          # no joiners: all joined
+    assert main(["simulate", str(sc), "--no-progress"]) == 0
+    text = capsys.readouterr().out
+    assert "requirement slow: VIOLATED, robustness -5" in text
+
+
+@pytest.mark.parametrize("line, code, words", [
+    ('bad = "always (gapp >= 2)"', "S0030", "unknown signal `gapp`"),
+    ('bad = "always (gap >= "', "S0030", "not an STL formula"),
+    ("bad = 3", "S0003", "must be an STL formula"),
+])
+def test_bad_requirements_in_a_scenario_are_diagnostics(tmp_path, line, code, words):
+    sc = tmp_path / "bad.toml"
+    sc.write_text(PAIR.read_text(encoding="utf-8").replace(
+        "spec = \"../../../", f"spec = \"{DATA.parent.parent.parent}/") + line + "\n",
+        encoding="utf-8")
+    diags, sources = Diagnostics(), SourceMap()
+    assert load_scenario(str(sc), diags, sources) is None
+    shown = render_all(diags.sorted(), sources)
+    n = len(sc.read_text(encoding="utf-8").splitlines())
+    assert f"{sc}:{n}:1: error[{code}]" in shown and words in shown
+    assert "^" in shown
+
+
+# ------------------------------------------------------------ overrides
+
+def test_dotted_keys_set_values_into_the_scenario_table():
+    data = {"can": {"faults": []}, "vehicles": [{"car": "x5"}, {"car": "prius"}]}
+    assert parse_path("can.faults[0].probability") == ["can", "faults", 0, "probability"]
+    out = apply(data, {"vehicles[1].car": "czero", "can.faults[0].kind": "loss",
+                       "can.faults[0].probability": 0.2, "radio.beacon_loss": 0.1})
+    assert out["vehicles"][1]["car"] == "czero"
+    assert out["can"]["faults"] == [{"kind": "loss", "probability": 0.2}]
+    assert out["radio"] == {"beacon_loss": 0.1}
+    assert data["vehicles"][1]["car"] == "prius"        # the base is not touched
+    for bad, why in (("vehicles[5].car", "has 2 entries"), ("vehicles.car", "is not a table"),
+                     ("can.faults[0]", "has 0 entries"), ("a..b", "not a dotted key"),
+                     ("vehicles[0].car.x", "is not a table")):
+        with pytest.raises(OverrideError, match=why.replace("[", r"\[")):
+            set_value(apply(data, {}), bad, 1)
+
+
+@pytest.mark.parametrize("body, code, words", [
+    ('[axes]\n"vehicles[7].car" = ["x5"]\n', "C0006", "has 2 entries"),
+    ("[axes]\nseed = []\n", "C0003", "has no values"),
+    ("[axes]\nseed = { from = 5, to = 1 }\n", "C0003", "is below"),
+    ("[axes]\nseed = { from = 1 }\n", "C0002", "needs `to`"),
+    ('[axes]\nseed = "1-5"\n', "C0003", "must be an array"),
+    ("[axis]\nseed = [1]\n", "C0004", "unknown key `axis`"),
+    ('[falsify]\nbudget = "ten"\n', "C0003", "falsify.budget"),
+    ("[requirements]\nr = 1\n", "C0003", "STL formula"),
+])
+def test_campaign_errors_are_diagnostics(tmp_path, body, code, words):
+    p = campaign(tmp_path, body)
+    diags, sources = Diagnostics(), SourceMap()
+    assert load_campaign(str(p), diags, sources) is None
+    shown = render_all(diags.sorted(), sources)
+    assert f"error[{code}]" in shown and words in shown and str(p) in shown
+
+
+def test_missing_base_scenario_and_unsweepable_range(tmp_path, capsys):
+    p = tmp_path / "c.toml"
+    p.write_text('[campaign]\nscenario = "nope.toml"\n', encoding="utf-8")
+    assert main(["sweep", str(p)]) == 1
+    err = capsys.readouterr().err
+    assert "error[C0005]" in err and "Traceback" not in err
+    p = campaign(tmp_path, '[axes]\n"defaults.speed_m_s" = { from = 20.0, to = 30.0 }\n')
+    assert main(["sweep", str(p)]) == 1
+    assert "give `steps`" in capsys.readouterr().err
+
+
+def test_axes_enumerate_every_combination_in_order(tmp_path):
+    p = campaign(tmp_path, """
+[axes]
+seed = { from = 1, to = 2 }
+"vehicles[0].speed_profile.decel_m_s2" = { from = 2.0, to = 6.0, steps = 3 }
+[axes.mix.variants.same]
+"vehicles[1].car" = "x5"
+[axes.mix.variants.small]
+"vehicles[1].car" = "czero"
+"defaults.speed_m_s" = 20.0
+""")
+    c = load_campaign(str(p), Diagnostics(), SourceMap())
+    assert c is not None
+    runs = c.runs()
+    assert len(runs) == 12
+    assert [r.values for r in runs[:4]] == [(1, 2.0, "same"), (1, 2.0, "small"),
+                                           (1, 4.0, "same"), (1, 4.0, "small")]
+    assert runs[1].overrides == {"scenario.seed": 1,
+                                 "vehicles[0].speed_profile.decel_m_s2": 2.0,
+                                 "vehicles[1].car": "czero", "defaults.speed_m_s": 20.0}
+    assert len({r.key for r in runs}) == 12
+
+
+# ---------------------------------------------------------------- sweeps
+
+SMALL = """
+[set]
+duration_s = 2.0
+[axes]
+seed = { from = 1, to = 2 }
+"vehicles[1].car" = ["czero", "trabant"]
+"vehicles[0].speed_profile.decel_m_s2" = [3.0, 9.0]
+"""
+
+
+def sweep(*args: str) -> int:
+    return main(["sweep", *args, "--no-progress"])
+
+
+def test_a_failing_run_is_a_row_with_its_error(tmp_path):
+    p = campaign(tmp_path, SMALL)
+    assert sweep(str(p), "--out", str(tmp_path / "o"), "--workers", "0") == 0
+    rows = csv_rows(tmp_path / "o" / "results.csv")
+    assert len(rows) == 8
+    assert [r["run"] for r in rows] == [str(i) for i in range(8)]
+    bad = [r for r in rows if r["vehicles[1].car"] == "trabant"]
+    good = [r for r in rows if r["vehicles[1].car"] == "czero"]
+    assert len(bad) == 4 and all(r["status"] == "error" for r in bad)
+    assert all("S0010" in r["error"] and "trabant" in r["error"] for r in bad)
+    assert all(r["min_gap_m"] == "" for r in bad)
+    assert all(r["status"] == "ok" and float(r["min_gap_m"]) > 0 for r in good)
+    # the requirement's robustness is a column
+    assert all(float(r["req_safe_gap"]) > 0 for r in good)
+    report = (tmp_path / "o" / "report.txt").read_text(encoding="utf-8")
+    assert "8 runs, 4 ok, 4 failed" in report and "unknown car `trabant`" in report
+    t = pq.read_table(tmp_path / "o" / "results.parquet")
+    assert t.num_rows == 8 and t.column("status").to_pylist().count("error") == 4
+
+
+def test_resume_after_an_interrupted_campaign(tmp_path):
+    p = campaign(tmp_path, SMALL.replace('"trabant"', '"x5"'))
+    out = tmp_path / "o"
+    proc = subprocess.Popen([str(BIN / "picc"), "sweep", str(p), "--out", str(out),
+                             "--workers", "0", "--no-progress"],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    runs = out / "runs.jsonl"
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and proc.poll() is None:
+        if runs.is_file() and len(runs.read_text(encoding="utf-8").splitlines()) >= 3:
+            break
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGKILL)      # as hard as an interruption gets
+    proc.wait(timeout=30)
+    first = [json.loads(x)["key"] for x in runs.read_text(encoding="utf-8").splitlines()]
+    assert 3 <= len(first) < 8, "the campaign was not interrupted part-way"
+    r = subprocess.run([str(BIN / "picc"), "sweep", str(p), "--out", str(out), "--workers",
+                        "0", "--no-progress"], capture_output=True, text=True, timeout=300,
+                       check=False)
+    assert r.returncode == 0, r.stderr
+    assert f"resuming: {len(first)} of 8 runs already done" in r.stderr
+    keys = [json.loads(x)["key"] for x in runs.read_text(encoding="utf-8").splitlines()]
+    assert len(keys) == 8 and len(set(keys)) == 8 and keys[:len(first)] == first
+    # the table is the one an uninterrupted campaign gives
+    assert sweep(str(p), "--out", str(tmp_path / "fresh"), "--workers", "0") == 0
+    assert (out / "results.csv").read_text() == (tmp_path / "fresh" / "results.csv").read_text()
+    # once finished, running it again runs nothing
+    assert sweep(str(p), "--out", str(out), "--workers", "0") == 0
+    assert len(runs.read_text(encoding="utf-8").splitlines()) == 8
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+@pytest.fixture
+def dask_cluster(tmp_path):
+    """`dask scheduler` and two `dask worker` processes on 127.0.0.1, stopped after."""
+    port = _free_port()
+    addr = f"tcp://127.0.0.1:{port}"
+    env = {**os.environ, "DASK_DISTRIBUTED__WORKER__DAEMON": "False"}
+    procs = [subprocess.Popen([str(BIN / "dask"), "scheduler", "--host", "127.0.0.1",
+                               "--port", str(port), "--no-dashboard",
+                               "--idle-timeout", "300s"], cwd=tmp_path, env=env,
+                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)]
+    try:
+        for k in range(2):
+            procs.append(subprocess.Popen(
+                [str(BIN / "dask"), "worker", addr, "--host", "127.0.0.1", "--nthreads", "1",
+                 "--no-dashboard", "--death-timeout", "60",
+                 "--local-directory", str(tmp_path / f"w{k}")], cwd=tmp_path, env=env,
+                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
+        from distributed import Client
+        deadline = time.monotonic() + 90
+        with Client(addr, timeout="60s") as client:
+            while len(client.scheduler_info()["workers"]) < 2:
+                assert time.monotonic() < deadline, "the workers did not join in time"
+                time.sleep(0.2)
+        yield addr
+    finally:
+        for p in reversed(procs):
+            p.terminate()
+        for p in reversed(procs):
+            try:
+                p.wait(timeout=20)
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.wait(timeout=10)
+
+
+def test_same_table_on_a_dask_cluster_and_on_the_embedded_one(tmp_path, dask_cluster, capsys):
+    p = campaign(tmp_path, SMALL)
+    assert sweep(str(p), "--out", str(tmp_path / "remote"), "--scheduler", dask_cluster) == 0
+    assert sweep(str(p), "--out", str(tmp_path / "local")) == 0          # the embedded default
+    tables = {k: (tmp_path / k / "results.csv").read_text(encoding="utf-8")
+              for k in ("remote", "local")}
+    assert tables["remote"] == tables["local"]
+    rows = csv_rows(tmp_path / "remote" / "results.csv")
+    assert len(rows) == 8 and sum(r["status"] == "ok" for r in rows) == 4
+    # identical traces, not only identical figures
+    assert len({r["trace_sha256"] for r in rows if r["status"] == "ok"}) >= 2
+    pr = pq.read_table(tmp_path / "remote" / "results.parquet")
+    assert pr.equals(pq.read_table(tmp_path / "local" / "results.parquet"))
+    # the falsifier's population goes to the same cluster, with the outcome of
+    # the same search in this process
+    fz = DATA / "pair_falsify.toml"
+    capsys.readouterr()
+    got = []
+    for how in (["--scheduler", dask_cluster], ["--workers", "0"]):
+        assert main(["falsify", str(fz), "--budget", "5", "--json", "--no-progress",
+                     "--out", str(tmp_path / how[0][2:]), *how]) == 0
+        got.append(json.loads(capsys.readouterr().out))
+    assert got[0]["simulations"] == 5
+    assert got[0]["robustness"] == got[1]["robustness"] and got[0]["values"] == got[1]["values"]
+
+
+# ------------------------------------------------------------- falsify
+
+def test_falsify_finds_the_violation_and_its_toml_replays_it(tmp_path, capsys):
+    """The X5 ahead brakes anywhere from 2 to 10.57 m/s²; the C-Zero behind
+    it brakes at 7.46 m/s² at most, so a hard enough braking closes the gap
+    below 2 m.  Ten simulations find it, and the written scenario replays
+    the same robustness."""
+    out = tmp_path / "f"
+    assert main(["falsify", str(DATA / "pair_falsify.toml"), "--workers", "0", "--json",
+                 "--no-progress", "--out", str(out)]) == 0
+    res = json.loads(capsys.readouterr().out)
+    assert res["violated"] is True and res["robustness"] < 0
+    assert res["simulations"] <= 10
+    decel = res["values"]["vehicles[0].speed_profile.decel_m_s2"]
+    assert 7.46 < decel <= 10.57
+    evals = (out / "evaluations.csv").read_text(encoding="utf-8").splitlines()
+    assert len(evals) == 1 + res["simulations"]
+    worst = Path(res["worst"])
+    rep = subprocess.run([str(BIN / "picc"), "simulate", str(worst), "--json"],
+                         capture_output=True, text=True, timeout=120, cwd=tmp_path, check=False)
+    assert rep.returncode == 0, rep.stderr
+    again = json.loads(rep.stdout)["requirements"]["safe_gap"]
+    assert again["robustness"] == res["robustness"] and again["satisfied"] is False
+    assert f"decel_m_s2 = {decel!r}" in worst.read_text(encoding="utf-8")
+
+
+@pytest.mark.parametrize("args, words", [
+    (["--requirement", "nope"], "no requirement `nope`"),
+    (["--budget", "2"], "--budget must be >= 5"),
+    (["--workers", "-1"], "--workers must be >= 0"),
+    (["--workers", "2", "--scheduler", "tcp://127.0.0.1:1"], "not both"),
+])
+def test_falsify_usage_errors(capsys, args, words):
+    assert main(["falsify", str(DATA / "pair_falsify.toml"), *args]) == 2
+    err = capsys.readouterr().err
+    assert words in err and "Traceback" not in err
