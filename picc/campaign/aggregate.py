@@ -98,10 +98,11 @@ def plots(c: Campaign, cols: list[str], rows: list[list[Any]], out: Path) -> lis
             vals = [joins[x][k] for x in xs]
             ax.bar(labels, vals, bottom=bottom, label=name, color=colour)
             bottom = [b + v for b, v in zip(bottom, vals)]
+        ax.set_ylim(0, max(bottom) * 1.35 if max(bottom) else 1)    # room for the legend
         ax.set_xlabel(axis)
         ax.set_ylabel("joins (all runs)")
         ax.set_title(f"{c.name}: joins against {axis}")
-        ax.legend()
+        ax.legend(ncol=3, loc="upper center")
         fig.tight_layout()
         fig.savefig(out / "joins.png", dpi=110)
         plt.close(fig)

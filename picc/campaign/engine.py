@@ -91,7 +91,7 @@ def cluster(workers: int | None, scheduler: str | None) -> Iterator[Any]:
 
 
 def execute(base: Base, runs: Sequence[Run], client: Any | None,
-            on_record: Callable[[dict[str, Any]], None]) -> None:
+            on_record: Callable[[dict[str, Any]], None], window: int | None = None) -> None:
     """Run ``runs``: on ``client``'s cluster, or in this process when it is None.
 
     At most a few times as many runs as the cluster has threads are in flight
@@ -103,7 +103,7 @@ def execute(base: Base, runs: Sequence[Run], client: Any | None,
         return
     from distributed import as_completed
     threads = max(1, sum(client.nthreads().values())) if client.nthreads() else 1
-    window = max(16, 4 * threads)
+    window = window or max(16, 4 * threads)
     base_f = client.scatter(base, broadcast=True, hash=False)
     pending = iter(runs)
     by_future: dict[Any, Run] = {}
@@ -114,7 +114,7 @@ def execute(base: Base, runs: Sequence[Run], client: Any | None,
         by_future[fut] = r
         return fut
 
-    first = [submit(r) for r, _ in zip(pending, range(window))]
+    first = [submit(r) for _, r in zip(range(window), pending)]
     ac = as_completed(first)
     try:
         for fut in ac:

@@ -168,6 +168,11 @@ def _axes(r: _Reader, table: dict[str, Any], where: KeyPath, base: dict[str, Any
     return out
 
 
+def _tidy(x: float) -> float:
+    """A range's value without the last bits of rounding (0.1, not 0.09999999999999999)."""
+    return float(f"{x:.12g}")
+
+
 def _axis(r: _Reader, name: str, spec: Any, at: KeyPath) -> Axis | None:
     path = ALIASES.get(name, name)
     if not (isinstance(spec, dict) and "variants" in spec):
@@ -223,7 +228,7 @@ def _axis(r: _Reader, name: str, spec: Any, at: KeyPath) -> Axis | None:
         if isinstance(steps, bool) or not isinstance(steps, int) or steps < 1 or steps > 1_000_000:
             r.err("C0003", (*at, "steps"), f"axis `{name}`: `steps` must be an integer >= 1")
             return None
-        vals = tuple(float(lo + (hi - lo) * k / (steps - 1)) if steps > 1 else float(lo)
+        vals = tuple(_tidy(lo + (hi - lo) * k / (steps - 1)) if steps > 1 else float(lo)
                      for k in range(steps))
         return Axis(name, path, "range", vals, float(lo), float(hi))
     if step is not None:
@@ -236,7 +241,7 @@ def _axis(r: _Reader, name: str, spec: Any, at: KeyPath) -> Axis | None:
             return None
         if all(isinstance(x, int) for x in (lo, hi, step)):
             return Axis(name, path, "int", tuple(lo + k * step for k in range(n)), lo, hi)
-        return Axis(name, path, "range", tuple(float(lo + k * step) for k in range(n)),
+        return Axis(name, path, "range", tuple(_tidy(lo + k * step) for k in range(n)),
                     float(lo), float(hi))
     if isinstance(lo, int) and isinstance(hi, int):
         if hi - lo >= 1_000_000:

@@ -182,6 +182,7 @@ def test_axes_enumerate_every_combination_in_order(tmp_path):
 [axes]
 seed = { from = 1, to = 2 }
 "vehicles[0].speed_profile.decel_m_s2" = { from = 2.0, to = 6.0, steps = 3 }
+"radio.beacon_loss" = { from = 0.0, to = 0.3, step = 0.1 }
 [axes.mix.variants.same]
 "vehicles[1].car" = "x5"
 [axes.mix.variants.small]
@@ -191,13 +192,15 @@ seed = { from = 1, to = 2 }
     c = load_campaign(str(p), Diagnostics(), SourceMap())
     assert c is not None
     runs = c.runs()
-    assert len(runs) == 12
-    assert [r.values for r in runs[:4]] == [(1, 2.0, "same"), (1, 2.0, "small"),
-                                           (1, 4.0, "same"), (1, 4.0, "small")]
+    assert len(runs) == 2 * 3 * 4 * 2
+    assert [r.values for r in runs[:3]] == [(1, 2.0, 0.0, "same"), (1, 2.0, 0.0, "small"),
+                                           (1, 2.0, 0.1, "same")]
+    assert [r.values[2] for r in runs[:8:2]] == [0.0, 0.1, 0.2, 0.3]   # not 0.30000000000000004
     assert runs[1].overrides == {"scenario.seed": 1,
                                  "vehicles[0].speed_profile.decel_m_s2": 2.0,
+                                 "radio.beacon_loss": 0.0,
                                  "vehicles[1].car": "czero", "defaults.speed_m_s": 20.0}
-    assert len({r.key for r in runs}) == 12
+    assert len({r.key for r in runs}) == len(runs)
 
 
 # ---------------------------------------------------------------- sweeps
@@ -321,6 +324,17 @@ def test_same_table_on_a_dask_cluster_and_on_the_embedded_one(tmp_path, dask_clu
     assert len({r["trace_sha256"] for r in rows if r["status"] == "ok"}) >= 2
     pr = pq.read_table(tmp_path / "remote" / "results.parquet")
     assert pr.equals(pq.read_table(tmp_path / "local" / "results.parquet"))
+    # more runs than the engine keeps in flight: each comes back once
+    from distributed import Client
+
+    from picc.campaign.engine import base_of, execute
+    c = load_campaign(str(p), Diagnostics(), SourceMap())
+    got: list[dict] = []
+    with Client(dask_cluster, timeout="30s") as client:
+        execute(base_of(c), c.runs(), client, got.append, window=3)
+    assert sorted(r["index"] for r in got) == list(range(8))
+    assert {r["index"]: r.get("trace_sha256", "") for r in got} == {
+        int(r["run"]): r["trace_sha256"] for r in rows}
     # the falsifier's population goes to the same cluster, with the outcome of
     # the same search in this process
     fz = DATA / "pair_falsify.toml"
