@@ -40,7 +40,7 @@ import random
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from types import ModuleType
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import can
 
@@ -54,7 +54,9 @@ from picc.can.frames import (
     frame_bits,
     frame_time_s,
 )
-from picc.can.logs import RunLog
+
+if TYPE_CHECKING:
+    from picc.can.logs import RunLog
 
 Position = Callable[[int], "float | tuple[float, float]"]
 
@@ -210,6 +212,7 @@ class SimBus:
     def log(self, path: str) -> RunLog:
         """Write every frame of the run to ``path`` (``.log`` candump by default,
         ``.asc``, ``.blf``); close the returned log at the end."""
+        from picc.can.logs import RunLog  # cantools: only when a log is written
         run_log = RunLog(path, channel=self.name)
         self.add_listener(run_log)
         return run_log

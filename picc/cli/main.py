@@ -14,6 +14,7 @@ import importlib
 import os
 import sys
 import threading
+import time
 from collections.abc import Sequence
 
 from picc import __version__
@@ -38,18 +39,23 @@ SUBCOMMANDS: tuple[str, ...] = (
 EXIT_OK, EXIT_INPUT, EXIT_USAGE = 0, 1, 2
 EXIT_INTERRUPTED = 130          # 128 + SIGINT
 EXIT_CLOSED_PIPE = 141          # 128 + SIGPIPE
+STARTED = time.perf_counter()   # when picc's own start-up began (``startup_s``)
 
 # How long an interrupted command may take to unwind (close its progress bar,
 # its files) before picc exits without it.
 _UNWIND_S = 2.0
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(only: str | None = None) -> argparse.ArgumentParser:
+    """The parser; with ``only`` (a subcommand's name) the other subcommands'
+    modules are not imported (each pulls in its own part of picc)."""
     parser = argparse.ArgumentParser(
         prog="picc", description="picc, the π-calculus controller compiler")
     parser.add_argument("--version", action="version", version=f"picc {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name in SUBCOMMANDS:
+        if only is not None and name != only:
+            continue
         module = importlib.import_module(f"picc.cli.{name.replace('-', '_')}")
         module.register(sub)
     return parser
@@ -63,8 +69,10 @@ def _run(argv: Sequence[str] | None, result: list[int], done: threading.Event) -
 
 
 def _command(argv: Sequence[str] | None, result: list[int]) -> None:
+    args_list = list(sys.argv[1:] if argv is None else argv)
+    named = args_list[0] if args_list and args_list[0] in SUBCOMMANDS else None
     try:
-        parser = build_parser()
+        parser = build_parser(named)
         try:
             args = parser.parse_args(argv)
         except SystemExit as e:   # argparse: --help, --version, usage errors

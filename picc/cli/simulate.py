@@ -91,7 +91,8 @@ def run(args: argparse.Namespace) -> int:
     finally:
         if bar is not None:
             bar.close()
-    summary = report.summary(result)
+    from picc.cli.main import STARTED
+    summary = report.summary(result, STARTED)
     if args.out:
         out = Path(args.out)
         out.mkdir(parents=True, exist_ok=True)

@@ -21,11 +21,13 @@ import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 from types import ModuleType
+from typing import TYPE_CHECKING
 
 from picc import __version__
 from picc.diagnostics import Diagnostics, SourceMap
-from picc.driver import compile_file
-from picc.runtime.ir import ProgramTable
+
+if TYPE_CHECKING:
+    from picc.runtime.ir import ProgramTable
 
 
 @dataclass(frozen=True)
@@ -89,6 +91,7 @@ def load(spec_path: str, diags: Diagnostics, sources: SourceMap) -> Controllers 
     where = root / package
     from_cache = (where / package / "controller.py").is_file()
     if not from_cache:
+        from picc.driver import compile_file  # the front end only on a cache miss
         compiled = compile_file(spec_path, package=package)
         for path, line in compiled.checked.sources._lines.items():
             sources.add(path, "\n".join(line))

@@ -143,6 +143,8 @@ class Result:
     sim_time_s: float
     wall_time_s: float
     setup_s: float                  # of which building the run (controllers, buses, laws)
+    loop_s: float                   # and the loop itself (wall_time_s - setup_s)
+    loop_started: float             # time.perf_counter() when the loop began
     names: list[str]
     trace: Trace
     joins: list[JoinRecord]
@@ -311,7 +313,8 @@ def run(sc: Scenario, ctl: Controllers, *, seed: int | None = None,
     is_leader = np.array([r == "Leader" for r in roles])
     law_names = {"g_x": 1, "f_x": 2, "g_y": 1, "f_y": 2}
 
-    setup_s = time.perf_counter() - wall0
+    loop_started = time.perf_counter()
+    setup_s = loop_started - wall0
     duration = sc.duration_s if duration_s is None else duration_s
     steps = round(duration / sc.plant_dt_s)
     dt = sc.plant_dt_s
@@ -443,14 +446,15 @@ def run(sc: Scenario, ctl: Controllers, *, seed: int | None = None,
             if progress is not None:
                 progress(t)
     sync(steps)
+    loop_end = time.perf_counter()
 
     bus_stats = [b.stats() for b in advance]
     for b in advance:
         b.close()
     integ.close()
     return Result(
-        scenario=sc, seed=seed, sim_time_s=steps * dt, wall_time_s=time.perf_counter() - wall0,
-        setup_s=setup_s,
+        scenario=sc, seed=seed, sim_time_s=steps * dt, wall_time_s=loop_end - wall0,
+        setup_s=setup_s, loop_s=loop_end - loop_started, loop_started=loop_started,
         names=[v.name for v in vs], trace=trace, joins=list(joins.values()), metrics=metrics,
         bus_stats=bus_stats, can_frames=frames, final_roles=list(roles),
         final_leaders=list(leaders), final_modes=list(modes),

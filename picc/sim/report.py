@@ -68,8 +68,10 @@ def _sent_to(r: Result, addr: int, group: int) -> dict[int, int]:
     return out
 
 
-def summary(r: Result) -> dict[str, Any]:
-    """The run's summary as plain data (what ``--json`` prints)."""
+def summary(r: Result, started: float | None = None) -> dict[str, Any]:
+    """The run's summary as plain data (what ``--json`` prints).  ``started`` is
+    the ``time.perf_counter()`` at which the process began its work (the CLI's
+    entry point): ``startup_s`` is from then to the loop's first step."""
     sc = r.scenario
     m = r.metrics
     err_max, err_rms = m.spacing()
@@ -104,7 +106,11 @@ def summary(r: Result) -> dict[str, Any]:
         "seed": r.seed,
         "sim_time_s": _f(r.sim_time_s),
         "wall_time_s": _f(r.wall_time_s),
-        "real_time_factor": _f(r.sim_time_s / r.wall_time_s if r.wall_time_s > 0 else None, 1),
+        "startup_s": _f(r.loop_started - started) if started is not None else None,
+        "setup_s": _f(r.setup_s),
+        "loop_s": _f(r.loop_s, 4),
+        # the loop's own: neither start-up nor the run's setup is in it
+        "real_time_factor": _f(r.sim_time_s / r.loop_s if r.loop_s > 0 else None, 1),
         "vehicles": len(sc.vehicles),
         "plant": sc.plant,
         "timing": {"plant_dt_s": sc.plant_dt_s, "control_period_s": sc.control_period_s,
@@ -265,9 +271,11 @@ def text(s: dict[str, Any]) -> str:
     """The summary as people read it."""
     out = []
     j = s["joins"]
+    start = f", start-up {s['startup_s']:.2f} s" if s.get("startup_s") is not None else ""
     out.append(f"{s['scenario']}: {s['vehicles']} vehicles on the {s.get('plant', 'bicycle')} plant, "
                f"{s['sim_time_s']:g} s simulated in "
-               f"{s['wall_time_s']:.2f} s ({s['real_time_factor']:g}x real time), seed {s['seed']}")
+               f"{s['loop_s']:.3f} s ({s['real_time_factor']:g}x real time){start}, "
+               f"seed {s['seed']}")
     out.append(f"  joins: {j['completed']}/{j['requested']} completed, {j['aborted']} aborted, "
                f"{j['unfinished']} unfinished")
     floor = s["safety_floor_m"]

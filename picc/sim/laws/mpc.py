@@ -2,7 +2,9 @@
 Liu et al. 2015 and Godbole 1994): the reference velocity varies with the
 tracking error, and so do the weights Q and R.
 
-Model (per vehicle, built with python-control and discretised with ``c2d``)::
+Model (per vehicle, discretised by zero-order hold: the matrix exponential of
+the augmented system, as python-control's ``c2d`` and scipy's
+``cont2discrete`` compute it)::
 
     z = [e, Δv, a]     e = gap − d_x,  Δv = v_L − v,  a = own actual acceleration
     ė = Δv    Δv̇ = a_L − a    ȧ = (u − a) / τ          (a_L held over the horizon)
@@ -22,14 +24,18 @@ the MPC rate (10 Hz by default); between solves the first move is held.
 from __future__ import annotations
 
 from functools import lru_cache
+from typing import TYPE_CHECKING
 
-import control
 import numpy as np
-import osqp
-from scipy import sparse
 
 from picc.sim import kernel
 from picc.sim.laws.base import Array, Index, LongInputs
+
+if TYPE_CHECKING:
+    import osqp
+
+# scipy and OSQP are imported only when a scenario binds an MPC law: together
+# they cost most of a second of start-up that a PID-only run does not need
 
 HORIZON = 20
 K_E = 0.25           # [1/s]
@@ -43,11 +49,15 @@ W_LEVELS = 4
 @lru_cache(maxsize=64)
 def model(tau_s: float, dt: float) -> tuple[Array, Array, Array]:
     """(A_d, B_d, E_d) of the gap-error model for actuator lag ``tau_s``, step ``dt``."""
+    from scipy.linalg import expm
+
     A = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, -1.0], [0.0, 0.0, -1.0 / tau_s]])
     B = np.array([[0.0, 0.0], [0.0, 1.0], [1.0 / tau_s, 0.0]])     # inputs u, a_L
-    sysd = control.c2d(control.ss(A, B, np.eye(3), np.zeros((3, 2))), dt, method="zoh")
-    Bd = np.asarray(sysd.B)
-    return np.asarray(sysd.A), Bd[:, [0]], Bd[:, [1]]
+    # zero-order hold: expm(dt [[A, B], [0, 0]]) = [[A_d, B_d], [0, I]]
+    em = np.vstack((np.hstack((A, B)), np.zeros((2, 5))))
+    ms = expm(dt * em)[:3, :]
+    Ad, Bd = ms[:, :3], ms[:, 3:]
+    return Ad, Bd[:, [0]], Bd[:, [1]]
 
 
 def prediction(Ad: Array, Bd: Array, Ed: Array, n: int) -> tuple[Array, Array, Array]:
@@ -120,6 +130,9 @@ class MPC:
         self.weights_key = b""
         self.failures = 0
         if m:
+            import osqp
+            from scipy import sparse
+
             Px0 = self.Ged + self.Gvd + self.Id + self.Jd
             P0 = sparse.block_diag([self._dense(Px0[j], rows, cols) for j in range(m)],
                                    format="csc")
