@@ -1,0 +1,462 @@
+"""Compiled kernels for the per-step work of the loop (numba).
+
+The plant's maths is :mod:`picc.sim.plant`'s; this module is the same
+classical RK4 step written as loops over vehicles, compiled once by numba
+(``cache=True``: the machine code is kept next to this file's bytecode, so a
+later process loads it instead of compiling).  numpy cannot make a step cheap
+for a few vehicles — each of its ~60 operations costs a microsecond of
+dispatch whatever the array's length — and the loop would otherwise pay that
+every 10 ms of simulated time.
+
+:func:`advance` integrates ``k`` plant steps of ``dt`` with the commands held
+(the loop holds them over a control period), applying the standstill clamp
+after every step exactly as :meth:`plant.Integrator.step` does, and checks the
+candidate pairs of cars for overlap after every step (the metrics' collision
+test, so that no contact between two control periods is missed).
+``tests/sim/test_plant.py`` checks the kernel against the numpy reference.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numpy.typing import NDArray
+
+from picc.sim._jit import kernel
+
+Array = NDArray[np.float64]
+
+
+@kernel()
+def _deriv(X: Array, tgt: Array, inv_wb: Array, inv_lag: Array, rate: Array,
+           out: Array) -> None:
+    n = X.shape[1]
+    for i in range(n):
+        v = X[2, i]
+        v = max(v, 0.0)                      # a stage may dip below 0 at standstill
+        psi = X[3, i]
+        out[0, i] = v * math.cos(psi)
+        out[1, i] = v * math.sin(psi)
+        out[2, i] = X[5, i]
+        out[3, i] = (v * inv_wb[i]) * math.tan(X[4, i])
+        r = (tgt[0, i] - X[4, i]) * inv_lag[0, i]
+        r = min(r, rate[i])
+        r = max(r, -rate[i])
+        out[4, i] = r
+        out[5, i] = (tgt[1, i] - X[5, i]) * inv_lag[1, i]
+
+
+@kernel()
+def _overlap(X: Array, i: int, j: int, front: Array, rear: Array, width: Array,
+             C: Array) -> bool:
+    """Separating-axis test of the rectangles of cars ``i`` and ``j`` (as
+    :func:`picc.sim.metrics.overlap`, on the corners of :func:`metrics.corners`)."""
+    for r, q in ((0, i), (1, j)):
+        c = math.cos(X[3, q])
+        s = math.sin(X[3, q])
+        lon = (front[q], front[q], -rear[q], -rear[q])
+        hw = width[q] * 0.5
+        lat = (hw, -hw, -hw, hw)
+        for m in range(4):
+            C[r, m, 0] = X[0, q] + lon[m] * c - lat[m] * s
+            C[r, m, 1] = X[1, q] + lon[m] * s + lat[m] * c
+    for r in range(2):
+        for e in (1, 3):
+            ax = C[r, e, 0] - C[r, 0, 0]
+            ay = C[r, e, 1] - C[r, 0, 1]
+            amin = np.inf
+            amax = -np.inf
+            bmin = np.inf
+            bmax = -np.inf
+            for m in range(4):
+                pa = C[0, m, 0] * ax + C[0, m, 1] * ay
+                pb = C[1, m, 0] * ax + C[1, m, 1] * ay
+                amin = min(amin, pa)
+                amax = max(amax, pa)
+                bmin = min(bmin, pb)
+                bmax = max(bmax, pb)
+            if amax < bmin or bmax < amin:
+                return False
+    return True
+
+
+@kernel("Tuple((f8[:, :], b1[:, :]))(f8[:, :], f8[:, :], f8[:], f8[:, :], f8[:], f8, i8, i8[:], i8[:], f8[:], f8[:], f8[:])")
+def advance(X: Array, tgt: Array, inv_wb: Array, inv_lag: Array, rate: Array, dt: float,
+            k: int, pi: NDArray[np.int64], pj: NDArray[np.int64], front: Array, rear: Array,
+            width: Array) -> tuple[Array, NDArray[np.bool_]]:
+    """``k`` RK4 steps of ``dt`` from ``X`` (6, N) with ``tgt`` = [δ_cmd, a_cmd] (2, N)
+    held; returns the new state and ``hits`` (k, P): did pair ``(pi[p], pj[p])``
+    overlap after step ``s``."""
+    n = X.shape[1]
+    Xc = X.copy()
+    k1 = np.empty_like(X)
+    k2 = np.empty_like(X)
+    k3 = np.empty_like(X)
+    k4 = np.empty_like(X)
+    St = np.empty_like(X)
+    C = np.empty((2, 4, 2))
+    hits = np.zeros((k, len(pi)), dtype=np.bool_)
+    h = 0.5 * dt
+    w = dt / 6.0
+    for step in range(k):
+        _deriv(Xc, tgt, inv_wb, inv_lag, rate, k1)
+        for r in range(6):
+            for i in range(n):
+                St[r, i] = Xc[r, i] + h * k1[r, i]
+        _deriv(St, tgt, inv_wb, inv_lag, rate, k2)
+        for r in range(6):
+            for i in range(n):
+                St[r, i] = Xc[r, i] + h * k2[r, i]
+        _deriv(St, tgt, inv_wb, inv_lag, rate, k3)
+        for r in range(6):
+            for i in range(n):
+                St[r, i] = Xc[r, i] + dt * k3[r, i]
+        _deriv(St, tgt, inv_wb, inv_lag, rate, k4)
+        for r in range(6):
+            for i in range(n):
+                Xc[r, i] = Xc[r, i] + ((((k2[r, i] + k3[r, i]) * 2.0) + k1[r, i]) + k4[r, i]) * w
+        # no reversing: at standstill the speed is 0 and braking holds no acceleration
+        for i in range(n):
+            if not Xc[2, i] > 0.0:
+                Xc[2, i] = max(Xc[2, i], 0.0)
+                Xc[5, i] = max(Xc[5, i], 0.0)
+        for p in range(len(pi)):
+            hits[step, p] = _overlap(Xc, pi[p], pj[p], front, rear, width, C)
+    return Xc, hits
+
+
+# ---------------------------------------------------------------- sensors
+@kernel("Tuple((i8[:], f8[:]))(f8[:], f8[:], f8[:], f8[:], f8[:], f8, i8)")
+def scan(s: Array, d: Array, front: Array, rear: Array, width: Array, laser_range: float,
+         candidates: int) -> tuple[NDArray[np.int64], Array]:
+    """The forward range sensor of every vehicle (:meth:`Sensing.scan`): the first
+    of the next ``candidates`` vehicles in road order that overlaps laterally
+    and is within range; (hit index or −1, gap [m] or NaN)."""
+    n = len(s)
+    order = np.argsort(s, kind="mergesort")
+    hit = np.full(n, -1, dtype=np.int64)
+    gap = np.full(n, np.nan)
+    for q in range(n):
+        i = order[q]
+        for k in range(1, candidates + 1):
+            if q + k >= n:
+                break
+            j = order[q + k]
+            g = (s[j] - rear[j]) - (s[i] + front[i])
+            if abs(d[j] - d[i]) < 0.5 * (width[i] + width[j]) and g <= laser_range:
+                hit[i] = j
+                gap[i] = g
+                break
+    return hit, gap
+
+
+@kernel("UniTuple(f8[:], 4)(i8[:], i8[:], f8, f8[:], f8[:], f8[:], f8[:], f8[:], f8[:], f8[:], f8[:], f8, i8[:], f8[:], f8[:], f8[:])")
+def targets(i_all: NDArray[np.int64], tgt: NDArray[np.int64], t: float, s: Array, front: Array,
+            rear: Array, b_s: Array, b_v: Array, b_u: Array, b_d: Array, b_t: Array,
+            radio: float, laser_hit: NDArray[np.int64], laser_gap: Array, v: Array, d: Array,
+            ) -> tuple[Array, Array, Array, Array]:
+    """Vectorised :meth:`Sensing.target_state` (see :func:`picc.sim.sensors.targets`).
+
+    A vehicle the laser sees but has not heard yet (its first beacons lost) is
+    measured by the sensor itself: speed ``v`` and lateral position ``d``, as
+    the reference does -- never the empty (NaN) beacon slot, which would turn
+    into a NaN command and a NaN plant state."""
+    m = len(tgt)
+    gap = np.full(m, np.nan)
+    vt = np.full(m, np.nan)
+    at = np.full(m, np.nan)
+    dt_ = np.full(m, np.nan)
+    for q in range(m):
+        j = tgt[q]
+        if j < 0:
+            continue
+        i = i_all[q]
+        laser = laser_hit[i] == j
+        heard = j != i and np.isfinite(b_t[j]) and abs(b_s[j] - s[i]) <= radio
+        if laser:
+            gap[q] = laser_gap[i]
+        elif heard:
+            s_j = b_s[j] + b_v[j] * (t - b_t[j])
+            gap[q] = (s_j - rear[j]) - (s[i] + front[i])
+        if laser or heard:
+            vt[q] = b_v[j] if np.isfinite(b_v[j]) else v[j]
+            at[q] = b_u[j]
+            dt_[q] = b_d[j] if np.isfinite(b_d[j]) else d[j]
+    return gap, vt, at, dt_
+
+
+# ------------------------------------------------------------------- laws
+@kernel("f8[:](i8[:], f8[:], f8[:], f8[:], f8[:], f8[:], f8[:], f8, f8, f8, f8, f8, f8, f8, f8, f8)")
+def pid(idx: NDArray[np.int64], gap: Array, d_x: Array, vt: Array, v: Array, at: Array,
+        integral: Array, dt: float, kp: float, ki: float, kd: float, i_band: float,
+        i_max: float, lo_c: float, hi_c: float, ttc_e: float) -> Array:
+    """:class:`picc.sim.laws.pid.PID`'s law; updates ``integral`` in place."""
+    m = len(idx)
+    u = np.zeros(m)
+    for q in range(m):
+        i = idx[q]
+        e = gap[i] - d_x[i]
+        valid = np.isfinite(e)
+        de = vt[i] - v[i]
+        if not valid:
+            e = 0.0
+            de = 0.0
+        if abs(e) < i_band:
+            integral[q] = min(max(integral[q] + e * dt, -i_max), i_max)
+        if not valid:
+            continue
+        ff = at[i] if np.isfinite(at[i]) else 0.0
+        fb = kp * e + ki * integral[q] + kd * de
+        ttc = gap[i] / max(-de, 1e-6) if de < 0 else np.inf
+        lo = -np.inf if (ttc < ttc_e or gap[i] < 0.5 * d_x[i]) else lo_c
+        u[q] = ff + min(max(fb, lo), hi_c)
+    return u
+
+
+@kernel("f8[:](i8[:], f8, f8[:], f8[:], f8[:], i8[:], f8[:, :], f8, f8, f8, f8)")
+def cruise(idx: NDArray[np.int64], t: float, v: Array, ahead_gap: Array, ahead_v: Array,
+           kind: NDArray[np.int64], prof: Array, kp: float, clamp: float, acc_t: float,
+           acc_lambda: float) -> Array:
+    """:class:`picc.sim.laws.cruise.Cruise`'s law; ``prof`` rows per vehicle:
+    speed, t0, decel, to, amp, freq (``kind`` 0 constant, 1 brake, 2 sine)."""
+    m = len(idx)
+    u = np.empty(m)
+    for q in range(m):
+        i = idx[q]
+        vr = prof[q, 0]
+        ar = 0.0
+        t0 = prof[q, 1]
+        if kind[q] == 1 and t >= t0:
+            vb = prof[q, 0] - prof[q, 2] * (t - t0)
+            if vb > prof[q, 3]:
+                vr, ar = vb, -prof[q, 2]
+            else:
+                vr, ar = prof[q, 3], 0.0
+        elif kind[q] == 2 and t >= t0:
+            w = 2 * np.pi * prof[q, 5]
+            ph = w * (t - t0)
+            vr = prof[q, 0] + prof[q, 4] * math.sin(ph)
+            ar = prof[q, 4] * w * math.cos(ph)
+        if ar != 0.0:
+            uq = ar
+        else:
+            uq = min(max(kp * (vr - v[i]), -clamp), clamp)
+        g = ahead_gap[i]
+        if np.isfinite(g):
+            acc = -((v[i] - ahead_v[i]) + acc_lambda * (-g + acc_t * v[i] + 2.0)) / acc_t
+            uq = min(uq, acc)
+        u[q] = uq
+    return u
+
+
+@kernel("f8[:](i8[:], f8[:], f8[:], f8[:], f8[:], f8[:], f8[:], f8, f8, f8, f8)")
+def lane(idx: NDArray[np.int64], v: Array, d: Array, d_ref: Array, heading_err: Array,
+         curv: Array, wheelbase: Array, kd: float, kpsi: float, v_lat_max: float,
+         v_min: float) -> Array:
+    """:class:`picc.sim.laws.lateral.LaneFollow`'s law."""
+    m = len(idx)
+    out = np.empty(m)
+    for q in range(m):
+        i = idx[q]
+        vv = max(v[i], v_min)
+        d_dot = min(max(-kd * (d[i] - d_ref[i]), -v_lat_max), v_lat_max)
+        psi_des = math.asin(min(max(d_dot / vv, -0.5), 0.5))
+        r = vv * curv[i] + kpsi * (psi_des - heading_err[i])
+        out[q] = math.atan(wheelbase[i] * r / vv)
+    return out
+
+
+# ---------------------------------------------------------------- metrics
+@kernel("UniTuple(i8[:], 2)(f8[:], f8[:], f8[:], f8[:], f8[:], f8[:], f8[:], f8)")
+def near_pairs(s: Array, d: Array, v: Array, front: Array, rear: Array, width: Array,
+               a_max: Array, T: float) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+    """:meth:`picc.sim.metrics.Metrics.near_pairs`: for each car, every car ahead of
+    it in road order until none further can be near (the reference points are
+    sorted, so the scan stops once s_j − s_i exceeds the largest reach)."""
+    n = len(s)
+    order = np.argsort(s, kind="mergesort")
+    cap = 4 * n + 16
+    pi = np.empty(cap, dtype=np.int64)
+    pj = np.empty(cap, dtype=np.int64)
+    m = 0
+    if n < 2:
+        return pi[:0], pj[:0]
+    rear_max = rear.max()
+    a_top = a_max.max()
+    v_spread = v.max() - v.min()
+    for q in range(n - 1):
+        i = order[q]
+        reach = front[i] + rear_max + 1.0 + v_spread * T + 0.5 * (a_max[i] + a_top) * T * T
+        for r in range(q + 1, n):
+            j = order[r]
+            if s[j] - s[i] > reach:
+                break
+            a2 = a_max[i] + a_max[j]
+            lon = abs(v[j] - v[i]) * T + 0.5 * a2 * T * T
+            lat = (abs(v[i]) + abs(v[j]) + a2 * T) * T
+            if (s[j] - rear[j]) - (s[i] + front[i]) < 1.0 + lon and \
+                    abs(d[j] - d[i]) < 0.5 * (width[i] + width[j]) + 0.5 + lat:
+                if m == cap:
+                    cap *= 2
+                    pi2 = np.empty(cap, dtype=np.int64)
+                    pj2 = np.empty(cap, dtype=np.int64)
+                    pi2[:m] = pi[:m]
+                    pj2[:m] = pj[:m]
+                    pi, pj = pi2, pj2
+                pi[m] = i
+                pj[m] = j
+                m += 1
+    return pi[:m], pj[:m]
+
+
+@kernel("Tuple((f8, i8, f8, f8, b1))(f8, f8[:], f8[:], f8[:], i8[:], b1[:], f8[:], f8, b1, f8[:], f8[:], f8[:], f8[:], f8[:], f8[:], f8[:], f8[:], f8[:], f8[:])")
+def record(dt: float, v: Array, a: Array, laser_gap: Array, laser_hit: NDArray[np.int64],
+           saturated: NDArray[np.bool_], follow_err: Array, floor: float, first: bool,
+           veh_min_gap: Array, peak_accel: Array, peak_brake: Array, peak_jerk: Array,
+           sat_time: Array, err_max: Array, err_sq: Array, err_n: Array, a_prev: Array,
+           v_prev: Array) -> tuple[float, int, float, float, bool]:
+    """The per-period part of :meth:`picc.sim.metrics.Metrics.record`, in place;
+    returns (least gap now, its vehicle or −1, least headway, least TTC, any gap
+    under the floor)."""
+    n = len(v)
+    g_min = np.inf
+    g_at = -1
+    hw = np.inf
+    ttc = np.inf
+    below = False
+    for i in range(n):
+        j = laser_hit[i]
+        if j >= 0:
+            g = laser_gap[i]
+            if g < g_min:
+                g_min = g
+                g_at = i
+            veh_min_gap[i] = min(veh_min_gap[i], g)
+            if v[i] > 0.5:
+                hw = min(hw, g / v[i])
+            closing = v[i] - v[j]
+            if closing > 1e-3:
+                ttc = min(ttc, max(g, 0.0) / closing)
+            if g < floor:
+                below = True
+        peak_accel[i] = max(peak_accel[i], a[i])
+        peak_brake[i] = max(peak_brake[i], -a[i])
+        if not first and v[i] > 0.5 and v_prev[i] > 0.5:
+            peak_jerk[i] = max(peak_jerk[i], abs(a[i] - a_prev[i]) / dt)
+        a_prev[i] = a[i]
+        v_prev[i] = v[i]
+        if saturated[i]:
+            sat_time[i] += dt
+        e = follow_err[i]
+        if np.isfinite(e):
+            e = abs(e)
+            err_max[i] = max(err_max[i], e)
+            err_sq[i] += e * e
+            err_n[i] += 1
+    return g_min, g_at, hw, ttc, below
+
+
+# ------------------------------------------------------------ loop glue
+@kernel("UniTuple(f8[:], 6)(i8[:], i8[:], i8[:], i8[:], f8, f8[:], f8[:], f8[:], f8[:], f8[:], f8[:], f8[:], f8[:], f8[:], f8[:], f8[:], f8[:], f8, i8[:], f8[:], f8, i8)")
+def law_inputs(lon_law: NDArray[np.int64], lon_tgt: NDArray[np.int64],
+               lat_law: NDArray[np.int64], lat_tgt: NDArray[np.int64], t: float, s: Array,
+               d: Array, psi: Array, road_heading: Array, v: Array, front: Array, rear: Array,
+               b_s: Array, b_v: Array, b_u: Array, b_d: Array, b_t: Array, radio: float,
+               laser_hit: NDArray[np.int64], laser_gap: Array, lane_w: float, lanes: int,
+               ) -> tuple[Array, Array, Array, Array, Array, Array]:
+    """What the laws read, for every vehicle: the gap keeper's target (gap, speed,
+    acceleration: :func:`targets` towards the f_x target), the speed of the
+    vehicle the laser sees, and for the lateral law the lane centre to keep or
+    reach (f_y: the target's lane, else the own) and the heading error to the
+    road, wrapped to [−π, π).  Returns (gap, v_t, a_t, ahead_v, d_ref, head_err)."""
+    n = len(s)
+    idx = np.arange(n)
+    lon = np.where(lon_law == 2, lon_tgt, -1)
+    lat = np.where(lat_law == 2, lat_tgt, -1)
+    gap, vt, at, _ = targets(idx, lon, t, s, front, rear, b_s, b_v, b_u, b_d, b_t, radio,
+                             laser_hit, laser_gap, v, d)
+    _, _, _, d_t = targets(idx, lat, t, s, front, rear, b_s, b_v, b_u, b_d, b_t, radio,
+                           laser_hit, laser_gap, v, d)
+    ahead_v = np.full(n, np.nan)
+    d_ref = np.empty(n)
+    head_err = np.empty(n)
+    for i in range(n):
+        if laser_hit[i] >= 0:
+            ahead_v[i] = v[laser_hit[i]]
+        dd = d_t[i] if np.isfinite(d_t[i]) else d[i]
+        lane = min(max(np.rint(dd / lane_w), 0.0), lanes - 1.0)
+        d_ref[i] = lane * lane_w
+        head_err[i] = ((psi[i] - road_heading[i] + np.pi) % (2 * np.pi)) - np.pi
+    return gap, vt, at, ahead_v, d_ref, head_err
+
+
+@kernel("Tuple((f8[:, :], b1[:]))(f8[:], f8[:], f8[:], f8[:], f8[:])")
+def command(a_cmd: Array, steer: Array, accel_max: Array, brake_max: Array,
+            steer_max: Array) -> tuple[Array, NDArray[np.bool_]]:
+    """:func:`picc.sim.plant.saturate` stacked as the plant's held target
+    [δ_cmd, a_cmd] (2, N), and which vehicles hit a longitudinal limit."""
+    n = len(a_cmd)
+    tgt = np.empty((2, n))
+    sat = np.zeros(n, dtype=np.bool_)
+    for i in range(n):
+        a = min(max(a_cmd[i], -brake_max[i]), accel_max[i])
+        sat[i] = a != a_cmd[i]
+        tgt[1, i] = a
+        tgt[0, i] = min(max(steer[i], -steer_max[i]), steer_max[i])
+    return tgt, sat
+
+
+# -------------------------------------------------------------------- MPC
+@kernel("Tuple((f8[:], f8[:], f8[:], f8[:], f8[:], f8[:], b1[:]))(i8[:], f8[:], f8[:], f8[:], f8[:], f8[:], f8[:], f8[:], f8[:, :, :], f8[:, :, :], f8[:, :, :], f8[:, :], f8[:, :], f8[:], f8[:], i8[:], f8, f8, f8, i8, f8)")
+def mpc_terms(idx: NDArray[np.int64], gap: Array, d_x: Array, vt: Array, v: Array, at: Array,
+              a: Array, u_prev: Array, Phi: Array, GeT: Array, GvT: Array, PsiE: Array,
+              PsiV: Array, l0: Array, u0: Array, first_jerk: NDArray[np.int64], k_e: float,
+              dv_max: float, e_scale: float, w_levels: int, r_jerk: float,
+              ) -> tuple[Array, Array, Array, Array, Array, Array, NDArray[np.bool_]]:
+    """The QP's varying terms for :class:`picc.sim.laws.mpc.MPC` (same maths as
+    its docstring): (q (m·n), q_e, q_v, r, l, u, valid)."""
+    m = len(idx)
+    n = PsiE.shape[1]
+    q = np.empty(m * n)
+    qe = np.empty(m)
+    qv = np.empty(m)
+    r = np.empty(m)
+    valid = np.empty(m, dtype=np.bool_)
+    ce = np.empty(n)
+    cv = np.empty(n)
+    for j in range(m):
+        i = idx[j]
+        e0 = gap[i] - d_x[i]
+        ok = np.isfinite(e0)
+        valid[j] = ok
+        if not ok:
+            e0 = 0.0
+        dv0 = vt[i] - v[i] if ok else 0.0
+        aL = at[i] if ok and np.isfinite(at[i]) else 0.0
+        w = np.rint(min(abs(e0) / e_scale, 1.0) * w_levels) / w_levels
+        qe[j] = 1.0 - 0.7 * w if ok else 0.0
+        qv[j] = 1.0 + 4.0 * w if ok else 0.0
+        r[j] = 0.5 + (1.0 - w)
+        dv_ref = -min(max(k_e * e0, -dv_max), dv_max)
+        z = (e0, dv0, a[i])
+        for k in range(n):
+            c_e = Phi[j, 3 * k, 0] * z[0] + Phi[j, 3 * k, 1] * z[1] + Phi[j, 3 * k, 2] * z[2]
+            c_v = (Phi[j, 3 * k + 1, 0] * z[0] + Phi[j, 3 * k + 1, 1] * z[1]
+                   + Phi[j, 3 * k + 1, 2] * z[2])
+            ce[k] = c_e + PsiE[j, k] * aL
+            cv[k] = c_v + PsiV[j, k] * aL - dv_ref
+        for k in range(n):
+            se = 0.0
+            sv = 0.0
+            for h in range(n):
+                se += GeT[j, k, h] * ce[h]
+                sv += GvT[j, k, h] * cv[h]
+            q[j * n + k] = qe[j] * se + qv[j] * sv - r[j] * aL
+        q[j * n] -= r_jerk * u_prev[j]
+    lo = l0.copy()
+    hi = u0.copy()
+    for j in range(m):
+        lo[first_jerk[j]] += u_prev[j]
+        hi[first_jerk[j]] += u_prev[j]
+    return q, qe, qv, r, lo, hi, valid
