@@ -36,7 +36,7 @@ from collections import Counter, deque
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from types import ModuleType
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import can
 
@@ -151,6 +151,10 @@ class CanEndpoint:
         self._inbox: list[Message] = []
         self._halves: dict[int, tuple[int, tuple[float, ...]]] = {}
         self._beacons: dict[int, Beacon] = {}
+        # a picc.can.simbus node: frames without python-can messages, decoded
+        # once per bus (python-can filters set on the node: the ordinary path)
+        self._take = getattr(bus, "take_frames", None)
+        self._send_frame = getattr(bus, "send_frame", None)
 
     # ---------------------------------------------------------------- send
     def send(self, message: Message, now: float) -> None:
@@ -208,6 +212,14 @@ class CanEndpoint:
 
     def _transmit(self, can_id: int, data: bytes, now: float) -> None:
         fd = len(data) > 8
+        if self._send_frame is not None and self.log is None:
+            try:
+                self._send_frame(can_id, data, now, fd, fd)
+            except (can.CanError, ValueError, OSError):
+                self.stats.send_errors += 1
+                return
+            self.stats.frames_sent += 1
+            return
         msg = can.Message(timestamp=now, arbitration_id=can_id, is_extended_id=True,
                           data=data, is_fd=fd, bitrate_switch=fd)
         try:
@@ -265,6 +277,9 @@ class CanEndpoint:
     def poll(self, now: float) -> Sequence[Message]:
         """Take in every frame the bus has, acknowledge, retransmit what is due,
         and return the π messages delivered since the last poll, in order."""
+        if self._take is not None and not self.bus.filters:
+            for t, frame in self._take():
+                self._receive_frame(frame, t, now)
         recv = self.bus.recv
         while True:
             try:
@@ -304,12 +319,41 @@ class CanEndpoint:
             dropped["error_frame" if msg.is_error_frame else "remote_frame"
                     if msg.is_remote_frame else "standard_id"] += 1
             return
-        can_id = msg.arbitration_id
         try:
-            kind, sa, da, seq, payload = self.codec.decode_frame(can_id, bytes(msg.data))
+            decoded = self.codec.decode_frame(msg.arbitration_id, bytes(msg.data))
         except self.codec.DecodeError as e:
             dropped[e.reason] += 1
             return
+        self._take_in(decoded, now)
+
+    def _receive_frame(self, frame: Any, t: float, now: float) -> None:
+        """:meth:`_receive` of a simulated bus's shared frame (arrived at ``t``),
+        with the decoding of the first receiver that used this codec."""
+        self.stats.frames_received += 1
+        if self.log is not None:
+            node = self.bus
+            self.log(frame.message(t, node.simbus.name,  # type: ignore[operator, attr-defined]
+                                   frame.sender is not node))
+        if not frame.ext:
+            self.stats.dropped["unknown_id"] += 1
+            return
+        codec = self.codec
+        memo = frame.decoded
+        if memo is None or memo[0] is not codec:
+            try:
+                memo = (codec, codec.decode_frame(frame.can_id, frame.data), None)
+            except codec.DecodeError as e:
+                memo = (codec, None, e.reason)
+            frame.decoded = memo
+        if memo[2] is not None:
+            self.stats.dropped[memo[2]] += 1
+            return
+        self._take_in(memo[1], now)
+
+    def _take_in(self, decoded: tuple[str, int, int, int, Any], now: float) -> None:
+        """A decoded frame ``(kind, source, destination, counter, payload)``."""
+        kind, sa, da, seq, payload = decoded
+        dropped = self.stats.dropped
         if sa == self.address:
             dropped["own_address"] += 1      # someone claims to be me
             return

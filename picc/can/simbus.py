@@ -1,11 +1,15 @@
 """A simulated-time CAN bus: the V2V medium between vehicles and each
 vehicle's own bus, for the simulator and for python-can users.
 
-Design around python-can's facts (``docs/sources.md``, "python-can"): time is the
-bus's own (``advance(until)`` moves it; nothing runs on wall-clock time),
-every delivered frame is a fresh copy stamped with the simulated time it
-arrives (``msg.timestamp``), and a node's :meth:`SimNode.recv` drains and
-filters itself, so software filters never break ``recv(timeout=0)``.
+Design around python-can's facts (``docs/sources.md``, "python-can"): time
+is the bus's own (``advance(until)`` moves it; nothing runs on wall-clock
+time), every frame :meth:`SimNode.recv` returns is a fresh ``can.Message``
+stamped with the simulated time it arrived (``msg.timestamp``), and a node's
+:meth:`SimNode.recv` drains and filters itself, so software filters never
+break ``recv(timeout=0)``.  Inside the bus a frame is one shared, unchanging
+record for all its receivers: a :class:`~picc.can.endpoint.CanEndpoint` on a
+node takes those records directly and decodes each frame once per bus, so a
+simulated run makes no python-can message per receiver.
 
 Model:
 
@@ -33,7 +37,6 @@ its time).
 
 from __future__ import annotations
 
-import copy
 import heapq
 import math
 import random
@@ -98,8 +101,47 @@ class BusStats:
     frames_by_id: dict[int, int] = field(default_factory=dict)
 
 
+class _Frame:
+    """A frame as the medium carries it, shared by all its receivers and never
+    changed (a corrupted copy is a frame of its own).  ``decoded`` keeps the
+    first receiver's decoding, ``(codec, result, reason)``, for the others
+    that decode it with the same codec: a frame is decoded once per bus."""
+
+    __slots__ = ("brs", "can_id", "data", "decoded", "dlc", "error", "ext", "fd", "remote",
+                 "sender")
+
+    def __init__(self, sender: SimNode, can_id: int, data: bytes, ext: bool, fd: bool,
+                 brs: bool, remote: bool = False, error: bool = False,
+                 dlc: int | None = None) -> None:
+        self.sender = sender
+        self.can_id = can_id
+        self.data = data
+        self.ext = ext
+        self.fd = fd
+        self.brs = brs
+        self.remote = remote          # remote and error frames carry no data to decode
+        self.error = error
+        self.dlc = len(data) if dlc is None else dlc
+        self.decoded: tuple[Any, Any, str | None] | None = None
+
+    def message(self, timestamp: float, channel: str, is_rx: bool) -> can.Message:
+        """A fresh python-can message of this frame (for python-can callers)."""
+        msg = can.Message(timestamp=timestamp, arbitration_id=self.can_id,
+                          is_extended_id=self.ext, data=bytearray(self.data), is_fd=self.fd,
+                          bitrate_switch=self.brs, is_rx=is_rx, channel=channel,
+                          is_remote_frame=self.remote, is_error_frame=self.error,
+                          check=False)
+        msg.dlc = self.dlc
+        return msg
+
+
 class SimNode(can.BusABC):
-    """One node on a :class:`SimBus`; a python-can bus."""
+    """One node on a :class:`SimBus`; a python-can bus.
+
+    python-can callers see fresh ``can.Message`` objects (:meth:`recv`); a
+    :class:`~picc.can.endpoint.CanEndpoint` on the node takes the shared
+    frames themselves (:meth:`take_frames`, :meth:`send_frame`), so that the
+    simulated medium makes no message object per receiver."""
 
     def __init__(self, channel: Any = "v2v", can_filters: Any = None, *,
                  simbus: SimBus | None = None, address: int | None = None,
@@ -109,7 +151,7 @@ class SimNode(can.BusABC):
         self.address = address
         self.receive_own_messages = receive_own_messages
         self.channel_info = f"picc simulated bus {channel!r}"
-        self._rx: list[can.Message] = []
+        self._rx: list[tuple[float, _Frame]] = []
         self._rx_head = 0
         self.simbus._attach(self)
 
@@ -121,27 +163,52 @@ class SimNode(can.BusABC):
         with :class:`can.CanOperationError`, and pads a CAN FD payload between
         the DLC steps (13 bytes) with zeros to the next (16), as SocketCAN does.
         Remote and error frames are carried (receivers see their flags)."""
-        n = len(msg.data) if msg.data is not None else 0
-        if msg.is_fd and n > 64 or not msg.is_fd and n > 8:
+        data = bytes(msg.data) if msg.data is not None else b""
+        if msg.is_remote_frame or msg.is_error_frame:
+            self._check(msg.arbitration_id, len(data), msg.is_fd, msg.is_extended_id,
+                        msg.is_error_frame)
+            self.simbus._enqueue(self, msg.timestamp or 0.0, _Frame(
+                self, msg.arbitration_id, data, msg.is_extended_id, False, False,
+                msg.is_remote_frame, msg.is_error_frame, msg.dlc))
+            return
+        self.send_frame(msg.arbitration_id, data, msg.timestamp or 0.0, msg.is_fd,
+                        msg.bitrate_switch, msg.is_extended_id)
+
+    def send_frame(self, can_id: int, data: bytes, timestamp: float, fd: bool = False,
+                   brs: bool = False, extended: bool = True) -> None:
+        """:meth:`send` of a data frame without a ``can.Message``: queue ``data``
+        (bytes) at ``max(bus.now, timestamp)``."""
+        n = len(data)
+        self._check(can_id, n, fd, extended, False)
+        if fd and n not in FD_LENGTHS:
+            data = data + bytes(fd_length(n) - n)
+        self.simbus._enqueue(self, timestamp, _Frame(self, can_id, data, extended, fd, brs))
+
+    @staticmethod
+    def _check(can_id: int, n: int, fd: bool, extended: bool, error: bool) -> None:
+        if fd and n > 64 or not fd and n > 8:
             raise can.CanOperationError(f"{n} data bytes do not fit the frame")
-        limit = 0x1FFFFFFF if msg.is_extended_id else 0x7FF
-        if not 0 <= msg.arbitration_id <= limit and not msg.is_error_frame:
-            raise can.CanOperationError(f"ID {msg.arbitration_id:#x} does not fit "
-                                        f"{'29' if msg.is_extended_id else '11'} bits")
-        if msg.is_fd and n not in FD_LENGTHS:
-            msg = copy.copy(msg)
-            msg.data = bytearray(bytes(msg.data) + bytes(fd_length(n) - n))
-            msg.dlc = len(msg.data)
-        self.simbus._enqueue(self, msg)
+        limit = 0x1FFFFFFF if extended else 0x7FF
+        if not 0 <= can_id <= limit and not error:
+            raise can.CanOperationError(f"ID {can_id:#x} does not fit "
+                                        f"{'29' if extended else '11'} bits")
+
+    def take_frames(self) -> list[tuple[float, _Frame]]:
+        """Every frame delivered and not yet received, with its arrival time, in
+        order (unfiltered: for a caller that filters itself)."""
+        rx, head = self._rx, self._rx_head
+        self._rx = []
+        self._rx_head = 0
+        return rx[head:] if head else rx
 
     def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
         if self._rx_head < len(self._rx):
-            msg = self._rx[self._rx_head]
+            t, fr = self._rx[self._rx_head]
             self._rx_head += 1
             if self._rx_head > 1024:
                 del self._rx[: self._rx_head]
                 self._rx_head = 0
-            return msg, False
+            return fr.message(t, self.simbus.name, fr.sender is not self), False
         return None, False
 
     def recv(self, timeout: float | None = None) -> can.Message | None:
@@ -184,15 +251,24 @@ class SimBus:
         self.now = 0.0
         self._rng = random.Random(seed)
         self._nodes: list[SimNode] = []
-        self._queue: list[tuple[float, int, tuple[int, int, int], SimNode, can.Message]] = []
-        self._deliveries: list[tuple[float, int, SimNode, can.Message]] = []
+        self._queue: list[tuple[float, int, tuple[int, int, int], SimNode, _Frame]] = []
+        # queued frames whose time has come, by (arbitration key, queueing order)
+        self._ready: list[tuple[tuple[int, int, int], int, Any]] = []
+        # frame lengths by (identifier, data, extended, FD, BRS): frames repeat
+        self._bits: dict[tuple[int, bytes, bool, bool, bool], Any] = {}
+        # (arrival, order, receivers, frame): one entry per frame, or per
+        # receiver and copy when faults apply
+        self._deliveries: list[tuple[float, int, list[SimNode], _Frame]] = []
         self._order = 0
         self._free_at = 0.0
         self._stats = BusStats()
         self._latencies: list[float] = []
         self._window_busy: dict[int, float] = {}
         self._listeners: list[Callable[[can.Message], object]] = []
-        self._positions: dict[int, float | tuple[float, float]] = {}   # read once per advance
+        # positions for the radio range, read once per advance: per node, in
+        # the order of _nodes (None: not read yet in this advance)
+        self._where: list[Any] | None = None
+        self._where_of: dict[int, Any] = {}
 
     # ------------------------------------------------------------ nodes
     def channel(self, address: int | None = None, **kwargs: Any) -> SimNode:
@@ -225,75 +301,151 @@ class SimBus:
 
     def _attach(self, node: SimNode) -> None:
         self._nodes.append(node)
+        self._where = None
 
     def _detach(self, node: SimNode) -> None:
         if node in self._nodes:
             self._nodes.remove(node)
+            self._where = None
 
-    def _enqueue(self, node: SimNode, msg: can.Message) -> None:
-        t = max(self.now, msg.timestamp or 0.0)
+    def _enqueue(self, node: SimNode, timestamp: float, frame: _Frame) -> None:
+        t = max(self.now, timestamp)
         self._order += 1
-        key = arbitration_key(msg.arbitration_id, msg.is_extended_id)
-        heapq.heappush(self._queue, (t, self._order, key, node, copy.copy(msg)))
+        key = arbitration_key(frame.can_id, frame.ext)
+        heapq.heappush(self._queue, (t, self._order, key, node, frame))
 
     # ------------------------------------------------------------ time
     def advance(self, until: float) -> None:
         """Run the bus to simulated time ``until``: transmit what starts by then
         and deliver, in time order, what has arrived by then.  Positions for the
         radio range are read once per call."""
-        self._positions.clear()
+        self._where = None
+        self._where_of.clear()
         q = self._queue
-        while q:
-            start = max(self._free_at, q[0][0])
+        ready = self._ready
+        push, pop = heapq.heappush, heapq.heappop
+        while q or ready:
+            # frames ready before the bus frees up wait in ``ready`` (their
+            # ready time is then at most ``_free_at``)
+            start = self._free_at if ready else max(self._free_at, q[0][0])
             if start > until:
                 break
-            # arbitration among the frames ready at ``start``
-            ready = []
+            # arbitration among the frames ready at ``start``: the lowest
+            # identifier, equal identifiers in queueing order
             while q and q[0][0] <= start:
-                ready.append(heapq.heappop(q))
-            ready.sort(key=lambda e: (e[2], e[1]))
-            winner, rest = ready[0], ready[1:]
-            for e in rest:
-                heapq.heappush(q, e)
-            self._transmit(start, winner)
+                e = pop(q)
+                push(ready, (e[2], e[1], e))
+            self._transmit(start, pop(ready)[2])
         d = self._deliveries
+        pop = heapq.heappop
         while d and d[0][0] <= until:
-            t, _, node, msg = heapq.heappop(d)
-            msg.timestamp = t
-            node._rx.append(msg)
+            t, _, receivers, frame = pop(d)
+            entry = (t, frame)
+            for node in receivers:
+                node._rx.append(entry)
         self.now = max(self.now, until)
 
-    def _transmit(self, start: float,
-                  entry: tuple[float, int, tuple[int, int, int], SimNode, can.Message]) -> None:
-        ready_t, _, _, sender, msg = entry
-        can_id = msg.arbitration_id
-        data = bytes(msg.data or b"")
+    def _receivers(self, sender: SimNode) -> list[SimNode]:
+        """The nodes a frame of ``sender`` reaches (radio range from positions
+        read once per advance); counts the others as out of range."""
+        nodes = self._nodes
+        own = sender.receive_own_messages
+        if self.radio_range_m is None or self.position is None or sender.address is None:
+            return [n for n in nodes if n is not sender or own]
+        where = self._where
+        if where is None:
+            where = self._where = [self._pos(n.address) for n in nodes]
+        src = self._pos(sender.address)
+        if src is None:
+            return [n for n in nodes if n is not sender or own]
+        rng = self.radio_range_m
+        out = []
+        far = 0
+        planar = isinstance(src, tuple)
+        for node, p in zip(nodes, where):
+            if node is sender:
+                if own:
+                    out.append(node)
+            elif p is None:
+                out.append(node)
+            elif planar and isinstance(p, tuple):
+                if math.hypot(src[0] - p[0], src[1] - p[1]) <= rng:  # type: ignore[index]
+                    out.append(node)
+                else:
+                    far += 1
+            elif abs(float(src) - float(p)) <= rng:  # type: ignore[arg-type]
+                out.append(node)
+            else:
+                far += 1
+        self._stats.out_of_range += far
+        return out
+
+    def _special(self, start: float, end: float, dur: float, bits: FrameBits, sender: SimNode,
+                 frame: _Frame) -> None:
+        """A remote or error frame: it takes the bus and reaches every node
+        (no faults drawn: it carries no data to lose or corrupt)."""
         s = self._stats
-        special = msg.is_remote_frame or msg.is_error_frame
+        s.frames += 1
+        s.bits += bits.total
+        s.busy_s += dur
+        if frame.error:
+            s.error_frames += 1
+        else:
+            s.remote_frames += 1
+        self._window_busy[math.floor(start / self.window_s + 1e-12)] = \
+            self._window_busy.get(math.floor(start / self.window_s + 1e-12), 0.0) + dur
+        if self._listeners:
+            logged = frame.message(start, self.name, False)
+            for listener in self._listeners:
+                listener(logged)
+        receivers = [n for n in self._nodes if n is not sender or n.receive_own_messages]
+        self._order += 1
+        heapq.heappush(self._deliveries, (end, self._order, receivers, frame))
+        s.deliveries += len(receivers)
+
+    def _pos(self, address: int | None) -> float | tuple[float, float] | None:
+        if address is None or self.position is None:
+            return None
+        cache = self._where_of
+        pos = cache.get(address)
+        if pos is None:
+            pos = cache[address] = self.position(address)
+        return pos
+
+    def _transmit(self, start: float,
+                  entry: tuple[float, int, tuple[int, int, int], SimNode, _Frame]) -> None:
+        ready_t, _, _, sender, frame = entry
+        can_id = frame.can_id
+        data = frame.data
+        s = self._stats
+        special = frame.remote or frame.error
         try:
             if special:
-                bits = any_frame_bits(can_id & 0x1FFFFFFF, data, msg.is_extended_id, False,
-                                      False, msg.is_remote_frame, msg.is_error_frame,
-                                      msg.dlc)
+                bits = any_frame_bits(can_id & 0x1FFFFFFF, data, frame.ext, False, False,
+                                      frame.remote, frame.error, frame.dlc)
             else:
-                bits = frame_bits(can_id, data, msg.is_extended_id, msg.is_fd,
-                                  msg.bitrate_switch)
+                memo = (can_id, data, frame.ext, frame.fd, frame.brs)
+                bits = self._bits.get(memo)
+                if bits is None:
+                    if len(self._bits) >= 8192:
+                        self._bits.clear()
+                    bits = self._bits[memo] = frame_bits(can_id, data, frame.ext, frame.fd,
+                                                         frame.brs)
         except ValueError:            # queued around send(): nothing a bus could carry
             s.malformed += 1
             return
-        dur = frame_time_s(bits, self.bitrate, self.data_bitrate if msg.bitrate_switch else None)
+        dur = frame_time_s(bits, self.bitrate, self.data_bitrate if frame.brs else None)
         end = start + dur
         self._free_at = end
         if special:
-            self._special(start, end, dur, bits, sender, msg)
+            self._special(start, end, dur, bits, sender, frame)
             return
         s.frames += 1
         s.bits += bits.total
         s.stuff_bits += bits.stuff
         s.busy_s += dur
         s.frames_by_id[can_id] = s.frames_by_id.get(can_id, 0) + 1
-        if msg.is_extended_id and sender.address is not None \
-                and can_id & 0xFF != sender.address:
+        if frame.ext and sender.address is not None and can_id & 0xFF != sender.address:
             s.foreign_source += 1      # the medium sees it; a receiver only sees the claim
         self._latencies.append(end - ready_t)
         w = self.window_s
@@ -304,31 +456,18 @@ class SimBus:
             self._window_busy[k] = self._window_busy.get(k, 0.0) + (seg_end - t)
             t = seg_end
         if self._listeners:
-            logged = copy.copy(msg)
-            logged.timestamp = start
-            logged.channel = self.name
+            logged = frame.message(start, self.name, False)
             for listener in self._listeners:
                 listener(logged)
+        receivers = self._receivers(sender)
         f = self.faults
+        if not (f.loss or f.delay or f.duplicate or f.corrupt):     # the common case
+            self._order += 1
+            heapq.heappush(self._deliveries, (end, self._order, receivers, frame))
+            s.deliveries += len(receivers)
+            return
         rng = self._rng
-        src_pos = self._pos(sender.address)
-        ext, fd, brs, name = msg.is_extended_id, msg.is_fd, msg.bitrate_switch, self.name
-        faulty = bool(f.loss or f.delay or f.duplicate or f.corrupt)
-        push, deliveries, message = heapq.heappush, self._deliveries, can.Message
-        for node in self._nodes:
-            if node is sender and not node.receive_own_messages:
-                continue
-            if src_pos is not None and node is not sender \
-                    and not self._in_range(src_pos, node.address):
-                s.out_of_range += 1
-                continue
-            if not faulty:                 # the common case, kept short
-                self._order += 1
-                push(deliveries, (end, self._order, node, message(
-                    timestamp=end, arbitration_id=can_id, is_extended_id=ext, data=data,
-                    is_fd=fd, bitrate_switch=brs, is_rx=node is not sender, channel=name)))
-                s.deliveries += 1
-                continue
+        for node in receivers:
             if f.loss and rng.random() < f.loss:
                 s.lost += 1
                 continue
@@ -341,67 +480,16 @@ class SimBus:
                 copies = 2
                 s.duplicated += 1
             for i in range(copies):
-                out = can.Message(timestamp=at, arbitration_id=can_id,
-                                  is_extended_id=msg.is_extended_id, data=bytearray(data),
-                                  is_fd=msg.is_fd, bitrate_switch=msg.bitrate_switch,
-                                  is_rx=node is not sender, channel=self.name)
+                out = frame
                 if f.corrupt and rng.random() < f.corrupt and data:
                     bit = rng.randrange(len(data) * 8)
-                    out.data[bit // 8] ^= 1 << (bit % 8)
+                    bad = bytearray(data)
+                    bad[bit // 8] ^= 1 << (bit % 8)
+                    out = _Frame(sender, can_id, bytes(bad), frame.ext, frame.fd, frame.brs)
                     s.corrupted += 1
                 self._order += 1
-                heapq.heappush(self._deliveries, (at + i * dur, self._order, node, out))
+                heapq.heappush(self._deliveries, (at + i * dur, self._order, [node], out))
                 s.deliveries += 1
-
-    def _special(self, start: float, end: float, dur: float, bits: FrameBits, sender: SimNode,
-                 msg: can.Message) -> None:
-        """A remote or error frame: it takes the bus and reaches every node
-        (no faults drawn: it carries no data to lose or corrupt)."""
-        s = self._stats
-        s.frames += 1
-        s.bits += bits.total
-        s.busy_s += dur
-        if msg.is_error_frame:
-            s.error_frames += 1
-        else:
-            s.remote_frames += 1
-        self._window_busy[math.floor(start / self.window_s + 1e-12)] = \
-            self._window_busy.get(math.floor(start / self.window_s + 1e-12), 0.0) + dur
-        for listener in self._listeners:
-            logged = copy.copy(msg)
-            logged.timestamp = start
-            listener(logged)
-        for node in self._nodes:
-            if node is sender and not node.receive_own_messages:
-                continue
-            out = copy.copy(msg)
-            out.timestamp = end
-            out.is_rx = node is not sender
-            out.channel = self.name
-            self._order += 1
-            heapq.heappush(self._deliveries, (end, self._order, node, out))
-            s.deliveries += 1
-
-    def _pos(self, address: int | None) -> float | tuple[float, float] | None:
-        if self.radio_range_m is None or self.position is None or address is None:
-            return None
-        cache = self._positions
-        pos = cache.get(address)
-        if pos is None:
-            pos = cache[address] = self.position(address)
-        return pos
-
-    def _in_range(self, src: float | tuple[float, float] | None, address: int | None) -> bool:
-        if src is None or address is None:
-            return True
-        dst = self._pos(address)
-        if dst is None:
-            return True
-        if isinstance(src, tuple) and isinstance(dst, tuple):
-            dist = math.hypot(src[0] - dst[0], src[1] - dst[1])
-        else:
-            dist = abs(float(src) - float(dst))  # type: ignore[arg-type]
-        return dist <= self.radio_range_m  # type: ignore[operator]
 
     # ------------------------------------------------------------ report
     def stats(self) -> BusStats:

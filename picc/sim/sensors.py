@@ -57,6 +57,11 @@ class Sensing:
         self.rng = rng
         self.index: dict[tuple[int, int], int] = {
             (int(g), int(a)): i for i, (g, a) in enumerate(zip(groups, addresses))}
+        # per vehicle: address -> index in its group (what lookup reads)
+        by_group: dict[int, dict[int, int]] = {}
+        for (g, a), i in self.index.items():
+            by_group.setdefault(g, {})[a] = i
+        self._peers = [by_group[int(g)] for g in groups]
         # last beacon of each sender
         self.b_s = np.full(n, np.nan)
         self.b_d = np.full(n, np.nan)
@@ -135,7 +140,7 @@ class Sensing:
         """The index of the vehicle ``vid`` names in ``i``'s group, or −1."""
         if not isinstance(vid, Vid):
             return -1
-        return self.index.get((int(self.groups[i]), vid.addr), -1)
+        return self._peers[i].get(vid.addr, -1)
 
     def heard(self, i: int, j: int) -> bool:
         """Has ``i`` a beacon from ``j`` (sent within radio range)?"""

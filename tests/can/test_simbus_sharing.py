@@ -1,0 +1,129 @@
+"""The simulated bus shares one frame record among its receivers: endpoints
+decode each frame once per bus, python-can callers still get fresh messages
+of their own, and the arbitration order is the lowest identifier first."""
+
+from __future__ import annotations
+
+import types
+
+import can
+import pytest
+
+from picc.can.codegen import load_interface
+from picc.can.simbus import Faults, SimBus
+from picc.runtime import Vid
+from picc.runtime.transport import Broadcast
+from tests.can.can_harness import platoon
+
+CODEC = load_interface(platoon(), "platoon")
+
+
+def counting_codec() -> tuple[types.ModuleType, list[int]]:
+    """CODEC with decode_frame counting its calls."""
+    calls: list[int] = []
+    mod = types.ModuleType("counted")
+    mod.__dict__.update(CODEC.__dict__)
+
+    def decode_frame(can_id: int, data: bytes) -> object:
+        calls.append(can_id)
+        return CODEC.decode_frame(can_id, data)
+    mod.decode_frame = decode_frame  # type: ignore[attr-defined]
+    return mod, calls
+
+
+@pytest.mark.parametrize("receivers", [1, 4, 12])
+def test_a_broadcast_is_decoded_once_for_all_its_receivers(receivers: int) -> None:
+    codec, calls = counting_codec()
+    bus = SimBus(500_000)
+    sender = bus.endpoint(1, codec)
+    eps = [bus.endpoint(a, codec) for a in range(2, 2 + receivers)]
+    sender.send(Broadcast(1, (Vid(1),)), 0.0)
+    bus.advance(0.1)
+    got = [ep.poll(0.1) for ep in eps]
+    assert all(list(g) == [Broadcast(1, (Vid(1),))] for g in got)
+    assert len(calls) == 1
+
+
+def test_a_bad_frame_is_decoded_once_and_counted_by_every_receiver() -> None:
+    codec, calls = counting_codec()
+    bus = SimBus(500_000)
+    eps = [bus.endpoint(a, codec) for a in range(2, 6)]
+    raw = bus.channel(1)
+    can_id, data = CODEC.encode_bcast(1, 0, (Vid(1),))
+    raw.send(can.Message(arbitration_id=can_id, is_extended_id=True,
+                         data=bytes([data[0] ^ 0xFF]) + data[1:]))
+    bus.advance(0.1)
+    for ep in eps:
+        assert ep.poll(0.1) == ()
+        assert ep.stats.dropped["crc"] == 1
+    assert len(calls) == 1
+
+
+def test_each_corrupted_copy_is_a_frame_of_its_own() -> None:
+    codec, calls = counting_codec()
+    bus = SimBus(500_000, faults=Faults(corrupt=1.0), seed=3)
+    sender = bus.endpoint(1, codec)
+    eps = [bus.endpoint(a, codec) for a in range(2, 6)]
+    sender.send(Broadcast(1, (Vid(1),)), 0.0)
+    bus.advance(0.1)
+    for ep in eps:
+        ep.poll(0.1)
+    assert len(calls) == 4                       # one decode per corrupted copy
+    assert bus.stats().corrupted == 4
+
+
+def test_python_can_receivers_get_fresh_messages_of_their_own() -> None:
+    bus = SimBus(500_000)
+    a, b, c = bus.channel(1), bus.channel(2), bus.channel(3)
+    sent = can.Message(arbitration_id=0x18FF0001, is_extended_id=True, data=b"\x01\x02")
+    a.send(sent)
+    sent.data[0] = 0x7F                          # the bus copied it when queued
+    bus.advance(0.1)
+    mb, mc = b.recv(0), c.recv(0)
+    assert mb is not None and mc is not None and mb is not mc
+    assert bytes(mb.data) == bytes(mc.data) == b"\x01\x02"
+    mb.data[0] = 0xEE                            # one receiver's message is its own
+    assert bytes(mc.data) == b"\x01\x02"
+    assert mb.is_rx and mb.channel == bus.name and mb.timestamp > 0
+    assert a.recv(0) is None                     # no own messages unless asked for
+
+
+def test_an_endpoint_on_a_filtered_node_sees_only_what_the_filters_pass() -> None:
+    bus = SimBus(500_000)
+    sender = bus.endpoint(1, CODEC)
+    node = bus.channel(2)
+    node.set_filters([{"can_id": 0x1, "can_mask": 0x1FFFFFFF, "extended": True}])
+    from picc.can.endpoint import CanEndpoint
+    ep = CanEndpoint(node, 2, CODEC)
+    sender.send(Broadcast(1, (Vid(1),)), 0.0)
+    bus.advance(0.1)
+    assert ep.poll(0.1) == () and ep.stats.frames_received == 0
+
+
+def test_arbitration_lowest_identifier_first_then_queueing_order() -> None:
+    bus = SimBus(500_000)
+    tx, rx = bus.channel(1), bus.channel(2)
+    ids = [0x300, 0x100, 0x200, 0x100, 0x050]
+    for k, i in enumerate(ids):
+        tx.send(can.Message(arbitration_id=i, is_extended_id=False, data=bytes([k])))
+    bus.advance(1.0)
+    got = []
+    while (m := rx.recv(0)) is not None:
+        got.append((m.arbitration_id, m.data[0]))
+    # all five were ready at 0: lowest ID first, the two 0x100 in queueing order
+    assert got == [(0x050, 4), (0x100, 1), (0x100, 3), (0x200, 2), (0x300, 0)]
+
+
+def test_a_frame_queued_while_the_bus_is_busy_waits_for_arbitration() -> None:
+    bus = SimBus(500_000)
+    tx, rx = bus.channel(1), bus.channel(2)
+    tx.send(can.Message(timestamp=0.0, arbitration_id=0x400, is_extended_id=False,
+                        data=bytes(8)))
+    # queued during the first frame: the later, lower ID wins over the earlier 0x300
+    tx.send(can.Message(timestamp=0.0001, arbitration_id=0x300, is_extended_id=False,
+                        data=b"\x00"))
+    tx.send(can.Message(timestamp=0.0001, arbitration_id=0x010, is_extended_id=False,
+                        data=b"\x01"))
+    bus.advance(1.0)
+    got = [rx.recv(0).arbitration_id for _ in range(3)]  # type: ignore[union-attr]
+    assert got == [0x400, 0x010, 0x300]
