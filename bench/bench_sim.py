@@ -1,23 +1,34 @@
-"""Simulator benchmark: real-time factor and vehicle-updates per second.
+"""Simulator benchmark: start-up, the loop's real-time factor, fleets against SUMO.
 
-    .venv/bin/python bench/bench_sim.py [--quick] [--repeat N]
+    .venv/bin/python bench/bench_sim.py [--quick] [--repeat N] [--no-sumo] [--fresh-install]
 
-1. the heterogeneous experiment (examples/platoon/heterogeneous.toml) with
-   everything in the loop: generated controllers, CAN SimBus, join rule,
-   PID + MPC laws, sensors, metrics, RK4 plant;
-2. fleets of 10, 100 and 1,000 vehicles: platoons of six (leader + five
-   followers) each with four joiners alongside, one bus per platoon (a V2V
-   cell; radio range 300 m, platoons 1 km apart), so deliveries grow with the
-   fleet, not with its square;
-3. highway-env (if it is installed in /tmp/hwenv, a separate virtualenv):
-   highway-v0 with the same number of vehicles and 10 ms simulation steps
-   (the same number of steps for 10 vehicles; at most 20,000 vehicle-updates
-   for larger fleets, which it runs at a few hundred per second), and the
-   ratio of the two rates.
+1. ``picc simulate examples/platoon/homogeneous.toml``, the whole process
+   (interpreter, imports, the spec's package from picc's cache, the 60 s
+   run, the summary): median wall and CPU time of ``--repeat`` warm runs,
+   and the summary's own ``startup_s`` and ``loop_s``; then one run with
+   empty caches (the spec compiled, no numba cache) as the first run of a
+   spec; with ``--fresh-install`` also the first run after installing picc
+   from this checkout into a new virtualenv (pip builds the wheel, which
+   compiles the kernels ahead of time: several minutes).
+2. the loop's real-time factor (simulated time / the loop's time, setup
+   excluded) for the homogeneous and heterogeneous experiments, everything in
+   the loop (controllers, CAN buses, join rule, laws, sensors, metrics, RK4
+   plant): medians of ``--repeat`` runs in one process.
+3. fleets of 10, 100, 1,000 and 5,000 vehicles: platoons of six (leader +
+   five followers) with four joiners alongside, one bus per platoon (a V2V
+   cell; radio range 300 m, platoons 1 km apart), run 40 s so that the joins
+   complete (the table says how many did).  Against SUMO in the same run:
+   libsumo, a straight two-lane highway, Krauss car following, 10 ms steps,
+   no protocol, no CAN (``bench/sumo_highway.py``), in its own virtualenv,
+   which this script creates on first use (``--sumo-venv``, default
+   ``~/.cache/picc/bench-sumo``: ``pip install eclipse-sumo libsumo``).
 
-A vehicle update is one vehicle advanced by one plant step (10 ms).  The cost
-per vehicle-period is wall time / (vehicles × control periods).  Figures are
-the best of ``--repeat`` runs (the machine is shared).
+A vehicle update is one vehicle advanced by one plant step (10 ms); a
+vehicle-period one vehicle over one 100 ms control period.  Rates and costs
+are on CPU time (``time.process_time``, the child's rusage for whole
+processes): the machine is shared, and wall time also counts the time other
+work holds the CPU; wall figures are printed beside them.  Child processes
+run without ``PYTHONDONTWRITEBYTECODE`` (a user's shell writes bytecode).
 """
 
 from __future__ import annotations
@@ -25,6 +36,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import resource
 import statistics
 import subprocess
 import sys
@@ -36,15 +48,19 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from picc.diagnostics import Diagnostics, SourceMap, render_all
+from picc.sim import kernel
 from picc.sim.loop import run
 from picc.sim.prepare import prepare
 
-HWENV_PY = Path("/tmp/hwenv/bin/python")
+HOMOGENEOUS = "examples/platoon/homogeneous.toml"
+HETEROGENEOUS = "examples/platoon/heterogeneous.toml"
+SUMO_VENV = Path.home() / ".cache" / "picc" / "bench-sumo"
+FLEET_S = 40.0
 
 
 def fleet_toml(n: int, spec: str) -> str:
     groups = max(1, n // 10)
-    out = [f'[scenario]\nname = "fleet{n}"\nspec = "{spec}"\nduration_s = 10.0\nseed = 1\n',
+    out = [f'[scenario]\nname = "fleet{n}"\nspec = "{spec}"\nduration_s = {FLEET_S}\nseed = 1\n',
            "[road]\nlanes = 2\n", "[radio]\nrange_m = 300.0\nbeacon_period_s = 0.01\n",
            ('[defaults]\ncar = "prius"\nlaws = { g_x = "cruise", f_x = "pid", g_y = "lane", '
             'f_y = "lane" }\n')]
@@ -64,139 +80,200 @@ def _prepare(path: str):
     return out
 
 
-def bench(path: str, duration: float, repeat: int) -> dict[str, float]:
+def _env(**extra: str) -> dict[str, str]:
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
+    env.update(extra)
+    return env
+
+
+def _child(cmd: list[str], env: dict[str, str]) -> tuple[float, float, str]:
+    """Wall and CPU seconds of a child process, and its stdout."""
+    r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
+    t0 = time.perf_counter()
+    out = subprocess.run(cmd, capture_output=True, text=True, env=env, cwd=ROOT, check=True)
+    wall = time.perf_counter() - t0
+    r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu = (r1.ru_utime - r0.ru_utime) + (r1.ru_stime - r0.ru_stime)
+    return wall, cpu, out.stdout
+
+
+def whole_process(picc: str, repeat: int) -> dict[str, float]:
+    cmd = [picc, "simulate", HOMOGENEOUS, "--json", "--no-progress"]
+    _child(cmd, _env())                                        # warm the caches
+    rows = []
+    for _ in range(repeat):
+        wall, cpu, out = _child(cmd, _env())
+        s = json.loads(out)
+        rows.append((wall, cpu, s["startup_s"], s["loop_s"]))
+    med = [statistics.median(c) for c in zip(*rows)]
+    return {"wall_s": med[0], "cpu_s": med[1], "startup_s": med[2], "loop_s": med[3]}
+
+
+def first_run(picc: str, env: dict[str, str]) -> tuple[float, float]:
+    wall, cpu, _ = _child([picc, "simulate", HOMOGENEOUS, "--no-progress"], env)
+    return wall, cpu
+
+
+def fresh_install(tmp: str) -> tuple[float, float, float]:
+    """Seconds to install picc from this checkout into a new virtualenv, and the
+    wall and CPU time of its first ``picc simulate`` (every cache empty)."""
+    venv = Path(tmp) / "venv"
+    subprocess.run([sys.executable, "-m", "venv", str(venv)], check=True)
+    t0 = time.perf_counter()
+    subprocess.run([str(venv / "bin" / "pip"), "install", "-q", str(ROOT)], check=True,
+                   env=_env())
+    install = time.perf_counter() - t0
+    caches = Path(tmp) / "cache"
+    wall, cpu = first_run(str(venv / "bin" / "picc"),
+                          _env(XDG_CACHE_HOME=str(caches), PICC_CACHE_DIR=str(caches / "picc")))
+    return install, wall, cpu
+
+
+def in_loop(path: str, repeat: int) -> dict[str, float]:
+    sc, ctl = _prepare(path)
+    run(sc, ctl, duration_s=2.0)
+    walls, cpus = [], []
+    for _ in range(repeat):
+        r = run(sc, ctl)
+        walls.append(r.loop_s)
+        cpus.append(r.loop_cpu_s)
+    return {"sim_s": r.sim_time_s, "loop_s": statistics.median(walls),
+            "loop_cpu_s": statistics.median(cpus), "mpc_solves": r.mpc_solves,
+            "joins": sum(j.completed for j in r.joins), "of": len(r.joins)}
+
+
+def fleet(path: str, repeat: int) -> dict[str, float]:
     sc, ctl = _prepare(path)
     best = None
-    cpus = []
     for _ in range(repeat):
-        t0 = time.perf_counter()
-        c0 = time.process_time()
-        r = run(sc, ctl, duration_s=duration)
-        cpus.append(time.process_time() - c0)
-        wall = time.perf_counter() - t0
-        if best is None or wall < best[0]:
-            best = (wall, r)
+        r = run(sc, ctl)
+        if best is None or r.loop_cpu_s < best.loop_cpu_s:
+            best = r
     assert best is not None
-    wall, r = best
-    cpu = statistics.median(cpus)
     n = len(sc.vehicles)
-    done = sum(1 for j in r.joins if j.completed)
-    return {"vehicles": n, "sim_s": r.sim_time_s, "wall_s": wall,
-            "rtf": r.sim_time_s / wall, "cpu_s": cpu, "rtf_cpu": r.sim_time_s / cpu,
-            "updates_per_s": n * r.plant_steps / wall,
-            "us_per_vehicle_period": 1e6 * wall / (n * r.control_periods),
-            "plant_steps": r.plant_steps, "joins": f"{done}/{len(r.joins)}",
-            "setup_s": r.setup_s,
-            "frames": sum(b.frames for b in r.bus_stats)}
+    return {"vehicles": n, "sim_s": best.sim_time_s, "cpu_s": best.loop_cpu_s,
+            "wall_s": best.loop_s, "updates_per_s": n * best.plant_steps / best.loop_cpu_s,
+            "us_per_vp": 1e6 * best.loop_cpu_s / (n * best.control_periods),
+            "joins": sum(1 for j in best.joins if j.completed), "of": len(best.joins),
+            "frames": sum(b.frames for b in best.bus_stats)}
 
 
-COLD_SCRIPT = r'''
-import sys, time
-t0 = time.perf_counter()
-sys.path.insert(0, sys.argv[1])
-from picc.diagnostics import Diagnostics, SourceMap
-from picc.sim.loop import run
-from picc.sim.prepare import prepare
-sc, ctl = prepare("examples/platoon/heterogeneous.toml", Diagnostics(), SourceMap())
-run(sc, ctl, duration_s=1.0)
-print(time.perf_counter() - t0)
-'''
-
-
-def cold_start() -> float:
-    """Seconds for a new process to import, prepare and run 1 s of the experiment."""
-    out = subprocess.run([sys.executable, "-c", COLD_SCRIPT, str(ROOT)], capture_output=True,
-                         text=True, check=True, cwd=ROOT)
-    return float(out.stdout.strip().splitlines()[-1])
-
-
-HW_SCRIPT = r'''
-import json, sys, time, warnings
-warnings.filterwarnings("ignore")
-import gymnasium as gym, highway_env  # noqa: F401
-n, steps = int(sys.argv[1]), int(sys.argv[2])
-env = gym.make("highway-v0", render_mode=None, config={
-    "vehicles_count": n - 1, "controlled_vehicles": 1, "lanes_count": 2,
-    "simulation_frequency": 100, "policy_frequency": 20, "duration": 10 ** 6,
-    "offscreen_rendering": True})
-env.reset(seed=1)
-per = 100 // 20
-t0 = time.perf_counter()
-for _ in range(steps // per):
-    env.step(1)            # IDLE: one policy step = 5 simulation steps of 10 ms
-wall = time.perf_counter() - t0
-m = len(env.unwrapped.road.vehicles)
-print(json.dumps({"vehicles": m, "wall_s": wall, "updates_per_s": m * steps / wall}))
-'''
-
-
-def highway_env(n: int, steps: int) -> dict[str, float] | None:
-    if not HWENV_PY.exists():
-        return None
+def sumo_python(venv: Path, install: bool) -> Path | None:
+    py = venv / "bin" / "python"
+    ok = py.exists() and subprocess.run([str(py), "-c", "import libsumo, sumo"],
+                                        check=False, capture_output=True).returncode == 0
+    if ok or not install:
+        return py if ok else None
+    print(f"  installing eclipse-sumo and libsumo into {venv} (once) ...", flush=True)
     try:
-        out = subprocess.run([str(HWENV_PY), "-c", HW_SCRIPT, str(n), str(steps)],
-                             capture_output=True, text=True, timeout=900, check=True)
+        subprocess.run([sys.executable, "-m", "venv", str(venv)], check=True)
+        subprocess.run([str(venv / "bin" / "pip"), "install", "-q", "eclipse-sumo", "libsumo"],
+                       check=True, timeout=1800)
     except (subprocess.SubprocessError, OSError) as e:
-        print(f"  highway-env failed: {e}", file=sys.stderr)
+        print(f"  SUMO could not be installed: {e}", file=sys.stderr)
+        return None
+    return py
+
+
+def sumo(py: Path, n: int, steps: int) -> dict[str, float] | None:
+    try:
+        out = subprocess.run([str(py), str(ROOT / "bench" / "sumo_highway.py"), str(n),
+                              str(steps)], capture_output=True, text=True, timeout=1800,
+                             check=True)
+    except (subprocess.SubprocessError, OSError) as e:
+        print(f"  SUMO failed for {n} vehicles: {e}", file=sys.stderr)
         return None
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
+def verdict(ok: bool) -> str:
+    return "met" if ok else "NOT met"
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--quick", action="store_true", help="shorter runs, no 1,000-vehicle fleet")
-    ap.add_argument("--repeat", type=int, default=3)
-    ap.add_argument("--no-highway-env", action="store_true", help="skip the comparison")
+    ap.add_argument("--quick", action="store_true", help="fleets of 10 and 100 only")
+    ap.add_argument("--repeat", type=int, default=5)
+    ap.add_argument("--no-sumo", action="store_true", help="skip the SUMO comparison")
+    ap.add_argument("--sumo-venv", type=Path, default=SUMO_VENV)
+    ap.add_argument("--fresh-install", action="store_true",
+                    help="also time the first run after installing into a new virtualenv")
     args = ap.parse_args()
     os.chdir(ROOT)
-    print(f"picc simulator benchmark (best of {args.repeat})")
-    dur = 20.0 if args.quick else 60.0
-    cold = cold_start()
-    print(f"cold start (new process: import, spec from the cache, numba kernels from their "
-          f"cache, a 1 s run): {cold:.2f} s")
-    h = bench("examples/platoon/heterogeneous.toml", dur, args.repeat)
-    print(f"heterogeneous experiment, everything in the loop: {h['vehicles']} vehicles, "
-          f"{h['sim_s']:g} s simulated in {h['wall_s']:.3f} s wall (best), {h['cpu_s']:.3f} s CPU "
-          f"(median): real-time factor {h['rtf']:.1f}x wall, {h['rtf_cpu']:.1f}x CPU "
-          f"(target 100x), {h['updates_per_s']:,.0f} vehicle-updates/s, "
-          f"{h['us_per_vehicle_period']:.1f} µs per vehicle-period, joins {h['joins']}, "
-          f"{h['frames']} CAN frames")
-    spec = str(ROOT / "examples/platoon/platoon.pi")
-    sizes = (10, 100) if args.quick else (10, 100, 1000)
+    picc = str(Path(sys.executable).with_name("picc"))
+    print(f"picc simulator benchmark (medians of {args.repeat}; kernels: {kernel.BACKEND}; "
+          f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores)")
+    targets: list[str] = []
+
+    print("\n1. picc simulate homogeneous (60 s simulated), whole process")
+    w = whole_process(picc, args.repeat)
+    print(f"   warm: {w['wall_s']:.2f} s wall, {w['cpu_s']:.2f} s CPU; the summary's "
+          f"startup_s {w['startup_s']:.2f} s, loop_s {w['loop_s']:.3f} s")
+    targets.append(f"whole process warm <= 1.0 s: {w['cpu_s']:.2f} s CPU, {w['wall_s']:.2f} s "
+                   f"wall: {verdict(w['cpu_s'] <= 1.0)} (CPU)")
+    with tempfile.TemporaryDirectory() as tmp:
+        wall, cpu = first_run(picc, _env(PICC_CACHE_DIR=str(Path(tmp) / "picc"),
+                                         NUMBA_CACHE_DIR=str(Path(tmp) / "numba")))
+        print(f"   first run of the spec (empty picc and numba caches): {wall:.2f} s wall, "
+              f"{cpu:.2f} s CPU")
+    if args.fresh_install:
+        with tempfile.TemporaryDirectory() as tmp:
+            install, wall, cpu = fresh_install(tmp)
+        print(f"   fresh install (pip install of this checkout into a new virtualenv: "
+              f"{install:.0f} s), then its first run: {wall:.2f} s wall, {cpu:.2f} s CPU")
+        targets.append(f"first run after a fresh install <= 5 s: {wall:.2f} s wall: "
+                       f"{verdict(wall <= 5.0)}")
+
+    print("\n2. the loop's real-time factor (setup excluded), everything in the loop")
+    for name, path, target in (("homogeneous", HOMOGENEOUS, 1000.0),
+                               ("heterogeneous", HETEROGENEOUS, 500.0)):
+        h = in_loop(path, args.repeat)
+        rtf_cpu, rtf_wall = h["sim_s"] / h["loop_cpu_s"], h["sim_s"] / h["loop_s"]
+        print(f"   {name}: {h['sim_s']:g} s simulated in {h['loop_cpu_s']:.3f} s CPU "
+              f"({h['loop_s']:.3f} s wall): {rtf_cpu:,.0f}x real time on CPU, {rtf_wall:,.0f}x "
+              f"on wall; {h['mpc_solves']} MPC solves; joins {h['joins']}/{h['of']}")
+        targets.append(f"in-loop real-time factor {name} >= {target:,.0f}x: {rtf_cpu:,.0f}x "
+                       f"(CPU): {verdict(rtf_cpu >= target)}")
+
+    sizes = (10, 100) if args.quick else (10, 100, 1000, 5000)
+    print(f"\n3. fleets, {FLEET_S:g} s simulated, everything in the loop; SUMO (libsumo, "
+          "Krauss, 10 ms steps, no protocol) in the same run")
+    py = None if args.no_sumo else sumo_python(args.sumo_venv, install=True)
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         for n in sizes:
             path = os.path.join(tmp, f"fleet{n}.toml")
-            Path(path).write_text(fleet_toml(n, spec), encoding="utf-8")
-            f = bench(path, 10.0, 1 if n >= 1000 else args.repeat)
-            rows.append(f)
-    print(f"{'vehicles':>9} {'sim s':>6} {'wall s':>8} {'setup s':>8} {'RTF':>8} {'veh-updates/s':>14} "
-          f"{'µs/veh-period':>14} {'joins':>8} {'frames':>7} {'highway-env upd/s':>18} {'ratio':>6}")
-    hw_any = False
-    for f in rows:
-        # highway-env runs the same number of vehicles and 10 ms steps; large
-        # fleets get fewer steps (it manages a few hundred updates per second
-        # there), which leaves its updates-per-second figure unchanged
-        n = int(f["vehicles"])
-        hw_steps = int(min(f["plant_steps"], max(10, 20_000 // n)))
-        hw = None if args.no_highway_env else highway_env(n, hw_steps)
-        hw_cell, ratio = "-", "-"
-        if hw is not None:
-            hw_any = True
-            hw_cell = f"{hw['updates_per_s']:,.0f}"
-            ratio = f"{f['updates_per_s'] / hw['updates_per_s']:.1f}"
-        print(f"{f['vehicles']:>9} {f['sim_s']:>6g} {f['wall_s']:>8.2f} {f['setup_s']:>8.2f} {f['rtf']:>8.1f} "
-              f"{f['updates_per_s']:>14,.0f} {f['us_per_vehicle_period']:>14.1f} {f['joins']:>8} "
-              f"{f['frames']:>7} {hw_cell:>18} {ratio:>6}")
-    if args.no_highway_env:
-        print("highway-env: skipped (--no-highway-env)")
-    elif not hw_any:
-        print("highway-env: not installed (python3 -m venv /tmp/hwenv && "
-              "/tmp/hwenv/bin/pip install highway-env), no comparison")
-    else:
-        print("highway-env: highway-v0 with the same number of vehicles, 10 ms simulation "
-              "steps (IDMVehicle traffic, no rendering); ratio = picc / highway-env "
-              "vehicle-updates per second")
+            Path(path).write_text(fleet_toml(n, str(ROOT / "examples/platoon/platoon.pi")),
+                                  encoding="utf-8")
+            f = fleet(path, 1 if n >= 1000 else min(args.repeat, 3))
+            s = sumo(py, n, int(min(4000, max(300, 1_000_000 // n)))) if py else None
+            rows.append((f, s))
+    print(f"   {'vehicles':>8} {'CPU s':>7} {'wall s':>7} {'µs/veh-period':>14} "
+          f"{'veh-updates/s':>14} {'joins':>9} {'frames':>8} {'SUMO upd/s':>12} {'ratio':>6}")
+    for f, s in rows:
+        ratio = f"{f['updates_per_s'] / s['updates_per_s']:.2f}" if s else "-"
+        sumo_cell = f"{s['updates_per_s']:,.0f}" if s else "-"
+        joins = f"{f['joins']}/{f['of']}"
+        print(f"   {f['vehicles']:>8} {f['cpu_s']:>7.2f} {f['wall_s']:>7.2f} "
+              f"{f['us_per_vp']:>14.1f} {f['updates_per_s']:>14,.0f} "
+              f"{joins:>9} {f['frames']:>8} {sumo_cell:>12} {ratio:>6}")
+    costs = [f["us_per_vp"] for f, _ in rows]
+    spread = max(costs) / min(costs)
+    targets.append(f"cost per vehicle-period flat within 1.5x over {sizes[0]}..{sizes[-1]}: "
+                   f"{spread:.2f}x: {verdict(spread <= 1.5)}")
+    targets.append("every fleet's joins complete: " + ", ".join(
+        f"{f['joins']}/{f['of']}" for f, _ in rows))
+    for f, s in rows:
+        if f["vehicles"] == 1000 and s:
+            r = f["updates_per_s"] / s["updates_per_s"]
+            targets.append(f">= 1.0x SUMO's vehicle-updates/s at 1,000 vehicles: {r:.2f}x: "
+                           f"{verdict(r >= 1.0)}")
+    if py is None:
+        print("   SUMO: skipped" + (" (--no-sumo)" if args.no_sumo else " (not installed)"))
+
+    print("\ntargets (issue 15):")
+    for t in targets:
+        print(f"   {t}")
     return 0
 
 

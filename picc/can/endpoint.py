@@ -334,8 +334,9 @@ class CanEndpoint:
             node = self.bus
             self.log(frame.message(t, node.simbus.name,  # type: ignore[operator, attr-defined]
                                    frame.sender is not node))
-        if not frame.ext:
-            self.stats.dropped["unknown_id"] += 1
+        if frame.error or frame.remote or not frame.ext:
+            self.stats.dropped["error_frame" if frame.error else "remote_frame"
+                               if frame.remote else "standard_id"] += 1
             return
         codec = self.codec
         memo = frame.decoded

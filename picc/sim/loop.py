@@ -144,6 +144,7 @@ class Result:
     wall_time_s: float
     setup_s: float                  # of which building the run (controllers, buses, laws)
     loop_s: float                   # and the loop itself (wall_time_s - setup_s)
+    loop_cpu_s: float               # the loop's CPU time (time.process_time)
     loop_started: float             # time.perf_counter() when the loop began
     names: list[str]
     trace: Trace
@@ -314,6 +315,7 @@ def run(sc: Scenario, ctl: Controllers, *, seed: int | None = None,
     law_names = {"g_x": 1, "f_x": 2, "g_y": 1, "f_y": 2}
 
     loop_started = time.perf_counter()
+    cpu0 = time.process_time()
     setup_s = loop_started - wall0
     duration = sc.duration_s if duration_s is None else duration_s
     steps = round(duration / sc.plant_dt_s)
@@ -447,6 +449,7 @@ def run(sc: Scenario, ctl: Controllers, *, seed: int | None = None,
                 progress(t)
     sync(steps)
     loop_end = time.perf_counter()
+    loop_cpu = time.process_time() - cpu0
 
     bus_stats = [b.stats() for b in advance]
     for b in advance:
@@ -454,7 +457,8 @@ def run(sc: Scenario, ctl: Controllers, *, seed: int | None = None,
     integ.close()
     return Result(
         scenario=sc, seed=seed, sim_time_s=steps * dt, wall_time_s=loop_end - wall0,
-        setup_s=setup_s, loop_s=loop_end - loop_started, loop_started=loop_started,
+        setup_s=setup_s, loop_s=loop_end - loop_started, loop_cpu_s=loop_cpu,
+        loop_started=loop_started,
         names=[v.name for v in vs], trace=trace, joins=list(joins.values()), metrics=metrics,
         bus_stats=bus_stats, can_frames=frames, final_roles=list(roles),
         final_leaders=list(leaders), final_modes=list(modes),
