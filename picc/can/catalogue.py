@@ -101,7 +101,7 @@ class MessageType:
 
     @property
     def base_id(self) -> int:
-        """The identifier with PS and SA zero: what the DBC lists."""
+        """The identifier with PS and SA zero (the DBC adds the source address)."""
         return ids.pack(self.priority, self.pf, 0, 0)
 
     @property

@@ -1,17 +1,37 @@
 """The DBC of a message catalogue, built with cantools (``docs/sources.md``,
-"cantools"): nodes are passed explicitly (else ``BU_`` stays empty),
-cycle times become ``GenMsgCycleTime``, choices become value tables, names
-over 32 characters are kept by cantools in long-name attributes, and a
-catalogue with CAN FD frames sets the database attribute ``BusType = "CAN FD"``
-so that ``is_fd`` survives the dump.
+"cantools" and "J1939 identifiers").
 
-Frame IDs are listed with PS and SA zero; match received IDs with
-``picc.can.ids.FRAME_ID_MASK`` (``cantools decode -m 0x1FFF0000``).
+Laid out as J1939 databases are: the database attributes ``ProtocolType =
+"J1939"``, ``BusType`` (``"CAN"``, or ``"CAN FD"`` when a frame needs it, so
+that ``is_fd`` survives the dump) and ``DBName``; every message has
+``VFrameFormat = J1939PG`` (``ExtendedCAN_FD`` for a frame over 8 bytes,
+since cantools knows no J1939 FD format) and a full 29-bit frame ID; a node's source
+address is its ``NmStationAddress``.  Nodes are passed explicitly (else
+``BU_`` stays empty), cycle times become ``GenMsgCycleTime``, choices value
+tables; names over 32 characters are kept by cantools in long-name
+attributes.
+
+Two databases:
+
+* :func:`build_database`, the spec's DBC (``picc compile``): one message per
+  type.  In-vehicle frames carry their real source address (the car 0x00,
+  the controller 0x80), so a vehicle bus log decodes as it is.  A V2V
+  frame's sender is any vehicle: its ID has J1939's null address 0xFE as
+  source and 0 as destination, as J1939 DBCs list a parameter group; tools
+  that know J1939 match on the PGN, cantools with the mask
+  ``picc.can.ids.FRAME_ID_MASK`` (``load_dbc`` sets it).
+* :func:`build_run_database`, a run's DBC (``picc simulate --out`` writes
+  it as ``can.dbc``): the V2V messages once for every sender and destination
+  the run's vehicles can be, named after them (``PI_OFFER_1_J1_F1``), so that
+  every frame of the run's log has its exact ID in the database and
+  ``cantools decode can.dbc < can.log`` decodes them all without a mask.
 """
 
 from __future__ import annotations
 
+import re
 from collections import OrderedDict
+from collections.abc import Sequence
 
 import cantools
 from cantools.database.can import Database, Message, Node, Signal
@@ -35,36 +55,141 @@ def _signal(f: Field, receivers: tuple[str, ...]) -> Signal:
         unit=f.unit or None, comment=f.comment or None, receivers=list(receivers))
 
 
-def _message(m: MessageType) -> Message:
+# Vector's VFrameFormat choices (J1939PG is index 3, the FD formats 14 and 15)
+_VFRAME_FORMATS = ["StandardCAN", "ExtendedCAN", "reserved", "J1939PG", *["reserved"] * 10,
+                   "StandardCAN_FD", "ExtendedCAN_FD"]
+
+
+def _message(m: MessageType, frame_id: int | None = None, name: str | None = None,
+             senders: Sequence[str] | None = None, comment: str = "") -> Message:
     return Message(
-        frame_id=m.base_id, name=m.name, length=m.length,
-        signals=[_signal(f, m.receivers) for f in m.fields],
-        comment=f"[{m.bus}] {m.comment}", senders=list(m.senders),
+        frame_id=frame_id if frame_id is not None else _listed_id(m), name=name or m.name,
+        length=m.length, signals=[_signal(f, m.receivers) for f in m.fields],
+        comment=f"[{m.bus}] {m.comment}{comment}",
+        senders=list(senders if senders is not None else m.senders),
         send_type="Cyclic" if m.cycle_time_ms else "Event",
-        cycle_time=m.cycle_time_ms, is_extended_frame=True, is_fd=m.fd, strict=True)
+        cycle_time=m.cycle_time_ms, is_extended_frame=True, is_fd=m.fd,
+        # a frame over 8 bytes is ExtendedCAN_FD: cantools has no J1939 FD format
+        protocol=None if m.fd else "j1939",
+        strict=True)
 
 
-def build_database(catalogue: Catalogue) -> Database:
-    """A cantools database of the catalogue."""
-    nodes = [Node(NODE_CONTROLLER, comment="a picc-generated controller (one per vehicle; "
-                  "source address = the vehicle's address)"),
-             Node(NODE_VEHICLE, comment="a vehicle's low-level layer "
-                  f"(source address {ids.PLANT_SA:#04x} on its own bus)")]
+def _listed_id(m: MessageType) -> int:
+    """The ID the spec's DBC lists: the real source address on the vehicle bus,
+    the null address for a V2V frame (any vehicle sends it)."""
+    if m.bus == "v2v":
+        return m.base_id | ids.NULL_ADDRESS
+    sa = ids.PLANT_SA if NODE_VEHICLE in m.senders else ids.CONTROLLER_SA
+    return m.base_id | sa
+
+
+def _attr(name: str, kind: str | None, type_name: str, default: object,
+          **kw: object) -> DbcAttributeDefinition:
+    return DbcAttributeDefinition(name, default_value=default, kind=kind,
+                                  type_name=type_name, **kw)  # type: ignore[arg-type]
+
+
+_STATION = _attr("NmStationAddress", "BU_", "INT", 254, minimum=0, maximum=255)
+
+
+def _specifics(catalogue: Catalogue, db_name: str) -> DbcSpecifics:
+    defs = OrderedDict(
+        ProtocolType=_attr("ProtocolType", None, "STRING", ""),
+        BusType=_attr("BusType", None, "STRING", "CAN"),
+        DBName=_attr("DBName", None, "STRING", ""),
+        VFrameFormat=_attr("VFrameFormat", "BO_", "ENUM", "ExtendedCAN",
+                           choices=_VFRAME_FORMATS),
+        NmStationAddress=_STATION)
+    fd = any(m.fd for m in catalogue.messages)
+    attrs = OrderedDict(
+        ProtocolType=DbcAttribute("J1939", defs["ProtocolType"]),
+        BusType=DbcAttribute("CAN FD" if fd else "CAN", defs["BusType"]),
+        DBName=DbcAttribute(_identifier(db_name)[:32], defs["DBName"]))
+    return DbcSpecifics(attributes=attrs, attribute_definitions=defs)  # type: ignore[arg-type]
+
+
+def _node(name: str, comment: str, address: int | None = None) -> Node:
     specifics = None
-    if any(m.fd for m in catalogue.messages):
-        bus_type = DbcAttributeDefinition("BusType", default_value="CAN", kind=None,
-                                          type_name="STRING")
-        specifics = DbcSpecifics(
-            attributes=OrderedDict(BusType=DbcAttribute("CAN FD", bus_type)),
-            attribute_definitions=OrderedDict(BusType=bus_type))
-    return Database(messages=[_message(m) for m in catalogue.messages], nodes=nodes,
-                    version=f"picc {catalogue.spec_hash[:16]}", dbc_specifics=specifics,
+    if address is not None:
+        specifics = DbcSpecifics(attributes=OrderedDict(  # type: ignore[arg-type]
+            NmStationAddress=DbcAttribute(address, _STATION)))
+    return Node(name, comment=comment, dbc_specifics=specifics)
+
+
+def _platform_nodes() -> list[Node]:
+    return [_node(NODE_CONTROLLER, "a picc-generated controller (one per vehicle; source "
+                  f"address = the vehicle's address, {ids.CONTROLLER_SA:#04x} on its own bus)"),
+            _node(NODE_VEHICLE, "a vehicle's low-level layer (source address "
+                  f"{ids.PLANT_SA:#04x} on its own bus)", ids.PLANT_SA)]
+
+
+def build_database(catalogue: Catalogue, db_name: str = "picc") -> Database:
+    """The spec's cantools database: one message per type of the catalogue."""
+    return Database(messages=[_message(m) for m in catalogue.messages], nodes=_platform_nodes(),
+                    version=f"picc {catalogue.spec_hash[:16]}",
+                    dbc_specifics=_specifics(catalogue, db_name),
                     frame_id_mask=ids.FRAME_ID_MASK, strict=True)
 
 
+def _identifier(text: str) -> str:
+    name = re.sub(r"[^A-Za-z0-9_]", "_", text)
+    return name if name and not name[0].isdigit() else "_" + name
+
+
+def vehicle_node_names(vehicles: Sequence[tuple[str, int]]) -> dict[int, str]:
+    """A DBC node name for each address: the vehicle's name made an identifier,
+    or ``V<address>`` where two vehicles (of different groups) share it or
+    names would clash."""
+    by_addr: dict[int, list[str]] = {}
+    for name, addr in vehicles:
+        by_addr.setdefault(addr, []).append(name)
+    names = {a: (_identifier(n[0]) if len(n) == 1 else f"V{a}") for a, n in by_addr.items()}
+    taken = list(names.values())
+    reserved = {NODE_CONTROLLER, NODE_VEHICLE}
+    for a, n in names.items():
+        if taken.count(n) > 1 or n in reserved:
+            names[a] = f"V{a}"
+    return names
+
+
+def build_run_database(catalogue: Catalogue, vehicles: Sequence[tuple[str, int]],
+                       db_name: str = "picc_run") -> Database:
+    """A run's database: every V2V message once for each sender among ``vehicles``
+    (name, address) and, for an addressed one, each other vehicle as destination."""
+    node_of = vehicle_node_names(vehicles)
+    addrs = sorted(node_of)
+    messages: list[Message] = []
+    for m in catalogue.messages:
+        if m.bus != "v2v":
+            messages.append(_message(m))
+            continue
+        for sa in addrs:
+            if m.pf >= 240:                                  # PDU2: broadcast, PS = 0
+                dests: list[int | None] = [None]
+            elif m.kind == "bcast":                         # π broadcast: global address
+                dests = [ids.GLOBAL_ADDRESS]
+            else:
+                dests = [d for d in addrs if d != sa]
+            for da in dests:
+                dest = node_of.get(da) if da is not None else None   # None: to every vehicle
+                to = f"_{dest}" if dest else ""
+                where = f" From {node_of[sa]}" + (f" to {dest}." if dest else ".")
+                messages.append(_message(
+                    m, frame_id=m.base_id | ((da or 0) << 8) | sa,
+                    name=f"{m.name}_{node_of[sa]}{to}", senders=[node_of[sa]], comment=where))
+    nodes = _platform_nodes() + [_node(node_of[a], f"vehicle at address {a}", a)
+                                 for a in addrs]
+    return Database(messages=messages, nodes=nodes, version=f"picc {catalogue.spec_hash[:16]}",
+                    dbc_specifics=_specifics(catalogue, db_name), strict=True)
+
+
 def render_dbc(catalogue: Catalogue, spec_stem: str) -> str:
-    """The DBC text (deterministic: catalogue order, no timestamps)."""
-    text = build_database(catalogue).as_dbc_string().replace("\r\n", "\n")
+    """The spec's DBC text (deterministic: catalogue order, no timestamps)."""
+    return dbc_text(build_database(catalogue, spec_stem))
+
+
+def dbc_text(db: Database) -> str:
+    text = db.as_dbc_string().replace("\r\n", "\n")
     return text if text.endswith("\n") else text + "\n"
 
 

@@ -98,6 +98,7 @@ def run(args: argparse.Namespace) -> int:
         out.mkdir(parents=True, exist_ok=True)
         (out / "trace.csv").write_text(report.trace_csv(result), encoding="utf-8")
         report.write_can_log(result, out / f"can.{args.can_format}")
+        report.write_run_dbc(sc, ctl, out / "can.dbc")
         from picc.sim import plots
         plots.write_all(result, out)
         (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
@@ -106,7 +107,7 @@ def run(args: argparse.Namespace) -> int:
     else:
         print(report.text(summary))
         if args.out:
-            print(f"  wrote {args.out}/: trace.csv, can.{args.can_format}, summary.json, "
+            print(f"  wrote {args.out}/: trace.csv, can.{args.can_format}, can.dbc, summary.json, "
                   "gap_speed.png, "
                   f"lateral.png{', joins.png' if result.joins else ''}")
     return 0

@@ -267,6 +267,21 @@ def write_can_log(r: Result, path: Path) -> int:
     return log.frames
 
 
+def write_run_dbc(sc: Any, ctl: Any, path: Path) -> None:
+    """The run's DBC beside its log: the spec's messages with the exact IDs of the
+    scenario's vehicles (:func:`picc.can.dbc.build_run_database`), so that
+    ``cantools decode can.dbc < can.log`` needs no mask."""
+    from picc.can.catalogue import build_catalogue
+    from picc.can.dbc import build_run_database, dbc_text
+    from picc.diagnostics import Diagnostics
+    catalogue = build_catalogue(ctl.program, Diagnostics())
+    if catalogue is None:          # the spec compiled, so its catalogue builds
+        return
+    db = build_run_database(catalogue, [(v.name, v.address) for v in sc.vehicles],
+                            f"{sc.name}_run")
+    path.write_text(dbc_text(db), encoding="utf-8")
+
+
 def text(s: dict[str, Any]) -> str:
     """The summary as people read it."""
     out = []

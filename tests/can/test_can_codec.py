@@ -13,6 +13,7 @@ from can_programs import polyadic
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from picc.can import ids
 from picc.can.catalogue import Catalogue
 from picc.can.codegen import catalogue_of, load_interface, render
 from picc.can.dbc import load_dbc
@@ -49,7 +50,8 @@ def test_raw_fields_agree_with_cantools(setup, data) -> None:
         packed = getattr(codec, f"pack_{m.name.lower()}")(*raw)
         assert len(packed) == m.length
         dbm = db.get_message_by_name(m.name)
-        assert dbm.frame_id == m.base_id and dbm.length == m.length and dbm.is_fd == m.fd
+        assert dbm.frame_id & ids.FRAME_ID_MASK == m.base_id
+        assert dbm.length == m.length and dbm.is_fd == m.fd
         decoded = dbm.decode(packed, decode_choices=False, scaling=False)
         assert decoded == dict(zip(names, raw)), m.name
         encoded = dbm.encode(dict(zip(names, raw)), scaling=False, strict=False)

@@ -61,7 +61,8 @@ def test_head_reads_one_line_and_nothing_complains(homogeneous_run: Path,
         shell=True, executable="/bin/bash", cwd=ROOT, env=picc_env, capture_output=True,
         text=True, timeout=120, check=False)
     lines = pipeline.stdout.splitlines()
-    assert len(lines) == 2 and lines[1] == "status 141", pipeline.stdout
+    # 141 when head left before picc was done; 0 when the pipe's buffer took it all
+    assert len(lines) == 2 and lines[1] in ("status 141", "status 0"), pipeline.stdout
     assert pipeline.stderr == ""
 
 

@@ -1,0 +1,120 @@
+"""The DBCs picc writes, read by standard tools: ``cantools decode`` (the
+command) decodes a run's whole log with the run's DBC, no mask; the spec's DBC
+carries the J1939 attributes and lists each parameter group as J1939 tools
+look it up."""
+
+from __future__ import annotations
+
+import json
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import cantools
+import pytest
+
+from picc.can import ids
+from picc.can.catalogue import build_catalogue
+from picc.can.dbc import build_run_database, vehicle_node_names
+from picc.diagnostics import Diagnostics
+from tests.can.can_harness import platoon
+
+
+def _cantools_decode(dbc: Path, log: Path) -> list[str]:
+    """``cantools decode --single-line DBC < LOG``, one output line per frame."""
+    with log.open("rb") as stdin:
+        run = subprocess.run([sys.executable, "-m", "cantools", "decode", "--single-line",
+                              str(dbc)], stdin=stdin, capture_output=True, timeout=120,
+                             check=False)
+    assert run.returncode == 0, run.stderr.decode()
+    return run.stdout.decode().splitlines()
+
+
+def test_cantools_decodes_every_frame_of_the_run_with_its_dbc(homogeneous_run: Path) -> None:
+    log = homogeneous_run / "can.log"
+    frames = log.read_text().splitlines()
+    assert len(frames) > 100                       # two joins' worth of π traffic
+    lines = _cantools_decode(homogeneous_run / "can.dbc", log)
+    assert len(lines) == len(frames)
+    assert not [ln for ln in lines if "Unknown frame id" in ln or " :: " not in ln]
+    # each frame's message is named after its sender and destination as the scenario names them
+    names = {v["address"]: v["name"] for v in
+             json.loads((homogeneous_run / "summary.json").read_text())["per_vehicle"]}
+    kinds = set()
+    for frame, line in zip(frames, lines):
+        can_id = int(re.search(r" (\w+)#", frame).group(1), 16)
+        message = line.split(" :: ")[1].split("(")[0]
+        kind, sa, ps = message.split("_")[:-1], can_id & 0xFF, (can_id >> 8) & 0xFF
+        kinds.add("_".join(kind[:2]))
+        if ps in names:                            # addressed to a vehicle
+            assert message.endswith(f"_{names[sa]}_{names[ps]}"), (frame, line)
+        else:
+            assert message.endswith(f"_{names[sa]}"), (frame, line)
+    assert {"PI_BCAST", "PI_OFFER", "PI_TAKEN", "PI_ACK"} <= kinds
+
+
+def test_the_spec_dbc_alone_needs_a_mask_with_cantools(homogeneous_run: Path) -> None:
+    """What the run's DBC is for: cantools matches whole IDs."""
+    lines = _cantools_decode(homogeneous_run / "platoon" / "platoon.dbc",
+                             homogeneous_run / "can.log")
+    assert all("Unknown frame id" in ln for ln in lines)
+
+
+def test_the_spec_dbc_is_laid_out_as_j1939_databases_are(homogeneous_run: Path) -> None:
+    path = homogeneous_run / "platoon" / "platoon.dbc"
+    text = path.read_text()
+    assert 'BA_ "ProtocolType" "J1939";' in text
+    assert 'BA_ "BusType" "CAN";' in text
+    db = cantools.database.load_file(str(path))
+    assert db.dbc.attributes["ProtocolType"].value == "J1939"
+    for m in db.messages:
+        assert m.protocol == ("j1939" if m.length <= 8 else None), m.name
+        assert m.is_extended_frame, m.name
+        unpacked = cantools.j1939.frame_id_unpack(m.frame_id)
+        if m.comment.startswith("[v2v]"):
+            assert unpacked.source_address == ids.NULL_ADDRESS, m.name
+        else:                                      # the car or the controller on its own bus
+            assert unpacked.source_address in (ids.PLANT_SA, ids.CONTROLLER_SA), m.name
+    station = {n.name: n.dbc.attributes.get("NmStationAddress") for n in db.nodes}
+    assert station["VEHICLE_PLATFORM"].value == ids.PLANT_SA
+
+
+def test_a_j1939_tool_finds_each_frame_by_its_pgn(homogeneous_run: Path) -> None:
+    """J1939 tools look a frame up by its PGN (PDU1: PS is the destination, not part of
+    it), ignoring priority and source: every logged frame finds exactly one message."""
+    db = cantools.database.load_file(str(homogeneous_run / "platoon" / "platoon.dbc"))
+
+    def pgn(frame_id: int) -> int:
+        u = cantools.j1939.frame_id_unpack(frame_id & 0x1FFFFFFF)
+        ps = u.pdu_specific if u.pdu_format >= 240 else 0
+        return cantools.j1939.pgn_pack(u.reserved, u.data_page, u.pdu_format, ps)
+
+    by_pgn: dict[int, list[str]] = {}
+    for m in db.messages:
+        by_pgn.setdefault(pgn(m.frame_id), []).append(m.name)
+    for frame in (homogeneous_run / "can.log").read_text().splitlines():
+        can_id = int(re.search(r" (\w+)#", frame).group(1), 16)
+        assert len(by_pgn.get(pgn(can_id), [])) == 1, frame
+
+
+@pytest.mark.parametrize("vehicles, expected", [
+    ([("L", 1), ("F1", 2)], {1: "L", 2: "F1"}),
+    ([("car-1", 1), ("2nd", 2)], {1: "car_1", 2: "_2nd"}),            # made identifiers
+    ([("a", 1), ("a", 2)], {1: "V1", 2: "V2"}),                       # same name, two groups
+    ([("x", 3), ("y", 3)], {3: "V3"}),                                # one address, two groups
+    ([("VEHICLE_PLATFORM", 4)], {4: "V4"}),                           # a platform node's name
+])
+def test_node_names_of_a_run(vehicles: list[tuple[str, int]], expected: dict[int, str]) -> None:
+    assert vehicle_node_names(vehicles) == expected
+
+
+def test_a_run_dbc_lists_each_id_once() -> None:
+    catalogue = build_catalogue(platoon(), Diagnostics())
+    assert catalogue is not None
+    db = build_run_database(catalogue, [(f"v{a}", a) for a in range(1, 6)])
+    frame_ids = [m.frame_id for m in db.messages]
+    assert len(frame_ids) == len(set(frame_ids))
+    offers = [m for m in db.messages if m.name.startswith("PI_OFFER_1_")]
+    assert len(offers) == 5 * 4                    # every sender to every other vehicle
+    assert all(m.senders == [m.name.split("_")[3]] for m in offers)
