@@ -107,6 +107,7 @@ class JoinRecord:
     wait_at: float | None = None                # WaitForSpace
     merge_at: float | None = None               # Merge
     done_at: float | None = None                # became a Follower
+    aborted_at: float | None = None             # gave the join up (the join_abort command)
     peak_gap_m: float = 0.0                     # largest space opened in the target lane
     answers: list[tuple[float, int, bool]] = field(default_factory=list)
 
@@ -481,6 +482,10 @@ def _apply(i: int, out: StepOutput, lon_law: NDArray[np.int64], lat_law: NDArray
 
 
 def _join_phases(jr: JoinRecord, out: StepOutput, t: float) -> None:
+    if out.commands and jr.aborted_at is None and jr.done_at is None:
+        for name, _ in out.commands:
+            if name == "join_abort":
+                jr.aborted_at = t
     for ch in out.transitions:
         if ch.to_mode == "InitiateJoin" and jr.align_at is None:
             jr.align_at = t

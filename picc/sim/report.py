@@ -43,11 +43,14 @@ def join_summary(r: Result, jr: JoinRecord) -> dict[str, Any]:
     for key, a, b in marks:
         phases[key] = _f(b - a) if a is not None and b is not None else None
     phases["total_s"] = _f(jr.done_at) if jr.done_at is not None else None
-    aborted = jr.requested_at is not None and jr.picked is None
+    # aborted: the joiner gave up (a protocol's join_abort command), or the
+    # join rule found no place for it
+    aborted = jr.aborted_at is not None or (jr.requested_at is not None and jr.picked is None)
     return {
         "joiner": r.names[j],
         "status": "completed" if jr.completed else ("aborted" if aborted else "unfinished"),
         "requested_at_s": _f(jr.requested_at),
+        "aborted_at_s": _f(jr.aborted_at),
         "merges_in_front_of": _name(r, jr.picked),
         "expected_leader": _name(r, jr.expected_leader),
         "leader_at_end": _name(r, r.final_leaders[j]),
