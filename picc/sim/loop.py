@@ -44,7 +44,7 @@ from picc.sim import kernel, plant
 from picc.sim.compiled import Controllers
 from picc.sim.joinrule import JoinRule, target_lanes
 from picc.sim.laws.base import LatInputs, LongInputs
-from picc.sim.laws.cruise import Cruise
+from picc.sim.laws.cruise import ACC_LAMBDA, ACC_T_S, Cruise
 from picc.sim.laws.lateral import LaneFollow
 from picc.sim.laws.mpc import MPC
 from picc.sim.laws.pid import PID
@@ -413,21 +413,40 @@ def run(sc: Scenario, ctl: Controllers, *, seed: int | None = None,
             inp = LongInputs(t, X[plant.V], X[plant.A], gap, vt, at, d_x,
                              sensing.laser_gap, ahead_v)
             a_cmd = np.zeros(n)
+            # f_x on a vehicle that nothing senses (its radio is off and the
+            # laser does not see it) drives on as g_x would: cruising, with the
+            # forward backstop, rather than holding its speed blind
+            lost = (lon_law == 2) & ~np.isfinite(gap) & (lon_tgt >= 0)
             if len(cruise_idx):
-                a_cmd[cruise_idx] = np.where(lon_law[cruise_idx] == 1, cruise.compute(inp), 0.0)
+                cruise_u = cruise.compute(inp)
+                use = (lon_law[cruise_idx] == 1) | lost[cruise_idx]
+                a_cmd[cruise_idx] = np.where(use, cruise_u, 0.0)
             if len(pid.idx):
                 changed = lon_tgt[pid.idx] != prev_pid_tgt
                 if changed.any():
                     pid.reset(changed)
                 prev_pid_tgt = lon_tgt[pid.idx].copy()
                 u = pid.compute(inp)
-                a_cmd[pid.idx] = np.where(lon_law[pid.idx] == 2, u, a_cmd[pid.idx])
+                # the car directly ahead in the own lane, when it is not the
+                # target (a follower making space behind a joiner in the next
+                # lane, a joiner aligning beside its place): the cruise law's
+                # backstop bounds the command, so f_x never drives into it
+                q = pid.idx
+                other = (sensing.laser_hit[q] >= 0) & (sensing.laser_hit[q] != lon_tgt[q])
+                if other.any():
+                    g_ah, v_ah, v_q = sensing.laser_gap[q], ahead_v[q], X[plant.V][q]
+                    backstop = -((v_q - v_ah) + ACC_LAMBDA * (-g_ah + ACC_T_S * v_q + 2.0)) \
+                        / ACC_T_S
+                    u = np.where(other & np.isfinite(backstop), np.minimum(u, backstop), u)
+                a_cmd[pid.idx] = np.where((lon_law[pid.idx] == 2) & ~lost[pid.idx], u,
+                                          a_cmd[pid.idx])
             if len(mpc_idx):
                 if k % k_mpc == 0:
                     mpc_inp = LongInputs(t, inp.v, inp.a, np.where(lon_law == 2, gap, np.nan),
                                          vt, at, d_x)
                     mpc_out = mpc.compute(mpc_inp)
-                a_cmd[mpc_idx] = np.where(lon_law[mpc_idx] == 2, mpc_out, a_cmd[mpc_idx])
+                a_cmd[mpc_idx] = np.where((lon_law[mpc_idx] == 2) & ~lost[mpc_idx], mpc_out,
+                                          a_cmd[mpc_idx])
             lat_inp = LatInputs(X[plant.V], d_arr, head_err, k_arr, ref, P.wheelbase_m)
             steer = lateral.compute(lat_inp)
             target, saturated = kernel.command(a_cmd, steer, P.accel_max, P.brake_max,

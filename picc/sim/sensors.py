@@ -103,6 +103,10 @@ class Sensing:
             stale = self.silent & (t - self.b_t > BEACON_EXPIRY_S)
             if stale.any():                 # a radio off for long: no longer heard
                 self.b_s = np.where(stale, np.nan, self.b_s)
+                self.b_d = np.where(stale, np.nan, self.b_d)
+                self.b_v = np.where(stale, np.nan, self.b_v)
+                self.b_a = np.where(stale, np.nan, self.b_a)
+                self.b_u = np.where(stale, np.nan, self.b_u)
                 self.b_t = np.where(stale, -np.inf, self.b_t)
             return
         if self.loss == 0.0:
