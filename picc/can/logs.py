@@ -319,7 +319,7 @@ def pi_events(frames: Iterable[can.Message],
                 label = f"#{sig['OFFER_SEQ']}"
                 kind = "taken"
             elif name == "PI_WITHDRAW":
-                label = f"withdraw #{sig['OFFER_SEQ']}"
+                label = f"#{sig['OFFER_SEQ']}"
                 kind = "withdraw"
             else:
                 n = int(name.rsplit("_", 1)[1])

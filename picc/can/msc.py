@@ -40,7 +40,7 @@ def label_of(m: Message) -> str:
     if isinstance(m, Taken):
         return f"#{m.seq}"
     if isinstance(m, Withdraw):
-        return f"withdraw #{m.seq}"
+        return f"#{m.seq}"
     return "<" + ", ".join(show(v) for v in m.values) + ">"
 
 
