@@ -228,4 +228,6 @@ def run(args: argparse.Namespace) -> int:
         print(json.dumps(report.as_dict(), indent=2, default=str))
     else:
         print(report.text())
+    if report.stopped_by.startswith("error"):
+        return _fail(f"stopped by an {report.stopped_by}", 1)
     return 0

@@ -73,9 +73,13 @@ def run(args: argparse.Namespace) -> int:
         from dataclasses import replace
 
         from picc.sim.sumo import available
+        from picc.sim.scenario import plant_problems
         why = available() if args.plant == "sumo" else None
-        if why is not None:
-            print(f"picc simulate: --plant sumo: {why}", file=sys.stderr)
+        problems = [msg for _, msg in plant_problems(prepared[0].vehicles, prepared[0].road,
+                                                     args.plant)]
+        for msg in ([why] if why is not None else []) + problems:
+            print(f"picc simulate: --plant {args.plant}: {msg}", file=sys.stderr)
+        if why is not None or problems:
             return 2
         prepared = (replace(prepared[0], plant=args.plant), prepared[1])
     if diags.items:

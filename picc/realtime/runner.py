@@ -12,6 +12,10 @@ Each control period, at ``t0 + k·period`` on ``time.monotonic()``:
 4. the period's output goes to the command sink;
 5. the π-level events, mode changes and overruns go to the event log.
 
+An exception out of the source, the sink or the controller ends the run: the
+report says which (``stopped_by``: ``error: ...``) and the log has an
+``error`` record.
+
 A period whose work (1–5) takes longer than the period is an **overrun**;
 the next period then starts at once, and periods whose start has passed
 entirely are **skipped** (counted) rather than run late in a burst.  The loop
@@ -104,6 +108,32 @@ class EventLog:
                     "peer": e.peer, "values": [show(v) for v in e.values], "text": str(e)})
 
 
+def _period(controller: Any, source: Any, tick: Any, answer: Any, sink: Sink | None,
+            log: EventLog, rep: RunReport, now: float) -> StepOutput:
+    """One period's work: source, controller, answers, sink, log."""
+    if tick is not None:
+        tick(now)
+    out: StepOutput = controller.step(now, source)
+    for req in out.requests:
+        values = answer(req.name, req.args) if answer is not None else None
+        if values is None:
+            rep.unanswered_requests += 1
+            log.write({"t_s": round(now, 6), "event": "unanswered", "name": req.name,
+                       "values": [show(v) for v in req.args]})
+        else:
+            controller.answer(req.token, tuple(values))
+    if sink is not None:
+        sink(now, out)
+    for e in out.events:
+        log.event(e)
+    rep.events += len(out.events)
+    for ch in out.transitions:
+        log.write({"t_s": round(now, 6), "event": "mode", "from": f"{ch.from_automaton}/"
+                   f"{ch.from_mode}", "to": f"{ch.to_automaton}/{ch.to_mode}",
+                   "reason": ch.reason, "signal": ch.signal})
+    return out
+
+
 def run(controller: Any, source: Any, *, period_s: float, stop: threading.Event,
         duration_s: float | None = None, sink: Sink | None = None,
         log: EventLog | None = None, clock: Callable[[], float] = time.monotonic,
@@ -140,26 +170,12 @@ def run(controller: Any, source: Any, *, period_s: float, stop: threading.Event,
         if duration_s is not None and now >= duration_s:
             rep.stopped_by = "duration"
             break
-        if tick is not None:
-            tick(now)
-        out = controller.step(now, source)
-        for req in out.requests:
-            values = answer(req.name, req.args) if answer is not None else None
-            if values is None:
-                rep.unanswered_requests += 1
-                log.write({"t_s": round(now, 6), "event": "unanswered", "name": req.name,
-                           "values": [show(v) for v in req.args]})
-            else:
-                controller.answer(req.token, tuple(values))
-        if sink is not None:
-            sink(now, out)
-        for e in out.events:
-            log.event(e)
-        rep.events += len(out.events)
-        for ch in out.transitions:
-            log.write({"t_s": round(now, 6), "event": "mode", "from": f"{ch.from_automaton}/"
-                       f"{ch.from_mode}", "to": f"{ch.to_automaton}/{ch.to_mode}",
-                       "reason": ch.reason, "signal": ch.signal})
+        try:
+            out = _period(controller, source, tick, answer, sink, log, rep, now)
+        except Exception as e:  # noqa: BLE001 - a plug-in's failure ends the run, reported
+            rep.stopped_by = f"error: {type(e).__name__}: {e}"
+            log.write({"t_s": round(now, 6), "event": "error", "error": rep.stopped_by})
+            break
         if out.role != role:
             role = out.role
             rep.role_changes.append((round(now, 3), role))

@@ -253,7 +253,7 @@ def load_scenario(path: str, diags: Diagnostics, sources: SourceMap,
         from picc.sim.sumo import available
         why = available()
         if why is not None:
-            c.err("S0030", ("scenario", "plant"), why)
+            c.err("S0031", ("scenario", "plant"), why)
     su = c.sub(data, "sumo", ())
     c.table(su, ("sumo",), ("lane_change_s",))
     sumo_opts = {"lane_change_s": c.num(su, "lane_change_s", ("sumo",), 5.0, lo=0,
@@ -362,6 +362,9 @@ def load_scenario(path: str, diags: Diagnostics, sources: SourceMap,
         else:
             roles, role_params = info
     _cross_checks(c, vehicles, where_of, road, roles, role_params)
+    for k, why in plant_problems(vehicles, road, plant_name):
+        at = where_of[k]
+        c.err("S0003", (*at, "d_m") if at[0] == "vehicles" else at, why)
     events = _events(c, data.get("events", []), vehicles, duration)
     requirements = _requirements(c, c.sub(data, "requirements", ()), vehicles, ctl_p)
     if diags.has_errors:
@@ -430,6 +433,20 @@ def _requirements(c: _Checker, table: dict[str, Any], vehicles: list[VehicleSpec
             c.err("S0030", at, f"requirement `{key}`: {why}")
             continue
         out[key] = formula
+    return out
+
+
+def plant_problems(vehicles: list[VehicleSpec], road: Road, plant: str) -> list[tuple[int, str]]:
+    """What the plant cannot do with these vehicles: (index, why) each.  SUMO
+    puts a vehicle on its lane's centre, so a start offset from it cannot map."""
+    out = []
+    if plant == "sumo":
+        for k, v in enumerate(vehicles):
+            off = v.d_m - float(road.lane_centre(v.lane))
+            if abs(off) > 1e-9:
+                out.append((k, f"`{v.name}` starts {off:+g} m off its lane's centre "
+                            "(`d_m`): the SUMO plant places vehicles on lane centres "
+                            "(drop `d_m`, or use the bundled plant)"))
     return out
 
 

@@ -43,3 +43,22 @@ def record(ctx: Any):
 
 def not_a_source(ctx: Any) -> object:
     return object()
+
+
+class Failing:
+    """Raises in its third period, as a broken sensor driver might."""
+
+    def __init__(self) -> None:
+        self.k = 0
+
+    def tick(self, now: float) -> None:
+        self.k += 1
+        if self.k == 3:
+            raise OSError("sensor bus unplugged")
+
+    def observe(self, name: str, *args: object) -> float:
+        return 0.0
+
+
+def failing(ctx: Any) -> Failing:
+    return Failing()

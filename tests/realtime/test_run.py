@@ -78,7 +78,8 @@ def _log(path: Path) -> list[dict]:
 
 
 def _start_hub() -> tuple[subprocess.Popen, str]:
-    hub = subprocess.Popen([*PICC, "hub", "--port", "0", "--json"], stdout=subprocess.PIPE,
+    hub = subprocess.Popen([*PICC, "hub", "--port", "0", "--json", "--duration", "600"],
+                           stdout=subprocess.PIPE,
                            text=True, env=_env(), cwd=ROOT)
     line = hub.stdout.readline()
     assert "serving a CAN bus on 127.0.0.1:" in line, line
@@ -241,6 +242,21 @@ def test_bad_arguments_are_clear_errors(capsys, monkeypatch, args, code, message
     assert main(argv) == code
     err = capsys.readouterr().err
     assert message in err and "Traceback" not in err
+
+
+def test_a_failing_source_ends_the_run_with_a_report(tmp_path, capsys, monkeypatch) -> None:
+    monkeypatch.syspath_prepend(str(ROOT))
+    log = tmp_path / "log.jsonl"
+    assert main(["run", str(SPEC), "--role", "Leader", "--address", "1", "--interface",
+                 "virtual", "--channel", "picc-test-fail", "--observations",
+                 "tests.realtime.plugins:failing", "--period", "0.02", "--duration", "5",
+                 "--log", str(log)]) == 1
+    out, err = capsys.readouterr()
+    assert "stopped by error: OSError: sensor bus unplugged" in out and "periods: 2 of" in out
+    assert "picc run: stopped by an error: OSError: sensor bus unplugged" in err
+    assert "Traceback" not in err
+    records = [json.loads(x) for x in log.read_text().splitlines()]
+    assert [r["event"] for r in records[-2:]] == ["error", "stop"]
 
 
 def test_scenario_vehicle_errors(tmp_path, capsys) -> None:

@@ -218,13 +218,29 @@ def test_missing_libsumo_says_how_to_install_it(tmp_path, capsys, monkeypatch) -
                         "not installed: install it with pip install -e '.[sumo]'")
     rc, path, line = _scenario(tmp_path, 'plant = "sumo"\n')
     err = capsys.readouterr().err
-    assert rc == 1 and "error[S0030]" in err and "pip install -e '.[sumo]'" in err
+    assert rc == 1 and "error[S0031]" in err and "pip install -e '.[sumo]'" in err
     assert f"{path}:{line}:" in err and "Traceback" not in err
     # and on the command line
     rc = main(["simulate", "examples/platoon/homogeneous.toml", "--plant", "sumo",
                "--duration", "1", "--no-progress"])
     err = capsys.readouterr().err
     assert rc == 2 and "needs libsumo" in err and "Traceback" not in err
+
+
+@needs_sumo
+def test_a_start_off_the_lane_centre_cannot_go_to_sumo(tmp_path, capsys) -> None:
+    rc, path, line = _scenario(tmp_path, 'plant = "sumo"\n')
+    assert rc == 0
+    capsys.readouterr()
+    text = Path(path).read_text().replace("s_m = 189.7\n", "s_m = 189.7\nd_m = 3.0\n")
+    Path(path).write_text(text)
+    assert main(["simulate", path, "--duration", "1", "--no-progress"]) == 1
+    err = capsys.readouterr().err
+    d_line = text.splitlines().index("d_m = 3.0") + 1
+    assert f"{path}:{d_line}:" in err and "`J1` starts -0.5 m off its lane's centre" in err
+    Path(path).write_text(text.replace('plant = "sumo"\n', ""))
+    assert main(["simulate", path, "--duration", "1", "--no-progress", "--plant", "sumo"]) == 2
+    assert "--plant sumo: `J1` starts -0.5 m off" in capsys.readouterr().err
 
 
 def test_the_bundled_plant_stays_the_default() -> None:
