@@ -72,8 +72,8 @@ def run(args: argparse.Namespace) -> int:
     if prepared is not None and args.plant is not None and args.plant != prepared[0].plant:
         from dataclasses import replace
 
-        from picc.sim.sumo import available
         from picc.sim.scenario import plant_problems
+        from picc.sim.sumo import available
         why = available() if args.plant == "sumo" else None
         problems = [msg for _, msg in plant_problems(prepared[0].vehicles, prepared[0].road,
                                                      args.plant)]
