@@ -6,7 +6,8 @@ Runs examples/platoon/heterogeneous.toml (nine vehicles, everything in the
 loop: generated controllers over the CAN SimBus, join rule, PID and MPC laws,
 sensors, metrics) ``--repeat`` times on each plant, alternating, and prints per
 plant the median wall and CPU time, the real-time factor (simulated time /
-median wall time, set-up included as ``picc simulate`` reports it), the
+median wall time, set-up included as ``picc simulate`` reports it; and on
+CPU time, which other work on a shared machine does not inflate), the
 set-up (for SUMO: netconvert, loading the network, inserting the vehicles),
 the time spent inside the plant's ``advance`` (RK4 kernel or libsumo steps
 and read-back), and what the run found (joins, collisions, least gap), then
@@ -97,21 +98,26 @@ def main() -> int:
                             "setup_s": round(med["setup"], 3),
                             "in_plant_s": round(med["plant"], 3),
                             "real_time_factor": round(args.duration / med["wall"], 1),
+                            "real_time_factor_cpu": round(args.duration / med["cpu"], 1),
                             **found[p]}
     b, s_ = out["plants"]["bicycle"], out["plants"]["sumo"]
     out["rtf_ratio_bicycle_over_sumo"] = round(b["real_time_factor"] / s_["real_time_factor"], 2)
+    out["rtf_cpu_ratio_bicycle_over_sumo"] = round(
+        b["real_time_factor_cpu"] / s_["real_time_factor_cpu"], 2)
     if args.json:
         print(json.dumps(out, indent=2))
         return 0
     print(f"{sc.name}, {args.duration:g} s simulated, medians of {args.repeat} runs each")
     print(f"{'plant':<8} {'wall s':>7} {'cpu s':>7} {'setup s':>8} {'in plant s':>10} "
-          f"{'RTF':>7}  joins  collisions  min gap m  join done at s")
+          f"{'RTF':>7} {'RTF cpu':>8}  joins  collisions  min gap m  join done at s")
     for p in PLANTS:
         f = out["plants"][p]
         print(f"{p:<8} {f['wall_s']:>7.3f} {f['cpu_s']:>7.3f} {f['setup_s']:>8.3f} "
-              f"{f['in_plant_s']:>10.3f} {f['real_time_factor']:>6.1f}x  {f['joins_completed']:>5}  "
+              f"{f['in_plant_s']:>10.3f} {f['real_time_factor']:>6.1f}x "
+              f"{f['real_time_factor_cpu']:>7.1f}x  {f['joins_completed']:>5}  "
               f"{f['collisions']:>10}  {f['min_gap_m']:>9}  {f['join_total_s']}")
-    print(f"real-time factor, bundled / SUMO: {out['rtf_ratio_bicycle_over_sumo']:g}")
+    print(f"real-time factor, bundled / SUMO: {out['rtf_ratio_bicycle_over_sumo']:g} on wall "
+          f"time, {out['rtf_cpu_ratio_bicycle_over_sumo']:g} on CPU time")
     return 0
 
 

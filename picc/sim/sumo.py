@@ -145,11 +145,21 @@ def vehicle_types(cars: Sequence[Car], lanes: int) -> str:
 
 
 def build_network(road: Road, s_from: float, s_to: float, folder: str) -> str:
-    """Write the plain network to ``folder``, run netconvert; the ``.net.xml`` path."""
+    """The ``.net.xml`` of the road from ``s_from`` to ``s_to``: netconvert run on
+    the plain network in ``folder``, its output kept in picc's cache
+    (``<cache>/sumo-nets/``, named by a hash of the plain files) so that a run
+    of the same road reuses it."""
+    import hashlib
+
+    from picc.sim.compiled import cache_root
     exe = netconvert()
     if exe is None:
         raise SumoUnavailable(f"SUMO's netconvert is not installed: {INSTALL_HINT}")
     nodes, edges = plain_network(road, s_from, s_to)
+    key = hashlib.sha256((nodes + edges + exe).encode()).hexdigest()[:20]
+    cached = cache_root() / "sumo-nets" / f"{key}.net.xml"
+    if cached.is_file():
+        return str(cached)
     nod, edg = os.path.join(folder, "road.nod.xml"), os.path.join(folder, "road.edg.xml")
     net = os.path.join(folder, "road.net.xml")
     for path, text in ((nod, nodes), (edg, edges)):
@@ -161,7 +171,14 @@ def build_network(road: Road, s_from: float, s_to: float, folder: str) -> str:
                           check=False, capture_output=True, text=True, timeout=120)
     if proc.returncode != 0:
         raise RuntimeError(f"netconvert failed on the scenario's road: {proc.stderr.strip()}")
-    return net
+    try:
+        cached.parent.mkdir(parents=True, exist_ok=True)
+        tmp = cached.with_name(f".{key}.{os.getpid()}.tmp")
+        shutil.copyfile(net, tmp)
+        os.replace(tmp, cached)
+    except OSError:                     # no writable cache: use this run's copy
+        return net
+    return str(cached)
 
 
 # ------------------------------------------------------------------ plant

@@ -164,6 +164,21 @@ def test_sumo_network_follows_a_curved_road() -> None:
         p.close()
 
 
+@needs_sumo
+def test_the_network_is_built_once_per_road(tmp_path, monkeypatch) -> None:
+    monkeypatch.setenv("PICC_CACHE_DIR", str(tmp_path / "cache"))
+    road = Road(3, 3.2)
+    first = sumo.build_network(road, -50.0, 900.0, str(tmp_path))
+    assert first.startswith(str(tmp_path / "cache" / "sumo-nets"))
+
+    def no_netconvert(*a, **kw):
+        raise AssertionError("netconvert ran again")
+    monkeypatch.setattr(sumo.subprocess, "run", no_netconvert)
+    assert sumo.build_network(road, -50.0, 900.0, str(tmp_path)) == first
+    with pytest.raises(AssertionError, match="ran again"):     # another road: built anew
+        sumo.build_network(Road(2, 3.2), -50.0, 900.0, str(tmp_path))
+
+
 def test_vehicle_types_carry_the_cars_figures() -> None:
     cars = list(CATALOGUE.values())
     root = ET.fromstring(sumo.vehicle_types(cars + cars[:1], 3))
