@@ -131,6 +131,14 @@ def main() -> None:
           f"(target >= 1.7x on 2 cores)")
     print(f"   steady state (from the first result on, per run as if all ran so): "
           f"{steady:.2f} s, speedup {serial / steady:.2f}x")
+    w_serial = statistics.median(r["wall_time_s"] for r in recs)
+    w_cluster = statistics.median(r["wall_time_s"] for _, r in got[len(got) // 4:])
+    c_serial = statistics.median(r["cpu_time_s"] for r in recs)
+    c_cluster = statistics.median(r["cpu_time_s"] for _, r in got[len(got) // 4:])
+    print(f"   a run, median (on the workers from the second quarter on): wall {1000 * w_serial:.1f}"
+          f" ms serial, {1000 * w_cluster:.1f} ms on a worker; CPU {1000 * c_serial:.1f} ms "
+          f"serial, {1000 * c_cluster:.1f} ms on a worker ({100 * (c_cluster / c_serial - 1):+.1f}"
+          " %, the worker process's own threads included)")
     print(f"   same traces as serial: {same}; load average {os.getloadavg()[0]:.1f} at the end")
 
 

@@ -90,44 +90,74 @@ def cluster(workers: int | None, scheduler: str | None) -> Iterator[Any]:
         yield client
 
 
+TASK_S = 0.5          # a task's target length: short runs go to workers several at a time
+MAX_BATCH = 32
+
+
+def run_batch(base: Base, batch: list[tuple[int, str, dict[str, Any]]]) -> list[dict[str, Any]]:
+    """Several runs in one task (on a worker): their records, in order."""
+    return [run_one(base, index, key, overrides) for index, key, overrides in batch]
+
+
 def execute(base: Base, runs: Sequence[Run], client: Any | None,
             on_record: Callable[[dict[str, Any]], None], window: int | None = None) -> None:
     """Run ``runs``: on ``client``'s cluster, or in this process when it is None.
 
-    At most a few times as many runs as the cluster has threads are in flight
-    at once (a million-run campaign is not a million futures on the
-    scheduler); the campaign's base goes to every worker once."""
+    At most ``window`` tasks (default four per worker thread, at least 16) are
+    in flight at once, so a million-run campaign is never a million futures
+    on the scheduler; the campaign's base goes to every worker once.  A task
+    is one run at first; once runs have come back, short runs are sent
+    several to a task (about ``TASK_S`` of work each, at most ``MAX_BATCH``),
+    so that Dask's own cost per task stays small against the runs'.  Records
+    come back in any order; the table sorts them."""
     if client is None:
         for r in runs:
             on_record(run_one(base, r.index, r.key, r.overrides))
         return
     from distributed import as_completed
-    threads = max(1, sum(client.nthreads().values())) if client.nthreads() else 1
+    nthreads = client.nthreads()
+    threads = max(1, sum(nthreads.values())) if nthreads else 1
     window = window or max(16, 4 * threads)
     base_f = client.scatter(base, broadcast=True, hash=False)
-    pending = iter(runs)
-    by_future: dict[Any, Run] = {}
+    pending = list(runs)
+    pending.reverse()                     # pop() from the end: campaign order
+    by_future: dict[Any, list[Run]] = {}
+    times: list[float] = []
 
-    def submit(r: Run) -> Any:
-        fut = client.submit(run_one, base_f, r.index, r.key, r.overrides,
-                            key=f"picc-run-{r.key}-{r.index}", pure=False, retries=0)
-        by_future[fut] = r
+    def batch_size() -> int:
+        if len(times) < threads:
+            return 1
+        run_s = sorted(times)[len(times) // 2]
+        fair = max(1, len(pending) // (2 * threads))     # keep the tail balanced
+        return max(1, min(MAX_BATCH, fair, int(TASK_S / max(run_s, 1e-3))))
+
+    def submit() -> Any | None:
+        if not pending:
+            return None
+        batch = [pending.pop() for _ in range(min(batch_size(), len(pending)))]
+        fut = client.submit(run_batch, base_f, [(r.index, r.key, r.overrides) for r in batch],
+                            key=f"picc-runs-{batch[0].key}-{batch[0].index}-{len(batch)}",
+                            pure=False, retries=0)
+        by_future[fut] = batch
         return fut
 
-    first = [submit(r) for _, r in zip(range(window), pending)]
+    first = [f for f in (submit() for _ in range(window)) if f is not None]
     ac = as_completed(first)
     try:
         for fut in ac:
-            r = by_future.pop(fut)
+            batch = by_future.pop(fut)
             try:
-                rec = fut.result()
+                recs = fut.result()
             except Exception as e:  # noqa: BLE001 - the worker died or the task could not run
-                rec = {"index": r.index, "key": r.key, "status": "lost",
-                       "error": f"{type(e).__name__}: {e}"}
-            on_record(rec)
-            nxt = next(pending, None)
+                recs = [{"index": r.index, "key": r.key, "status": "lost",
+                         "error": f"{type(e).__name__}: {e}"} for r in batch]
+            for rec in recs:
+                if "wall_time_s" in rec:
+                    times.append(float(rec["wall_time_s"]))
+                on_record(rec)
+            nxt = submit()
             if nxt is not None:
-                ac.add(submit(nxt))
+                ac.add(nxt)
     finally:
         for fut in list(by_future):
             fut.cancel()

@@ -274,8 +274,11 @@ def _bundle(scenario_path: str, data: dict[str, Any]) -> dict[str, str]:
     return files
 
 
-def load_campaign(path: str, diags: Diagnostics, sources: SourceMap) -> Campaign | None:
-    """Read and check a campaign file; None (with diagnostics) if it has errors."""
+def load_campaign(path: str, diags: Diagnostics, sources: SourceMap, *,
+                  sweep: bool = False) -> Campaign | None:
+    """Read and check a campaign file; None (with diagnostics) if it has errors.
+    With ``sweep``, a continuous range without ``steps`` is one (a sweep
+    cannot enumerate it; the falsifier searches it)."""
     try:
         text = Path(path).read_bytes().decode("utf-8")
     except OSError as e:
@@ -343,6 +346,11 @@ def load_campaign(path: str, diags: Diagnostics, sources: SourceMap) -> Campaign
         if a.name in seen:
             r.err("C0003", ("axes", a.name), f"axis `{a.name}` is given twice")
         seen.add(a.name)
+    if sweep:
+        for a in axes:
+            if a.kind == "range" and not a.values:
+                r.err("C0003", ("axes", a.name), f"axis `{a.name}` is a continuous range: give "
+                      "`steps` (or `step`) to sweep it")
     fz = r.table(data, "falsify")
     r.known(fz, ("falsify",), FALSIFY_KEYS)
     falsify = Falsify()
@@ -369,8 +377,3 @@ def load_campaign(path: str, diags: Diagnostics, sources: SourceMap) -> Campaign
         h.update(p.encode() + b"\0" + files[p].encode() + b"\0")
     return Campaign(path, name, scen, base, fixed, axes, reqs, falsify, files, h.hexdigest())
 
-
-def sweep_problems(c: Campaign) -> list[tuple[Axis, str]]:
-    """Axes a sweep cannot enumerate (a continuous range without steps)."""
-    return [(a, f"axis `{a.name}` is a continuous range: give `steps` (or `step`) to sweep it")
-            for a in c.axes if a.kind == "range" and not a.values]

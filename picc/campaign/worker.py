@@ -101,6 +101,7 @@ def run_one(base: Base, index: int, key: str, overrides: dict[str, Any]) -> dict
     from picc.sim.prepare import prepare
 
     t0 = time.perf_counter()
+    c0 = time.process_time()
     rec: dict[str, Any] = {"index": index, "key": key, "status": "error", "error": None}
     root = ""
     path = None
@@ -135,4 +136,5 @@ def run_one(base: Base, index: int, key: str, overrides: dict[str, Any]) -> dict
         if path is not None:
             path.unlink(missing_ok=True)
         rec["wall_time_s"] = time.perf_counter() - t0
+        rec["cpu_time_s"] = time.process_time() - c0     # the whole worker process's
     return rec

@@ -44,13 +44,14 @@ def check_engine_args(args: argparse.Namespace, cmd: str) -> str | None:
 
 
 def load(path: str, cmd: str) -> tuple[Any, int]:
-    """The campaign, or (None, exit code) with its errors printed."""
+    """The campaign, or (None, exit code) with its errors printed.  A sweep's
+    axes must be finite."""
     from picc.campaign.spec import load_campaign
     if not Path(path).is_file():
         print(f"{path}:1:1: error[C0001]: no such campaign file", file=sys.stderr)
         return None, 2
     diags, sources = Diagnostics(), SourceMap()
-    c = load_campaign(path, diags, sources)
+    c = load_campaign(path, diags, sources, sweep=cmd == "sweep")
     if diags.items:
         print(render_all(diags.sorted(), sources), file=sys.stderr)
     return c, 0 if c is not None else 1
@@ -91,7 +92,6 @@ def engine_client(args: argparse.Namespace) -> Any:
 def run(args: argparse.Namespace) -> int:
     from picc.campaign import aggregate
     from picc.campaign.engine import Recorder, base_of, execute, read_records, table, write_table
-    from picc.campaign.spec import sweep_problems
 
     bad = check_engine_args(args, "sweep")
     if bad:
@@ -100,11 +100,6 @@ def run(args: argparse.Namespace) -> int:
     c, rc = load(args.campaign, "sweep")
     if c is None:
         return rc
-    problems = sweep_problems(c)
-    if problems:
-        for _, msg in problems:
-            print(f"{args.campaign}: error[C0003]: {msg}", file=sys.stderr)
-        return 1
     out = Path(args.out) if args.out else Path("out") / c.name
     runs = c.runs()
     recs = read_records(out)

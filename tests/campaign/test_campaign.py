@@ -174,7 +174,9 @@ def test_missing_base_scenario_and_unsweepable_range(tmp_path, capsys):
     assert "error[C0005]" in err and "Traceback" not in err
     p = campaign(tmp_path, '[axes]\n"defaults.speed_m_s" = { from = 20.0, to = 30.0 }\n')
     assert main(["sweep", str(p)]) == 1
-    assert "give `steps`" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert f"{p}:5:1: error[C0003]: axis `defaults.speed_m_s` is a continuous range" in err
+    assert "give `steps`" in err
 
 
 def test_axes_enumerate_every_combination_in_order(tmp_path):
@@ -327,11 +329,17 @@ def test_same_table_on_a_dask_cluster_and_on_the_embedded_one(tmp_path, dask_clu
     # more runs than the engine keeps in flight: each comes back once
     from distributed import Client
 
-    from picc.campaign.engine import base_of, execute
+    from picc.campaign.engine import base_of, execute, run_batch
     c = load_campaign(str(p), Diagnostics(), SourceMap())
     got: list[dict] = []
     with Client(dask_cluster, timeout="30s") as client:
         execute(base_of(c), c.runs(), client, got.append, window=3)
+        # short runs go several to a task: the same records, in order
+        batch = client.submit(run_batch, base_of(c), [(r.index, r.key, r.overrides)
+                                                      for r in c.runs()[:3]]).result()
+    assert [r["index"] for r in batch] == [0, 1, 2]
+    assert [r.get("trace_sha256") for r in batch] == [
+        r["trace_sha256"] or None for r in rows[:3]]
     assert sorted(r["index"] for r in got) == list(range(8))
     assert {r["index"]: r.get("trace_sha256", "") for r in got} == {
         int(r["run"]): r["trace_sha256"] for r in rows}
