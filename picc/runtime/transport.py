@@ -1,4 +1,4 @@
-"""How vehicles exchange π messages: three message kinds and the endpoint
+"""How vehicles exchange π messages: four message kinds and the endpoint
 interface a transport provides to each vehicle.
 
 * :class:`Offer` — vehicle ``src`` outputs ``values`` on ``chan`` to the
