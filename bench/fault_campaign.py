@@ -89,6 +89,11 @@ def campaign(scenario: Path, config: str, seeds: int, tmp: Path) -> dict[str, An
     settles: list[float] = []
     ctl = None
     t0 = time.perf_counter()
+    bar = None
+    if sys.stderr.isatty():
+        from tqdm import tqdm
+
+        bar = tqdm(total=seeds, desc=f"{scenario.name} {config}", unit="run", leave=False)
     for seed in range(seeds):
         path = tmp / f"{config}-{seed}.toml"
         path.write_text(_scenario_text(base, spec, config, seed, names), encoding="utf-8")
@@ -110,6 +115,10 @@ def campaign(scenario: Path, config: str, seeds: int, tmp: Path) -> dict[str, An
         settle = _settle(s)
         if settle is not None:
             settles.append(settle)
+        if bar is not None:
+            bar.update()
+    if bar is not None:
+        bar.close()
     out["wall_s"] = round(time.perf_counter() - t0, 1)
     if gaps:
         out["min_gap_m"] = round(min(gaps), 2)
