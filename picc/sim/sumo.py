@@ -42,11 +42,9 @@ from collections.abc import Sequence
 from typing import Any
 from xml.sax.saxutils import quoteattr
 
-import numba
 import numpy as np
 from numpy.typing import NDArray
 
-from picc.sim import kernel
 from picc.sim.cars import Car
 from picc.sim.road import Road
 
@@ -182,12 +180,13 @@ def build_network(road: Road, s_from: float, s_to: float, folder: str) -> str:
 
 
 # ------------------------------------------------------------------ plant
-@numba.njit(cache=True)
 def _hits(X: Array, pi: NDArray[np.int64], pj: NDArray[np.int64], front: Array, rear: Array,
-          width: Array, out: NDArray[np.bool_], row: int) -> None:
-    C = np.empty((2, 4, 2))
-    for p in range(len(pi)):
-        out[row, p] = kernel._overlap(X, pi[p], pj[p], front, rear, width, C)
+          width: Array) -> NDArray[np.bool_]:
+    """Do the cars of pairs ``(pi[p], pj[p])`` overlap?  The metrics' own
+    separating-axis test on their rectangles (numpy; SUMO steps are few)."""
+    from picc.sim.metrics import corners, overlap
+    C = corners(X[0], X[1], X[3], front, rear, width)
+    return overlap(C[pi], C[pj])
 
 
 class SumoPlant:
@@ -278,7 +277,7 @@ class SumoPlant:
             if len(pi) or step == k - 1:
                 self.X = self._read()
                 if len(pi):
-                    _hits(self.X, pi, pj, front, rear, width, hits, step)
+                    hits[step] = _hits(self.X, pi, pj, front, rear, width)
         self.steps += k
         return self.X.copy(), hits
 
