@@ -18,6 +18,7 @@ import csv
 import json
 import logging
 import os
+import threading
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from pathlib import Path
@@ -99,8 +100,13 @@ def run_batch(base: Base, batch: list[tuple[int, str, dict[str, Any]]]) -> list[
     return [run_one(base, index, key, overrides) for index, key, overrides in batch]
 
 
+class Stopped(Exception):
+    """The campaign was asked to stop (Ctrl-C); the runs in flight were cancelled."""
+
+
 def execute(base: Base, runs: Sequence[Run], client: Any | None,
-            on_record: Callable[[dict[str, Any]], None], window: int | None = None) -> None:
+            on_record: Callable[[dict[str, Any]], None], window: int | None = None,
+            stop: threading.Event | None = None) -> None:
     """Run ``runs``: on ``client``'s cluster, or in this process when it is None.
 
     At most ``window`` tasks (default four per worker thread, at least 16) are
@@ -109,12 +115,15 @@ def execute(base: Base, runs: Sequence[Run], client: Any | None,
     is one run at first; once runs have come back, short runs are sent
     several to a task (about ``TASK_S`` of work each, at most ``MAX_BATCH``),
     so that Dask's own cost per task stays small against the runs'.  Records
-    come back in any order; the table sorts them."""
+    come back in any order; the table sorts them.  When ``stop`` is set, the
+    runs in flight are cancelled and :class:`Stopped` is raised."""
     if client is None:
         for r in runs:
+            if stop is not None and stop.is_set():
+                raise Stopped
             on_record(run_one(base, r.index, r.key, r.overrides))
         return
-    from distributed import as_completed
+    from distributed import wait
     nthreads = client.nthreads()
     threads = max(1, sum(nthreads.values())) if nthreads else 1
     window = window or max(16, 4 * threads)
@@ -141,23 +150,28 @@ def execute(base: Base, runs: Sequence[Run], client: Any | None,
         by_future[fut] = batch
         return fut
 
-    first = [f for f in (submit() for _ in range(window)) if f is not None]
-    ac = as_completed(first)
+    for _ in range(window):
+        submit()
     try:
-        for fut in ac:
-            batch = by_future.pop(fut)
+        while by_future:
+            if stop is not None and stop.is_set():
+                raise Stopped
             try:
-                recs = fut.result()
-            except Exception as e:  # noqa: BLE001 - the worker died or the task could not run
-                recs = [{"index": r.index, "key": r.key, "status": "lost",
-                         "error": f"{type(e).__name__}: {e}"} for r in batch]
-            for rec in recs:
-                if "wall_time_s" in rec:
-                    times.append(float(rec["wall_time_s"]))
-                on_record(rec)
-            nxt = submit()
-            if nxt is not None:
-                ac.add(nxt)
+                done, _ = wait(list(by_future), timeout=0.25, return_when="FIRST_COMPLETED")
+            except TimeoutError:
+                continue
+            for fut in sorted(done, key=lambda f: by_future[f][0].index):
+                batch = by_future.pop(fut)
+                try:
+                    recs = fut.result()
+                except Exception as e:  # noqa: BLE001 - the worker died or the task could not run
+                    recs = [{"index": r.index, "key": r.key, "status": "lost",
+                             "error": f"{type(e).__name__}: {e}"} for r in batch]
+                for rec in recs:
+                    if "wall_time_s" in rec:
+                        times.append(float(rec["wall_time_s"]))
+                    on_record(rec)
+                submit()
     finally:
         for fut in list(by_future):
             fut.cancel()

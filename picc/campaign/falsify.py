@@ -14,6 +14,7 @@ reported."""
 from __future__ import annotations
 
 import math
+import threading
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
@@ -66,7 +67,8 @@ def decode(axes: list[Axis], x: np.ndarray) -> tuple[Any, ...]:
 
 def search(c: Campaign, requirement: str, budget: int, client: Any | None, *,
            population: int | None = None, seed: int = 0,
-           on_record: Callable[[dict[str, Any]], None] | None = None) -> Outcome:
+           on_record: Callable[[dict[str, Any]], None] | None = None,
+           stop: threading.Event | None = None) -> Outcome:
     from scipy.optimize import differential_evolution
     from scipy.stats import qmc
 
@@ -105,7 +107,7 @@ def search(c: Campaign, requirement: str, budget: int, client: Any | None, *,
             got[rec["key"]] = rec
             if on_record is not None:
                 on_record(rec)
-        execute(base, runs, client, keep)
+        execute(base, runs, client, keep, stop=stop)
         out.simulations += len(runs)
         for r in runs:
             rec = got.get(r.key, {})

@@ -96,11 +96,13 @@ def run(args: argparse.Namespace) -> int:
     def record(rec: dict[str, Any]) -> None:
         recorder(rec)
         progress.tick(rec.get("status") != "ok")
+    from picc.campaign.engine import Stopped
+    from picc.cli.interrupt import graceful
     try:
-        with engine_client(args) as client:
+        with graceful() as stop, engine_client(args) as client:
             res = search(c, name, budget, client, population=c.falsify.population, seed=seed,
-                         on_record=record)
-    except KeyboardInterrupt:
+                         on_record=record, stop=stop)
+    except (KeyboardInterrupt, Stopped):
         print("picc falsify: interrupted", file=sys.stderr)
         return 130
     finally:

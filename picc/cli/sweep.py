@@ -91,7 +91,16 @@ def engine_client(args: argparse.Namespace) -> Any:
 
 def run(args: argparse.Namespace) -> int:
     from picc.campaign import aggregate
-    from picc.campaign.engine import Recorder, base_of, execute, read_records, table, write_table
+    from picc.campaign.engine import (
+        Recorder,
+        Stopped,
+        base_of,
+        execute,
+        read_records,
+        table,
+        write_table,
+    )
+    from picc.cli.interrupt import graceful
 
     bad = check_engine_args(args, "sweep")
     if bad:
@@ -119,9 +128,9 @@ def run(args: argparse.Namespace) -> int:
     interrupted = False
     try:
         if todo:
-            with engine_client(args) as client:
-                execute(base_of(c), todo, client, record)
-    except KeyboardInterrupt:
+            with graceful() as stop, engine_client(args) as client:
+                execute(base_of(c), todo, client, record, stop=stop)
+    except (KeyboardInterrupt, Stopped):
         interrupted = True
     except OSError as e:          # the scheduler cannot be reached
         progress.close()
@@ -132,15 +141,16 @@ def run(args: argparse.Namespace) -> int:
         progress.close()
         recorder.close()
     cols, rows = table(c, runs, recs)
-    write_table(out, cols, rows)
-    report = aggregate.text(c, cols, rows)
-    (out / "report.txt").write_text(report + "\n", encoding="utf-8")
-    figs = aggregate.plots(c, cols, rows, out)
     if interrupted:
         left = sum(1 for r in runs if recs.get(r.key, {}).get("status") not in ("ok", "error"))
         print(f"picc sweep: interrupted with {left} of {len(runs)} runs to do; the same "
               "command again resumes", file=sys.stderr)
+        write_table(out, cols, rows)
         return 130
+    write_table(out, cols, rows)
+    report = aggregate.text(c, cols, rows)
+    (out / "report.txt").write_text(report + "\n", encoding="utf-8")
+    figs = aggregate.plots(c, cols, rows, out)
     try:
         if args.json:
             statuses = [row[cols.index("status")] for row in rows]

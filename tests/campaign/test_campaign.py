@@ -241,6 +241,24 @@ def test_a_failing_run_is_a_row_with_its_error(tmp_path):
     assert t.num_rows == 8 and t.column("status").to_pylist().count("error") == 4
 
 
+def test_a_run_that_raises_is_a_row_and_the_campaign_goes_on(tmp_path, monkeypatch):
+    from picc.sim import loop
+    real = loop.run
+
+    def flaky(sc, ctl, **kw):
+        if sc.seed == 2:
+            raise RuntimeError("the plant blew up")
+        return real(sc, ctl, **kw)
+    monkeypatch.setattr(loop, "run", flaky)
+    p = campaign(tmp_path, "[set]\nduration_s = 1.0\n[axes]\nseed = [1, 2, 3]\n")
+    assert sweep(str(p), "--out", str(tmp_path / "o"), "--workers", "0") == 0
+    rows = csv_rows(tmp_path / "o" / "results.csv")
+    assert [r["status"] for r in rows] == ["ok", "error", "ok"]
+    assert rows[1]["error"] == "RuntimeError: the plant blew up"
+    recs = [json.loads(x) for x in (tmp_path / "o" / "runs.jsonl").read_text().splitlines()]
+    assert "Traceback" in recs[1]["traceback"] and "flaky" in recs[1]["traceback"]
+
+
 def test_resume_after_an_interrupted_campaign(tmp_path):
     p = campaign(tmp_path, SMALL.replace('"trabant"', '"x5"'))
     out = tmp_path / "o"
@@ -253,8 +271,11 @@ def test_resume_after_an_interrupted_campaign(tmp_path):
         if runs.is_file() and len(runs.read_text(encoding="utf-8").splitlines()) >= 3:
             break
         time.sleep(0.05)
-    proc.send_signal(signal.SIGKILL)      # as hard as an interruption gets
-    proc.wait(timeout=30)
+    proc.send_signal(signal.SIGINT)       # Ctrl-C: the run in flight is given up
+    err = proc.communicate(timeout=60)[1].decode()
+    assert proc.returncode == 130, err
+    assert "interrupted with" in err and "the same command again resumes" in err
+    assert "Traceback" not in err
     first = [json.loads(x)["key"] for x in runs.read_text(encoding="utf-8").splitlines()]
     assert 3 <= len(first) < 8, "the campaign was not interrupted part-way"
     r = subprocess.run([str(BIN / "picc"), "sweep", str(p), "--out", str(out), "--workers",
@@ -270,6 +291,14 @@ def test_resume_after_an_interrupted_campaign(tmp_path):
     # once finished, running it again runs nothing
     assert sweep(str(p), "--out", str(out), "--workers", "0") == 0
     assert len(runs.read_text(encoding="utf-8").splitlines()) == 8
+
+
+def test_a_torn_last_record_is_run_again(tmp_path):
+    """A process killed while writing leaves half a line: that run is not done."""
+    from picc.campaign.engine import read_records
+    (tmp_path / "runs.jsonl").write_text('{"key": "a", "status": "ok"}\n{"key": "b", "sta',
+                                         encoding="utf-8")
+    assert set(read_records(tmp_path)) == {"a"}
 
 
 def _free_port() -> int:
