@@ -2,8 +2,11 @@
 
 * ``picc can decode LOG --dbc FILE`` prints every frame decoded with the DBC
   (IDs matched with the source/destination address masked off);
-* ``picc can msc LOG [--dbc FILE] [--png OUT]`` draws the π-level message
-  sequence chart (text on stdout, and a PNG through matplotlib).
+* ``picc can msc LOG [--dbc FILE] [--run SUMMARY] [--from S] [--to S]
+  [--png OUT] [--mermaid OUT]`` draws the π-level message sequence chart:
+  text on stdout, PNG pages through matplotlib, a Mermaid sequence diagram.
+  Lifelines are named as the scenario names the vehicles, from the run's
+  ``summary.json`` (beside the log unless ``--run`` names it).
 
 Logs: candump ``.log``, Vector ``.asc`` / ``.blf`` (docs/can.md).
 """
@@ -25,11 +28,23 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     d.add_argument("log", metavar="LOG")
     d.add_argument("--dbc", required=True, metavar="FILE", help="the spec's DBC (picc compile)")
     d.set_defaults(func=run_decode)
-    m = can_sub.add_parser("msc", help="the π-level message sequence chart of a log")
+    m = can_sub.add_parser("msc", help="the π-level message sequence chart of a log",
+                           description="Draw the π-level messages of a CAN log: one lifeline "
+                           "per vehicle, an arrow per offer, taken and broadcast.")
     m.add_argument("log", metavar="LOG")
     m.add_argument("--dbc", metavar="FILE", help="the spec's DBC (default: picc's fixed "
                    "layout of π frames)")
-    m.add_argument("--png", metavar="OUT", help="also draw the chart into this PNG file")
+    m.add_argument("--run", metavar="SUMMARY", help="the run's summary.json, for the vehicles' "
+                   "names and the lifelines of those that sent nothing (default: summary.json "
+                   "beside the log, if there is one)")
+    m.add_argument("--from", dest="t_from", type=float, metavar="S",
+                   help="only messages at or after S seconds")
+    m.add_argument("--to", dest="t_to", type=float, metavar="S",
+                   help="only messages at or before S seconds")
+    m.add_argument("--png", metavar="OUT", help="also draw the chart into PNG pages "
+                   "(OUT, or OUT-1.png, OUT-2.png... past 60 rows a page)")
+    m.add_argument("--mermaid", metavar="OUT", help="also write the chart as a Mermaid "
+                   "sequence diagram (text)")
     m.set_defaults(func=run_msc)
     def usage(args: argparse.Namespace) -> int:
         p.print_help(sys.stderr)
@@ -95,17 +110,48 @@ def run_decode(args: argparse.Namespace) -> int:
     return 0
 
 
+def _run_vehicles(log: str, summary: str | None) -> tuple[list[int] | None, dict[int, str]] | int:
+    """The lifelines (every vehicle of the run, in the scenario's order) and their names."""
+    import json
+    path = Path(summary) if summary else Path(log).with_name("summary.json")
+    if not path.exists():
+        if summary:
+            return _fail("F0001", "no such file (the run's summary.json)", summary)
+        return None, {}
+    try:
+        vehicles = json.loads(path.read_text(encoding="utf-8"))["per_vehicle"]
+        first = min(v["group"] for v in vehicles)
+        mine = [v for v in vehicles if v["group"] == first]   # the log's first V2V bus
+        return [int(v["address"]) for v in mine], {int(v["address"]): str(v["name"])
+                                                   for v in mine}
+    except (OSError, ValueError, KeyError, TypeError) as e:
+        return _fail("E0513", f"not a run summary picc wrote ({type(e).__name__}: {e})",
+                     str(path))
+
+
 def run_msc(args: argparse.Namespace) -> int:
     from picc.can.logs import pi_events
-    from picc.can.msc import render_png, render_text
+    from picc.can.msc import render_mermaid, render_png, render_text
 
     got = _inputs(args.log, args.dbc)
     if isinstance(got, int):
         return got
     frames, db = got
-    events = pi_events(frames, db)  # type: ignore[arg-type]
-    sys.stdout.write(render_text(events))
+    run = _run_vehicles(args.log, args.run)
+    if isinstance(run, int):
+        return run
+    lanes, names = run
+    events = [e for e in pi_events(frames, db)  # type: ignore[arg-type]
+              if (args.t_from is None or e.time >= args.t_from)
+              and (args.t_to is None or e.time <= args.t_to)]
+    if lanes is not None:
+        lanes += sorted({e.src for e in events} - set(lanes))
+    sys.stdout.write(render_text(events, lanes, names=names))
     if args.png:
-        render_png(events, args.png, title=Path(args.log).name)
-        print(f"wrote {args.png}", file=sys.stderr)
+        chart = render_png(events, args.png, lanes, title=Path(args.log).name, names=names)
+        print(f"wrote {', '.join(chart.files)}", file=sys.stderr)
+    if args.mermaid:
+        Path(args.mermaid).write_text(render_mermaid(events, lanes, names, Path(args.log).name),
+                                      encoding="utf-8")
+        print(f"wrote {args.mermaid}", file=sys.stderr)
     return 0

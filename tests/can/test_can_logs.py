@@ -129,9 +129,9 @@ def test_text_chart() -> None:
     text = render_text(evs, vehicles=[1, 2, 3])
     lines = text.splitlines()
     assert lines[0].split() == ["time", "[s]", "V1", "V2", "V3"]
-    assert lines[1].rstrip().endswith("bcast <True>") and "*" in lines[1] and "o" in lines[1]
-    assert "o----------->" in lines[2] and lines[2].endswith("offer c3.1")
-    assert "<...........o" in lines[3] and lines[3].endswith("taken #0")
+    assert lines[1].rstrip().endswith("bcast 'b<True>") and "*" in lines[1] and "o" in lines[1]
+    assert "o----------->" in lines[2] and lines[2].endswith("offer 'c3.1")
+    assert "<...........o" in lines[3] and lines[3].endswith("taken took 'c3.1")
     assert label_of(Taken(1, 2, 5)) == "#5"
 
 

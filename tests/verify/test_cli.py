@@ -23,7 +23,7 @@ def test_verify_fails_exit_1_with_counterexample(capsys: pytest.CaptureFixture[s
     assert "no_deadlock: FAILS" in out
     assert "counterexample to no_deadlock (7 steps)" in out
     assert "handshake.pi:5" in out                   # spec line of the broadcast
-    assert "bcast <c1.1>" in out and "o~" in out    # the chart's broadcast row
+    assert "bcast 'b<c1.1>" in out and "o~" in out    # the chart's broadcast row
 
 
 def test_verify_json(capsys: pytest.CaptureFixture[str]) -> None:
