@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 
+from picc.cli.main import leave_to_exit
 from picc.diagnostics import render_all, to_json
 from picc.driver import check_file
 from picc.paths import USAGE_CODES
@@ -23,6 +24,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
 
 def run(args: argparse.Namespace) -> int:
     result = check_file(args.spec)
+    leave_to_exit(result)               # its AST is freed by the process's end
     diags = result.diags.sorted()
     if args.format == "json":
         print(to_json(diags))

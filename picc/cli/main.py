@@ -144,11 +144,41 @@ def main(argv: Sequence[str] | None = None) -> int:
     return result[0] if result else EXIT_INPUT
 
 
+_LEFT_TO_EXIT: list[object] = []
+_EXITING_FAST = [False]
+
+
+def leave_to_exit(obj: object) -> None:
+    """Let the process's end free ``obj`` (a command's large result, such as a
+    checked spec's millions of AST nodes) instead of freeing it object by
+    object: under :func:`main_exit` picc ends with ``os._exit`` once its
+    output is flushed.  In-process callers of :func:`main` (tests) keep
+    nothing."""
+    if _EXITING_FAST[0]:
+        _LEFT_TO_EXIT.append(obj)
+
+
 def main_exit() -> None:
-    """Console-script entry point."""
+    """Console-script entry point.
+
+    Ends with ``os._exit`` after flushing stdout and stderr: the interpreter's
+    shutdown (freeing every object, module by module, and a last garbage
+    collection) took 13 of 29 s after ``picc check`` of 100,000 definitions.
+    Every command closes its own files and temporary folders before it
+    returns."""
+    _EXITING_FAST[0] = True
     try:
         code = main()
     except KeyboardInterrupt:
         print("picc: interrupted", file=sys.stderr)
         code = EXIT_INTERRUPTED
-    sys.exit(code)
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except BrokenPipeError:
+            if stream is sys.stdout:
+                _silence_stdout()
+                code = EXIT_CLOSED_PIPE if code == EXIT_OK else code
+        except (OSError, ValueError):
+            pass
+    os._exit(code)
