@@ -278,18 +278,21 @@ class CanEndpoint:
         """Take in every frame the bus has, acknowledge, retransmit what is due,
         and return the π messages delivered since the last poll, in order."""
         if self._take is not None and not self.bus.filters:
+            # a simulated bus: its shared frames, all of them (nothing is
+            # left for recv); a frame bad in any way is counted and dropped
             for t, frame in self._take():
                 self._receive_frame(frame, t, now)
-        recv = self.bus.recv
-        while True:
-            try:
-                msg = recv(0.0)
-            except (can.CanError, OSError, ValueError):
-                self.stats.dropped["bus_error"] += 1
-                break
-            if msg is None:
-                break
-            self._receive(msg, now)
+        else:
+            recv = self.bus.recv
+            while True:
+                try:
+                    msg = recv(0.0)
+                except (can.CanError, OSError, ValueError):
+                    self.stats.dropped["bus_error"] += 1
+                    break
+                if msg is None:
+                    break
+                self._receive(msg, now)
         for peer, out in self._out.items():
             if out.inflight is not None or out.queue:
                 self._pump_stream(peer, out, now)
