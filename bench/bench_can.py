@@ -19,7 +19,7 @@
    Also the load with beacons at 100 Hz (the paper broadcasts positions every
    10 ms simulation step).
 
-Each time is the median of several runs.
+Each codec time is the median of several batches, in CPU time.
 
     .venv/bin/python bench/bench_can.py
     .venv/bin/python bench/bench_can.py --runs 7 --frames 50000
@@ -59,13 +59,15 @@ def program():
 
 
 def per_call(fn, n: int, runs: int, *args, **kwargs) -> float:
-    """Median seconds per call of ``fn(*args, **kwargs)`` over ``runs`` batches of ``n``."""
+    """Median CPU seconds per call of ``fn(*args, **kwargs)`` over ``runs`` batches
+    of ``n`` (CPU time: on a shared machine a wall-clock batch also counts the
+    time other work held the CPU)."""
     times = []
     for _ in range(runs):
-        t0 = time.perf_counter()
+        t0 = time.process_time()
         for _ in range(n):
             fn(*args, **kwargs)
-        times.append((time.perf_counter() - t0) / n)
+        times.append((time.process_time() - t0) / n)
     return statistics.median(times)
 
 
@@ -129,6 +131,49 @@ def codec_times(cat: Catalogue, codec, db, runs: int, n: int) -> list[tuple[str,
                          per_call(dec, n, runs, pdata),
                          per_call(dbm.decode, n, runs, pdata, decode_choices=False)))
     return rows
+
+
+def round_trips(cat: Catalogue, codec, db, runs: int, n: int) -> list[tuple[str, float, float]]:
+    """Per message: seconds for ``unpack(pack(raw))`` (``decode(encode(phys))``
+    for the scaled messages, and the π level ``decode_frame(encode_offer(...))``
+    with its CRC) against cantools' ``decode(encode(...))`` of the same values."""
+    rows = []
+    for m in cat.messages:
+        dbm = db.get_message_by_name(m.name)
+        raw = [(f.raw_min + f.raw_max) // 3 for f in m.fields]
+        sig = dict(zip([f.name for f in m.fields], raw))
+        pack = getattr(codec, f"pack_{m.name.lower()}")
+        unpack = getattr(codec, f"unpack_{m.name.lower()}")
+        assert dict(zip(sig, unpack(pack(*raw)))) == sig
+        rows.append((m.name, per_call(_trip, n, runs, pack, unpack, raw),
+                     per_call(_trip_cantools, n, runs, dbm, sig, False)))
+        if m.kind in PHYSICAL:
+            phys = [f.minimum + (f.maximum - f.minimum) / 3 for f in m.fields]
+            psig = dict(zip([f.name for f in m.fields], phys))
+            enc = getattr(codec, f"encode_{m.name.lower()}")
+            dec = getattr(codec, f"decode_{m.name.lower()}")
+            rows.append((m.name + " (phys)", per_call(_trip, n, runs, enc, dec, phys),
+                         per_call(_trip_cantools, n, runs, dbm, psig, True)))
+    dbm = db.get_message_by_name("PI_OFFER_1")
+    _, data = codec.encode_offer(2, 3, 1, Chan(3, 1), (Vid(2),))
+    sig = dbm.decode(data, decode_choices=False, scaling=False)
+    rows.append(("PI_OFFER_1 (π level, CRC)",
+                 per_call(_trip_pi, n, runs, codec, (2, 3, 1, Chan(3, 1), (Vid(2),))),
+                 per_call(_trip_cantools, n, runs, dbm, sig, False)))
+    return rows
+
+
+def _trip(encode, decode, values):
+    return decode(encode(*values))
+
+
+def _trip_pi(codec, args):
+    return codec.decode_frame(*codec.encode_offer(*args))
+
+
+def _trip_cantools(dbm, sig, scaling: bool):
+    return dbm.decode(dbm.encode(sig, scaling=scaling, strict=False), decode_choices=False,
+                      scaling=scaling)
 
 
 # ------------------------------------------------------------------ 3. scenario
@@ -202,6 +247,16 @@ def main() -> None:
     enc_ratio = statistics.median(r[2] / r[1] for r in rows)
     dec_ratio = statistics.median(r[4] / r[3] for r in rows)
     print(f"   median ratio over messages: encode {enc_ratio:.1f}x, decode {dec_ratio:.1f}x")
+    trips = round_trips(cat, codec, db, args.runs, args.calls)
+    print("\n   round trip (encode, then decode the bytes) [µs], same messages, same values:")
+    print(f"   {'message':<26}{'generated':>10}{'cantools':>10}{'ratio':>7}")
+    for name, g, c in trips:
+        print(f"   {name:<26}{g * 1e6:10.2f}{c * 1e6:10.2f}{c / g:7.1f}")
+    rt = [c / g for _, g, c in trips]
+    print(f"   round-trip ratio cantools / generated: median {statistics.median(rt):.1f}x, "
+          f"lowest {min(rt):.1f}x (target >= 30x: "
+          f"{'met' if statistics.median(rt) >= 30 else 'NOT met'} on the median, "
+          f"{'met' if min(rt) >= 30 else 'NOT met'} on every message)")
     can_id, data = codec.encode_offer(2, 3, 1, Chan(3, 1), (Vid(2),))
     off_enc = per_call(codec.encode_offer, args.calls, args.runs, 2, 3, 1, Chan(3, 1), (Vid(2),))
     off_dec = per_call(codec.decode_frame, args.calls, args.runs, can_id, data)
