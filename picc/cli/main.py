@@ -151,9 +151,9 @@ _EXITING_FAST = [False]
 def leave_to_exit(obj: object) -> None:
     """Let the process's end free ``obj`` (a command's large result, such as a
     checked spec's millions of AST nodes) instead of freeing it object by
-    object: under :func:`main_exit` picc ends with ``os._exit`` once its
-    output is flushed.  In-process callers of :func:`main` (tests) keep
-    nothing."""
+    object: a command that calls this makes :func:`main_exit` end with
+    ``os._exit`` once the output is flushed.  In-process callers of
+    :func:`main` (tests) keep nothing."""
     if _EXITING_FAST[0]:
         _LEFT_TO_EXIT.append(obj)
 
@@ -161,17 +161,20 @@ def leave_to_exit(obj: object) -> None:
 def main_exit() -> None:
     """Console-script entry point.
 
-    Ends with ``os._exit`` after flushing stdout and stderr: the interpreter's
-    shutdown (freeing every object, module by module, and a last garbage
-    collection) took 13 of 29 s after ``picc check`` of 100,000 definitions.
-    Every command closes its own files and temporary folders before it
-    returns."""
+    After a command that left its result to the exit (:func:`leave_to_exit`:
+    ``picc check``) it ends with ``os._exit`` once stdout and stderr are
+    flushed: the interpreter's shutdown (freeing every object, module by
+    module, and a last garbage collection) took 13 of 29 s after checking
+    100,000 definitions.  Every other command ends the ordinary way, so that
+    libraries' exit handlers (Dask, libsumo) still run."""
     _EXITING_FAST[0] = True
     try:
         code = main()
     except KeyboardInterrupt:
         print("picc: interrupted", file=sys.stderr)
         code = EXIT_INTERRUPTED
+    if not _LEFT_TO_EXIT:
+        sys.exit(code)
     for stream in (sys.stdout, sys.stderr):
         try:
             stream.flush()
