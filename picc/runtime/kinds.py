@@ -120,8 +120,26 @@ def _local(op: Op, types: Mapping[str, tuple[str, ...]]) -> tuple[list[tuple[int
     return [], (), ()                  # Call (handled apart), End
 
 
+# the last programs analysed (a fleet's vehicles share one program): id -> (program, kinds);
+# the program is kept so that its id cannot be reused while it is here
+_CACHE: dict[int, tuple[ProgramTable, dict[tuple[str, int], Kinds]]] = {}
+_CACHE_SIZE = 8
+
+
 def receive_kinds(program: ProgramTable) -> dict[tuple[str, int], Kinds]:
-    """``(behavior, state index) -> kinds`` for every Recv / BRecv state."""
+    """``(behavior, state index) -> kinds`` for every Recv / BRecv state
+    (computed once per program; the result is shared, do not change it)."""
+    hit = _CACHE.get(id(program))
+    if hit is not None and hit[0] is program:
+        return hit[1]
+    kinds = _receive_kinds(program)
+    if len(_CACHE) >= _CACHE_SIZE:
+        del _CACHE[next(iter(_CACHE))]
+    _CACHE[id(program)] = (program, kinds)
+    return kinds
+
+
+def _receive_kinds(program: ProgramTable) -> dict[tuple[str, int], Kinds]:
     types = program.types
     need: dict[tuple[str, int], dict[int, str]] = {}
     local: dict[tuple[str, int], tuple[list[tuple[int, str]], tuple[int, ...],
