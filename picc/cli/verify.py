@@ -33,6 +33,9 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
                         "(default: half the machine's memory, at most 80%% of what is free)")
     p.add_argument("--services", choices=("rule", "any"), default="rule",
                    help="answer join_ok by the join rule (default) or with every possible answer")
+    p.add_argument("--faults", metavar="LIST", default="",
+                   help="faults to consider: loss (broadcasts miss vehicles, offers are lost "
+                        "for good), crash (a vehicle stops for good), or loss,crash")
     p.add_argument("--no-symmetry", action="store_true", help="switch symmetry reduction off")
     p.add_argument("--no-por", action="store_true", help="switch partial-order reduction off")
     p.add_argument("--json", action="store_true", help="print the report as JSON")
@@ -53,12 +56,19 @@ def run(args: argparse.Namespace) -> int:
     if args.max_states < 1:
         print("picc verify: error[V0004]: --max-states must be at least 1", file=sys.stderr)
         return 2
+    faults = frozenset(f.strip() for f in args.faults.split(",") if f.strip())
+    if faults - {"loss", "crash"}:
+        bad = ", ".join(sorted(faults - {"loss", "crash"}))
+        print(f"picc verify: error[V0007]: --faults takes loss, crash or loss,crash; not {bad}",
+              file=sys.stderr)
+        return 2
     table = load_for(args.spec, instance, "verify")
     if isinstance(table, int):
         return table
     from picc.verify.model import Model
     try:
-        props = properties_for(Model(table), instance, args.spec, args.props, args.property)
+        props = properties_for(Model(table), instance, args.spec, args.props, args.property,
+                               faults)
     except PropertyError as e:
         print(f"picc verify: error[V0003]: {e}", file=sys.stderr)
         return 2
@@ -68,7 +78,7 @@ def run(args: argparse.Namespace) -> int:
     progress = _progress_line if sys.stderr.isatty() else None
     opts = Options(symmetry=not args.no_symmetry, por=not args.no_por,
                    max_states=args.max_states, services=args.services,
-                   max_memory_mb=args.max_memory, progress=progress)
+                   max_memory_mb=args.max_memory, progress=progress, faults=faults)
     report = run_verify(table, instance, props, opts, args.spec)
     if progress is not None:
         sys.stderr.write("\r\x1b[K")

@@ -96,6 +96,20 @@ def describe(model: Model, lab: Label, number: int = 0) -> Step:
     peer: int | None = None
     beh = defn = sname = ""
     line = 0
+    if kind == "crash":
+        return Step(number, kind, addr, None, "", "", "", 0,
+                    f"vehicle {addr} CRASHES: it stops for good", lab)
+    if kind == "discard":
+        return Step(number, kind, addr, None, "", "", "", 0,
+                    f"environment's answer ({_vals(lab[4])}) to `{lab[2]}` does not fit its "
+                    "input: dropped", lab)
+    if kind == "race":
+        inner = describe(model, lab[3], number)
+        _, rname, rline = model.state_label(lab[6], lab[7])
+        text = (f"{inner.text}; the withdrawn offer '{show_value(lab[4])}<{_vals(lab[5])}> "
+                f"is taken all the same by vehicle {lab[2]}, {lab[6]}.{rname} (line {rline})")
+        return Step(number, kind, addr, lab[2], inner.behavior, inner.definition, inner.state,
+                    inner.line, text, lab)
     if kind in ("guard", "answer"):
         if kind == "guard":
             tr = lab[4]
@@ -143,6 +157,15 @@ def describe(model: Model, lab: Label, number: int = 0) -> Step:
         text = f"continues as {lab[4]}: vehicle {addr} changes role to {lab[4]}"
     elif kind == "call":
         text = f"calls {lab[4]}"
+    elif kind == "after":
+        text = f"after({lab[4]:g}): the delay is over"
+    elif kind == "timeout":
+        text = f"after({lab[4]:g}): the timeout branch is taken"
+    elif kind == "tick":
+        text = f"after({lab[4]:g}): the timed replication starts a copy"
+    elif kind == "lost":
+        text = (f"'{show_value(lab[4])}<{_vals(lab[5])}> to vehicle {lab[6]} is LOST "
+                "(the CAN layer's retries run out); the thread has no timeout to go on by")
     else:
         text = kind
     return Step(number, kind, addr, peer, beh, defn, sname, line, text, lab)

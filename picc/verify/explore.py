@@ -28,9 +28,9 @@ from __future__ import annotations
 import os
 import resource
 import time
-from collections.abc import Callable
 from array import array
 from collections import deque
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -100,6 +100,7 @@ class Options:
     max_memory_mb: int | None = None            # None: default_memory_mb()
     progress: Callable[[Progress], None] | None = None
     check_every: int = 1024                     # new states between memory/progress checks
+    faults: frozenset[str] = frozenset()        # "loss", "crash" (docs/verifier.md)
     progress_every_s: float = 0.5
 
 
@@ -121,6 +122,7 @@ class Result:
     complete: bool = True
     stopped: bool = False              # stopped once every property had a counterexample
     limit: str = ""                    # "states" or "memory": the bound that stopped it
+    rejected: int = 0                  # messages inputs refused (kinds), over the exploration
     verdicts: dict[str, Violation | None] = field(default_factory=dict)
     unknown: set[str] = field(default_factory=set)
     parents: list[int] = field(default_factory=list)
@@ -200,6 +202,8 @@ class Explorer:
                 if len(steps) != 1:
                     continue
                 lab = steps[0][0]
+                if lab[0] != "send":
+                    continue
                 if (self._holders(state, t) > 2 and not isinstance(
                         self.m.behaviors[lab[7]].states[lab[8]].op, Replicate)):
                     continue
@@ -429,7 +433,7 @@ class Explorer:
         t0 = time.perf_counter()
         res = Result()
         sem = self.sem
-        invariants = [p for p in self.props if p.kind == "invariant"]
+        invariants = [p for p in self.props if p.kind in ("invariant", "stuck")]
         eventuallies = [p for p in self.props if p.kind == "eventually"]
         want = {p.kind for p in self.props}
         need_graph = bool(eventuallies)
@@ -479,7 +483,7 @@ class Explorer:
                             f"signal `{lab[4]}` sent to the automaton in a mode with no "
                             "transition for it: it is dropped")
                         break
-            if all(c == s for _, c, _ in cs):
+            if all(c == s or lab[0] == "crash" for lab, c, _ in cs):  # a crash is no way on
                 self._terminal(k, s, found)
             return cs
 
@@ -568,7 +572,7 @@ class Explorer:
         kind = v.prop.kind
         while queue and len(parent) < budget:
             s = queue.popleft()
-            if kind == "invariant" and v.prop.pred is not None and not v.prop.pred(s):
+            if kind in ("invariant", "stuck") and v.prop.pred is not None and not v.prop.pred(s):
                 hit: Label | None = None
             else:
                 steps = self.ample(s) if self.opts.por else None
@@ -581,8 +585,9 @@ class Explorer:
                     hit = next((lab for lab, _ in cs if lab[0] == "sigout" and lab[5] is None),
                                None)
                     found = hit is not None
-                elif kind in ("deadlock", "orphan") and all(c == s for _, c in cs):
-                    found = bool(blocked_threads(self.m, s) if kind == "deadlock"
+                elif kind in ("deadlock", "orphan", "stuck") and all(
+                        c == s or lab[0] == "crash" for lab, c in cs):
+                    found = bool(blocked_threads(self.m, s) if kind != "orphan"
                                  else orphans_in(self.m, s))
                 if not found:
                     for _, c in cs:
@@ -605,13 +610,13 @@ class Explorer:
 
     def _terminal(self, k: int, s: GState, found: dict[str, Violation]) -> None:
         kinds = {p.kind: p for p in self.props}
-        if "deadlock" in kinds and kinds["deadlock"].name not in found:
-            blocked = blocked_threads(self.m, s)
-            if blocked:
-                names = ", ".join(f"vehicle {a} at {self.m.behaviors[t[0]].states[t[1]].name}"
-                                  for a, t in blocked)
-                found[kinds["deadlock"].name] = Violation(
-                    kinds["deadlock"], k, None, f"no step is possible; blocked: {names}")
+        blocked = blocked_threads(self.m, s)
+        names = ", ".join(f"vehicle {a} at {self.m.behaviors[t[0]].states[t[1]].name}"
+                          for a, t in blocked)
+        for kind, text in (("deadlock", "no step is possible; blocked"),
+                           ("stuck", "nothing can move; waiting for ever")):
+            if blocked and kind in kinds and kinds[kind].name not in found:
+                found[kinds[kind].name] = Violation(kinds[kind], k, None, f"{text}: {names}")
         if "orphan" in kinds and kinds["orphan"].name not in found:
             orphans = orphans_in(self.m, s)
             if orphans:

@@ -10,6 +10,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from picc.runtime.ir import (
+    After,
     Bcast,
     BehaviorTable,
     BRecv,
@@ -57,7 +58,7 @@ def uses_defs_succ(op: Op) -> tuple[set[int], set[int], tuple[int, ...]]:
         return set(), set(op.binds), (op.next,)
     if isinstance(op, Service):
         return {op.reply} | _slots(op.args), set(), (op.next,)
-    if isinstance(op, (SigOut, SigIn, Tau)):
+    if isinstance(op, (SigOut, SigIn, Tau, After)):
         return set(), set(), (op.next,)
     if isinstance(op, Fresh):
         return set(), set(op.slots), (op.next,)
@@ -106,6 +107,7 @@ class Model:
         self.bcasts = self._reach(lambda b, op: isinstance(op, Bcast))
         self.auto_vars = {a: t.variables for a, t in table.automata.items()}
         self.escapes = self._escapes()
+        self._reach_cache: dict[tuple[str, int], frozenset[int]] = {}
 
     # ----------------------------------------------------------- analyses
     @staticmethod
@@ -150,7 +152,7 @@ class Model:
         for b, bi in self.info.items():
             for i, s in enumerate(bi.table.states):
                 op = s.op
-                ok = (isinstance(op, (Tau, Fork, End))
+                ok = (isinstance(op, (Tau, Fork, End, After))
                       or isinstance(op, Command) and op.name not in STATEFUL_COMMANDS
                       or isinstance(op, Call) and op.target[0] == b)
                 if not ok:
@@ -184,8 +186,10 @@ class Model:
                 for bb, j in self._succ_global(b, i):
                     if bb == b:
                         stack.append(j)
+            # an inert state is frozen by the verifier and left out of the
+            # Promela export: it counts as gone, like the final 0
             bi.committed = [i in seen and not isinstance(bi.table.states[i].op, End)
-                            for i in range(len(bi.table.states))]
+                            and not bi.inert[i] for i in range(len(bi.table.states))]
 
     def _servers(self) -> None:
         """Entry states of server loops: a definition ``D`` whose every path runs
@@ -273,6 +277,23 @@ class Model:
                 for b, bi in self.info.items()}
 
     # ----------------------------------------------------------- helpers
+    def reach_within(self, beh: str, st: int) -> frozenset[int]:
+        """The states of ``beh`` a thread at ``st`` may reach without leaving
+        the behavior (calls within it followed)."""
+        key = (beh, st)
+        hit = self._reach_cache.get(key)
+        if hit is None:
+            seen: set[int] = set()
+            todo = [st]
+            while todo:
+                i = todo.pop()
+                if i in seen:
+                    continue
+                seen.add(i)
+                todo.extend(j for b, j in self._succ_global(beh, i) if b == beh)
+            hit = self._reach_cache[key] = frozenset(seen)
+        return hit
+
     def normalise(self, beh: str, st: int, frame: tuple[object, ...]) -> tuple[object, ...]:
         live = self.info[beh].live[st]
         if all(v is None or i in live for i, v in enumerate(frame)):

@@ -53,6 +53,7 @@ The model follows the verifier's semantics (``picc/verify/step.py``):
 from __future__ import annotations
 
 from picc.runtime.ir import (
+    After,
     Bcast,
     BRecv,
     Call,
@@ -73,6 +74,7 @@ from picc.runtime.ir import (
     SigOut,
     Tau,
 )
+from picc.runtime.kinds import receive_kinds
 from picc.verify.instance import Instance
 from picc.verify.model import Model
 from picc.verify.step import JOIN_SERVICES
@@ -80,6 +82,11 @@ from picc.verify.step import JOIN_SERVICES
 # bits of the model's ``chk``: which assertions a run of pan checks
 CHECK_EXCLUSIVE = 1
 CHECK_ORPHAN = 2
+CHECK_STUCK = 4
+
+
+# kind codes in messages (KIND(v) in the model): what picc.runtime.kinds needs
+_KIND_CODE = {"bool": "1", "vehicle": "2", "chan": "3"}
 
 
 class ExportError(ValueError):
@@ -91,7 +98,8 @@ def _ident(s: str) -> str:
 
 
 class _Exporter:
-    def __init__(self, table: ProgramTable, inst: Instance, services: str, pool: int) -> None:
+    def __init__(self, table: ProgramTable, inst: Instance, services: str, pool: int,
+                 faults: frozenset[str] = frozenset()) -> None:
         self.t = table
         self.m = Model(table)
         self.inst = inst
@@ -113,6 +121,8 @@ class _Exporter:
         self.nslots = {b: max([1] + [len(d.slots) for d in bt.definitions.values()])
                        for b, bt in table.behaviors.items()}
         self.out: list[str] = []
+        self.kinds = receive_kinds(table)
+        self.faults = faults
 
     # ------------------------------------------------------------ helpers
     def emit(self, line: str = "") -> None:
@@ -162,19 +172,58 @@ class _Exporter:
     def pad(self, vals: list[str]) -> str:
         return ", ".join((vals + ["0"] * self.arity)[: self.arity])
 
+    def answer(self, v: str) -> str:
+        """A service answer: one boolean, from the environment (sender 0)."""
+        return f"1, {self.pad(['1'])}, {self.pad([v])}, 0, 0"
+
+    def kind_of(self, v: str) -> str:
+        return "1" if v in ("1", "2") else ("0" if v == "0" else f"KIND({v})")
+
     def message(self, vals: list[str], delta: int) -> str:
         """A message: the values, the sending vehicle and the change of its
         committed count, which the receiver applies in the step that takes it
         (a rendezvous passes control to the receiver: a change the sender made
         after the send would let a third process run in between)."""
-        return f"{self.pad(vals)}, me, {delta}"
+        kinds = [self.kind_of(v) for v in vals]
+        return f"{len(vals)}, {self.pad(kinds)}, {self.pad(vals)}, me, {delta}"
 
-    def fields(self) -> str:
-        return ", ".join([f"m{k}" for k in range(self.arity)] + ["ra", "rd"])
+    def fields(self, beh: str | None = None, st: int | None = None) -> str:
+        """The receive of a message by the input at state ``st``: the count
+        and the kinds its uses need are constants, so a message that does not
+        fit is never taken (:mod:`picc.runtime.kinds`, as the runtime checks
+        it); without a state, everything into variables (checked by
+        :meth:`fit_test`)."""
+        if beh is None or st is None:
+            head = ["mn"] + [f"mk{k}" for k in range(self.arity)]
+        else:
+            need = self.kinds.get((beh, st), ())
+            head = [str(len(need))] + [_KIND_CODE.get(need[k], "_") if k < len(need) else "_"
+                                       for k in range(self.arity)]
+        return ", ".join(head + [f"m{k}" for k in range(self.arity)] + ["ra", "rd"])
+
+    def fit_test(self, beh: str, st: int) -> str:
+        """Whether a message received into variables fits the input at ``st``."""
+        need = self.kinds.get((beh, st), ())
+        conds = [f"mn == {len(need)}"] + [f"mk{k} == {_KIND_CODE[w]}"
+                                          for k, w in enumerate(need) if w in _KIND_CODE]
+        return " && ".join(conds)
 
     @staticmethod
     def binds_into(binds: tuple[int, ...], prefix: str = "f") -> str:
         return "".join(f"{prefix}{b} = m{k}; " for k, b in enumerate(binds))
+
+    def peers(self, chan: str | None) -> str:
+        """With loss: the peer tables a message across vehicles updates (as the
+        verifier's), which say whether an output goes to another vehicle."""
+        if "loss" not in self.faults:
+            return ""
+        code = "if :: ra != 0 && ra != me -> "
+        if chan is not None:
+            code += f"peer[me * NCH + {chan}] = ra; "
+        for k in range(self.arity):
+            code += (f"if :: m{k} >= 100 -> peer[me * NCH + m{k} - 100] = ra; "
+                     f"peer[ra * NCH + m{k} - 100] = me :: else fi; ")
+        return code + ":: else fi; "
 
     def adjust(self) -> str:
         return ("committed[ra] = committed[ra] + rd; "
@@ -256,26 +305,36 @@ class _Exporter:
             c = f"f{op.chan}"
             vals = [self.operand(a) for a in op.args]
             _, jump = self.step(beh, i, op.next)
+            send = f"cc ! {self.message(vals, self.send_delta(beh, i, op.next))}"
+            if "loss" in self.faults:
+                # an offer to another vehicle may be lost for good: the thread waits for ever
+                lost = (f"atomic {{ peer[me * NCH + cc] != 0 && peer[me * NCH + cc] != me -> "
+                        f"{self.print_event('lost', [c])}"
+                        f"assert(!(chk & {CHECK_STUCK})) }}; (false)")
+                send = f"if :: {send} :: {lost} fi"
             self.emit(f"{lab}: nout++; started; ({c} >= 100); cc = {c} - 100; "
-                      f"cc ! {self.message(vals, self.send_delta(beh, i, op.next))}; nout--; "
-                      f"{jump};")
+                      f"{send}; nout--; {jump};")
         elif isinstance(op, Recv):
             c = f"f{op.chan}"
             mv, jump = self.step(beh, i, op.next)
-            self.emit(f"{lab}: ({c} >= 100); cc = {c} - 100; {end}atomic {{ cc ? {self.fields()}; "
-                      f"{self.binds_into(op.binds)}{self.adjust()}{self.print_sync(c)}{mv}}}; "
-                      f"{jump};")
+            self.emit(f"{lab}: ({c} >= 100); cc = {c} - 100; {end}atomic {{ "
+                      f"cc ? {self.fields(beh, i)}; {self.binds_into(op.binds)}{self.adjust()}"
+                      f"{self.peers('cc')}{self.print_sync(c)}{mv}}}; {jump};")
         elif isinstance(op, BRecv):
             mv, jump = self.step(beh, i, op.next)
             self.emit(f"{lab}: bready[me]++; {end}atomic {{ bq[me] ? {self.fields()}; "
-                      f"{self.binds_into(op.binds)}{mv}skip }}; {jump};")
+                      f"if :: {self.fit_test(beh, i)} -> {self.binds_into(op.binds)}"
+                      f"{self.peers(None)}{mv}skip :: else -> goto S{i} fi }}; {jump};")
         elif isinstance(op, Bcast):
             vals = [self.operand(a) for a in op.args]
             msg = self.message(vals, 0)
             body = ""
             for d in range(1, self.nv + 1):
-                body += (f"if :: me != {d} -> k = brepl[{d}] + bready[{d}]; bready[{d}] = 0; "
-                         f"do :: k > 0 -> bq[{d}] ! {msg}; k-- :: else -> break od "
+                miss = " :: skip" if "loss" in self.faults else ""
+                body += (f"if :: me != {d} -> k = brepl[{d}] + bready[{d}]; "
+                         f"if :: k > 0 -> bready[{d}] = 0; "
+                         f"do :: k > 0 -> bq[{d}] ! {msg}; k-- :: else -> break od{miss} "
+                         f":: else fi "
                          f":: else -> skip fi; ")
             self.local(lab, beh, i, op.next, body + self.print_event("bcast", self.pad(vals).split(", ")),
                        "started; ")
@@ -325,6 +384,9 @@ class _Exporter:
                       f"{jump};")
         elif isinstance(op, Tau):
             self.local(lab, beh, i, op.next, "")
+        elif isinstance(op, After):
+            # untimed: the delay may be over at any time
+            self.local(lab, beh, i, op.next, "")
         elif isinstance(op, Fresh):
             code = "".join(f"assert(nfresh < NPOOL /* pool of fresh names exhausted */); "
                            f"cc = pool[nfresh]; f{s} = cc; f{s} = f{s} + 100; nfresh++; "
@@ -367,21 +429,45 @@ class _Exporter:
 
     def select(self, beh: str, i: int, op: Select) -> None:
         """A choice: each input branch's receive is the guard of its option, so
-        the choice is made by the partner that comes first."""
+        the choice is made by the partner that comes first; a timeout branch
+        may be taken whenever the choice is current (untimed); an output
+        branch's send is the guard of its option.  Beside an output branch, a
+        timeout, tau or match branch may also commit while a ready receiver
+        takes the withdrawn offer (the race the runtime accepts)."""
         bt = self.m.behaviors[beh]
         setup = ""
         arms = ""
+        out: tuple[str, list[str]] | None = None
+        for b in op.branches:
+            bop = bt.states[b].op
+            if isinstance(bop, Send):
+                c = f"f{bop.chan}"
+                setup += f"if :: {c} >= 100 -> co = {c} - 100 :: else -> co = dead fi; "
+                out = (c, [self.operand(x) for x in bop.args])
         for k, b in enumerate(op.branches):
             bop = bt.states[b].op
             if isinstance(bop, Recv):
                 c = f"f{bop.chan}"
-                setup += f"cs{k} = ({c} >= 100 -> {c} - 100 : dead); "
+                setup += f"if :: {c} >= 100 -> cs{k} = {c} - 100 :: else -> cs{k} = dead fi; "
                 mv, jump = self.step(beh, i, bop.next)
-                arms += (f":: atomic {{ cs{k} ? {self.fields()} -> "
-                         f"{self.binds_into(bop.binds)}{self.adjust()}{self.print_sync(c)}{mv}}}; "
-                         f"{jump} ")
-            elif isinstance(bop, (Tau, Match)):
-                arms += f":: skip -> goto S{b} "
+                arms += (f":: atomic {{ cs{k} ? {self.fields(beh, b)} -> "
+                         f"{self.binds_into(bop.binds)}{self.adjust()}{self.peers(f'cs{k}')}"
+                         f"{self.print_sync(c)}{mv}}}; {jump} ")
+            elif isinstance(bop, SigIn):
+                sk = f"me * NSIG + {self.signals.index(bop.name)}"
+                mv, jump = self.step(beh, i, bop.next)
+                arms += f":: atomic {{ latch[{sk}] == 1 -> latch[{sk}] = 0; {mv}}}; {jump} "
+            elif isinstance(bop, (Tau, Match, After)):
+                dst = bop.next if isinstance(bop, After) else b
+                mv, jump = self.step(beh, i, dst)
+                arms += f":: atomic {{ skip; {mv}}}; {jump} "
+                if out is not None:
+                    msg = self.message(out[1], self.delta(beh, i, self.dest(beh, dst)[0]))
+                    arms += f":: co ! {msg}; {jump} "
+            elif isinstance(bop, Send):
+                msg = self.message(out[1] if out else [], self.send_delta(beh, i, bop.next))
+                _, jump = self.step(beh, i, bop.next)
+                arms += f":: co ! {msg}; {jump} "
             else:
                 st = bt.states[i]
                 raise ExportError(f"{beh}.{st.name} (line {st.line}): a choice branch on "
@@ -431,16 +517,20 @@ class _Exporter:
         frame = (gframe + ["0"] * self.nslots[gbeh])[: self.nslots[gbeh]]
         setup = "".join(f"g{k} = {v}; " for k, v in enumerate(frame))
         if isinstance(gop, Recv):
-            wait = f"cc ? {self.fields()}; " + self.binds_into(gop.binds, "g") + self.adjust()
+            wait = (f"cc ? {self.fields(gbeh, op.guard)}; " + self.binds_into(gop.binds, "g")
+                    + self.adjust() + self.peers("cc"))
             wait += self.print_sync(f"g{gop.chan}")
             pre = f"cc = g{gop.chan} - 100; "
         elif isinstance(gop, BRecv):
-            wait = f"bq[me] ? {self.fields()}; " + self.binds_into(gop.binds, "g")
+            wait = (f"bq[me] ? {self.fields()}; if :: {self.fit_test(gbeh, op.guard)} -> "
+                    + self.binds_into(gop.binds, "g") + self.peers(None))
             pre = "brepl[me]++; "
         elif isinstance(gop, SigIn):
             k = f"me * NSIG + {self.signals.index(gop.name)}"
             wait = f"latch[{k}] == 1 -> latch[{k}] = 0; "
             pre = ""
+        elif isinstance(gop, After):
+            raise ExportError("a timed replication (!after(t) . P) is not exported to Promela")
         else:
             raise ExportError(f"replication guarded by {type(gop).__name__} is not exported")
         nxt = gop.next
@@ -449,6 +539,9 @@ class _Exporter:
             self.move(gbeh, None, nxt) + f"run B_{_ident(gbeh)}(me, {nxt}, "
             + ", ".join(f"g{k}" for k in range(self.nslots[gbeh])) + "); ")
         self.emit(f"S{i}: atomic {{ {setup}{pre}skip }};")
+        close = " :: else fi; " if isinstance(gop, BRecv) else ""
+        if close:
+            spawn += close
         self.emit(f"end_R{i}: atomic {{ {wait}{spawn}{setup}skip }}; goto end_R{i};")
 
     # ------------------------------------------------------------ whole model
@@ -462,7 +555,8 @@ class _Exporter:
                   + " ".join([f"int m{k};" for k in range(self.arity)]
                              + [f"int t{k};" for k in range(n)]
                              + [f"int g{k};" for k in range(max(self.nslots.values()))]
-                             + [f"chan cs{k};" for k in range(nsel)]))
+                             + [f"chan cs{k};" for k in range(nsel)] + ["chan co;"]
+                             + [f"int mk{k};" for k in range(self.arity)] + ["int mn;"]))
         self.emit("  if")
         for i in range(len(bt.states)):
             self.emit(f"  :: st == {i} -> goto S{i}")
@@ -481,7 +575,8 @@ class _Exporter:
         e(f"#define NV {nv}")
         e(f"#define NSIG {max(1, len(self.signals))}")
         e(f"#define NPOOL {self.pool}")
-        fields = ", ".join(["int"] * (self.arity + 2))
+        e("#define KIND(v) ((v) == 0 -> 0 : ((v) <= 2 -> 1 : ((v) < 100 -> 2 : 3)))")
+        fields = ", ".join(["int"] * (2 * self.arity + 3))
         e(f"chan pool[NPOOL] = [0] of {{ {fields} }};")
         e(f"chan bq[NV + 1] = [{4 * nv}] of {{ {fields} }};")
         e(f"chan dead = [0] of {{ {fields} }};     /* an input on a value that is no channel */")
@@ -492,6 +587,9 @@ class _Exporter:
         e("int role[NV + 1]; int mode[NV + 1]; int ldr[NV + 1]; int joinpick[NV + 1];")
         e("int committed[NV + 1]; int bready[NV + 1]; int brepl[NV + 1];")
         e("bit latch[(NV + 1) * NSIG];")
+        if "loss" in self.faults:
+            e("#define NCH 256")
+            e("byte peer[(NV + 1) * NCH];  /* peer tables: channel -> vehicle */")
         for var in self.vars:
             e(f"int {self.var(var)}[NV + 1];")
         e("inline latch_clear(v) { " + " ".join(
@@ -524,15 +622,15 @@ class _Exporter:
         e(f"  atomic {{ if :: joinpick[me] == 0 -> if {picks} :: else -> if {other} fi fi "
           ":: else -> skip fi };")
         e("  c = reply - 100;")
-        e(f"end_s: if :: arg == 10 + joinpick[me] -> c ! {self.pad(['2'])}, 0, 0 "
-          f":: else -> c ! {self.pad(['1'])}, 0, 0 fi;")
+        e(f"end_s: if :: arg == 10 + joinpick[me] -> c ! {self.answer('2')} "
+          f":: else -> c ! {self.answer('1')} fi;")
         e("  nserv--")
         e("}")
         e()
         e("proctype Svc_any(int me; int reply; int arg) {")
         e("  chan c;")
         e("  c = reply - 100;")
-        e(f"end_s: if :: c ! {self.pad(['1'])}, 0, 0 :: c ! {self.pad(['2'])}, 0, 0 fi;")
+        e(f"end_s: if :: c ! {self.answer('1')} :: c ! {self.answer('2')} fi;")
         e("  nserv--")
         e("}")
         e()
@@ -586,11 +684,15 @@ def default_pool(table: ProgramTable, instance: Instance) -> int:
 
 
 def export_promela(table: ProgramTable, instance: Instance, *, services: str = "rule",
-                   pool: int | None = None) -> str:
-    """The Promela model of ``table`` over ``instance`` (see the module doc)."""
+                   pool: int | None = None, faults: frozenset[str] = frozenset()) -> str:
+    """The Promela model of ``table`` over ``instance`` (see the module doc);
+    ``faults`` may hold ``loss`` (``crash`` is not exported)."""
+    if "crash" in faults:
+        raise ExportError("--faults crash is not exported to Promela (a crashed vehicle's "
+                          "processes would have to stop at valid end states)")
     if pool is None:
         pool = default_pool(table, instance)
-    return _Exporter(table, instance, services, pool).render()
+    return _Exporter(table, instance, services, pool, faults).render()
 
 
 PAN_FLAGS = ("-DSAFETY", "-DCOLLAPSE", "-DVECTORSZ=16384", "-DMEMLIM=2048")

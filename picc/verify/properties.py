@@ -22,6 +22,13 @@ Built in (checked by default, reported one by one):
     committing to a joiner, the Joiner's ``Ans`` committing to a follower).
     For the platoon protocol: no follower runs ``Send_Ldr``/``Rcv_Ldr``/
     ``Align``/``Wait`` for two joiners at once.
+``no_stuck_thread`` (for specs with timeouts, and with ``--faults``)
+    No thread of a live vehicle waits for ever: every thread completes, is
+    idle (as for no_deadlock) or is released by a timeout.  Fails in a
+    terminal state with a blocked thread that is not idle on a vehicle that
+    has not crashed (a crashed vehicle has no threads), and in any state
+    holding a thread whose point-to-point offer was lost for good (``--faults
+    loss``) and that has no timeout to go on by.
 ``no_orphan_message``
     No message is sent that no process will ever receive: no signal is sent
     to an automaton in a mode with no transition for it (it would be
@@ -53,9 +60,10 @@ from dataclasses import dataclass
 from typing import Any
 
 from picc.diagnostics import split_lines
-from picc.runtime.ir import Replicate, Send
+from picc.runtime.ir import After, Replicate, Send
 from picc.verify.model import Model
 from picc.verify.state import AUTO, LDR, MODE, ROLE, SERV, THREADS, GState
+from picc.verify.step import LOST
 
 Pred = Callable[[GState], bool]
 
@@ -101,11 +109,23 @@ def orphans_in(model: Model, state: GState) -> list[str]:
     return out
 
 
+def lost_threads(state: GState) -> list[tuple[int, tuple[Any, ...]]]:
+    """Threads whose offer was lost for good (``--faults loss``): they wait for ever."""
+    return [(a + 1, t) for a, veh in enumerate(state) for t in veh[THREADS]
+            if t[2] and t[2][-1] is LOST]
+
+
+def stuck_free(state: GState) -> bool:
+    return not lost_threads(state)
+
+
 def committed_count(model: Model, veh: tuple[Any, ...]) -> int:
     return sum(1 for t in veh[THREADS] if model.info[t[0]].committed[t[1]])
 
 
-def builtin_properties(model: Model, initial_roles: tuple[str, ...]) -> list[Property]:
+def builtin_properties(model: Model, initial_roles: tuple[str, ...],
+                       faults: frozenset[str] = frozenset()) -> list[Property]:
+    timed = any(isinstance(st.op, After) for bt in model.behaviors.values() for st in bt.states)
     props = [Property("no_deadlock", "deadlock", "no thread waits forever with no possible partner")]
     if "Joiner" in initial_roles and "Follower" in model.behaviors:
         joiners = [i for i, r in enumerate(initial_roles) if r == "Joiner"]
@@ -118,6 +138,11 @@ def builtin_properties(model: Model, initial_roles: tuple[str, ...]) -> list[Pro
         lambda s: all(committed_count(model, v) <= 1 for v in s)))
     props.append(Property("no_orphan_message", "orphan",
                           "no message is sent that no process will ever receive"))
+    if faults or timed:
+        props.append(Property(
+            "no_stuck_thread", "stuck",
+            "no thread of a live vehicle waits for ever: each completes or a timeout releases it",
+            stuck_free))
     return props
 
 

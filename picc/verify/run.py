@@ -4,7 +4,7 @@ counterexamples (the command line prints what this returns)."""
 from __future__ import annotations
 
 import os
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 from picc.diagnostics import Diagnostics, SourceMap, Span
@@ -19,6 +19,7 @@ from picc.verify.properties import (
     PropertyError,
     blocked_threads,
     builtin_properties,
+    lost_threads,
     orphans_in,
     parse_properties,
 )
@@ -57,7 +58,8 @@ class Report:
             "spec": self.spec, "instance": self.instance.describe(),
             "states": r.states, "transitions": r.transitions, "seconds": round(r.seconds, 4),
             "max_rss_mb": round(r.max_rss_mb, 1), "complete": r.complete, "stopped": r.stopped,
-            "limit": r.limit or None,
+            "limit": r.limit or None, "faults": sorted(self.options.faults),
+            "rejected_values": r.rejected,
             "reductions": {"symmetry": self.options.symmetry, "por": self.options.por},
             "properties": [
                 {"name": v.name, "text": v.text,
@@ -89,9 +91,9 @@ MAX_PROPS_BYTES = 1024 * 1024      # a properties file is a few lines; /dev/zero
 
 
 def properties_for(model: Model, instance: Instance, spec_path: str, props_path: str | None,
-                   only: list[str] | None) -> list[Property]:
+                   only: list[str] | None, faults: frozenset[str] = frozenset()) -> list[Property]:
     roles = tuple(v.role for v in instance.vehicles)
-    props = builtin_properties(model, roles)
+    props = builtin_properties(model, roles, faults)
     side = props_path
     if side is None:
         guess = os.path.splitext(spec_path)[0] + ".props"
@@ -125,8 +127,14 @@ def check_roles(table: ProgramTable, instance: Instance) -> str | None:
 def run_verify(table: ProgramTable, instance: Instance, props: list[Property],
                opts: Options, spec_path: str = "") -> Report:
     model = Model(table)
-    sem = Semantics(model, instance, services=opts.services, freeze_inert=opts.por)
+    sem = Semantics(model, instance, services=opts.services, freeze_inert=opts.por,
+                    faults=opts.faults)
+    if "crash" in opts.faults and opts.por:
+        # a crash disables every step of its vehicle: no step is independent of
+        # it, so ample sets are off (inert threads stay frozen)
+        opts = replace(opts, por=False)
     result, explorer = verify(model, sem, props, opts)
+    result.rejected = sem.rejected
     verdicts = []
     for p in props:
         v = result.verdicts.get(p.name)
@@ -144,6 +152,13 @@ def run_verify(table: ProgramTable, instance: Instance, props: list[Property],
                          if lab[0] == v.step[0] and lab[4:5] == v.step[4:5]
                          and (lab[0] != "sigout" or lab[5] is None)), v.step)
             labels.append(step)
+        elif p.kind == "stuck":
+            lost = lost_threads(last)
+            reason = ("waiting for ever: " + ", ".join(
+                f"vehicle {a} at {model.behaviors[t[0]].states[t[1]].name} (its offer was lost)"
+                for a, t in lost)) if lost else "nothing can move; waiting for ever: " + ", ".join(
+                f"vehicle {a} at {model.behaviors[t[0]].states[t[1]].name}"
+                for a, t in blocked_threads(model, last))
         elif p.kind == "deadlock":
             reason = "no step is possible; blocked: " + ", ".join(
                 f"vehicle {a} at {model.behaviors[t[0]].states[t[1]].name}"

@@ -13,7 +13,7 @@ import subprocess
 import time
 from dataclasses import dataclass, field
 
-from picc.verify.promela import CHECK_EXCLUSIVE, CHECK_ORPHAN, PAN_FLAGS
+from picc.verify.promela import CHECK_EXCLUSIVE, CHECK_ORPHAN, CHECK_STUCK, PAN_FLAGS
 
 
 @dataclass
@@ -75,10 +75,11 @@ def build_pan(model: str, workdir: str, *, timeout: float = 600.0, optimise: boo
 
 def run_pan(workdir: str, *, check: int | None = None, flags: tuple[str, ...] = (),
             timeout: float = 600.0, hash_bits: int = 24,
-            build: tuple[float, float] = (0.0, 0.0)) -> SpinResult:
+            build: tuple[float, float] = (0.0, 0.0), env: dict[str, str] | None = None
+            ) -> SpinResult:
     """Run a built ``pan``; ``check`` sets the model's ``chk`` (which of its
     assertions are checked, see :mod:`picc.verify.promela`)."""
-    env = dict(os.environ)
+    env = dict(os.environ, **(env or {}))
     if check is not None:
         env["PICC_CHECK"] = str(check)
     for old in os.listdir(workdir):
@@ -110,6 +111,8 @@ PROPERTY_RUNS = {
     "no_deadlock": (0, ()),
     "exclusive_cooperation": (CHECK_EXCLUSIVE, ("-E",)),
     "no_orphan_message": (CHECK_ORPHAN, ("-E",)),
+    # waiting for ever: a terminal state with a blocked thread, or a lost offer
+    "no_stuck_thread": (CHECK_STUCK, ()),
 }
 
 

@@ -24,6 +24,7 @@ from itertools import product
 from typing import Any
 
 from picc.runtime.ir import (
+    After,
     Bcast,
     BRecv,
     Call,
@@ -43,6 +44,7 @@ from picc.runtime.ir import (
     SigOut,
     Tau,
 )
+from picc.runtime.kinds import fits, receive_kinds
 from picc.runtime.values import Chan, Vid
 from picc.verify.instance import Instance
 from picc.verify.model import STATEFUL_COMMANDS, Model
@@ -61,6 +63,9 @@ from picc.verify.state import (
     GState,
     Vehicle,
 )
+
+# the marker a thread's frame ends with once its offer is lost for good
+LOST = "lost"
 
 STARTUP_OPS = (Tau, Fresh, Fork, Match, Call, Command, Query, End)
 JOIN_SERVICES = frozenset({"join_ok", "check_join"})
@@ -93,8 +98,15 @@ class Semantics:
     """Successors of global states for one program and instance."""
 
     def __init__(self, model: Model, instance: Instance, *, services: str = "rule",
-                 freeze_inert: bool = False, startup: bool = True) -> None:
+                 freeze_inert: bool = False, startup: bool = True,
+                 faults: frozenset[str] = frozenset()) -> None:
         self.m = model
+        self.faults = faults
+        self.loss = "loss" in faults
+        self.crash = "crash" in faults
+        self.kinds = {(b, self.m.behaviors[b].states[i].op.next): k  # type: ignore[union-attr]
+                      for (b, i), k in receive_kinds(model.table).items()}
+        self.rejected = 0           # messages an input refused (kinds), over the exploration
         self.inst = instance
         self.services = services
         self.freeze_inert = freeze_inert
@@ -197,13 +209,7 @@ class Semantics:
         op = self.m.behaviors[beh].states[st].op
         out: list[tuple[str, Any, tuple[int, ...], bool, Thread]] = []
         if isinstance(op, Replicate):
-            if op.target is None:
-                gbeh, gframe = beh, frame
-            else:
-                gbeh, gdef = op.target
-                d = self.m.behaviors[gbeh].definitions[gdef]
-                args = tuple(_val(frame, a) for a in op.args)
-                gframe = tuple(list(args[: len(d.slots)]) + [None] * (len(d.slots) - len(args)))
+            gbeh, gframe = self._guard_frame(beh, frame, op)
             gop = self.m.behaviors[gbeh].states[op.guard].op
             self._input_of(gop, gbeh, gframe, True, out)
         elif isinstance(op, Select):
@@ -212,6 +218,17 @@ class Semantics:
         else:
             self._input_of(op, beh, frame, False, out)
         return out
+
+    def _guard_frame(self, beh: str, frame: tuple[Any, ...], op: Replicate
+                     ) -> tuple[str, tuple[Any, ...]]:
+        """The behavior and frame a replication's guard runs in (its own, or
+        a new frame of the called definition)."""
+        if op.target is None:
+            return beh, frame
+        gbeh, gdef = op.target
+        d = self.m.behaviors[gbeh].definitions[gdef]
+        args = tuple(_val(frame, a) for a in op.args)
+        return gbeh, tuple(list(args[: len(d.slots)]) + [None] * (len(d.slots) - len(args)))
 
     @staticmethod
     def _input_of(op: Any, beh: str, frame: tuple[Any, ...], spawn: bool,
@@ -245,6 +262,8 @@ class Semantics:
                 continue
             yield from self.thread_steps(state, a, i, t)
         yield from self.env_steps(state, a)
+        if self.crash:
+            yield from self.crash_steps(state, a)
 
     def frozen(self, t: Thread) -> bool:
         """Inert threads take no steps when ``freeze_inert`` (a partial-order
@@ -277,6 +296,134 @@ class Semantics:
             v[_FIELDS[k]] = x
         return tuple(v)
 
+    def fit(self, cont: Thread, values: tuple[Any, ...]) -> bool:
+        """Whether an input whose continuation is ``cont`` can take ``values``:
+        the kinds its uses need (:func:`picc.runtime.kinds.receive_kinds`, as
+        the runtime checks them); a message that does not fit is dropped by
+        that input (counted in :attr:`rejected`) and it keeps waiting."""
+        k = self.kinds.get((cont[0], cont[1]))
+        if k is None or fits(k, values):
+            return True
+        self.rejected += 1
+        return False
+
+    def takers(self, state: GState, a: int, i: int, chan: Chan, values: tuple[Any, ...]
+               ) -> Iterator[tuple[int, Thread, Thread, GState]]:
+        """Every way an input may take ``values`` offered on ``chan`` by thread
+        ``i`` of vehicle ``a`` (which is left where it is): another thread of
+        the same vehicle, or one of the vehicle the peer table routes ``chan``
+        to.  Yields (receiving vehicle, its continuation, the receiving thread,
+        the state with it moved and the peer tables updated)."""
+        veh = state[a]
+        addr = a + 1
+        for j, u in enumerate(veh[THREADS]):
+            if j == i:
+                continue
+            for kind, key, binds, spawn, c in self.inputs(u):
+                if kind == "recv" and key == chan and self.fit(c, values):
+                    new = list(veh[THREADS])
+                    self._receive(new, j, spawn, c, binds, values)
+                    yield a, c, u, self._with(state, a, self._replace(veh, threads=tuple(new)))
+        peer = dict(veh[PEERS]).get(chan)
+        if peer is None or peer == addr or peer > self.n:
+            return
+        d = peer - 1
+        dv = state[d]
+        for j, u in enumerate(dv[THREADS]):
+            for kind, key, binds, spawn, c in self.inputs(u):
+                if kind != "recv" or key != chan or not self.fit(c, values):
+                    continue
+                dnew = list(dv[THREADS])
+                self._receive(dnew, j, spawn, c, binds, values)
+                chans = _chans(values)
+                s2 = list(state)
+                s2[a] = self._replace(veh, peers=_set_peers(veh[PEERS], chans, peer))
+                s2[d] = self._replace(dv, threads=tuple(dnew),
+                                      peers=_set_peers(dv[PEERS], [chan] + chans, addr))
+                yield d, c, u, tuple(s2)
+
+    def _select(self, state: GState, a: int, i: int, t: Thread, op: Select
+                ) -> Iterator[tuple[Label, GState]]:
+        """A choice: an input branch moves when a partner acts, a signal branch
+        when the signal is latched, tau and match branches at once, a timeout
+        branch whenever the choice is current (the verifier is untimed), an
+        output branch when a receiver is ready.  When a branch other than the
+        output commits, a receiver ready for the withdrawn offer may take it in
+        the same step (the race the runtime accepts, docs/semantics.md)."""
+        beh, st, frame = t
+        veh = state[a]
+        addr = a + 1
+        states = self.m.behaviors[beh].states
+        offer: tuple[Chan, tuple[Any, ...]] | None = None
+        for b in op.branches:
+            bop = states[b].op
+            if isinstance(bop, Send):
+                chan = _val(frame, bop.chan)
+                if isinstance(chan, Chan):
+                    offer = (chan, tuple(_val(frame, o) for o in bop.args))
+        for kind, key, binds, spawn, c in self.inputs(t):
+            if kind == "sig" and key in veh[LATCH]:
+                new = list(veh[THREADS])
+                self._receive(new, i, spawn, c, binds, ())
+                latch = tuple(x for x in veh[LATCH] if x != key)
+                s2 = self._with(state, a, self._replace(veh, threads=tuple(new), latch=latch))
+                yield from self._with_race(("sigin", addr, beh, st, key), s2, a, i, offer)
+        for b in op.branches:
+            bop = states[b].op
+            if isinstance(bop, (Tau, Match)):
+                for lab, s2 in self.thread_steps(state, a, i, (beh, b, frame)):
+                    yield from self._with_race(lab, s2, a, i, offer)
+            elif isinstance(bop, After):
+                new = list(veh[THREADS])
+                new[i] = self.thread(beh, bop.next, frame)
+                s2 = self._with(state, a, self._replace(veh, threads=tuple(new)))
+                yield from self._with_race(("timeout", addr, beh, st, bop.seconds), s2, a, i,
+                                           offer)
+            elif isinstance(bop, Send):
+                for lab, s2 in self.thread_steps(state, a, i, (beh, b, frame)):
+                    if lab[0] == "send":
+                        yield lab, s2
+
+    def _with_race(self, lab: Label, s2: GState, a: int, i: int,
+                   offer: tuple[Chan, tuple[Any, ...]] | None
+                   ) -> Iterator[tuple[Label, GState]]:
+        """A branch of a choice committed (``lab``, ``s2``); with an output
+        branch beside it, also every way a ready receiver took the withdrawn
+        offer in the same step."""
+        yield lab, s2
+        if offer is None:
+            return
+        chan, values = offer
+        for d, c, u, s3 in self.takers(s2, a, i, chan, values):
+            yield (("race", a + 1, d + 1, lab, chan, values, c[0], u[1]), s3)
+
+    def _tick(self, state: GState, a: int, i: int, t: Thread, op: Replicate
+              ) -> Iterator[tuple[Label, GState]]:
+        """A timed replication ``!after(t) . P`` starts a copy of P whenever it
+        likes (untimed), but only while no earlier copy is still running: the
+        state space stays finite (a bound the runtime does not have; see
+        docs/verifier.md, Limits)."""
+        beh, st, frame = t
+        gbeh, gframe = self._guard_frame(beh, frame, op)
+        gop = self.m.behaviors[gbeh].states[op.guard].op
+        if not isinstance(gop, After):
+            return
+        body = self.m.reach_within(gbeh, gop.next)
+        veh = state[a]
+        if any(u[0] == gbeh and u[1] in body for u in veh[THREADS]):
+            return
+        new = list(veh[THREADS]) + [self.thread(gbeh, gop.next, gframe)]
+        yield (("tick", a + 1, beh, st, gop.seconds),
+               self._with(state, a, self._replace(veh, threads=tuple(new))))
+
+    def crash_steps(self, state: GState, a: int) -> Iterator[tuple[Label, GState]]:
+        """With ``crash``: the vehicle stops for good (its threads, automaton
+        and pending requests are gone; nobody hears from it again)."""
+        veh = state[a]
+        if veh[THREADS] or veh[AUTO] is not None or veh[SERV] or veh[LATCH]:
+            yield (("crash", a + 1), self._with(state, a, self._replace(
+                veh, threads=(), auto=None, mode=None, serv=(), latch=())))
+
     def thread_steps(self, state: GState, a: int, i: int, t: Thread
                      ) -> Iterator[tuple[Label, GState]]:
         beh, st, frame = t
@@ -291,43 +438,35 @@ class Semantics:
         if isinstance(op, Send):
             chan = _val(frame, op.chan)
             values = tuple(_val(frame, o) for o in op.args)
-            if not isinstance(chan, Chan):
+            if not isinstance(chan, Chan) or (frame and frame[-1] is LOST):
                 return
             cont = self.thread(beh, op.next, frame)
-            # local receivers
-            for j, u in enumerate(veh[THREADS]):
-                if j == i:
-                    continue
-                for kind, key, binds, spawn, c in self.inputs(u):
-                    if kind == "recv" and key == chan:
-                        new = list(threads)
-                        new[i] = cont
-                        self._receive(new, j, spawn, c, binds, values)
-                        yield (("send", addr, addr, beh, st, chan, values, c[0], u[1]), done(new))
-            peer = dict(veh[PEERS]).get(chan)
-            if peer is None or peer == addr or peer > self.n:
-                return
-            d = peer - 1
-            dv = state[d]
-            for j, u in enumerate(dv[THREADS]):
-                for kind, key, binds, spawn, c in self.inputs(u):
-                    if kind != "recv" or key != chan:
-                        continue
+            remote = False
+            for d, c, u, took in self.takers(state, a, i, chan, values):
+                remote = remote or d != a
+                new = list(took[a][THREADS])
+                new[i] = cont
+                lab = ("send", addr, d + 1, beh, st, chan, values, c[0], u[1])
+                yield lab, self._with(took, a, self._replace(took[a], threads=tuple(new)))
+            if self.loss:
+                peer = dict(veh[PEERS]).get(chan)
+                if remote or (peer is not None and peer != addr):
+                    # the offer is lost for good: the thread waits for ever
                     new = list(threads)
-                    new[i] = cont
-                    dnew = list(dv[THREADS])
-                    self._receive(dnew, j, spawn, c, binds, values)
-                    chans = _chans(values)
-                    sv = self._replace(veh, threads=tuple(new),
-                                       peers=_set_peers(veh[PEERS], chans, peer))
-                    rv = self._replace(dv, threads=tuple(dnew),
-                                       peers=_set_peers(dv[PEERS], [chan] + chans, addr))
-                    s2 = list(state)
-                    s2[a] = sv
-                    s2[d] = rv
-                    yield (("send", addr, peer, beh, st, chan, values, c[0], u[1]), tuple(s2))
+                    new[i] = (beh, st, frame + (LOST,))
+                    yield (("lost", addr, beh, st, chan, values, peer), done(new))
             return
-        if isinstance(op, (Recv, BRecv, SigIn, Replicate, Select)):
+        if isinstance(op, After):
+            new = list(threads)
+            new[i] = self.thread(beh, op.next, frame)
+            yield (("after", addr, beh, st, op.seconds), done(new))
+            return
+        if isinstance(op, Select):
+            yield from self._select(state, a, i, t, op)
+            return
+        if isinstance(op, Replicate):
+            yield from self._tick(state, a, i, t, op)
+        if isinstance(op, (Recv, BRecv, SigIn, Replicate)):
             # inputs move when a partner acts; a signal input moves on its own
             for kind, key, binds, spawn, c in self.inputs(t):
                 if kind == "sig" and key in veh[LATCH]:
@@ -335,11 +474,6 @@ class Semantics:
                     self._receive(new, i, spawn, c, binds, ())
                     latch = tuple(s for s in veh[LATCH] if s != key)
                     yield (("sigin", addr, beh, st, key), done(new, latch=latch))
-            if isinstance(op, Select):
-                for b in op.branches:
-                    bop = self.m.behaviors[beh].states[b].op
-                    if isinstance(bop, (Tau, Match)):
-                        yield from self.thread_steps(state, a, i, (beh, b, frame))
             return
         if isinstance(op, Bcast):
             values = tuple(_val(frame, o) for o in op.args)
@@ -357,7 +491,7 @@ class Semantics:
                 hit = False
                 for j, u in enumerate(dv[THREADS]):
                     for kind, _, binds, spawn, c in self.inputs(u):
-                        if kind == "brecv":
+                        if kind == "brecv" and self.fit(c, values):
                             self._receive(dnew, j, spawn, c, binds, values)
                             hit = True
                             break
@@ -366,6 +500,17 @@ class Semantics:
                     s2[d] = self._replace(dv, threads=tuple(dnew),
                                           peers=_set_peers(dv[PEERS], chans, addr))
             yield (("bcast", addr, beh, st, values, tuple(got)), tuple(s2))
+            if self.loss and got:
+                # the broadcast misses some of the vehicles in range
+                for keep in product((False, True), repeat=len(got)):
+                    if all(keep):
+                        continue
+                    s3 = list(s2)
+                    for d, k in zip(got, keep):
+                        if not k:
+                            s3[d - 1] = state[d - 1]
+                    yield (("bcast", addr, beh, st, values,
+                            tuple(d for d, k in zip(got, keep) if k)), tuple(s3))
             return
         if isinstance(op, Command):
             values = tuple(_val(frame, o) for o in op.args)
@@ -519,8 +664,14 @@ class Semantics:
                         continue
                     for answer, join in self._answers(state, a, name, args, len(binds)):
                         new = list(veh[THREADS])
-                        self._receive(new, j, spawn, c, binds, answer)
                         serv = veh[SERV][:k] + veh[SERV][k + 1:]
+                        if not self.fit(c, answer):
+                            # discarded, as the runtime does; the thread keeps waiting
+                            nveh = self._replace(veh, serv=serv, join=join)
+                            yield (("discard", addr, name, args, answer),
+                                   self._with(state, a, nveh))
+                            continue
+                        self._receive(new, j, spawn, c, binds, answer)
                         nveh = self._replace(veh, threads=tuple(new), serv=serv, join=join)
                         yield (("answer", addr, name, args, answer, c[0], u[1]),
                                self._with(state, a, nveh))

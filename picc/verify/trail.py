@@ -26,11 +26,12 @@ from typing import Any
 from picc.runtime.values import Chan, Vid
 from picc.verify.model import Model
 from picc.verify.promela import signal_names
-from picc.verify.properties import blocked_threads, committed_count, orphans_in
+from picc.verify.properties import blocked_threads, committed_count, lost_threads, orphans_in
 from picc.verify.state import GState
 from picc.verify.step import Label, Semantics
 
-OBSERVED = frozenset({"send", "answer", "bcast", "sigout", "role", "fresh", "cmd", "query"})
+OBSERVED = frozenset({"send", "answer", "bcast", "sigout", "role", "fresh", "cmd", "query",
+                      "lost", "race"})
 
 
 @dataclass
@@ -106,11 +107,18 @@ class _Matcher:
             if sender == 0:
                 return (k == "answer" and lab[1] == receiver
                         and self.e.vals(tuple(lab[4]), len(vals)) == vals)
+            if k == "race":
+                # a withdrawn offer taken as another branch commits
+                return (lab[1] == sender and lab[2] == receiver and not self.observed(lab[3])
+                        and self.e.enc(lab[4]) == chan
+                        and self.e.vals(tuple(lab[5]), len(vals)) == vals)
             return (k == "send" and lab[1] == sender and lab[2] == receiver
                     and self.e.enc(lab[5]) == chan and self.e.vals(tuple(lab[6]), len(vals)) == vals)
         me = nums[0]
         if lab[1] != me:
             return False
+        if kind == "lost":
+            return k == "lost" and self.e.enc(lab[4]) == nums[1]
         if kind == "bcast":
             return k == "bcast" and self.e.vals(tuple(lab[4]), len(nums) - 1) == nums[1:]
         if kind in ("sigout", "sigdrop"):
@@ -148,13 +156,15 @@ def _closure(sem: Semantics, mt: _Matcher, states: list[GState], limit: int
 
 def violates(model: Model, prop: str, s: GState, steps: list[tuple[Label, GState]]) -> bool:
     """Whether ``s`` (with its successors) is where ``prop`` fails."""
-    terminal = all(s2 == s for _, s2 in steps)
+    terminal = all(s2 == s or lab[0] == "crash" for lab, s2 in steps)
     if prop == "no_deadlock":
         return terminal and bool(blocked_threads(model, s))
     if prop == "exclusive_cooperation":
         return any(committed_count(model, v) > 1 for v in s)
     if prop == "no_orphan_message":
         return terminal and bool(orphans_in(model, s))
+    if prop == "no_stuck_thread":
+        return bool(lost_threads(s)) or (terminal and bool(blocked_threads(model, s)))
     return False
 
 
@@ -187,10 +197,12 @@ def accepts_trail(sem: Semantics, lines: list[str], prop: str, *, limit: int = 2
                       f"every event is matched, but no state where {prop} fails follows")
 
 
-def trail_semantics(model: Model, instance: Any, services: str = "rule") -> Semantics:
+def trail_semantics(model: Model, instance: Any, services: str = "rule",
+                    faults: frozenset[str] = frozenset()) -> Semantics:
     """The model as trails are matched against it: every step explicit (no
     start-up shortcut), inert threads frozen as the export leaves them out."""
-    return Semantics(model, instance, services=services, freeze_inert=True, startup=False)
+    return Semantics(model, instance, services=services, freeze_inert=True, startup=False,
+                     faults=faults)
 
 
 __all__ = ["TrailCheck", "accepts_trail", "parse", "trail_semantics", "violates"]

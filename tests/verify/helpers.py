@@ -29,11 +29,13 @@ def table(path: str) -> ProgramTable:
 
 
 def verify(path: str, instance: str, *, only: list[str] | None = None, symmetry: bool = True,
-           por: bool = True, props: str | None = None, services: str = "rule") -> Report:
+           por: bool = True, props: str | None = None, services: str = "rule",
+           faults: frozenset[str] = frozenset()) -> Report:
     t = table(path)
     inst = parse_instance(instance)
-    ps = properties_for(Model(t), inst, path, props, only)
-    return run_verify(t, inst, ps, Options(symmetry=symmetry, por=por, services=services), path)
+    ps = properties_for(Model(t), inst, path, props, only, faults)
+    return run_verify(t, inst, ps, Options(symmetry=symmetry, por=por, services=services,
+                                           faults=faults), path)
 
 
 def verdicts(report: Report) -> dict[str, bool | None]:

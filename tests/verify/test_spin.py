@@ -42,6 +42,10 @@ CORPUS = [
     (spec("bserver"), "Leader, Follower"),
     (spec("bserver"), "Leader, Follower x2"),
     (spec("sigserver"), "Leader"),
+    # disagreement classes the differential tests found
+    (spec("arity"), "Leader"),
+    (spec("linger"), "Leader"),
+    (spec("choose"), "Leader"),
     (PLATOON, "Leader, Follower, Joiner"),
     (PLATOON, "Leader, Follower x2, Joiner@2 x2"),
     (LOCKED, "Leader, Follower, Joiner"),
@@ -53,13 +57,14 @@ def test_corpus_covers_every_spec() -> None:
     assert {os.path.basename(p) for p in glob.glob(os.path.join(SPECS, "*.pi"))} <= named
 
 
-def compare(path: str, instance: str, workdir: str) -> None:
-    report = verify(path, instance, only=SAFETY)
+def compare(path: str, instance: str, workdir: str, faults: frozenset[str] = frozenset(),
+            props: list[str] = SAFETY) -> None:
+    report = verify(path, instance, only=props, faults=faults)
     picc = {v.name: v.holds for v in report.verdicts}
     t = table(path)
     inst = parse_instance(instance)
-    spin = check_properties(export_promela(t, inst), workdir, SAFETY, timeout=120)
-    for name in SAFETY:
+    spin = check_properties(export_promela(t, inst, faults=faults), workdir, props, timeout=120)
+    for name in props:
         r = spin[name]
         assert r.kind not in ("out of memory", "timeout", "depth limit"), (name, r.output[-1500:])
         assert r.errors >= 0, r.output[-1500:]
@@ -67,8 +72,11 @@ def compare(path: str, instance: str, workdir: str) -> None:
             f"{name}: picc {'holds' if picc[name] else 'fails'}, SPIN {r.kind or 'no error'}\n"
             + r.output[-1500:])
         if r.errors:
-            assert r.kind == ("invalid end state" if name == "no_deadlock" else "assertion")
-            check = accepts_trail(trail_semantics(Model(t), inst), r.events, name)
+            if name == "no_deadlock":
+                assert r.kind == "invalid end state"
+            elif name != "no_stuck_thread":
+                assert r.kind == "assertion"
+            check = accepts_trail(trail_semantics(Model(t), inst, faults=faults), r.events, name)
             assert check.accepted, (name, check.reason, r.events)
 
 
@@ -76,3 +84,27 @@ def compare(path: str, instance: str, workdir: str) -> None:
                          ids=[f"{os.path.basename(p)}[{i}]" for p, i in CORPUS])
 def test_spin_agrees_per_property(path: str, instance: str, tmp_path: object) -> None:
     compare(path, instance, str(tmp_path))
+
+
+# timeouts and faults: every property, no_stuck_thread included
+STUCK = SAFETY + ["no_stuck_thread"]
+TIMED = [
+    (spec("timed/handshake_timed"), "Leader, Follower x2", ""),
+    (spec("timed/handshake_timed"), "Leader, Follower x2", "loss"),
+    (spec("handshake"), "Leader, Follower", "loss"),
+    (spec("timed/giveup"), "Leader, Follower", ""),
+    (spec("timed/giveup"), "Leader, Follower", "loss"),
+    (spec("timed/delay"), "Leader", ""),
+    (spec("timed/hostile"), "Leader, Follower", ""),
+    (spec("lockcommit"), "Leader", "loss"),
+    (PLATOON, "Leader, Follower, Joiner", "loss"),
+]
+
+
+@pytest.mark.parametrize("path,instance,faults", TIMED,
+                         ids=[f"{os.path.basename(p)}[{i}]{'+' + f if f else ''}"
+                              for p, i, f in TIMED])
+def test_spin_agrees_on_timed_and_faulty_specs(path: str, instance: str, faults: str,
+                                                tmp_path: object) -> None:
+    compare(path, instance, str(tmp_path), frozenset(f for f in faults.split(",") if f),
+            STUCK)

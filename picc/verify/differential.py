@@ -1,0 +1,148 @@
+"""picc against SPIN, property by property, on many specs at once.
+
+:func:`compare_batch` exports several instances into one Promela file (each
+model's globals and proctypes prefixed ``M<k>_``; the global ``sel``, read
+by pan from the environment variable ``PICC_MODEL``, says which one ``init``
+runs), builds pan once, and checks every property of every model in a run of
+its own.  A disagreement is a :class:`Mismatch`: a verdict that differs, or a
+SPIN trail that is not a path of picc's model ending where the property
+fails (:mod:`picc.verify.trail`).  Used by ``tests/verify/test_spin.py``,
+``tests/verify/test_differential.py`` and ``bench/bench_differential.py``.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import subprocess
+from dataclasses import dataclass, field
+
+from picc.runtime.ir import ProgramTable
+from picc.verify.explore import Options
+from picc.verify.instance import Instance
+from picc.verify.model import Model
+from picc.verify.promela import default_pool, export_promela
+from picc.verify.run import properties_for, run_verify
+from picc.verify.spin import PROPERTY_RUNS, SpinResult, build_pan, run_pan
+from picc.verify.trail import accepts_trail, trail_semantics
+
+SAFETY = ["no_deadlock", "exclusive_cooperation", "no_orphan_message"]
+
+# the export's global names (see picc/verify/promela.py), renamed per model
+_GLOBALS = ("NV", "NSIG", "NPOOL", "pool", "bq", "dead", "nfresh", "started", "nout", "nserv",
+            "role", "mode", "ldr", "joinpick", "committed", "bready", "brepl", "latch",
+            "latch_clear", "Auto", "Svc_join", "Svc_any", "Watch")
+_NAME = re.compile(r"\b(?:" + "|".join(_GLOBALS) + r"|lv_\w+|B_\w+)\b")
+
+
+@dataclass
+class Mismatch:
+    prop: str
+    picc: bool | None
+    spin: str                  # SPIN's error kind, "" for none
+    detail: str = ""
+
+
+@dataclass
+class Outcome:
+    name: str
+    picc: dict[str, bool | None] = field(default_factory=dict)
+    spin: dict[str, SpinResult] = field(default_factory=dict)
+    mismatches: list[Mismatch] = field(default_factory=list)
+    skipped: str = ""          # why it was not compared (a state space over the caps)
+
+
+def _prefixed(text: str, k: int) -> str:
+    """The model's text with its globals prefixed (string literals untouched)
+    and its ``init`` turned into ``M<k>_init``."""
+    parts = text.split('"')
+    for i in range(0, len(parts), 2):
+        parts[i] = _NAME.sub(lambda m: f"M{k}_{m.group(0)}", parts[i])
+    out = '"'.join(parts)
+    out = re.sub(r"^  c_code \{.*\};\n", "", out, flags=re.MULTILINE)
+    out = re.sub(r"^byte chk = .*\n", "", out, flags=re.MULTILINE)
+    return out.replace("\ninit {", f"\nproctype M{k}_init() {{")
+
+
+def batch_model(models: list[str]) -> str:
+    """One Promela file holding every model; ``PICC_MODEL`` picks the one run."""
+    out = ["#ifndef SEL", "#define SEL 0", "#endif",
+           "byte chk = 3;  /* which assertions are checked (PICC_CHECK) */",
+           "byte sel = SEL;  /* which model runs (PICC_MODEL) */"]
+    for k, m in enumerate(models):
+        out.append(_prefixed(m, k))
+    arms = " ".join(f":: sel == {k} -> run M{k}_init()" for k in range(len(models)))
+    out.append("init {")
+    out.append('  c_code { if (getenv("PICC_CHECK")) now.chk = atoi(getenv("PICC_CHECK")); '
+               'if (getenv("PICC_MODEL")) now.sel = atoi(getenv("PICC_MODEL")); };')
+    out.append(f"  if {arms} fi")
+    out.append("}")
+    return "\n".join(out) + "\n"
+
+
+def _trail(workdir: str, k: int, timeout: float) -> list[str]:
+    proc = subprocess.run(["spin", f"-DSEL={k}", "-t", "model.pml"], cwd=workdir,
+                          capture_output=True, text=True, timeout=timeout, check=False)
+    return [line.strip()[3:] for line in proc.stdout.splitlines()
+            if line.strip().startswith("@E ")]
+
+
+def channels_needed(table: ProgramTable, inst: Instance) -> int:
+    """How many SPIN channels a model's export declares (SPIN allows 255 in all):
+    the pool of fresh names, an inbox per vehicle and one dead channel."""
+    return default_pool(table, inst) + len(inst.vehicles) + 2
+
+
+def compare_batch(items: list[tuple[str, ProgramTable, Instance]], workdir: str, *,
+                  timeout: float = 120.0, props: list[str] | None = None,
+                  hash_bits: int = 18, options: Options | None = None,
+                  memlim_mb: int = 1024) -> list[Outcome]:
+    """Verify each (name, table, instance) with picc and with SPIN, per property.
+    An instance whose state space is over the caps (picc's ``options.max_states``,
+    SPIN's ``memlim_mb`` or ``timeout``) is skipped, and says so."""
+    props = props or SAFETY
+    models = [export_promela(t, inst) for _, t, inst in items]
+    os.makedirs(workdir, exist_ok=True)
+    times = build_pan(batch_model(models), workdir, timeout=max(timeout, 600.0), optimise=False,
+                      memlim_mb=memlim_mb)
+    outcomes = []
+    for k, (name, table, inst) in enumerate(items):
+        model = Model(table)
+        report = run_verify(table, inst, properties_for(model, inst, "", None, props),
+                            options or Options(), name)
+        oc = Outcome(name, {v.name: v.holds for v in report.verdicts})
+        outcomes.append(oc)
+        if any(h is None for h in oc.picc.values()):
+            oc.skipped = f"picc: over {report.result.states} states"
+            continue
+        for prop in props:
+            check, flags = PROPERTY_RUNS[prop]
+            r = run_pan(workdir, check=check, flags=flags, timeout=timeout,
+                        hash_bits=hash_bits, build=times, env={"PICC_MODEL": str(k)})
+            oc.spin[prop] = r
+            held = oc.picc.get(prop)
+            if r.kind in ("out of memory", "timeout", "depth limit") and held:
+                oc.skipped = f"SPIN: {r.kind} on {prop}"
+                continue
+            if r.errors < 0:
+                oc.mismatches.append(Mismatch(prop, held, r.kind or "no verdict",
+                                              r.output[-800:]))
+                continue
+            if (r.errors == 0) != bool(held):
+                oc.mismatches.append(Mismatch(prop, held, r.kind or "no error"))
+                continue
+            if r.errors:
+                want = "invalid end state" if prop == "no_deadlock" else "assertion"
+                if r.kind != want:
+                    oc.mismatches.append(Mismatch(prop, held, r.kind, r.output[-800:]))
+                    continue
+                events = _trail(workdir, k, timeout)
+                r.events = events
+                check_ = accepts_trail(trail_semantics(model, inst, "rule"), events, prop)
+                if not check_.accepted:
+                    oc.mismatches.append(Mismatch(prop, held, r.kind,
+                                                  "trail: " + check_.reason))
+    return outcomes
+
+
+__all__ = ["SAFETY", "Mismatch", "Outcome", "batch_model", "channels_needed", "compare_batch"]

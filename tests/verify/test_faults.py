@@ -1,0 +1,98 @@
+"""Timeouts and faults in the verifier: ``after(t)`` explored untimed,
+``--faults loss,crash``, the no_stuck_thread property, and received values
+that do not fit their use dropped and counted as the runtime does."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from picc.cli.main import main
+
+from .helpers import PLATOON, spec, verdicts, verify
+
+TIMED = spec("timed/handshake_timed")
+
+
+def test_platoon_under_loss_fails_no_stuck_thread_with_the_lost_answer(
+        capsys: pytest.CaptureFixture[str]) -> None:
+    code = main(["verify", PLATOON, "--instance", "Leader, Follower x2, Joiner", "--faults",
+                 "loss", "--property", "no_stuck_thread"])
+    out = capsys.readouterr().out
+    assert code == 1
+    assert "no_stuck_thread: FAILS" in out
+    # the counterexample names the lost message in spec terms
+    assert "is LOST (the CAN layer's retries run out)" in out
+    assert "platoon.pi:" in out and "(its offer was lost)" in out
+
+
+def test_platoon_without_faults_has_no_stuck_thread_property() -> None:
+    names = set(verdicts(verify(PLATOON, "Leader, Follower x2, Joiner")))
+    assert "no_stuck_thread" not in names                 # untimed spec, no faults
+
+
+@pytest.mark.parametrize("faults", [frozenset(), frozenset({"loss"}), frozenset({"crash"}),
+                                    frozenset({"loss", "crash"})])
+def test_timed_handshake_survives_every_fault(faults: frozenset[str]) -> None:
+    report = verify(TIMED, "Leader, Follower x2", faults=faults)
+    assert verdicts(report) == {"no_deadlock": True, "exclusive_cooperation": True,
+                                "no_orphan_message": True, "no_stuck_thread": True}
+
+
+def test_untimed_handshake_gets_stuck_under_loss() -> None:
+    v = verify(spec("handshake"), "Leader, Follower", faults=frozenset({"loss"}))
+    assert verdicts(v)["no_stuck_thread"] is False
+    assert verdicts(verify(spec("handshake"), "Leader, Follower"))["no_deadlock"] is True
+
+
+def test_crash_leaves_a_partner_waiting() -> None:
+    # without timeouts, a follower crashing after the leader's broadcast
+    # leaves the leader waiting for its answer for ever
+    v = verify(spec("handshake"), "Leader, Follower", faults=frozenset({"crash"}))
+    got = next(x for x in v.verdicts if x.name == "no_stuck_thread")
+    assert got.holds is False
+    assert any("CRASHES" in s.text for s in got.steps)
+
+
+def test_loss_of_a_broadcast_reaches_a_subset() -> None:
+    # one leader broadcast, two followers: with loss a state where only one
+    # follower heard it exists (the exploration is larger than without)
+    plain = verify(TIMED, "Leader, Follower x2")
+    lossy = verify(TIMED, "Leader, Follower x2", faults=frozenset({"loss"}))
+    assert lossy.result.states > plain.result.states
+
+
+def test_timeout_and_delay_fire_untimed() -> None:
+    v = verify(spec("timed/delay"), "Leader")
+    assert v.ok and v.result.states > 3
+
+
+def test_values_that_do_not_fit_are_dropped_and_counted(
+        capsys: pytest.CaptureFixture[str]) -> None:
+    # the follower answers with its vehicle id where the leader needs a channel
+    assert main(["verify", spec("timed/hostile"), "--instance", "Leader, Follower",
+                 "--json"]) == 0
+    data = json.loads(capsys.readouterr().out)
+    assert data["rejected_values"] > 0
+    assert {p["verdict"] for p in data["properties"]} == {"holds"}
+
+
+def test_wrong_arity_is_refused() -> None:
+    v = verify(spec("arity"), "Leader")
+    assert verdicts(v)["no_deadlock"] is False and v.result.rejected > 0
+
+
+@pytest.mark.parametrize("bad", ["drop", "loss,typo", "crash;loss"])
+def test_bad_faults_are_a_usage_error(bad: str, capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["verify", TIMED, "--instance", "Leader, Follower", "--faults", bad]) == 2
+    assert "V0007" in capsys.readouterr().err
+
+
+def test_crash_is_not_exported(capsys: pytest.CaptureFixture[str]) -> None:
+    from picc.verify.instance import parse_instance
+    from picc.verify.promela import ExportError, export_promela
+
+    from .helpers import table
+    with pytest.raises(ExportError, match="crash"):
+        export_promela(table(TIMED), parse_instance("Leader"), faults=frozenset({"crash"}))
