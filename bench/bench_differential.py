@@ -1,0 +1,103 @@
+"""picc against SPIN on many generated specs: ``python bench/bench_differential.py
+[--specs N] [--seed S] [--batch B]``.
+
+Draws N small random well-formed specs and instances (``picc.verify.gen``,
+seeds S .. S+N-1), verifies each with picc and with SPIN property by
+property (``picc.verify.differential``: one pan per batch of B specs, a pan
+run per property and spec, SPIN's trail matched against picc's model on
+every violation) and prints how many agreed, how many were skipped (state
+space over the caps) and every disagreement with its seed and spec.
+Exit 1 if any disagreed.
+"""
+
+from __future__ import annotations
+
+import argparse
+import collections
+import os
+import sys
+import tempfile
+import time
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+sys.path.insert(0, ROOT)
+
+from picc.diagnostics import Diagnostics
+from picc.verify.differential import channels_needed, compare_batch
+from picc.verify.explore import Options
+from picc.verify.gen import RandomChooser, generate
+from picc.verify.instance import parse_instance
+from picc.verify.run import load_table
+from picc.verify.spin import available
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--specs", type=int, default=2000)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--batch", type=int, default=25)
+    ap.add_argument("--timeout", type=float, default=10.0, help="seconds per pan run")
+    args = ap.parse_args()
+    if not available():
+        print("spin or gcc is not installed")
+        return 2
+    t0 = time.perf_counter()
+    agreed = skipped = 0
+    bad: list[tuple[int, str, str, list[object]]] = []
+    features: collections.Counter[str] = collections.Counter()
+    props: collections.Counter[str] = collections.Counter()
+    with tempfile.TemporaryDirectory() as d:
+        batch: list[tuple[int, str, str, tuple[str, object, object]]] = []
+
+        def flush() -> None:
+            nonlocal agreed, skipped
+            if not batch:
+                return
+            outcomes = compare_batch([b[3] for b in batch], os.path.join(d, "pan"),  # type: ignore[misc]
+                                     timeout=args.timeout, options=Options(max_states=5000),
+                                     memlim_mb=256)
+            for (seed, text, inst, _), oc in zip(batch, outcomes):
+                if oc.mismatches:
+                    bad.append((seed, text, inst, oc.mismatches))     # type: ignore[arg-type]
+                elif oc.skipped:
+                    skipped += 1
+                else:
+                    agreed += 1
+                    for name, holds in oc.picc.items():
+                        props[f"{name} {'holds' if holds else 'fails'}"] += 1
+            batch.clear()
+            done = agreed + skipped + len(bad)
+            print(f"  {done} specs: {agreed} agree, {skipped} skipped, {len(bad)} disagree "
+                  f"({time.perf_counter() - t0:.0f} s)", flush=True)
+
+        for seed in range(args.seed, args.seed + args.specs):
+            g = generate(RandomChooser(seed))
+            features.update(g.features)
+            path = os.path.join(d, f"g{seed}.pi")
+            with open(path, "w", encoding="utf-8") as f:
+                f.write(g.text)
+            table, _ = load_table(path, Diagnostics())
+            if table is None:
+                print(f"seed {seed}: the generator made a spec that does not check:\n{g.text}")
+                return 1
+            inst = parse_instance(g.instance)
+            batch.append((seed, g.text, g.instance, (path, table, inst)))
+            if len(batch) >= args.batch or sum(
+                    channels_needed(b[3][1], b[3][2]) for b in batch) > 200:  # type: ignore[arg-type]
+                flush()
+        flush()
+    total = time.perf_counter() - t0
+    print(f"\n{args.specs} generated specs (seeds {args.seed}..{args.seed + args.specs - 1}) "
+          f"in {total:.0f} s: {agreed} agree on every property, {skipped} skipped "
+          f"(state space over the caps), {len(bad)} disagree")
+    print("features: " + ", ".join(f"{k} {v}" for k, v in sorted(features.items())))
+    print("verdicts compared: " + ", ".join(f"{k} {v}" for k, v in sorted(props.items())))
+    for seed, text, inst, mism in bad:
+        print(f"\nDISAGREEMENT seed {seed}, instance {inst!r}:\n{text}")
+        for m in mism:
+            print(f"  {m}")
+    return 1 if bad else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
