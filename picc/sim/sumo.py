@@ -60,10 +60,21 @@ class SumoUnavailable(RuntimeError):
     """libsumo or SUMO's netconvert is not installed."""
 
 
+def _libsumo() -> Any:
+    """libsumo, imported without what its import prints on stdout (a note on the
+    pyarrow it was built against, which picc's use of SUMO never touches: it
+    would corrupt ``picc simulate --json``)."""
+    import contextlib
+    import io
+    with contextlib.redirect_stdout(io.StringIO()):
+        import libsumo
+    return libsumo
+
+
 def available() -> str | None:
     """None if the SUMO plant can run here, else why not (with how to fix it)."""
     try:
-        import libsumo  # noqa: F401
+        _libsumo()
     except ImportError:
         return f"the SUMO plant needs libsumo, which is not installed: {INSTALL_HINT}"
     if netconvert() is None:
@@ -202,7 +213,7 @@ class SumoPlant:
         why = available()
         if why is not None:
             raise SumoUnavailable(why)
-        import libsumo
+        libsumo = _libsumo()
         self.ls = libsumo
         self.road = road
         self.n = n = len(cars)

@@ -102,6 +102,10 @@ def test_sumo_summary_and_trace_have_the_bundled_fields(tmp_path, capsys) -> Non
                      "--duration", "3", "--no-progress", "--out", str(out)]) == 0
         outs[plant] = out
     assert "on the sumo plant" in capsys.readouterr().out
+    # nothing but the summary on stdout (libsumo prints a note when it is imported)
+    assert main(["simulate", "examples/platoon/homogeneous.toml", "--plant", "sumo",
+                 "--duration", "1", "--no-progress", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["plant"] == "sumo"
     a, b = (json.loads((outs[p] / "summary.json").read_text()) for p in ("bicycle", "sumo"))
     assert _keys(a) == _keys(b)
     ta, tb = ((outs[p] / "trace.csv").read_text().splitlines() for p in ("bicycle", "sumo"))
