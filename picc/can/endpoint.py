@@ -24,6 +24,19 @@ malformed field, a frame claiming this vehicle's own source address, a beacon
 for a vehicle whose two halves disagree — are counted in :attr:`CanEndpoint.stats`
 and dropped; nothing a peer sends can raise out of :meth:`CanEndpoint.poll`.
 
+With ``security`` (:class:`picc.can.secoc.Security`) every frame is sent
+secured — its payload followed by a truncated freshness value and a truncated
+MAC, after AUTOSAR SecOC — and a frame that is not authentic and fresh is
+dropped and counted (``auth_mac``, ``auth_replay``, ``auth_stale``...) before
+anything else looks at it.  A token bucket per source (``rate_limit``,
+:class:`picc.can.secoc.RateLimit`) drops frames over its rate
+(``rate_limited``).  Without security, what the counters can tell is still
+counted: ``conflicts`` (a repeated reliable frame whose bytes differ from
+those delivered under its number from that peer, among the last 16: a
+retransmission repeats its bytes, so someone else sent one of the two) and ``bcast_repeats`` (a
+broadcast identical to one taken from that source before its duplicate
+window: a replay, or a sender repeating itself exactly).
+
 Time is whatever ``now`` the caller passes: simulated time over
 :mod:`picc.can.simbus`, ``time.monotonic()`` over a real bus; the endpoint
 never reads a clock or starts a thread (python-can's ``Notifier`` and
@@ -40,6 +53,7 @@ from typing import Any, NamedTuple
 
 import can
 
+from picc.can.secoc import Authenticator, Buckets, RateLimit, Security
 from picc.runtime.transport import Broadcast, Message, Offer, Taken, Withdraw
 from picc.runtime.values import Value
 
@@ -70,6 +84,9 @@ class Beacon(NamedTuple):
     role: str | None
 
 
+DEFAULT_RATE_LIMIT = RateLimit()
+
+
 @dataclass
 class EndpointStats:
     """Counts for the run's report."""
@@ -86,6 +103,8 @@ class EndpointStats:
     not_for_me: int = 0           # addressed to another vehicle (normal on a shared medium)
     send_errors: int = 0          # the bus refused a frame (counted as lost)
     unencodable: int = 0          # a message the catalogue cannot carry (reported failed)
+    conflicts: int = 0            # a reliable frame's number again, with other bytes
+    bcast_repeats: int = 0        # a broadcast's exact bytes again after its duplicate window
     dropped: Counter[str] = field(default_factory=Counter)   # bad input, by reason
 
     def as_dict(self) -> dict[str, object]:
@@ -129,7 +148,9 @@ class CanEndpoint:
     """
 
     def __init__(self, bus: can.BusABC, address: int, codec: ModuleType,
-                 reliability: Reliability | None = None, *, log: object | None = None) -> None:
+                 reliability: Reliability | None = None, *, log: object | None = None,
+                 security: Security | None = None,
+                 rate_limit: RateLimit | None = DEFAULT_RATE_LIMIT) -> None:
         if not 0 <= address < 254:
             raise ValueError(f"vehicle address {address} outside 0..253")
         self.bus = bus
@@ -155,6 +176,16 @@ class CanEndpoint:
         # once per bus (python-can filters set on the node: the ordinary path)
         self._take = getattr(bus, "take_frames", None)
         self._send_frame = getattr(bus, "send_frame", None)
+        self.security = security
+        self._auth = Authenticator(security) if security is not None else None
+        self._buckets = Buckets(rate_limit) if rate_limit is not None else None
+        # PF -> the authentic PDU's length, to find the SecOC trailer
+        self._pdu_len = {base >> 16 & 0xFF: n for base, n, _ in codec.MESSAGES.values()}
+        # what a decoding shared by the receivers of a frame depends on
+        self._memo_key: object = codec if security is None else \
+            (codec, security.key, security.mac_bytes, security.fv_bytes)
+        self._last_rx: dict[int, dict[int, bytes]] = {}     # peer -> SEQ -> bytes delivered
+        self._bcast_bytes: dict[int, dict[bytes, float]] = {}  # source -> frame -> last seen
 
     # ---------------------------------------------------------------- send
     def send(self, message: Message, now: float) -> None:
@@ -211,6 +242,8 @@ class CanEndpoint:
             self._transmit(can_id, data, now)
 
     def _transmit(self, can_id: int, data: bytes, now: float) -> None:
+        if self._auth is not None:
+            data = self._auth.seal(can_id, data, now)
         fd = len(data) > 8
         if self._send_frame is not None and self.log is None:
             try:
@@ -322,12 +355,49 @@ class CanEndpoint:
             dropped["error_frame" if msg.is_error_frame else "remote_frame"
                     if msg.is_remote_frame else "standard_id"] += 1
             return
+        can_id = msg.arbitration_id
+        data = bytes(msg.data)
+        if self._auth is not None:
+            fresh = self._fresh(can_id, data, now)
+            if fresh < 0:
+                return
+            if not self._auth.authentic(can_id, data, self._pdu_len[can_id >> 16 & 0xFF], fresh):
+                dropped["auth_mac"] += 1
+                return
+            if not self._admit(can_id, fresh, now):
+                return
+            data = data[: self._pdu_len[can_id >> 16 & 0xFF]]
+        elif not self._admit(can_id, -1, now):
+            return
         try:
-            decoded = self.codec.decode_frame(msg.arbitration_id, bytes(msg.data))
+            decoded = self.codec.decode_frame(can_id, data)
         except self.codec.DecodeError as e:
             dropped[e.reason] += 1
             return
-        self._take_in(decoded, now)
+        self._take_in(decoded, now, can_id, data)
+
+    def _fresh(self, can_id: int, data: bytes, now: float) -> int:
+        """A secured frame's freshness (the cheap checks), or -1 counted as dropped."""
+        n = self._pdu_len.get(can_id >> 16 & 0xFF)
+        if n is None:
+            self.stats.dropped["unknown_id"] += 1
+            return -1
+        fresh, why = self._auth.parse(data, n, now)  # type: ignore[union-attr]
+        if why:
+            self.stats.dropped[why] += 1
+        return fresh
+
+    def _admit(self, can_id: int, fresh: int, now: float) -> bool:
+        """An authentic frame (or any, without security): fresh (above the last
+        freshness from its source) and within its source's rate."""
+        source = can_id & 0xFF
+        if self._auth is not None and not self._auth.accept(source, fresh):
+            self.stats.dropped["auth_replay"] += 1
+            return False
+        if self._buckets is not None and not self._buckets.take(source, now):
+            self.stats.dropped["rate_limited"] += 1
+            return False
+        return True
 
     def _receive_frame(self, frame: Any, t: float, now: float) -> None:
         """:meth:`_receive` of a simulated bus's shared frame (arrived at ``t``),
@@ -342,27 +412,54 @@ class CanEndpoint:
                                if frame.remote else "standard_id"] += 1
             return
         codec = self.codec
+        can_id, data = frame.can_id, frame.data
+        fresh = -1
+        if self._auth is not None:
+            fresh = self._fresh(can_id, data, now)
+            if fresh < 0:
+                return
+        key = self._memo_key
         memo = frame.decoded
-        if memo is None or memo[0] is not codec:
-            try:
-                memo = (codec, codec.decode_frame(frame.can_id, frame.data), None)
-            except codec.DecodeError as e:
-                memo = (codec, None, e.reason)
+        # the MAC and the decoding are the same for every receiver with this
+        # codec and key (and, secured, the same freshness): computed once
+        if memo is None or memo[0] is not key and memo[0] != key \
+                or len(memo) > 3 and memo[3] != fresh:
+            pdu = data
+            reason = None
+            if self._auth is not None:
+                n = self._pdu_len[can_id >> 16 & 0xFF]
+                pdu = data[:n]
+                if not self._auth.authentic(can_id, data, n, fresh):
+                    reason = "auth_mac"
+            if reason is None:
+                try:
+                    memo = (key, codec.decode_frame(can_id, pdu), None, fresh, pdu)
+                except codec.DecodeError as e:
+                    memo = (key, None, e.reason, fresh, pdu)
+            else:
+                memo = (key, None, reason, fresh, pdu)
             frame.decoded = memo
+        if memo[2] == "auth_mac":
+            self.stats.dropped["auth_mac"] += 1
+            return
+        if not self._admit(can_id, fresh, now):
+            return
         if memo[2] is not None:
             self.stats.dropped[memo[2]] += 1
             return
-        self._take_in(memo[1], now)
+        self._take_in(memo[1], now, can_id, memo[4])
 
-    def _take_in(self, decoded: tuple[str, int, int, int, Any], now: float) -> None:
-        """A decoded frame ``(kind, source, destination, counter, payload)``."""
+    def _take_in(self, decoded: tuple[str, int, int, int, Any], now: float, can_id: int,
+                 data: bytes) -> None:
+        """A decoded frame ``(kind, source, destination, counter, payload)``
+        (``data``: its authentic PDU, to tell conflicting copies apart)."""
         kind, sa, da, seq, payload = decoded
         dropped = self.stats.dropped
         if sa == self.address:
             dropped["own_address"] += 1      # someone claims to be me
             return
         if kind == "bcast":
-            self._receive_bcast(sa, seq, payload, now)  # type: ignore[arg-type]
+            self._receive_bcast(sa, seq, payload, now, can_id, data)  # type: ignore[arg-type]
             return
         if kind in ("beacon_kin", "beacon_pose"):
             self._receive_beacon(kind, sa, payload, now)  # type: ignore[arg-type]
@@ -390,8 +487,12 @@ class CanEndpoint:
         expect = self._expect.get(sa, 0)
         if seq != expect & 0xF:
             self.stats.duplicates += 1
+            taken = self._last_rx.get(sa, {}).get(seq)
+            if taken is not None and taken != data:
+                self.stats.conflicts += 1
             return
         self._expect[sa] = expect + 1
+        self._last_rx.setdefault(sa, {})[seq] = data
         if kind == "offer":
             chan, values = payload  # type: ignore[misc]
             self._inbox.append(Offer(sa, self.address, expect, chan, values))
@@ -408,7 +509,8 @@ class CanEndpoint:
                 return
             self._inbox.append(Taken(sa, self.address, mine))
 
-    def _receive_bcast(self, sa: int, seq: int, values: tuple[Value, ...], now: float) -> None:
+    def _receive_bcast(self, sa: int, seq: int, values: tuple[Value, ...], now: float,
+                       can_id: int, data: bytes) -> None:
         seen = self._bcast_seen.get(sa)
         if seen is None:
             seen = self._bcast_seen[sa] = deque()
@@ -419,6 +521,13 @@ class CanEndpoint:
             self.stats.bcast_duplicates += 1
             return
         seen.append((seq, now))
+        frames = self._bcast_bytes.setdefault(sa, {})
+        key = can_id.to_bytes(4, "big") + data
+        if key in frames and now - frames[key] > window:
+            self.stats.bcast_repeats += 1
+        frames[key] = now
+        if len(frames) > 64:                        # bounded: the oldest is forgotten
+            del frames[min(frames, key=frames.__getitem__)]
         self._inbox.append(Broadcast(sa, values))
 
     def _receive_beacon(self, kind: str, sa: int, payload: tuple[float, ...], now: float) -> None:

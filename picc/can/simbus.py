@@ -122,7 +122,7 @@ class _Frame:
         self.remote = remote          # remote and error frames carry no data to decode
         self.error = error
         self.dlc = len(data) if dlc is None else dlc
-        self.decoded: tuple[Any, Any, str | None] | None = None
+        self.decoded: tuple[Any, ...] | None = None
 
     def message(self, timestamp: float, channel: str, is_rx: bool) -> can.Message:
         """A fresh python-can message of this frame (for python-can callers)."""
@@ -276,9 +276,10 @@ class SimBus:
         return SimNode(self.name, simbus=self, address=address, **kwargs)
 
     def endpoint(self, address: int, codec: ModuleType,
-                 reliability: Reliability | None = None) -> CanEndpoint:
-        """A runtime Endpoint for vehicle ``address`` on a new node of this bus."""
-        return CanEndpoint(self.channel(address), address, codec, reliability)
+                 reliability: Reliability | None = None, **kwargs: Any) -> CanEndpoint:
+        """A runtime Endpoint for vehicle ``address`` on a new node of this bus
+        (``kwargs``: :class:`CanEndpoint`'s ``security``, ``rate_limit``, ``log``)."""
+        return CanEndpoint(self.channel(address), address, codec, reliability, **kwargs)
 
     def close(self) -> None:
         """Shut every node down."""
@@ -445,8 +446,9 @@ class SimBus:
         s.stuff_bits += bits.stuff
         s.busy_s += dur
         s.frames_by_id[can_id] = s.frames_by_id.get(can_id, 0) + 1
-        if frame.ext and sender.address is not None and can_id & 0xFF != sender.address:
+        if frame.ext and can_id & 0xFF != sender.address:
             s.foreign_source += 1      # the medium sees it; a receiver only sees the claim
+            #                            (a node with no address has no source address of its own)
         self._latencies.append(end - ready_t)
         w = self.window_s
         t = start

@@ -14,8 +14,8 @@ from pathlib import Path
 
 from picc.diagnostics import Diagnostics, SourceMap, render_all
 from picc.driver import read_text
-from picc.paths import USAGE_CODES
 from picc.fmt import format_spec
+from picc.paths import USAGE_CODES
 from picc.syntax.parser import parse
 
 

@@ -17,8 +17,8 @@ from pathlib import Path
 
 from picc.diagnostics import render_all
 from picc.driver import check_file
-from picc.paths import USAGE_CODES
 from picc.graph import graphs
+from picc.paths import USAGE_CODES
 
 INSTALL_HINT = ("install Graphviz: `apt-get install graphviz` (Debian, Ubuntu), "
                 "`dnf install graphviz` (Fedora), `brew install graphviz` (macOS)")

@@ -169,6 +169,9 @@ class Result:
     events: list[tuple[float, int, str]] = field(default_factory=list)   # (t, vehicle, kind)
     pi_stats: list[dict[str, Any]] = field(default_factory=list)       # each controller's Stats
     sent_while_silent: list[int] = field(default_factory=list)
+    endpoint_stats: list[dict[str, Any]] = field(default_factory=list)   # per vehicle (CAN)
+    attacks_injected: dict[str, int] = field(default_factory=dict)       # frames, by attack
+    secured: bool = False
 
 
 # a silent vehicle is placed this far down the road for the radio's range test,
@@ -260,13 +263,23 @@ def run(sc: Scenario, ctl: Controllers, *, seed: int | None = None,
         return fallback
     d_x = np.array([v.params.get("d_x", default_param(v.role, "d_x", 10.0)) for v in vs])
 
+    def security(group: int) -> Any:
+        return sc.security.for_group(group) if sc.security is not None else None
+    attackers = []
+    for g, bus in buses.items():
+        mine = [a for a in sc.attacks if a.group == g]
+        if mine and not isinstance(bus, MemoryTransport):
+            from picc.sim.attacks import Attacker
+            used = {v.address for v in vs if v.group == g}
+            attackers.append(Attacker(bus, ctl.codec, mine, security(g), used, seed * 7919 + g))
+
     # controllers, composed with the plant through their endpoints and observations
     eps: list[CountingEndpoint] = []
     controllers = []
     for i, v in enumerate(vs):
         bus = buses[v.group]
-        inner = bus.endpoint(v.address, ctl.codec) if not isinstance(bus, MemoryTransport) \
-            else bus.endpoint(v.address)
+        inner = bus.endpoint(v.address, ctl.codec, security=security(v.group)) \
+            if not isinstance(bus, MemoryTransport) else bus.endpoint(v.address)
         ep = CountingEndpoint(inner)
         eps.append(ep)
         leader = Vid(vs[name_idx[v.leader]].address) if v.leader else None
@@ -401,6 +414,8 @@ def run(sc: Scenario, ctl: Controllers, *, seed: int | None = None,
                     f, ldr = jr.picked, jr.expected_leader
                     space = (s_arr[ldr] - rear[ldr]) - (s_arr[f] + front[f])
                     jr.peak_gap_m = max(jr.peak_gap_m, float(space))
+            for att in attackers:
+                att.step(t, t + sc.control_period_s)
             for bus in advance:
                 bus.advance(t + sc.control_period_s)
         if law:
@@ -475,6 +490,11 @@ def run(sc: Scenario, ctl: Controllers, *, seed: int | None = None,
     for b in advance:
         b.close()
     integ.close()
+    injected: dict[str, int] = {}
+    for att in attackers:
+        for kind, n in att.injected.items():
+            injected[kind] = injected.get(kind, 0) + n
+    ep_stats = [e.inner.stats.as_dict() if hasattr(e.inner, "stats") else {} for e in eps]
     return Result(
         scenario=sc, seed=seed, sim_time_s=steps * dt, wall_time_s=loop_end - wall0,
         setup_s=setup_s, loop_s=loop_end - loop_started, loop_cpu_s=loop_cpu,
@@ -487,7 +507,8 @@ def run(sc: Scenario, ctl: Controllers, *, seed: int | None = None,
         beacons_sent=sensing.beacons_sent, plant_steps=steps, control_periods=periods,
         mpc_solves=mpc.solves, mpc_failures=mpc.failures, unanswered_services=unanswered,
         d_x=d_x, events=happened, pi_stats=[c.stats.as_dict() for c in controllers],
-        sent_while_silent=[e.sent_while_silent for e in eps])
+        sent_while_silent=[e.sent_while_silent for e in eps], endpoint_stats=ep_stats,
+        attacks_injected=injected, secured=sc.security is not None)
 
 
 def _apply(i: int, out: StepOutput, lon_law: NDArray[np.int64], lat_law: NDArray[np.int64],

@@ -142,6 +142,7 @@ def summary(r: Result, started: float | None = None) -> dict[str, Any]:
             "lost": sum(b.lost for b in r.bus_stats),
             "pi_messages": sum(r.messages_sent),
         },
+        "security": security_summary(r),
         "beacons": {"sent": r.beacons_sent, "period_s": sc.beacon_period_s,
                     "load_at_bitrate": _f(beacon_rate * BEACON_BITS / sc.bitrate, 3)},
         "mpc": {"solves": r.mpc_solves, "failures": r.mpc_failures},
@@ -169,6 +170,34 @@ def _pi_totals(r: Result) -> dict[str, int]:
     out = {k: sum(int(s.get(k, 0)) for s in r.pi_stats) for k in PI_COUNTERS}
     out["sent_while_silent"] = sum(r.sent_while_silent)
     return out
+
+
+# what the endpoints' counters can tell of an attack (docs/security.md)
+AUTH_REASONS = ("auth_mac", "auth_replay", "auth_stale", "auth_short", "auth_padding")
+
+
+def security_summary(r: Result) -> dict[str, Any]:
+    """Authentication, rate limits and what the counters detected, summed over
+    the vehicles; the bus's own count of frames whose source address is not
+    their sender's (only the medium can see that)."""
+    dropped: dict[str, int] = {}
+    conflicts = repeats = duplicates = 0
+    for st in r.endpoint_stats:
+        for reason, n in st.get("dropped", {}).items():  # type: ignore[union-attr]
+            dropped[reason] = dropped.get(reason, 0) + int(n)
+        conflicts += int(st.get("conflicts", 0))
+        repeats += int(st.get("bcast_repeats", 0))
+        duplicates += int(st.get("duplicates", 0))
+    return {
+        "authenticated": r.secured,
+        "rejected": {k: dropped[k] for k in AUTH_REASONS if dropped.get(k)},
+        "rate_limited": dropped.get("rate_limited", 0),
+        "conflicting_frames": conflicts,
+        "repeated_broadcasts": repeats,
+        "duplicates": duplicates,
+        "foreign_source_frames": sum(getattr(b, "foreign_source", 0) for b in r.bus_stats),
+        "attack_frames": dict(sorted(r.attacks_injected.items())),
+    }
 
 
 GAP_LOST_FRACTION = 0.3      # a follower "could not keep its gap" below (1 − this)·d_x
@@ -306,6 +335,18 @@ def text(s: dict[str, Any]) -> str:
                f"max load {100 * (c['max_bus_load'] or 0):.2f} %, latency median "
                f"{1000 * (c['latency_median_s'] or 0):.2f} ms / max {1000 * (c['latency_max_s'] or 0):.2f} ms; "
                f"{c['pi_messages']} π messages")
+    sec = s.get("security")
+    if sec and (sec["authenticated"] or sec["attack_frames"] or sec["conflicting_frames"]
+                or sec["repeated_broadcasts"] or sec["rate_limited"]):
+        rej = ", ".join(f"{k.removeprefix('auth_')} {v}" for k, v in sec["rejected"].items())
+        att = ", ".join(f"{k} {v}" for k, v in sec["attack_frames"].items())
+        out.append(f"  security: {'authenticated (SecOC-style)' if sec['authenticated'] else 'off'}"
+                   f"; rejected {sum(sec['rejected'].values())}{f' ({rej})' if rej else ''}; "
+                   f"rate-limited {sec['rate_limited']}; detected: "
+                   f"{sec['conflicting_frames']} conflicting frames, "
+                   f"{sec['repeated_broadcasts']} repeated broadcasts, "
+                   f"{sec['foreign_source_frames']} frames with a foreign source address"
+                   + (f"; attack frames sent: {att}" if att else ""))
     for pj in s["per_join"]:
         ph = pj["phases"]
         def fmt(x: float | None) -> str:

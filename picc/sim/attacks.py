@@ -1,0 +1,190 @@
+"""Attackers on a simulated V2V bus (``[[can.attacks]]`` in a scenario), to
+test what authentication (``[can] security``) and rate limits protect.
+
+An attacker is a node on one group's bus without a vehicle: it hears every
+frame (a listener on the :class:`~picc.can.simbus.SimBus`), knows the
+message layout (it is public: the DBC), and does not know the platoon's key.
+Its frames carry made-up source addresses, so the bus counts them in
+``foreign_source``.  Kinds (docs/security.md, "Attacks"):
+
+* ``spoof_offer`` — on the first offer it hears on each stream, from A to B
+  with counter *s*, ``count`` offers "from A" to B with the counters that come next
+  (*s+1*, *s+2* ...), each vehicle value replaced by B itself and each
+  boolean flipped, sent at once: B takes them before A's own next frames
+  (which B then drops as duplicates);
+* ``replay`` — every broadcast it hears, sent again byte for byte
+  ``delay_s`` later;
+* ``forge`` — at every step of a join (each offer, taken, ACK or broadcast
+  it hears), a frame of the same kind from the same source with the next
+  counter and other content (values, the offer taken, the ACK's counter);
+* ``flood`` — broadcasts at ``rate_hz`` from random addresses the group does
+  not use, with random values.
+
+Secured frames it makes carry the freshness it last heard plus one and a
+random MAC: without the key it can do no better.  Same scenario and seed:
+the same attacks.
+"""
+
+from __future__ import annotations
+
+import math
+import random
+from collections import Counter
+from dataclasses import dataclass
+from types import ModuleType
+from typing import Any
+
+import can
+
+from picc.can.frames import fd_length
+from picc.can.secoc import Security
+from picc.runtime.values import Value, Vid
+
+KINDS = ("spoof_offer", "replay", "forge", "flood")
+
+
+@dataclass(frozen=True)
+class Attack:
+    """One attack of a scenario, on one group's bus, active in [start_s, stop_s)."""
+
+    kind: str
+    group: int = 0
+    start_s: float = 0.0
+    stop_s: float = math.inf
+    rate_hz: float = 500.0        # flood
+    delay_s: float = 10.0         # replay
+    count: int = 16               # spoof_offer: offers per offer heard
+
+
+def _altered(values: tuple[Value, ...], victim: int) -> tuple[Value, ...]:
+    out: list[Value] = []
+    for v in values:
+        if isinstance(v, bool):
+            out.append(not v)
+        elif isinstance(v, Vid):
+            out.append(Vid(victim))
+        else:
+            out.append(v)
+    return tuple(out)
+
+
+class Attacker:
+    """The attacks of one group, on its bus."""
+
+    def __init__(self, bus: Any, codec: ModuleType, attacks: list[Attack],
+                 security: Security | None, used: set[int], seed: int) -> None:
+        self.bus = bus
+        self.codec = codec
+        self.attacks = attacks
+        self.sec = security
+        self.node = bus.channel(None)
+        self.rng = random.Random(seed)
+        self.injected: dict[str, int] = {k: 0 for k in KINDS if any(a.kind == k for a in attacks)}
+        self._pdu_len = {base >> 16 & 0xFF: n for base, n, _ in codec.MESSAGES.values()}
+        self._bcast_arity = sorted(int(name.rsplit("_", 1)[1]) for name in codec.MESSAGES
+                                   if name.startswith("PI_BCAST_"))
+        self._fake = [a for a in range(1, 254) if a not in used] or [253]
+        self._mine: Counter[tuple[int, bytes]] = Counter()     # sent, not yet heard back
+        self._spoofed: set[tuple[int, int]] = set()
+        self._pending: list[tuple[float, can.Message, str]] = []
+        self._last_fv = 0
+        self._flood_next: dict[int, float] = {}
+        bus.add_listener(self._hear)
+
+    # ------------------------------------------------------------ frames
+    def _frame(self, can_id: int, pdu: bytes, at: float) -> can.Message:
+        data = pdu
+        if self.sec is not None:
+            fv = (self._last_fv + 1) & ((1 << (8 * self.sec.fv_bytes)) - 1)
+            data = pdu + fv.to_bytes(self.sec.fv_bytes, "little") \
+                + self.rng.randbytes(self.sec.mac_bytes)
+            if len(data) > 8:
+                data += bytes(fd_length(len(data)) - len(data))
+        return can.Message(timestamp=at, arbitration_id=can_id, data=data, is_fd=len(data) > 8,
+                           bitrate_switch=len(data) > 8)
+
+    def _send(self, msg: can.Message, kind: str) -> None:
+        key = (msg.arbitration_id, bytes(msg.data))
+        try:
+            self.node.send(msg)
+        except can.CanError:
+            return
+        self._mine[key] += 1
+        self.injected[kind] += 1
+
+    def _active(self, kind: str, t: float) -> list[Attack]:
+        return [a for a in self.attacks if a.kind == kind and a.start_s <= t < a.stop_s]
+
+    # ------------------------------------------------------------ hearing
+    def _hear(self, msg: can.Message) -> None:
+        data = bytes(msg.data)
+        key = (msg.arbitration_id, data)
+        if self._mine[key] > 0:
+            self._mine[key] -= 1
+            return
+        if msg.is_error_frame or msg.is_remote_frame or not msg.is_extended_id:
+            return
+        can_id = msg.arbitration_id
+        n = self._pdu_len.get(can_id >> 16 & 0xFF)
+        if n is None or len(data) < n:
+            return
+        pdu = data[:n]
+        if self.sec is not None and len(data) >= n + self.sec.fv_bytes:
+            self._last_fv = int.from_bytes(data[n:n + self.sec.fv_bytes], "little")
+        try:
+            kind, sa, da, seq, payload = self.codec.decode_frame(can_id, pdu)
+        except self.codec.DecodeError:
+            return
+        t = msg.timestamp + 1e-4            # it answers at once
+        for a in self._active("replay", t):
+            if kind == "bcast":
+                copy = can.Message(timestamp=t + a.delay_s, arbitration_id=can_id, data=data,
+                                   is_fd=msg.is_fd, bitrate_switch=msg.bitrate_switch)
+                self._pending.append((t + a.delay_s, copy, "replay"))
+        for a in self._active("spoof_offer", t):
+            if kind == "offer" and (sa, da) not in self._spoofed:
+                self._spoofed.add((sa, da))
+                chan, values = payload
+                for i in range(a.count):
+                    fid, fpdu = self.codec.encode_offer(sa, da, (seq + 1 + i) & 0xF, chan,
+                                                        _altered(values, da))
+                    self._send(self._frame(fid, fpdu, t), "spoof_offer")
+        if self._active("forge", t):
+            forged = self._forge(kind, sa, da, seq, payload)
+            if forged is not None:
+                self._send(self._frame(*forged, t), "forge")
+
+    def _forge(self, kind: str, sa: int, da: int, seq: int,
+               payload: Any) -> tuple[int, bytes] | None:
+        nxt = (seq + 1) & 0xF
+        c = self.codec
+        if kind == "offer":
+            chan, values = payload
+            return c.encode_offer(sa, da, nxt, chan, _altered(values, da))  # type: ignore[no-any-return]
+        if kind == "taken":
+            return c.encode_taken(sa, da, nxt, (int(payload) + 1) & 0xFFFF)  # type: ignore[no-any-return]
+        if kind == "ack":
+            return c.encode_ack(sa, da, nxt)  # type: ignore[no-any-return]
+        if kind == "bcast":
+            return c.encode_bcast(sa, nxt, _altered(payload, sa))  # type: ignore[no-any-return]
+        return None
+
+    # ------------------------------------------------------------ time
+    def step(self, t0: float, t1: float) -> None:
+        """Send what is due in ``[t0, t1)``: replays, and the flood's frames."""
+        due = [p for p in self._pending if p[0] < t1]
+        if due:
+            self._pending = [p for p in self._pending if p[0] >= t1]
+            for _, msg, kind in due:
+                self._send(msg, kind)
+        for a in self._active("flood", t0) if self._bcast_arity else ():
+            period = 1.0 / a.rate_hz
+            at = self._flood_next.get(id(a), max(t0, a.start_s))
+            n = self._bcast_arity[0]
+            while at < min(t1, a.stop_s):
+                src = self.rng.choice(self._fake)
+                values = tuple(Vid(self.rng.choice(self._fake)) for _ in range(n))
+                fid, pdu = self.codec.encode_bcast(src, self.rng.randrange(16), values)
+                self._send(self._frame(fid, pdu, at), "flood")
+                at += period
+            self._flood_next[id(a)] = at
