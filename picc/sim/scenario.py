@@ -17,7 +17,10 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
+from picc.can.secoc import Security, key_for_group
 from picc.diagnostics import Diagnostics, SourceMap, Span
+from picc.sim.attacks import KINDS as ATTACK_KINDS
+from picc.sim.attacks import Attack
 from picc.sim.cars import NUMERIC_FIELDS, REQUIRED_FIELDS, Car, lookup
 from picc.sim.laws import LAWS
 from picc.sim.laws.cruise import Profile
@@ -28,6 +31,34 @@ AXES = ("g_x", "f_x", "g_y", "f_y")
 DEFAULT_LAWS = {"g_x": "cruise", "f_x": "pid", "g_y": "lane", "f_y": "lane"}
 PROFILE_KINDS = ("constant", "brake", "sine")
 MAX_PER_GROUP = 254
+# The ranges of every scenario number (docs/simulator.md, "Ranges"): a value
+# outside is S0003 naming the key, the range and the value.  They keep a run
+# bounded (steps, vehicles, lanes drawn) and physically meaningful.
+MAX_DURATION_S = 86_400.0           # a day of simulated time
+MIN_PLANT_DT_S, MAX_PLANT_DT_S = 1e-4, 0.1
+MAX_STEPS = 10_000_000              # duration_s / plant_dt_s
+MAX_PERIOD_S = 10.0
+MAX_LANES = 16
+MAX_LANE_WIDTH_M = 10.0
+MAX_SECTION_M = 1e6
+MAX_CURVATURE_1_M = 0.5             # a radius of 2 m
+MAX_RANGE_M = 100_000.0
+MAX_LASER_M = 1000.0
+BITRATE_RANGE = (10_000, 1_000_000)  # classic CAN
+MAX_FAULT_DELAY_S = 10.0
+MAX_FLOOR_M = 100.0
+MAX_SEED = 2**63 - 1
+MAX_SPEED_M_S = 100.0               # 360 km/h
+MAX_POSITION_M = 1e6
+MAX_OFFSET_M = 1000.0
+MAX_GROUP = 255
+MAX_ADDRESS = 253
+MAX_VEHICLES = 2000
+MAX_SPACING_M = 1000.0
+MAX_CAR_FIGURE = 1e6
+MAX_PARAM = 1e6
+MAX_DECEL_M_S2 = 20.0
+MAX_FREQ_HZ = 10.0
 FAULT_KINDS = ("loss", "delay", "duplicate", "corrupt")
 EVENT_KINDS = ("silent", "resume")
 
@@ -63,6 +94,21 @@ class VehicleSpec:
     address: int
 
 
+@dataclass(frozen=True)
+class SecuritySpec:
+    """``[can] security``: SecOC-style authenticated frames (docs/security.md)."""
+
+    secret: bytes                          # each group's key is derived from it
+    keys: dict[int, bytes]                 # or given per group
+    mac_bytes: int = 4
+    fv_bytes: int = 2
+    window_s: float = 1.0
+
+    def for_group(self, group: int) -> Security:
+        key = self.keys.get(group) or key_for_group(self.secret, group)
+        return Security(key, self.mac_bytes, self.fv_bytes, self.window_s)
+
+
 @dataclass
 class Scenario:
     """A checked scenario, ready for :func:`picc.sim.loop.run`."""
@@ -86,6 +132,8 @@ class Scenario:
     floor_m: float = 2.0
     transport: str = "can"
     law_period_s: float = 0.05
+    security: SecuritySpec | None = None
+    attacks: list[Attack] = field(default_factory=list)
     plant: str = "bicycle"                  # or "sumo" (picc.sim.sumo)
     sumo: dict[str, Any] = field(default_factory=dict)    # the [sumo] table, checked
     events: list[ScenarioEvent] = field(default_factory=list)
@@ -135,16 +183,17 @@ class _Checker:
         if not math.isfinite(v):
             self.err("S0003", at, f"`{_dotted(at)}` must be finite")
             return math.nan
-        if lo is not None and (v <= lo if strict_lo else v < lo):
-            self.err("S0003", at, f"`{_dotted(at)}` must be {'>' if strict_lo else '>='} {lo:g}"
-                     + (f" {unit}" if unit else "") + f" (got {v:g})")
-        if hi is not None and v > hi:
-            self.err("S0003", at, f"`{_dotted(at)}` must be <= {hi:g}" + (f" {unit}" if unit else "")
+        if lo is not None and (v <= lo if strict_lo else v < lo) or hi is not None and v > hi:
+            low = f"{'>' if strict_lo else '>='} {lo:g}" if lo is not None else ""
+            high = f"<= {hi:g}" if hi is not None else ""
+            want = f"{low} and {high}" if low and high else low or high
+            self.err("S0003", at, f"`{_dotted(at)}` must be {want}" + (f" {unit}" if unit else "")
                      + f" (got {v:g})")
+            return math.nan
         return v
 
     def integer(self, data: dict[str, Any], key: str, where: Path, default: int | None, *,
-                lo: int | None = None) -> int:
+                lo: int | None = None, hi: int | None = None) -> int:
         if key not in data:
             if default is None:
                 self.err("S0002", where, f"missing key `{_dotted((*where, key))}` (an integer)")
@@ -155,8 +204,13 @@ class _Checker:
         if isinstance(v, bool) or not isinstance(v, int):
             self.err("S0003", at, f"`{_dotted(at)}` must be an integer, not {_toml_type(v)}")
             return 0
-        if lo is not None and v < lo:
-            self.err("S0003", at, f"`{_dotted(at)}` must be >= {lo} (got {v})")
+        if lo is not None and v < lo or hi is not None and v > hi:
+            shown = str(v) if abs(v) < 10**15 else f"{v:.3e}"
+            want = f"between {lo} and {hi}" if lo is not None and hi is not None else \
+                f">= {lo}" if lo is not None else f"<= {hi}"
+            self.err("S0003", at, f"`{_dotted(at)}` must be {want} (got {shown})")
+            return default if default is not None and (lo is None or default >= lo) else \
+                (lo if lo is not None else 0)
         return v
 
     def string(self, data: dict[str, Any], key: str, where: Path, default: str | None) -> str:
@@ -237,11 +291,16 @@ def load_scenario(path: str, diags: Diagnostics, sources: SourceMap,
     c.table(sc, ("scenario",), ("name", "spec", "duration_s", "seed", "transport", "plant"))
     name = c.string(sc, "name", ("scenario",), os.path.splitext(os.path.basename(path))[0])
     spec_rel = c.string(sc, "spec", ("scenario",), None)
+    if "spec" in sc and isinstance(sc["spec"], str) and not spec_rel.strip():
+        c.err("S0003", ("scenario", "spec"), "`scenario.spec` is empty: it names the .pi file "
+              "of the controllers, relative to the scenario")
+        spec_rel = ""
     spec_path = os.path.normpath(os.path.join(os.path.dirname(path), spec_rel)) if spec_rel else ""
     if spec_rel and not os.path.isfile(spec_path):
         c.err("S0005", ("scenario", "spec"), f"no spec file `{spec_rel}` (looked for {spec_path})")
-    duration = c.num(sc, "duration_s", ("scenario",), None, lo=0, strict_lo=True, unit="s")
-    seed = c.integer(sc, "seed", ("scenario",), 0, lo=0)
+    duration = c.num(sc, "duration_s", ("scenario",), None, lo=0, strict_lo=True,
+                     hi=MAX_DURATION_S, unit="s")
+    seed = c.integer(sc, "seed", ("scenario",), 0, lo=0, hi=MAX_SEED)
     transport = c.string(sc, "transport", ("scenario",), "can")
     if transport not in ("can", "memory"):
         c.err("S0003", ("scenario", "transport"), "`scenario.transport` must be \"can\" or \"memory\"")
@@ -261,8 +320,9 @@ def load_scenario(path: str, diags: Diagnostics, sources: SourceMap,
 
     rd = c.sub(data, "road", ())
     c.table(rd, ("road",), ("lanes", "lane_width_m", "sections"))
-    lanes = c.integer(rd, "lanes", ("road",), 2, lo=1)
-    lane_w = c.num(rd, "lane_width_m", ("road",), 3.5, lo=0, strict_lo=True, unit="m")
+    lanes = c.integer(rd, "lanes", ("road",), 2, lo=1, hi=MAX_LANES)
+    lane_w = c.num(rd, "lane_width_m", ("road",), 3.5, lo=0, strict_lo=True, hi=MAX_LANE_WIDTH_M,
+                   unit="m")
     sections: list[Section] = []
     secs = rd.get("sections", [])
     if not isinstance(secs, list):
@@ -275,19 +335,28 @@ def load_scenario(path: str, diags: Diagnostics, sources: SourceMap,
                   "{ length_m = ..., curvature_1_m = ... }")
             continue
         c.table(s, where, ("length_m", "curvature_1_m"))
-        sections.append(Section(c.num(s, "length_m", where, None, lo=0, strict_lo=True, unit="m"),
-                                c.num(s, "curvature_1_m", where, 0.0, unit="1/m")))
-    road = Road(lanes, lane_w, tuple(sections)) if math.isfinite(lane_w) else Road()
+        sections.append(Section(c.num(s, "length_m", where, None, lo=0, strict_lo=True,
+                                      hi=MAX_SECTION_M, unit="m"),
+                                c.num(s, "curvature_1_m", where, 0.0, lo=-MAX_CURVATURE_1_M,
+                                      hi=MAX_CURVATURE_1_M, unit="1/m")))
+    if not all(math.isfinite(x.length_m) and math.isfinite(x.curvature_1_m) for x in sections):
+        sections = []
+    road = Road(lanes, lane_w, tuple(sections)) if math.isfinite(lane_w) else Road(lanes)
 
     tm = c.sub(data, "timing", ())
     c.table(tm, ("timing",), ("plant_dt_s", "control_period_s", "law_period_s",
                               "mpc_period_s"))
-    plant_dt = c.num(tm, "plant_dt_s", ("timing",), 0.01, lo=0, strict_lo=True, unit="s")
+    plant_dt = c.num(tm, "plant_dt_s", ("timing",), 0.01, lo=MIN_PLANT_DT_S, hi=MAX_PLANT_DT_S,
+                     unit="s")
+    if math.isfinite(duration) and math.isfinite(plant_dt) and duration / plant_dt > MAX_STEPS:
+        c.err("S0003", ("scenario", "duration_s"), f"`scenario.duration_s` = {duration:g} s at "
+              f"`timing.plant_dt_s` = {plant_dt:g} s is {duration / plant_dt:.3g} plant steps; "
+              f"a run takes at most {MAX_STEPS:.0e} (a longer step, or a shorter run)")
     periods = {}
     whole = True
     for key, default in (("control_period_s", 0.1), ("law_period_s", 0.05),
                          ("mpc_period_s", 0.1)):
-        p = c.num(tm, key, ("timing",), default, lo=0, strict_lo=True, unit="s")
+        p = c.num(tm, key, ("timing",), default, lo=0, strict_lo=True, hi=MAX_PERIOD_S, unit="s")
         if math.isfinite(p) and math.isfinite(plant_dt) and p > 0 and plant_dt > 0:
             ratio = p / plant_dt
             if abs(ratio - round(ratio)) > 1e-6 or round(ratio) < 1:
@@ -303,15 +372,17 @@ def load_scenario(path: str, diags: Diagnostics, sources: SourceMap,
                   f"({ctl_p:g} s) must be a whole multiple of `timing.law_period_s` ({law_p:g} s)")
     ra = c.sub(data, "radio", ())
     c.table(ra, ("radio",), ("range_m", "beacon_period_s", "beacon_loss"))
-    radio = c.num(ra, "range_m", ("radio",), 300.0, lo=0, strict_lo=True, unit="m")
-    beacon_p = c.num(ra, "beacon_period_s", ("radio",), 0.01, lo=0, strict_lo=True, unit="s")
+    radio = c.num(ra, "range_m", ("radio",), 300.0, lo=0, strict_lo=True, hi=MAX_RANGE_M, unit="m")
+    beacon_p = c.num(ra, "beacon_period_s", ("radio",), 0.01, lo=0, strict_lo=True,
+                     hi=MAX_PERIOD_S, unit="s")
     beacon_loss = c.num(ra, "beacon_loss", ("radio",), 0.0, lo=0, hi=1)
     se = c.sub(data, "sensors", ())
     c.table(se, ("sensors",), ("laser_range_m",))
-    laser = c.num(se, "laser_range_m", ("sensors",), 100.0, lo=0, strict_lo=True, unit="m")
+    laser = c.num(se, "laser_range_m", ("sensors",), 100.0, lo=0, strict_lo=True, hi=MAX_LASER_M,
+                  unit="m")
     cn = c.sub(data, "can", ())
-    c.table(cn, ("can",), ("bitrate", "faults"))
-    bitrate = c.integer(cn, "bitrate", ("can",), 500_000, lo=10_000)
+    c.table(cn, ("can",), ("bitrate", "faults", "security", "attacks"))
+    bitrate = c.integer(cn, "bitrate", ("can",), 500_000, lo=BITRATE_RANGE[0], hi=BITRATE_RANGE[1])
     faults = cn.get("faults", [])
     if not isinstance(faults, list) or not all(isinstance(f, dict) for f in faults):
         c.err("S0003", ("can", "faults"), "`can.faults` must be an array of tables")
@@ -324,14 +395,28 @@ def load_scenario(path: str, diags: Diagnostics, sources: SourceMap,
             c.err("S0003", (*where_f, "kind"), f"unknown fault `{kind}` (known: "
                   f"{', '.join(FAULT_KINDS)})")
         c.num(f, "probability", where_f, None, lo=0, hi=1)
-        c.num(f, "delay_s", where_f, 0.01, lo=0, unit="s")
+        c.num(f, "delay_s", where_f, 0.01, lo=0, hi=MAX_FAULT_DELAY_S, unit="s")
+    security = _security(c, cn, seed)
+    attacks = _attacks(c, cn)
     sf = c.sub(data, "safety", ())
     c.table(sf, ("safety",), ("floor_m",))
-    floor = c.num(sf, "floor_m", ("safety",), 2.0, lo=0, unit="m")
+    floor = c.num(sf, "floor_m", ("safety",), 2.0, lo=0, hi=MAX_FLOOR_M, unit="m")
 
     cars = _cars(c, c.sub(data, "cars", ()))
     defaults = c.sub(data, "defaults", ())
     c.table(defaults, ("defaults",), ("car", "laws", "params", "speed_m_s"))
+    # checked once here: a bad default is one error, not one per vehicle
+    defaults = dict(defaults)
+    if "speed_m_s" in defaults:
+        defaults["speed_m_s"] = c.num(defaults, "speed_m_s", ("defaults",), None, lo=0,
+                                      hi=MAX_SPEED_M_S, unit="m/s")
+    if "car" in defaults and not isinstance(defaults["car"], str):
+        c.string(defaults, "car", ("defaults",), None)
+        defaults["car"] = None
+    if "params" in defaults:
+        defaults["params"] = _params(c, defaults["params"], ("defaults", "params"), {})
+    if "laws" in defaults:
+        defaults["laws"] = _laws(c, defaults["laws"], ("defaults", "laws"), DEFAULT_LAWS)
 
     vehicles: list[VehicleSpec] = []
     where_of: list[Path] = []
@@ -352,6 +437,10 @@ def load_scenario(path: str, diags: Diagnostics, sources: SourceMap,
         for vs in _platoon(c, p, ("platoons", k), defaults, cars, road, k):
             vehicles.append(vs)
             where_of.append(("platoons", k))
+    if len(vehicles) > MAX_VEHICLES:
+        c.err("S0018", (), f"the scenario has {len(vehicles)} vehicles; picc simulates at most "
+              f"{MAX_VEHICLES}")
+        vehicles, where_of = vehicles[:MAX_VEHICLES], where_of[:MAX_VEHICLES]
     if not vehicles and not diags.has_errors:
         c.err("S0002", (), "the scenario has no vehicles (add [[vehicles]] or [[platoons]] tables)")
     roles = role_params = None
@@ -373,7 +462,7 @@ def load_scenario(path: str, diags: Diagnostics, sources: SourceMap,
                     plant_dt, periods["control_period_s"], periods["mpc_period_s"], radio,
                     beacon_p, beacon_loss, laser, bitrate, list(faults), floor, transport,
                     periods["law_period_s"], plant=plant_name, sumo=sumo_opts, events=events,
-                    requirements=requirements)
+                    requirements=requirements, security=security, attacks=attacks)
 
 
 def _events(c: _Checker, raw: object, vehicles: list[VehicleSpec],
@@ -388,7 +477,7 @@ def _events(c: _Checker, raw: object, vehicles: list[VehicleSpec],
     for k, e in enumerate(raw):
         where: Path = ("events", k)
         c.table(e, where, ("t_s", "vehicle", "kind", "duration_s"))
-        t = c.num(e, "t_s", where, None, lo=0, unit="s")
+        t = c.num(e, "t_s", where, None, lo=0, hi=MAX_DURATION_S, unit="s")
         if math.isfinite(duration) and math.isfinite(t) and t > duration:
             c.err("S0003", (*where, "t_s"), f"`t_s` ({t:g} s) is after the end of the run "
                   f"(`scenario.duration_s` = {duration:g} s)")
@@ -433,6 +522,96 @@ def _requirements(c: _Checker, table: dict[str, Any], vehicles: list[VehicleSpec
             c.err("S0030", at, f"requirement `{key}`: {why}")
             continue
         out[key] = formula
+
+
+SECURITY_KEYS = ("scheme", "secret", "keys", "mac_bytes", "freshness_bytes", "window_s")
+
+
+def _security(c: _Checker, cn: dict[str, Any], seed: int) -> SecuritySpec | None:
+    """``[can] security = "hmac-sha256"`` (keys derived from the seed: a
+    simulation's stand-in for key distribution) or ``"off"``, or a table."""
+    raw = cn.get("security", "off")
+    where: Path = ("can", "security")
+    if isinstance(raw, str):
+        raw = {"scheme": raw}
+    if not isinstance(raw, dict):
+        c.err("S0003", where, "`can.security` must be \"hmac-sha256\", \"off\" or a table")
+        return None
+    c.table(raw, where, SECURITY_KEYS)
+    scheme = c.string(raw, "scheme", where, "hmac-sha256")
+    if scheme not in ("hmac-sha256", "off"):
+        c.err("S0003", (*where, "scheme") if "scheme" in cn.get("security", {}) else where,
+              f"unknown security scheme `{scheme}` (known: hmac-sha256, off)")
+        return None
+    if scheme == "off":
+        return None
+    secret = seed.to_bytes(8, "big") + b"picc scenario secret"
+    keys: dict[int, bytes] = {}
+    for key, text in (("secret", raw.get("secret")),):
+        if text is not None:
+            b = _hex(c, text, (*where, key))
+            if b is not None:
+                secret = b
+    kt = raw.get("keys", {})
+    if not isinstance(kt, dict):
+        c.err("S0003", (*where, "keys"), "`can.security.keys` must be a table "
+              "{ 0 = \"hex key\", ... } by group")
+        kt = {}
+    for g, text in kt.items():
+        if not str(g).isdigit() or int(g) > MAX_GROUP:
+            c.err("S0003", (*where, "keys", g), f"`{g}` is not a group number (0 to {MAX_GROUP})")
+            continue
+        b = _hex(c, text, (*where, "keys", g))
+        if b is not None:
+            keys[int(g)] = b
+    mac = c.integer(raw, "mac_bytes", where, 4, lo=3, hi=16)
+    fv = c.integer(raw, "freshness_bytes", where, 2, lo=1, hi=4)
+    cycle = (1 << (8 * fv)) / 16384 if 1 <= fv <= 4 else 4.0
+    window = c.num(raw, "window_s", where, 1.0, lo=0, strict_lo=True, hi=cycle / 2 * 0.999,
+                   unit="s")
+    return SecuritySpec(secret, keys, mac, fv, window)
+
+
+def _hex(c: _Checker, text: object, where: Path) -> bytes | None:
+    if not isinstance(text, str):
+        c.err("S0003", where, f"`{_dotted(where)}` must be a string of hex digits")
+        return None
+    try:
+        b = bytes.fromhex(text)
+    except ValueError:
+        c.err("S0003", where, f"`{_dotted(where)}` is not hex digits")
+        return None
+    if len(b) < 16:
+        c.err("S0003", where, f"`{_dotted(where)}` has {len(b)} bytes; a key has at least 16")
+        return None
+    return b
+
+
+ATTACK_KEYS = ("kind", "group", "start_s", "stop_s", "rate_hz", "delay_s", "count")
+
+
+def _attacks(c: _Checker, cn: dict[str, Any]) -> list[Attack]:
+    raw = cn.get("attacks", [])
+    if not isinstance(raw, list) or not all(isinstance(a, dict) for a in raw):
+        c.err("S0003", ("can", "attacks"), "`can.attacks` must be an array of tables "
+              "([[can.attacks]])")
+        return []
+    out = []
+    for a in raw:
+        where: Path = ("can", "attacks")
+        c.table(a, where, ATTACK_KEYS)
+        kind = c.string(a, "kind", where, None)
+        if kind and kind not in ATTACK_KINDS:
+            c.err("S0003", (*where, "kind"), f"unknown attack `{kind}` (known: "
+                  f"{', '.join(ATTACK_KINDS)})")
+            continue
+        start = c.num(a, "start_s", where, 0.0, lo=0, hi=MAX_DURATION_S, unit="s")
+        stop = c.num(a, "stop_s", where, MAX_DURATION_S, lo=0, hi=MAX_DURATION_S, unit="s")
+        out.append(Attack(kind, c.integer(a, "group", where, 0, lo=0, hi=MAX_GROUP), start, stop,
+                          c.num(a, "rate_hz", where, 500.0, lo=0, strict_lo=True, hi=10_000,
+                                unit="Hz"),
+                          c.num(a, "delay_s", where, 10.0, lo=0, hi=MAX_DURATION_S, unit="s"),
+                          c.integer(a, "count", where, 16, lo=1, hi=64)))
     return out
 
 
@@ -469,7 +648,7 @@ def _cars(c: _Checker, table: dict[str, Any]) -> dict[str, Car]:
                 continue
         for f in NUMERIC_FIELDS:
             if f in body or base is None and f in REQUIRED_FIELDS:
-                values[f] = c.num(body, f, where, None, lo=0, strict_lo=True)
+                values[f] = c.num(body, f, where, None, lo=0, strict_lo=True, hi=MAX_CAR_FIGURE)
         if base is not None:
             from picc.sim.cars import derive
             out[name.lower()] = derive(base, name.lower(), **values)
@@ -514,10 +693,20 @@ def _params(c: _Checker, raw: object, where: Path, base: dict[str, float]) -> di
         c.err("S0003", where, f"`{_dotted(where)}` must be a table such as {{ d_x = 10.0 }}")
         return out
     for k in raw:
-        v = c.num(raw, k, where, None, unit="the parameter's unit")
+        if k in POSITIVE_PARAMS:
+            v = c.num(raw, k, where, None, lo=0, strict_lo=True, hi=POSITIVE_PARAMS[k][0],
+                      unit=POSITIVE_PARAMS[k][1])
+        else:
+            v = c.num(raw, k, where, None, lo=-MAX_PARAM, hi=MAX_PARAM,
+                      unit="the parameter's unit")
         if math.isfinite(v):
             out[k] = v
     return out
+
+
+# parameters the simulator itself reads, with their ranges: d_x is the gap the
+# followers' law keeps (0 or less would mean driving into the car ahead)
+POSITIVE_PARAMS = {"d_x": (MAX_SPACING_M, "m")}
 
 
 def _profile(c: _Checker, raw: object, where: Path, speed: float) -> Profile:
@@ -532,11 +721,13 @@ def _profile(c: _Checker, raw: object, where: Path, speed: float) -> Profile:
     if kind not in PROFILE_KINDS:
         c.err("S0019", (*where, "kind"), f"unknown speed profile `{kind}` "
               f"(known: {', '.join(PROFILE_KINDS)})")
-    return Profile(speed, kind, c.num(raw, "t0_s", where, 0.0, lo=0, unit="s"),
-                   c.num(raw, "decel_m_s2", where, 8.0, lo=0, strict_lo=True, unit="m/s²"),
-                   c.num(raw, "to_m_s", where, 0.0, lo=0, unit="m/s"),
-                   c.num(raw, "amp_m_s", where, 10 / 3.6, lo=0, unit="m/s"),
-                   c.num(raw, "freq_hz", where, 0.2, lo=0, strict_lo=True, unit="Hz"))
+    return Profile(speed, kind, c.num(raw, "t0_s", where, 0.0, lo=0, hi=MAX_DURATION_S, unit="s"),
+                   c.num(raw, "decel_m_s2", where, 8.0, lo=0, strict_lo=True, hi=MAX_DECEL_M_S2,
+                         unit="m/s²"),
+                   c.num(raw, "to_m_s", where, 0.0, lo=0, hi=MAX_SPEED_M_S, unit="m/s"),
+                   c.num(raw, "amp_m_s", where, 10 / 3.6, lo=0, hi=MAX_SPEED_M_S, unit="m/s"),
+                   c.num(raw, "freq_hz", where, 0.2, lo=0, strict_lo=True, hi=MAX_FREQ_HZ,
+                         unit="Hz"))
 
 
 def _car(c: _Checker, name: str, at: Path, cars: dict[str, Car]) -> Car | None:
@@ -554,23 +745,24 @@ def _vehicle(c: _Checker, v: object, where: Path, defaults: dict[str, Any],
         return None
     c.table(v, where, VEHICLE_KEYS)
     name = c.string(v, "name", where, fallback)
-    car_name = c.string(v, "car", where, defaults.get("car") if isinstance(defaults.get("car"), str) else None)
+    dcar = defaults.get("car", "")
+    car_name = c.string(v, "car", where, dcar if isinstance(dcar, str) else None) \
+        if "car" in v or dcar is not None else ""
     car = _car(c, car_name, (*where, "car") if "car" in v else where, cars) if car_name else None
     role = c.string(v, "role", where, None)
-    lane = c.integer(v, "lane", where, 0, lo=0)
+    lane = c.integer(v, "lane", where, 0, lo=0, hi=MAX_LANES - 1)
     if lane >= road.lanes:
         c.err("S0017", (*where, "lane"), f"lane {lane} is not on the road (it has {road.lanes} "
               f"lane{'s' if road.lanes != 1 else ''}, 0 to {road.lanes - 1})")
-    s = c.num(v, "s_m", where, None, unit="m")
-    d_default = float(road.lane_centre(lane))
-    d = c.num(v, "d_m", where, d_default, unit="m")
-    speed_default = defaults.get("speed_m_s")
-    speed = c.num(v, "speed_m_s", where, float(speed_default) if isinstance(speed_default, (int, float)) else None,
-                  lo=0, unit="m/s")
-    laws = _laws(c, v.get("laws"), (*where, "laws"),
-                 _laws(c, defaults.get("laws"), ("defaults", "laws"), DEFAULT_LAWS))
-    params = _params(c, v.get("params"), (*where, "params"),
-                     _params(c, defaults.get("params"), ("defaults", "params"), {}))
+    s = c.num(v, "s_m", where, None, lo=-MAX_POSITION_M, hi=MAX_POSITION_M, unit="m")
+    d_default = float(road.lane_centre(min(lane, road.lanes - 1)))
+    d = c.num(v, "d_m", where, d_default, lo=-MAX_OFFSET_M, hi=MAX_OFFSET_M, unit="m")
+    if "speed_m_s" in v or "speed_m_s" not in defaults:
+        speed = c.num(v, "speed_m_s", where, None, lo=0, hi=MAX_SPEED_M_S, unit="m/s")
+    else:
+        speed = defaults["speed_m_s"]      # nan if it was wrong (reported once, above)
+    laws = _laws(c, v.get("laws"), (*where, "laws"), defaults.get("laws", DEFAULT_LAWS))
+    params = _params(c, v.get("params"), (*where, "params"), defaults.get("params", {}))
     leader = v.get("leader")
     if leader is not None and not isinstance(leader, str):
         c.err("S0003", (*where, "leader"), "`leader` must be the name of another vehicle")
@@ -578,12 +770,12 @@ def _vehicle(c: _Checker, v: object, where: Path, defaults: dict[str, Any],
     profile = _profile(c, v.get("speed_profile"), (*where, "speed_profile"), speed)
     tl = v.get("target_lane")
     if tl is not None:
-        tl = c.integer(v, "target_lane", where, 0, lo=0)
+        tl = c.integer(v, "target_lane", where, 0, lo=0, hi=MAX_LANES - 1)
         if tl >= road.lanes:
             c.err("S0017", (*where, "target_lane"), f"target lane {tl} is not on the road")
-    group = c.integer(v, "group", where, 0, lo=0)
-    addr = c.integer(v, "address", where, -1, lo=-1) if "address" in v else -1
-    if car is None or not role:
+    group = c.integer(v, "group", where, 0, lo=0, hi=MAX_GROUP)
+    addr = c.integer(v, "address", where, -1, lo=0, hi=MAX_ADDRESS) if "address" in v else -1
+    if car is None or not role or not all(math.isfinite(x) for x in (s, d, speed)):
         return None
     return VehicleSpec(name, car, role, lane, s, d, speed, laws, params, leader, profile,
                        tl, group, addr)
@@ -597,29 +789,36 @@ def _platoon(c: _Checker, p: object, where: Path, defaults: dict[str, Any],
         return []
     c.table(p, where, PLATOON_KEYS)
     name = c.string(p, "name", where, f"p{k + 1}")
-    car_name = c.string(p, "car", where, str(defaults.get("car", "prius")))
+    car_name = c.string(p, "car", where, str(defaults.get("car") or "prius"))
     car = _car(c, car_name, (*where, "car") if "car" in p else where, cars)
-    lane = c.integer(p, "lane", where, 0, lo=0)
-    s0 = c.num(p, "s_m", where, None, unit="m")
-    speed = c.num(p, "speed_m_s", where, None, lo=0, unit="m/s")
-    size = c.integer(p, "size", where, 5, lo=1)
-    spacing = c.num(p, "spacing_m", where, 10.0, lo=0, strict_lo=True, unit="m")
-    nj = c.integer(p, "joiners", where, 0, lo=0)
-    jl = c.integer(p, "joiner_lane", where, lane + 1 if lane + 1 < road.lanes else max(lane - 1, 0), lo=0)
-    ahead = c.num(p, "joiner_ahead_m", where, 4.0, unit="m")
-    group = c.integer(p, "group", where, k, lo=0)
+    lane = c.integer(p, "lane", where, 0, lo=0, hi=MAX_LANES - 1)
+    s0 = c.num(p, "s_m", where, None, lo=-MAX_POSITION_M, hi=MAX_POSITION_M, unit="m")
+    if "speed_m_s" in p or "speed_m_s" not in defaults:
+        speed = c.num(p, "speed_m_s", where, None, lo=0, hi=MAX_SPEED_M_S, unit="m/s")
+    else:
+        speed = defaults["speed_m_s"]
+    size = c.integer(p, "size", where, 5, lo=1, hi=MAX_PER_GROUP)
+    spacing = c.num(p, "spacing_m", where, 10.0, lo=0, strict_lo=True, hi=MAX_SPACING_M, unit="m")
+    nj = c.integer(p, "joiners", where, 0, lo=0, hi=MAX_PER_GROUP - 1)
+    jl = c.integer(p, "joiner_lane", where, lane + 1 if lane + 1 < road.lanes else max(lane - 1, 0),
+                   lo=0, hi=MAX_LANES - 1)
+    ahead = c.num(p, "joiner_ahead_m", where, 4.0, lo=-MAX_SPACING_M, hi=MAX_SPACING_M, unit="m")
+    group = c.integer(p, "group", where, min(k, MAX_GROUP), lo=0, hi=MAX_GROUP)
     for ln, key in ((lane, "lane"), (jl, "joiner_lane")):
         if ln >= road.lanes:
             c.err("S0017", (*where, key), f"lane {ln} is not on the road (it has {road.lanes} lanes)")
     if nj > max(size - 1, 0):
         c.err("S0003", (*where, "joiners"), f"{nj} joiners for {size - 1} followers: each joiner "
               "merges in front of a follower")
-    laws = _laws(c, p.get("laws"), (*where, "laws"),
-                 _laws(c, defaults.get("laws"), ("defaults", "laws"), DEFAULT_LAWS))
+        nj = max(size - 1, 0)
+    if size + nj > MAX_PER_GROUP:
+        c.err("S0018", (*where, "size"), f"a platoon of {size} and {nj} joiners is "
+              f"{size + nj} vehicles; a bus addresses at most {MAX_PER_GROUP}")
+        return []
+    laws = _laws(c, p.get("laws"), (*where, "laws"), defaults.get("laws", DEFAULT_LAWS))
     jlaws = _laws(c, p.get("joiner_laws"), (*where, "joiner_laws"), laws)
-    params = _params(c, p.get("params"), (*where, "params"),
-                     _params(c, defaults.get("params"), ("defaults", "params"), {}))
-    if car is None or not math.isfinite(s0) or not math.isfinite(speed):
+    params = _params(c, p.get("params"), (*where, "params"), defaults.get("params", {}))
+    if car is None or not all(math.isfinite(x) for x in (s0, speed, spacing, ahead)):
         return []
     out: list[VehicleSpec] = []
     s = s0
