@@ -85,6 +85,9 @@ class Beacon(NamedTuple):
 
 
 DEFAULT_RATE_LIMIT = RateLimit()
+# one object per (codec, security) in use: what receivers sharing a frame's
+# decoding compare, by identity
+_MEMO_KEYS: dict[tuple[ModuleType, Security], tuple[ModuleType, Security]] = {}
 
 
 @dataclass
@@ -182,8 +185,8 @@ class CanEndpoint:
         # PF -> the authentic PDU's length, to find the SecOC trailer
         self._pdu_len = {base >> 16 & 0xFF: n for base, n, _ in codec.MESSAGES.values()}
         # what a decoding shared by the receivers of a frame depends on
-        self._memo_key: object = codec if security is None else \
-            (codec, security.key, security.mac_bytes, security.fv_bytes)
+        self._memo_key: object = codec if security is None else _MEMO_KEYS.setdefault(
+            (codec, security), (codec, security))
         self._last_rx: dict[int, dict[int, bytes]] = {}     # peer -> SEQ -> bytes delivered
         self._bcast_bytes: dict[int, dict[bytes, float]] = {}  # source -> frame -> last seen
 
@@ -413,41 +416,45 @@ class CanEndpoint:
             return
         codec = self.codec
         can_id, data = frame.can_id, frame.data
-        fresh = -1
-        if self._auth is not None:
-            fresh = self._fresh(can_id, data, now)
-            if fresh < 0:
-                return
         key = self._memo_key
         memo = frame.decoded
-        # the MAC and the decoding are the same for every receiver with this
-        # codec and key (and, secured, the same freshness): computed once
-        if memo is None or memo[0] is not key and memo[0] != key \
-                or len(memo) > 3 and memo[3] != fresh:
-            pdu = data
-            reason = None
-            if self._auth is not None:
-                n = self._pdu_len[can_id >> 16 & 0xFF]
-                pdu = data[:n]
-                if not self._auth.authentic(can_id, data, n, fresh):
-                    reason = "auth_mac"
-            if reason is None:
-                try:
-                    memo = (key, codec.decode_frame(can_id, pdu), None, fresh, pdu)
-                except codec.DecodeError as e:
-                    memo = (key, None, e.reason, fresh, pdu)
-            else:
-                memo = (key, None, reason, fresh, pdu)
+        # the checks and the decoding are the same for every receiver with this
+        # codec and key at the same time: computed by the first, kept on the frame
+        if memo is None or memo[0] is not key or memo[5] != now:
+            memo = self._decode_shared(codec, key, can_id, data, now)
             frame.decoded = memo
-        if memo[2] == "auth_mac":
-            self.stats.dropped["auth_mac"] += 1
+        reason = memo[2]
+        if reason is not None and reason.startswith("auth_") or reason == "unknown_id" \
+                and self._auth is not None:
+            self.stats.dropped[reason] += 1
             return
-        if not self._admit(can_id, fresh, now):
+        if not self._admit(can_id, memo[3], now):
             return
-        if memo[2] is not None:
-            self.stats.dropped[memo[2]] += 1
+        if reason is not None:
+            self.stats.dropped[reason] += 1
             return
         self._take_in(memo[1], now, can_id, memo[4])
+
+    def _decode_shared(self, codec: ModuleType, key: object, can_id: int, data: bytes,
+                       now: float) -> tuple[Any, ...]:
+        """``(key, decoded, reason, freshness, PDU, now)`` of a shared frame."""
+        fresh = -1
+        pdu = data
+        auth = self._auth
+        if auth is not None:
+            n = self._pdu_len.get(can_id >> 16 & 0xFF)
+            if n is None:
+                return (key, None, "unknown_id", -1, data, now)
+            fresh, why = auth.parse(data, n, now)
+            if why:
+                return (key, None, why, -1, data, now)
+            if not auth.authentic(can_id, data, n, fresh):
+                return (key, None, "auth_mac", fresh, data, now)
+            pdu = data[:n]
+        try:
+            return (key, codec.decode_frame(can_id, pdu), None, fresh, pdu, now)
+        except codec.DecodeError as e:
+            return (key, None, e.reason, fresh, pdu, now)
 
     def _take_in(self, decoded: tuple[str, int, int, int, Any], now: float, can_id: int,
                  data: bytes) -> None:

@@ -190,7 +190,40 @@ def frame_bits(can_id: int, data: bytes, extended: bool = True, fd: bool = False
         nbits += 15
         stuffed = stuff_count_int(value, nbits)
         return FrameBits(nbits + stuffed + 13, 0, stuffed)
-    head = header_bits(can_id, extended, dlc, fd, brs)
+    # FD: dynamic stuffing to the end of the data; then stuff count + CRC with
+    # fixed stuff bits; then CRC delimiter (data rate), ACK, ACK delim, EOF, IFS.
+    # The same sequence as frame_bits_fd_reference, as an integer.
+    b = 1 if brs else 0
+    if extended:     # SOF, base ID, SRR, IDE, extension, RRS, FDF, res, BRS, ESI, DLC
+        word = (((can_id >> 18) << 2 | 0b11) << 18 | (can_id & 0x3FFFF)) << 3 | 0b010
+        hbits = 1 + 11 + 2 + 18 + 3
+    else:            # SOF, ID, RRS, IDE, FDF, res, BRS, ESI, DLC
+        word = can_id << 4 | 0b0010
+        hbits = 1 + 11 + 4
+    word = (word << 2 | b << 1) << 4 | dlc
+    hbits += 2 + 4
+    nbits = hbits + 8 * n
+    value = (word << (8 * n)) | int.from_bytes(data, "big")
+    dyn = stuff_count_int(value, nbits)
+    crc_len = 17 if n <= 16 else 21
+    fixed = 1 + (4 + crc_len) // 4
+    tail_data = 4 + crc_len + fixed + 1            # stuff count, CRC, fixed stuff, CRC delim
+    tail_nominal = 1 + 1 + 7 + 3                   # ACK slot, ACK delim, EOF, IFS
+    if brs:
+        nominal_bits = hbits - 5                   # SOF .. BRS (ESI and the DLC follow)
+        nom_stuff = stuff_count_int(value >> (nbits - nominal_bits), nominal_bits)
+        return FrameBits(nominal_bits + nom_stuff + tail_nominal,
+                         nbits - nominal_bits + (dyn - nom_stuff) + tail_data, dyn + fixed)
+    return FrameBits(nbits + dyn + tail_data + tail_nominal, 0, dyn + fixed)
+
+
+def frame_bits_fd_reference(can_id: int, data: bytes, extended: bool = True,
+                            brs: bool = True) -> FrameBits:
+    """:func:`frame_bits` of a CAN FD frame, bit by bit on lists (the readable
+    version the fast one is tested against)."""
+    n = len(data)
+    dlc = dlc_of(n)
+    head = header_bits(can_id, extended, dlc, True, brs)
     body: list[int] = []
     for byte in data:
         body += _bits(byte, 8)

@@ -89,17 +89,21 @@ class Attacker:
         self._pending: list[tuple[float, can.Message, str]] = []
         self._last_fv = 0
         self._flood_next: dict[int, float] = {}
-        bus.add_listener(self._hear)
+        self._listening = any(a.kind != "flood" for a in attacks)   # a flood needs not listen
+        if self._listening:
+            bus.add_listener(self._hear)
 
     # ------------------------------------------------------------ frames
+    def _data(self, pdu: bytes) -> bytes:
+        if self.sec is None:
+            return pdu
+        fv = (self._last_fv + 1) & ((1 << (8 * self.sec.fv_bytes)) - 1)
+        data = pdu + fv.to_bytes(self.sec.fv_bytes, "little") \
+            + self.rng.getrandbits(8 * self.sec.mac_bytes).to_bytes(self.sec.mac_bytes, "little")
+        return data if len(data) <= 8 else data + bytes(fd_length(len(data)) - len(data))
+
     def _frame(self, can_id: int, pdu: bytes, at: float) -> can.Message:
-        data = pdu
-        if self.sec is not None:
-            fv = (self._last_fv + 1) & ((1 << (8 * self.sec.fv_bytes)) - 1)
-            data = pdu + fv.to_bytes(self.sec.fv_bytes, "little") \
-                + self.rng.randbytes(self.sec.mac_bytes)
-            if len(data) > 8:
-                data += bytes(fd_length(len(data)) - len(data))
+        data = self._data(pdu)
         return can.Message(timestamp=at, arbitration_id=can_id, data=data, is_fd=len(data) > 8,
                            bitrate_switch=len(data) > 8)
 
@@ -110,6 +114,20 @@ class Attacker:
         except can.CanError:
             return
         self._mine[key] += 1
+        self.injected[kind] += 1
+
+    def _send_fast(self, can_id: int, pdu: bytes, at: float, kind: str) -> None:
+        """:meth:`_send` without a ``can.Message`` (a frame nobody listens for here)."""
+        data = self._data(pdu)
+        fd = len(data) > 8
+        send_frame = getattr(self.node, "send_frame", None)
+        if send_frame is None:
+            self._send(can.Message(timestamp=at, arbitration_id=can_id, data=data, is_fd=fd,
+                                   bitrate_switch=fd), kind)
+            return
+        send_frame(can_id, data, at, fd, fd)
+        if self._listening:
+            self._mine[(can_id, data)] += 1
         self.injected[kind] += 1
 
     def _active(self, kind: str, t: float) -> list[Attack]:
@@ -181,10 +199,10 @@ class Attacker:
             period = 1.0 / a.rate_hz
             at = self._flood_next.get(id(a), max(t0, a.start_s))
             n = self._bcast_arity[0]
+            fake, bits, k = self._fake, self.rng.getrandbits, len(self._fake)
             while at < min(t1, a.stop_s):
-                src = self.rng.choice(self._fake)
-                values = tuple(Vid(self.rng.choice(self._fake)) for _ in range(n))
-                fid, pdu = self.codec.encode_bcast(src, self.rng.randrange(16), values)
-                self._send(self._frame(fid, pdu, at), "flood")
+                values = tuple(Vid(fake[bits(16) % k]) for _ in range(n))
+                fid, pdu = self.codec.encode_bcast(fake[bits(16) % k], bits(4), values)
+                self._send_fast(fid, pdu, at, "flood")
                 at += period
             self._flood_next[id(a)] = at
