@@ -1,0 +1,190 @@
+"""Authenticated frames, rate limits and attacks on the bus (issue 16).
+
+With ``[can] security`` on, spoofed offers, replayed broadcasts and forged
+frames at every step of a join in the homogeneous experiment leave 4/4 joins
+completed and no collision, and a 500 frames/s broadcast flood from made-up
+addresses leaves every join completed (its cost in time is measured by
+``bench/bench_security.py``, not here); with security off, the same attacks
+are seen in the counters the summary reports."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from picc.can.secoc import TICKS_PER_S, Authenticator, Buckets, RateLimit, Security, key_for_group
+from picc.diagnostics import Diagnostics, SourceMap
+from picc.sim import report
+from picc.sim.loop import run
+from picc.sim.prepare import prepare
+
+HOMOGENEOUS = Path("examples/platoon/homogeneous.toml")
+KEY = bytes(range(32))
+
+
+# ------------------------------------------------------------ the scheme
+
+def test_a_sealed_frame_opens_once() -> None:
+    tx, rx = Authenticator(Security(KEY)), Authenticator(Security(KEY))
+    pdu = b"\x01\x02\x03\x04\x05"
+    data = tx.seal(0x0C41FF03, pdu, 10.0)
+    assert len(data) == 12 and data[:5] == pdu                      # 5 + 2 + 4 -> FD 12
+    assert rx.open(0x0C41FF03, data, 5, 3, 10.05) == (pdu, "")
+    assert rx.open(0x0C41FF03, data, 5, 3, 10.06) == (None, "auth_replay")
+
+
+@pytest.mark.parametrize("now, why", [(20.0, "auth_stale"), (8.5, "auth_stale")])
+def test_an_old_or_early_frame_is_stale(now: float, why: str) -> None:
+    tx, rx = Authenticator(Security(KEY)), Authenticator(Security(KEY))
+    data = tx.seal(0x0C41FF03, b"\x01\x02\x03\x04\x05", 10.0)
+    assert rx.open(0x0C41FF03, data, 5, 3, now) == (None, why)
+
+
+def test_freshness_survives_its_wrap_and_a_long_silence() -> None:
+    tx, rx = Authenticator(Security(KEY)), Authenticator(Security(KEY))
+    cycle = (1 << 16) / TICKS_PER_S
+    for t in (0.5, 0.5 + cycle, 0.5 + 7.5 * cycle, 1000.0):      # the low bits repeat
+        data = tx.seal(0x08210102, bytes(8), t)
+        assert rx.open(0x08210102, data, 8, 2, t + 0.2)[1] == ""
+
+
+def test_another_key_or_another_id_fails() -> None:
+    tx = Authenticator(Security(KEY))
+    data = tx.seal(0x0C41FF03, b"\x01\x02\x03\x04\x05", 1.0)
+    other = Authenticator(Security(key_for_group(KEY, 1)))
+    assert other.open(0x0C41FF03, data, 5, 3, 1.0) == (None, "auth_mac")
+    rx = Authenticator(Security(KEY))
+    assert rx.open(0x0C41FF04, data, 5, 4, 1.0) == (None, "auth_mac")   # moved to another SA
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.binary(min_size=1, max_size=16), st.data())
+def test_any_change_to_a_secured_frame_is_refused(pdu: bytes, data: st.DataObject) -> None:
+    tx, rx = Authenticator(Security(KEY)), Authenticator(Security(KEY))
+    frame = bytearray(tx.seal(0x08210102, pdu, 5.0))
+    bit = data.draw(st.integers(0, 8 * len(frame) - 1))
+    frame[bit // 8] ^= 1 << (bit % 8)
+    got, why = rx.open(0x08210102, bytes(frame), len(pdu), 2, 5.0)
+    assert got is None and why in ("auth_mac", "auth_stale", "auth_padding")
+
+
+def test_keys_are_per_platoon_and_checked() -> None:
+    assert key_for_group(KEY, 0) != key_for_group(KEY, 1)
+    with pytest.raises(ValueError):
+        Security(b"short")
+    with pytest.raises(ValueError):
+        Security(KEY, window_s=3.0)       # half the 4 s freshness cycle at most
+
+
+def test_a_bucket_per_source() -> None:
+    b = Buckets(RateLimit(rate_hz=10.0, burst=5.0))
+    assert [b.take(7, 0.0) for _ in range(6)] == [True] * 5 + [False]
+    assert b.take(8, 0.0)                                   # another source: its own bucket
+    assert b.take(7, 0.1) and not b.take(7, 0.1)            # 10/s refills one in 0.1 s
+
+
+# ------------------------------------------------------------ the experiment
+
+def _scenario(tmp_path: Path, can: str, duration: float = 60.0) -> Path:
+    text = HOMOGENEOUS.read_text(encoding="utf-8")
+    text = text.replace('spec = "platoon.pi"',
+                        f'spec = "{os.path.abspath("examples/platoon/platoon.pi")}"')
+    text = text.replace("duration_s = 60.0", f"duration_s = {duration}")
+    path = tmp_path / "attack.toml"
+    path.write_text(text + "\n[can]\n" + can, encoding="utf-8")
+    return path
+
+
+def _summary(tmp_path: Path, can: str) -> dict:
+    diags = Diagnostics()
+    got = prepare(str(_scenario(tmp_path, can)), diags, SourceMap())
+    assert got is not None, [d.message for d in diags]
+    sc, ctl = got
+    return report.summary(run(sc, ctl))
+
+
+ATTACKS = {
+    "spoof_offer": '[[can.attacks]]\nkind = "spoof_offer"\n',
+    "replay": '[[can.attacks]]\nkind = "replay"\ndelay_s = 10.0\n',
+    "forge": '[[can.attacks]]\nkind = "forge"\n',
+    "all": '[[can.attacks]]\nkind = "spoof_offer"\n[[can.attacks]]\nkind = "replay"\n'
+           '[[can.attacks]]\nkind = "forge"\n',
+}
+
+
+@pytest.mark.parametrize("attack", sorted(ATTACKS))
+def test_with_authentication_every_join_completes_under_attack(attack: str, tmp_path: Path) -> None:
+    s = _summary(tmp_path, 'security = "hmac-sha256"\n' + ATTACKS[attack])
+    sec = s["security"]
+    assert s["joins"]["completed"] == 4 and s["collisions"] == 0
+    assert sec["authenticated"] and sum(sec["attack_frames"].values()) > 0
+    # every attack frame reached 8 receivers (the vehicles but none it spoofs)
+    # and each was refused: no forged MAC passed, no replay was fresh
+    assert sum(sec["rejected"].values()) >= 8 * sum(sec["attack_frames"].values())
+    assert set(sec["rejected"]) <= {"auth_mac", "auth_stale", "auth_replay"}
+    if attack == "replay":
+        assert sec["rejected"].get("auth_stale", 0) > 0
+
+
+def test_with_authentication_a_flood_from_made_up_addresses_starves_nothing(tmp_path: Path) -> None:
+    s = _summary(tmp_path, 'security = "hmac-sha256"\n[[can.attacks]]\nkind = "flood"\n'
+                 'rate_hz = 500.0\n')
+    sec = s["security"]
+    assert s["joins"]["completed"] == 4 and s["collisions"] == 0
+    assert 29_000 <= sec["attack_frames"]["flood"] <= 30_100          # 500/s for 60 s
+    assert sec["foreign_source_frames"] == sec["attack_frames"]["flood"]
+
+
+def test_without_authentication_spoofed_offers_break_the_joins_and_show(tmp_path: Path) -> None:
+    s = _summary(tmp_path, ATTACKS["spoof_offer"])
+    sec = s["security"]
+    assert not sec["authenticated"]
+    assert s["joins"]["completed"] < 4                      # the attack bites
+    # the medium saw frames whose source address is not their sender's
+    assert sec["foreign_source_frames"] == sec["attack_frames"]["spoof_offer"] > 0
+    assert "security: off" in report.text(s)
+
+
+def test_without_authentication_replays_are_counted(tmp_path: Path) -> None:
+    s = _summary(tmp_path, ATTACKS["replay"])
+    sec = s["security"]
+    assert sec["attack_frames"]["replay"] == 4              # the four joiners' broadcasts
+    assert sec["repeated_broadcasts"] >= 4 * 4              # heard again by the others
+
+
+def test_without_authentication_forgeries_conflict_with_the_real_frames(tmp_path: Path) -> None:
+    s = _summary(tmp_path, ATTACKS["forge"])
+    sec = s["security"]
+    assert sec["foreign_source_frames"] == sec["attack_frames"]["forge"] > 0
+    assert sec["conflicting_frames"] > 0 or s["joins"]["completed"] < 4
+
+
+def test_security_costs_bus_load_and_latency_that_the_summary_reports(tmp_path: Path) -> None:
+    plain = _summary(tmp_path, "")
+    secured = _summary(tmp_path, 'security = "hmac-sha256"\n')
+    assert secured["joins"]["completed"] == plain["joins"]["completed"] == 4
+    assert secured["can"]["frames"] == plain["can"]["frames"]
+    assert secured["can"]["max_bus_load"] > plain["can"]["max_bus_load"]
+    assert secured["can"]["latency_median_s"] >= plain["can"]["latency_median_s"]
+
+
+@pytest.mark.parametrize("can, message", [
+    ('security = "rot13"\n', "unknown security scheme `rot13`"),
+    ('security = 3\n', "`can.security` must be"),
+    ('[can.security]\nsecret = "zz"\n', "is not hex digits"),
+    ('[can.security]\nsecret = "00"\n', "has 1 bytes; a key has at least 16"),
+    ('[can.security]\nmac_bytes = 2\n', "`can.security.mac_bytes` must be between 3 and 16"),
+    ('[can.security]\nwindow_s = 5.0\n', "`can.security.window_s` must be"),
+    ('[can.security]\nkeys = { 300 = "00" }\n', "is not a group number"),
+    ('[[can.attacks]]\nkind = "dos"\n', "unknown attack `dos`"),
+    ('[[can.attacks]]\nkind = "flood"\nrate_hz = 0\n', "`can.attacks.rate_hz` must be > 0"),
+])
+def test_bad_security_tables_are_diagnosed(can: str, message: str, tmp_path: Path) -> None:
+    diags = Diagnostics()
+    assert prepare(str(_scenario(tmp_path, can)), diags, SourceMap()) is None
+    assert any(message in d.message and d.code == "S0003" for d in diags), \
+        [d.message for d in diags]
