@@ -522,6 +522,7 @@ def _requirements(c: _Checker, table: dict[str, Any], vehicles: list[VehicleSpec
             c.err("S0030", at, f"requirement `{key}`: {why}")
             continue
         out[key] = formula
+    return out
 
 
 SECURITY_KEYS = ("scheme", "secret", "keys", "mac_bytes", "freshness_bytes", "window_s")
