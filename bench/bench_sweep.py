@@ -59,15 +59,16 @@ def campaign_file(tmp: Path, runs: int, duration: float) -> Path:
     return p
 
 
-def bare_run(path: str) -> float:
-    t = time.perf_counter()
+def bare_run(path: str) -> tuple[float, float]:
+    """(wall, CPU) seconds of one run as picc simulate makes it."""
+    t, c = time.perf_counter(), time.process_time()
     diags, sources = Diagnostics(), SourceMap()
     prepared = prepare(path, diags, sources)
     if prepared is None:
         raise SystemExit(render_all(diags.sorted(), sources))
     result = run_loop(*prepared)
     report.summary(result)
-    return time.perf_counter() - t
+    return time.perf_counter() - t, time.process_time() - c
 
 
 def main() -> None:
@@ -92,18 +93,23 @@ def main() -> None:
 
     bare_run(str(one))                                   # warm: compile, numba, imports
     run_one(base, 0, runs[0].key, runs[0].overrides)
-    bare, eng = [], []
+    bare, eng, bare_c, eng_c = [], [], [], []
     for k in range(args.repeat):                         # interleaved: same noise for both
-        bare.append(bare_run(str(one)))
+        w, cpu = bare_run(str(one))
+        bare.append(w)
+        bare_c.append(cpu)
         r = runs[(k * len(LOSSES)) % len(runs)]          # loss 0, as the bare run
-        t = time.perf_counter()
+        t, c0 = time.perf_counter(), time.process_time()
         rec = run_one(base, r.index, r.key, r.overrides)
         eng.append(time.perf_counter() - t)
+        eng_c.append(time.process_time() - c0)
         assert rec["status"] == "ok", rec
     b, e = statistics.median(bare), statistics.median(eng)
-    print(f"1. bare run in process:        median {1000 * b:8.1f} ms")
-    print(f"2. engine run in process:      median {1000 * e:8.1f} ms   "
-          f"overhead {100 * (e - b) / b:+.1f} % of a bare run (target <= 10 %)")
+    bc, ec = statistics.median(bare_c), statistics.median(eng_c)
+    print(f"1. bare run in process:        median wall {1000 * b:7.1f} ms, CPU {1000 * bc:6.1f} ms")
+    print(f"2. engine run in process:      median wall {1000 * e:7.1f} ms, CPU {1000 * ec:6.1f} ms"
+          f"; overhead {100 * (e - b) / b:+.1f} % wall, {100 * (ec - bc) / bc:+.1f} % CPU "
+          "(target <= 10 %)")
 
     recs: list[dict] = []
     t = time.perf_counter()
