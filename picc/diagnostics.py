@@ -168,6 +168,14 @@ class SourceMap:
     def add(self, path: str, text: str) -> None:
         self._lines[path] = split_lines(text)
 
+    def paths(self) -> list[str]:
+        """The files read, in the order they were added."""
+        return list(self._lines)
+
+    def lines(self, path: str) -> list[str]:
+        """``path``'s lines (empty if it was not read)."""
+        return list(self._lines.get(path, ()))
+
     def line_count(self, path: str) -> int | None:
         """How many lines ``path`` has (None if it was not read)."""
         lines = self._lines.get(path)

@@ -3,8 +3,9 @@
 :func:`load` runs picc's own pipeline (check → lower → generate, the same as
 ``picc compile``) on the scenario's spec, writes the package under the cache
 directory — ``$PICC_CACHE_DIR``, else ``$XDG_CACHE_HOME/picc``, else
-``~/.cache/picc`` — in a folder named by a hash of the spec text, the picc
-version and the compiler's own sources, and imports it.  A second run with
+``~/.cache/picc`` — in a folder named by a hash of the spec text, the path and
+text of every file it imports (transitively), the picc version and the
+compiler's own sources, and imports it.  A second run with
 the same spec imports the cached package without compiling.  The simulator then makes every vehicle a
 ``VehicleController`` of that package (composed with the plant, never
 subclassed from it) and uses its generated ``can_interface`` as the CAN codec.
@@ -75,6 +76,24 @@ def _compiler_digest() -> bytes:
     return _COMPILER[0]
 
 
+def _imports_digest(spec_path: str) -> bytes:
+    """A hash of every file the spec imports, transitively (their paths and
+    texts, as the front end reads them): an edit to an imported file is a new
+    package, never a stale one.  Parsing is a small part of compiling."""
+    from picc.driver import load as load_spec
+    from picc.syntax.parser import no_gc
+
+    diags, sources = Diagnostics(), SourceMap()
+    with no_gc():
+        load_spec(spec_path, diags, sources)
+    h = hashlib.sha256()
+    for path in sorted(sources.paths()):
+        if os.path.realpath(path) == os.path.realpath(spec_path):
+            continue
+        h.update(path.encode() + b"\0" + "\n".join(sources.lines(path)).encode() + b"\0")
+    return h.digest()
+
+
 def load(spec_path: str, diags: Diagnostics, sources: SourceMap) -> Controllers | None:
     """The compiled controllers of ``spec_path``; None (with diagnostics) if it fails."""
     try:
@@ -83,7 +102,8 @@ def load(spec_path: str, diags: Diagnostics, sources: SourceMap) -> Controllers 
         from picc.diagnostics import Span
         diags.error("F0001", f"cannot read the spec: {e.strerror or e}", Span(spec_path, 1, 1, 1, 2))
         return None
-    digest = hashlib.sha256(text + __version__.encode() + _compiler_digest()).hexdigest()[:16]
+    digest = hashlib.sha256(text + _imports_digest(spec_path) + __version__.encode()
+                            + _compiler_digest()).hexdigest()[:16]
     package = f"picc_sim_{digest}"
     if package in _LOADED:
         return _LOADED[package]
