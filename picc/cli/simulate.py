@@ -52,14 +52,67 @@ def _progress(total: float, enabled: bool) -> tuple[Callable[[float], None] | No
     return tick, bar
 
 
+def _out_problem(out: Path) -> str | None:
+    """Why ``--out`` cannot take the run's files, found before the run."""
+    from picc.paths import path_problem
+    problem = path_problem(str(out), "a folder")
+    if problem is None:
+        return "is a file, not a folder"
+    code, message = problem
+    if code == "F0002":                   # a folder: what --out wants
+        return None if os.access(out, os.W_OK) else "the folder is not writable"
+    if code == "F0001":
+        parent = out.parent
+        while not parent.exists() and parent != parent.parent:
+            parent = parent.parent
+        if not parent.is_dir():
+            return f"{parent} is a file, not a folder"
+        return None if os.access(parent, os.W_OK) else f"{parent} is not writable"
+    return message
+
+
+def _write_outputs(out: Path, result: Any, summary: dict[str, Any], sc: Any, ctl: Any,
+                   can_format: str) -> None:
+    """Every output into a temporary folder beside ``out``, then moved into
+    place file by file once all are written: a failure leaves no partial
+    output (and what ``out`` held before is replaced only by complete files)."""
+    import shutil
+    import tempfile
+
+    from picc.sim import plots, report
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name[:32]}-", dir=out.parent))
+    try:
+        (tmp / "trace.csv").write_text(report.trace_csv(result), encoding="utf-8")
+        report.write_can_log(result, tmp / f"can.{can_format}")
+        report.write_run_dbc(sc, ctl, tmp / "can.dbc")
+        plots.write_all(result, tmp)
+        (tmp / "summary.json").write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
+        if not out.exists():
+            os.rename(tmp, out)
+            return
+        for f in sorted(tmp.iterdir()):
+            os.replace(f, out / f.name)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+
+
 def run(args: argparse.Namespace) -> int:
+    from picc.paths import path_problem
     from picc.sim import report
     from picc.sim.loop import run as run_loop
     from picc.sim.prepare import prepare
-
-    if not os.path.exists(args.scenario):
-        print(f"{args.scenario}:1:1: error[S0001]: no such scenario file", file=sys.stderr)
-        return 2
+    problem = path_problem(args.scenario, "a scenario")
+    if problem is not None:
+        code = "S0001" if problem[0] == "F0001" else problem[0]
+        message = "no such scenario file" if problem[0] == "F0001" else problem[1]
+        print(f"{args.scenario}:1:1: error[{code}]: {message}", file=sys.stderr)
+        return 2 if problem[0] in ("F0001", "F0008") else 1
+    if args.out is not None:
+        why = _out_problem(Path(args.out))
+        if why is not None:
+            print(f"picc simulate: error: --out {args.out}: {why}", file=sys.stderr)
+            return 2
     if args.seed is not None and args.seed < 0:
         print("picc simulate: --seed must be >= 0", file=sys.stderr)
         return 2
@@ -98,14 +151,12 @@ def run(args: argparse.Namespace) -> int:
     from picc.cli.main import STARTED
     summary = report.summary(result, STARTED)
     if args.out:
-        out = Path(args.out)
-        out.mkdir(parents=True, exist_ok=True)
-        (out / "trace.csv").write_text(report.trace_csv(result), encoding="utf-8")
-        report.write_can_log(result, out / f"can.{args.can_format}")
-        report.write_run_dbc(sc, ctl, out / "can.dbc")
-        from picc.sim import plots
-        plots.write_all(result, out)
-        (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
+        try:
+            _write_outputs(Path(args.out), result, summary, sc, ctl, args.can_format)
+        except OSError as e:
+            print(f"picc simulate: error: cannot write {args.out}: {e.strerror or e} "
+                  "(nothing was written there)", file=sys.stderr)
+            return 1
     if args.json:
         print(json.dumps(summary, indent=2))
     else:
