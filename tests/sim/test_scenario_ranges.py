@@ -135,8 +135,8 @@ def _toml_float(x: float) -> str:
 def test_a_string_speed_in_defaults_is_one_error(tmp_path: Path) -> None:
     diags = _check(tmp_path, _set("defaults", "speed_m_s", '"25"').replace(
         "speed_m_s = 25.0\n", "", 1))
-    assert [d.message for d in diags] == ["`defaults.speed_m_s` must be a number in m/s, "
-                                          "not a string"]
+    want = "`defaults.speed_m_s` must be a number in m/s, not a string"
+    assert [d.message for d in diags] == [want]
 
 
 def test_an_empty_spec_path_says_so(tmp_path: Path) -> None:
