@@ -7,7 +7,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from picc.cli.instance_args import load_for, read_instance
+from picc.cli.instance_args import load_for, read_faults, read_instance
 from picc.verify.promela import ExportError, export_promela
 
 
@@ -21,6 +21,8 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     g.add_argument("--scenario", metavar="TOML")
     p.add_argument("--services", choices=("rule", "any"), default="rule")
     p.add_argument("--pool", type=int, metavar="N", help="number of fresh channels (default: estimated)")
+    p.add_argument("--faults", metavar="LIST", default="",
+                   help="carry faults into the model: loss (crash is not exported)")
     p.add_argument("-o", "--output", metavar="FILE", help="write here instead of standard output")
     p.set_defaults(func=run)
 
@@ -33,11 +35,15 @@ def run(args: argparse.Namespace) -> int:
         print("picc export: error[V0004]: --pool must be 1..250 (SPIN has 255 channels)",
               file=sys.stderr)
         return 2
+    faults = read_faults(args.faults, "export")
+    if faults is None:
+        return 2
     table = load_for(args.spec, instance, "export")
     if isinstance(table, int):
         return table
     try:
-        text = export_promela(table, instance, services=args.services, pool=args.pool)
+        text = export_promela(table, instance, services=args.services, pool=args.pool,
+                              faults=faults)
     except ExportError as e:
         print(f"picc export: error[V0005]: {e}", file=sys.stderr)
         return 1

@@ -37,3 +37,17 @@ def load_for(spec: str, instance: Instance, command: str) -> ProgramTable | int:
         print(f"picc {command}: error[V0002]: {problem}", file=sys.stderr)
         return 2
     return table
+
+
+FAULTS = ("loss", "crash")
+
+
+def read_faults(text: str, command: str) -> frozenset[str] | None:
+    """``--faults loss,crash``: the set, or None after printing the error (V0007)."""
+    faults = frozenset(f.strip() for f in text.split(",") if f.strip())
+    if faults - set(FAULTS):
+        bad = ", ".join(sorted(faults - set(FAULTS)))
+        print(f"picc {command}: error[V0007]: --faults takes loss, crash or loss,crash; "
+              f"not {bad}", file=sys.stderr)
+        return None
+    return faults

@@ -10,7 +10,7 @@ import argparse
 import json
 import sys
 
-from picc.cli.instance_args import load_for, read_instance
+from picc.cli.instance_args import load_for, read_faults, read_instance
 from picc.verify.explore import Options, Progress
 from picc.verify.properties import PropertyError
 from picc.verify.run import properties_for, render_report, run_verify
@@ -56,11 +56,8 @@ def run(args: argparse.Namespace) -> int:
     if args.max_states < 1:
         print("picc verify: error[V0004]: --max-states must be at least 1", file=sys.stderr)
         return 2
-    faults = frozenset(f.strip() for f in args.faults.split(",") if f.strip())
-    if faults - {"loss", "crash"}:
-        bad = ", ".join(sorted(faults - {"loss", "crash"}))
-        print(f"picc verify: error[V0007]: --faults takes loss, crash or loss,crash; not {bad}",
-              file=sys.stderr)
+    faults = read_faults(args.faults, "verify")
+    if faults is None:
         return 2
     table = load_for(args.spec, instance, "verify")
     if isinstance(table, int):

@@ -96,3 +96,16 @@ def test_crash_is_not_exported(capsys: pytest.CaptureFixture[str]) -> None:
     from .helpers import table
     with pytest.raises(ExportError, match="crash"):
         export_promela(table(TIMED), parse_instance("Leader"), faults=frozenset({"crash"}))
+
+
+def test_export_carries_loss_and_refuses_crash(capsys: pytest.CaptureFixture[str]) -> None:
+    hs = spec("handshake")
+    assert main(["export", "--promela", hs, "--instance", "Leader, Follower",
+                 "--faults", "loss"]) == 0
+    model = capsys.readouterr().out
+    assert "peer[" in model and '"@E lost' in model
+    assert main(["export", "--promela", hs, "--instance", "Leader, Follower",
+                 "--faults", "crash"]) == 1
+    assert "V0005" in capsys.readouterr().err
+    assert main(["export", "--promela", hs, "--instance", "Leader", "--faults", "x"]) == 2
+    assert "V0007" in capsys.readouterr().err
