@@ -59,6 +59,9 @@ def main() -> int:
             for (seed, text, inst, _), oc in zip(batch, outcomes):
                 if oc.mismatches:
                     bad.append((seed, text, inst, oc.mismatches))     # type: ignore[arg-type]
+                    print(f"  DISAGREEMENT seed {seed}: "
+                          + "; ".join(f"{m.prop}: picc {m.picc}, SPIN {m.spin or 'no error'}"
+                                      f" {m.detail[:160]}" for m in oc.mismatches), flush=True)
                 elif oc.skipped:
                     skipped += 1
                 else:

@@ -104,7 +104,7 @@ def compare_batch(items: list[tuple[str, ProgramTable, Instance]], workdir: str,
     models = [export_promela(t, inst) for _, t, inst in items]
     os.makedirs(workdir, exist_ok=True)
     times = build_pan(batch_model(models), workdir, timeout=max(timeout, 600.0), optimise=False,
-                      memlim_mb=memlim_mb)
+                      memlim_mb=memlim_mb, vectorsz=65536 * max(1, len(models) // 8))
     outcomes = []
     for k, (name, table, inst) in enumerate(items):
         model = Model(table)

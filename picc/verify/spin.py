@@ -48,6 +48,8 @@ def _parse(out: str, times: tuple[float, float, float]) -> SpinResult:
         kind = "out of memory"
     elif "max search depth too small" in out:
         kind = "depth limit"
+    elif "VECTORSZ" in out and "too small" in out:
+        kind = "state vector too large"
     ms = re.search(r"(\d+) states, stored", out)
     mt = re.search(r"(\d+) transitions", out)
     return SpinResult(errors, kind, int(ms.group(1)) if ms else 0, int(mt.group(1)) if mt else 0,
@@ -55,7 +57,7 @@ def _parse(out: str, times: tuple[float, float, float]) -> SpinResult:
 
 
 def build_pan(model: str, workdir: str, *, timeout: float = 600.0, optimise: bool = True,
-              memlim_mb: int = 2048) -> tuple[float, float]:
+              memlim_mb: int = 2048, vectorsz: int | None = None) -> tuple[float, float]:
     """Write ``model`` to ``workdir/model.pml``, run ``spin -a`` and compile
     ``pan`` (-O2 with ``optimise``, else -O0: faster to build); pan stops at
     ``memlim_mb`` of memory.  Returns the seconds of spin and of gcc."""
@@ -68,6 +70,8 @@ def build_pan(model: str, workdir: str, *, timeout: float = 600.0, optimise: boo
                    timeout=timeout)
     t1 = time.perf_counter()
     flags = [f for f in PAN_FLAGS if not f.startswith("-DMEMLIM")] + [f"-DMEMLIM={memlim_mb}"]
+    if vectorsz is not None:
+        flags = [f for f in flags if not f.startswith("-DVECTORSZ")] + [f"-DVECTORSZ={vectorsz}"]
     subprocess.run(["gcc", "-O2" if optimise else "-O0", *flags, "-o", "pan", "pan.c"],
                    cwd=workdir, check=True, capture_output=True, timeout=timeout)
     return t1 - t0, time.perf_counter() - t1
