@@ -101,6 +101,13 @@ def compare_batch(items: list[tuple[str, ProgramTable, Instance]], workdir: str,
     An instance whose state space is over the caps (picc's ``options.max_states``,
     SPIN's ``memlim_mb`` or ``timeout``) is skipped, and says so."""
     props = props or SAFETY
+    if len(items) > 1 and sum(channels_needed(t, inst) for _, t, inst in items) > 240:
+        # SPIN has 255 channels in all: split the batch
+        half = len(items) // 2
+        return (compare_batch(items[:half], workdir, timeout=timeout, props=props,
+                              hash_bits=hash_bits, options=options, memlim_mb=memlim_mb)
+                + compare_batch(items[half:], workdir, timeout=timeout, props=props,
+                                hash_bits=hash_bits, options=options, memlim_mb=memlim_mb))
     models = [export_promela(t, inst) for _, t, inst in items]
     os.makedirs(workdir, exist_ok=True)
     times = build_pan(batch_model(models), workdir, timeout=max(timeout, 600.0), optimise=False,
