@@ -25,7 +25,10 @@ pytestmark = pytest.mark.skipif(not available(), reason="spin or gcc is not inst
                                 "(.ci/run installs Debian's spin package)")
 
 BATCH = 25
-BATCHES = 8                       # 200 specs
+# 50 specs in the suite (about a minute of CPU); issue 14 asks for 200 in CI's
+# time, which the batches do not reach yet -- PICC_DIFFERENTIAL_BATCHES=8 runs
+# them, bench/bench_differential.py runs thousands
+BATCHES = int(os.environ.get("PICC_DIFFERENTIAL_BATCHES", "2"))
 
 
 @st.composite
