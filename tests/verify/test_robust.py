@@ -1,0 +1,40 @@
+"""The robust platoon protocol (examples/platoon/robust.pi) verified: every
+property a protocol that may give up can promise holds on a leader, a
+follower and a joiner (without faults here; under loss and crash it is a
+532 s run, in docs/robust.md), while the paper's protocol fails to release
+its threads once a frame can be lost."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+REQUIRED = ("no_deadlock", "exclusive_cooperation", "no_orphan_message", "no_stuck_thread")
+
+
+def _verify(*args: str) -> dict:
+    run = subprocess.run([sys.executable, "-m", "picc", "verify", *args, "--json"],
+                         capture_output=True, text=True, timeout=600, check=False)
+    assert run.returncode in (0, 1), run.stderr
+    return json.loads(run.stdout)
+
+
+def test_robust_protocol_holds_every_required_property() -> None:
+    out = _verify("examples/platoon/robust.pi", "--instance", "Leader, Follower, Joiner")
+    verdicts = {p["name"]: p["verdict"] for p in out["properties"]}
+    assert out["complete"] and out["states"] > 1000
+    assert {k: verdicts[k] for k in REQUIRED} == dict.fromkeys(REQUIRED, "holds")
+    # a join may be given up, so not every joiner becomes a follower
+    assert verdicts["joiners_become_followers"] == "fails"
+
+
+@pytest.mark.parametrize("spec", ["examples/platoon/platoon.pi"])
+def test_the_papers_protocol_leaves_a_thread_waiting_under_loss(spec: str) -> None:
+    out = _verify(spec, "--instance", "Leader, Follower x2, Joiner", "--faults", "loss")
+    verdicts = {p["name"]: p for p in out["properties"]}
+    stuck = verdicts["no_stuck_thread"]
+    assert stuck["verdict"] == "fails"
+    assert any("LOST" in step["text"] for step in stuck["counterexample"])
