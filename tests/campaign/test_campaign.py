@@ -261,18 +261,23 @@ def test_a_run_that_raises_is_a_row_and_the_campaign_goes_on(tmp_path, monkeypat
 
 def test_resume_after_an_interrupted_campaign(tmp_path):
     p = campaign(tmp_path, SMALL.replace('"trabant"', '"x5"'))
-    out = tmp_path / "o"
-    proc = subprocess.Popen([str(BIN / "picc"), "sweep", str(p), "--out", str(out),
-                             "--workers", "0", "--no-progress"],
-                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-    runs = out / "runs.jsonl"
-    deadline = time.monotonic() + 120
-    while time.monotonic() < deadline and proc.poll() is None:
-        if runs.is_file() and len(runs.read_text(encoding="utf-8").splitlines()) >= 3:
+    # on a loaded machine the signal can land outside the engine's loop (the
+    # generic "picc: interrupted"); such a try is started again, up to three
+    for attempt in range(3):
+        out = tmp_path / f"o{attempt}"
+        proc = subprocess.Popen([str(BIN / "picc"), "sweep", str(p), "--out", str(out),
+                                 "--workers", "0", "--no-progress"],
+                                stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+        runs = out / "runs.jsonl"
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline and proc.poll() is None:
+            if runs.is_file() and len(runs.read_text(encoding="utf-8").splitlines()) >= 3:
+                break
+            time.sleep(0.05)
+        proc.send_signal(signal.SIGINT)       # Ctrl-C: the run in flight is given up
+        err = proc.communicate(timeout=60)[1].decode()
+        if "interrupted with" in err:
             break
-        time.sleep(0.05)
-    proc.send_signal(signal.SIGINT)       # Ctrl-C: the run in flight is given up
-    err = proc.communicate(timeout=60)[1].decode()
     assert proc.returncode == 130, err
     assert "interrupted with" in err and "the same command again resumes" in err
     assert "Traceback" not in err
