@@ -426,12 +426,13 @@ class SimBus:
                                       frame.remote, frame.error, frame.dlc)
             else:
                 memo = (can_id, data, frame.ext, frame.fd, frame.brs)
-                bits = self._bits.get(memo)
-                if bits is None:
+                known = self._bits.get(memo)
+                if known is None:
                     if len(self._bits) >= 8192:
                         self._bits.clear()
-                    bits = self._bits[memo] = frame_bits(can_id, data, frame.ext, frame.fd,
-                                                         frame.brs)
+                    known = self._bits[memo] = frame_bits(can_id, data, frame.ext, frame.fd,
+                                                          frame.brs)
+                bits = known
         except ValueError:            # queued around send(): nothing a bus could carry
             s.malformed += 1
             return

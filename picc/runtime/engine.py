@@ -830,8 +830,14 @@ class Vehicle:
         self.stats.sends += 1
         if self._send_local(t, st, c, vals):
             return True
-        d = self._peers.get(c)
         self._block(t)
+        self._offer_or_wait(t, c, vals, idx)
+        return False
+
+    def _offer_or_wait(self, t: Thread, c: Chan, vals: tuple[Value, ...], idx: int) -> None:
+        """The blocked thread ``t`` outputs ``vals`` on ``c`` (its Send state ``idx``):
+        an offer to the channel's peer, else a wait for a local receiver or a peer."""
+        d = self._peers.get(c)
         if d is not None:
             self._offer(t, c, vals, d, idx)
         else:
@@ -839,7 +845,6 @@ class Vehicle:
             if q is None:
                 q = self._send_wait[c] = deque()
             q.append((t, t.gen, vals, idx))
-        return False
 
     def _send_local(self, t: Thread, st: State, c: Chan, vals: tuple[Value, ...]) -> bool:
         """Synchronise with a thread of this vehicle waiting to input on ``c``."""
@@ -1040,15 +1045,8 @@ class Vehicle:
             assert isinstance(bop, Send)
             c = frame[bop.chan]
             vals = _vals(bop.args, frame) if bop.args else ()
-            d = self._peers.get(c)  # type: ignore[arg-type]
             self.stats.sends += 1
-            if d is not None:
-                self._offer(t, c, vals, d, send_at)  # type: ignore[arg-type]
-            else:
-                q = self._send_wait.get(c)  # type: ignore[arg-type]
-                if q is None:
-                    q = self._send_wait[c] = deque()  # type: ignore[index]
-                q.append((t, t.gen, vals, send_at))
+            self._offer_or_wait(t, c, vals, send_at)  # type: ignore[arg-type]
         return None
 
     def _replicator(self, t: Thread, op: Replicate) -> tuple[str, tuple[State, ...], int,

@@ -86,7 +86,9 @@ def test_under_frame_loss_the_sender_always_gets_on(seed: int) -> None:
     assert mine in (["drive"], ["keep_dist"])
     got = any(a == 2 for _, a, _ in seen)
     if got and mine == ["keep_dist"]:
-        assert giver.stats.late_taken == 1 or giver.stats.withdrawals == 1
+        # the receiver took it as the sender gave up: the sender withdrew it and
+        # its Taken came back late
+        assert giver.stats.withdrawals == 1 and giver.stats.late_taken == 1
     if not got:
         assert mine == ["keep_dist"]
     assert giver.threads == ()
