@@ -89,6 +89,24 @@ def _command(argv: Sequence[str] | None, result: list[int]) -> None:
         result.append(EXIT_CLOSED_PIPE)
     except KeyboardInterrupt:
         result.append(EXIT_INTERRUPTED)
+    except ModuleNotFoundError as e:
+        extra = EXTRA_OF.get((e.name or "").split(".")[0])
+        if extra is None:
+            raise
+        print(f"picc: this command needs the Python package {e.name!r}, which picc installs "
+              f"with its {extra!r} extra: pip install 'picc[{extra}]' (or 'picc[full]')",
+              file=sys.stderr)
+        result.append(EXIT_USAGE)
+
+
+# Third-party modules by the extra that installs them (pyproject.toml): a
+# command run without its extra says what to install instead of a traceback.
+EXTRA_OF = {
+    "can": "can", "lark": "compiler", "jinja2": "compiler", "cantools": "compiler",
+    "numpy": "sim", "scipy": "sim", "osqp": "sim", "matplotlib": "sim", "numba": "sim",
+    "tqdm": "sim", "dask": "campaign", "distributed": "campaign", "pyarrow": "campaign",
+    "rtamt": "campaign", "tomli_w": "campaign", "libsumo": "sumo", "sumo": "sumo",
+}
 
 
 def _silence_stdout() -> None:

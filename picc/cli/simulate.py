@@ -23,7 +23,8 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument("--can-format", choices=("log", "asc", "blf"), default="log",
                    help="the CAN log's format with --out: candump .log (default), "
                    "Vector .asc or .blf")
-    p.add_argument("--json", action="store_true", help="print the summary as JSON")
+    p.add_argument("--json", action="store_true",
+                   help="print the summary as JSON (no progress bar)")
     p.add_argument("--seed", type=int, default=None, help="override the scenario's seed")
     p.add_argument("--duration", type=float, default=None, metavar="S",
                    help="override the scenario's duration [s]")
@@ -141,7 +142,7 @@ def run(args: argparse.Namespace) -> int:
         return 1
     sc, ctl = prepared
     duration = args.duration if args.duration is not None else sc.duration_s
-    tick, bar = _progress(duration, not args.no_progress and duration >= 5.0)
+    tick, bar = _progress(duration, not (args.no_progress or args.json) and duration >= 5.0)
     try:
         result = run_loop(sc, ctl, seed=args.seed, progress=tick,
                           keep_frames=args.out is not None, duration_s=duration)

@@ -2,7 +2,8 @@
 its properties.  Exit 0: every property holds; 1: one fails (its counterexample
 is printed) or the spec has errors; 2: usage, or a property is unknown because
 the state limit or the memory bound was reached.  On a terminal a progress
-line (states, states/s, depth, memory) is rewritten on stderr as it goes."""
+bar (tqdm, on stderr: states, states/s, depth, memory) shows how far the
+search is; ``--no-progress`` and ``--json`` switch it off."""
 
 from __future__ import annotations
 
@@ -27,7 +28,9 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument("--property", action="append", metavar="NAME",
                    help="check only this property (repeatable)")
     p.add_argument("--props", metavar="FILE", help="user properties (default: SPEC.props if present)")
-    p.add_argument("--max-states", type=int, default=2_000_000, metavar="N")
+    p.add_argument("--max-states", type=int, default=2_000_000, metavar="N",
+                   help="stop with verdict unknown (exit 2) after N distinct states "
+                        "(default: %(default)s)")
     p.add_argument("--max-memory", type=int, default=None, metavar="MB",
                    help="stop with verdict unknown (exit 2) beyond this resident memory "
                         "(default: half the machine's memory, at most 80%% of what is free)")
@@ -38,15 +41,26 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
                         "for good), crash (a vehicle stops for good), or loss,crash")
     p.add_argument("--no-symmetry", action="store_true", help="switch symmetry reduction off")
     p.add_argument("--no-por", action="store_true", help="switch partial-order reduction off")
-    p.add_argument("--json", action="store_true", help="print the report as JSON")
+    p.add_argument("--json", action="store_true",
+                   help="print the report as JSON (no progress bar)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
 
 
-def _progress_line(p: Progress) -> None:
-    """On a terminal: one line, rewritten in place, of how far the search is."""
-    sys.stderr.write(f"\r\x1b[K  {p.states:,} states, {p.states_per_s:,.0f} states/s, "
-                     f"depth {p.depth:,}, {p.rss_mb:,.0f} MB")
-    sys.stderr.flush()
+class _Bar:
+    """The search's progress on a terminal: a tqdm counter of states on stderr."""
+
+    def __init__(self) -> None:
+        from tqdm import tqdm
+        self.bar = tqdm(desc="verifying", unit=" states", unit_scale=True, file=sys.stderr,
+                        leave=False, dynamic_ncols=True)
+
+    def __call__(self, p: Progress) -> None:
+        self.bar.update(p.states - self.bar.n)
+        self.bar.set_postfix_str(f"depth {p.depth:,}, {p.rss_mb:,.0f} MB", refresh=True)
+
+    def close(self) -> None:
+        self.bar.close()
 
 
 def run(args: argparse.Namespace) -> int:
@@ -72,14 +86,15 @@ def run(args: argparse.Namespace) -> int:
     if args.max_memory is not None and args.max_memory < 1:
         print("picc verify: error[V0004]: --max-memory must be at least 1 (MB)", file=sys.stderr)
         return 2
-    progress = _progress_line if sys.stderr.isatty() else None
+    bar = _Bar() if sys.stderr.isatty() and not (args.json or args.no_progress) else None
     opts = Options(symmetry=not args.no_symmetry, por=not args.no_por,
                    max_states=args.max_states, services=args.services,
-                   max_memory_mb=args.max_memory, progress=progress, faults=faults)
-    report = run_verify(table, instance, props, opts, args.spec)
-    if progress is not None:
-        sys.stderr.write("\r\x1b[K")
-        sys.stderr.flush()
+                   max_memory_mb=args.max_memory, progress=bar, faults=faults)
+    try:
+        report = run_verify(table, instance, props, opts, args.spec)
+    finally:
+        if bar is not None:
+            bar.close()
     if args.json:
         print(json.dumps(report.to_json(), indent=2))
     else:
