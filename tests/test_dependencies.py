@@ -21,7 +21,7 @@ DIST_OF = {"can": "python-can", "lark": "lark", "jinja2": "jinja2", "cantools": 
            "numpy": "numpy", "scipy": "scipy", "osqp": "osqp", "matplotlib": "matplotlib",
            "numba": "numba", "tqdm": "tqdm", "dask": "dask", "distributed": "dask",
            "pyarrow": "pyarrow", "rtamt": "rtamt", "tomli_w": "tomli-w", "libsumo": "libsumo",
-           "sumo": "eclipse-sumo"}
+           "sumo": "eclipse-sumo", "hypothesis": "hypothesis"}
 
 
 def _imports(folder: Path) -> set[str]:

@@ -106,6 +106,7 @@ EXTRA_OF = {
     "numpy": "sim", "scipy": "sim", "osqp": "sim", "matplotlib": "sim", "numba": "sim",
     "tqdm": "sim", "dask": "campaign", "distributed": "campaign", "pyarrow": "campaign",
     "rtamt": "campaign", "tomli_w": "campaign", "libsumo": "sumo", "sumo": "sumo",
+    "hypothesis": "dev",                    # picc.verify.gen: generated specs for tests
 }
 
 
