@@ -194,7 +194,16 @@ def dbc_text(db: Database) -> str:
 
 
 def load_dbc(path: str) -> Database:
-    """A DBC written by :func:`render_dbc`, with the frame-ID mask set."""
+    """A DBC picc wrote: a spec's (:func:`render_dbc`), with the frame-ID mask
+    set so that one message matches every sender and destination; or a run's
+    (:func:`build_run_database`), whose messages differ only in the bits the
+    mask leaves out, read with exact IDs (masked, each sender's message would
+    overwrite the others', and be named after the wrong pair)."""
+    db = cantools.database.load_file(path)
+    assert isinstance(db, Database)
+    masked = [m.frame_id & ids.FRAME_ID_MASK for m in db.messages]
+    if len(set(masked)) < len(masked):
+        return db
     db = cantools.database.load_file(path, frame_id_mask=ids.FRAME_ID_MASK)
     assert isinstance(db, Database)
     return db

@@ -260,7 +260,7 @@ def decode_one(db: Database, m: can.Message) -> tuple[str | None, dict[str, obje
     if not m.is_extended_id:
         return None, {}, "an 11-bit ID (picc's frames have 29-bit IDs)"
     try:
-        msg = db.get_message_by_frame_id(m.arbitration_id & ids.FRAME_ID_MASK)
+        msg = db.get_message_by_frame_id(m.arbitration_id)    # the database's own mask
     except KeyError:
         return None, {}, "not in the DBC"
     if len(m.data) != msg.length:

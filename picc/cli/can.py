@@ -17,21 +17,30 @@ import argparse
 import sys
 from pathlib import Path
 
+from picc.cli.jsonout import add_json, emit
 from picc.diagnostics import Diagnostics, SourceMap, Span, render_all
 from picc.paths import USAGE_CODES, path_problem
 
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
-    p = sub.add_parser("can", help="decode CAN logs and draw message sequence charts")
+    p = sub.add_parser("can", help="decode CAN logs and draw message sequence charts",
+                       description="Read CAN logs of picc's frames (candump .log, Vector .asc or "
+                       ".blf): decode them with a DBC, or draw the π-level messages as a sequence "
+                       "chart.")
     can_sub = p.add_subparsers(dest="can_command", metavar="ACTION")
-    d = can_sub.add_parser("decode", help="print a log's frames decoded with a DBC")
-    d.add_argument("log", metavar="LOG")
+    d = can_sub.add_parser("decode", help="print a log's frames decoded with a DBC",
+                               description="Print every frame of a CAN log with the message and "
+                               "signals the DBC gives it, or why it could not be decoded; "
+                               "undecodable frames are counted, never fatal.")
+    d.add_argument("log", metavar="LOG", help="the CAN log (.log, .asc or .blf)")
     d.add_argument("--dbc", required=True, metavar="FILE", help="the spec's DBC (picc compile)")
+    add_json(d, help="print the frames as JSON: each with its time, ID, data and either its "
+                     "message and signals or why it was not decoded")
     d.set_defaults(func=run_decode)
     m = can_sub.add_parser("msc", help="the π-level message sequence chart of a log",
                            description="Draw the π-level messages of a CAN log: one lifeline "
                            "per vehicle, an arrow per offer, taken and broadcast.")
-    m.add_argument("log", metavar="LOG")
+    m.add_argument("log", metavar="LOG", help="the CAN log (.log, .asc or .blf)")
     m.add_argument("--dbc", metavar="FILE", help="the spec's DBC (default: picc's fixed "
                    "layout of π frames)")
     m.add_argument("--run", metavar="SUMMARY", help="the run's summary.json, for the vehicles' "
@@ -45,6 +54,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
                    "(OUT, or OUT-1.png, OUT-2.png... past 60 rows a page)")
     m.add_argument("--mermaid", metavar="OUT", help="also write the chart as a Mermaid "
                    "sequence diagram (text)")
+    add_json(m, help="print the chart as JSON (its lifelines and events) instead of text")
     m.set_defaults(func=run_msc)
     def usage(args: argparse.Namespace) -> int:
         p.print_help(sys.stderr)
@@ -96,17 +106,30 @@ def run_decode(args: argparse.Namespace) -> int:
     frames, db = got
     unknown = 0
     out = sys.stdout
+    rows: list[dict[str, object]] = []
     for frame in frames:
         name, sig, why = decode_one(db, frame)  # type: ignore[arg-type]
+        sa, ps = frame.arbitration_id & 0xFF, frame.arbitration_id >> 8 & 0xFF
+        if args.json:
+            row: dict[str, object] = {"t_s": frame.timestamp, "id": f"{frame.arbitration_id:08X}",
+                                      "data": bytes(frame.data).hex().upper()}
+            row.update({"message": name, "source": sa, "ps": ps, "signals": sig}
+                       if name is not None else {"error": why})
+            rows.append(row)
+            unknown += name is None
+            continue
         head = f"({frame.timestamp:.6f}) {frame.arbitration_id:08X} [{len(frame.data)}]"
         if name is None:
             unknown += 1
             out.write(f"{head} {bytes(frame.data).hex(' ').upper()}  ({why})\n")
             continue
         fields = ", ".join(f"{k}: {v}" for k, v in sig.items())
-        sa, ps = frame.arbitration_id & 0xFF, frame.arbitration_id >> 8 & 0xFF
         out.write(f"{head} {name} SA={sa} PS={ps} {{{fields}}}\n")
-    print(f"{len(frames)} frames, {unknown} not decoded with the DBC", file=sys.stderr)
+    if args.json:
+        emit({"log": args.log, "dbc": args.dbc, "count": len(frames), "not_decoded": unknown,
+              "frames": rows})
+    else:
+        print(f"{len(frames)} frames, {unknown} not decoded with the DBC", file=sys.stderr)
     return 0
 
 
@@ -146,12 +169,27 @@ def run_msc(args: argparse.Namespace) -> int:
               and (args.t_to is None or e.time <= args.t_to)]
     if lanes is not None:
         lanes += sorted({e.src for e in events} - set(lanes))
-    sys.stdout.write(render_text(events, lanes, names=names))
+    if not args.json:
+        sys.stdout.write(render_text(events, lanes, names=names))
+    files: list[str] = []
     if args.png:
         chart = render_png(events, args.png, lanes, title=Path(args.log).name, names=names)
-        print(f"wrote {', '.join(chart.files)}", file=sys.stderr)
+        files += chart.files
+        if not args.json:
+            print(f"wrote {', '.join(chart.files)}", file=sys.stderr)
     if args.mermaid:
         Path(args.mermaid).write_text(render_mermaid(events, lanes, names, Path(args.log).name),
                                       encoding="utf-8")
-        print(f"wrote {args.mermaid}", file=sys.stderr)
+        files.append(args.mermaid)
+        if not args.json:
+            print(f"wrote {args.mermaid}", file=sys.stderr)
+    if args.json:
+        shown = lanes if lanes is not None else sorted({e.src for e in events}
+                                                       | {e.dst for e in events if e.dst is not None})
+        emit({"log": args.log,
+              "lifelines": [{"address": a, "name": names.get(a, f"V{a}")} for a in shown],
+              "events": [{"t_s": e.time, "kind": e.kind, "from": e.src, "to": e.dst,
+                          "label": e.label, "copies": e.copies, "acked_s": e.acked}
+                         for e in events],
+              "files": files})
     return 0

@@ -12,14 +12,19 @@ from picc.verify.promela import ExportError, export_promela
 
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
-    p = sub.add_parser("export", help="export an instance of a spec to another tool's language")
+    p = sub.add_parser("export", help="export an instance of a spec to another tool's language",
+                       description="Write the model the verifier explores, for an instance of the "
+                       "spec, in another tool's language: Promela for SPIN (docs/verifier.md).")
     p.add_argument("--promela", action="store_true", required=True,
                    help="write Promela for SPIN (the only format so far)")
-    p.add_argument("spec", metavar="SPEC.pi")
+    p.add_argument("spec", metavar="SPEC.pi", help="the spec to export")
     g = p.add_mutually_exclusive_group()
-    g.add_argument("--instance", metavar="STR", default="Leader, Follower x2, Joiner")
-    g.add_argument("--scenario", metavar="TOML")
-    p.add_argument("--services", choices=("rule", "any"), default="rule")
+    g.add_argument("--instance", metavar="STR", default="Leader, Follower x2, Joiner",
+                   help='vehicles and roles, e.g. "Leader, Follower x2, Joiner@2 x2" '
+                        "(default: %(default)s)")
+    g.add_argument("--scenario", metavar="TOML", help="take the vehicles from a scenario file")
+    p.add_argument("--services", choices=("rule", "any"), default="rule",
+                   help="answer join_ok by the join rule (default) or with every possible answer")
     p.add_argument("--pool", type=int, metavar="N", help="number of fresh channels (default: estimated)")
     p.add_argument("--faults", metavar="LIST", default="",
                    help="carry faults into the model: loss (crash is not exported)")

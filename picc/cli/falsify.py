@@ -19,7 +19,8 @@ from picc.cli.sweep import add_engine_args, check_engine_args, engine_client, lo
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p = sub.add_parser("falsify", help="search a campaign for the worst run of a requirement",
                        description=__doc__)
-    p.add_argument("campaign", metavar="CAMPAIGN.toml")
+    p.add_argument("campaign", metavar="CAMPAIGN.toml",
+                   help="the campaign: a scenario, its ranges and requirements (docs/campaigns.md)")
     p.add_argument("--requirement", metavar="NAME",
                    help="the requirement to falsify (default: the campaign's "
                    "falsify.requirement, or its only requirement)")

@@ -20,8 +20,11 @@ from picc.syntax.parser import parse
 
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
-    p = sub.add_parser("fmt", help="print a spec in canonical notation")
-    p.add_argument("spec", metavar="SPEC.pi")
+    p = sub.add_parser("fmt", help="print a spec in canonical notation",
+                       description="Print a spec in picc's canonical notation (docs/language.md, "
+                       "\"Canonical form\"), comments kept where they were; --check tells whether "
+                       "it already is, --write rewrites the file.")
+    p.add_argument("spec", metavar="SPEC.pi", help="the spec to format")
     mode = p.add_mutually_exclusive_group()
     mode.add_argument("--check", action="store_true",
                       help="exit 1 if the file is not in canonical form; print nothing")

@@ -29,7 +29,8 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p = sub.add_parser("run", help="run one vehicle's generated controller in real time on a "
                        "python-can bus", description=__doc__,
                        formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("input", metavar="SCENARIO.toml|SPEC.pi")
+    p.add_argument("input", metavar="SCENARIO.toml|SPEC.pi",
+                   help="a scenario (with --vehicle) or a spec (with --role and --address)")
     who = p.add_argument_group("the vehicle")
     who.add_argument("--vehicle", metavar="NAME", help="with a scenario: the vehicle to run")
     who.add_argument("--role", help="with a spec: the behavior it starts in")

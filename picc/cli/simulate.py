@@ -17,7 +17,8 @@ from picc.diagnostics import Diagnostics, SourceMap, render_all
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p = sub.add_parser("simulate", help="run a scenario (TOML) with the generated controllers "
                        "in the loop", description=__doc__)
-    p.add_argument("scenario", metavar="SCENARIO.toml")
+    p.add_argument("scenario", metavar="SCENARIO.toml",
+                   help="the scenario to run (docs/simulator.md, \"Scenarios\")")
     p.add_argument("--out", metavar="DIR", help="write the trace (CSV), the CAN log "
                    "(candump .log), the summary (JSON) and plots (PNG) to DIR")
     p.add_argument("--can-format", choices=("log", "asc", "blf"), default="log",

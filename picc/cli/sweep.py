@@ -26,7 +26,8 @@ def add_engine_args(p: argparse.ArgumentParser) -> None:
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p = sub.add_parser("sweep", help="run a campaign of scenarios on a Dask cluster",
                        description=__doc__)
-    p.add_argument("campaign", metavar="CAMPAIGN.toml")
+    p.add_argument("campaign", metavar="CAMPAIGN.toml",
+                   help="the campaign: a scenario and its parameter grid (docs/campaigns.md)")
     p.add_argument("--out", metavar="DIR", help="output folder (default out/<campaign name>)")
     p.add_argument("--json", action="store_true", help="print the outcome as JSON")
     add_engine_args(p)

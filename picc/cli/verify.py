@@ -18,8 +18,12 @@ from picc.verify.run import properties_for, render_report, run_verify
 
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
-    p = sub.add_parser("verify", help="verify a spec's protocol over an instance")
-    p.add_argument("spec", metavar="SPEC.pi")
+    p = sub.add_parser("verify", help="verify a spec's protocol over an instance",
+                       description="Explore every interleaving of an instance of the spec (its "
+                       "vehicles and roles) and check the protocol's properties: no deadlock, "
+                       "exclusive cooperation, no orphan message and your own (docs/verifier.md). "
+                       "Exit 0 all hold, 1 one fails (with a counterexample), 2 unknown or usage.")
+    p.add_argument("spec", metavar="SPEC.pi", help="the spec to verify")
     g = p.add_mutually_exclusive_group()
     g.add_argument("--instance", metavar="STR", default="Leader, Follower x2, Joiner",
                    help='vehicles and roles, e.g. "Leader, Follower x2, Joiner@2 x2" '

@@ -24,6 +24,10 @@ MODE_COLOURS = {
     "Drive": "#ffffff", "Follow": "#e8f0fb", "MakeSpace": "#fde2c8", "MergeStart": "#f9c9a0",
     "InitiateJoin": "#dff3d8", "WaitForSpace": "#c4e6b8", "Merge": "#a3d68f",
 }
+# modes of other specs, in the order they first appear in a run: light
+# shades that keep the gap and speed lines readable over them
+SPARE_COLOURS = ("#fbe3ec", "#e4dcf3", "#fff3bf", "#d7eef0", "#f3e0d0", "#e6f2c2", "#f0d9f0",
+                 "#d9e6d2", "#f8d8d8", "#dde3ea")
 PHASES = (("negotiate", "#bbbbbb"), ("align", "#7fb2e5"), ("wait for space", "#f2b36f"),
           ("merge", "#72c06a"))
 
@@ -44,6 +48,20 @@ def _spans(modes: list[str], t: np.ndarray) -> list[tuple[float, float, str]]:
     return out
 
 
+def mode_colours(r: Result) -> dict[str, str]:
+    """A colour for every mode the run's vehicles were in: the platoon's own
+    colours for its modes, a spare colour each for the others (grey when there
+    are more than the spares), in the legend's order (the platoon's modes in
+    the order of their protocol, then the others as they first appear)."""
+    seen = dict.fromkeys(m for row in r.trace.mode for m in row)
+    out = {m: c for m, c in MODE_COLOURS.items() if m in seen}
+    spare = iter(SPARE_COLOURS)
+    for m in seen:
+        if m not in out:
+            out[m] = next(spare, "#eeeeee")
+    return out
+
+
 def gap_speed(r: Result, path: Path) -> None:
     t = np.asarray(r.trace.t)
     gap = r.trace.array("gap")
@@ -51,13 +69,12 @@ def gap_speed(r: Result, path: Path) -> None:
     n = len(r.names)
     fig, axes = plt.subplots(n, 2, figsize=(13, 1.55 * n + 0.8), sharex=True, squeeze=False)
     floor = r.scenario.floor_m
-    seen: set[str] = set()
+    colours = mode_colours(r)
     for i, name in enumerate(r.names):
         modes = [row[i] for row in r.trace.mode]
         for ax in axes[i]:
             for a, b, m in _spans(modes, t):
-                ax.axvspan(a, b, color=MODE_COLOURS.get(m, "#f0f0f0"), lw=0)
-                seen.add(m)
+                ax.axvspan(a, b, color=colours[m], lw=0)
         ag, av = axes[i]
         ag.plot(t, gap[:, i], color="#1f4e9c", lw=1.2)
         ag.axhline(r.d_x[i], color="#1f4e9c", ls=":", lw=0.8)
@@ -78,9 +95,8 @@ def gap_speed(r: Result, path: Path) -> None:
     axes[0][1].set_title("speed [m/s]", fontsize=10)
     axes[-1][0].set_xlabel("time [s]")
     axes[-1][1].set_xlabel("time [s]")
-    handles = [Patch(facecolor=MODE_COLOURS.get(m, "#f0f0f0"), edgecolor="#999999", label=m)
-               for m in MODE_COLOURS if m in seen]
-    fig.legend(handles=handles, loc="lower center", ncol=len(handles), fontsize=9,
+    handles = [Patch(facecolor=c, edgecolor="#999999", label=m) for m, c in colours.items()]
+    fig.legend(handles=handles, loc="lower center", ncol=min(len(handles), 8), fontsize=9,
                frameon=False, title="mode", title_fontsize=9)
     fig.suptitle(f"{_title(r)}: gaps and speeds", fontsize=12)
     fig.tight_layout(rect=(0, 0.04, 1, 0.98))

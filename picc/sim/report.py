@@ -98,12 +98,11 @@ def summary(r: Result, started: float | None = None) -> dict[str, Any]:
             "messages_sent": r.messages_sent[i], "messages_received": r.messages_received[i],
         })
     joins = [join_summary(r, jr) for jr in r.joins]
-    notes = diagnose(r)
     completed = sum(1 for j in joins if j["status"] == "completed")
     aborted = sum(1 for j in joins if j["status"] == "aborted")
     frames = sum(b.frames for b in r.bus_stats)
     beacon_rate = len(sc.vehicles) / sc.beacon_period_s
-    return {
+    out = {
         "scenario": sc.name,
         "path": sc.path,
         "seed": r.seed,
@@ -151,11 +150,13 @@ def summary(r: Result, started: float | None = None) -> dict[str, Any]:
                    for t, i, kind in r.events],
         "pi": _pi_totals(r),
         "trace_sha256": trace_hash(r),
-        "notes": notes,
+        "notes": [],
         **({"requirements": _requirements(r)} if sc.requirements else {}),
         "per_vehicle": vehicles,
         "per_join": joins,
     }
+    out["notes"] = diagnose(r) + remarks(out)
+    return out
 
 
 # the controllers' counters the summary adds up (picc.runtime.io.Stats)
@@ -200,6 +201,9 @@ def security_summary(r: Result) -> dict[str, Any]:
     }
 
 
+# Figures a reader should notice get a note in the summary (``remarks``):
+STRING_RATIO_NOTE = 1.5      # a follower's spacing error this many times its leader's, or more
+BUS_LOAD_NOTE = 0.5          # a bus busier than this in its busiest 100 ms window
 GAP_LOST_FRACTION = 0.3      # a follower "could not keep its gap" below (1 − this)·d_x
 
 
@@ -234,6 +238,47 @@ def diagnose(r: Result) -> list[str]:
                      + (f" to {r.names[ldr]}" if ldr >= 0 else "")
                      + f" (min {m.veh_min_gap[i]:.2f} m): " + "; ".join(why) + tail)
     return notes
+
+
+def remarks(s: dict[str, Any]) -> list[str]:
+    """Notes on the figures of a summary a reader should not miss: collisions,
+    time under the safety floor, joins that did not complete, string ratios
+    of STRING_RATIO_NOTE or more, lost frames, a bus load over BUS_LOAD_NOTE,
+    MPC failures and service requests nobody answered."""
+    out = []
+    if s["collisions"]:
+        first = s["collision_list"][0]
+        out.append(f"{s['collisions']} collision{'s' if s['collisions'] != 1 else ''}; the first "
+                   f"at t = {first['t_s']:g} s between {first['a']} and {first['b']}")
+    if s["time_below_floor_s"]:
+        out.append(f"a gap was under the safety floor ({s['safety_floor_m']:g} m) for "
+                   f"{s['time_below_floor_s']:g} s")
+    for pj in s["per_join"]:
+        if pj["status"] == "aborted":
+            out.append(f"{pj['joiner']}'s join was aborted: no follower to merge in front of")
+        elif pj["status"] != "completed":
+            out.append(f"{pj['joiner']}'s join did not finish in the {s['sim_time_s']:g} s run")
+    for v in s["per_vehicle"]:
+        ratio = v["string_ratio"]
+        if ratio is not None and ratio >= STRING_RATIO_NOTE:
+            ldr = next(w for w in s["per_vehicle"] if w["name"] == v["leader_at_end"])
+            out.append(f"{v['name']}'s largest spacing error ({v['spacing_error_max_m']:.2f} m) is "
+                       f"{ratio:.1f} times its leader {ldr['name']}'s "
+                       f"({ldr['spacing_error_max_m']:.2f} m): string ratio over "
+                       f"{STRING_RATIO_NOTE:g}, the error grew along the string")
+    c = s["can"]
+    if c["lost"]:
+        out.append(f"{c['lost']} CAN frame{'s' if c['lost'] != 1 else ''} lost")
+    if c["max_bus_load"] and c["max_bus_load"] > BUS_LOAD_NOTE:
+        out.append(f"a bus was {100 * c['max_bus_load']:.0f} % busy in its busiest 100 ms "
+                   f"(over {100 * BUS_LOAD_NOTE:.0f} %)")
+    if s["mpc"]["failures"]:
+        out.append(f"the MPC's QP failed {s['mpc']['failures']} time(s) of "
+                   f"{s['mpc']['solves']}: the last move was kept")
+    if s["unanswered_services"]:
+        out.append(f"{s['unanswered_services']} service request(s) had no answer "
+                   "(the simulator answers join_ok only)")
+    return out
 
 
 def _requirements(r: Result) -> dict[str, Any]:
@@ -314,27 +359,42 @@ def write_run_dbc(sc: Any, ctl: Any, path: Path) -> None:
     path.write_text(dbc_text(db), encoding="utf-8")
 
 
+# the per-vehicle table's figures: header, width, unit
+FIGURE_COLUMNS = (("min gap", 8, "[m]"), ("|e|max", 8, "[m]"), ("ratio", 7, ""),
+                  ("brake", 7, "[m/s²]"), ("jerk", 8, "[m/s³]"), ("sat", 6, "[s]"))
+
+
 def text(s: dict[str, Any]) -> str:
     """The summary as people read it."""
     out = []
     j = s["joins"]
     start = f", start-up {s['startup_s']:.2f} s" if s.get("startup_s") is not None else ""
-    out.append(f"{s['scenario']}: {s['vehicles']} vehicles on the {s.get('plant', 'bicycle')} plant, "
+    n = s["vehicles"]
+    out.append(f"{s['scenario']}: {n} vehicle{'s' if n != 1 else ''} on the {s.get('plant', 'bicycle')} plant, "
                f"{s['sim_time_s']:g} s simulated in "
                f"{s['loop_s']:.3f} s ({s['real_time_factor']:g}x real time){start}, "
                f"seed {s['seed']}")
-    out.append(f"  joins: {j['completed']}/{j['requested']} completed, {j['aborted']} aborted, "
-               f"{j['unfinished']} unfinished")
+    if j["requested"]:
+        out.append(f"  joins: {j['completed']}/{j['requested']} completed, {j['aborted']} aborted, "
+                   f"{j['unfinished']} unfinished")
     floor = s["safety_floor_m"]
     mg = s["min_gap_m"]
-    out.append(f"  collisions: {s['collisions']}; min gap {mg if mg is not None else '-'} m "
+
+    def q(x: float | None, unit: str) -> str:    # a figure with its unit, or "none"
+        return "none" if x is None else f"{x:g} {unit}"
+    out.append(f"  collisions: {s['collisions']}; min gap {q(mg, 'm')} "
                f"(floor {floor:g} m{', BELOW' if mg is not None and mg < floor else ''}); "
-               f"min headway {s['min_time_headway_s']} s; min TTC {s['min_ttc_s']} s")
+               f"min headway {q(s['min_time_headway_s'], 's')}; "
+               f"min TTC {q(s['min_ttc_s'], 's')}")
     c = s["can"]
-    out.append(f"  CAN: {c['frames']} frames on {c['buses']} bus(es) at {c['bitrate'] // 1000} kbit/s, "
-               f"max load {100 * (c['max_bus_load'] or 0):.2f} %, latency median "
-               f"{1000 * (c['latency_median_s'] or 0):.2f} ms / max {1000 * (c['latency_max_s'] or 0):.2f} ms; "
-               f"{c['pi_messages']} π messages")
+    buses = f"{c['buses']} bus{'es' if c['buses'] != 1 else ''} at {c['bitrate'] // 1000} kbit/s"
+    if c["frames"]:
+        out.append(f"  CAN: {c['frames']} frames on {buses}, "
+                   f"max load {100 * (c['max_bus_load'] or 0):.2f} %, latency median "
+                   f"{1000 * (c['latency_median_s'] or 0):.2f} ms / max "
+                   f"{1000 * (c['latency_max_s'] or 0):.2f} ms; {c['pi_messages']} π messages")
+    else:
+        out.append(f"  CAN: no frames on {buses}; {c['pi_messages']} π messages")
     sec = s.get("security")
     if sec and (sec["authenticated"] or sec["attack_frames"] or sec["conflicting_frames"]
                 or sec["repeated_broadcasts"] or sec["rate_limited"]):
@@ -356,15 +416,18 @@ def text(s: dict[str, Any]) -> str:
                    f"negotiate {fmt(ph['negotiate_s'])} s, align {fmt(ph['align_s'])} s, "
                    f"wait {fmt(ph['wait_for_space_s'])} s, merge {fmt(ph['merge_s'])} s; "
                    f"peak gap {pj['peak_gap_opened_m']} m; {pj['messages_used']} messages")
-    out.append("  vehicle   car    role      mode          leader  min gap  |e|max  ratio  "
-               "brake  jerk  sat")
+    cols = "".join(name.rjust(w) for name, w, _ in FIGURE_COLUMNS)
+    units = "".join(unit.rjust(w) for _, w, unit in FIGURE_COLUMNS)
+    head = f"  {'vehicle':<9} {'car':<6} {'role':<9} {'mode':<13} {'leader':<7}"
+    out.append(head + cols)
+    out.append(" " * len(head) + units)
     for v in s["per_vehicle"]:
         def g(x: Any, w: int, nd: int = 2) -> str:
             return ("-" if x is None else f"{x:.{nd}f}").rjust(w)
         out.append(f"  {v['name']:<9} {v['car']:<6} {v['role_at_end']:<9} {v['mode_at_end']:<13} "
                    f"{(v['leader_at_end'] or '-'):<7}{g(v['min_gap_m'], 8)}{g(v['spacing_error_max_m'], 8)}"
-                   f"{g(v['string_ratio'], 7)}{g(v['peak_brake_m_s2'], 7)}{g(v['peak_jerk_m_s3'], 6, 1)}"
-                   f"{g(v['saturated_s'], 5, 1)}")
+                   f"{g(v['string_ratio'], 7)}{g(v['peak_brake_m_s2'], 7)}{g(v['peak_jerk_m_s3'], 8, 1)}"
+                   f"{g(v['saturated_s'], 6, 1)}")
     for name, req in s.get("requirements", {}).items():
         rob = req["robustness"]
         out.append(f"  requirement {name}: {'satisfied' if req['satisfied'] else 'VIOLATED'}, "

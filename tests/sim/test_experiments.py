@@ -96,12 +96,15 @@ def test_homogeneous_braking_8_m_s2_from_100_km_h() -> None:
 def test_heterogeneous_braking_names_the_car_that_cannot_keep_its_gap() -> None:
     r = _run("examples/platoon/braking_heterogeneous.toml", 20.0)
     s = report.summary(r)
-    czero_notes = [n for n in s["notes"] if "(czero)" in n]
+    gap_notes = [n for n in s["notes"] if "could not keep its gap" in n]
+    czero_notes = [n for n in gap_notes if "(czero)" in n]
     assert czero_notes, s["notes"]
     for n in czero_notes:
         assert "braking limit 7.46 m/s²" in n
     # every car that lost its gap behind an X5 is a C-Zero
-    assert all("(czero)" in n or "lagged" in n for n in s["notes"])
+    assert all("(czero)" in n or "lagged" in n for n in gap_notes)
+    # the collisions they end in are noted as well
+    assert any(n.startswith(f"{s['collisions']} collision") for n in s["notes"])
 
 
 def test_sinusoidal_leader_speed_spacing_errors_per_follower() -> None:
