@@ -102,7 +102,7 @@ def summary(r: Result, started: float | None = None) -> dict[str, Any]:
     aborted = sum(1 for j in joins if j["status"] == "aborted")
     frames = sum(b.frames for b in r.bus_stats)
     beacon_rate = len(sc.vehicles) / sc.beacon_period_s
-    out = {
+    out: dict[str, Any] = {
         "scenario": sc.name,
         "path": sc.path,
         "seed": r.seed,
