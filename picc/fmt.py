@@ -15,7 +15,8 @@ same AST (spans aside).  Canonical means:
   forms; ``or`` < ``and`` < ``not``; ``+ -`` < ``*`` < unary ``-``);
 * an automaton's parameters, then ``var``, then ``initial``, then modes;
   in a transition the resets, then the emitted signals;
-* consecutive signals of an interface on one ``signal`` line.
+* the signals one ``signal`` line of an interface declares on one line (a
+  declaration per line stays one, with its comment).
 
 Comments are not part of the AST; ``format_spec(spec, source)`` puts the
 source's comments back (:mod:`picc.fmt_comments`): each printed line is
@@ -157,7 +158,8 @@ def _interface_lines(i: ast.Interface) -> list[Line]:
         m = i.members[k]
         if m.kind == "signal":
             names = []
-            while k < len(i.members) and i.members[k].kind == "signal":
+            while (k < len(i.members) and i.members[k].kind == "signal"
+                   and i.members[k].span.line == m.span.line):    # a line as written
                 names.append(i.members[k].name.text)
                 k += 1
             lines.append((m.span.line, False, f"{INDENT}signal {', '.join(names)}"))

@@ -201,3 +201,17 @@ def test_comments_anywhere_in_a_generated_spec_survive(spec: object, data: st.Da
     assert strip(parse_ok(out)) == strip(spec)
     assert [c.text for c in comments(out)] == [c.text for c in comments(text)]
     assert fmt(out) == out
+
+
+def test_signal_lines_stay_as_written_with_their_comments() -> None:
+    src = ("interface ramp extends vehicle {\n"
+           "    signal open_gap, gap_open  # the host's\n"
+           "    signal go, merged          # the merger's\n"
+           "    command honk\n"
+           "    signal a\n"
+           "    signal b\n"
+           "}\n")
+    out = fmt(src)
+    assert out == src
+    # several declared on one line stay on one line
+    assert "signal x, y, z\n" in fmt("interface i {\n    signal x, y, z\n}\n")
