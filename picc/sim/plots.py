@@ -76,10 +76,14 @@ def gap_speed(r: Result, path: Path) -> None:
             for a, b, m in _spans(modes, t):
                 ax.axvspan(a, b, color=colours[m], lw=0)
         ag, av = axes[i]
-        ag.plot(t, gap[:, i], color="#1f4e9c", lw=1.2)
-        ag.axhline(r.d_x[i], color="#1f4e9c", ls=":", lw=0.8)
-        ag.axhline(floor, color="#c0392b", ls="--", lw=0.8)
         finite = gap[:, i][np.isfinite(gap[:, i])]
+        if len(finite):
+            ag.plot(t, gap[:, i], color="#1f4e9c", lw=1.2)
+            ag.axhline(r.d_x[i], color="#1f4e9c", ls=":", lw=0.8)
+            ag.axhline(floor, color="#c0392b", ls="--", lw=0.8)
+        else:           # an empty panel says why
+            ag.text(0.5, 0.5, "no vehicle ahead in its lane all run", transform=ag.transAxes,
+                    ha="center", va="center", fontsize=9, color="#555555")
         top = max(float(np.percentile(finite, 99)) if len(finite) else 0.0, r.d_x[i]) * 1.3 + 2
         ag.set_ylim(0, min(top, 80))
         ag.set_ylabel(f"{name}\n({r.scenario.vehicles[i].car.name})", rotation=0, ha="right",
