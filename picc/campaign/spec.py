@@ -358,7 +358,8 @@ def load_campaign(path: str, diags: Diagnostics, sources: SourceMap, *,
     if req is not None and not isinstance(req, str):
         r.err("C0003", ("falsify", "requirement"), "`falsify.requirement` must be a name")
     falsify.requirement = req if isinstance(req, str) else None
-    for key, lo in (("budget", 2), ("population", 2), ("seed", 0)):
+    # scipy's differential evolution needs a population of 5 at least
+    for key, lo in (("budget", 5), ("population", 5), ("seed", 0)):
         v = fz.get(key)
         if v is None:
             continue

@@ -92,7 +92,7 @@ def run(args: argparse.Namespace) -> int:
     (out / "runs.jsonl").unlink(missing_ok=True)
     recorder = Recorder(out)
     from picc.cli.sweep import Progress
-    progress = Progress(budget, 0, not args.no_progress, f"falsify {name}")
+    progress = Progress(budget, 0, not (args.no_progress or args.json), f"falsify {name}")
 
     def record(rec: dict[str, Any]) -> None:
         recorder(rec)

@@ -118,7 +118,7 @@ def run(args: argparse.Namespace) -> int:
     resumed = len(runs) - len(todo)
     if resumed and not args.json:
         print(f"resuming: {resumed} of {len(runs)} runs already done in {out}/", file=sys.stderr)
-    progress = Progress(len(runs), resumed, not args.no_progress, c.name)
+    progress = Progress(len(runs), resumed, not (args.no_progress or args.json), c.name)
     recorder = Recorder(out)
 
     def record(rec: dict[str, Any]) -> None:

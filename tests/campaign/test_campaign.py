@@ -156,6 +156,9 @@ def test_dotted_keys_set_values_into_the_scenario_table():
     ('[axes]\nseed = "1-5"\n', "C0003", "must be an array"),
     ("[axis]\nseed = [1]\n", "C0004", "unknown key `axis`"),
     ('[falsify]\nbudget = "ten"\n', "C0003", "falsify.budget"),
+    # the optimiser's population is 5 at least (a budget of 3 was a traceback)
+    ("[falsify]\nbudget = 3\n", "C0003", "`falsify.budget` must be an integer >= 5"),
+    ("[falsify]\npopulation = 4\n", "C0003", "`falsify.population` must be an integer >= 5"),
     ("[requirements]\nr = 1\n", "C0003", "STL formula"),
 ])
 def test_campaign_errors_are_diagnostics(tmp_path, body, code, words):

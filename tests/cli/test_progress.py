@@ -65,3 +65,42 @@ def test_no_bar_when_stderr_is_not_a_terminal(name: str, picc_env: dict[str, str
     run = subprocess.run([sys.executable, "-m", "picc", *LONG[name]], cwd=ROOT, env=picc_env,
                          capture_output=True, text=True, timeout=300, check=False)
     assert MARK[name] not in run.stderr
+
+
+CAMPAIGN = """[campaign]
+name = "tiny-{cmd}"
+scenario = "{scenario}"
+
+[set]
+"scenario.duration_s" = 2.0
+
+[axes]
+{axes}
+
+[requirements]
+safe_gap = "always (gap >= 2.0)"
+
+[falsify]
+requirement = "safe_gap"
+budget = 5
+seed = 1
+"""
+AXES = {"sweep": "seed = { from = 1, to = 3 }",
+        "falsify": '"defaults.speed_m_s" = { from = 20.0, to = 30.0 }'}
+
+
+@pytest.mark.parametrize("cmd", ["sweep", "falsify"])
+def test_campaigns_count_their_runs_on_a_terminal_only(cmd: str, picc_env: dict[str, str],
+                                                       tmp_path) -> None:
+    """picc sweep and picc falsify: a bar of runs, none with --no-progress or --json."""
+    path = tmp_path / "c.toml"
+    path.write_text(CAMPAIGN.format(cmd=cmd, scenario=ROOT / "examples/platoon/homogeneous.toml",
+                                    axes=AXES[cmd]), encoding="utf-8")
+    mark = "tiny-sweep" if cmd == "sweep" else "falsify safe_gap"
+    total = 3 if cmd == "sweep" else 5              # the bar's total: the runs, the budget
+    for k, extra in enumerate(([], ["--no-progress"], ["--json"])):
+        args = [cmd, str(path), "--workers", "0", "--out", str(tmp_path / f"o{k}"), *extra]
+        code, err = _stderr_on_a_terminal(args, picc_env)
+        assert code == 0, err
+        shown = mark in err and "run/s" in err and f"/{total} [" in err
+        assert shown == (not extra), (extra, err)
