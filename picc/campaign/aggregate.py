@@ -12,6 +12,10 @@ from typing import Any
 from .spec import Campaign
 
 
+def _runs(n: int) -> str:
+    return f"{n} run{'s' if n != 1 else ''}"
+
+
 def _rows(cols: list[str], rows: list[list[Any]]) -> list[dict[str, Any]]:
     return [dict(zip(cols, r)) for r in rows]
 
@@ -31,7 +35,7 @@ def text(c: Campaign, cols: list[str], rows: list[list[Any]]) -> str:
     recs = _rows(cols, rows)
     ok = [r for r in recs if r["status"] == "ok"]
     failed = [r for r in recs if r["status"] != "ok"]
-    out = [f"campaign {c.name}: {len(recs)} runs, {len(ok)} ok, {len(failed)} failed"]
+    out = [f"campaign {c.name}: {_runs(len(recs))}, {len(ok)} ok, {len(failed)} failed"]
     if ok:
         jr = sum(r["joins_requested"] for r in ok)
         jc = sum(r["joins_completed"] for r in ok)
@@ -62,7 +66,7 @@ def text(c: Campaign, cols: list[str], rows: list[list[Any]]) -> str:
                 jr = sum(r["joins_requested"] for r in g)
                 jc = sum(r["joins_completed"] for r in g)
                 gp = [r["min_gap_m"] for r in g if r["min_gap_m"] is not None]
-                out.append(f"    {v!s:>10}: {len(g)} runs, joins {jc}/{jr} completed, "
+                out.append(f"    {v!s:>10}: {_runs(len(g))}, joins {jc}/{jr} completed, "
                            f"least gap {min(gp) if gp else math.nan:.3f} m")
     for r in failed[:10]:
         out.append(f"  run {r['run']} {r['status']}: {r['error']}")
@@ -76,6 +80,7 @@ def plots(c: Campaign, cols: list[str], rows: list[list[Any]], out: Path) -> lis
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.ticker import MaxNLocator
     recs = [r for r in _rows(cols, rows) if r["status"] == "ok"]
     if not recs:
         return []
@@ -101,6 +106,7 @@ def plots(c: Campaign, cols: list[str], rows: list[list[Any]], out: Path) -> lis
         ax.set_ylim(0, max(bottom) * 1.35 if max(bottom) else 1)    # room for the legend
         ax.set_xlabel(axis)
         ax.set_ylabel("joins (all runs)")
+        ax.yaxis.set_major_locator(MaxNLocator(integer=True))      # counts
         ax.set_title(f"{c.name}: joins against {axis}")
         ax.legend(ncol=3, loc="upper center")
         fig.tight_layout()
@@ -116,6 +122,7 @@ def plots(c: Campaign, cols: list[str], rows: list[list[Any]], out: Path) -> lis
         ax.axvline(floor, color="tab:red", ls="--", label=f"safety floor {floor:g} m")
         ax.set_xlabel("least gap of the run [m]")
         ax.set_ylabel("runs")
+        ax.yaxis.set_major_locator(MaxNLocator(integer=True))      # counts
         ax.set_title(f"{c.name}: minimum gap over {len(gaps)} runs")
         ax.legend()
         fig.tight_layout()
@@ -130,6 +137,8 @@ def plots(c: Campaign, cols: list[str], rows: list[list[Any]], out: Path) -> lis
             if pts and all(isinstance(x, (int, float)) for x, _ in pts):
                 ax.scatter([p[0] for p in pts], [p[1] for p in pts], label=col[4:], s=18)
         ax.axhline(0.0, color="black", lw=0.8)
+        if all(isinstance(r[axis], int) for r in recs):           # seeds, counts: no 1.25
+            ax.xaxis.set_major_locator(MaxNLocator(integer=True))
         ax.set_xlabel(axis)
         ax.set_ylabel("robustness (> 0: satisfied)")
         ax.set_title(f"{c.name}: requirements against {axis}")

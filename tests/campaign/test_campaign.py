@@ -7,6 +7,7 @@ from __future__ import annotations
 import csv
 import json
 import os
+import re
 import signal
 import socket
 import subprocess
@@ -429,3 +430,12 @@ def test_falsify_usage_errors(capsys, args, words):
     assert main(["falsify", str(DATA / "pair_falsify.toml"), *args]) == 2
     err = capsys.readouterr().err
     assert words in err and "Traceback" not in err
+
+
+def test_the_report_counts_one_run_in_the_singular(tmp_path):
+    p = campaign(tmp_path, '[set]\n"scenario.duration_s" = 2.0\n[axes]\nseed = [4, 5]\n')
+    assert sweep(str(p), "--out", str(tmp_path / "o"), "--workers", "0") == 0
+    report = (tmp_path / "o" / "report.txt").read_text(encoding="utf-8")
+    assert "t: 2 runs, 2 ok, 0 failed" in report
+    assert "4: 1 run, joins" in report and "5: 1 run, joins" in report    # by seed
+    assert not re.search(r"(?<![/\d])1 runs", report), report
