@@ -28,13 +28,14 @@ import os
 import statistics
 import sys
 import tempfile
+import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from picc.diagnostics import Diagnostics, SourceMap, render_all  # noqa: E402
-from picc.sim import report  # noqa: E402
+from picc.sim import attacks, report  # noqa: E402
 from picc.sim.loop import run  # noqa: E402
 from picc.sim.prepare import prepare  # noqa: E402
 
@@ -51,19 +52,28 @@ def scenario(folder: Path, name: str, can: str, duration: float | None = None) -
     return path
 
 
-def measure(path: Path, runs: int) -> tuple[float, dict]:
+def prepared(path: Path) -> tuple:
     diags = Diagnostics()
     sources = SourceMap()
     got = prepare(str(path), diags, sources)
     if got is None:
         sys.exit(render_all(diags.items, sources))
-    sc, ctl = got
-    times, s = [], {}
-    for _ in range(runs):
-        r = run(sc, ctl)
-        times.append(r.loop_s)
-        s = report.summary(r)
-    return statistics.median(times), s
+    return got
+
+
+def timed_attacks() -> list[float]:
+    """Wrap the attackers' ``step`` to add up its CPU time (the simulated
+    attacker making its frames: the bench reports it apart from the defence)."""
+    spent = [0.0]
+    inner = attacks.Attacker.step
+
+    def step(self: attacks.Attacker, t0: float, t1: float) -> None:
+        c = time.process_time()
+        inner(self, t0, t1)
+        spent[0] += time.process_time() - c
+
+    attacks.Attacker.step = step  # type: ignore[method-assign]
+    return spent
 
 
 def main() -> None:
@@ -74,32 +84,56 @@ def main() -> None:
                     help="simulated seconds of the unauthenticated flood run")
     args = ap.parse_args()
     flood = f'[[can.attacks]]\nkind = "flood"\nrate_hz = {args.rate}\n'
+    secured = 'security = "hmac-sha256"\n'
+    spent = timed_attacks()
     with tempfile.TemporaryDirectory() as d:
         folder = Path(d)
         os.environ.setdefault("PICC_CACHE_DIR", str(folder / "cache"))
         configs = [
             ("plain", scenario(folder, "plain", ""), 60.0),
-            ("secured", scenario(folder, "secured", 'security = "hmac-sha256"\n'), 60.0),
-            ("secured + flood", scenario(folder, "sflood", 'security = "hmac-sha256"\n' + flood),
-             60.0),
-            (f"plain + flood ({args.off_s:g} s)", scenario(folder, "pflood", flood, args.off_s),
-             args.off_s),
+            ("secured", scenario(folder, "secured", secured), 60.0),
+            ("plain + flood", scenario(folder, "pflood", flood, args.off_s), args.off_s),
+            ("secured + flood", scenario(folder, "sflood", secured + flood), 60.0),
         ]
-        measure(configs[0][1], 1)           # warm: compile into the cache, JIT
-        rows = []
-        for name, path, sim_s in configs:
-            t, s = measure(path, args.runs if sim_s >= 60 else 1)
-            rows.append((name, t, sim_s, s))
-    base = rows[0][1] / rows[0][2]
-    print(f"homogeneous experiment, flood {args.rate:g} frames/s, median of {args.runs} runs")
-    print(f"{'configuration':<26}{'joins':>6}{'coll':>5}{'max load':>10}{'latency':>10}"
-          f"{'refused':>9}{'loop s':>9}{'per sim s':>11}{'ratio':>7}")
-    for name, t, sim_s, s in rows:
+        ready = [prepared(path) for _, path, _ in configs]
+        run(*ready[0])                      # warm: caches, JIT
+        load0 = os.getloadavg()
+        wall: list[list[float]] = [[] for _ in configs]
+        cpu: list[list[float]] = [[] for _ in configs]
+        own: list[list[float]] = [[] for _ in configs]
+        summaries: list[dict] = [{} for _ in configs]
+        for _ in range(args.runs):          # interleaved: the machine's load hits all alike
+            for i, (sc, ctl) in enumerate(ready):
+                spent[0] = 0.0
+                r = run(sc, ctl)
+                wall[i].append(r.loop_s)
+                cpu[i].append(r.loop_cpu_s)
+                own[i].append(spent[0])
+                summaries[i] = report.summary(r)
+        load1 = os.getloadavg()
+    med = statistics.median
+    base = {"plain": med(cpu[0]) / 60.0, "secured": med(cpu[1]) / 60.0}
+    print(f"homogeneous experiment, flood {args.rate:g} frames/s, median of {args.runs} "
+          f"interleaved runs; load average {load0[0]:.2f} before, {load1[0]:.2f} after "
+          f"({os.cpu_count()} cores)")
+    print(f"{'configuration':<22}{'sim s':>6}{'joins':>6}{'coll':>5}{'max load':>9}"
+          f"{'latency':>9}{'refused':>8}{'loop s':>8}{'cpu s':>7}{'attacker':>9}"
+          f"{'cpu/sim s':>10}{'ratio':>7}")
+    for i, (name, _, sim_s) in enumerate(configs):
+        s = summaries[i]
         c, sec = s["can"], s["security"]
-        print(f"{name:<26}{s['joins']['completed']:>4}/4{s['collisions']:>5}"
-              f"{100 * c['max_bus_load']:>9.2f}%{1000 * c['latency_median_s']:>8.2f}ms"
-              f"{sum(sec['rejected'].values()):>9}{t:>9.2f}{t / sim_s:>11.4f}"
-              f"{t / sim_s / base:>7.2f}")
+        ref = base["secured" if "secured" in name else "plain"]
+        print(f"{name:<22}{sim_s:>6g}{s['joins']['completed']:>4}/4{s['collisions']:>5}"
+              f"{100 * c['max_bus_load']:>8.2f}%{1000 * c['latency_median_s']:>7.2f}ms"
+              f"{sum(sec['rejected'].values()):>8}{med(wall[i]):>8.3f}{med(cpu[i]):>7.3f}"
+              f"{med(own[i]):>9.3f}{med(cpu[i]) / sim_s:>10.4f}"
+              f"{med(cpu[i]) / sim_s / ref:>7.2f}")
+    print("ratio: CPU time per simulated second against the same configuration without "
+          "the flood (secured against plain: the cost of authentication); attacker: the "
+          "CPU time of the simulated attacker making its frames, part of cpu s")
+    sflood, sec_ = med(cpu[3]), med(cpu[1])
+    print(f"secured + flood without the attacker's own work: "
+          f"{(sflood - med(own[3])) / sec_:.2f}x the secured run")
 
 
 if __name__ == "__main__":

@@ -160,7 +160,7 @@ class CanEndpoint:
         self.address = address
         self.codec = codec
         self.reliability = reliability or Reliability()
-        self.stats = EndpointStats()
+        self._stats = EndpointStats()
         self.log = log       # called with every frame sent and received (e.g. a RunLog)
         self._out: dict[int, _Out] = {}
         self._expect: dict[int, int] = {}  # peer -> next stream index expected from it
@@ -189,6 +189,21 @@ class CanEndpoint:
             (codec, security), (codec, security))
         self._last_rx: dict[int, dict[int, bytes]] = {}     # peer -> SEQ -> bytes delivered
         self._bcast_bytes: dict[int, dict[bytes, float]] = {}  # source -> frame -> last seen
+        # a simulated bus checks each frame once on delivery for all the nodes
+        # that share this check, and counts the frames it refuses for them
+        # without handing them over (a flood of forgeries costs one check per
+        # frame); they are folded into ``stats`` when it is read
+        screen = getattr(bus, "set_screen", None)
+        self._fold = None
+        if screen is not None and log is None:
+            self._fold = screen(self._memo_key, self._check_shared, self._stats)
+
+    @property
+    def stats(self) -> EndpointStats:
+        """The counts so far (with the frames a simulated bus refused for this node)."""
+        if self._fold is not None:
+            self._fold()
+        return self._stats
 
     # ---------------------------------------------------------------- send
     def send(self, message: Message, now: float) -> None:
@@ -198,7 +213,7 @@ class CanEndpoint:
                 can_id, data = self.codec.encode_bcast(self.address, self._bcast_seq,
                                                        message.values)
             except (ValueError, TypeError):
-                self.stats.unencodable += 1          # lost, as a broadcast may be
+                self._stats.unencodable += 1          # lost, as a broadcast may be
                 return
             self._bcast_seq = (self._bcast_seq + 1) & 0xF
             self._transmit(can_id, data, now)
@@ -216,7 +231,7 @@ class CanEndpoint:
             try:
                 self.codec.encode_offer(self.address, peer, 0, message.chan, message.values)
             except (ValueError, TypeError):
-                self.stats.unencodable += 1
+                self._stats.unencodable += 1
                 self._fail(message)
                 return
         if isinstance(message, Withdraw):
@@ -252,18 +267,18 @@ class CanEndpoint:
             try:
                 self._send_frame(can_id, data, now, fd, fd)
             except (can.CanError, ValueError, OSError):
-                self.stats.send_errors += 1
+                self._stats.send_errors += 1
                 return
-            self.stats.frames_sent += 1
+            self._stats.frames_sent += 1
             return
         msg = can.Message(timestamp=now, arbitration_id=can_id, is_extended_id=True,
                           data=data, is_fd=fd, bitrate_switch=fd)
         try:
             self.bus.send(msg)
         except (can.CanError, ValueError, OSError):
-            self.stats.send_errors += 1
+            self._stats.send_errors += 1
             return
-        self.stats.frames_sent += 1
+        self._stats.frames_sent += 1
         if self.log is not None:
             self.log(msg)  # type: ignore[operator]
 
@@ -279,7 +294,7 @@ class CanEndpoint:
             fl.last = now
             fl.attempts += 1
             fl.rto = min(fl.rto * 2.0, rel.max_rto_s)
-            self.stats.retransmissions += 1
+            self._stats.retransmissions += 1
             self._transmit(fl.can_id, fl.data, now)
             return
         if not out.queue:
@@ -306,7 +321,7 @@ class CanEndpoint:
         if isinstance(m, Offer):
             self._pending = {k: v for k, v in self._pending.items()
                              if not (k[0] == m.dst and v == m.seq)}
-        self.stats.failed += 1
+        self._stats.failed += 1
         self._failed.append(m)
 
     # ---------------------------------------------------------------- poll
@@ -324,7 +339,7 @@ class CanEndpoint:
                 try:
                     msg = recv(0.0)
                 except (can.CanError, OSError, ValueError):
-                    self.stats.dropped["bus_error"] += 1
+                    self._stats.dropped["bus_error"] += 1
                     break
                 if msg is None:
                     break
@@ -335,7 +350,7 @@ class CanEndpoint:
         if not self._inbox:
             return ()
         got, self._inbox = self._inbox, []
-        self.stats.delivered += len(got)
+        self._stats.delivered += len(got)
         return got
 
     def failed(self) -> Sequence[Offer | Taken | Withdraw]:
@@ -350,16 +365,17 @@ class CanEndpoint:
         return dict(self._beacons)
 
     def _receive(self, msg: can.Message, now: float) -> None:
-        self.stats.frames_received += 1
+        self._stats.frames_received += 1
         if self.log is not None:
             self.log(msg)  # type: ignore[operator]
-        dropped = self.stats.dropped
+        dropped = self._stats.dropped
         if msg.is_error_frame or msg.is_remote_frame or not msg.is_extended_id:
             dropped["error_frame" if msg.is_error_frame else "remote_frame"
                     if msg.is_remote_frame else "standard_id"] += 1
             return
         can_id = msg.arbitration_id
         data = bytes(msg.data)
+        fresh = -1
         if self._auth is not None:
             fresh = self._fresh(can_id, data, now)
             if fresh < 0:
@@ -367,27 +383,24 @@ class CanEndpoint:
             if not self._auth.authentic(can_id, data, self._pdu_len[can_id >> 16 & 0xFF], fresh):
                 dropped["auth_mac"] += 1
                 return
-            if not self._admit(can_id, fresh, now):
-                return
             data = data[: self._pdu_len[can_id >> 16 & 0xFF]]
-        elif not self._admit(can_id, -1, now):
-            return
         try:
             decoded = self.codec.decode_frame(can_id, data)
         except self.codec.DecodeError as e:
             dropped[e.reason] += 1
             return
-        self._take_in(decoded, now, can_id, data)
+        if self._admit(can_id, fresh, now):
+            self._take_in(decoded, now, can_id, data)
 
     def _fresh(self, can_id: int, data: bytes, now: float) -> int:
         """A secured frame's freshness (the cheap checks), or -1 counted as dropped."""
         n = self._pdu_len.get(can_id >> 16 & 0xFF)
         if n is None:
-            self.stats.dropped["unknown_id"] += 1
+            self._stats.dropped["unknown_id"] += 1
             return -1
         fresh, why = self._auth.parse(data, n, now)  # type: ignore[union-attr]
         if why:
-            self.stats.dropped[why] += 1
+            self._stats.dropped[why] += 1
         return fresh
 
     def _admit(self, can_id: int, fresh: int, now: float) -> bool:
@@ -395,73 +408,63 @@ class CanEndpoint:
         freshness from its source) and within its source's rate."""
         source = can_id & 0xFF
         if self._auth is not None and not self._auth.accept(source, fresh):
-            self.stats.dropped["auth_replay"] += 1
+            self._stats.dropped["auth_replay"] += 1
             return False
         if self._buckets is not None and not self._buckets.take(source, now):
-            self.stats.dropped["rate_limited"] += 1
+            self._stats.dropped["rate_limited"] += 1
             return False
         return True
 
     def _receive_frame(self, frame: Any, t: float, now: float) -> None:
         """:meth:`_receive` of a simulated bus's shared frame (arrived at ``t``),
-        with the decoding of the first receiver that used this codec."""
-        self.stats.frames_received += 1
+        checked and decoded once for every receiver sharing this check."""
+        self._stats.frames_received += 1
         if self.log is not None:
             node = self.bus
             self.log(frame.message(t, node.simbus.name,  # type: ignore[operator, attr-defined]
                                    frame.sender is not node))
-        if frame.error or frame.remote or not frame.ext:
-            self.stats.dropped["error_frame" if frame.error else "remote_frame"
-                               if frame.remote else "standard_id"] += 1
-            return
-        codec = self.codec
-        can_id, data = frame.can_id, frame.data
-        key = self._memo_key
         memo = frame.decoded
-        # the checks and the decoding are the same for every receiver with this
-        # codec and key at the same time: computed by the first, kept on the frame
-        if memo is None or memo[0] is not key or memo[5] != now:
-            memo = self._decode_shared(codec, key, can_id, data, now)
-            frame.decoded = memo
-        reason = memo[2]
-        if reason is not None and reason.startswith("auth_") or reason == "unknown_id" \
-                and self._auth is not None:
-            self.stats.dropped[reason] += 1
-            return
-        if not self._admit(can_id, memo[3], now):
-            return
-        if reason is not None:
-            self.stats.dropped[reason] += 1
-            return
-        self._take_in(memo[1], now, can_id, memo[4])
+        if memo is None or memo[0] is not self._memo_key or memo[5] != t:
+            memo = frame.decoded = self._check_shared(frame, t)
+        if memo[2] is not None:
+            self._stats.dropped[memo[2]] += 1
+        elif self._admit(frame.can_id, memo[3], now):
+            self._take_in(memo[1], now, frame.can_id, memo[4])
 
-    def _decode_shared(self, codec: ModuleType, key: object, can_id: int, data: bytes,
-                       now: float) -> tuple[Any, ...]:
-        """``(key, decoded, reason, freshness, PDU, now)`` of a shared frame."""
+    def _check_shared(self, frame: Any, t: float) -> tuple[Any, ...]:
+        """``(key, decoded, reason, freshness, PDU, t)`` of a simulated bus's
+        frame arriving at ``t``: what does not depend on the receiver's own
+        state (flags, length and padding, freshness window, MAC, decoding),
+        the same for every receiver with this codec and key (``reason``: why
+        it is refused, else None).  Freshness is judged at the arrival time."""
+        key = self._memo_key
+        if frame.error or frame.remote or not frame.ext:
+            return (key, None, "error_frame" if frame.error else "remote_frame"
+                    if frame.remote else "standard_id", -1, b"", t)
+        can_id, data = frame.can_id, frame.data
         fresh = -1
         pdu = data
         auth = self._auth
         if auth is not None:
             n = self._pdu_len.get(can_id >> 16 & 0xFF)
             if n is None:
-                return (key, None, "unknown_id", -1, data, now)
-            fresh, why = auth.parse(data, n, now)
+                return (key, None, "unknown_id", -1, data, t)
+            fresh, why = auth.verify(can_id, data, n, t)
             if why:
-                return (key, None, why, -1, data, now)
-            if not auth.authentic(can_id, data, n, fresh):
-                return (key, None, "auth_mac", fresh, data, now)
+                return (key, None, why, fresh, data, t)
             pdu = data[:n]
+        codec = self.codec
         try:
-            return (key, codec.decode_frame(can_id, pdu), None, fresh, pdu, now)
+            return (key, codec.decode_frame(can_id, pdu), None, fresh, pdu, t)
         except codec.DecodeError as e:
-            return (key, None, e.reason, fresh, pdu, now)
+            return (key, None, e.reason, fresh, pdu, t)
 
     def _take_in(self, decoded: tuple[str, int, int, int, Any], now: float, can_id: int,
                  data: bytes) -> None:
         """A decoded frame ``(kind, source, destination, counter, payload)``
         (``data``: its authentic PDU, to tell conflicting copies apart)."""
         kind, sa, da, seq, payload = decoded
-        dropped = self.stats.dropped
+        dropped = self._stats.dropped
         if sa == self.address:
             dropped["own_address"] += 1      # someone claims to be me
             return
@@ -475,7 +478,7 @@ class CanEndpoint:
             dropped["not_v2v"] += 1              # an in-vehicle frame on the V2V medium
             return
         if da != self.address:
-            self.stats.not_for_me += 1
+            self._stats.not_for_me += 1
             return
         if not 0 <= sa < 254:
             dropped["field"] += 1
@@ -490,13 +493,13 @@ class CanEndpoint:
         # a reliable frame: acknowledge every copy, deliver the next expected one
         can_id, data = self.codec.encode_ack(self.address, sa, seq)
         self._transmit(can_id, data, now)
-        self.stats.acks_sent += 1
+        self._stats.acks_sent += 1
         expect = self._expect.get(sa, 0)
         if seq != expect & 0xF:
-            self.stats.duplicates += 1
+            self._stats.duplicates += 1
             taken = self._last_rx.get(sa, {}).get(seq)
             if taken is not None and taken != data:
-                self.stats.conflicts += 1
+                self._stats.conflicts += 1
             return
         self._expect[sa] = expect + 1
         self._last_rx.setdefault(sa, {})[seq] = data
@@ -525,20 +528,20 @@ class CanEndpoint:
         while seen and now - seen[0][1] > window:
             seen.popleft()
         if any(s == seq for s, _ in seen):
-            self.stats.bcast_duplicates += 1
+            self._stats.bcast_duplicates += 1
             return
         seen.append((seq, now))
         frames = self._bcast_bytes.setdefault(sa, {})
         key = can_id.to_bytes(4, "big") + data
         if key in frames and now - frames[key] > window:
-            self.stats.bcast_repeats += 1
+            self._stats.bcast_repeats += 1
         frames[key] = now
         if len(frames) > 64:                        # bounded: the oldest is forgotten
             del frames[min(frames, key=frames.__getitem__)]
         self._inbox.append(Broadcast(sa, values))
 
     def _receive_beacon(self, kind: str, sa: int, payload: tuple[float, ...], now: float) -> None:
-        self.stats.beacons += 1
+        self._stats.beacons += 1
         other = self._halves.get(sa)
         ms = int(payload[0])
         if other is not None and other[0] == ms and (kind == "beacon_kin") != (len(other[1]) == 4):

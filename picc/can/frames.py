@@ -24,16 +24,18 @@ rate; :func:`frame_time_s` accounts for that.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from typing import NamedTuple
 
 FD_LENGTHS = (0, 1, 2, 3, 4, 5, 6, 7, 8, 12, 16, 20, 24, 32, 48, 64)  # by DLC
 
 
+_FITS = tuple(next(length for length in FD_LENGTHS if length >= n) for n in range(65))
+
+
 def fd_length(n: int) -> int:
     """The smallest CAN FD payload length (12, 16, ... 64) holding ``n`` bytes."""
-    for length in FD_LENGTHS:
-        if length >= n:
-            return length
+    if n <= 64:
+        return _FITS[n] if n >= 0 else 0
     raise ValueError(f"{n} bytes do not fit a CAN FD frame (at most 64)")
 
 
@@ -145,10 +147,10 @@ def header_bits(can_id: int, extended: bool, dlc: int, fd: bool = False,
     return bits
 
 
-@dataclass(frozen=True, slots=True)
-class FrameBits:
+class FrameBits(NamedTuple):
     """A frame's length: ``nominal`` bits at the arbitration bit rate and ``data``
-    bits at the data bit rate (0 for classic frames); ``stuff`` of them stuff bits."""
+    bits at the data bit rate (0 for classic frames); ``stuff`` of them stuff bits.
+    (A named tuple: one is made per frame on the simulated bus.)"""
 
     nominal: int
     data: int
@@ -169,52 +171,97 @@ def frame_bits_reference(can_id: int, data: bytes, extended: bool = True) -> Fra
     return FrameBits(len(region) + stuffed + 13, 0, stuffed)
 
 
+# The same machine as flat tables for :func:`frame_bits`: entry ``(state << k) | v``
+# (``v`` a ``k``-bit chunk) holds ``((next state << k) << 4) | stuff bits``, so
+# the next lookup's base is the entry shifted right by 4.
+def _flat_stuff_table(k: int) -> tuple[int, ...]:
+    flat = []
+    for st in range(16):
+        for v in range(1 << k):
+            if st > 10:
+                flat.append(0)                     # no such state (padding to a power of 2)
+                continue
+            nxt, n = _stuff_step(st, [(v >> (k - 1 - i)) & 1 for i in range(k)])
+            flat.append((nxt << k) << 4 | n)
+    return tuple(flat)
+
+
+_STUFF8 = _flat_stuff_table(8)
+_STUFF7 = _flat_stuff_table(7)
+# what the header (SOF .. DLC) leaves: by (ID, extended, FD, BRS, length)
+_HEADS: dict[tuple[int, bool, bool, bool, int], tuple[int, ...]] = {}
+
+
+def _head(can_id: int, extended: bool, fd: bool, brs: bool, n: int) -> tuple[int, ...]:
+    """The stuffing state (as a :data:`_STUFF8` base) and stuff bits after a data
+    frame's header, then for classic frames the CRC-15 over it, for CAN FD the
+    bits and stuff bits at the nominal rate (SOF .. BRS) with BRS."""
+    dlc = dlc_of(n) if fd else n
+    head = header_bits(can_id, extended, dlc, fd, brs)
+    state, count = _stuff_step(10, head)
+    if not fd:
+        out: tuple[int, ...] = (state << 8, count, crc15(head))
+    elif brs:
+        nominal = len(head) - 5                    # SOF .. BRS (ESI and the DLC follow)
+        out = (state << 8, count, nominal, stuff_count(head[:nominal]), len(head))
+    else:
+        out = (state << 8, count, 0, 0, len(head))
+    if len(_HEADS) >= 4096:
+        _HEADS.clear()
+    _HEADS[(can_id, extended, fd, brs, n)] = out
+    return out
+
+
 def frame_bits(can_id: int, data: bytes, extended: bool = True, fd: bool = False,
                brs: bool = True) -> FrameBits:
     """The exact length of one data frame, including stuff bits and the 3-bit IFS."""
+    return FrameBits(*data_frame_bits(can_id, data, extended, fd, brs))
+
+
+def data_frame_bits(can_id: int, data: bytes, extended: bool = True, fd: bool = False,
+                    brs: bool = True) -> tuple[int, int, int]:
+    """:func:`frame_bits` as a plain ``(nominal, data, stuff)`` tuple (the
+    simulated bus's hot path: no object per frame).
+
+    The header's stuffing state (and CRC) are kept per identifier and length;
+    the data bytes (and a classic frame's CRC) then go through the stuffing
+    machine a byte at a time (:data:`_STUFF8`): the same count as
+    :func:`frame_bits_reference` / :func:`frame_bits_fd_reference`."""
     n = len(data)
     if not fd and n > 8:
         raise ValueError(f"a classic CAN frame carries at most 8 bytes, not {n}")
-    dlc = dlc_of(n) if fd else n
+    head = _HEADS.get((can_id, extended, fd, brs, n))
+    if head is None:
+        head = _head(can_id, extended, fd, brs, n)
+    base, count = head[0], head[1]
+    table = _STUFF8
     if not fd:
-        # the fast path: the same sequence as below, as an integer and a string
-        if extended:
-            word = ((can_id >> 18) << 23 | 0b11 << 21 | (can_id & 0x3FFFF) << 3) << 4 | dlc
-            hbits = 1 + 11 + 2 + 18 + 3 + 4
-        else:
-            word = (can_id << 7) | dlc
-            hbits = 1 + 11 + 3 + 4
-        value = (word << (8 * n)) | int.from_bytes(data, "big")
-        nbits = hbits + 8 * n
-        value = (value << 15) | crc15_int(value, nbits)
-        nbits += 15
-        stuffed = stuff_count_int(value, nbits)
-        return FrameBits(nbits + stuffed + 13, 0, stuffed)
+        crc, crc_table = head[2], _CRC15
+        for byte in data:
+            e = table[base | byte]
+            count += e & 15
+            base = e >> 4
+            crc = ((crc << 8) & 0x7FFF) ^ crc_table[((crc >> 7) ^ byte) & 0xFF]
+        e = table[base | crc >> 7]                 # the CRC's first 8 bits, then 7
+        count += (e & 15) + (_STUFF7[(e >> 5) | (crc & 0x7F)] & 15)
+        nbits = (39 if extended else 19) + 8 * n + 15
+        return (nbits + count + 13, 0, count)
     # FD: dynamic stuffing to the end of the data; then stuff count + CRC with
     # fixed stuff bits; then CRC delimiter (data rate), ACK, ACK delim, EOF, IFS.
-    # The same sequence as frame_bits_fd_reference, as an integer.
-    b = 1 if brs else 0
-    if extended:     # SOF, base ID, SRR, IDE, extension, RRS, FDF, res, BRS, ESI, DLC
-        word = (((can_id >> 18) << 2 | 0b11) << 18 | (can_id & 0x3FFFF)) << 3 | 0b010
-        hbits = 1 + 11 + 2 + 18 + 3
-    else:            # SOF, ID, RRS, IDE, FDF, res, BRS, ESI, DLC
-        word = can_id << 4 | 0b0010
-        hbits = 1 + 11 + 4
-    word = (word << 2 | b << 1) << 4 | dlc
-    hbits += 2 + 4
-    nbits = hbits + 8 * n
-    value = (word << (8 * n)) | int.from_bytes(data, "big")
-    dyn = stuff_count_int(value, nbits)
+    for byte in data:
+        e = table[base | byte]
+        count += e & 15
+        base = e >> 4
     crc_len = 17 if n <= 16 else 21
     fixed = 1 + (4 + crc_len) // 4
     tail_data = 4 + crc_len + fixed + 1            # stuff count, CRC, fixed stuff, CRC delim
     tail_nominal = 1 + 1 + 7 + 3                   # ACK slot, ACK delim, EOF, IFS
+    nbits = head[4] + 8 * n
     if brs:
-        nominal_bits = hbits - 5                   # SOF .. BRS (ESI and the DLC follow)
-        nom_stuff = stuff_count_int(value >> (nbits - nominal_bits), nominal_bits)
-        return FrameBits(nominal_bits + nom_stuff + tail_nominal,
-                         nbits - nominal_bits + (dyn - nom_stuff) + tail_data, dyn + fixed)
-    return FrameBits(nbits + dyn + tail_data + tail_nominal, 0, dyn + fixed)
+        nominal_bits, nom_stuff = head[2], head[3]
+        return (nominal_bits + nom_stuff + tail_nominal,
+                nbits - nominal_bits + (count - nom_stuff) + tail_data, count + fixed)
+    return (nbits + count + tail_data + tail_nominal, 0, count + fixed)
 
 
 def frame_bits_fd_reference(can_id: int, data: bytes, extended: bool = True,

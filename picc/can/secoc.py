@@ -85,7 +85,8 @@ class Authenticator:
     """One node's SecOC state: its own freshness, and the last freshness it
     accepted from each source."""
 
-    __slots__ = ("_cycle", "_fv_mask", "_last", "_mine", "_window", "sec")
+    __slots__ = ("_cycle", "_fv_mask", "_inner", "_last", "_layout", "_mine", "_outer",
+                 "_window", "sec")
 
     def __init__(self, sec: Security) -> None:
         self.sec = sec
@@ -94,10 +95,22 @@ class Authenticator:
         self._fv_mask = (1 << (8 * sec.fv_bytes)) - 1
         self._cycle = self._fv_mask + 1
         self._window = round(sec.window_s * TICKS_PER_S)
+        # by PDU length: where the trailer ends, the frame's length, its padding
+        self._layout: dict[int, tuple[int, int, bytes]] = {}
+        # HMAC-SHA256 (RFC 2104) with the key's inner and outer blocks hashed
+        # once: a MAC is then two hash copies, not a key set-up per frame
+        block = sec.key if len(sec.key) <= 64 else hashlib.sha256(sec.key).digest()
+        block = block.ljust(64, b"\0")
+        self._inner = hashlib.sha256(bytes(b ^ 0x36 for b in block))
+        self._outer = hashlib.sha256(bytes(b ^ 0x5C for b in block))
 
     def _mac(self, can_id: int, pdu: bytes, fresh: int) -> bytes:
-        msg = can_id.to_bytes(4, "big") + pdu + fresh.to_bytes(8, "big")
-        return hmac.digest(self.sec.key, msg, "sha256")[: self.sec.mac_bytes]
+        """HMAC-SHA256 over ``CAN ID || PDU || freshness``, truncated."""
+        inner = self._inner.copy()
+        inner.update(can_id.to_bytes(4, "big") + pdu + fresh.to_bytes(8, "big"))
+        outer = self._outer.copy()
+        outer.update(inner.digest())
+        return outer.digest()[: self.sec.mac_bytes]
 
     def seal(self, can_id: int, pdu: bytes, now: float) -> bytes:
         """The secured frame's data for ``pdu`` sent at ``now``."""
@@ -111,14 +124,18 @@ class Authenticator:
         """The frame's full freshness as this receiver rebuilds it at ``now``
         (``(fresh, "")``), or ``(-1, reason)`` if the frame cannot be fresh:
         the cheap checks, before any MAC is computed."""
-        sec = self.sec
-        end = pdu_len + sec.fv_bytes + sec.mac_bytes
+        layout = self._layout.get(pdu_len)
+        if layout is None:
+            end = pdu_len + self.sec.overhead
+            size = end if end <= 8 else fd_length(end)
+            layout = self._layout[pdu_len] = (end, size, bytes(size - end))
+        end, size, pad = layout
         n = len(data)
         if n < end:
             return -1, "auth_short"
-        if n != (end if end <= 8 else fd_length(end)) or any(data[end:]):
+        if n != size or data[end:] != pad:
             return -1, "auth_padding"
-        tfv = int.from_bytes(data[pdu_len:pdu_len + sec.fv_bytes], "little")
+        tfv = int.from_bytes(data[pdu_len:pdu_len + self.sec.fv_bytes], "little")
         clock = int(now * TICKS_PER_S)
         # the full value with these low bits nearest the receiver's clock
         fresh = clock - ((clock - tfv) % self._cycle)
@@ -127,6 +144,20 @@ class Authenticator:
         if abs(fresh - clock) > self._window:
             return -1, "auth_stale"
         return fresh, ""
+
+    def verify(self, can_id: int, data: bytes, pdu_len: int, now: float) -> tuple[int, str]:
+        """:meth:`parse`, then the MAC (``auth_mac``): ``(fresh, "")`` of an
+        authentic frame whose freshness is within the window at ``now``.  What
+        does not depend on the sources heard: the same for every receiver
+        with this key at ``now``."""
+        fresh, why = self.parse(data, pdu_len, now)
+        if why:
+            return fresh, why
+        start = pdu_len + self.sec.fv_bytes
+        if hmac.compare_digest(data[start:start + self.sec.mac_bytes],
+                               self._mac(can_id, data[:pdu_len], fresh)):
+            return fresh, ""
+        return fresh, "auth_mac"
 
     def authentic(self, can_id: int, data: bytes, pdu_len: int, fresh: int) -> bool:
         """Whether the frame's MAC is the one for its ID, PDU and ``fresh``."""

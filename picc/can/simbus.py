@@ -52,9 +52,8 @@ from picc.can.frames import (
     FD_LENGTHS,
     FrameBits,
     any_frame_bits,
-    arbitration_key,
+    data_frame_bits,
     fd_length,
-    frame_bits,
     frame_time_s,
 )
 
@@ -73,6 +72,9 @@ class Faults:
     delay_s: float = 0.0
     duplicate: float = 0.0
     corrupt: float = 0.0
+
+
+NO_FAULTS = Faults()
 
 
 @dataclass
@@ -107,22 +109,23 @@ class _Frame:
     first receiver's decoding, ``(codec, result, reason)``, for the others
     that decode it with the same codec: a frame is decoded once per bus."""
 
-    __slots__ = ("brs", "can_id", "data", "decoded", "dlc", "error", "ext", "fd", "remote",
-                 "sender")
+    __slots__ = ("brs", "can_id", "data", "decoded", "ext", "fd", "sender")
+    remote = False                    # remote and error frames carry no data to decode:
+    error = False                     # _SpecialFrame
 
     def __init__(self, sender: SimNode, can_id: int, data: bytes, ext: bool, fd: bool,
-                 brs: bool, remote: bool = False, error: bool = False,
-                 dlc: int | None = None) -> None:
+                 brs: bool) -> None:
         self.sender = sender
         self.can_id = can_id
         self.data = data
         self.ext = ext
         self.fd = fd
         self.brs = brs
-        self.remote = remote          # remote and error frames carry no data to decode
-        self.error = error
-        self.dlc = len(data) if dlc is None else dlc
         self.decoded: tuple[Any, ...] | None = None
+
+    @property
+    def dlc(self) -> int:
+        return len(self.data)
 
     def message(self, timestamp: float, channel: str, is_rx: bool) -> can.Message:
         """A fresh python-can message of this frame (for python-can callers)."""
@@ -135,6 +138,23 @@ class _Frame:
         return msg
 
 
+class _SpecialFrame(_Frame):
+    """A remote or error frame (``dlc``: the length a remote frame asks for)."""
+
+    __slots__ = ("_dlc", "error", "remote")
+
+    def __init__(self, sender: SimNode, can_id: int, data: bytes, ext: bool, remote: bool,
+                 error: bool, dlc: int) -> None:
+        super().__init__(sender, can_id, data, ext, False, False)
+        self.remote = remote
+        self.error = error
+        self._dlc = dlc
+
+    @property
+    def dlc(self) -> int:
+        return self._dlc
+
+
 class SimNode(can.BusABC):
     """One node on a :class:`SimBus`; a python-can bus.
 
@@ -145,15 +165,31 @@ class SimNode(can.BusABC):
 
     def __init__(self, channel: Any = "v2v", can_filters: Any = None, *,
                  simbus: SimBus | None = None, address: int | None = None,
-                 receive_own_messages: bool = False, **kwargs: object) -> None:
+                 receive_own_messages: bool = False, receive: bool = True,
+                 **kwargs: object) -> None:
         super().__init__(channel=channel, can_filters=can_filters)
         self.simbus = simbus if simbus is not None else get_bus(str(channel), **kwargs)
         self.address = address
         self.receive_own_messages = receive_own_messages
+        self.receive = receive          # False: a node that only sends (nothing is kept for it)
         self.channel_info = f"picc simulated bus {channel!r}"
         self._rx: list[tuple[float, _Frame]] = []
         self._rx_head = 0
+        # (key, check, counts): see set_screen
+        self._screen: tuple[object, Callable[[_Frame, float], tuple[Any, ...]], Any] | None = None
         self.simbus._attach(self)
+
+    def set_screen(self, key: object, check: Callable[[_Frame, float], tuple[Any, ...]],
+                   counts: Any) -> Callable[[], None]:
+        """Have the bus check every frame for this node on delivery: ``check(frame,
+        t)`` returns ``(key, decoded, reason, ...)`` and is called once per frame
+        for all the nodes with the same ``key`` (kept on the frame, as
+        ``frame.decoded``); a frame with a ``reason`` is not handed over but
+        counted, in ``counts.frames_received`` and ``counts.dropped[reason]``.
+        Returns the function that brings ``counts`` up to date."""
+        self._screen = (key, check, counts)
+        self.simbus._rescreen()
+        return self.simbus.fold_screened
 
     def send(self, msg: can.Message, timeout: float | None = None) -> None:
         """Queue ``msg`` at simulated time ``max(bus.now, msg.timestamp)``.
@@ -167,9 +203,9 @@ class SimNode(can.BusABC):
         if msg.is_remote_frame or msg.is_error_frame:
             self._check(msg.arbitration_id, len(data), msg.is_fd, msg.is_extended_id,
                         msg.is_error_frame)
-            self.simbus._enqueue(self, msg.timestamp or 0.0, _Frame(
-                self, msg.arbitration_id, data, msg.is_extended_id, False, False,
-                msg.is_remote_frame, msg.is_error_frame, msg.dlc))
+            self.simbus._enqueue(self, msg.timestamp or 0.0, _SpecialFrame(
+                self, msg.arbitration_id, data, msg.is_extended_id, msg.is_remote_frame,
+                msg.is_error_frame, msg.dlc))
             return
         self.send_frame(msg.arbitration_id, data, msg.timestamp or 0.0, msg.is_fd,
                         msg.bitrate_switch, msg.is_extended_id)
@@ -179,7 +215,8 @@ class SimNode(can.BusABC):
         """:meth:`send` of a data frame without a ``can.Message``: queue ``data``
         (bytes) at ``max(bus.now, timestamp)``."""
         n = len(data)
-        self._check(can_id, n, fd, extended, False)
+        if n > 8 and (not fd or n > 64) or not 0 <= can_id <= (0x1FFFFFFF if extended else 0x7FF):
+            self._check(can_id, n, fd, extended, False)        # raises
         if fd and n not in FD_LENGTHS:
             data = data + bytes(fd_length(n) - n)
         self.simbus._enqueue(self, timestamp, _Frame(self, can_id, data, extended, fd, brs))
@@ -243,7 +280,7 @@ class SimBus:
                  window_s: float = 0.1, name: str = "v2v") -> None:
         self.bitrate = float(bitrate)
         self.data_bitrate = float(data_bitrate)
-        self.faults = faults or Faults()
+        self.faults = faults or NO_FAULTS
         self.radio_range_m = radio_range_m
         self.position = position
         self.window_s = window_s
@@ -251,14 +288,12 @@ class SimBus:
         self.now = 0.0
         self._rng = random.Random(seed)
         self._nodes: list[SimNode] = []
-        self._queue: list[tuple[float, int, tuple[int, int, int], SimNode, _Frame]] = []
+        self._queue: list[tuple[float, int, int, SimNode, _Frame]] = []
         # queued frames whose time has come, by (arbitration key, queueing order)
-        self._ready: list[tuple[tuple[int, int, int], int, Any]] = []
-        # frame lengths by (identifier, data, extended, FD, BRS): frames repeat
-        self._bits: dict[tuple[int, bytes, bool, bool, bool], Any] = {}
+        self._ready: list[tuple[int, int, Any]] = []
         # (arrival, order, receivers, frame): one entry per frame, or per
         # receiver and copy when faults apply
-        self._deliveries: list[tuple[float, int, list[SimNode], _Frame]] = []
+        self._deliveries: list[tuple[float, int, tuple[SimNode, ...], _Frame]] = []
         self._order = 0
         self._free_at = 0.0
         self._stats = BusStats()
@@ -269,6 +304,13 @@ class SimBus:
         # the order of _nodes (None: not read yet in this advance)
         self._where: list[Any] | None = None
         self._where_of: dict[int, Any] = {}
+        # receivers of a sender when positions do not matter
+        self._everyone: dict[SimNode, tuple[SimNode, ...]] = {}
+        # screening (SimNode.set_screen): per set of receivers, the nodes of
+        # each check and the others; frames refused, by (nodes, reason)
+        self._screening = False
+        self._split: dict[tuple[SimNode, ...], tuple[tuple[Any, ...], tuple[SimNode, ...]]] = {}
+        self._screened: dict[tuple[SimNode, ...], dict[str, int]] = {}
 
     # ------------------------------------------------------------ nodes
     def channel(self, address: int | None = None, **kwargs: Any) -> SimNode:
@@ -303,16 +345,57 @@ class SimBus:
     def _attach(self, node: SimNode) -> None:
         self._nodes.append(node)
         self._where = None
+        self._rescreen()
 
     def _detach(self, node: SimNode) -> None:
         if node in self._nodes:
             self._nodes.remove(node)
             self._where = None
+            self._rescreen()
+
+    def _rescreen(self) -> None:
+        """Forget what depends on the set of nodes and their screens."""
+        self._everyone.clear()
+        self._split.clear()
+        self._screening = any(n._screen is not None for n in self._nodes)
+
+    def _split_of(self, receivers: tuple[SimNode, ...]
+                  ) -> tuple[tuple[Any, ...], tuple[SimNode, ...]]:
+        """``((key, check, nodes, refused), ...), others`` of a set of receivers:
+        ``refused`` counts by reason the frames refused for that check's nodes."""
+        groups: dict[object, tuple[Any, list[SimNode]]] = {}
+        others = []
+        for node in receivers:
+            scr = node._screen
+            if scr is None:
+                others.append(node)
+            else:
+                groups.setdefault(scr[0], (scr[1], []))[1].append(node)
+        tally = self._screened
+        split = (tuple((key, check, tuple(nodes), tally.setdefault(tuple(nodes), {}))
+                       for key, (check, nodes) in groups.items()), tuple(others))
+        if len(self._split) >= 4096:
+            self._split.clear()
+        self._split[receivers] = split
+        return split
+
+    def fold_screened(self) -> None:
+        """Add the frames the screens refused to their nodes' counts."""
+        for nodes, refused in self._screened.items():
+            for reason, n in refused.items():
+                for node in nodes:
+                    counts = node._screen[2] if node._screen is not None else None
+                    if counts is not None:
+                        counts.frames_received += n
+                        counts.dropped[reason] += n
+            refused.clear()           # in place: the splits hold it
 
     def _enqueue(self, node: SimNode, timestamp: float, frame: _Frame) -> None:
         t = max(self.now, timestamp)
         self._order += 1
-        key = arbitration_key(frame.can_id, frame.ext)
+        # arbitration_key as one integer: base ID, then SRR/RTR, then the extension
+        can_id = frame.can_id
+        key = (can_id >> 18 << 19 | 1 << 18 | can_id & 0x3FFFF) if frame.ext else can_id << 19
         heapq.heappush(self._queue, (t, self._order, key, node, frame))
 
     # ------------------------------------------------------------ time
@@ -333,37 +416,78 @@ class SimBus:
                 break
             # arbitration among the frames ready at ``start``: the lowest
             # identifier, equal identifiers in queueing order
+            if not ready and (len(q) < 2 or q[1][0] > start) and (len(q) < 3 or q[2][0] > start):
+                self._transmit(start, pop(q))       # alone at ``start``: no arbitration
+                continue
             while q and q[0][0] <= start:
                 e = pop(q)
                 push(ready, (e[2], e[1], e))
             self._transmit(start, pop(ready)[2])
         d = self._deliveries
         pop = heapq.heappop
+        if not self._screening:
+            while d and d[0][0] <= until:
+                t, _, receivers, frame = pop(d)
+                entry = (t, frame)
+                for node in receivers:
+                    node._rx.append(entry)
+            self.now = max(self.now, until)
+            return
+        # screened nodes: each frame checked once per check, on arrival; one
+        # refused is counted for all its nodes at once and handed to none
+        split_of, splits = self._split_of, self._split
+        last: tuple[SimNode, ...] | None = None
+        split: tuple[tuple[Any, ...], tuple[SimNode, ...]] = ((), ())
         while d and d[0][0] <= until:
             t, _, receivers, frame = pop(d)
             entry = (t, frame)
-            for node in receivers:
+            if receivers is not last:            # a sender's receivers: often the same tuple
+                last = receivers
+                got = splits.get(receivers)
+                split = got if got is not None else split_of(receivers)
+            for key, check, nodes, refused in split[0]:
+                memo = frame.decoded
+                if memo is None or memo[0] is not key or memo[5] != t:
+                    memo = frame.decoded = check(frame, t)
+                why = memo[2]
+                if why is None:
+                    for node in nodes:
+                        node._rx.append(entry)
+                else:
+                    refused[why] = refused.get(why, 0) + 1
+            for node in split[1]:
                 node._rx.append(entry)
         self.now = max(self.now, until)
 
-    def _receivers(self, sender: SimNode) -> list[SimNode]:
+    def _all_receivers(self, sender: SimNode) -> tuple[SimNode, ...]:
+        """Every node that takes frames, but the sender unless it receives its own."""
+        got = self._everyone.get(sender)
+        if got is None:
+            own = sender.receive_own_messages
+            got = self._everyone[sender] = tuple(n for n in self._nodes if n.receive
+                                                 and (n is not sender or own))
+        return got
+
+    def _receivers(self, sender: SimNode) -> tuple[SimNode, ...]:
         """The nodes a frame of ``sender`` reaches (radio range from positions
         read once per advance); counts the others as out of range."""
+        if self.radio_range_m is None or self.position is None or sender.address is None:
+            return self._all_receivers(sender)
         nodes = self._nodes
         own = sender.receive_own_messages
-        if self.radio_range_m is None or self.position is None or sender.address is None:
-            return [n for n in nodes if n is not sender or own]
         where = self._where
         if where is None:
             where = self._where = [self._pos(n.address) for n in nodes]
         src = self._pos(sender.address)
         if src is None:
-            return [n for n in nodes if n is not sender or own]
+            return self._all_receivers(sender)
         rng = self.radio_range_m
         out = []
         far = 0
         planar = isinstance(src, tuple)
         for node, p in zip(nodes, where):
+            if not node.receive:
+                continue
             if node is sender:
                 if own:
                     out.append(node)
@@ -379,7 +503,7 @@ class SimBus:
             else:
                 far += 1
         self._stats.out_of_range += far
-        return out
+        return tuple(out)
 
     def _special(self, start: float, end: float, dur: float, bits: FrameBits, sender: SimNode,
                  frame: _Frame) -> None:
@@ -399,7 +523,7 @@ class SimBus:
             logged = frame.message(start, self.name, False)
             for listener in self._listeners:
                 listener(logged)
-        receivers = [n for n in self._nodes if n is not sender or n.receive_own_messages]
+        receivers = self._all_receivers(sender)
         self._order += 1
         heapq.heappush(self._deliveries, (end, self._order, receivers, frame))
         s.deliveries += len(receivers)
@@ -414,57 +538,52 @@ class SimBus:
         return pos
 
     def _transmit(self, start: float,
-                  entry: tuple[float, int, tuple[int, int, int], SimNode, _Frame]) -> None:
+                  entry: tuple[float, int, int, SimNode, _Frame]) -> None:
         ready_t, _, _, sender, frame = entry
+        if frame.remote or frame.error:
+            self._transmit_special(start, sender, frame)
+            return
         can_id = frame.can_id
         data = frame.data
         s = self._stats
-        special = frame.remote or frame.error
         try:
-            if special:
-                bits = any_frame_bits(can_id & 0x1FFFFFFF, data, frame.ext, False, False,
-                                      frame.remote, frame.error, frame.dlc)
-            else:
-                memo = (can_id, data, frame.ext, frame.fd, frame.brs)
-                known = self._bits.get(memo)
-                if known is None:
-                    if len(self._bits) >= 8192:
-                        self._bits.clear()
-                    known = self._bits[memo] = frame_bits(can_id, data, frame.ext, frame.fd,
-                                                          frame.brs)
-                bits = known
+            nominal, fast, stuff = data_frame_bits(can_id, data, frame.ext, frame.fd, frame.brs)
         except ValueError:            # queued around send(): nothing a bus could carry
             s.malformed += 1
             return
-        dur = frame_time_s(bits, self.bitrate, self.data_bitrate if frame.brs else None)
+        dur = nominal / self.bitrate + (fast / (self.data_bitrate if frame.brs else self.bitrate)
+                                        if fast else 0.0)
         end = start + dur
         self._free_at = end
-        if special:
-            self._special(start, end, dur, bits, sender, frame)
-            return
         s.frames += 1
-        s.bits += bits.total
-        s.stuff_bits += bits.stuff
+        s.bits += nominal + fast
+        s.stuff_bits += stuff
         s.busy_s += dur
-        s.frames_by_id[can_id] = s.frames_by_id.get(can_id, 0) + 1
+        by_id = s.frames_by_id
+        by_id[can_id] = by_id.get(can_id, 0) + 1
         if frame.ext and can_id & 0xFF != sender.address:
             s.foreign_source += 1      # the medium sees it; a receiver only sees the claim
             #                            (a node with no address has no source address of its own)
         self._latencies.append(end - ready_t)
         w = self.window_s
-        t = start
-        while t < end - 1e-15:
-            k = math.floor(t / w + 1e-12)
-            seg_end = min(end, (k + 1) * w)
-            self._window_busy[k] = self._window_busy.get(k, 0.0) + (seg_end - t)
-            t = seg_end
+        busy = self._window_busy
+        k = math.floor(start / w + 1e-12)
+        if end <= (k + 1) * w:                  # the common case: inside one window
+            busy[k] = busy.get(k, 0.0) + dur
+        else:
+            t = start
+            while t < end - 1e-15:
+                k = math.floor(t / w + 1e-12)
+                seg_end = min(end, (k + 1) * w)
+                busy[k] = busy.get(k, 0.0) + (seg_end - t)
+                t = seg_end
         if self._listeners:
             logged = frame.message(start, self.name, False)
             for listener in self._listeners:
                 listener(logged)
         receivers = self._receivers(sender)
         f = self.faults
-        if not (f.loss or f.delay or f.duplicate or f.corrupt):     # the common case
+        if f is NO_FAULTS or not (f.loss or f.delay or f.duplicate or f.corrupt):  # common
             self._order += 1
             heapq.heappush(self._deliveries, (end, self._order, receivers, frame))
             s.deliveries += len(receivers)
@@ -491,8 +610,22 @@ class SimBus:
                     out = _Frame(sender, can_id, bytes(bad), frame.ext, frame.fd, frame.brs)
                     s.corrupted += 1
                 self._order += 1
-                heapq.heappush(self._deliveries, (at + i * dur, self._order, [node], out))
+                heapq.heappush(self._deliveries, (at + i * dur, self._order, (node,), out))
                 s.deliveries += 1
+
+    def _transmit_special(self, start: float, sender: SimNode, frame: _Frame) -> None:
+        """A remote or error frame: it takes the bus and reaches every node
+        (no faults drawn: it carries no data to lose or corrupt)."""
+        try:
+            bits = any_frame_bits(frame.can_id & 0x1FFFFFFF, frame.data, frame.ext, False, False,
+                                  frame.remote, frame.error, frame.dlc)
+        except ValueError:
+            self._stats.malformed += 1
+            return
+        dur = frame_time_s(bits, self.bitrate)
+        end = start + dur
+        self._free_at = end
+        self._special(start, end, dur, bits, sender, frame)
 
     # ------------------------------------------------------------ report
     def stats(self) -> BusStats:

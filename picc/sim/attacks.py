@@ -77,13 +77,14 @@ class Attacker:
         self.codec = codec
         self.attacks = attacks
         self.sec = security
-        self.node = bus.channel(None)
+        self.node = bus.channel(None, receive=False)   # it hears through a listener
         self.rng = random.Random(seed)
         self.injected: dict[str, int] = {k: 0 for k in KINDS if any(a.kind == k for a in attacks)}
         self._pdu_len = {base >> 16 & 0xFF: n for base, n, _ in codec.MESSAGES.values()}
         self._bcast_arity = sorted(int(name.rsplit("_", 1)[1]) for name in codec.MESSAGES
                                    if name.startswith("PI_BCAST_"))
         self._fake = [a for a in range(1, 254) if a not in used] or [253]
+        self._fake_vids = [Vid(a) for a in self._fake]
         self._mine: Counter[tuple[int, bytes]] = Counter()     # sent, not yet heard back
         self._spoofed: set[tuple[int, int]] = set()
         self._pending: list[tuple[float, can.Message, str]] = []
@@ -196,13 +197,47 @@ class Attacker:
             for _, msg, kind in due:
                 self._send(msg, kind)
         for a in self._active("flood", t0) if self._bcast_arity else ():
-            period = 1.0 / a.rate_hz
-            at = self._flood_next.get(id(a), max(t0, a.start_s))
-            n = self._bcast_arity[0]
-            fake, bits, k = self._fake, self.rng.getrandbits, len(self._fake)
-            while at < min(t1, a.stop_s):
-                values = tuple(Vid(fake[bits(16) % k]) for _ in range(n))
-                fid, pdu = self.codec.encode_bcast(fake[bits(16) % k], bits(4), values)
+            self._flood(a, t0, t1)
+
+    def _flood(self, a: Attack, t0: float, t1: float) -> None:
+        """The flood's broadcasts in ``[t0, t1)``: made-up source and vehicle
+        values, a random counter and (secured) the last freshness heard plus
+        one and a random MAC: all from one random draw per frame."""
+        period = 1.0 / a.rate_hz
+        at = self._flood_next.get(id(a), max(t0, a.start_s))
+        n = self._bcast_arity[0]
+        vids, k = self._fake_vids, len(self._fake_vids)
+        encode = self.codec.encode_bcast
+        sec = self.sec
+        mac_bytes = sec.mac_bytes if sec is not None else 0
+        fvb = b""
+        if sec is not None:
+            fv = (self._last_fv + 1) & ((1 << (8 * sec.fv_bytes)) - 1)
+            fvb = fv.to_bytes(sec.fv_bytes, "little")   # a flood does not listen: fixed
+        draw = self.rng.getrandbits
+        width = 16 * (n + 1) + 4 + 8 * mac_bytes
+        # straight onto a simulated bus (unless it also listens, to tell its own
+        # frames from what it hears)
+        send_frame = getattr(self.node, "send_frame", None) if not self._listening else None
+        stop = min(t1, a.stop_s)
+        sent = 0
+        while at < stop:
+            r = draw(width)
+            values = (vids[(r & 0xFFFF) % k],) if n == 1 else \
+                tuple(vids[(r >> 16 * i & 0xFFFF) % k] for i in range(n))
+            r >>= 16 * n
+            fid, pdu = encode(vids[(r & 0xFFFF) % k].addr, r >> 16 & 0xF, values)
+            if send_frame is None:
                 self._send_fast(fid, pdu, at, "flood")
                 at += period
-            self._flood_next[id(a)] = at
+                continue
+            data = pdu + fvb + (r >> 20).to_bytes(mac_bytes, "little") if mac_bytes else pdu
+            if len(data) > 8:
+                data += bytes(fd_length(len(data)) - len(data))
+                send_frame(fid, data, at, True, True)
+            else:
+                send_frame(fid, data, at, False, False)
+            sent += 1
+            at += period
+        self.injected["flood"] += sent
+        self._flood_next[id(a)] = at

@@ -3,16 +3,20 @@ worked out by hand."""
 
 from __future__ import annotations
 
+import random
+
 import can
 import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
 from picc.can.frames import (
+    FD_LENGTHS,
     arbitration_winner,
     crc15,
     crc15_int,
     frame_bits,
+    frame_bits_fd_reference,
     frame_bits_reference,
     frame_time_s,
     header_bits,
@@ -73,6 +77,16 @@ def test_fast_frame_length_equals_the_bit_by_bit_one(can_id: int, data: bytes,
                                                       extended: bool) -> None:
     can_id = can_id if extended else can_id & 0x7FF
     assert frame_bits(can_id, data, extended) == frame_bits_reference(can_id, data, extended)
+
+
+@given(st.integers(0, 0x1FFFFFFF), st.sampled_from(FD_LENGTHS), st.booleans(), st.booleans(),
+       st.randoms(use_true_random=False))
+def test_fast_fd_frame_length_equals_the_bit_by_bit_one(can_id: int, n: int, extended: bool,
+                                                         brs: bool, rnd: random.Random) -> None:
+    can_id = can_id if extended else can_id & 0x7FF
+    data = rnd.choice([bytes(n), b"\xff" * n, rnd.randbytes(n)])
+    assert frame_bits(can_id, data, extended, True, brs) \
+        == frame_bits_fd_reference(can_id, data, extended, brs)
 
 
 @given(st.lists(st.integers(0, 1), max_size=200))

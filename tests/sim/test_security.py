@@ -9,6 +9,7 @@ are seen in the counters the summary reports."""
 
 from __future__ import annotations
 
+import hmac
 import os
 from pathlib import Path
 
@@ -70,6 +71,23 @@ def test_any_change_to_a_secured_frame_is_refused(pdu: bytes, data: st.DataObjec
     frame[bit // 8] ^= 1 << (bit % 8)
     got, why = rx.open(0x08210102, bytes(frame), len(pdu), 2, 5.0)
     assert got is None and why in ("auth_mac", "auth_stale", "auth_padding")
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.binary(min_size=16, max_size=100), st.integers(0, 0x1FFFFFFF),
+       st.binary(max_size=46), st.floats(0.0, 1e6), st.integers(3, 16))
+def test_the_mac_is_truncated_hmac_sha256_over_id_pdu_and_freshness(
+        key: bytes, can_id: int, pdu: bytes, now: float, mac_bytes: int) -> None:
+    # the documented formula, with the standard library's HMAC (keys longer
+    # than SHA-256's block hashed first, as RFC 2104 says)
+    tx = Authenticator(Security(key, mac_bytes=mac_bytes))
+    data = tx.seal(can_id, pdu, now)
+    fresh = max(1, int(now * TICKS_PER_S))          # strictly above the initial 0
+    mac = hmac.digest(key, can_id.to_bytes(4, "big") + pdu + fresh.to_bytes(8, "big"),
+                      "sha256")[:mac_bytes]
+    assert data[len(pdu) + 2:len(pdu) + 2 + mac_bytes] == mac
+    rx = Authenticator(Security(key, mac_bytes=mac_bytes))
+    assert rx.verify(can_id, data, len(pdu), now + 0.01) == (fresh, "")
 
 
 def test_keys_are_per_platoon_and_checked() -> None:
