@@ -25,6 +25,15 @@ Two databases:
   the run's vehicles can be, named after them (``PI_OFFER_1_J1_F1``), so that
   every frame of the run's log has its exact ID in the database and
   ``cantools decode can.dbc < can.log`` decodes them all without a mask.
+
+With authenticated frames (``secured=(fv_bytes, mac_bytes)``, a scenario's
+``[can] security``) every V2V message is listed as the CAN layer sends it
+(:mod:`picc.can.secoc`): its own signals where they were, then
+``SECOC_FV``, the low bytes of the freshness value, and ``SECOC_MAC``, the
+truncated MAC (``SECOC_MAC_1``, ``SECOC_MAC_2`` ... of up to 8 bytes each
+when it is longer), both little-endian unsigned, and the frame's length
+grown to the CAN FD length that holds them (the zero padding after them is
+no signal).  In-vehicle messages are not secured.
 """
 
 from __future__ import annotations
@@ -42,6 +51,7 @@ from cantools.database.conversion import BaseConversion
 
 from picc.can import ids
 from picc.can.catalogue import NODE_CONTROLLER, NODE_VEHICLE, Catalogue, Field, MessageType
+from picc.can.frames import fd_length
 
 
 def _signal(f: Field, receivers: tuple[str, ...]) -> Signal:
@@ -60,17 +70,56 @@ _VFRAME_FORMATS = ["StandardCAN", "ExtendedCAN", "reserved", "J1939PG", *["reser
                    "StandardCAN_FD", "ExtendedCAN_FD"]
 
 
+def secured_length(m: MessageType, secured: tuple[int, int] | None) -> int:
+    """The length of ``m``'s frames on the bus: its own, or with the SecOC
+    trailer (``secured = (fv_bytes, mac_bytes)``) padded to a CAN FD length."""
+    if secured is None or m.bus != "v2v":
+        return m.length
+    end = m.length + secured[0] + secured[1]
+    if end > 64:
+        raise ValueError(f"{m.name} ({m.length} bytes) with {secured[0]} freshness and "
+                         f"{secured[1]} MAC bytes needs {end}, more than a CAN FD frame's 64")
+    return end if end <= 8 else fd_length(end)
+
+
+def _secoc_signals(m: MessageType, fv_bytes: int, mac_bytes: int) -> list[Signal]:
+    """The freshness value and the MAC after the PDU (:mod:`picc.can.secoc`)."""
+    start = 8 * m.length
+    out = [Signal(name="SECOC_FV", start=start, length=8 * fv_bytes,
+                  byte_order="little_endian", is_signed=False, receivers=list(m.receivers),
+                  comment=f"the low {fv_bytes} bytes of the sender's freshness value "
+                          "(its clock in 1/16384 s)")]
+    start += 8 * fv_bytes
+    parts = [(i, min(8, mac_bytes - i)) for i in range(0, mac_bytes, 8)]
+    for k, (at, n) in enumerate(parts, 1):
+        name = "SECOC_MAC" if len(parts) == 1 else f"SECOC_MAC_{k}"
+        what = "" if len(parts) == 1 else f", bytes {at + 1}..{at + n}"
+        out.append(Signal(name=name, start=start + 8 * at, length=8 * n,
+                          byte_order="little_endian", is_signed=False,
+                          receivers=list(m.receivers),
+                          comment=f"the first {mac_bytes} bytes of HMAC-SHA256 over ID, "
+                                  f"PDU and freshness{what}"))
+    return out
+
+
 def _message(m: MessageType, frame_id: int | None = None, name: str | None = None,
-             senders: Sequence[str] | None = None, comment: str = "") -> Message:
+             senders: Sequence[str] | None = None, comment: str = "",
+             secured: tuple[int, int] | None = None) -> Message:
+    signals = [_signal(f, m.receivers) for f in m.fields]
+    length = secured_length(m, secured)
+    if secured is not None and m.bus == "v2v":
+        signals += _secoc_signals(m, *secured)
+        comment += f" Secured: {m.length} bytes of PDU, then freshness and MAC."
+    fd = length > 8
     return Message(
         frame_id=frame_id if frame_id is not None else _listed_id(m), name=name or m.name,
-        length=m.length, signals=[_signal(f, m.receivers) for f in m.fields],
+        length=length, signals=signals,
         comment=f"[{m.bus}] {m.comment}{comment}",
         senders=list(senders if senders is not None else m.senders),
         send_type="Cyclic" if m.cycle_time_ms else "Event",
-        cycle_time=m.cycle_time_ms, is_extended_frame=True, is_fd=m.fd,
+        cycle_time=m.cycle_time_ms, is_extended_frame=True, is_fd=fd,
         # a frame over 8 bytes is ExtendedCAN_FD: cantools has no J1939 FD format
-        protocol=None if m.fd else "j1939",
+        protocol=None if fd else "j1939",
         strict=True)
 
 
@@ -92,7 +141,8 @@ def _attr(name: str, kind: str | None, type_name: str, default: object,
 _STATION = _attr("NmStationAddress", "BU_", "INT", 254, minimum=0, maximum=255)
 
 
-def _specifics(catalogue: Catalogue, db_name: str) -> DbcSpecifics:
+def _specifics(catalogue: Catalogue, db_name: str,
+               secured: tuple[int, int] | None = None) -> DbcSpecifics:
     defs = OrderedDict(
         ProtocolType=_attr("ProtocolType", None, "STRING", ""),
         BusType=_attr("BusType", None, "STRING", "CAN"),
@@ -100,7 +150,7 @@ def _specifics(catalogue: Catalogue, db_name: str) -> DbcSpecifics:
         VFrameFormat=_attr("VFrameFormat", "BO_", "ENUM", "ExtendedCAN",
                            choices=_VFRAME_FORMATS),
         NmStationAddress=_STATION)
-    fd = any(m.fd for m in catalogue.messages)
+    fd = any(secured_length(m, secured) > 8 for m in catalogue.messages)
     attrs = OrderedDict(
         ProtocolType=DbcAttribute("J1939", defs["ProtocolType"]),
         BusType=DbcAttribute("CAN FD" if fd else "CAN", defs["BusType"]),
@@ -153,9 +203,11 @@ def vehicle_node_names(vehicles: Sequence[tuple[str, int]]) -> dict[int, str]:
 
 
 def build_run_database(catalogue: Catalogue, vehicles: Sequence[tuple[str, int]],
-                       db_name: str = "picc_run") -> Database:
+                       db_name: str = "picc_run",
+                       secured: tuple[int, int] | None = None) -> Database:
     """A run's database: every V2V message once for each sender among ``vehicles``
-    (name, address) and, for an addressed one, each other vehicle as destination."""
+    (name, address) and, for an addressed one, each other vehicle as destination;
+    with ``secured = (fv_bytes, mac_bytes)``, laid out as authenticated frames."""
     node_of = vehicle_node_names(vehicles)
     addrs = sorted(node_of)
     messages: list[Message] = []
@@ -176,11 +228,12 @@ def build_run_database(catalogue: Catalogue, vehicles: Sequence[tuple[str, int]]
                 where = f" From {node_of[sa]}" + (f" to {dest}." if dest else ".")
                 messages.append(_message(
                     m, frame_id=m.base_id | ((da or 0) << 8) | sa,
-                    name=f"{m.name}_{node_of[sa]}{to}", senders=[node_of[sa]], comment=where))
+                    name=f"{m.name}_{node_of[sa]}{to}", senders=[node_of[sa]], comment=where,
+                    secured=secured))
     nodes = _platform_nodes() + [_node(node_of[a], f"vehicle at address {a}", a)
                                  for a in addrs]
     return Database(messages=messages, nodes=nodes, version=f"picc {catalogue.spec_hash[:16]}",
-                    dbc_specifics=_specifics(catalogue, db_name), strict=True)
+                    dbc_specifics=_specifics(catalogue, db_name, secured), strict=True)
 
 
 def render_dbc(catalogue: Catalogue, spec_stem: str) -> str:

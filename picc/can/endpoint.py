@@ -261,7 +261,11 @@ class CanEndpoint:
 
     def _transmit(self, can_id: int, data: bytes, now: float) -> None:
         if self._auth is not None:
-            data = self._auth.seal(can_id, data, now)
+            try:
+                data = self._auth.seal(can_id, data, now)
+            except ValueError:          # PDU, freshness and MAC over 64 bytes: not sent
+                self._stats.unencodable += 1
+                return
         fd = len(data) > 8
         if self._send_frame is not None and self.log is None:
             try:

@@ -40,6 +40,7 @@ from __future__ import annotations
 import heapq
 import math
 import random
+from collections import deque
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from types import ModuleType
@@ -219,7 +220,12 @@ class SimNode(can.BusABC):
             self._check(can_id, n, fd, extended, False)        # raises
         if fd and n not in FD_LENGTHS:
             data = data + bytes(fd_length(n) - n)
-        self.simbus._enqueue(self, timestamp, _Frame(self, can_id, data, extended, fd, brs))
+        bus = self.simbus
+        bus._order += 1                 # SimBus._enqueue, inline: a flood's hot path
+        heapq.heappush(bus._queue, (max(timestamp, bus.now), bus._order,
+                                    (can_id >> 18 << 19 | 1 << 18 | can_id & 0x3FFFF)
+                                    if extended else can_id << 19,
+                                    self, _Frame(self, can_id, data, extended, fd, brs)))
 
     @staticmethod
     def _check(can_id: int, n: int, fd: bool, extended: bool, error: bool) -> None:
@@ -294,6 +300,8 @@ class SimBus:
         # (arrival, order, receivers, frame): one entry per frame, or per
         # receiver and copy when faults apply
         self._deliveries: list[tuple[float, int, tuple[SimNode, ...], _Frame]] = []
+        # whole frames arrive in the order they were sent: no heap for them
+        self._fifo: deque[tuple[float, int, tuple[SimNode, ...], _Frame]] = deque()
         self._order = 0
         self._free_at = 0.0
         self._stats = BusStats()
@@ -423,11 +431,9 @@ class SimBus:
                 e = pop(q)
                 push(ready, (e[2], e[1], e))
             self._transmit(start, pop(ready)[2])
-        d = self._deliveries
-        pop = heapq.heappop
+        due = self._due(until)
         if not self._screening:
-            while d and d[0][0] <= until:
-                t, _, receivers, frame = pop(d)
+            for t, _, receivers, frame in due:
                 entry = (t, frame)
                 for node in receivers:
                     node._rx.append(entry)
@@ -438,8 +444,7 @@ class SimBus:
         split_of, splits = self._split_of, self._split
         last: tuple[SimNode, ...] | None = None
         split: tuple[tuple[Any, ...], tuple[SimNode, ...]] = ((), ())
-        while d and d[0][0] <= until:
-            t, _, receivers, frame = pop(d)
+        for t, _, receivers, frame in due:
             entry = (t, frame)
             if receivers is not last:            # a sender's receivers: often the same tuple
                 last = receivers
@@ -458,6 +463,26 @@ class SimBus:
             for node in split[1]:
                 node._rx.append(entry)
         self.now = max(self.now, until)
+
+    def _due(self, until: float) -> list[tuple[float, int, tuple[SimNode, ...], _Frame]]:
+        """The deliveries due by ``until``, in (time, order): those of whole
+        frames come in transmission order (a FIFO), faulted copies from a heap."""
+        fifo, heap = self._fifo, self._deliveries
+        out = []
+        if not heap:
+            while fifo and fifo[0][0] <= until:
+                out.append(fifo.popleft())
+            return out
+        pop = heapq.heappop
+        while True:
+            a = fifo[0] if fifo else None
+            b = heap[0] if heap else None
+            if a is not None and a[0] <= until and (b is None or a[:2] < b[:2]):
+                out.append(fifo.popleft())
+            elif b is not None and b[0] <= until:
+                out.append(pop(heap))
+            else:
+                return out
 
     def _all_receivers(self, sender: SimNode) -> tuple[SimNode, ...]:
         """Every node that takes frames, but the sender unless it receives its own."""
@@ -525,7 +550,7 @@ class SimBus:
                 listener(logged)
         receivers = self._all_receivers(sender)
         self._order += 1
-        heapq.heappush(self._deliveries, (end, self._order, receivers, frame))
+        self._fifo.append((end, self._order, receivers, frame))
         s.deliveries += len(receivers)
 
     def _pos(self, address: int | None) -> float | tuple[float, float] | None:
@@ -581,11 +606,14 @@ class SimBus:
             logged = frame.message(start, self.name, False)
             for listener in self._listeners:
                 listener(logged)
-        receivers = self._receivers(sender)
+        receivers = self._everyone.get(sender) if self.radio_range_m is None \
+            or sender.address is None else None
+        if receivers is None:
+            receivers = self._receivers(sender)
         f = self.faults
         if f is NO_FAULTS or not (f.loss or f.delay or f.duplicate or f.corrupt):  # common
             self._order += 1
-            heapq.heappush(self._deliveries, (end, self._order, receivers, frame))
+            self._fifo.append((end, self._order, receivers, frame))
             s.deliveries += len(receivers)
             return
         rng = self._rng

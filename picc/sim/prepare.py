@@ -13,7 +13,8 @@ def prepare(path: str, diags: Diagnostics,
     """Check the scenario, compile its spec; None if either has errors."""
     compiled: dict[str, Controllers | None] = {}
 
-    def spec_info(spec_path: str) -> tuple[tuple[str, ...], dict[str, tuple[str, ...]]] | None:
+    def spec_info(spec_path: str) -> tuple[tuple[str, ...], dict[str, tuple[str, ...]],
+                                           int] | None:
         ctl = load(spec_path, diags, sources)
         compiled[spec_path] = ctl
         if ctl is None:
@@ -23,7 +24,10 @@ def prepare(path: str, diags: Diagnostics,
         # becomes a follower), so any automaton's parameter may be set
         names = tuple(sorted({p for a in prog.automata.values() for p in a.params}))
         params = {role: names for role in prog.behaviors}
-        return tuple(prog.behaviors), params
+        # the largest frame a CanEndpoint sends (what [can] security grows)
+        largest = max((n for name, (_, n, _) in ctl.codec.MESSAGES.items()
+                       if name.startswith("PI_")), default=0)
+        return tuple(prog.behaviors), params, largest
 
     sc = load_scenario(path, diags, sources, spec_info)
     if sc is None or diags.has_errors:

@@ -347,15 +347,18 @@ def write_can_log(r: Result, path: Path) -> int:
 def write_run_dbc(sc: Any, ctl: Any, path: Path) -> None:
     """The run's DBC beside its log: the spec's messages with the exact IDs of the
     scenario's vehicles (:func:`picc.can.dbc.build_run_database`), so that
-    ``cantools decode can.dbc < can.log`` needs no mask."""
+    ``cantools decode can.dbc < can.log`` needs no mask; with ``[can] security``
+    laid out as the authenticated frames are sent (freshness and MAC signals)."""
     from picc.can.catalogue import build_catalogue
     from picc.can.dbc import build_run_database, dbc_text
     from picc.diagnostics import Diagnostics
     catalogue = build_catalogue(ctl.program, Diagnostics())
     if catalogue is None:          # the spec compiled, so its catalogue builds
         return
+    sec = sc.security
     db = build_run_database(catalogue, [(v.name, v.address) for v in sc.vehicles],
-                            f"{sc.name}_run")
+                            f"{sc.name}_run",
+                            (sec.fv_bytes, sec.mac_bytes) if sec is not None else None)
     path.write_text(dbc_text(db), encoding="utf-8")
 
 

@@ -257,7 +257,10 @@ PLATOON_KEYS = ("name", "car", "cars", "lane", "s_m", "speed_m_s", "size", "spac
                 "joiner_laws", "params", "group")
 
 
-SpecInfo = Callable[[str], "tuple[tuple[str, ...], dict[str, tuple[str, ...]]] | None"]
+# the spec's roles, each role's parameters and (optionally) its largest V2V
+# payload in bytes, what authenticated frames grow
+SpecInfo = Callable[[str], "tuple[tuple[str, ...], dict[str, tuple[str, ...]]] "
+                           "| tuple[tuple[str, ...], dict[str, tuple[str, ...]], int] | None"]
 
 
 def load_scenario(path: str, diags: Diagnostics, sources: SourceMap,
@@ -449,7 +452,9 @@ def load_scenario(path: str, diags: Diagnostics, sources: SourceMap,
         if info is None:
             c.err("S0006", ("scenario", "spec"), f"the spec `{spec_rel}` has errors (above)")
         else:
-            roles, role_params = info
+            roles, role_params = info[0], info[1]
+            if security is not None and len(info) > 2:
+                _fits_secured(c, cn, security, info[2])  # type: ignore[misc]
     _cross_checks(c, vehicles, where_of, road, roles, role_params)
     for k, why in plant_problems(vehicles, road, plant_name):
         at = where_of[k]
@@ -571,6 +576,25 @@ def _security(c: _Checker, cn: dict[str, Any], seed: int) -> SecuritySpec | None
     window = c.num(raw, "window_s", where, 1.0, lo=0, strict_lo=True, hi=cycle / 2 * 0.999,
                    unit="s")
     return SecuritySpec(secret, keys, mac, fv, window)
+
+
+def _fits_secured(c: _Checker, cn: dict[str, Any], security: SecuritySpec,
+                  largest: int) -> None:
+    """Authenticated frames carry the PDU, the freshness and the MAC in one CAN
+    FD frame: the spec's largest V2V payload must leave room for them."""
+    need = largest + security.fv_bytes + security.mac_bytes
+    if need <= 64:
+        return
+    raw = cn.get("security")
+    where: Path = ("can", "security")
+    if isinstance(raw, dict) and "mac_bytes" in raw:
+        where = (*where, "mac_bytes")
+    room = 64 - largest
+    fix = f"at most {room} bytes of freshness and MAC together" if room >= 4 else \
+        "no room even for the smallest trailer (1 freshness and 3 MAC bytes)"
+    c.err("S0003", where, f"with {security.fv_bytes} freshness and {security.mac_bytes} MAC "
+          f"bytes, the spec's largest V2V frame ({largest} bytes) needs {need}, more than a "
+          f"CAN FD frame's 64: {fix}")
 
 
 def _hex(c: _Checker, text: object, where: Path) -> bytes | None:

@@ -5,6 +5,7 @@ look it up."""
 
 from __future__ import annotations
 
+import hmac
 import json
 import re
 import subprocess
@@ -17,8 +18,11 @@ import pytest
 from picc.can import ids
 from picc.can.catalogue import build_catalogue
 from picc.can.dbc import build_run_database, vehicle_node_names
-from picc.diagnostics import Diagnostics
+from picc.can.secoc import TICKS_PER_S
+from picc.diagnostics import Diagnostics, SourceMap
+from picc.sim.prepare import prepare
 from tests.can.can_harness import platoon
+from tests.cli.conftest import ROOT, picc
 
 
 def _cantools_decode(dbc: Path, log: Path) -> list[str]:
@@ -52,6 +56,58 @@ def test_cantools_decodes_every_frame_of_the_run_with_its_dbc(homogeneous_run: P
         else:
             assert message.endswith(f"_{names[sa]}"), (frame, line)
     assert {"PI_BCAST", "PI_OFFER", "PI_TAKEN", "PI_ACK"} <= kinds
+
+
+@pytest.fixture(scope="module")
+def secured_run(picc_env: dict[str, str], tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The homogeneous experiment with authenticated frames, 10 s simulated."""
+    out = tmp_path_factory.mktemp("secured")
+    text = (ROOT / "examples/platoon/homogeneous.toml").read_text(encoding="utf-8")
+    text = text.replace('spec = "platoon.pi"',
+                        f'spec = "{ROOT / "examples/platoon/platoon.pi"}"')
+    scenario = out / "secured.toml"
+    scenario.write_text(text + '\n[can]\nsecurity = "hmac-sha256"\n', encoding="utf-8")
+    run = picc(["simulate", str(scenario), "--out", str(out / "run"), "--duration", "10",
+                "--no-progress"], picc_env)
+    assert run.returncode == 0, run.stderr
+    return out
+
+
+def test_cantools_decodes_an_authenticated_run_with_its_dbc(secured_run: Path) -> None:
+    """Every secured frame of the log decodes with the run's DBC: the π fields,
+    and the freshness and MAC where the CAN layer put them -- the MAC is the
+    scenario's key's HMAC over the frame's ID, PDU and the freshness the
+    freshness signal's low bytes stand for."""
+    log = secured_run / "run" / "can.log"
+    frames = log.read_text().splitlines()
+    lines = _cantools_decode(secured_run / "run" / "can.dbc", log)
+    assert len(frames) > 100 and len(lines) == len(frames)
+    got = prepare(str(secured_run / "secured.toml"), Diagnostics(), SourceMap())
+    assert got is not None
+    sec = got[0].security.for_group(0)
+    db = cantools.database.load_file(str(secured_run / "run" / "can.dbc"))
+    kinds = set()
+    for frame, line in zip(frames, lines):
+        assert " :: " in line and "Unknown" not in line and "Wrong" not in line, line
+        t = float(frame[1:frame.index(")")])
+        can_id, _, hexdata = re.search(r" (\w+)#(#\w)?(\w*)", frame).groups()
+        data = bytes.fromhex(hexdata)
+        signals = dict(re.findall(r"(\w+): ([^,)]+)", line.split(" :: ")[1]))
+        fv, mac = int(signals["SECOC_FV"]), int(signals["SECOC_MAC"])
+        kinds.add(line.split(" :: ")[1].split("_")[1])
+        # the sender's clock when it queued the frame: up to 10 ms before it went out
+        clock = int(t * TICKS_PER_S)
+        fresh = next(f for f in range(clock - TICKS_PER_S // 100, clock + 2)
+                     if f & 0xFFFF == fv)
+        message = db.get_message_by_frame_id(int(can_id, 16))
+        pdu_len = message.get_signal_by_name("SECOC_FV").start // 8
+        assert data[pdu_len:pdu_len + 6] == fv.to_bytes(2, "little") + mac.to_bytes(4, "little")
+        assert not any(data[pdu_len + 6:])                     # the padding
+        pdu = data[:pdu_len]
+        expect = hmac.digest(sec.key, int(can_id, 16).to_bytes(4, "big") + pdu
+                             + fresh.to_bytes(8, "big"), "sha256")[:4]
+        assert mac.to_bytes(4, "little") == expect, line
+    assert {"BCAST", "OFFER", "TAKEN", "ACK"} <= kinds
 
 
 def test_the_spec_dbc_alone_needs_a_mask_with_cantools(homogeneous_run: Path) -> None:

@@ -155,6 +155,9 @@ def test_with_authentication_a_flood_from_made_up_addresses_starves_nothing(tmp_
     assert s["joins"]["completed"] == 4 and s["collisions"] == 0
     assert 29_000 <= sec["attack_frames"]["flood"] <= 30_100          # 500/s for 60 s
     assert sec["foreign_source_frames"] == sec["attack_frames"]["flood"]
+    # every flood frame refused by each of the nine vehicles, and counted
+    assert sum(sec["rejected"].values()) == 9 * sec["attack_frames"]["flood"]
+    assert set(sec["rejected"]) <= {"auth_mac", "auth_stale"}
 
 
 def test_without_authentication_spoofed_offers_break_the_joins_and_show(tmp_path: Path) -> None:
@@ -188,6 +191,33 @@ def test_security_costs_bus_load_and_latency_that_the_summary_reports(tmp_path: 
     assert secured["can"]["frames"] == plain["can"]["frames"]
     assert secured["can"]["max_bus_load"] > plain["can"]["max_bus_load"]
     assert secured["can"]["latency_median_s"] >= plain["can"]["latency_median_s"]
+
+
+@pytest.mark.parametrize("values, can, fits", [
+    (12, "mac_bytes = 16\nfreshness_bytes = 4\n", False),   # 48 + 20 bytes
+    (12, "mac_bytes = 12\nfreshness_bytes = 4\n", True),    # 48 + 16: 64
+    (16, "", False),                                        # 64 bytes: no room at all
+])
+def test_a_spec_whose_frames_leave_no_room_for_the_trailer_is_refused(
+        tmp_path: Path, values: int, can: str, fits: bool) -> None:
+    spec = tmp_path / "big.pi"
+    many = ", ".join(["z"] * values)
+    spec.write_text(Path("examples/platoon/platoon.pi").read_text(encoding="utf-8")
+                    + f"\nbehavior Spare {{\n    Spare = (new z)('z<{many}> . Spare)\n}}\n"
+                    "role Spare : LeaderHA\n", encoding="utf-8")
+    path = _scenario(tmp_path, "[can.security]\n" + can, 1.0)
+    path.write_text(path.read_text(encoding="utf-8").replace(
+        os.path.abspath("examples/platoon/platoon.pi"), str(spec)), encoding="utf-8")
+    diags = Diagnostics()
+    got = prepare(str(path), diags, SourceMap())
+    if fits:
+        assert got is not None, [d.message for d in diags]
+        return
+    assert got is None
+    (d,) = [d for d in diags if d.code == "S0003"]
+    assert "more than a CAN FD frame's 64" in d.message
+    assert d.span.line == path.read_text().splitlines().index(
+        can.splitlines()[0] if can else "[can.security]") + 1
 
 
 @pytest.mark.parametrize("can, message", [
