@@ -1,21 +1,27 @@
 """What authenticated frames and a broadcast flood cost on the homogeneous
-experiment (examples/platoon/homogeneous.toml, 60 s simulated).
+experiment (examples/platoon/homogeneous.toml).
 
-Configurations, each run ``--runs`` times (median of the loop's wall time,
-``Result.loop_s``; the compiled controllers come from the cache, so set-up is
-not in it):
+Configurations, run ``--runs`` times each, interleaved (run 1 of every
+configuration, then run 2 ...: the shared machine's load falls on all alike);
+the compiled controllers come from the cache, so set-up is not in the figures:
 
-1. plain: security off, no attack (the reference);
-2. secured: ``[can] security = "hmac-sha256"``;
-3. secured + flood: and a 500 frames/s broadcast flood from made-up
-   addresses (``[[can.attacks]] kind = "flood"``);
-4. plain + flood, over the first ``--off-s`` seconds only (security off, the
-   flood reaches the controllers: this is the slowdown authentication removes).
+1. plain: security off, no attack (the reference), 60 s simulated;
+2. secured: ``[can] security = "hmac-sha256"``, 60 s;
+3. plain + flood: security off and a 500 frames/s broadcast flood from
+   made-up addresses (``[[can.attacks]] kind = "flood"``), over the first
+   ``--off-s`` seconds only: the flood reaches the controllers (every fake
+   broadcast starts a thread in every follower), the slowdown grows with time;
+4. secured + flood, 60 s: the flood is refused (one check per frame on the
+   simulated bus, shared by all receivers) and the joins complete.
 
-Printed: joins completed, collisions, the busiest 100 ms window's bus load,
-median frame latency, frames refused, and the loop time with its ratio to
-(1) — measured in this one run.  The machine is shared: run it on a quiet
-moment and read the ratios, not the seconds.
+Printed per configuration: joins completed, collisions, the busiest 100 ms
+window's bus load, median frame latency, frames refused (summed over the
+receivers), the medians of the loop's wall time (``Result.loop_s``) and CPU
+time (``loop_cpu_s``), the simulated attacker's own CPU time (making its
+frames), CPU time per simulated second and its ratio to the same
+configuration without the flood (secured: to plain); the load average before
+and after.  Read the CPU ratios: wall time on a shared machine is mostly
+other work's.
 
     .venv/bin/python bench/bench_security.py
     .venv/bin/python bench/bench_security.py --runs 5 --rate 500
@@ -112,7 +118,8 @@ def main() -> None:
                 summaries[i] = report.summary(r)
         load1 = os.getloadavg()
     med = statistics.median
-    base = {"plain": med(cpu[0]) / 60.0, "secured": med(cpu[1]) / 60.0}
+    # each configuration against the same without the flood; secured against plain
+    ref_of = {"plain": 0, "secured": 0, "plain + flood": 0, "secured + flood": 1}
     print(f"homogeneous experiment, flood {args.rate:g} frames/s, median of {args.runs} "
           f"interleaved runs; load average {load0[0]:.2f} before, {load1[0]:.2f} after "
           f"({os.cpu_count()} cores)")
@@ -122,7 +129,7 @@ def main() -> None:
     for i, (name, _, sim_s) in enumerate(configs):
         s = summaries[i]
         c, sec = s["can"], s["security"]
-        ref = base["secured" if "secured" in name else "plain"]
+        ref = med(cpu[ref_of[name]]) / configs[ref_of[name]][2]
         print(f"{name:<22}{sim_s:>6g}{s['joins']['completed']:>4}/4{s['collisions']:>5}"
               f"{100 * c['max_bus_load']:>8.2f}%{1000 * c['latency_median_s']:>7.2f}ms"
               f"{sum(sec['rejected'].values()):>8}{med(wall[i]):>8.3f}{med(cpu[i]):>7.3f}"
@@ -132,8 +139,11 @@ def main() -> None:
           "the flood (secured against plain: the cost of authentication); attacker: the "
           "CPU time of the simulated attacker making its frames, part of cpu s")
     sflood, sec_ = med(cpu[3]), med(cpu[1])
-    print(f"secured + flood without the attacker's own work: "
-          f"{(sflood - med(own[3])) / sec_:.2f}x the secured run")
+    print(f"secured + flood: {sflood / sec_:.2f}x the secured run's CPU time, "
+          f"{med(wall[3]) / med(wall[1]):.2f}x its wall time; without the attacker's own "
+          f"work {(sflood - med(own[3])) / sec_:.2f}x; "
+          f"{1e6 * (sflood - sec_) / max(1, summaries[3]['security']['attack_frames']['flood']):.1f}"
+          f" us of CPU per flood frame")
 
 
 if __name__ == "__main__":

@@ -278,6 +278,9 @@ def read_pi_events(log_path: str | Path,
     return pi_events(read_frames(log_path), dbc)
 
 
+_TYPE_NAME = re.compile(r"PI_(?:OFFER|BCAST)_\d+|PI_(?:ACK|TAKEN|WITHDRAW)")
+
+
 def pi_events(frames: Iterable[can.Message],
               dbc: str | Path | Database | cat.Catalogue | None = None) -> list[MscEvent]:
     """:func:`read_pi_events` over frames already read."""
@@ -288,6 +291,10 @@ def pi_events(frames: Iterable[can.Message],
     for frame, name, sig in decode_frames(frames, dbc):
         if name is None:
             continue
+        # a run's DBC names each message after its sender and destination
+        # (PI_OFFER_1_J1_F1): the message type is the name's catalogue part
+        typed = _TYPE_NAME.match(name)
+        name = typed.group(0) if typed else name
         fid = ids.unpack(frame.arbitration_id)
         src, dst, t = fid.sa, fid.ps, frame.timestamp
         seq = int(sig.get("SEQ", 0))  # type: ignore[call-overload]

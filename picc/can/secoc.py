@@ -31,7 +31,9 @@ value** and a **truncated MAC**, then zero padding up to the CAN FD length::
 **Rate limits** (:class:`RateLimit`): a token bucket per source address, on
 frames that passed authentication (when it is on), so a flood from one
 source — a faulty node, or an insider holding the key — cannot starve the
-others; frames over it are dropped as ``rate_limited``.  Without
+others; frames over it are dropped as ``rate_limited``.  After the MAC, not
+before: until then the source address is only a claim, and a bucket charged
+for it would let a forger use up a real vehicle's tokens.  Without
 authentication a flood from many made-up addresses cannot be told from new
 vehicles, and each source's bucket is full: that is what authentication is
 for.  The threat model is in ``docs/security.md``.

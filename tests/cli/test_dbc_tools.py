@@ -174,3 +174,18 @@ def test_a_run_dbc_lists_each_id_once() -> None:
     offers = [m for m in db.messages if m.name.startswith("PI_OFFER_1_")]
     assert len(offers) == 5 * 4                    # every sender to every other vehicle
     assert all(m.senders == [m.name.split("_")[3]] for m in offers)
+
+
+@pytest.mark.parametrize("which", ["plain", "secured"])
+def test_picc_can_msc_charts_a_run_with_its_own_dbc(which: str, homogeneous_run: Path,
+                                                    secured_run: Path,
+                                                    picc_env: dict[str, str]) -> None:
+    """The run's DBC names messages after sender and destination; the chart reads
+    their type from the name (and skips the trailer of a secured run)."""
+    folder = homogeneous_run if which == "plain" else secured_run / "run"
+    run = picc(["can", "msc", str(folder / "can.log"), "--dbc", str(folder / "can.dbc")],
+               picc_env)
+    assert run.returncode == 0, run.stderr
+    rows = run.stdout.splitlines()[1:]
+    assert any(r.rstrip().endswith("'b<J1.c1>") for r in rows), run.stdout[:2000]
+    assert any(" offer " in r or "#0" in r for r in rows)
