@@ -1,27 +1,33 @@
 """Campaign engine benchmark: a 400-run campaign of short runs, serial
 against the embedded Dask cluster, and the engine's cost per run.
 
-    .venv/bin/python bench/bench_sweep.py [--runs 400] [--duration 1.0] [--workers N]
+    .venv/bin/python bench/bench_sweep.py [--runs 400] [--duration 30] [--workers N]
+                                          [--repeat 3]
 
-The campaign: examples/platoon/homogeneous.toml (nine vehicles, generated
-controllers over the CAN bus) shortened to ``--duration`` seconds, over
-seeds x beacon-loss rates (0, 0.1, 0.2, 0.3), ``--runs`` runs in all.
+The campaign is examples/platoon/campaign.toml made bigger: the homogeneous
+experiment (nine vehicles, generated controllers over the CAN bus), runs of
+``--duration`` seconds of simulated time (default 30, the example's), over
+seeds x CAN frame-loss rates (0, 0.1, 0.2, 0.3), with the example's two STL
+requirements monitored in every run; ``--runs`` runs in all.
 
 1. **bare**: a run as ``picc simulate`` makes it, in this process (check the
-   scenario, compiled controllers from the cache, the loop, the summary):
-   median over 20 runs;
-2. **engine, in process**: the same run through the campaign engine's
-   worker function (the overrides set into the scenario table, the scenario
-   written and checked, the loop, the summary's figures): median over 20;
-   the difference is the engine's own cost per run;
-3. **serial**: the whole campaign in this process, one run after the other;
-4. **cluster**: the whole campaign on an embedded LocalCluster of
-   ``--workers`` processes (default: one per core), counting the cluster's
-   start and each worker's imports and first compile; and the same from the
-   first result on (the steady state).
+   scenario, compiled controllers from the cache, the loop, the summary with
+   its requirements): median of ``--repeat-run`` runs;
+2. **engine, in process**: the same run through the campaign engine's worker
+   function (the overrides set into the scenario table, the scenario written
+   and checked, the loop, the summary, the row's figures), interleaved with
+   1: the difference is the engine's own cost per run;
+3. ``--repeat`` rounds, each the whole campaign **serially** in this process
+   and on a new embedded **cluster** of ``--workers`` processes (default one
+   per core), in alternating order so that both see the same machine.  The
+   cluster's time is split into its start (scheduler and worker processes up),
+   the workers' warm-up (picc imported, the compiled controllers loaded, one
+   run each) and the campaign itself; the speedup is given with the start and
+   warm-up counted and without them.
 
-Speedups are serial wall time over cluster wall time, measured in this one
-run.  The machine is shared: the load average is printed with the figures.
+The machine is shared: for every timed phase the bench reads the machine's
+CPU use (/proc/stat) and prints how many cores other work held meanwhile
+(``others``), beside the load average.  Medians are over the rounds.
 """
 
 from __future__ import annotations
@@ -32,31 +38,69 @@ import statistics
 import sys
 import tempfile
 import time
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any, Self
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
+import tomli_w
+
 from picc.campaign.engine import base_of, cluster, execute
-from picc.campaign.spec import load_campaign
-from picc.campaign.worker import run_one
+from picc.campaign.overrides import apply
+from picc.campaign.spec import Run, load_campaign
+from picc.campaign.worker import Base, run_one
 from picc.diagnostics import Diagnostics, SourceMap, render_all
 from picc.sim import report
 from picc.sim.loop import run as run_loop
 from picc.sim.prepare import prepare
 
-SCENARIO = ROOT / "examples" / "platoon" / "homogeneous.toml"
+EXAMPLE = ROOT / "examples" / "platoon"
 LOSSES = (0.0, 0.1, 0.2, 0.3)
 
 
 def campaign_file(tmp: Path, runs: int, duration: float) -> Path:
+    """examples/platoon/campaign.toml with ``runs // 4`` seeds and runs of ``duration``."""
     seeds = max(1, runs // len(LOSSES))
     p = tmp / "bench.toml"
-    p.write_text(f'[campaign]\nname = "bench"\nscenario = "{SCENARIO}"\n'
-                 f'[set]\n"scenario.duration_s" = {duration}\n'
-                 f"[axes]\nseed = {{ from = 1, to = {seeds} }}\n"
-                 f'"radio.beacon_loss" = {list(LOSSES)}\n', encoding="utf-8")
+    p.write_text(
+        f'[campaign]\nname = "bench"\nscenario = "{EXAMPLE / "homogeneous.toml"}"\n'
+        f'[set]\n"scenario.duration_s" = {duration}\n'
+        '"can.faults" = [{ kind = "loss", probability = 0.0 }]\n'
+        f"[axes]\nseed = {{ from = 1, to = {seeds} }}\n"
+        f'"can.faults[0].probability" = {list(LOSSES)}\n'
+        '[requirements]\nsafe_gap = "always (gap >= 2.0)"\n'
+        f'joined = "eventually[0:{duration:g}] (all_joined)"\n', encoding="utf-8")
     return p
+
+
+def machine_cpu() -> float:
+    """CPU seconds the whole machine has spent busy since boot (steal included)."""
+    with open("/proc/stat", encoding="ascii") as f:
+        v = [int(x) for x in f.readline().split()[1:9]]
+    return (sum(v) - v[3] - v[4]) / os.sysconf("SC_CLK_TCK")
+
+
+class Phase:
+    """Times a phase: wall time, this process's CPU, the workers' CPU, and the
+    cores that other work on the machine held meanwhile."""
+
+    def __init__(self, workers_cpu: Callable[[], float] = lambda: 0.0) -> None:
+        self.workers_cpu = workers_cpu
+
+    def __enter__(self) -> Self:
+        self.w0 = self.workers_cpu()
+        self.m0, self.c0, self.t0 = machine_cpu(), time.process_time(), time.perf_counter()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.wall = time.perf_counter() - self.t0
+        self.own = time.process_time() - self.c0
+        self.machine = machine_cpu() - self.m0
+        self.workers = self.workers_cpu() - self.w0
+        self.others = max(0.0, self.machine - self.own - self.workers) / self.wall
+        self.load = os.getloadavg()[0]
 
 
 def bare_run(path: str) -> tuple[float, float]:
@@ -71,81 +115,121 @@ def bare_run(path: str) -> tuple[float, float]:
     return time.perf_counter() - t, time.process_time() - c
 
 
+def overhead(base: Base, runs: list[Run], tmp: Path, repeat: int) -> None:
+    """Parts 1 and 2: a bare run against the same run through the engine."""
+    r0 = runs[0]
+    data = apply(base.data, r0.overrides)
+    data["scenario"]["spec"] = str(EXAMPLE / data["scenario"]["spec"])
+    one = tmp / "one.toml"
+    one.write_text(tomli_w.dumps(data), encoding="utf-8")
+    bare_run(str(one))                                   # warm: compile, imports
+    run_one(base, r0.index, r0.key, r0.overrides)
+    bare, eng, bare_c, eng_c = [], [], [], []
+    with Phase() as ph:
+        for _ in range(repeat):                          # interleaved: same noise for both
+            w, cpu = bare_run(str(one))
+            bare.append(w)
+            bare_c.append(cpu)
+            t, c0 = time.perf_counter(), time.process_time()
+            rec = run_one(base, r0.index, r0.key, r0.overrides)
+            eng.append(time.perf_counter() - t)
+            eng_c.append(time.process_time() - c0)
+            assert rec["status"] == "ok", rec
+    b, e = statistics.median(bare), statistics.median(eng)
+    bc, ec = statistics.median(bare_c), statistics.median(eng_c)
+    print(f"1. bare run in process:    median wall {1000 * b:7.1f} ms, CPU {1000 * bc:6.1f} ms")
+    print(f"2. engine run in process:  median wall {1000 * e:7.1f} ms, CPU {1000 * ec:6.1f} ms; "
+          f"overhead {100 * (e - b) / b:+.1f} % wall, {100 * (ec - bc) / bc:+.1f} % CPU "
+          f"(target <= 10 %)  [others {ph.others:.2f} cores, load {ph.load:.1f}]")
+
+
+def serial_round(base: Base, runs: list[Run]) -> tuple[Phase, list[dict[str, Any]]]:
+    recs: list[dict[str, Any]] = []
+    with Phase() as ph:
+        execute(base, runs, None, recs.append)
+    assert all(r["status"] == "ok" for r in recs), [r for r in recs if r["status"] != "ok"][:1]
+    return ph, recs
+
+
+def cluster_round(base: Base, runs: list[Run], workers: int | None
+                  ) -> tuple[float, Phase, Phase, list[dict[str, Any]], int]:
+    """(start, warm-up, campaign, records, workers) on a new embedded cluster."""
+    recs: list[dict[str, Any]] = []
+    t = time.perf_counter()
+    with cluster(workers, None) as client:
+        up = time.perf_counter() - t
+
+        def workers_cpu() -> float:
+            return sum(client.run(time.process_time).values())
+
+        r0 = runs[0]
+        with Phase(workers_cpu) as warm:                 # every worker: imports, compile, a run
+            got = client.run(run_one, base, r0.index, r0.key, r0.overrides)
+            assert all(r["status"] == "ok" for r in got.values()), got
+        with Phase(workers_cpu) as ph:
+            execute(base, runs, client, recs.append)
+    return up, warm, ph, recs, len(got)
+
+
+def med(xs: list[float]) -> float:
+    return statistics.median(xs)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--runs", type=int, default=400)
-    ap.add_argument("--duration", type=float, default=1.0)
+    ap.add_argument("--duration", type=float, default=30.0,
+                    help="simulated seconds a run (default 30, the example campaign's)")
     ap.add_argument("--workers", type=int, default=None)
-    ap.add_argument("--repeat", type=int, default=20, help="runs for the medians of 1 and 2")
+    ap.add_argument("--repeat", type=int, default=3, help="rounds of serial and cluster")
+    ap.add_argument("--repeat-run", type=int, default=20, help="runs for the medians of 1 and 2")
     args = ap.parse_args()
     tmp = Path(tempfile.mkdtemp(prefix="bench-sweep-"))
-    cpath = campaign_file(tmp, args.runs, args.duration)
-    c = load_campaign(str(cpath), Diagnostics(), SourceMap())
+    c = load_campaign(str(campaign_file(tmp, args.runs, args.duration)), Diagnostics(),
+                      SourceMap())
     assert c is not None
     runs = c.runs()
     base = base_of(c)
-    one = tmp / "one.toml"
-    one.write_text(SCENARIO.read_text(encoding="utf-8").replace(
-        'spec = "platoon.pi"', f'spec = "{SCENARIO.parent / "platoon.pi"}"').replace(
-        "duration_s = 60.0", f"duration_s = {args.duration}"), encoding="utf-8")
-    print(f"campaign: {len(runs)} runs of {args.duration:g} s (homogeneous, 9 vehicles), "
-          f"{os.cpu_count()} cores, load average {os.getloadavg()[0]:.1f} at the start")
+    print(f"campaign: {len(runs)} runs of {args.duration:g} s (homogeneous, 9 vehicles, "
+          f"2 STL requirements), {os.cpu_count()} cores, load average "
+          f"{os.getloadavg()[0]:.1f} at the start")
+    overhead(base, runs, tmp, args.repeat_run)
 
-    bare_run(str(one))                                   # warm: compile, numba, imports
-    run_one(base, 0, runs[0].key, runs[0].overrides)
-    bare, eng, bare_c, eng_c = [], [], [], []
-    for k in range(args.repeat):                         # interleaved: same noise for both
-        w, cpu = bare_run(str(one))
-        bare.append(w)
-        bare_c.append(cpu)
-        r = runs[(k * len(LOSSES)) % len(runs)]          # loss 0, as the bare run
-        t, c0 = time.perf_counter(), time.process_time()
-        rec = run_one(base, r.index, r.key, r.overrides)
-        eng.append(time.perf_counter() - t)
-        eng_c.append(time.process_time() - c0)
-        assert rec["status"] == "ok", rec
-    b, e = statistics.median(bare), statistics.median(eng)
-    bc, ec = statistics.median(bare_c), statistics.median(eng_c)
-    print(f"1. bare run in process:        median wall {1000 * b:7.1f} ms, CPU {1000 * bc:6.1f} ms")
-    print(f"2. engine run in process:      median wall {1000 * e:7.1f} ms, CPU {1000 * ec:6.1f} ms"
-          f"; overhead {100 * (e - b) / b:+.1f} % wall, {100 * (ec - bc) / bc:+.1f} % CPU "
-          "(target <= 10 %)")
-
-    recs: list[dict] = []
-    t = time.perf_counter()
-    execute(base, runs, None, recs.append)
-    serial = time.perf_counter() - t
-    assert all(r["status"] == "ok" for r in recs), [r for r in recs if r["status"] != "ok"][:1]
-    print(f"3. serial, {len(runs)} runs:         {serial:8.2f} s   "
-          f"({1000 * serial / len(runs):.1f} ms a run)")
-
-    got: list[tuple[float, dict]] = []
-    t = time.perf_counter()
-    with cluster(args.workers, None) as client:
-        up = time.perf_counter() - t
-        nw = len(client.scheduler_info()["workers"])
-        execute(base, runs, client, lambda rec: got.append((time.perf_counter(), rec)))
-        done = time.perf_counter()
-    total = done - t
-    first = got[0][0]
-    steady = (done - first) * len(runs) / max(1, len(runs) - 1)
-    assert sorted(r["key"] for _, r in got) == sorted(r["key"] for r in recs)
-    same = {r["key"]: r["trace_sha256"] for r in recs} == {
-        r["key"]: r["trace_sha256"] for _, r in got}
-    print(f"4. cluster, {nw} workers:         {total:8.2f} s   (cluster up in {up:.2f} s, "
-          f"first result at {first - t:.2f} s); speedup {serial / total:.2f}x "
-          f"(target >= 1.7x on 2 cores)")
-    print(f"   steady state (from the first result on, per run as if all ran so): "
-          f"{steady:.2f} s, speedup {serial / steady:.2f}x")
-    w_serial = statistics.median(r["wall_time_s"] for r in recs)
-    w_cluster = statistics.median(r["wall_time_s"] for _, r in got[len(got) // 4:])
-    c_serial = statistics.median(r["cpu_time_s"] for r in recs)
-    c_cluster = statistics.median(r["cpu_time_s"] for _, r in got[len(got) // 4:])
-    print(f"   a run, median (on the workers from the second quarter on): wall {1000 * w_serial:.1f}"
-          f" ms serial, {1000 * w_cluster:.1f} ms on a worker; CPU {1000 * c_serial:.1f} ms "
-          f"serial, {1000 * c_cluster:.1f} ms on a worker ({100 * (c_cluster / c_serial - 1):+.1f}"
-          " %, the worker process's own threads included)")
-    print(f"   same traces as serial: {same}; load average {os.getloadavg()[0]:.1f} at the end")
+    serial, total, steady, starts, run_cpu_s, run_cpu_w = [], [], [], [], [], []
+    for k in range(args.repeat):
+        order = ("serial", "cluster") if k % 2 == 0 else ("cluster", "serial")
+        for what in order:
+            if what == "serial":
+                ph, recs = serial_round(base, runs)
+                s = ph
+                srecs = recs
+            else:
+                up, warm, cl, crecs, nw = cluster_round(base, runs, args.workers)
+        same = {r["key"]: r["trace_sha256"] for r in srecs} == {
+            r["key"]: r["trace_sha256"] for r in crecs}
+        assert same, "the cluster's traces differ from the serial ones"
+        start = up + warm.wall
+        serial.append(s.wall)
+        total.append(start + cl.wall)
+        steady.append(cl.wall)
+        starts.append(start)
+        run_cpu_s.append(med([r["cpu_time_s"] for r in srecs]))
+        run_cpu_w.append(med([r["cpu_time_s"] for r in crecs]))
+        print(f"3.{k + 1} serial {s.wall:6.2f} s [others {s.others:.2f} cores, load {s.load:.1f}]"
+              f" | cluster of {nw}: start {up:.2f} s + warm-up {warm.wall:.2f} s + "
+              f"campaign {cl.wall:6.2f} s [others {cl.others:.2f} cores, load {cl.load:.1f}; "
+              f"workers busy {cl.workers / cl.wall:.2f} cores, this process "
+              f"{cl.own / cl.wall:.2f}] | speedup {s.wall / (start + cl.wall):.2f}x with the "
+              f"start, {s.wall / cl.wall:.2f}x warm; traces identical")
+    print(f"medians of {args.repeat}: serial {med(serial):.2f} s ({1000 * med(serial) / len(runs):.1f}"
+          f" ms a run); cluster {med(total):.2f} s with its start ({med(starts):.2f} s), "
+          f"{med(steady):.2f} s warm")
+    print(f"   speedup {med([a / b for a, b in zip(serial, total)]):.2f}x with the start, "
+          f"{med([a / b for a, b in zip(serial, steady)]):.2f}x warm (target >= 1.7x on 2 cores)")
+    print(f"   a run's CPU (medians): {1000 * med(run_cpu_s):.1f} ms serial, "
+          f"{1000 * med(run_cpu_w):.1f} ms on a worker "
+          f"({100 * (med(run_cpu_w) / med(run_cpu_s) - 1):+.1f} %, the worker process's own "
+          f"threads included); load average {os.getloadavg()[0]:.1f} at the end")
 
 
 if __name__ == "__main__":
