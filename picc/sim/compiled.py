@@ -25,7 +25,7 @@ from types import ModuleType
 from typing import TYPE_CHECKING
 
 from picc import __version__
-from picc.diagnostics import Diagnostics, SourceMap
+from picc.diagnostics import Diagnostics, SourceMap, split_lines
 
 if TYPE_CHECKING:
     from picc.runtime.ir import ProgramTable
@@ -76,22 +76,56 @@ def _compiler_digest() -> bytes:
     return _COMPILER[0]
 
 
-def _imports_digest(spec_path: str) -> bytes:
-    """A hash of every file the spec imports, transitively (their paths and
-    texts, as the front end reads them): an edit to an imported file is a new
-    package, never a stale one.  Parsing is a small part of compiling."""
+_DIGESTS: dict[str, tuple[bytes, str, tuple[tuple[str, str, str], ...], bytes]] = {}
+"""Per spec path: its text, its real path, (path, real path, text) of every
+file it imports, and their digest, as :func:`_imports_digest` last found them."""
+
+
+def _unchanged(spec_path: str, text: bytes) -> bytes | None:
+    """The memoised imports digest of ``spec_path``, if the spec's text and
+    every file it imports (their texts, where their paths lead) are as they were
+    when it was computed: the import graph is a function of exactly these, so
+    it is the digest a new parse would give."""
+    from picc.driver import read_text
+
+    memo = _DIGESTS.get(spec_path)
+    if memo is None or memo[0] != text or memo[1] != os.path.realpath(spec_path):
+        return None
+    for path, real, body in memo[2]:
+        now = read_text(path, Diagnostics())
+        if now is None or os.path.realpath(path) != real or "\n".join(split_lines(now)) != body:
+            return None
+    return memo[3]
+
+
+def _imports_digest(spec_path: str, text: bytes) -> bytes:
+    """A hash of every file the spec (whose text is ``text``) imports,
+    transitively (their paths and texts, as the front end reads them): an edit
+    to an imported file is a new package, never a stale one.  Parsing is a
+    small part of compiling, but a campaign loads the same spec for every run:
+    the digest is kept per spec path and reused while nothing it covers has
+    changed (the imported files are read again and compared, not parsed)."""
     from picc.driver import load as load_spec
     from picc.syntax.parser import no_gc
 
+    known = _unchanged(spec_path, text)
+    if known is not None:
+        return known
     diags, sources = Diagnostics(), SourceMap()
     with no_gc():
         load_spec(spec_path, diags, sources)
     h = hashlib.sha256()
+    files = []
     for path in sorted(sources.paths()):
         if os.path.realpath(path) == os.path.realpath(spec_path):
             continue
-        h.update(path.encode() + b"\0" + "\n".join(sources.lines(path)).encode() + b"\0")
-    return h.digest()
+        body = "\n".join(sources.lines(path))
+        files.append((path, os.path.realpath(path), body))
+        h.update(path.encode() + b"\0" + body.encode() + b"\0")
+    digest = h.digest()
+    if not diags.errors():      # every import was found: the graph is all in ``files``
+        _DIGESTS[spec_path] = (text, os.path.realpath(spec_path), tuple(files), digest)
+    return digest
 
 
 def load(spec_path: str, diags: Diagnostics, sources: SourceMap) -> Controllers | None:
@@ -102,7 +136,7 @@ def load(spec_path: str, diags: Diagnostics, sources: SourceMap) -> Controllers 
         from picc.diagnostics import Span
         diags.error("F0001", f"cannot read the spec: {e.strerror or e}", Span(spec_path, 1, 1, 1, 2))
         return None
-    digest = hashlib.sha256(text + _imports_digest(spec_path) + __version__.encode()
+    digest = hashlib.sha256(text + _imports_digest(spec_path, text) + __version__.encode()
                             + _compiler_digest()).hexdigest()[:16]
     package = f"picc_sim_{digest}"
     if package in _LOADED:

@@ -43,3 +43,60 @@ def test_an_edit_two_imports_down_is_seen(tmp_path: Path) -> None:
     (tmp_path / "deep.pi").write_text(EXAMPLE + EXTRA, encoding="utf-8")
     second = _load(main)
     assert second.package != first.package and "Extra" in second.program.behaviors
+
+
+def _count_parses(monkeypatch) -> list[str]:
+    import picc.driver
+    calls: list[str] = []
+    real = picc.driver.load
+
+    def counting(path, diags, sources):
+        calls.append(path)
+        return real(path, diags, sources)
+
+    monkeypatch.setattr(picc.driver, "load", counting)
+    return calls
+
+
+def test_loading_the_same_spec_again_does_not_parse_it(tmp_path: Path, monkeypatch) -> None:
+    """A campaign loads the spec once per run: after the first, the imports'
+    digest is reused (their texts compared, not parsed) while nothing changed."""
+    (tmp_path / "proto.pi").write_text(EXAMPLE, encoding="utf-8")
+    main = tmp_path / "main.pi"
+    main.write_text('import "proto.pi"\n', encoding="utf-8")
+    calls = _count_parses(monkeypatch)
+    first = _load(main)
+    parsed = len(calls)                   # the digest's parse, and the compiler's on a miss
+    assert parsed >= 1
+    for _ in range(3):
+        assert _load(main).package == first.package
+    assert len(calls) == parsed
+    main.write_text('import "proto.pi"\n\n', encoding="utf-8")     # the spec itself edited
+    assert _load(main).package != first.package
+    assert len(calls) > parsed
+
+
+def test_an_import_retargeted_or_rewritten_after_the_memo_is_seen(tmp_path: Path) -> None:
+    (tmp_path / "a.pi").write_text(EXAMPLE, encoding="utf-8")
+    (tmp_path / "b.pi").write_text(EXAMPLE + EXTRA, encoding="utf-8")
+    link = tmp_path / "proto.pi"
+    link.symlink_to(tmp_path / "a.pi")
+    main = tmp_path / "main.pi"
+    main.write_text('import "proto.pi"\n', encoding="utf-8")
+    first = _load(main)
+    link.unlink()
+    link.symlink_to(tmp_path / "b.pi")                              # same path, other file
+    second = _load(main)
+    assert second.package != first.package and "Extra" in second.program.behaviors
+    (tmp_path / "b.pi").write_text(EXAMPLE, encoding="utf-8")      # same file, old text
+    assert _load(main).package == first.package
+
+
+def test_a_missing_import_that_appears_later_is_compiled(tmp_path: Path) -> None:
+    main = tmp_path / "main.pi"
+    main.write_text('import "proto.pi"\n', encoding="utf-8")
+    diags = Diagnostics()
+    assert load(str(main), diags, SourceMap()) is None
+    assert any(d.code == "E0010" for d in diags)
+    (tmp_path / "proto.pi").write_text(EXAMPLE, encoding="utf-8")
+    assert "Leader" in " ".join(_load(main).program.behaviors)
