@@ -27,7 +27,12 @@ requirements monitored in every run; ``--runs`` runs in all.
 
 The machine is shared: for every timed phase the bench reads the machine's
 CPU use (/proc/stat) and prints how many cores other work held meanwhile
-(``others``), beside the load average.  Medians are over the rounds.
+(``others``), beside the load average.  Medians are over the rounds.  Where
+the kernel groups processes by session (``sched_autogroup``, the default on
+many Linux systems), the cluster's workers, started from this session, share
+this session's part of the CPU: when other sessions keep the cores busy the
+cluster gets no more CPU than the serial run, and only rounds with ``others``
+near zero measure the engine.
 """
 
 from __future__ import annotations
@@ -73,6 +78,18 @@ def campaign_file(tmp: Path, runs: int, duration: float) -> Path:
         '[requirements]\nsafe_gap = "always (gap >= 2.0)"\n'
         f'joined = "eventually[0:{duration:g}] (all_joined)"\n', encoding="utf-8")
     return p
+
+
+def autogroup() -> str:
+    """Whether the kernel shares the CPU between sessions rather than processes."""
+    try:
+        with open("/proc/sys/kernel/sched_autogroup_enabled", encoding="ascii") as f:
+            on = f.read().strip() == "1"
+    except OSError:
+        return "autogroup unknown"
+    return ("autogroup on: this session's processes, the cluster's workers among them, "
+            "share one session's part of the CPU when other sessions are busy"
+            if on else "autogroup off")
 
 
 def machine_cpu() -> float:
@@ -192,10 +209,10 @@ def main() -> None:
     base = base_of(c)
     print(f"campaign: {len(runs)} runs of {args.duration:g} s (homogeneous, 9 vehicles, "
           f"2 STL requirements), {os.cpu_count()} cores, load average "
-          f"{os.getloadavg()[0]:.1f} at the start")
+          f"{os.getloadavg()[0]:.1f} at the start; {autogroup()}")
     overhead(base, runs, tmp, args.repeat_run)
 
-    serial, total, steady, starts, run_cpu_s, run_cpu_w = [], [], [], [], [], []
+    serial, total, steady, starts, run_cpu_s, run_cpu_w, cpu_ratio = [], [], [], [], [], [], []
     for k in range(args.repeat):
         order = ("serial", "cluster") if k % 2 == 0 else ("cluster", "serial")
         for what in order:
@@ -215,11 +232,12 @@ def main() -> None:
         starts.append(start)
         run_cpu_s.append(med([r["cpu_time_s"] for r in srecs]))
         run_cpu_w.append(med([r["cpu_time_s"] for r in crecs]))
+        cpu_ratio.append((cl.workers + cl.own) / s.own)
         print(f"3.{k + 1} serial {s.wall:6.2f} s [others {s.others:.2f} cores, load {s.load:.1f}]"
               f" | cluster of {nw}: start {up:.2f} s + warm-up {warm.wall:.2f} s + "
               f"campaign {cl.wall:6.2f} s [others {cl.others:.2f} cores, load {cl.load:.1f}; "
               f"workers busy {cl.workers / cl.wall:.2f} cores, this process "
-              f"{cl.own / cl.wall:.2f}] | speedup {s.wall / (start + cl.wall):.2f}x with the "
+              f"{cl.own / cl.wall:.2f}; CPU {cl.workers + cl.own:.1f} s against {s.own:.1f} s serial] | speedup {s.wall / (start + cl.wall):.2f}x with the "
               f"start, {s.wall / cl.wall:.2f}x warm; traces identical")
     print(f"medians of {args.repeat}: serial {med(serial):.2f} s ({1000 * med(serial) / len(runs):.1f}"
           f" ms a run); cluster {med(total):.2f} s with its start ({med(starts):.2f} s), "
@@ -229,7 +247,9 @@ def main() -> None:
     print(f"   a run's CPU (medians): {1000 * med(run_cpu_s):.1f} ms serial, "
           f"{1000 * med(run_cpu_w):.1f} ms on a worker "
           f"({100 * (med(run_cpu_w) / med(run_cpu_s) - 1):+.1f} %, the worker process's own "
-          f"threads included); load average {os.getloadavg()[0]:.1f} at the end")
+          f"threads included); the whole campaign's CPU on the cluster (workers, scheduler, "
+          f"client) {med(cpu_ratio):.2f}x the serial campaign's; load average "
+          f"{os.getloadavg()[0]:.1f} at the end")
 
 
 if __name__ == "__main__":
