@@ -27,7 +27,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
                    help="answer join_ok by the join rule (default) or with every possible answer")
     p.add_argument("--pool", type=int, metavar="N", help="number of fresh channels (default: estimated)")
     p.add_argument("--faults", metavar="LIST", default="",
-                   help="carry faults into the model: loss (crash is not exported)")
+                   help="carry faults into the model: loss, crash or loss,crash")
     p.add_argument("-o", "--output", metavar="FILE", help="write here instead of standard output")
     p.set_defaults(func=run)
 

@@ -31,8 +31,9 @@ SAFETY = ["no_deadlock", "exclusive_cooperation", "no_orphan_message"]
 # the export's global names (see picc/verify/promela.py), renamed per model
 _GLOBALS = ("NV", "NSIG", "NPOOL", "pool", "bq", "dead", "nfresh", "started", "nout", "nserv",
             "role", "mode", "ldr", "joinpick", "committed", "bready", "brepl", "latch",
-            "latch_clear", "Auto", "Svc_join", "Svc_any", "Watch")
-_NAME = re.compile(r"\b(?:" + "|".join(_GLOBALS) + r"|lv_\w+|B_\w+)\b")
+            "latch_clear", "Auto", "Svc_join", "Svc_any", "Watch", "NCH", "peer", "crashed",
+            "moved", "Crash")
+_NAME = re.compile(r"\b(?:" + "|".join(_GLOBALS) + r"|lv_\w+|B_\w+|inb\d+)\b")
 
 
 @dataclass

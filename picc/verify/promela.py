@@ -45,6 +45,15 @@ The model follows the verifier's semantics (``picc/verify/step.py``):
   assertions a run checks is the global ``chk`` (bits ``CHECK_EXCLUSIVE``,
   ``CHECK_ORPHAN``; all by default), which pan reads from the environment
   variable ``PICC_CHECK``: one pan checks each property in a run of its own.
+* **faults**: with ``loss`` a broadcast may skip any vehicle and an output to
+  another vehicle (peer tables, ``peer[]``) may be lost for good; with
+  ``crash`` a process ``Crash`` stops any set of vehicles after some step of
+  the model (``moved``), and each vehicle's processes are blocks left by an
+  ``unless`` escape once ``crashed[me]`` (docs/verifier.md says why this is
+  picc's model of a crash, terminal states included).
+* **timed replication** ``!after(t) . P``: a copy starts while ``inb<r>[me]``,
+  the vehicle's count of threads inside P, is 0; it runs in the
+  replication's own process, which comes back when the copy's thread ends.
 * **events**: every step that shows in the π-calculus prints ``@E ...``
   (see :mod:`picc.verify.trail`), so a trail replayed with ``spin -t`` can be
   matched against picc's model.
@@ -123,6 +132,22 @@ class _Exporter:
         self.out: list[str] = []
         self.kinds = receive_kinds(table)
         self.faults = faults
+        self.crash = "crash" in faults
+        # with crash: every step of the model sets ``moved`` (a crash needs a step before it)
+        self.tk = "moved = 1; " if self.crash else ""
+        # timed replications (!after(t) . P): a copy starts only while no
+        # thread of the vehicle is inside P's states (picc.verify.step._tick);
+        # ``inb<r>[v]`` counts vehicle v's threads inside site r's body
+        self.bodies: list[tuple[str, frozenset[int]]] = []
+        self.site: dict[tuple[str, int], int] = {}
+        for b in sorted(table.behaviors):
+            for i, st in enumerate(self.m.behaviors[b].states):
+                if isinstance(st.op, Replicate):
+                    gbeh = b if st.op.target is None else st.op.target[0]
+                    gop = self.m.behaviors[gbeh].states[st.op.guard].op
+                    if isinstance(gop, After):
+                        self.site[(b, i)] = len(self.bodies)
+                        self.bodies.append((gbeh, self.m.reach_within(gbeh, gop.next)))
 
     # ------------------------------------------------------------ helpers
     def emit(self, line: str = "") -> None:
@@ -161,6 +186,32 @@ class _Exporter:
             return "committed[me]++; " + self.excl("committed[me] <= 1")
         return ""
 
+    def body_delta(self, beh: str, src: int | None, dst: int | None) -> list[tuple[int, int]]:
+        """How a thread going from src to dst (None: gone) changes the count of
+        threads inside each timed replication's body: [(site, change)]."""
+        out = []
+        for r, (gbeh, body) in enumerate(self.bodies):
+            if gbeh == beh:
+                d = int(dst is not None and dst in body) - int(src is not None and src in body)
+                if d:
+                    out.append((r, d))
+        return out
+
+    def inside(self, beh: str, src: int | None, dst: int | None) -> str:
+        """The body counters' bookkeeping of that move (picc's thread, not the
+        process: a thread gone inert stays where it is in picc's state)."""
+        return "".join(f"inb{r}[me] = inb{r}[me] + {d}; "
+                       for r, d in self.body_delta(beh, src, dst))
+
+    def no_inside(self, beh: str, src: int, dst: int) -> None:
+        """A sender's move must not change a body counter: the rendezvous hands
+        control to the receiver, and only the committed change travels in the
+        message."""
+        if self.body_delta(beh, src, dst):
+            st = self.m.behaviors[beh].states[src]
+            raise ExportError(f"{beh}.{st.name} (line {st.line}): an output that enters or "
+                              "leaves a timed replication's body is not exported to Promela")
+
     @staticmethod
     def excl(cond: str) -> str:
         return f"assert(!(chk & {CHECK_EXCLUSIVE}) || {cond}); "
@@ -174,7 +225,7 @@ class _Exporter:
 
     def answer(self, v: str) -> str:
         """A service answer: one boolean, from the environment (sender 0)."""
-        return f"1, {self.pad(['1'])}, {self.pad([v])}, 0, 0"
+        return f"1, {self.pad(['1'])}, {self.pad([v])}, 0, 0{self.alive_field()}"
 
     def kind_of(self, v: str) -> str:
         return "1" if v in ("1", "2") else ("0" if v == "0" else f"KIND({v})")
@@ -185,7 +236,16 @@ class _Exporter:
         (a rendezvous passes control to the receiver: a change the sender made
         after the send would let a third process run in between)."""
         kinds = [self.kind_of(v) for v in vals]
-        return f"{len(vals)}, {self.pad(kinds)}, {self.pad(vals)}, me, {delta}"
+        return f"{len(vals)}, {self.pad(kinds)}, {self.pad(vals)}, me, {delta}{self.alive_field()}"
+
+    def alive_field(self, receive: bool = False) -> str:
+        """With crash, a message's last field is 0 and a receive takes it only
+        as ``eval(crashed[me])``: a crashed vehicle's process may still sit at
+        a receive (it leaves by its ``unless`` escape only when it is next
+        scheduled), and a rendezvous must never reach it."""
+        if not self.crash:
+            return ""
+        return ", eval(crashed[me])" if receive else ", 0"
 
     def fields(self, beh: str | None = None, st: int | None = None) -> str:
         """The receive of a message by the input at state ``st``: the count
@@ -199,7 +259,8 @@ class _Exporter:
             need = self.kinds.get((beh, st), ())
             head = [str(len(need))] + [_KIND_CODE.get(need[k], "_") if k < len(need) else "_"
                                        for k in range(self.arity)]
-        return ", ".join(head + [f"m{k}" for k in range(self.arity)] + ["ra", "rd"])
+        return (", ".join(head + [f"m{k}" for k in range(self.arity)] + ["ra", "rd"])
+                + self.alive_field(True))
 
     def fit_test(self, beh: str, st: int) -> str:
         """Whether a message received into variables fits the input at ``st``."""
@@ -226,7 +287,7 @@ class _Exporter:
         return code + ":: else fi; "
 
     def adjust(self) -> str:
-        return ("committed[ra] = committed[ra] + rd; "
+        return ("committed[ra] = committed[ra] + rd; " + self.tk
                 + self.excl("rd <= 0 || committed[ra] <= 1"))
 
     def print_sync(self, chan: str) -> str:
@@ -248,9 +309,10 @@ class _Exporter:
     def step(self, beh: str, src: int, dst: int) -> tuple[str, str]:
         """(bookkeeping inside the step's atomic block, the jump after it)."""
         target, jump = self.dest(beh, dst)
-        return self.move(beh, src, target), jump
+        return self.move(beh, src, target) + self.inside(beh, src, dst), jump
 
     def send_delta(self, beh: str, src: int, dst: int) -> int:
+        self.no_inside(beh, src, dst)
         return self.delta(beh, src, self.dest(beh, dst)[0])
 
     def auto_start(self, auto: str | None, carry: bool) -> str:
@@ -290,7 +352,7 @@ class _Exporter:
         """A step that only the thread itself takes: ``code`` and the bookkeeping
         in one atomic block, then the jump."""
         mv, jump = self.step(beh, i, dst)
-        self.emit(f"{lab}: {pre}atomic {{ {code}{mv}skip }}; {jump};")
+        self.emit(f"{lab}: {pre}atomic {{ {code}{mv}{self.tk}skip }}; {jump};")
 
     # ------------------------------------------------------------ states
     def state(self, beh: str, i: int) -> None:
@@ -309,11 +371,11 @@ class _Exporter:
             if "loss" in self.faults:
                 # an offer to another vehicle may be lost for good: the thread waits for ever
                 lost = (f"atomic {{ peer[me * NCH + cc] != 0 && peer[me * NCH + cc] != me -> "
-                        f"{self.print_event('lost', [c])}"
+                        f"{self.print_event('lost', [c])}{self.tk}"
                         f"assert(!(chk & {CHECK_STUCK})) }}; (false)")
                 send = f"if :: {send} :: {lost} fi"
-            self.emit(f"{lab}: nout++; started; ({c} >= 100); cc = {c} - 100; "
-                      f"{send}; nout--; {jump};")
+            self.emit(f"{lab}: nout[me]++; started; ({c} >= 100); cc = {c} - 100; "
+                      f"{send}; nout[me]--; {jump};")
         elif isinstance(op, Recv):
             c = f"f{op.chan}"
             mv, jump = self.step(beh, i, op.next)
@@ -359,7 +421,7 @@ class _Exporter:
             arg = self.operand(op.args[0]) if op.args else "0"
             kind = "Svc_join" if op.name in JOIN_SERVICES and self.services == "rule" else "Svc_any"
             self.local(lab, beh, i, op.next,
-                       f"nserv++; run {kind}(me, {self.operand(op.reply)}, {arg}); ", "started; ")
+                       f"nserv[me]++; run {kind}(me, {self.operand(op.reply)}, {arg}); ", "started; ")
         elif isinstance(op, SigOut):
             sig = signal_names(self.t).index(op.name)
             fired = self.print_event("sigout", [str(sig)])
@@ -380,7 +442,8 @@ class _Exporter:
         elif isinstance(op, SigIn):
             k = f"me * NSIG + {self.signals.index(op.name)}"
             mv, jump = self.step(beh, i, op.next)
-            self.emit(f"{lab}: started; {end}atomic {{ latch[{k}] == 1 -> latch[{k}] = 0; {mv}}}; "
+            self.emit(f"{lab}: started; {end}atomic {{ latch[{k}] == 1 -> latch[{k}] = 0; "
+                      f"{mv}{self.tk}}}; "
                       f"{jump};")
         elif isinstance(op, Tau):
             self.local(lab, beh, i, op.next, "")
@@ -396,6 +459,7 @@ class _Exporter:
         elif isinstance(op, Fork):
             runs = ""
             for b in op.branches[1:]:
+                runs += self.inside(beh, None, b)
                 if self.m.info[beh].inert[b] and not isinstance(bt.states[b].op, End):
                     continue
                 frame = [f"f{k}" for k in range(self.nslots[beh])]
@@ -411,21 +475,22 @@ class _Exporter:
             for pat, tgt in op.arms:
                 cond = " && ".join(prior + [f"{subject} == {self.operand(pat)}"])
                 mv, jump = self.step(beh, i, tgt)
-                arms += f":: atomic {{ ({cond}) -> {mv}skip }}; {jump} "
+                arms += f":: atomic {{ ({cond}) -> {mv}{self.tk}skip }}; {jump} "
                 prior.append(f"{subject} != {self.operand(pat)}")
             cond = " && ".join(prior) or "true"
             if op.default is not None:
                 mv, jump = self.step(beh, i, op.default)
             else:
-                mv, jump = self.move(beh, i, None), "goto END"
-            arms += f":: atomic {{ ({cond}) -> {mv}skip }}; {jump} "
+                mv, jump = self.move(beh, i, None) + self.inside(beh, i, None), self.fin(beh)
+            arms += f":: atomic {{ ({cond}) -> {mv}{self.tk}skip }}; {jump} "
             self.emit(f"{lab}: if {arms}fi;")
         elif isinstance(op, Select):
             self.select(beh, i, op)
         elif isinstance(op, Call):
             self.call(beh, i, op)
         elif isinstance(op, End):
-            self.emit(f"{lab}: atomic {{ {self.move(beh, i, None)}skip }}; goto END;")
+            self.emit(f"{lab}: atomic {{ {self.move(beh, i, None)}{self.inside(beh, i, None)}"
+                      f"{self.tk}skip }}; {self.fin(beh)};")
 
     def select(self, beh: str, i: int, op: Select) -> None:
         """A choice: each input branch's receive is the guard of its option, so
@@ -456,13 +521,14 @@ class _Exporter:
             elif isinstance(bop, SigIn):
                 sk = f"me * NSIG + {self.signals.index(bop.name)}"
                 mv, jump = self.step(beh, i, bop.next)
-                arms += f":: atomic {{ latch[{sk}] == 1 -> latch[{sk}] = 0; {mv}}}; {jump} "
+                arms += (f":: atomic {{ latch[{sk}] == 1 -> latch[{sk}] = 0; {mv}{self.tk}}}; "
+                         f"{jump} ")
             elif isinstance(bop, (Tau, Match, After)):
                 dst = bop.next if isinstance(bop, After) else b
                 mv, jump = self.step(beh, i, dst)
-                arms += f":: atomic {{ skip; {mv}}}; {jump} "
+                arms += f":: atomic {{ skip; {mv}{self.tk}}}; {jump} "
                 if out is not None:
-                    msg = self.message(out[1], self.delta(beh, i, self.dest(beh, dst)[0]))
+                    msg = self.message(out[1], self.send_delta(beh, i, dst))
                     arms += f":: co ! {msg}; {jump} "
             elif isinstance(bop, Send):
                 msg = self.message(out[1] if out else [], self.send_delta(beh, i, bop.next))
@@ -504,8 +570,21 @@ class _Exporter:
         run = "" if target is None else (
             self.move(tbeh, None, entry)
             + f"run B_{_ident(tbeh)}(me, {entry}, {self.frame_args(tbeh, frame)}); ")
-        self.emit(f"S{i}: atomic {{ {self.move(beh, i, None)}{change}{run}skip }}; goto END; "
+        run += self.inside(beh, i, None) + self.inside(tbeh, None, entry)
+        self.emit(f"S{i}: atomic {{ {self.move(beh, i, None)}{change}{run}{self.tk}skip }}; "
+                  f"{self.fin(beh)}; "
                   f"/* {st.name} */")
+
+    def inline_sites(self, beh: str) -> list[tuple[int, int]]:
+        """The timed replications of ``beh`` whose copies run in the
+        replication's own process: (site, state)."""
+        return [(r, i) for (b, i), r in sorted(self.site.items())
+                if b == beh and self.bodies[r][0] == beh]
+
+    def fin(self, beh: str) -> str:
+        """Where a process goes when its thread ends: a copy of a timed
+        replication run inline goes back to the replication (``FIN``)."""
+        return "goto FIN" if self.inline_sites(beh) else "goto END"
 
     def replicate(self, beh: str, i: int, op: Replicate) -> None:
         if op.target is None:
@@ -525,19 +604,35 @@ class _Exporter:
             wait = (f"bq[me] ? {self.fields()}; if :: {self.fit_test(gbeh, op.guard)} -> "
                     + self.binds_into(gop.binds, "g") + self.peers(None))
             pre = "brepl[me]++; "
+            wait += self.tk
         elif isinstance(gop, SigIn):
             k = f"me * NSIG + {self.signals.index(gop.name)}"
-            wait = f"latch[{k}] == 1 -> latch[{k}] = 0; "
+            wait = f"latch[{k}] == 1 -> latch[{k}] = 0; {self.tk}"
             pre = ""
         elif isinstance(gop, After):
-            raise ExportError("a timed replication (!after(t) . P) is not exported to Promela")
+            # a copy starts whenever no thread of the vehicle is inside its body
+            r = self.site[(beh, i)]
+            wait = f"inb{r}[me] == 0 -> {self.tk}"
+            pre = ""
+            if gbeh == beh:
+                # the copy runs in this process, which comes back here when the
+                # copy's thread ends: a process per copy would stay in SPIN's
+                # state once a later one was started (SPIN frees processes only
+                # in the reverse order of their creation)
+                nxt = gop.next
+                target, jump = self.dest(gbeh, nxt)
+                start = "".join(f"f{k} = g{k}; " for k in range(self.nslots[beh]))
+                self.emit(f"S{i}: atomic {{ {setup}skip }};")
+                self.emit(f"end_R{i}: atomic {{ {wait}{self.inside(gbeh, None, nxt)}"
+                          f"{self.move(gbeh, None, target)}{start}rep = {r + 1} }}; {jump};")
+                return
         else:
             raise ExportError(f"replication guarded by {type(gop).__name__} is not exported")
         nxt = gop.next
         target, _ = self.dest(gbeh, nxt)
-        spawn = "" if target is None else (
+        spawn = self.inside(gbeh, None, nxt) + ("" if target is None else (
             self.move(gbeh, None, nxt) + f"run B_{_ident(gbeh)}(me, {nxt}, "
-            + ", ".join(f"g{k}" for k in range(self.nslots[gbeh])) + "); ")
+            + ", ".join(f"g{k}" for k in range(self.nslots[gbeh])) + "); "))
         self.emit(f"S{i}: atomic {{ {setup}{pre}skip }};")
         close = " :: else fi; " if isinstance(gop, BRecv) else ""
         if close:
@@ -551,21 +646,66 @@ class _Exporter:
         params = "; ".join(f"int f{k}" for k in range(n))
         self.emit(f"proctype B_{_ident(beh)}(int me; int st; {params}) {{")
         nsel = max([0] + [len(st.op.branches) for st in bt.states if isinstance(st.op, Select)])
-        self.emit("  chan cc; int k; int ra; int rd; "
-                  + " ".join([f"int m{k};" for k in range(self.arity)]
-                             + [f"int t{k};" for k in range(n)]
-                             + [f"int g{k};" for k in range(max(self.nslots.values()))]
-                             + [f"chan cs{k};" for k in range(nsel)] + ["chan co;"]
-                             + [f"int mk{k};" for k in range(self.arity)] + ["int mn;"]))
-        self.emit("  if")
+        names = (["cc", "k", "ra", "rd"] + [f"m{k}" for k in range(self.arity)]
+                 + [f"t{k}" for k in range(n)] + [f"g{k}" for k in range(max(self.nslots.values()))]
+                 + [f"cs{k}" for k in range(nsel)] + ["co"] + [f"mk{k}" for k in range(self.arity)]
+                 + ["mn"] + (["rep"] if self.inline_sites(beh) else []))
+        chans = {"cc", "co"} | {f"cs{k}" for k in range(nsel)}
+        self.emit("  " + " ".join(f"{'chan' if x in chans else 'int'} {x};" for x in names))
+        self.emit(f"  {self.body_open()}if")
         for i in range(len(bt.states)):
             self.emit(f"  :: st == {i} -> goto S{i}")
         self.emit("  fi;")
         for i in range(len(bt.states)):
             self.state(beh, i)
-        self.emit("END: skip")
+        inline = self.inline_sites(beh)
+        if inline:
+            back = " ".join(f":: rep == {r + 1} -> rep = 0; goto end_R{i}" for r, i in inline)
+            self.emit(f"FIN: if {back} :: else -> skip fi;")
+        clear = ["st"] + [f"f{k}" for k in range(n)] + [x for x in names if x not in chans]
+        self.emit(f"END: skip{self.body_close(clear, sorted(chans))}")
         self.emit("}")
         self.emit()
+
+    def body_open(self) -> str:
+        return "{ " if self.crash else ""
+
+    def body_close(self, local: tuple[str, ...] | list[str] = (),
+                   chans: tuple[str, ...] | list[str] = ()) -> str:
+        """With crash, a process of vehicle ``me`` is a block left by its
+        escape once the vehicle has crashed: SPIN gives the escape priority
+        over every other statement of the block, and a process that has left
+        it has ended (a valid end state).  The escape clears the process's
+        variables: an ended process stays in SPIN's state until the processes
+        started after it end too, and what it held no longer matters."""
+        if not self.crash:
+            return ""
+        clear = "".join(f"{x} = 0; " for x in local) + "".join(f"{x} = dead; " for x in chans)
+        return f" }} unless {{ atomic {{ crashed[me] -> {clear}skip }} }}"
+
+    def crash_process(self) -> None:
+        """With crash: ``Crash`` stops any set of live vehicles in one step,
+        but only after some step of the model (``moved``): a crash is no way
+        on, so in a state where nothing else can move the model is stuck —
+        SPIN's invalid end state or ``timeout`` — as picc counts it terminal.
+        A crash that the step before it could not have enabled loses nothing:
+        crashing removes threads and never enables a step, so crashes are
+        gathered into one step between two steps of the model."""
+        e = self.emit
+        # what nobody reads after the crash is cleared (fewer states for SPIN)
+        drain = ("do :: nempty(bq[V]) -> bq[V] ? " + ", ".join(["_"] * (2 * self.arity + 4))
+                 + " :: else -> break od; ")
+        arms = "".join(
+            f"if :: crashed[{v}] == 0 -> crashed[{v}] = 1; nout[{v}] = 0; nserv[{v}] = 0; "
+            f"bready[{v}] = 0; brepl[{v}] = 0; committed[{v}] = 0; mode[{v}] = 0; "
+            f"latch_clear({v}); {drain.replace('V', str(v))}"
+            + "".join(f"inb{r}[{v}] = 0; " for r in range(len(self.bodies))) +
+            f"printf(\"@E crash {v}\\n\") :: skip fi; "
+            for v in range(1, self.nv + 1))
+        e("proctype Crash() {")
+        e(f"end_c: do :: atomic {{ started && moved -> moved = 0; {arms}}} od")
+        e("}")
+        e()
 
     def render(self) -> str:
         nv = self.nv
@@ -576,17 +716,23 @@ class _Exporter:
         e(f"#define NSIG {max(1, len(self.signals))}")
         e(f"#define NPOOL {self.pool}")
         e("#define KIND(v) ((v) == 0 -> 0 : ((v) <= 2 -> 1 : ((v) < 100 -> 2 : 3)))")
-        fields = ", ".join(["int"] * (2 * self.arity + 3))
+        fields = ", ".join(["int"] * (2 * self.arity + 3 + int(self.crash)))
         e(f"chan pool[NPOOL] = [0] of {{ {fields} }};")
         e(f"chan bq[NV + 1] = [{4 * nv}] of {{ {fields} }};")
         e(f"chan dead = [0] of {{ {fields} }};     /* an input on a value that is no channel */")
         e("int nfresh = 0; bit started = 0;")
-        e("int nout = 0; int nserv = 0;  /* threads at an output, unanswered service requests */")
+        e("int nout[NV + 1]; int nserv[NV + 1];  /* per vehicle: threads at an output, "
+          "unanswered service requests */")
         e(f"byte chk = {CHECK_EXCLUSIVE | CHECK_ORPHAN};  /* which assertions are checked "
           "(environment variable PICC_CHECK) */")
         e("int role[NV + 1]; int mode[NV + 1]; int ldr[NV + 1]; int joinpick[NV + 1];")
         e("int committed[NV + 1]; int bready[NV + 1]; int brepl[NV + 1];")
         e("bit latch[(NV + 1) * NSIG];")
+        for r, (gbeh, _) in enumerate(self.bodies):
+            e(f"int inb{r}[NV + 1];  /* threads inside timed replication {r}'s body ({gbeh}) */")
+        if self.crash:
+            e("bit crashed[NV + 1]; bit moved = 1;  /* crashed vehicles; a step since the last "
+              "crash */")
         if "loss" in self.faults:
             e("#define NCH 256")
             e("byte peer[(NV + 1) * NCH];  /* peer tables: channel -> vehicle */")
@@ -604,11 +750,12 @@ class _Exporter:
             for tr in self.t.automata[auto].modes[mode].transitions:
                 if tr.signal is None:
                     arms += (f"  :: atomic {{ started && mode[me] == {num} -> "
-                             f"{self.fire(auto, mode, tr)}}}\n")
+                             f"{self.fire(auto, mode, tr)}{self.tk}}}\n")
         if arms:
+            e(f"  {self.body_open()}skip;")
             e("end: do")
             e(arms.rstrip("\n"))
-            e("  od")
+            e(f"  od{self.body_close()}")
         else:
             e("  skip")
         e("}")
@@ -619,32 +766,37 @@ class _Exporter:
                          f"joinpick[me] = {d}" for d in range(1, nv + 1))
         other = " ".join(f":: (role[{d}] != {self.roles.get('Leader', -1)} && me != {d}) -> "
                          f"joinpick[me] = {d}" for d in range(1, nv + 1))
-        e(f"  atomic {{ if :: joinpick[me] == 0 -> if {picks} :: else -> if {other} fi fi "
+        e(f"  {self.body_open()}atomic {{ if :: joinpick[me] == 0 -> if {picks} :: else -> if {other} fi fi "
           ":: else -> skip fi };")
         e("  c = reply - 100;")
         e(f"end_s: if :: arg == 10 + joinpick[me] -> c ! {self.answer('2')} "
           f":: else -> c ! {self.answer('1')} fi;")
-        e("  nserv--")
+        e(f"  nserv[me]--{self.body_close()}")
         e("}")
         e()
         e("proctype Svc_any(int me; int reply; int arg) {")
         e("  chan c;")
-        e("  c = reply - 100;")
+        e(f"  {self.body_open()}c = reply - 100;")
         e(f"end_s: if :: c ! {self.answer('1')} :: c ! {self.answer('2')} fi;")
-        e("  nserv--")
+        e(f"  nserv[me]--{self.body_close()}")
         e("}")
         e()
         e("/* In a state where nothing can move (SPIN's timeout), no output and no")
         e("   service request may be left waiting (no_orphan_message). */")
         e("proctype Watch() {")
         e("  started;")
-        e(f"end_w: timeout -> assert(!(chk & {CHECK_ORPHAN}) || (nout == 0 && nserv == 0))")
+        waiting = " + ".join(f"nout[{v}] + nserv[{v}]" for v in range(1, nv + 1))
+        e(f"end_w: timeout -> assert(!(chk & {CHECK_ORPHAN}) || {waiting} == 0)")
         e("}")
         e()
+        if self.crash:
+            self.crash_process()
         e("init {")
         e('  c_code { if (getenv("PICC_CHECK")) now.chk = atoi(getenv("PICC_CHECK")); };')
         e("  atomic {")
         e("    run Watch();")
+        if self.crash:
+            e("    run Crash();")
         for v in self.inst.vehicles:
             bt = self.m.behaviors[v.role]
             e(f"    role[{v.addr}] = {self.roles[v.role]};")
@@ -656,6 +808,9 @@ class _Exporter:
             e("    " + self.auto_start(start, False).replace("[me]", f"[{v.addr}]"))
             e(f"    run Auto({v.addr});")
             entry = bt.entry.entry
+            counts = self.inside(v.role, None, entry).replace("[me]", f"[{v.addr}]")
+            if counts:
+                e(f"    {counts}")
             if not self.m.info[v.role].inert[entry]:
                 e(f"    run B_{_ident(v.role)}({v.addr}, {entry}, "
                   f"{self.frame_args(v.role, [])});")
@@ -686,10 +841,7 @@ def default_pool(table: ProgramTable, instance: Instance) -> int:
 def export_promela(table: ProgramTable, instance: Instance, *, services: str = "rule",
                    pool: int | None = None, faults: frozenset[str] = frozenset()) -> str:
     """The Promela model of ``table`` over ``instance`` (see the module doc);
-    ``faults`` may hold ``loss`` (``crash`` is not exported)."""
-    if "crash" in faults:
-        raise ExportError("--faults crash is not exported to Promela (a crashed vehicle's "
-                          "processes would have to stop at valid end states)")
+    ``faults`` may hold ``loss`` and ``crash``."""
     if pool is None:
         pool = default_pool(table, instance)
     return _Exporter(table, instance, services, pool, faults).render()

@@ -72,6 +72,10 @@ def build_pan(model: str, workdir: str, *, timeout: float = 600.0, optimise: boo
     flags = [f for f in PAN_FLAGS if not f.startswith("-DMEMLIM")] + [f"-DMEMLIM={memlim_mb}"]
     if vectorsz is not None:
         flags = [f for f in flags if not f.startswith("-DVECTORSZ")] + [f"-DVECTORSZ={vectorsz}"]
+    if "} unless {" in model:
+        # a crash ends a vehicle's processes by ``unless`` escapes, which SPIN's
+        # partial-order reduction does not promise to respect
+        flags.append("-DNOREDUCE")
     subprocess.run(["gcc", "-O2" if optimise else "-O0", *flags, "-o", "pan", "pan.c"],
                    cwd=workdir, check=True, capture_output=True, timeout=timeout)
     return t1 - t0, time.perf_counter() - t1

@@ -5,7 +5,7 @@ vehicle ...`` at every step that shows in the π-calculus: a synchronisation
 (printed by the receiver, with the sender, the channel and the values; sender
 0 is the environment answering a service request), a broadcast, a signal to
 the automaton (``sigout``, or ``sigdrop`` when it is dropped), a role change,
-a fresh name, ``set_ldr`` and a nondeterministic query.  Replaying SPIN's
+a fresh name, ``set_ldr``, a nondeterministic query, a lost offer and a crash.  Replaying SPIN's
 trail (``spin -t``) gives these lines in the order the trail takes them;
 :func:`accepts_trail` searches picc's model (:class:`~picc.verify.step.Semantics`
 without reductions or the start-up shortcut) for a path that shows the same
@@ -31,7 +31,7 @@ from picc.verify.state import GState
 from picc.verify.step import Label, Semantics
 
 OBSERVED = frozenset({"send", "answer", "bcast", "sigout", "role", "fresh", "cmd", "query",
-                      "lost", "race"})
+                      "lost", "race", "crash"})
 
 
 @dataclass
@@ -117,6 +117,8 @@ class _Matcher:
         me = nums[0]
         if lab[1] != me:
             return False
+        if kind == "crash":
+            return k == "crash"
         if kind == "lost":
             return k == "lost" and self.e.enc(lab[4]) == nums[1]
         if kind == "bcast":
@@ -183,6 +185,9 @@ def accepts_trail(sem: Semantics, lines: list[str], prop: str, *, limit: int = 2
             for lab, s2 in succ[s]:
                 if mt.matches(lab, ev):
                     nxt[s2] = None
+            if ev[0] == "crash" and not any(lab[0] == "crash" and lab[1] == ev[1][0]
+                                            for lab, _ in succ[s]):
+                nxt[s] = None     # the vehicle has nothing left to stop: picc has no step
         if not nxt:
             return TrailCheck(False, n, len(events),
                               f"event {n + 1} ({ev[0]} {' '.join(map(str, ev[1]))}) is no step "

@@ -89,23 +89,20 @@ def test_bad_faults_are_a_usage_error(bad: str, capsys: pytest.CaptureFixture[st
     assert "V0007" in capsys.readouterr().err
 
 
-def test_crash_is_not_exported(capsys: pytest.CaptureFixture[str]) -> None:
-    from picc.verify.instance import parse_instance
-    from picc.verify.promela import ExportError, export_promela
-
-    from .helpers import table
-    with pytest.raises(ExportError, match="crash"):
-        export_promela(table(TIMED), parse_instance("Leader"), faults=frozenset({"crash"}))
-
-
-def test_export_carries_loss_and_refuses_crash(capsys: pytest.CaptureFixture[str]) -> None:
+def test_export_carries_loss_and_crash(capsys: pytest.CaptureFixture[str]) -> None:
     hs = spec("handshake")
     assert main(["export", "--promela", hs, "--instance", "Leader, Follower",
                  "--faults", "loss"]) == 0
     model = capsys.readouterr().out
-    assert "peer[" in model and '"@E lost' in model
+    assert "peer[" in model and '"@E lost' in model and "Crash" not in model
     assert main(["export", "--promela", hs, "--instance", "Leader, Follower",
-                 "--faults", "crash"]) == 1
-    assert "V0005" in capsys.readouterr().err
+                 "--faults", "loss,crash"]) == 0
+    model = capsys.readouterr().out
+    # a crash process that stops any set of vehicles, each vehicle's processes
+    # left by an escape once their vehicle has crashed
+    assert "proctype Crash()" in model and "run Crash();" in model
+    assert '"@E crash 1\\n"' in model and '"@E crash 2\\n"' in model
+    assert model.count("} unless { atomic { crashed[me] ->") >= 2
+    assert "peer[" in model
     assert main(["export", "--promela", hs, "--instance", "Leader", "--faults", "x"]) == 2
     assert "V0007" in capsys.readouterr().err

@@ -98,7 +98,28 @@ TIMED = [
     (spec("timed/hostile"), "Leader, Follower", ""),
     (spec("lockcommit"), "Leader", "loss"),
     (PLATOON, "Leader, Follower, Joiner", "loss"),
+    # crash: a vehicle stops for good at any step
+    (spec("handshake"), "Leader, Follower", "crash"),           # the partner waits for ever
+    (spec("handshake"), "Leader, Follower", "loss,crash"),
+    (spec("timed/handshake_timed"), "Leader, Follower", "crash"),  # every wait times out
+    (spec("timed/handshake_timed"), "Leader, Follower", "loss,crash"),
+    (spec("timed/giveup"), "Leader, Follower", "crash"),
+    (spec("timed/hostile"), "Leader, Follower", "crash"),
+    (spec("lockcommit"), "Leader", "loss,crash"),
+    (spec("bserver"), "Leader, Follower", "crash"),
+    (spec("signals"), "Leader", "crash"),                       # an automaton stops too
+    # timed replication: a copy at a time
+    (spec("timed/beacon"), "Leader, Follower", ""),
+    (spec("timed/beacon"), "Leader, Follower", "loss"),
+    (spec("timed/beacon"), "Leader, Follower", "crash"),
+    (spec("timed/retry"), "Leader, Follower", ""),
+    (spec("timed/retry"), "Leader, Follower", "loss,crash"),
 ]
+
+
+def test_timed_corpus_covers_every_timed_spec() -> None:
+    named = {p for p, _, _ in TIMED}
+    assert set(glob.glob(os.path.join(SPECS, "timed", "*.pi"))) <= named
 
 
 @pytest.mark.parametrize("path,instance,faults", TIMED,
@@ -108,3 +129,20 @@ def test_spin_agrees_on_timed_and_faulty_specs(path: str, instance: str, faults:
                                                 tmp_path: object) -> None:
     compare(path, instance, str(tmp_path), frozenset(f for f in faults.split(",") if f),
             STUCK)
+
+
+def test_spin_trail_through_a_crash_is_a_path_of_picc(tmp_path: object) -> None:
+    # the follower crashes after the leader's broadcast: SPIN's trail shows
+    # the crash, and picc's model accepts it as a path to the deadlock
+    path = spec("handshake")
+    inst = parse_instance("Leader, Follower")
+    faults = frozenset({"crash"})
+    t = table(path)
+    r = check_properties(export_promela(t, inst, faults=faults), str(tmp_path),
+                         ["no_deadlock"], timeout=120)["no_deadlock"]
+    assert r.errors == 1 and r.kind == "invalid end state"
+    assert any(e.startswith("crash ") for e in r.events), r.events
+    sem = trail_semantics(Model(t), inst, faults=faults)
+    assert accepts_trail(sem, r.events, "no_deadlock").accepted
+    # without the crash fault the same events are no path of the model
+    assert not accepts_trail(trail_semantics(Model(t), inst), r.events, "no_deadlock").accepted
