@@ -160,6 +160,22 @@ def test_with_authentication_a_flood_from_made_up_addresses_starves_nothing(tmp_
     assert set(sec["rejected"]) <= {"auth_mac", "auth_stale"}
 
 
+def test_without_authentication_a_flood_is_seen_by_the_medium_and_reported(
+        tmp_path: Path) -> None:
+    # 4 s: each fake broadcast reaches the controllers (a thread per follower)
+    diags = Diagnostics()
+    got = prepare(str(_scenario(tmp_path, '[[can.attacks]]\nkind = "flood"\nrate_hz = 500.0\n',
+                                4.0)), diags, SourceMap())
+    assert got is not None, [d.message for d in diags]
+    s = report.summary(run(*got))
+    sec = s["security"]
+    assert not sec["authenticated"] and sum(sec["rejected"].values()) == 0
+    assert 1_990 <= sec["attack_frames"]["flood"] <= 2_060   # 500/s for 4 s (and its last period)
+    assert sec["foreign_source_frames"] == sec["attack_frames"]["flood"]
+    assert f"{sec['foreign_source_frames']} frames with a foreign source address" \
+        in report.text(s)
+
+
 def test_without_authentication_spoofed_offers_break_the_joins_and_show(tmp_path: Path) -> None:
     s = _summary(tmp_path, ATTACKS["spoof_offer"])
     sec = s["security"]
