@@ -63,7 +63,7 @@ def run(args: argparse.Namespace) -> int:
     if bad:
         print(bad, file=sys.stderr)
         return 2
-    c, rc = load(args.campaign, "falsify")
+    c, rc = load(args.campaign, "falsify", as_json=args.json)
     if c is None:
         return rc
     known = dict(c.requirements)

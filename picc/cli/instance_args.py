@@ -23,13 +23,17 @@ def read_instance(args: argparse.Namespace, command: str) -> Instance | None:
         return None
 
 
-def load_for(spec: str, instance: Instance, command: str) -> ProgramTable | int:
+def load_for(spec: str, instance: Instance, command: str,
+             as_json: bool = False) -> ProgramTable | int:
     """The compiled spec, or the exit code after printing why it cannot run
     ``instance``: 2 no such file or a role the spec lacks (V0002), 1 spec errors."""
     diags = Diagnostics()
     table, sources = load_table(spec, diags)
     if table is None:
-        if list(diags):
+        if as_json:
+            from picc.cli.jsonout import failed
+            failed("spec", spec, diags.sorted())
+        elif list(diags):
             print(render_all(diags.sorted(), sources), file=sys.stderr)
         return 2 if any(d.code in USAGE_CODES for d in diags) else 1
     problem = check_roles(table, instance)

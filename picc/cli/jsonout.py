@@ -7,7 +7,9 @@ reads (an input that could not be read, a usage error) goes to standard error
 as text; the exit code is the one the command gives without ``--json``.  The
 commands that check a spec (check, graph, compile) put its diagnostics into
 the document as a ``diagnostics`` list, each as ``picc check --format json``
-prints it (``check``'s document is that list itself).
+prints it (``check``'s document is that list itself); the others, when their
+input has errors, print ``{"ok": false, "diagnostics": [...]}`` (see
+:func:`failed`) instead of their result.
 """
 
 from __future__ import annotations
@@ -29,6 +31,12 @@ def add_json(p: argparse.ArgumentParser, help: str = JSON_HELP) -> None:
 
 def diagnostics(diags: Iterable[Diagnostic]) -> list[dict[str, object]]:
     return [d.to_json() for d in diags]
+
+
+def failed(key: str, path: str, diags: Iterable[Diagnostic]) -> None:
+    """The document of a command whose input has errors: ``{key: path, "ok":
+    false, "diagnostics": [...]}`` (simulate, verify, sweep, falsify)."""
+    emit({key: path, "ok": False, "diagnostics": diagnostics(diags)})
 
 
 def emit(doc: Any) -> None:

@@ -137,6 +137,10 @@ def run(args: argparse.Namespace) -> int:
         if why is not None or problems:
             return 2
         prepared = (replace(prepared[0], plant=args.plant), prepared[1])
+    if prepared is None and args.json:
+        from picc.cli.jsonout import failed
+        failed("scenario", args.scenario, diags.sorted())
+        return 1
     if diags.items:
         print(render_all(diags.sorted(), sources), file=sys.stderr)
     if prepared is None:

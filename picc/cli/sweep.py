@@ -44,7 +44,7 @@ def check_engine_args(args: argparse.Namespace, cmd: str) -> str | None:
     return None
 
 
-def load(path: str, cmd: str) -> tuple[Any, int]:
+def load(path: str, cmd: str, as_json: bool = False) -> tuple[Any, int]:
     """The campaign, or (None, exit code) with its errors printed.  A sweep's
     axes must be finite."""
     from picc.campaign.spec import load_campaign
@@ -53,7 +53,10 @@ def load(path: str, cmd: str) -> tuple[Any, int]:
         return None, 2
     diags, sources = Diagnostics(), SourceMap()
     c = load_campaign(path, diags, sources, sweep=cmd == "sweep")
-    if diags.items:
+    if c is None and as_json:
+        from picc.cli.jsonout import failed
+        failed("campaign", path, diags.sorted())
+    elif diags.items:
         print(render_all(diags.sorted(), sources), file=sys.stderr)
     return c, 0 if c is not None else 1
 
@@ -107,7 +110,7 @@ def run(args: argparse.Namespace) -> int:
     if bad:
         print(bad, file=sys.stderr)
         return 2
-    c, rc = load(args.campaign, "sweep")
+    c, rc = load(args.campaign, "sweep", as_json=args.json)
     if c is None:
         return rc
     out = Path(args.out) if args.out else Path("out") / c.name

@@ -77,7 +77,7 @@ def run(args: argparse.Namespace) -> int:
     faults = read_faults(args.faults, "verify")
     if faults is None:
         return 2
-    table = load_for(args.spec, instance, "verify")
+    table = load_for(args.spec, instance, "verify", as_json=args.json)
     if isinstance(table, int):
         return table
     from picc.verify.model import Model

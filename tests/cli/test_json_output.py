@@ -132,3 +132,26 @@ def test_simulate_and_verify_json(picc_env, tmp_path: Path) -> None:
     assert sim.returncode == 0 and _doc(sim)["vehicles"] == 9
     ver = picc(["verify", SPEC, "--instance", "Leader, Follower, Joiner", "--json"], picc_env)
     assert ver.returncode == 0 and isinstance(_doc(ver), dict)
+
+
+def test_input_with_errors_is_a_document_too(picc_env, tmp_path: Path) -> None:
+    """simulate, verify, sweep and falsify: {"ok": false, "diagnostics": [...]} on
+    stdout, the plain command's exit code, and no rendered diagnostics on stderr."""
+    scen = tmp_path / "bad.toml"
+    scen.write_text('[scenario]\nname = "x"\n', encoding="utf-8")
+    camp = tmp_path / "bad_campaign.toml"
+    camp.write_text('[campaign]\nname = "x"\n', encoding="utf-8")
+    cases = {
+        ("simulate", str(scen)): ("scenario", "S0002"),
+        ("verify", str(_broken(tmp_path)), "--instance", "A"): ("spec", "E0104"),
+        ("sweep", str(camp), "--workers", "0"): ("campaign", "C0002"),
+        ("falsify", str(camp), "--workers", "0"): ("campaign", "C0002"),
+    }
+    for args, (key, code) in cases.items():
+        run = picc([*args, "--json"], picc_env)
+        plain = picc(list(args), picc_env)
+        assert run.returncode == plain.returncode == 1, (args, run.stderr)
+        doc = _doc(run)
+        assert doc[key] == args[1] and doc["ok"] is False, doc
+        assert code in [d["code"] for d in doc["diagnostics"]], doc
+        assert f"error[{code}]" not in run.stderr and f"error[{code}]" in plain.stderr
