@@ -10,7 +10,7 @@ step the successor whose canonical form is the next state of the path.
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 from picc.can.msc import MscEvent
@@ -34,6 +34,7 @@ class Step:
     line: int
     text: str
     label: Label
+    path: str = ""          # the file ``line`` is in (a spec's import), "" the spec's own
 
 
 def _weak(state: GState) -> tuple[Any, ...]:
@@ -91,7 +92,19 @@ def _vals(values: tuple[Any, ...]) -> str:
 
 
 def describe(model: Model, lab: Label, number: int = 0) -> Step:
-    """A label as a step people read: who did what, where in the spec."""
+    """A label as a step people read: who did what, where in the spec (in the
+    file of the behavior or automaton that did it: a spec's imports have lines
+    of their own)."""
+    step = _describe(model, lab, number)
+    t = model.table
+    if step.kind == "guard":
+        path = t.automata[lab[2]].path if lab[2] in t.automata else ""
+    else:
+        path = t.behaviors[step.behavior].path if step.behavior in t.behaviors else ""
+    return replace(step, path=path) if path else step
+
+
+def _describe(model: Model, lab: Label, number: int = 0) -> Step:
     kind, addr = lab[0], lab[1]
     peer: int | None = None
     beh = defn = sname = ""
@@ -104,7 +117,7 @@ def describe(model: Model, lab: Label, number: int = 0) -> Step:
                     f"environment's answer ({_vals(lab[4])}) to `{lab[2]}` does not fit its "
                     "input: dropped", lab)
     if kind == "race":
-        inner = describe(model, lab[3], number)
+        inner = _describe(model, lab[3], number)
         _, rname, rline = model.state_label(lab[6], lab[7])
         text = (f"{inner.text}; the withdrawn offer '{show_value(lab[4])}<{_vals(lab[5])}> "
                 f"is taken all the same by vehicle {lab[2]}, {lab[6]}.{rname} (line {rline})")
@@ -179,7 +192,8 @@ def render_text(steps: list[Step], spec_path: str = "") -> str:
     rows = []
     for s in steps:
         where = f"{s.behavior}.{s.state}" if s.behavior else "environment"
-        loc = f"{spec_path}:{s.line}" if spec_path and s.line else (f"line {s.line}" if s.line else "")
+        path = s.path or spec_path
+        loc = f"{path}:{s.line}" if path and s.line else (f"line {s.line}" if s.line else "")
         rows.append(f"{s.number:4d}. V{s.vehicle:<3d} {where:<22s} {loc:<28s} {s.text}")
     return "\n".join(rows)
 

@@ -67,7 +67,8 @@ class Report:
                  "reason": v.reason,
                  "counterexample": [
                      {"step": s.number, "vehicle": s.vehicle, "behavior": s.behavior,
-                      "definition": s.definition, "state": s.state, "line": s.line,
+                      "definition": s.definition, "state": s.state,
+                      "path": s.path or self.spec, "line": s.line,
                       "text": s.text} for s in v.steps]}
                 for v in self.verdicts],
         }

@@ -56,3 +56,26 @@ def test_export_promela(tmp_path: object, capsys: pytest.CaptureFixture[str]) ->
         text = f.read()
     assert "proctype B_Follower" in text and "chan pool[NPOOL]" in text
     assert "cc ! " in text and "bq[" in text
+
+
+def test_a_counterexample_names_the_file_of_each_line(tmp_path, capsys) -> None:
+    """An automaton (or behavior) from an imported file: its lines are that
+    file's, and the counterexample says so (it named the importing spec)."""
+    (tmp_path / "cars.pi").write_text(
+        "interface i extends vehicle {\n    signal go, done\n}\n\n"
+        "automaton A {\n    initial M\n    mode M {\n        x' = g_x\n        y' = g_y\n"
+        "        on go -> N\n    }\n    mode N {\n        x' = g_x\n        y' = g_y\n"
+        "        when speed > 1 / done -> M\n    }\n}\n", encoding="utf-8")
+    main_spec = tmp_path / "main.pi"
+    # waiting for a broadcast nobody sends: the run that ends there passes the guard
+    main_spec.write_text('import "cars.pi"\n\nbehavior B {\n    B = \'go . done . r(y) . 0\n}\n\n'
+                         "role B : A\n", encoding="utf-8")
+    assert main(["verify", str(main_spec), "--instance", "B", "--json"]) == 1
+    doc = json.loads(capsys.readouterr().out)
+    steps = [s for p in doc["properties"] for s in p["counterexample"]]
+    guard = next(s for s in steps if s["behavior"] == "" and "becomes true" in s["text"])
+    assert guard["path"].endswith("cars.pi") and guard["line"] == 15
+    assert all(s["path"].endswith("main.pi") for s in steps if s["behavior"] == "B")
+    assert main(["verify", str(main_spec), "--instance", "B"]) == 1
+    out = capsys.readouterr().out
+    assert "cars.pi:15 " in out and "main.pi:4 " in out
