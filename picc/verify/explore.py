@@ -54,7 +54,7 @@ from picc.verify.properties import (
     committed_count,
     orphans_in,
 )
-from picc.verify.state import AUTO, JOIN, LATCH, MODE, SERV, THREADS, GState, canonical
+from picc.verify.state import AUTO, JOIN, LATCH, MODE, SERV, THREADS, Canon, GState, canonical
 from picc.verify.step import JOIN_SERVICES, Label, Semantics
 
 
@@ -102,6 +102,7 @@ class Options:
     check_every: int = 1024                     # new states between memory/progress checks
     faults: frozenset[str] = frozenset()        # "loss", "crash" (docs/verifier.md)
     progress_every_s: float = 0.5
+    incremental: bool = True                    # False: the plain canonical() (a reference)
 
 
 @dataclass
@@ -160,18 +161,28 @@ class Explorer:
         self.future = FutureAnalysis(model)
         self.watch_commits = any(p.name == "exclusive_cooperation" for p in props)
         self._reads_ldr: dict[str, bool] = {}
+        self._canon_memo = Canon(self.classes)
+        self._canon: Callable[..., tuple[tuple[int, ...], GState]] = (
+            self._canon_memo if opts.incremental else self._canon_reference)
 
     def _b_ready(self, veh: Any) -> int:
         return sum(1 for t in veh[THREADS] for inp in self.sem.inputs(t) if inp[0] == "brecv")
 
     def canon(self, s: GState) -> GState:
-        return canonical(s, self.classes)
+        return self._canon(s)[1]
 
-    def canon_moved(self, lab: Label, s: GState) -> tuple[GState, int]:
-        """The canonical form of ``s`` reached by step ``lab``, and the position
-        there of the vehicle that moved (a receiver, for a message)."""
+    def _canon_reference(self, s: GState, moved: list[int] | None = None
+                         ) -> tuple[tuple[int, ...], GState]:
+        c = canonical(s, self.classes, moved)
+        pairs = [self._canon_memo.intern(v) for v in c]
+        return tuple(k for _, k in pairs), tuple(v for v, _ in pairs)
+
+    def canon_moved(self, lab: Label, s: GState) -> tuple[tuple[int, ...], GState, int]:
+        """The key and canonical form of ``s`` reached by step ``lab``, and the
+        position there of the vehicle that moved (a receiver, for a message)."""
         who = [(lab[2] if lab[0] == "send" else lab[1]) - 1]
-        return canonical(s, self.classes, who), who[0]
+        key, c = self._canon(s, who)
+        return key, c, who[0]
 
     # ------------------------------------------------------------ POR
     def ample(self, state: GState, first: int = 0) -> list[tuple[Label, GState]] | None:
@@ -441,10 +452,10 @@ class Explorer:
             res.verdicts[p.name] = None
         found: dict[str, Violation] = {}
 
-        init = self.canon(sem.initial())
-        interned: dict[Any, Any] = {}    # equal vehicles of different states share one tuple
-        index: dict[GState, int] = {init: 0}
+        init_key, init = self._canon(sem.initial())
+        index: dict[tuple[int, ...], int] = {init_key: 0}    # state key -> index
         store = [init]
+        keys = [init_key]
         parents = [-1]
         succ: list[list[int]] = [[]] if need_graph else []
         on_stack = bytearray(1)
@@ -457,18 +468,19 @@ class Explorer:
         next_check = self.opts.check_every
         last_report = t0
 
-        def expand(k: int) -> list[tuple[Label, GState, int]]:
+        def expand(k: int) -> list[tuple[Label, tuple[int, ...], GState, int]]:
             nonlocal transitions
             s = store[k]
+            sk = keys[k]
             for p in invariants:
                 if p.name not in found and p.pred is not None and not p.pred(s):
                     found[p.name] = Violation(p, k)
             steps = self.ample(s, first[k]) if self.opts.por else None
-            cs: list[tuple[Label, GState, int]] = []
+            cs: list[tuple[Label, tuple[int, ...], GState, int]] = []
             if steps is not None:
                 cs = [(lab, *self.canon_moved(lab, s2)) for lab, s2 in steps]
-                for _, c, _ in cs:    # cycle proviso: never close a cycle with an ample set
-                    j = index.get(c)
+                for _, ck, _, _ in cs:  # cycle proviso: never close a cycle with an ample set
+                    j = index.get(ck)
                     if j is not None and on_stack[j]:
                         steps = None
                         break
@@ -476,18 +488,19 @@ class Explorer:
                 cs = [(lab, *self.canon_moved(lab, s2)) for lab, s2 in sem.successors(s)]
             transitions += len(cs)
             if "orphan" in want and "no_orphan_message" not in found:
-                for lab, _, _ in cs:
+                for lab, _, _, _ in cs:
                     if lab[0] == "sigout" and lab[5] is None:
                         found["no_orphan_message"] = Violation(
                             self._prop("no_orphan_message"), k, lab,
                             f"signal `{lab[4]}` sent to the automaton in a mode with no "
                             "transition for it: it is dropped")
                         break
-            if all(c == s or lab[0] == "crash" for lab, c, _ in cs):  # a crash is no way on
+            if all(ck == sk or lab[0] == "crash" for lab, ck, _, _ in cs):  # a crash: no way on
                 self._terminal(k, s, found)
             return cs
 
-        stack: list[tuple[int, list[tuple[Label, GState, int]], int]] = [(0, expand(0), 0)]
+        stack: list[tuple[int, list[tuple[Label, tuple[int, ...], GState, int]], int]] = [
+            (0, expand(0), 0)]
         on_stack[0] = 1
         safety = [p.name for p in self.props if p.kind != "eventually"]
         while stack:
@@ -501,8 +514,8 @@ class Explorer:
                 on_stack[k] = 0
                 continue
             stack[-1] = (k, cs, pos + 1)
-            _, c, moved = cs[pos]
-            j = index.get(c)
+            _, ck, c, moved = cs[pos]
+            j = index.get(ck)
             if j is None:
                 if len(store) >= max_states:
                     res.complete = False
@@ -521,9 +534,9 @@ class Explorer:
                         progress(Progress(len(store), len(store) / max(now - t0, 1e-9),
                                           len(stack), mb))
                 j = len(store)
-                c = tuple([interned.setdefault(v, v) for v in c])
-                index[c] = j
+                index[ck] = j
                 store.append(c)
+                keys.append(ck)
                 parents.append(k)
                 on_stack.append(1)
                 first.append(moved)

@@ -137,13 +137,17 @@ def _refine(state: GState, sigs: list[tuple[Any, ...]]) -> list[int]:
         return -1
 
     out_edges = [(ref(veh[LDR]), ref(veh[JOIN])) for veh in state]
+    return _refine_colours(_colours(sigs), tuple(out_edges))
+
+
+def _refine_colours(colours: list[int], out_edges: tuple[tuple[int, int], ...]) -> list[int]:
+    n = len(out_edges)
     into: list[list[tuple[int, int]]] = [[] for _ in range(n)]
     for p, (ldr, join) in enumerate(out_edges):
         if ldr >= 0:
             into[ldr].append((0, p))
         if join >= 0:
             into[join].append((1, p))
-    colours = _colours(sigs)
     for _ in range(n):
         keys = [(colours[p],
                  colours[ldr] if ldr >= 0 else -1, colours[join] if join >= 0 else -1,
@@ -181,6 +185,14 @@ def canonical(state: GState, classes: Sequence[Sequence[int]] = (),
             if moved is not None:
                 moved[:] = [ids[p + 1] - 1 for p in moved]
     names: dict[Chan, Chan] = {}
+    return tuple([_canon_vehicle(state[p], names, ids) for p in order])
+
+
+def _canon_vehicle(veh: Vehicle, names: dict[Chan, Chan], ids: dict[int, int] | None
+                   ) -> Vehicle:
+    """One vehicle of the canonical form: its names renamed through ``names``
+    (a name not in it yet gets the next number, in the order the vehicle is
+    read), vehicle ids through ``ids``, threads, requests and peers sorted."""
 
     def ren(v: Any) -> Any:
         t = type(v)
@@ -195,53 +207,49 @@ def canonical(state: GState, classes: Sequence[Sequence[int]] = (),
             return tuple([ren(x) for x in v])
         return v
 
-    out: list[Vehicle] = []
-    for p in order:
-        veh = state[p]
-        ldr = ren(veh[LDR])
-        vars_ = tuple([(nm, ren(x)) for nm, x in veh[VARS]]) if veh[VARS] else ()
-        threads = veh[THREADS]
-        if len(threads) > 1:
-            threads = sorted(threads, key=_thread_akey)
-        held: set[Chan] = set()
-        rthreads = []
-        for t in threads:
-            fr = t[2]
-            nf: list[Any] = []
-            for v in fr:
-                tv = type(v)
-                if tv is Chan:
-                    held.add(v)
-                    m = names.get(v)
-                    if m is None:
-                        m = names[v] = Chan(0, len(names))
-                    nf.append(m)
-                elif tv is Vid and ids is not None:
-                    nf.append(Vid(ids.get(v.addr, v.addr)))
-                else:
-                    nf.append(v)
-            rthreads.append((t[0], t[1], tuple(nf)))
-        if len(rthreads) > 1:
-            rthreads.sort(key=_thread_key)
-        serv: tuple[Any, ...] = ()
-        if veh[SERV]:
-            for sv in veh[SERV]:
-                if type(sv[1]) is Chan:
-                    held.add(sv[1])
-                held.update(x for x in sv[2] if type(x) is Chan)
-            serv = tuple(sorted((ren(sv) for sv in sorted(
-                veh[SERV], key=lambda sv: (sv[0], _abstract(sv[2])))), key=vkey))
-        peers: tuple[Any, ...] = ()
-        if veh[PEERS]:
-            peers = tuple(sorted(((names[c] if c in names else ren(c)),
-                                  ids.get(a, a) if ids else a)
-                                 for c, a in veh[PEERS] if c in held))
-        join = veh[JOIN]
-        if join is not None and ids:
-            join = ids.get(join, join)
-        out.append((veh[ROLE], veh[AUTO], veh[MODE], vars_, ldr, peers, veh[LATCH],
-                    tuple(rthreads), serv, join, 0))
-    return tuple(out)
+    ldr = ren(veh[LDR])
+    vars_ = tuple([(nm, ren(x)) for nm, x in veh[VARS]]) if veh[VARS] else ()
+    threads = veh[THREADS]
+    if len(threads) > 1:
+        threads = sorted(threads, key=_thread_akey)
+    held: set[Chan] = set()
+    rthreads = []
+    for t in threads:
+        fr = t[2]
+        nf: list[Any] = []
+        for v in fr:
+            tv = type(v)
+            if tv is Chan:
+                held.add(v)
+                m = names.get(v)
+                if m is None:
+                    m = names[v] = Chan(0, len(names))
+                nf.append(m)
+            elif tv is Vid and ids is not None:
+                nf.append(Vid(ids.get(v.addr, v.addr)))
+            else:
+                nf.append(v)
+        rthreads.append((t[0], t[1], tuple(nf)))
+    if len(rthreads) > 1:
+        rthreads.sort(key=_thread_key)
+    serv: tuple[Any, ...] = ()
+    if veh[SERV]:
+        for sv in veh[SERV]:
+            if type(sv[1]) is Chan:
+                held.add(sv[1])
+            held.update(x for x in sv[2] if type(x) is Chan)
+        serv = tuple(sorted((ren(sv) for sv in sorted(
+            veh[SERV], key=lambda sv: (sv[0], _abstract(sv[2])))), key=vkey))
+    peers: tuple[Any, ...] = ()
+    if veh[PEERS]:
+        peers = tuple(sorted(((names[c] if c in names else ren(c)),
+                              ids.get(a, a) if ids else a)
+                             for c, a in veh[PEERS] if c in held))
+    join = veh[JOIN]
+    if join is not None and ids:
+        join = ids.get(join, join)
+    return (veh[ROLE], veh[AUTO], veh[MODE], vars_, ldr, peers, veh[LATCH],
+            tuple(rthreads), serv, join, 0)
 
 
 def show_value(v: Any) -> str:
@@ -256,3 +264,181 @@ def show_value(v: Any) -> str:
     if isinstance(v, Chan):
         return f"c{v.owner}.{v.serial}"
     return str(v)
+
+
+def _walk_chans(v: Any, out: dict[Chan, None]) -> None:
+    """The names in ``v`` in the order :func:`_canon_vehicle`'s renaming reads them."""
+    t = type(v)
+    if t is Chan:
+        out.setdefault(v, None)
+    elif t is tuple:
+        for x in v:
+            _walk_chans(x, out)
+
+
+def _chans_in_order(veh: Vehicle) -> tuple[Chan, ...]:
+    """The distinct names of a vehicle in the order its canonical form reads
+    them (leader register, variables, frames of the threads in their
+    name-blind order, pending requests): the order in which names new to the
+    state are numbered."""
+    seen: dict[Chan, None] = {}
+    _walk_chans(veh[LDR], seen)
+    for _, x in veh[VARS]:
+        _walk_chans(x, seen)
+    threads = veh[THREADS]
+    if len(threads) > 1:
+        threads = sorted(threads, key=_thread_akey)
+    for t in threads:
+        for v in t[2]:
+            if type(v) is Chan:
+                seen.setdefault(v, None)
+    if veh[SERV]:
+        for sv in sorted(veh[SERV], key=lambda sv: (sv[0], _abstract(sv[2]))):
+            _walk_chans(sv, seen)
+    return tuple(seen)
+
+
+def _target(v: Any) -> int | None:
+    """The address a leader register or join pick points at (see :func:`_refine`)."""
+    if type(v) is Vid:
+        return v.addr
+    if type(v) is int:
+        return v
+    return None
+
+
+class _VInfo:
+    """What the canonical form needs of one vehicle value, computed once."""
+
+    __slots__ = ("veh", "sig", "chans", "ldr", "join", "outs")
+
+    def __init__(self, veh: Vehicle, sig: tuple[Any, ...]) -> None:
+        self.veh = veh
+        self.sig = sig
+        self.chans = _chans_in_order(veh)
+        self.ldr = _target(veh[LDR])
+        self.join = _target(veh[JOIN])
+        # (numbers of its names, permutation or None) -> (interned vehicle, its id)
+        self.outs: dict[tuple[Any, ...], tuple[Vehicle, int]] = {}
+
+
+class Canon:
+    """:func:`canonical` computed incrementally: the same result, each vehicle
+    value's signature, names and canonical form remembered.
+
+    A successor shares all but one or two vehicles with its (canonical)
+    parent; each unchanged vehicle is found by identity, and its canonical form
+    depends only on the numbers its names get and on the permutation, which
+    recur.  Vehicles of canonical states are interned: equal vehicles are one
+    object with a small integer id, and a state's key is the tuple of its
+    vehicles' ids (cheap to hash and store).
+    """
+
+    _OUTS_MAX = 256
+    _VALUES_MAX = 1 << 18
+
+    def __init__(self, classes: Sequence[Sequence[int]] = ()) -> None:
+        self.classes = [list(c) for c in classes]
+        self.vehicles: list[Vehicle] = []              # id -> interned vehicle
+        self._ids: dict[Vehicle, int] = {}             # interned vehicle -> id
+        self._by_id: dict[int, _VInfo] = {}            # id(interned object) -> info
+        self._by_value: dict[Vehicle, _VInfo] = {}     # other vehicle values -> info
+        self._sigs: dict[tuple[Any, ...], tuple[Any, ...]] = {}
+        self._refined: dict[tuple[Any, ...], list[int]] = {}
+
+    def intern(self, veh: Vehicle) -> tuple[Vehicle, int]:
+        k = self._ids.get(veh)
+        if k is None:
+            k = self._ids[veh] = len(self.vehicles)
+            self.vehicles.append(veh)
+        else:
+            veh = self.vehicles[k]
+        return veh, k
+
+    def _info(self, veh: Vehicle) -> _VInfo:
+        info = self._by_id.get(id(veh))
+        if info is not None and info.veh is veh:
+            return info
+        info = self._by_value.get(veh)
+        if info is None:
+            if len(self._by_value) > self._VALUES_MAX:
+                self._by_value.clear()
+            sig = signature(veh) if self.classes else ()
+            sig = self._sigs.setdefault(sig, sig)
+            info = self._by_value[veh] = _VInfo(veh, sig)
+        return info
+
+    def _order(self, infos: list[_VInfo]) -> list[int]:
+        n = len(infos)
+        order = list(range(n))
+        sigs = [i.sig for i in infos]
+        tied = False
+        for cls in self.classes:
+            if len({id(sigs[p]) for p in cls}) < len(cls):
+                tied = True
+                break
+        key: Sequence[Any] = sigs
+        if tied:
+            colours = _colours(sigs)
+
+            def ref(v: int | None) -> int:
+                return v - 1 if v is not None and 0 < v <= n else -1
+
+            edges = tuple([(ref(i.ldr), ref(i.join)) for i in infos])
+            rk = (tuple(colours), edges)
+            key = self._refined.get(rk)                     # type: ignore[assignment]
+            if key is None:
+                if len(self._refined) > self._VALUES_MAX:
+                    self._refined.clear()
+                key = self._refined[rk] = _refine_colours(colours, edges)
+        for cls in self.classes:
+            ranked = sorted(cls, key=lambda p: key[p])
+            for slot, p in zip(cls, ranked):
+                order[slot] = p
+        return order
+
+    def __call__(self, state: GState, moved: list[int] | None = None
+                 ) -> tuple[tuple[int, ...], GState]:
+        """(key, canonical form) of ``state``; ``moved`` as for :func:`canonical`."""
+        infos = [self._info(v) for v in state]
+        n = len(state)
+        ids: dict[int, int] | None = None
+        perm: tuple[int, ...] | None = None
+        order = self._order(infos) if self.classes else list(range(n))
+        if self.classes and order != list(range(n)):
+            ids = {order[new] + 1: new + 1 for new in range(n)}
+            perm = tuple(order)
+            if moved is not None:
+                moved[:] = [ids[p + 1] - 1 for p in moved]
+        names: dict[Chan, int] = {}
+        key: list[int] = []
+        out: list[Vehicle] = []
+        for p in order:
+            info = infos[p]
+            nums = []
+            for c in info.chans:
+                m = names.get(c)
+                if m is None:
+                    m = names[c] = len(names)
+                nums.append(m)
+            ok = (tuple(nums), perm)
+            hit = info.outs.get(ok)
+            if hit is None:
+                local = {c: Chan(0, m) for c, m in zip(info.chans, nums)}
+                v, k = self.intern(_canon_vehicle(info.veh, local, ids))
+                if id(v) not in self._by_id:
+                    self._by_id[id(v)] = self._info_for_interned(v)
+                if len(info.outs) > self._OUTS_MAX:
+                    info.outs.clear()
+                hit = info.outs[ok] = (v, k)
+            out.append(hit[0])
+            key.append(hit[1])
+        return tuple(key), tuple(out)
+
+    def _info_for_interned(self, v: Vehicle) -> _VInfo:
+        info = self._by_value.pop(v, None)
+        if info is None:
+            sig = signature(v) if self.classes else ()
+            info = _VInfo(v, self._sigs.setdefault(sig, sig))
+        info.veh = v
+        return info

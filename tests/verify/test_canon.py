@@ -1,0 +1,79 @@
+"""The incremental canonical form (:class:`picc.verify.state.Canon`) is the
+plain :func:`picc.verify.state.canonical`, computed faster: the explorer finds
+the same states, in the same order, with the same verdicts, either way."""
+
+from __future__ import annotations
+
+import pytest
+
+from picc.verify.explore import Explorer, Options
+from picc.verify.instance import parse_instance
+from picc.verify.model import Model
+from picc.verify.run import properties_for
+from picc.verify.state import Canon, canonical
+from picc.verify.step import Semantics
+
+from .helpers import LOCKED, PLATOON, ROOT, spec, table
+
+ROBUST = f"{ROOT}/examples/platoon/robust.pi"
+
+CASES = [
+    (PLATOON, "Leader, Follower x2, Joiner@2, Joiner@3", frozenset()),      # distinct picks
+    (PLATOON, "Leader, Follower x2, Joiner x2", frozenset()),               # open join rule
+    (LOCKED, "Leader, Follower x2, Joiner@2, Joiner@3", frozenset()),
+    (LOCKED, "Leader, Follower x2, Joiner@2 x2", frozenset()),
+    (PLATOON, "Leader, Follower, Joiner", frozenset({"loss"})),
+    (ROBUST, "Leader, Follower, Joiner", frozenset()),
+    (PLATOON, "Leader, Follower, Joiner", frozenset({"crash"})),
+    (spec("handshake"), "Leader, Follower x2", frozenset()),
+]
+
+
+def _explore(path: str, instance: str, faults: frozenset[str], incremental: bool,
+             symmetry: bool = True) -> tuple[Explorer, object]:
+    t = table(path)
+    inst = parse_instance(instance)
+    model = Model(t)
+    opts = Options(faults=faults, incremental=incremental, symmetry=symmetry,
+                   por="crash" not in faults)
+    sem = Semantics(model, inst, freeze_inert=True, faults=faults)
+    ex = Explorer(model, sem, properties_for(model, inst, path, None, None, faults), opts)
+    return ex, ex.run()
+
+
+@pytest.mark.parametrize("path,instance,faults", CASES)
+def test_same_states_in_the_same_order(path: str, instance: str, faults: frozenset[str]) -> None:
+    _, fast = _explore(path, instance, faults, True)
+    _, ref = _explore(path, instance, faults, False)
+    assert fast.states == ref.states > 1
+    assert fast.transitions == ref.transitions
+    assert fast.store == ref.store
+    assert fast.parents == ref.parents
+    assert {k: v is None for k, v in fast.verdicts.items()} == \
+        {k: v is None for k, v in ref.verdicts.items()}
+
+
+@pytest.mark.parametrize("symmetry", [True, False])
+def test_canon_equals_canonical_on_raw_successors(symmetry: bool) -> None:
+    """Every successor of every state of two instances (raw: names not yet
+    renamed, vehicles not yet reordered) gets the same canonical form both
+    ways, and the same position for the vehicle that moved."""
+    for path, instance in ((PLATOON, "Leader, Follower x2, Joiner x2"),
+                           (LOCKED, "Leader, Follower x3, Joiner@2, Joiner@3")):
+        ex, res = _explore(path, instance, frozenset(), True, symmetry)
+        canon = Canon(ex.classes)
+        keys: dict[tuple[int, ...], object] = {}
+        checked = 0
+        for s in res.store[:150]:
+            for _, s2 in ex.sem.successors(s):
+                for who in range(len(s2)):
+                    m1, m2 = [who], [who]
+                    key, c = canon(s2, m1)
+                    assert c == canonical(s2, ex.classes, m2)
+                    assert m1 == m2
+                    # equal keys exactly for equal canonical forms
+                    assert keys.setdefault(key, c) == c
+                    checked += 1
+        assert checked > 500
+        if symmetry:
+            assert ex.classes
