@@ -25,6 +25,7 @@ Reductions (each can be switched off, for measurement and cross-checks):
 
 from __future__ import annotations
 
+import gc
 import os
 import resource
 import time
@@ -161,12 +162,14 @@ class Explorer:
         self.future = FutureAnalysis(model)
         self.watch_commits = any(p.name == "exclusive_cooperation" for p in props)
         self._reads_ldr: dict[str, bool] = {}
+        self._bcast_last: tuple[GState | None, bool] = (None, False)
         self._canon_memo = Canon(self.classes)
         self._canon: Callable[..., tuple[tuple[int, ...], GState]] = (
             self._canon_memo if opts.incremental else self._canon_reference)
 
     def _b_ready(self, veh: Any) -> int:
-        return sum(1 for t in veh[THREADS] for inp in self.sem.inputs(t) if inp[0] == "brecv")
+        brecv = self.sem.brecv_at
+        return sum([brecv[t[0]][t[1]] for t in veh[THREADS]])
 
     def canon(self, s: GState) -> GState:
         return self._canon(s)[1]
@@ -407,8 +410,15 @@ class Explorer:
         return True
 
     def _bcast_possible(self, state: GState) -> bool:
-        return any(self.m.bcasts[u[0]][u[1]] and not self.sem.frozen(u)
-                   for w in state for u in w[THREADS])
+        """Some thread may yet broadcast (remembered for the last state asked about)."""
+        last = self._bcast_last
+        if last[0] is state:
+            return last[1]
+        bcasts, frozen = self.m.bcasts, self.sem.frozen_at
+        hit = any([bcasts[u[0]][u[1]] and not frozen[u[0]][u[1]]
+                   for w in state for u in w[THREADS]])
+        self._bcast_last = (state, hit)
+        return hit
 
     def _no_other_commit(self, state: GState, a: int, i: int) -> bool:
         eff, _ = self.future.may_do(state, a, frozenset((i,)), False,
@@ -523,6 +533,8 @@ class Explorer:
                     continue
                 if len(store) >= next_check:
                     next_check += self.opts.check_every
+                    # what is stored stays: the collector need not scan it again
+                    gc.freeze()
                     mb = rss_mb()
                     if mb > max_mb:
                         res.complete = False
@@ -565,6 +577,7 @@ class Explorer:
             if v.prop.kind != "eventually":
                 self._shortest(v, budget)
             res.verdicts[name] = v
+        gc.unfreeze()
         res.states = len(store)
         res.transitions = transitions
         res.parents = parents

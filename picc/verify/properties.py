@@ -120,7 +120,8 @@ def stuck_free(state: GState) -> bool:
 
 
 def committed_count(model: Model, veh: tuple[Any, ...]) -> int:
-    return sum(1 for t in veh[THREADS] if model.info[t[0]].committed[t[1]])
+    info = model.info
+    return sum([info[t[0]].committed[t[1]] for t in veh[THREADS]])
 
 
 def builtin_properties(model: Model, initial_roles: tuple[str, ...],

@@ -344,7 +344,8 @@ class Canon:
         self._by_id: dict[int, _VInfo] = {}            # id(interned object) -> info
         self._by_value: dict[Vehicle, _VInfo] = {}     # other vehicle values -> info
         self._sigs: dict[tuple[Any, ...], tuple[Any, ...]] = {}
-        self._refined: dict[tuple[Any, ...], list[int]] = {}
+        self._orders: dict[tuple[Any, ...], tuple[int, ...]] = {}
+        self._ident: tuple[int, ...] = ()
 
     def intern(self, veh: Vehicle) -> tuple[Vehicle, int]:
         k = self._ids.get(veh)
@@ -368,29 +369,29 @@ class Canon:
             info = self._by_value[veh] = _VInfo(veh, sig)
         return info
 
-    def _order(self, infos: list[_VInfo]) -> list[int]:
+    def _order(self, infos: list[_VInfo]) -> tuple[int, ...]:
+        """The vehicles' order in the canonical form: a function of their
+        (interned) signatures and of whom they point at, remembered."""
+        mk = (tuple([id(i.sig) for i in infos]), tuple([(i.ldr, i.join) for i in infos]))
+        order = self._orders.get(mk)
+        if order is None:
+            if len(self._orders) > self._VALUES_MAX:
+                self._orders.clear()
+            order = self._orders[mk] = tuple(self._order_of(infos))
+        return order
+
+    def _order_of(self, infos: list[_VInfo]) -> list[int]:
         n = len(infos)
         order = list(range(n))
         sigs = [i.sig for i in infos]
-        tied = False
-        for cls in self.classes:
-            if len({id(sigs[p]) for p in cls}) < len(cls):
-                tied = True
-                break
         key: Sequence[Any] = sigs
-        if tied:
-            colours = _colours(sigs)
+        if any(len({id(sigs[p]) for p in cls}) < len(cls) for cls in self.classes):
 
             def ref(v: int | None) -> int:
                 return v - 1 if v is not None and 0 < v <= n else -1
 
-            edges = tuple([(ref(i.ldr), ref(i.join)) for i in infos])
-            rk = (tuple(colours), edges)
-            key = self._refined.get(rk)                     # type: ignore[assignment]
-            if key is None:
-                if len(self._refined) > self._VALUES_MAX:
-                    self._refined.clear()
-                key = self._refined[rk] = _refine_colours(colours, edges)
+            key = _refine_colours(_colours(sigs),
+                                  tuple([(ref(i.ldr), ref(i.join)) for i in infos]))
         for cls in self.classes:
             ranked = sorted(cls, key=lambda p: key[p])
             for slot, p in zip(cls, ranked):
@@ -400,40 +401,58 @@ class Canon:
     def __call__(self, state: GState, moved: list[int] | None = None
                  ) -> tuple[tuple[int, ...], GState]:
         """(key, canonical form) of ``state``; ``moved`` as for :func:`canonical`."""
-        infos = [self._info(v) for v in state]
+        by_id = self._by_id
+        infos = []
+        for v in state:
+            info = by_id.get(id(v))
+            if info is None or info.veh is not v:
+                info = self._info(v)
+            infos.append(info)
         n = len(state)
         ids: dict[int, int] | None = None
         perm: tuple[int, ...] | None = None
-        order = self._order(infos) if self.classes else list(range(n))
-        if self.classes and order != list(range(n)):
+        order = self._order(infos) if self.classes else self._identity(n)
+        if self.classes and order != self._identity(n):
             ids = {order[new] + 1: new + 1 for new in range(n)}
-            perm = tuple(order)
+            perm = order
             if moved is not None:
                 moved[:] = [ids[p + 1] - 1 for p in moved]
         names: dict[Chan, int] = {}
+        get = names.get
         key: list[int] = []
         out: list[Vehicle] = []
         for p in order:
             info = infos[p]
             nums = []
             for c in info.chans:
-                m = names.get(c)
+                m = get(c)
                 if m is None:
                     m = names[c] = len(names)
                 nums.append(m)
             ok = (tuple(nums), perm)
             hit = info.outs.get(ok)
             if hit is None:
-                local = {c: Chan(0, m) for c, m in zip(info.chans, nums)}
-                v, k = self.intern(_canon_vehicle(info.veh, local, ids))
-                if id(v) not in self._by_id:
-                    self._by_id[id(v)] = self._info_for_interned(v)
-                if len(info.outs) > self._OUTS_MAX:
-                    info.outs.clear()
-                hit = info.outs[ok] = (v, k)
+                hit = self._vehicle_out(info, nums, ids, ok)
             out.append(hit[0])
             key.append(hit[1])
         return tuple(key), tuple(out)
+
+    def _identity(self, n: int) -> tuple[int, ...]:
+        ident = self._ident
+        if len(ident) != n:
+            ident = self._ident = tuple(range(n))
+        return ident
+
+    def _vehicle_out(self, info: _VInfo, nums: list[int], ids: dict[int, int] | None,
+                     ok: tuple[Any, ...]) -> tuple[Vehicle, int]:
+        local = {c: Chan(0, m) for c, m in zip(info.chans, nums)}
+        v, k = self.intern(_canon_vehicle(info.veh, local, ids))
+        if id(v) not in self._by_id:
+            self._by_id[id(v)] = self._info_for_interned(v)
+        if len(info.outs) > self._OUTS_MAX:
+            info.outs.clear()
+        hit = info.outs[ok] = (v, k)
+        return hit
 
     def _info_for_interned(self, v: Vehicle) -> _VInfo:
         info = self._by_value.pop(v, None)

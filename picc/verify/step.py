@@ -112,6 +112,16 @@ class Semantics:
         self.freeze_inert = freeze_inert
         self.startup = startup
         self.n = len(instance.vehicles)
+        # per behavior and state, computed once: the operation, whether a thread
+        # there is frozen, takes a step touching only itself, and how many
+        # broadcast inputs it is ready on
+        self.ops = {b: [st.op for st in bt.states] for b, bt in model.behaviors.items()}
+        self.frozen_at = {b: [freeze_inert and model.info[b].inert[i] and not isinstance(op, End)
+                              for i, op in enumerate(ops)] for b, ops in self.ops.items()}
+        self.local_at = {b: [self._local_op(b, op) for op in ops] for b, ops in self.ops.items()}
+        self.brecv_at = {b: [self._brecv_count(b, op) for op in ops]
+                         for b, ops in self.ops.items()}
+        self._inputs: dict[Thread, list[tuple[str, Any, tuple[int, ...], bool, Thread]]] = {}
 
     # ------------------------------------------------------------ initial
     def initial(self) -> GState:
@@ -203,8 +213,26 @@ class Semantics:
 
         ``kind`` is recv (key: the channel), brecv or sig (key: the signal);
         with ``spawn`` the thread stays and the continuation is a new thread.
-        The continuation's frame is filled by :meth:`_bind` later.
+        The continuation's frame is filled by :meth:`_bind` later.  (Remembered
+        per thread; the list is not to be changed.)
         """
+        out = self._inputs.get(t)
+        if out is None:
+            if len(self._inputs) > 1 << 18:
+                self._inputs.clear()
+            out = self._inputs[t] = self._inputs_of(t)
+        return out
+
+    def _brecv_count(self, beh: str, op: Any) -> int:
+        if isinstance(op, Replicate):
+            gbeh = op.target[0] if op.target is not None else beh
+            return int(isinstance(self.m.behaviors[gbeh].states[op.guard].op, BRecv))
+        if isinstance(op, Select):
+            return sum(1 for b in op.branches
+                       if isinstance(self.m.behaviors[beh].states[b].op, BRecv))
+        return int(isinstance(op, BRecv))
+
+    def _inputs_of(self, t: Thread) -> list[tuple[str, Any, tuple[int, ...], bool, Thread]]:
         beh, st, frame = t
         op = self.m.behaviors[beh].states[st].op
         out: list[tuple[str, Any, tuple[int, ...], bool, Thread]] = []
@@ -268,14 +296,16 @@ class Semantics:
     def frozen(self, t: Thread) -> bool:
         """Inert threads take no steps when ``freeze_inert`` (a partial-order
         reduction); a thread about to end still ends."""
-        return (self.freeze_inert and self.m.info[t[0]].inert[t[1]]
-                and not isinstance(self.m.behaviors[t[0]].states[t[1]].op, End))
+        return self.frozen_at[t[0]][t[1]]
 
     def local_only(self, state: GState, a: int, i: int) -> bool:
         """Whether thread ``i`` of vehicle ``a`` is at an operation that touches
         nothing but its own thread (independent of every other step, invisible)."""
-        beh, st, _ = state[a][THREADS][i]
-        op = self.m.behaviors[beh].states[st].op
+        t = state[a][THREADS][i]
+        return self.local_at[t[0]][t[1]]
+
+    @staticmethod
+    def _local_op(beh: str, op: Any) -> bool:
         if isinstance(op, (Tau, Fresh, Fork, End, Service)):
             return True
         if isinstance(op, Command):
