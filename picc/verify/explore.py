@@ -163,6 +163,7 @@ class Explorer:
         self.watch_commits = any(p.name == "exclusive_cooperation" for p in props)
         self._reads_ldr: dict[str, bool] = {}
         self._bcast_last: tuple[GState | None, bool] = (None, False)
+        self._vholds: dict[str, dict[int, bool]] = {}
         self._canon_memo = Canon(self.classes)
         self._canon: Callable[..., tuple[tuple[int, ...], GState]] = (
             self._canon_memo if opts.incremental else self._canon_reference)
@@ -409,6 +410,21 @@ class Explorer:
                         return False
         return True
 
+    def _holds(self, p: Property, s: GState, key: tuple[int, ...]) -> bool:
+        """An invariant in a state; one that is a test of each vehicle is
+        remembered per (interned) vehicle."""
+        if p.vpred is None:
+            assert p.pred is not None
+            return p.pred(s)
+        memo = self._vholds.setdefault(p.name, {})
+        for vid, veh in zip(key, s):
+            ok = memo.get(vid)
+            if ok is None:
+                ok = memo[vid] = p.vpred(veh)
+            if not ok:
+                return False
+        return True
+
     def _bcast_possible(self, state: GState) -> bool:
         """Some thread may yet broadcast (remembered for the last state asked about)."""
         last = self._bcast_last
@@ -483,7 +499,7 @@ class Explorer:
             s = store[k]
             sk = keys[k]
             for p in invariants:
-                if p.name not in found and p.pred is not None and not p.pred(s):
+                if p.name not in found and p.pred is not None and not self._holds(p, s, sk):
                     found[p.name] = Violation(p, k)
             steps = self.ample(s, first[k]) if self.opts.por else None
             cs: list[tuple[Label, tuple[int, ...], GState, int]] = []

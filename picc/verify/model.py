@@ -108,6 +108,7 @@ class Model:
         self.auto_vars = {a: t.variables for a, t in table.automata.items()}
         self.escapes = self._escapes()
         self._reach_cache: dict[tuple[str, int], frozenset[int]] = {}
+        self._dead: dict[tuple[str, int, int], tuple[int, ...]] = {}
 
     # ----------------------------------------------------------- analyses
     @staticmethod
@@ -295,10 +296,19 @@ class Model:
         return hit
 
     def normalise(self, beh: str, st: int, frame: tuple[object, ...]) -> tuple[object, ...]:
-        live = self.info[beh].live[st]
-        if all(v is None or i in live for i, v in enumerate(frame)):
-            return frame
-        return tuple(v if i in live else None for i, v in enumerate(frame))
+        """The frame with its dead slots cleared."""
+        key = (beh, st, len(frame))
+        dead = self._dead.get(key)
+        if dead is None:
+            live = self.info[beh].live[st]
+            dead = self._dead[key] = tuple(i for i in range(len(frame)) if i not in live)
+        for i in dead:
+            if frame[i] is not None:
+                f = list(frame)
+                for j in dead:
+                    f[j] = None
+                return tuple(f)
+        return frame
 
     def state_label(self, beh: str, st: int) -> tuple[str, str, int]:
         """(definition, state name, spec line) of a state."""

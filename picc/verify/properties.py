@@ -77,6 +77,9 @@ class Property:
     text: str
     pred: Pred | None = None
     line: int = 0
+    # for an invariant that holds of a state when it holds of each vehicle:
+    # that test of one vehicle (the explorer remembers it per vehicle)
+    vpred: Callable[[Any], bool] | None = None
 
 
 class PropertyError(ValueError):
@@ -119,6 +122,10 @@ def stuck_free(state: GState) -> bool:
     return not lost_threads(state)
 
 
+def _no_lost_thread(veh: tuple[Any, ...]) -> bool:
+    return not any(t[2] and t[2][-1] is LOST for t in veh[THREADS])
+
+
 def committed_count(model: Model, veh: tuple[Any, ...]) -> int:
     info = model.info
     return sum([info[t[0]].committed[t[1]] for t in veh[THREADS]])
@@ -136,14 +143,15 @@ def builtin_properties(model: Model, initial_roles: tuple[str, ...],
     props.append(Property(
         "exclusive_cooperation", "invariant",
         "no vehicle is committed (past a True arm) to two partners at once",
-        lambda s: all(committed_count(model, v) <= 1 for v in s)))
+        lambda s: all(committed_count(model, v) <= 1 for v in s),
+        vpred=lambda v: committed_count(model, v) <= 1))
     props.append(Property("no_orphan_message", "orphan",
                           "no message is sent that no process will ever receive"))
     if faults or timed:
         props.append(Property(
             "no_stuck_thread", "stuck",
             "no thread of a live vehicle waits for ever: each completes or a timeout releases it",
-            stuck_free))
+            stuck_free, vpred=_no_lost_thread))
     return props
 
 
