@@ -12,8 +12,17 @@ picks it verifies clean) and on the locked correction
 * SPIN on ``picc export --promela`` of the instance: ``spin -a``, ``gcc``,
   ``pan`` (the total counts all three).
 
+With ``--baseline DIR`` (a checkout of an earlier revision, e.g. made by
+``git archive REV | tar -x -C DIR``) the reduced runs are repeated with that
+revision's picc on the same instances, and the ratio of states per CPU second
+is printed (the state counts must be equal).  States per second are per CPU
+second of the ``picc verify`` process (the machine is shared: wall time is
+mostly other work's); SPIN's per state ratio uses pan's own time.
+
 Runs are capped (``--max-states``, ``--timeout``); a capped run prints
-``>N``.  Usage: ``python bench/bench_verify.py [--joiners K] [--spec FILE]...``.
+``>N``.  Usage: ``python bench/bench_verify.py [--joiners K] [--spec FILE]...
+[--baseline DIR]``; by default the paper's protocol runs up to four joiners and
+the locked one up to five.
 """
 
 from __future__ import annotations
@@ -41,24 +50,42 @@ def instance(k: int) -> str:
     return f"Leader, Follower x{k}, " + ", ".join(f"Joiner@{i + 2}" for i in range(k))
 
 
-def run_picc(spec: str, inst: str, reduced: bool, max_states: int, timeout: float
-             ) -> dict[str, object]:
+def run_picc(spec: str, inst: str, reduced: bool, max_states: int, timeout: float,
+             checkout: str = ROOT) -> dict[str, object]:
+    """``picc verify`` of one instance in a process of its own (``checkout``:
+    the source tree whose picc runs); adds its wall and CPU time."""
     cmd = [sys.executable, "-m", "picc", "verify", spec, "--instance", inst, "--json",
            "--max-states", str(max_states)]
     if not reduced:
         cmd += ["--no-symmetry", "--no-por"]
-    before = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
+    env = dict(os.environ, PYTHONPATH=checkout)
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
     try:
         proc = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, check=False,
-                              cwd=ROOT)
+                              cwd=checkout, env=env)
     except subprocess.TimeoutExpired:
         return {"timeout": True, "seconds": timeout}
     wall = time.perf_counter() - t0
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
     data = json.loads(proc.stdout)
     data["wall"] = wall
-    data["rss_child_mb"] = max(before, resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss) / 1024
+    data["cpu"] = (after.ru_utime + after.ru_stime) - (before.ru_utime + before.ru_stime)
     return data
+
+
+_STARTUP: dict[tuple[str, str], float] = {}
+
+
+def startup_cpu(checkout: str, spec: str) -> float:
+    """CPU seconds of ``picc verify`` on an instance of one vehicle: start-up
+    (imports, compiling the spec) with next to no exploration; the median of 3."""
+    key = (checkout, spec)
+    if key not in _STARTUP:
+        runs = sorted(float(run_picc(spec, "Leader", True, 1000, 120.0, checkout)["cpu"])
+                      for _ in range(3))
+        _STARTUP[key] = runs[1]
+    return _STARTUP[key]
 
 
 def fmt_states(n: object, complete: bool) -> str:
@@ -67,7 +94,14 @@ def fmt_states(n: object, complete: bool) -> str:
 
 def main() -> None:
     ap = argparse.ArgumentParser()
-    ap.add_argument("--joiners", type=int, default=4)
+    ap.add_argument("--joiners", type=int, default=None,
+                    help="joiners up to K for every spec (default: 4 for platoon.pi, "
+                         "5 for platoon_locked.pi)")
+    ap.add_argument("--baseline", metavar="DIR", default=None,
+                    help="a checkout of an earlier revision to compare with")
+    ap.add_argument("--baseline-joiners", type=int, default=4, metavar="K",
+                    help="run the baseline for k up to this (default 4)")
+    ap.add_argument("--no-spin", action="store_true", help="leave SPIN out")
     ap.add_argument("--spec", action="append", default=None,
                     help="spec to measure (repeatable; default: platoon.pi and platoon_locked.pi)")
     ap.add_argument("--max-states", type=int, default=3_000_000)
@@ -77,43 +111,63 @@ def main() -> None:
     ap.add_argument("--unreduced-up-to", type=int, default=1,
                     help="run picc without reductions for k up to this (default 1)")
     args = ap.parse_args()
-    specs = args.spec or [os.path.join(ROOT, "examples", "platoon", n)
-                          for n in ("platoon.pi", "platoon_locked.pi")]
-    for spec in specs:
-        bench_spec(spec, args)
+    specs = [(s, args.joiners or 4) for s in args.spec] if args.spec else [
+        (os.path.join(ROOT, "examples", "platoon", n), args.joiners or k)
+        for n, k in (("platoon.pi", 4), ("platoon_locked.pi", 5))]
+    if args.baseline:
+        print(f"baseline: {args.baseline}")
+    print(f"load average at the start: {os.getloadavg()[0]:.1f} (2 cores)")
+    for spec, joiners in specs:
+        bench_spec(spec, joiners, args)
+    print(f"load average at the end: {os.getloadavg()[0]:.1f}")
 
 
-def bench_spec(spec: str, args: argparse.Namespace) -> None:
+def bench_spec(spec: str, joiners: int, args: argparse.Namespace) -> None:
     table, _ = load_table(spec, Diagnostics())
     assert table is not None
     print(f"spec {os.path.relpath(spec, ROOT)}; caps: {args.max_states} states, "
           f"{args.timeout:.0f} s per run, pan {args.spin_memlim} MB")
-    print(f"{'k':>2} {'tool':<16} {'states':>10} {'trans':>10} {'time s':>8} {'states/s':>9} "
-          f"{'MB':>6}  verdict")
+    print(f"{'k':>2} {'tool':<16} {'states':>10} {'trans':>10} {'wall s':>8} {'CPU s':>8} "
+          f"{'states/s':>9} {'MB':>6}  verdict")
     largest_both: tuple[int, float, float] | None = None
-    for k in range(1, args.joiners + 1):
+    for k in range(1, joiners + 1):
         inst = instance(k)
         print(f"-- k={k}: {inst}")
         picc_total = None
-        for reduced in (True, False):
-            if not reduced and k > args.unreduced_up_to:
-                continue
-            d = run_picc(spec, inst, reduced, args.max_states, args.timeout)
-            name = "picc sym+por" if reduced else "picc no-reduct."
+        picc_rate: dict[str, tuple[float, int]] = {}
+        runs = [("picc sym+por", True, ROOT)]
+        if args.baseline and k <= args.baseline_joiners:
+            runs.append(("baseline sym+por", True, args.baseline))
+        if k <= args.unreduced_up_to:
+            runs.append(("picc no-reduct.", False, ROOT))
+        for name, reduced, checkout in runs:
+            d = run_picc(spec, inst, reduced, args.max_states, args.timeout, checkout)
             if d.get("timeout"):
                 print(f"{k:>2} {name:<16} {'timeout':>10}")
                 continue
             ok = all(p["verdict"] == "holds" for p in d["properties"])
             complete = bool(d["complete"])
-            secs = float(d["wall"])
-            rate = int(d["states"]) / max(float(d["seconds"]), 1e-9)
+            secs, cpu = float(d["wall"]), float(d["cpu"])
+            # per CPU second of the exploration: the process's CPU time less
+            # its start-up's (measured once per checkout on a trivial instance)
+            rate = int(d["states"]) / max(cpu - startup_cpu(checkout, spec), 1e-3)
+            picc_rate[name] = (rate, int(d["states"]))
             verdict = "all hold" if ok else ", ".join(
                 f"{p['name']}={p['verdict']}" for p in d["properties"] if p["verdict"] != "holds")
             print(f"{k:>2} {name:<16} {fmt_states(d['states'], complete):>10} "
-                  f"{d['transitions']:>10} {secs:>8.2f} {rate:>9.0f} {float(d['max_rss_mb']):>6.0f}  "
-                  f"{verdict}", flush=True)
-            if reduced and complete:
+                  f"{d['transitions']:>10} {secs:>8.2f} {cpu:>8.2f} {rate:>9.0f} "
+                  f"{float(d['max_rss_mb']):>6.0f}  {verdict}", flush=True)
+            if name == "picc sym+por" and complete:
                 picc_total = secs
+        if "baseline sym+por" in picc_rate and "picc sym+por" in picc_rate:
+            (new, n1), (old, n0) = picc_rate["picc sym+por"], picc_rate["baseline sym+por"]
+            same = "same states" if n1 == n0 else f"STATE COUNTS DIFFER: {n1} vs {n0}"
+            if n1 >= 2000:
+                print(f"   states/s now / baseline = {new / old:.1f}x ({same})")
+            else:
+                print(f"   ({same}; too few states to compare the speed)")
+        if args.no_spin:
+            continue
         if not available():
             print(f"{k:>2} {'spin':<16} skipped: spin or gcc not installed")
             continue
@@ -129,8 +183,10 @@ def bench_spec(spec: str, args: argparse.Namespace) -> None:
             else (r.kind or "did not finish")
         rate = r.states / max(r.pan_s, 1e-9)
         print(f"{k:>2} {'spin (total)':<16} {fmt_states(r.states, done):>10} {r.transitions:>10} "
-              f"{r.total_s:>8.2f} {rate:>9.0f} {'':>6}  {verdict} "
+              f"{r.total_s:>8.2f} {'':>8} {rate:>9.0f} {'':>6}  {verdict} "
               f"(spin {r.spin_s:.2f} + gcc {r.gcc_s:.2f} + pan {r.pan_s:.2f} s)", flush=True)
+        if "picc sym+por" in picc_rate and min(r.states, picc_rate["picc sym+por"][1]) >= 2000:
+            print(f"   per state: pan {rate / picc_rate['picc sym+por'][0]:.1f}x faster than picc")
         if done and picc_total is not None:
             print(f"   picc / SPIN total time = {picc_total / r.total_s:.2f}")
             largest_both = (k, picc_total, r.total_s)

@@ -31,7 +31,7 @@ import resource
 import time
 from array import array
 from collections import deque
-from collections.abc import Callable
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -127,8 +127,8 @@ class Result:
     rejected: int = 0                  # messages inputs refused (kinds), over the exploration
     verdicts: dict[str, Violation | None] = field(default_factory=dict)
     unknown: set[str] = field(default_factory=set)
-    parents: list[int] = field(default_factory=list)
-    store: list[GState] = field(default_factory=list)
+    parents: Sequence[int] = field(default_factory=list)     # per state: its DFS parent
+    store: Sequence[GState] = field(default_factory=list)     # per state, by index
     violations_extra: dict[str, Violation] = field(default_factory=dict)
 
     def path(self, index: int) -> list[int]:
@@ -431,8 +431,8 @@ class Explorer:
         if last[0] is state:
             return last[1]
         bcasts, frozen = self.m.bcasts, self.sem.frozen_at
-        hit = any([bcasts[u[0]][u[1]] and not frozen[u[0]][u[1]]
-                   for w in state for u in w[THREADS]])
+        hit = any(bcasts[u[0]][u[1]] and not frozen[u[0]][u[1]]
+                  for w in state for u in w[THREADS])
         self._bcast_last = (state, hit)
         return hit
 
@@ -478,12 +478,12 @@ class Explorer:
             res.verdicts[p.name] = None
         found: dict[str, Violation] = {}
 
-        init_key, init = self._canon(sem.initial())
+        init_key, _ = self._canon(sem.initial())
         index: dict[tuple[int, ...], int] = {init_key: 0}    # state key -> index
-        store = [init]
         keys = [init_key]
-        parents = [-1]
-        succ: list[list[int]] = [[]] if need_graph else []
+        store = StateStore(self._canon_memo.vehicles, keys)
+        parents = array("i", [-1])
+        edges = array("I")                # (from, to) pairs of the graph, for eventually
         on_stack = bytearray(1)
         transitions = 0
         max_states = self.opts.max_states
@@ -540,7 +540,7 @@ class Explorer:
                 on_stack[k] = 0
                 continue
             stack[-1] = (k, cs, pos + 1)
-            _, ck, c, moved = cs[pos]
+            _, ck, _, moved = cs[pos]
             j = index.get(ck)
             if j is None:
                 if len(store) >= max_states:
@@ -561,26 +561,26 @@ class Explorer:
                         last_report = now
                         progress(Progress(len(store), len(store) / max(now - t0, 1e-9),
                                           len(stack), mb))
-                j = len(store)
+                j = len(keys)
                 index[ck] = j
-                store.append(c)
                 keys.append(ck)
                 parents.append(k)
                 on_stack.append(1)
                 first.append(moved)
                 if need_graph:
-                    succ.append([])
-                    succ[k].append(j)
+                    edges.append(k)
+                    edges.append(j)
                 stack.append((j, expand(j), 0))
                 continue
             if need_graph and j != k:
-                succ[k].append(j)
+                edges.append(k)
+                edges.append(j)
         if need_graph:
             for p in eventuallies:
                 if not res.complete:
                     res.unknown.add(p.name)
                     continue
-                bad = self._ag_ef(store, succ, p)
+                bad = self._ag_ef(store, edges, p)
                 if bad is not None:
                     found[p.name] = Violation(p, bad, None,
                                               "from this state no state where it holds is reachable")
@@ -666,13 +666,22 @@ class Explorer:
                     kinds["orphan"], k, None, "never received: " + "; ".join(orphans))
 
     @staticmethod
-    def _ag_ef(store: list[GState], succ: list[list[int]], p: Property) -> int | None:
-        """The first state (in BFS order) from which no p-state is reachable, if any."""
+    def _ag_ef(store: Sequence[GState], edges: array[int], p: Property) -> int | None:
+        """The first state (in BFS order) from which no p-state is reachable, if
+        any; ``edges``: the graph as (from, to) pairs."""
         n = len(store)
-        preds: list[list[int]] = [[] for _ in range(n)]
-        for i, out in enumerate(succ):
-            for j in out:
-                preds[j].append(i)
+        # predecessors in compressed rows: those of j are pred[start[j]:start[j + 1]]
+        start = array("I", bytes(4 * (n + 1)))
+        for j in edges[1::2]:
+            start[j + 1] += 1
+        for j in range(n):
+            start[j + 1] += start[j]
+        fill = array("I", start[:n])
+        pred = array("I", bytes(4 * (len(edges) // 2)))
+        for i, j in zip(edges[::2], edges[1::2]):
+            pred[fill[j]] = i
+            fill[j] += 1
+        del fill
         good = bytearray(n)
         stack = []
         assert p.pred is not None
@@ -682,7 +691,7 @@ class Explorer:
                 stack.append(i)
         while stack:
             j = stack.pop()
-            for i in preds[j]:
+            for i in pred[start[j]:start[j + 1]]:
                 if not good[i]:
                     good[i] = 1
                     stack.append(i)
@@ -690,6 +699,29 @@ class Explorer:
             if not good[i]:
                 return i
         return None
+
+
+class StateStore(Sequence[GState]):
+    """The explored states by index, kept as their keys (tuples of interned
+    vehicle ids); a state is put together again when asked for."""
+
+    def __init__(self, vehicles: list[Any], keys: list[tuple[int, ...]]) -> None:
+        self._vehicles = vehicles
+        self._keys = keys
+
+    def __len__(self) -> int:
+        return len(self._keys)
+
+    def __getitem__(self, i: Any) -> Any:
+        vs = self._vehicles
+        if isinstance(i, slice):
+            return [tuple([vs[x] for x in key]) for key in self._keys[i]]
+        return tuple([vs[x] for x in self._keys[i]])
+
+    def __iter__(self) -> Iterator[GState]:
+        vs = self._vehicles
+        for key in self._keys:
+            yield tuple([vs[x] for x in key])
 
 
 def _reads_ldr(tr: Any) -> bool:

@@ -310,7 +310,7 @@ def _target(v: Any) -> int | None:
 class _VInfo:
     """What the canonical form needs of one vehicle value, computed once."""
 
-    __slots__ = ("veh", "sig", "chans", "ldr", "join", "outs")
+    __slots__ = ("chans", "join", "ldr", "outs", "sig", "veh")
 
     def __init__(self, veh: Vehicle, sig: tuple[Any, ...]) -> None:
         self.veh = veh
@@ -336,6 +336,7 @@ class Canon:
 
     _OUTS_MAX = 256
     _VALUES_MAX = 1 << 18
+    _EPHEMERAL_MAX = 1 << 14           # vehicle values not (yet) in a stored state
 
     def __init__(self, classes: Sequence[Sequence[int]] = ()) -> None:
         self.classes = [list(c) for c in classes]
@@ -362,7 +363,7 @@ class Canon:
             return info
         info = self._by_value.get(veh)
         if info is None:
-            if len(self._by_value) > self._VALUES_MAX:
+            if len(self._by_value) > self._EPHEMERAL_MAX:
                 self._by_value.clear()
             sig = signature(veh) if self.classes else ()
             sig = self._sigs.setdefault(sig, sig)

@@ -218,7 +218,7 @@ class Semantics:
         """
         out = self._inputs.get(t)
         if out is None:
-            if len(self._inputs) > 1 << 18:
+            if len(self._inputs) > 1 << 16:
                 self._inputs.clear()
             out = self._inputs[t] = self._inputs_of(t)
         return out

@@ -47,7 +47,7 @@ def test_same_states_in_the_same_order(path: str, instance: str, faults: frozens
     _, ref = _explore(path, instance, faults, False)
     assert fast.states == ref.states > 1
     assert fast.transitions == ref.transitions
-    assert fast.store == ref.store
+    assert list(fast.store) == list(ref.store)
     assert fast.parents == ref.parents
     assert {k: v is None for k, v in fast.verdicts.items()} == \
         {k: v is None for k, v in ref.verdicts.items()}
