@@ -254,8 +254,11 @@ def remarks(s: dict[str, Any]) -> list[str]:
         out.append(f"a gap was under the safety floor ({s['safety_floor_m']:g} m) for "
                    f"{s['time_below_floor_s']:g} s")
     for pj in s["per_join"]:
-        if pj["status"] == "aborted":
+        if pj["status"] == "aborted" and pj.get("merges_in_front_of") is None:
             out.append(f"{pj['joiner']}'s join was aborted: no follower to merge in front of")
+        elif pj["status"] == "aborted":
+            out.append(f"{pj['joiner']}'s join was aborted (it was to merge in front of "
+                       f"{pj['merges_in_front_of']})")
         elif pj["status"] != "completed":
             out.append(f"{pj['joiner']}'s join did not finish in the {s['sim_time_s']:g} s run")
     for v in s["per_vehicle"]:
@@ -412,13 +415,19 @@ def text(s: dict[str, Any]) -> str:
                    + (f"; attack frames sent: {att}" if att else ""))
     for pj in s["per_join"]:
         ph = pj["phases"]
-        def fmt(x: float | None) -> str:
-            return "-" if x is None else f"{x:.2f}"
-        out.append(f"  join {pj['joiner']}: {pj['status']}, in front of {pj['merges_in_front_of']}, "
-                   f"leader {pj['leader_at_end']} (expected {pj['expected_leader']}); "
-                   f"negotiate {fmt(ph['negotiate_s'])} s, align {fmt(ph['align_s'])} s, "
-                   f"wait {fmt(ph['wait_for_space_s'])} s, merge {fmt(ph['merge_s'])} s; "
-                   f"peak gap {pj['peak_gap_opened_m']} m; {pj['messages_used']} messages")
+        def fmt(x: float | None) -> str:      # a phase's duration, "-" when not reached
+            return "-" if x is None else f"{x:.2f} s"
+
+        def who(name: str | None) -> str:
+            return "-" if name is None else name
+        peak = pj["peak_gap_opened_m"]
+        out.append(f"  join {pj['joiner']}: {pj['status']}, in front of "
+                   f"{who(pj['merges_in_front_of'])}, leader {who(pj['leader_at_end'])} "
+                   f"(expected {who(pj['expected_leader'])}); "
+                   f"negotiate {fmt(ph['negotiate_s'])}, align {fmt(ph['align_s'])}, "
+                   f"wait {fmt(ph['wait_for_space_s'])}, merge {fmt(ph['merge_s'])}; "
+                   f"peak gap {'-' if peak is None else f'{peak:g} m'}; "
+                   f"{pj['messages_used']} messages")
     cols = "".join(name.rjust(w) for name, w, _ in FIGURE_COLUMNS)
     units = "".join(unit.rjust(w) for _, w, unit in FIGURE_COLUMNS)
     head = f"  {'vehicle':<9} {'car':<6} {'role':<9} {'mode':<13} {'leader':<7}"

@@ -9,6 +9,8 @@ import re
 from functools import cache
 from pathlib import Path
 
+import pytest
+
 from picc.diagnostics import Diagnostics, SourceMap
 from picc.sim import report
 from picc.sim.loop import run
@@ -112,3 +114,29 @@ def test_every_figure_a_reader_should_notice_gets_a_note(tmp_path: Path) -> None
     s["can"]["max_bus_load"] = report.BUS_LOAD_NOTE
     s["per_vehicle"][1]["string_ratio"] = report.STRING_RATIO_NOTE - 0.01
     assert report.remarks(s) == []
+
+
+SCENARIOS = sorted(p for p in Path("examples/platoon").glob("*.toml")
+                   if "[campaign]" not in p.read_text(encoding="utf-8"))
+
+
+@pytest.mark.parametrize("path", SCENARIOS, ids=[p.stem for p in SCENARIOS])
+def test_no_shipped_scenario_prints_none(path: Path) -> None:
+    """Every example run, joins aborted and frames lost included: no None, no
+    unit after a missing figure."""
+    out = report.text(_summary(str(path)))
+    assert "None" not in out and "- s" not in out and "- m" not in out, out
+
+
+def test_an_aborted_join_reads_without_none_and_says_where_it_was_going() -> None:
+    s = _summary("examples/platoon/robust_faulty.toml")
+    aborted = [j for j in s["per_join"] if j["status"] == "aborted"]
+    assert aborted, "the faulty run aborts a join"
+    for j in aborted:
+        assert f"{j['joiner']}'s join was aborted" in "\n".join(s["notes"])
+        line = next(x for x in report.text(s).splitlines() if f"join {j['joiner']}:" in x)
+        phase = r"(-|\d+\.\d\d s)"
+        assert re.search(rf"negotiate {phase}, align {phase}, wait {phase}, merge {phase};",
+                         line), line
+        assert re.search(r"leader (-|\w+) \(expected (-|\w+)\)", line), line
+        assert "None" not in line
