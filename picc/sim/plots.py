@@ -16,6 +16,8 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
+from matplotlib.artist import Artist
+from matplotlib.lines import Line2D
 from matplotlib.patches import Patch
 
 from picc.sim.loop import Result
@@ -108,22 +110,36 @@ def gap_speed(r: Result, path: Path) -> None:
     plt.close(fig)
 
 
+def lane_at_end(r: Result, centres: list[float]) -> list[list[str]]:
+    """Per lane, the vehicles whose last lateral position is nearest its centre."""
+    last = r.trace.array("d")[-1]
+    out: list[list[str]] = [[] for _ in centres]
+    for i, name in enumerate(r.names):
+        out[int(np.argmin([abs(float(last[i]) - c) for c in centres]))].append(name)
+    return out
+
+
 def lateral(r: Result, path: Path) -> None:
     t = np.asarray(r.trace.t)
     d = r.trace.array("d")
     fig, ax = plt.subplots(figsize=(12, 5))
     road = r.scenario.road
-    for lane in range(road.lanes):
-        ax.axhline(float(road.lane_centre(lane)), color="#888888", ls="--", lw=0.8)
-        ax.text(t[-1], float(road.lane_centre(lane)), f" lane {lane}", va="center", fontsize=9,
-                color="#555555")
+    centres = [float(road.lane_centre(lane)) for lane in range(road.lanes)]
+    for lane, c in enumerate(centres):
+        ax.axhline(c, color="#888888", ls="--", lw=0.8)
+        ax.text(t[-1], c, f" lane {lane}", va="center", fontsize=9, color="#555555")
+    # lines on one lane hide each other: say who ends the run in each lane
+    for lane, names in enumerate(lane_at_end(r, centres)):
+        if names:
+            ax.text(t[-1], centres[lane] + 0.08, f"at the end: {', '.join(names)}", ha="right",
+                    va="bottom", fontsize=9, color="#333333")
     cmap = plt.get_cmap("tab10")
     for i, name in enumerate(r.names):
         ax.plot(t, d[:, i], lw=1.4, color=cmap(i % 10), label=name)
     ax.set_xlabel("time [s]")
     ax.set_ylabel("lateral offset d [m]")
     ax.set_title(f"{_title(r)}: lateral position (lane changes)")
-    ax.legend(ncol=min(len(r.names), 9), fontsize=8, loc="upper center",
+    ax.legend(ncol=min(len(r.names), 9), fontsize=9, loc="upper center",
               bbox_to_anchor=(0.5, -0.12), frameon=False)
     ax.grid(alpha=0.3)
     fig.tight_layout()
@@ -131,26 +147,55 @@ def lateral(r: Result, path: Path) -> None:
     plt.close(fig)
 
 
-def joins(r: Result, path: Path) -> None:
-    fig, ax = plt.subplots(figsize=(12, 1.0 + 0.6 * max(len(r.joins), 1)))
-    end = r.sim_time_s
+def join_bars(r: Result) -> list[tuple[int, float, float, str, bool]]:
+    """``(row, start, stop, phase, still open)`` per phase bar of the join
+    timeline: a phase ends where the next begins; the last one reached ends
+    where the join was aborted, or else at the end of the run (open)."""
+    out = []
     for row, jr in enumerate(r.joins):
+        stop = jr.aborted_at if jr.aborted_at is not None else r.sim_time_s
         marks = [0.0, jr.align_at, jr.wait_at, jr.merge_at, jr.done_at]
-        for p, (label, colour) in enumerate(PHASES):
+        for p, (phase, _) in enumerate(PHASES):
             a, b = marks[p], marks[p + 1]
             if a is None:
                 break
-            ax.barh(row, (b if b is not None else end) - a, left=a, color=colour,
-                    edgecolor="white", hatch=None if b is not None else "//")
-        picked = r.names[jr.picked] if jr.picked is not None else "none"
-        ax.text((jr.done_at or end) + 0.3, row, f"in front of {picked}", va="center", fontsize=8)
+            out.append((row, a, b if b is not None else stop, phase,
+                        b is None and jr.aborted_at is None))
+    return out
+
+
+def joins(r: Result, path: Path) -> None:
+    """Each joiner's phases as bars: a join still under way at the end of the
+    run is hatched to the end; an aborted one stops where it was given up,
+    marked with a red cross."""
+    fig, ax = plt.subplots(figsize=(12, 1.6 + 0.6 * max(len(r.joins), 1)))
+    end = r.sim_time_s
+    colour_of = dict(PHASES)
+    for row, start, stop, phase, open_ in join_bars(r):
+        ax.barh(row, stop - start, left=start, color=colour_of[phase], edgecolor="white",
+                hatch="//" if open_ else None)
+    for row, jr in enumerate(r.joins):
+        picked = r.names[jr.picked] if jr.picked is not None else None
+        if jr.aborted_at is not None:
+            ax.plot([jr.aborted_at], [row], marker="X", color="#c0392b", markersize=11,
+                    markeredgecolor="white")
+            why = f"aborted at {jr.aborted_at:g} s" + (
+                f" (was to merge in front of {picked})" if picked else " (no follower found)")
+            ax.text(jr.aborted_at + 0.015 * end, row, why, va="center", fontsize=8, color="#c0392b")
+        else:
+            ax.text((jr.done_at or end) + 0.3, row, f"in front of {picked or 'nobody'}",
+                    va="center", fontsize=8)
     ax.set_yticks(range(len(r.joins)), [r.names[j.joiner] for j in r.joins])
     ax.invert_yaxis()
     ax.set_xlim(0, end * 1.12)
     ax.set_xlabel("time [s]")
-    ax.set_title(f"{_title(r)}: join timeline (hatched: not finished)")
-    ax.legend(handles=[Patch(color=c, label=lbl) for lbl, c in PHASES], ncol=4, fontsize=8,
-              loc="lower right")
+    ax.set_title(f"{_title(r)}: join timeline (hatched: not finished when the run ended)")
+    handles: list[Artist] = [Patch(color=c, label=lbl) for lbl, c in PHASES]
+    if any(j.aborted_at is not None for j in r.joins):
+        handles.append(Line2D([], [], marker="X", color="#c0392b", ls="", markersize=9,
+                              label="aborted"))
+    ax.legend(handles=handles, ncol=len(handles), fontsize=8, loc="upper center",
+              bbox_to_anchor=(0.5, -0.35 if len(r.joins) < 3 else -0.2), frameon=False)
     ax.grid(axis="x", alpha=0.3)
     fig.tight_layout()
     fig.savefig(path, dpi=90)

@@ -7,6 +7,7 @@ from __future__ import annotations
 import copy
 import re
 from functools import cache
+from itertools import pairwise
 from pathlib import Path
 
 import pytest
@@ -140,3 +141,40 @@ def test_an_aborted_join_reads_without_none_and_says_where_it_was_going() -> Non
                          line), line
         assert re.search(r"leader (-|\w+) \(expected (-|\w+)\)", line), line
         assert "None" not in line
+
+
+def _result(path: str):
+    diags = Diagnostics()
+    prepared = prepare(path, diags, SourceMap())
+    assert prepared is not None
+    return run(*prepared)
+
+
+def test_the_join_timeline_stops_an_aborted_join_where_it_was_given_up() -> None:
+    from picc.sim.plots import join_bars
+
+    r = _result("examples/platoon/robust_faulty.toml")
+    bars = join_bars(r)
+    for row, jr in enumerate(r.joins):
+        mine = [b for b in bars if b[0] == row]
+        assert mine and mine[0][1] == 0.0                        # from the start of the run
+        assert all(a[2] == b[1] for a, b in pairwise(mine))  # phase after phase
+        last = mine[-1]
+        if jr.aborted_at is not None:          # not drawn on as if still under way
+            assert last[2] == jr.aborted_at and not last[4]
+        elif jr.done_at is not None:
+            assert last[2] == jr.done_at and last[3] == "merge" and not last[4]
+    assert any(jr.aborted_at is not None for jr in r.joins)
+
+
+def test_the_lateral_plot_names_who_ends_in_each_lane() -> None:
+    from picc.sim.plots import lane_at_end
+
+    r = _result("examples/platoon/robust_faulty.toml")
+    centres = [float(r.scenario.road.lane_centre(k)) for k in range(r.scenario.road.lanes)]
+    lanes = lane_at_end(r, centres)
+    assert sorted(n for lane in lanes for n in lane) == sorted(r.names)   # everyone, once
+    aborted = {r.names[j.joiner] for j in r.joins if j.aborted_at is not None}
+    completed = {r.names[j.joiner] for j in r.joins if j.done_at is not None}
+    assert aborted and aborted <= set(lanes[1])               # still beside the platoon
+    assert completed and completed <= set(lanes[0]) and "L" in lanes[0]
