@@ -152,6 +152,18 @@ def _run_vehicles(log: str, summary: str | None) -> tuple[list[int] | None, dict
                      str(path))
 
 
+def _chart_title(log: str, summary: str | None) -> str:
+    """``<scenario>: π messages (<log>)`` when the run's summary names the
+    scenario, else the log's file name."""
+    import json
+    path = Path(summary) if summary else Path(log).with_name("summary.json")
+    try:
+        scenario = json.loads(path.read_text(encoding="utf-8"))["scenario"]
+    except (OSError, ValueError, KeyError, TypeError):
+        return Path(log).name
+    return f"{scenario}: π messages ({Path(log).name})"
+
+
 def run_msc(args: argparse.Namespace) -> int:
     from picc.can.logs import pi_events
     from picc.can.msc import render_mermaid, render_png, render_text
@@ -164,6 +176,7 @@ def run_msc(args: argparse.Namespace) -> int:
     if isinstance(run, int):
         return run
     lanes, names = run
+    title = _chart_title(args.log, args.run)
     events = [e for e in pi_events(frames, db)  # type: ignore[arg-type]
               if (args.t_from is None or e.time >= args.t_from)
               and (args.t_to is None or e.time <= args.t_to)]
@@ -173,12 +186,12 @@ def run_msc(args: argparse.Namespace) -> int:
         sys.stdout.write(render_text(events, lanes, names=names))
     files: list[str] = []
     if args.png:
-        chart = render_png(events, args.png, lanes, title=Path(args.log).name, names=names)
+        chart = render_png(events, args.png, lanes, title=title, names=names)
         files += chart.files
         if not args.json:
             print(f"wrote {', '.join(chart.files)}", file=sys.stderr)
     if args.mermaid:
-        Path(args.mermaid).write_text(render_mermaid(events, lanes, names, Path(args.log).name),
+        Path(args.mermaid).write_text(render_mermaid(events, lanes, names, title),
                                       encoding="utf-8")
         files.append(args.mermaid)
         if not args.json:

@@ -91,6 +91,7 @@ def test_picc_can_msc_on_a_run(homogeneous_run: Path, picc_env: dict[str, str],
     mmd = (tmp_path / "m.mmd").read_text()
     assert mmd.count("participant ") == len(vehicles)
     assert re.search(r"vF1->>vJ1: 0\.\d+ s 'J1\.c1<F1\.c1>", mmd)
+    assert "    title homogeneous: π messages (can.log)\n" in mmd     # the scenario's name
 
 
 @pytest.mark.parametrize("content, code", [("{}", "E0513"), ("not json", "E0513")])
