@@ -67,19 +67,25 @@ def prepared(path: Path) -> tuple:
     return got
 
 
-def timed_attacks() -> list[float]:
-    """Wrap the attackers' ``step`` to add up its CPU time (the simulated
-    attacker making its frames: the bench reports it apart from the defence)."""
-    spent = [0.0]
-    inner = attacks.Attacker.step
+def making_frames(sc, ctl, seconds: float) -> float:
+    """CPU time the flood attacker of ``sc`` spends making its frames over
+    ``seconds`` simulated, alone: its frames go nowhere (no bus, no receiver),
+    so this is what the attacker's own work adds to a flooded run."""
+    from picc.can.simbus import SimBus
 
-    def step(self: attacks.Attacker, t0: float, t1: float) -> None:
-        c = time.process_time()
-        inner(self, t0, t1)
-        spent[0] += time.process_time() - c
+    class Nowhere:
+        def send_frame(self, *args: object) -> None:
+            pass
 
-    attacks.Attacker.step = step  # type: ignore[method-assign]
-    return spent
+    sec = sc.security.for_group(0) if sc.security is not None else None
+    att = attacks.Attacker(SimBus(), ctl.codec, [a for a in sc.attacks if a.group == 0], sec,
+                           {v.address for v in sc.vehicles}, 0)
+    att.node = Nowhere()
+    period = sc.control_period_s
+    c = time.process_time()
+    for k in range(round(seconds / period) + 1):
+        att.step(k * period, (k + 1) * period)
+    return time.process_time() - c
 
 
 def main() -> None:
@@ -91,7 +97,6 @@ def main() -> None:
     args = ap.parse_args()
     flood = f'[[can.attacks]]\nkind = "flood"\nrate_hz = {args.rate}\n'
     secured = 'security = "hmac-sha256"\n'
-    spent = timed_attacks()
     with tempfile.TemporaryDirectory() as d:
         folder = Path(d)
         os.environ.setdefault("PICC_CACHE_DIR", str(folder / "cache"))
@@ -110,11 +115,10 @@ def main() -> None:
         summaries: list[dict] = [{} for _ in configs]
         for _ in range(args.runs):          # interleaved: the machine's load hits all alike
             for i, (sc, ctl) in enumerate(ready):
-                spent[0] = 0.0
                 r = run(sc, ctl)
                 wall[i].append(r.loop_s)
                 cpu[i].append(r.loop_cpu_s)
-                own[i].append(spent[0])
+                own[i].append(making_frames(sc, ctl, configs[i][2]) if sc.attacks else 0.0)
                 summaries[i] = report.summary(r)
         load1 = os.getloadavg()
     med = statistics.median
