@@ -189,7 +189,8 @@ def _flat_stuff_table(k: int) -> tuple[int, ...]:
 _STUFF8 = _flat_stuff_table(8)
 _STUFF7 = _flat_stuff_table(7)
 # what the header (SOF .. DLC) leaves: by (ID, extended, FD, BRS, length)
-_HEADS: dict[tuple[int, bool, bool, bool, int], tuple[int, ...]] = {}
+# (by one integer: ID << 10 | length << 3 | extended << 2 | FD << 1 | BRS)
+_HEADS: dict[int, tuple[int, ...]] = {}
 
 
 def _head(can_id: int, extended: bool, fd: bool, brs: bool, n: int) -> tuple[int, ...]:
@@ -208,7 +209,7 @@ def _head(can_id: int, extended: bool, fd: bool, brs: bool, n: int) -> tuple[int
         out = (state << 8, count, 0, 0, len(head))
     if len(_HEADS) >= 4096:
         _HEADS.clear()
-    _HEADS[(can_id, extended, fd, brs, n)] = out
+    _HEADS[can_id << 10 | n << 3 | extended << 2 | fd << 1 | brs] = out
     return out
 
 
@@ -230,7 +231,7 @@ def data_frame_bits(can_id: int, data: bytes, extended: bool = True, fd: bool = 
     n = len(data)
     if not fd and n > 8:
         raise ValueError(f"a classic CAN frame carries at most 8 bytes, not {n}")
-    head = _HEADS.get((can_id, extended, fd, brs, n))
+    head = _HEADS.get(can_id << 10 | n << 3 | extended << 2 | fd << 1 | brs)
     if head is None:
         head = _head(can_id, extended, fd, brs, n)
     base, count = head[0], head[1]

@@ -76,6 +76,7 @@ class Faults:
 
 
 NO_FAULTS = Faults()
+_FD_SIZES = frozenset(FD_LENGTHS)
 
 
 @dataclass
@@ -218,7 +219,7 @@ class SimNode(can.BusABC):
         n = len(data)
         if n > 8 and (not fd or n > 64) or not 0 <= can_id <= (0x1FFFFFFF if extended else 0x7FF):
             self._check(can_id, n, fd, extended, False)        # raises
-        if fd and n not in FD_LENGTHS:
+        if fd and n not in _FD_SIZES:
             data = data + bytes(fd_length(n) - n)
         bus = self.simbus
         bus._order += 1                 # SimBus._enqueue, inline: a flood's hot path

@@ -160,6 +160,21 @@ def test_with_authentication_a_flood_from_made_up_addresses_starves_nothing(tmp_
     assert set(sec["rejected"]) <= {"auth_mac", "auth_stale"}
 
 
+@pytest.mark.parametrize("can", ['security = "hmac-sha256"\n', ""])
+def test_a_flooded_run_is_repeatable(tmp_path: Path, can: str) -> None:
+    path = _scenario(tmp_path, can + '[[can.attacks]]\nkind = "flood"\nrate_hz = 500.0\n', 3.0)
+    got = prepare(str(path), Diagnostics(), SourceMap())
+    assert got is not None
+    first, again = (run(*got) for _ in range(2))
+    timing = ("loop_s", "loop_cpu_s", "setup_s", "wall_time_s", "real_time_factor")
+
+    def untimed(r: object) -> dict:
+        return {k: v for k, v in report.summary(r).items() if k not in timing}
+    assert untimed(first) == untimed(again)
+    assert first.endpoint_stats == again.endpoint_stats
+    assert first.attacks_injected == again.attacks_injected
+
+
 def test_without_authentication_a_flood_is_seen_by_the_medium_and_reported(
         tmp_path: Path) -> None:
     # 4 s: each fake broadcast reaches the controllers (a thread per follower)
