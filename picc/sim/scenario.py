@@ -259,8 +259,8 @@ PLATOON_KEYS = ("name", "car", "cars", "lane", "s_m", "speed_m_s", "size", "spac
 
 # the spec's roles, each role's parameters and (optionally) its largest V2V
 # payload in bytes, what authenticated frames grow
-SpecInfo = Callable[[str], "tuple[tuple[str, ...], dict[str, tuple[str, ...]]] "
-                           "| tuple[tuple[str, ...], dict[str, tuple[str, ...]], int] | None"]
+SpecInfo = Callable[[str], ("tuple[tuple[str, ...], dict[str, tuple[str, ...]]] "
+                            "| tuple[tuple[str, ...], dict[str, tuple[str, ...]], int] | None")]
 
 
 def load_scenario(path: str, diags: Diagnostics, sources: SourceMap,
