@@ -173,11 +173,14 @@ def _platform_nodes() -> list[Node]:
                   f"{ids.PLANT_SA:#04x} on its own bus)", ids.PLANT_SA)]
 
 
-def build_database(catalogue: Catalogue, db_name: str = "picc") -> Database:
-    """The spec's cantools database: one message per type of the catalogue."""
-    return Database(messages=[_message(m) for m in catalogue.messages], nodes=_platform_nodes(),
-                    version=f"picc {catalogue.spec_hash[:16]}",
-                    dbc_specifics=_specifics(catalogue, db_name),
+def build_database(catalogue: Catalogue, db_name: str = "picc",
+                   secured: tuple[int, int] | None = None) -> Database:
+    """The spec's cantools database: one message per type of the catalogue
+    (with ``secured = (fv_bytes, mac_bytes)``, the V2V ones as authenticated
+    frames: for a deployment whose endpoints have ``security``)."""
+    return Database(messages=[_message(m, secured=secured) for m in catalogue.messages],
+                    nodes=_platform_nodes(), version=f"picc {catalogue.spec_hash[:16]}",
+                    dbc_specifics=_specifics(catalogue, db_name, secured),
                     frame_id_mask=ids.FRAME_ID_MASK, strict=True)
 
 
@@ -236,9 +239,10 @@ def build_run_database(catalogue: Catalogue, vehicles: Sequence[tuple[str, int]]
                     dbc_specifics=_specifics(catalogue, db_name, secured), strict=True)
 
 
-def render_dbc(catalogue: Catalogue, spec_stem: str) -> str:
+def render_dbc(catalogue: Catalogue, spec_stem: str,
+               secured: tuple[int, int] | None = None) -> str:
     """The spec's DBC text (deterministic: catalogue order, no timestamps)."""
-    return dbc_text(build_database(catalogue, spec_stem))
+    return dbc_text(build_database(catalogue, spec_stem, secured))
 
 
 def dbc_text(db: Database) -> str:

@@ -17,7 +17,7 @@ from hypothesis import strategies as st
 
 from picc.can import ids
 from picc.can.codegen import catalogue_of, load_interface
-from picc.can.dbc import build_run_database, dbc_text, secured_length
+from picc.can.dbc import build_run_database, dbc_text, load_dbc, render_dbc, secured_length
 from picc.can.frames import FD_LENGTHS
 from picc.can.secoc import TICKS_PER_S, Authenticator, Security
 
@@ -99,3 +99,23 @@ def test_a_frame_no_trailer_fits_is_refused_with_its_name() -> None:
     cat = catalogue_of(polyadic())                       # an offer of 18 values: 64 bytes
     with pytest.raises(ValueError, match="PI_OFFER_18 .64 bytes. with 2 freshness and 4 MAC"):
         build_run_database(cat, VEHICLES, secured=(2, 4))
+
+
+def test_the_spec_dbc_can_be_secured_too(program, tmp_path) -> None:
+    """For a deployment whose endpoints authenticate: the spec's DBC (one message
+    per type, the null source address) with the same layout as a run's."""
+    cat, codec = program
+    path = tmp_path / "secured.dbc"
+    path.write_text(render_dbc(cat, "spec", secured=(2, 4)), encoding="utf-8")
+    db = load_dbc(str(path))
+    tx = Authenticator(Security(KEY))
+    for m in cat.messages:
+        dbm = db.get_message_by_name(m.name)
+        assert dbm.length == secured_length(m, (2, 4)), m.name
+        if m.bus != "v2v":
+            continue
+        raw = [f.raw_min for f in m.fields]
+        frame = tx.seal(m.base_id | 5, getattr(codec, f"pack_{m.name.lower()}")(*raw), 1.0)
+        got = dbm.decode(frame, decode_choices=False, scaling=False)
+        assert [got[f.name] for f in m.fields] == raw, m.name
+        assert got["SECOC_FV"] == tx._mine & 0xFFFF                 # its freshness, 1 s in
