@@ -182,6 +182,10 @@ def run_msc(args: argparse.Namespace) -> int:
               and (args.t_to is None or e.time <= args.t_to)]
     if lanes is not None:
         lanes += sorted({e.src for e in events} - set(lanes))
+    if not events and frames and args.dbc is None and not args.json:
+        print(f"note: no π message in the {len(frames)} frames with picc's fixed layout; a run "
+              "with [can] security sends longer frames: pass its DBC (--dbc can.dbc, beside "
+              "the log)", file=sys.stderr)
     if not args.json:
         sys.stdout.write(render_text(events, lanes, names=names))
     files: list[str] = []

@@ -189,3 +189,10 @@ def test_picc_can_msc_charts_a_run_with_its_own_dbc(which: str, homogeneous_run:
     rows = run.stdout.splitlines()[1:]
     assert any(r.rstrip().endswith("'b<J1.c1>") for r in rows), run.stdout[:2000]
     assert any(" offer " in r or "#0" in r for r in rows)
+
+
+def test_picc_can_msc_without_the_run_dbc_says_what_a_secured_log_needs(
+        secured_run: Path, picc_env: dict[str, str]) -> None:
+    run = picc(["can", "msc", str(secured_run / "run" / "can.log")], picc_env)
+    assert run.returncode == 0, run.stderr
+    assert "--dbc can.dbc" in run.stderr
