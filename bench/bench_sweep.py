@@ -2,7 +2,7 @@
 against the embedded Dask cluster, and the engine's cost per run.
 
     .venv/bin/python bench/bench_sweep.py [--runs 400] [--duration 30] [--workers N]
-                                          [--repeat 3]
+                                          [--repeat 3] [--wait-quiet SECONDS]
 
 The campaign is examples/platoon/campaign.toml made bigger: the homogeneous
 experiment (nine vehicles, generated controllers over the CAN bus), runs of
@@ -32,7 +32,8 @@ the kernel groups processes by session (``sched_autogroup``, the default on
 many Linux systems), the cluster's workers, started from this session, share
 this session's part of the CPU: when other sessions keep the cores busy the
 cluster gets no more CPU than the serial run, and only rounds with ``others``
-near zero measure the engine.
+near zero measure the engine; ``--wait-quiet SECONDS`` waits before each
+round (up to that long) until other work holds under 0.3 cores.
 """
 
 from __future__ import annotations
@@ -120,6 +121,19 @@ class Phase:
         self.load = os.getloadavg()[0]
 
 
+def wait_quiet(limit_s: float, cores: float = 0.3) -> str:
+    """Wait (up to ``limit_s``) until other work holds under ``cores`` over 5 s."""
+    t = time.perf_counter()
+    while True:
+        m, c = machine_cpu(), time.process_time()
+        time.sleep(5.0)
+        busy = (machine_cpu() - m - (time.process_time() - c)) / 5.0
+        waited = time.perf_counter() - t
+        if busy < cores or waited >= limit_s:
+            return f"waited {waited:.0f} s for a quiet machine (others {busy:.2f} cores)"
+        time.sleep(10.0)
+
+
 def bare_run(path: str) -> tuple[float, float]:
     """(wall, CPU) seconds of one run as picc simulate makes it."""
     t, c = time.perf_counter(), time.process_time()
@@ -200,6 +214,8 @@ def main() -> None:
     ap.add_argument("--workers", type=int, default=None)
     ap.add_argument("--repeat", type=int, default=3, help="rounds of serial and cluster")
     ap.add_argument("--repeat-run", type=int, default=20, help="runs for the medians of 1 and 2")
+    ap.add_argument("--wait-quiet", type=float, default=0.0, metavar="SECONDS",
+                    help="before each round, wait up to this long for other work to stop")
     args = ap.parse_args()
     tmp = Path(tempfile.mkdtemp(prefix="bench-sweep-"))
     c = load_campaign(str(campaign_file(tmp, args.runs, args.duration)), Diagnostics(),
@@ -214,6 +230,8 @@ def main() -> None:
 
     serial, total, steady, starts, run_cpu_s, run_cpu_w, cpu_ratio = [], [], [], [], [], [], []
     for k in range(args.repeat):
+        if args.wait_quiet > 0:
+            print(f"   round {k + 1}: {wait_quiet(args.wait_quiet)}", flush=True)
         order = ("serial", "cluster") if k % 2 == 0 else ("cluster", "serial")
         for what in order:
             if what == "serial":
@@ -238,7 +256,7 @@ def main() -> None:
               f"campaign {cl.wall:6.2f} s [others {cl.others:.2f} cores, load {cl.load:.1f}; "
               f"workers busy {cl.workers / cl.wall:.2f} cores, this process "
               f"{cl.own / cl.wall:.2f}; CPU {cl.workers + cl.own:.1f} s against {s.own:.1f} s serial] | speedup {s.wall / (start + cl.wall):.2f}x with the "
-              f"start, {s.wall / cl.wall:.2f}x warm; traces identical")
+              f"start, {s.wall / cl.wall:.2f}x warm; traces identical", flush=True)
     print(f"medians of {args.repeat}: serial {med(serial):.2f} s ({1000 * med(serial) / len(runs):.1f}"
           f" ms a run); cluster {med(total):.2f} s with its start ({med(starts):.2f} s), "
           f"{med(steady):.2f} s warm")
