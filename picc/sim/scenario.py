@@ -21,7 +21,7 @@ from picc.can.secoc import Security, key_for_group
 from picc.diagnostics import Diagnostics, SourceMap, Span
 from picc.sim.attacks import KINDS as ATTACK_KINDS
 from picc.sim.attacks import Attack
-from picc.sim.cars import NUMERIC_FIELDS, REQUIRED_FIELDS, Car, lookup
+from picc.sim.cars import CATALOGUE, NUMERIC_FIELDS, REQUIRED_FIELDS, Car, lookup
 from picc.sim.laws import LAWS
 from picc.sim.laws.cruise import Profile
 from picc.sim.road import Road, Section
@@ -770,9 +770,16 @@ def _vehicle(c: _Checker, v: object, where: Path, defaults: dict[str, Any],
         return None
     c.table(v, where, VEHICLE_KEYS)
     name = c.string(v, "name", where, fallback)
-    dcar = defaults.get("car", "")
-    car_name = c.string(v, "car", where, dcar if isinstance(dcar, str) else None) \
-        if "car" in v or dcar is not None else ""
+    dcar = defaults.get("car")
+    if "car" in v:
+        car_name = c.string(v, "car", where, None)
+    elif "car" in defaults:             # (a bad default was reported once, above)
+        car_name = dcar if isinstance(dcar, str) else ""
+    else:       # a vehicle without a car was dropped in silence: "the scenario has no vehicles"
+        c.err("S0002", where, f"missing key `{_dotted((*where, 'car'))}` (a car: "
+              f"{', '.join(CATALOGUE)} or one of [cars]; or give every vehicle one in "
+              "[defaults])")
+        car_name = ""
     car = _car(c, car_name, (*where, "car") if "car" in v else where, cars) if car_name else None
     role = c.string(v, "role", where, None)
     lane = c.integer(v, "lane", where, 0, lo=0, hi=MAX_LANES - 1)

@@ -74,6 +74,22 @@ def test_missing_key_S0002(tmp_path) -> None:
     assert "scenario.duration_s" in d.message and d.span.line == 1
 
 
+@pytest.mark.parametrize("key", ["car", "speed_m_s"])
+def test_a_vehicle_without_car_or_speed_and_no_default_S0002(tmp_path, key: str) -> None:
+    """Each vehicle needs both unless [defaults] gives them (a vehicle without a
+    car was dropped, and the scenario reported as having no vehicles)."""
+    text = GOOD.replace('car = "prius"\n', "") if key == "car" else \
+        GOOD.replace("speed_m_s = 25.0\n", "")
+    errors = _check(tmp_path, text)
+    assert [d.code for d in errors] == ["S0002", "S0002"]
+    assert [f"vehicles[{k}].{key}" in d.message for k, d in enumerate(errors)] == [True, True]
+    assert [d.span.line for d in errors] == [5, 12]              # each vehicle's table
+    assert "no vehicles" not in " ".join(d.message for d in errors)
+    given = "car = \"x5\"" if key == "car" else "speed_m_s = 20.0"
+    assert _check(tmp_path, text.replace("\n[[vehicles]]", f"\n[defaults]\n{given}\n\n[[vehicles]]",
+                                         1)) == []
+
+
 def test_bad_type_and_unit_S0003(tmp_path) -> None:
     d = _only(_check(tmp_path, GOOD.replace("s_m = 85.0", 's_m = "85 m"')), "S0003")
     assert (d.span.line, d.span.column) == (19, 1)
