@@ -29,6 +29,7 @@ SUBCOMMANDS: tuple[str, ...] = (
     "can",
     "simulate",
     "verify",
+    "conform",
     "export",
     "run",
     "hub",
