@@ -143,7 +143,7 @@ def test_a_path_longer_than_a_file_name_is_a_usage_error(argv: list[str], tmp_pa
 def test_a_path_longer_than_path_max(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     deep = str(tmp_path / "/".join(["d" * 200] * 30) / "s.pi")     # each part fits, the whole does not
     code, text = _run(capsys, "check", deep)
-    assert code == 2 and "error[F0008]" in text or "error[F0001]" in text
+    assert code == 2 and ("error[F0008]" in text or "error[F0001]" in text), text
 
 
 @pytest.mark.parametrize("name", ["x" * 256 + ".pi", "y" * 1000 + ".pi"])

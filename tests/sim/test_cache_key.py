@@ -100,3 +100,13 @@ def test_a_missing_import_that_appears_later_is_compiled(tmp_path: Path) -> None
     assert any(d.code == "E0010" for d in diags)
     (tmp_path / "proto.pi").write_text(EXAMPLE, encoding="utf-8")
     assert "Leader" in " ".join(_load(main).program.behaviors)
+
+
+def test_another_picc_version_is_a_new_package(tmp_path: Path, monkeypatch) -> None:
+    import picc.sim.compiled as compiled
+    spec = tmp_path / "spec.pi"
+    spec.write_text(EXAMPLE, encoding="utf-8")
+    first = _load(spec)
+    monkeypatch.setattr(compiled, "__version__", compiled.__version__ + ".post1")
+    second = _load(spec)
+    assert second.package != first.package and not second.from_cache
