@@ -119,7 +119,11 @@ def run(args: argparse.Namespace) -> int:
     diags, sources = Diagnostics(), SourceMap()
     scenario = load_scenario(args.scenario, diags, sources)
     if scenario is None or diags.has_errors:
-        print(render_all(diags.sorted(), sources), file=sys.stderr)
+        if args.json:                   # the convention of picc.cli.jsonout
+            from picc.cli.jsonout import failed
+            failed("scenario", args.scenario, diags.sorted())
+        else:
+            print(render_all(diags.sorted(), sources), file=sys.stderr)
         return 2
     try:
         instances = instances_of(scenario)

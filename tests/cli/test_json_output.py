@@ -16,7 +16,7 @@ from .conftest import ROOT, picc
 
 SPEC = str(ROOT / "examples/platoon/platoon.pi")
 REPORTING = ("check", "graph", "compile", "can decode", "can msc", "simulate", "verify",
-             "sweep", "falsify", "run", "hub")
+             "sweep", "falsify", "run", "hub", "conform")
 
 
 def _parser(path: str):
@@ -155,3 +155,18 @@ def test_input_with_errors_is_a_document_too(picc_env, tmp_path: Path) -> None:
         assert doc[key] == args[1] and doc["ok"] is False, doc
         assert code in [d["code"] for d in doc["diagnostics"]], doc
         assert f"error[{code}]" not in run.stderr and f"error[{code}]" in plain.stderr
+
+
+def test_conform_follows_the_convention(picc_env, homogeneous_run: Path, tmp_path: Path) -> None:
+    log = str(homogeneous_run / "can.log")
+    scen = str(ROOT / "examples/platoon/homogeneous.toml")
+    ok = picc(["conform", log, "--scenario", scen, "--json"], picc_env)
+    assert ok.returncode == 0 and _doc(ok)["conforms"] is True, ok.stderr
+    bad = tmp_path / "bad.toml"
+    bad.write_text('[scenario]\nname = "x"\n', encoding="utf-8")
+    run = picc(["conform", log, "--scenario", str(bad), "--json"], picc_env)
+    plain = picc(["conform", log, "--scenario", str(bad)], picc_env)
+    assert run.returncode == plain.returncode == 2          # conform: an unreadable scenario
+    doc = _doc(run)
+    assert doc["ok"] is False and "S0002" in [d["code"] for d in doc["diagnostics"]]
+    assert "error[S0002]" not in run.stderr and "error[S0002]" in plain.stderr
