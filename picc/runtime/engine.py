@@ -393,8 +393,12 @@ class Vehicle:
                     t.status = READY
 
     def _deliver_broadcast(self, m: Broadcast) -> None:
-        """Give a broadcast to every thread ready on ``r``, in creation order."""
-        taken = False
+        """Give a broadcast to every thread ready on ``r``, in creation order.
+
+        A protocol may broadcast messages of several shapes (a join request, a
+        heartbeat): a listener refuses those that do not fit it.  A broadcast
+        that some listener refused and none took is counted ``rejected`` once."""
+        taken = refused = False
         period = self._period
         for t in list(self._threads):
             if t.status == DONE or t.polled == period:
@@ -405,6 +409,7 @@ class Vehicle:
             if tp is BRecv:
                 assert isinstance(op, BRecv)
                 if not self._fits(t.behavior, t.pc, m.values):
+                    refused = True
                     continue
                 self._bind(t.frame, op.binds, m.values)
                 t.pc = op.next
@@ -418,6 +423,7 @@ class Vehicle:
                     continue
                 assert isinstance(gop, BRecv)
                 if not self._fits(rep[0], rep[2], m.values):
+                    refused = True
                     continue
                 frame = rep[3].copy()
                 self._bind(frame, gop.binds, m.values)
@@ -430,6 +436,7 @@ class Vehicle:
                     if type(bop) is BRecv:
                         assert isinstance(bop, BRecv)
                         if not self._fits(t.behavior, b, m.values):
+                            refused = True
                             continue
                         self._leave(t)
                         self._bind(t.frame, bop.binds, m.values)
@@ -454,6 +461,8 @@ class Vehicle:
                                           st.line, t.tid, None, None, m.src, m.values)))
         if not taken:
             self.stats.broadcasts_lost += 1
+            if refused:
+                self.stats.rejected += 1
 
     # ------------------------------------------------------------ 2. run
     def _run(self) -> None:
@@ -565,12 +574,9 @@ class Vehicle:
             self._ntimed += 1
 
     def _fits(self, behavior: str, idx: int, values: tuple[Value, ...]) -> bool:
-        """Whether the receiving state ``idx`` can take ``values``; counts a refusal."""
+        """Whether the receiving state ``idx`` can take ``values``."""
         k = self._kinds.get((behavior, idx))
-        if k is None or fits(k, values):
-            return True
-        self.stats.rejected += 1
-        return False
+        return k is None or fits(k, values)
 
     def _bad_use(self, t: Thread, st: State, what: str, v: object) -> None:
         """A value reached a use it does not fit (a spec that uses a name in two
