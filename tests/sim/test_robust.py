@@ -7,6 +7,7 @@ from __future__ import annotations
 from functools import cache
 
 import numpy as np
+import pytest
 
 from picc.diagnostics import Diagnostics, SourceMap
 from picc.sim import report
@@ -67,8 +68,14 @@ def test_faulty_run_aborts_cleanly_on_both_sides() -> None:
         i = r.names.index(j["joiner"])
         assert r.final_roles[i] == "Joiner" and r.final_modes[i] == "Drive"
         assert j["aborted_at_s"] is not None and j["aborted_at_s"] < r.sim_time_s
-        # the follower it picked is back behind its old leader, the gap closed
         f = r.names.index(j["merges_in_front_of"])
+        if j["expected_leader"] == "F3":
+            # its leader went silent: it took over as the leader of the vehicles
+            # behind it, keeping its distance to the silent F3 by its range sensor
+            assert (r.final_roles[f], r.final_modes[f]) == ("Leader", "Drive")
+            assert gap[-1, f] > r.scenario.floor_m
+            continue
+        # the follower it picked is back behind its old leader, the gap closed
         assert r.final_modes[f] == "Follow"
         assert r.names[r.final_leaders[f]] == j["expected_leader"]
         assert abs(gap[-1, f] - r.d_x[f]) < GAP_TOLERANCE_M
@@ -105,3 +112,109 @@ def test_same_seed_same_trace() -> None:
     diags = Diagnostics()
     sc, ctl = prepare(path, diags, SourceMap())
     assert report.trace_hash(run(sc, ctl)) == report.trace_hash(_run(path))
+
+
+# ------------------------------------------------------------ leave, handover
+
+def _role_at(r: Result, i: int) -> list[tuple[float, str]]:
+    out, prev = [], None
+    for t, roles in zip(r.trace.t, r.trace.role):
+        if roles[i] != prev:
+            out.append((t, roles[i]))
+            prev = roles[i]
+    return out
+
+
+def _d_final(r: Result, name: str) -> float:
+    return float(r.trace.array("d")[-1, r.names.index(name)])
+
+
+def _with(path: str, tmp_path, extra: str, seed: int = 1) -> str:
+    """The shipped scenario ``path`` with ``extra`` TOML and a seed, in tmp_path."""
+    import os
+    text = open(path, encoding="utf-8").read()
+    text = text.replace('spec = "robust.pi"', 'spec = "%s"' %
+                        os.path.abspath("examples/platoon/robust.pi"))
+    text = text.replace("seed = 1", f"seed = {seed}")
+    text = text.replace("[safety]", extra + "\n[safety]")
+    out = tmp_path / f"s{seed}.toml"
+    out.write_text(text, encoding="utf-8")
+    return str(out)
+
+
+LANE_TOL_M = 0.2            # "in the lane": within eps_y of its centre
+LEAVE_WITHIN_S = 3.0        # three tries of 1 s each, without an answer
+
+
+def test_a_follower_leaves_and_the_one_behind_closes_the_gap() -> None:
+    r = _run("examples/platoon/robust_leave.toml")
+    s = report.summary(r)
+    assert s["events"] == [{"t_s": 8.0, "vehicle": "F2", "kind": "leave"}]
+    assert s["collisions"] == 0 and s["min_gap_m"] >= r.scenario.floor_m
+    f2, f3 = r.names.index("F2"), r.names.index("F3")
+    # the leaver: a lone vehicle in the next lane within the bound
+    (t0, first), (t1, solo) = _role_at(r, f2)
+    assert (first, solo) == ("Follower", "Solo") and 8.0 < t1 <= 8.0 + LEAVE_WITHIN_S
+    assert r.final_modes[f2] == "Away"
+    assert abs(_d_final(r, "F2") - r.scenario.road.lane_width_m) < LANE_TOL_M
+    # the one behind follows the leaver's leader, at d_x again
+    assert r.names[r.final_leaders[f3]] == "F1"
+    leaders = [row[f3] for row in r.trace.leader]
+    t = np.array(r.trace.t)
+    switched = t[next(k for k, ld in enumerate(leaders) if ld == r.names.index("F1"))]
+    assert 8.0 < switched <= 8.0 + LEAVE_WITHIN_S
+    gap = r.trace.array("gap")
+    k = int(np.searchsorted(t, switched + CLOSE_WITHIN_S))
+    assert np.all(np.abs(gap[k:, f3] - r.d_x[f3]) < GAP_TOLERANCE_M)
+    # the others are untouched
+    assert [r.names[r.final_leaders[r.names.index(n)]] for n in ("F1", "F4")] == ["L", "F3"]
+
+
+def test_the_leader_hands_over_to_the_first_follower() -> None:
+    r = _run("examples/platoon/robust_handover.toml")
+    s = report.summary(r)
+    assert s["collisions"] == 0 and s["min_gap_m"] >= r.scenario.floor_m
+    ld, f1 = r.names.index("L"), r.names.index("F1")
+    assert [role for _, role in _role_at(r, ld)] == ["Leader", "Solo"]
+    (_, was), (t_lead, now) = _role_at(r, f1)
+    assert (was, now) == ("Follower", "Leader") and 8.0 < t_lead <= 8.0 + LEAVE_WITHIN_S
+    assert r.final_modes[f1] == "Drive"
+    assert abs(_d_final(r, "L") - r.scenario.road.lane_width_m) < LANE_TOL_M
+    assert abs(_d_final(r, "F1")) < LANE_TOL_M
+    # the rest of the platoon follows the new leader as before, at d_x
+    gap = r.trace.array("gap")
+    for name, ahead in (("F2", "F1"), ("F3", "F2"), ("F4", "F3")):
+        i = r.names.index(name)
+        assert r.final_roles[i] == "Follower" and r.names[r.final_leaders[i]] == ahead
+        assert abs(gap[-1, i] - r.d_x[i]) < GAP_TOLERANCE_M
+
+
+def test_a_silent_leader_is_replaced_after_its_beacons_stop() -> None:
+    r = _run("examples/platoon/robust_silent_leader.toml")
+    s = report.summary(r)
+    assert s["collisions"] == 0 and s["min_gap_m"] >= r.scenario.floor_m
+    f1 = r.names.index("F1")
+    (_, was), (t_lead, now) = _role_at(r, f1)
+    # beacons are forgotten 1 s after they stop, then 3 s of silence
+    assert (was, now) == ("Follower", "Leader") and 8.0 + 3.0 < t_lead <= 8.0 + 5.0
+    assert r.final_roles[r.names.index("L")] == "Leader"        # it drives on, mute
+    for name in ("F2", "F3", "F4"):
+        assert r.final_roles[r.names.index(name)] == "Follower"
+
+
+@pytest.mark.parametrize("seed", [1, 2, 3, 4, 5, 6])
+def test_a_leave_under_frame_loss_never_leaves_anyone_following_the_leaver(
+        seed: int, tmp_path) -> None:
+    path = _with("examples/platoon/robust_leave.toml", tmp_path,
+                 '[can]\nfaults = [{ kind = "loss", probability = 0.3 }]\n', seed)
+    r = _run(path)
+    s = report.summary(r)
+    assert s["collisions"] == 0 and s["min_gap_m"] >= r.scenario.floor_m
+    f2, f3 = r.names.index("F2"), r.names.index("F3")
+    assert r.final_roles[f2] == "Solo"
+    # told (at least one of three broadcasts got through): it follows F1;
+    # never told: it saw F2 leave its lane and leads the rest of the platoon
+    if r.final_roles[f3] == "Follower":
+        assert r.names[r.final_leaders[f3]] == "F1"
+    else:
+        assert (r.final_roles[f3], r.final_modes[f3]) == ("Leader", "Drive")
