@@ -326,7 +326,10 @@ def run(sc: Scenario, ctl: Controllers, *, seed: int | None = None,
     a_cmd = np.zeros(n)
     prev_pid_tgt = np.full(len(pid.idx), -1, dtype=np.int64)
     is_leader = np.array([r == "Leader" for r in roles])
-    law_names = {"g_x": 1, "f_x": 2, "g_y": 1, "f_y": 2}
+    law_names = {"g_x": 1, "f_x": 2, "g_y": 1, "f_y": 2, "h_y": 3}
+    # h_y (leave the lane): the lane beside the one the vehicle was in when the
+    # law began, kept as long as the law stays on (across a role change too)
+    exit_lane = np.full(n, -1, dtype=np.int64)
 
     loop_started = time.perf_counter()
     cpu0 = time.process_time()
@@ -359,10 +362,14 @@ def run(sc: Scenario, ctl: Controllers, *, seed: int | None = None,
         fr = None
         while events and events[0].t_s <= t + 1e-9:
             ev = events.pop(0)
+            happened.append((t, ev.vehicle, ev.kind))
+            if ev.kind == "leave":
+                # the vehicle's exit is here: its exit_dist reads 0 from now on
+                sensing.exit_at(ev.vehicle, t)
+                continue
             silent[ev.vehicle] = ev.kind == "silent"
             eps[ev.vehicle].silent = bool(silent[ev.vehicle])
             sensing.mute(ev.vehicle, bool(silent[ev.vehicle]), t)
-            happened.append((t, ev.vehicle, ev.kind))
         if k % k_bcn == 0:
             # without loss only the last beacon before a law period is ever
             # read, so the others are counted but not built
@@ -425,6 +432,15 @@ def run(sc: Scenario, ctl: Controllers, *, seed: int | None = None,
                 X[plant.V], front, rear, sensing.b_s, sensing.b_v, sensing.b_u, sensing.b_d,
                 sensing.b_t, sensing.radio, sensing.laser_hit, sensing.laser_gap,
                 road.lane_width_m, road.lanes)
+            leaving = lat_law == 3
+            if leaving.any():
+                fresh = leaving & (exit_lane < 0)
+                if fresh.any():
+                    own = road.lane_of(d_arr)
+                    exit_lane[fresh] = np.where(own + 1 < road.lanes, own + 1,
+                                                np.maximum(own - 1, 0))[fresh]
+                ref = np.where(leaving, exit_lane * road.lane_width_m, ref)
+            exit_lane[~leaving] = -1
             inp = LongInputs(t, X[plant.V], X[plant.A], gap, vt, at, d_x,
                              sensing.laser_gap, ahead_v)
             a_cmd = np.zeros(n)

@@ -25,6 +25,7 @@ from picc.sim.loop import Result
 MODE_COLOURS = {
     "Drive": "#ffffff", "Follow": "#e8f0fb", "MakeSpace": "#fde2c8", "MergeStart": "#f9c9a0",
     "InitiateJoin": "#dff3d8", "WaitForSpace": "#c4e6b8", "Merge": "#a3d68f",
+    "Leaving": "#efd9f5", "Handing": "#efd9f5", "Orphan": "#f6c6c6", "Away": "#e4e4e4",
 }
 # modes of other specs, in the order they first appear in a run: light
 # shades that keep the gap and speed lines readable over them
@@ -88,8 +89,13 @@ def gap_speed(r: Result, path: Path) -> None:
                     ha="center", va="center", fontsize=9, color="#555555")
         top = max(float(np.percentile(finite, 99)) if len(finite) else 0.0, r.d_x[i]) * 1.3 + 2
         ag.set_ylim(0, min(top, 80))
-        ag.set_ylabel(f"{name}\n({r.scenario.vehicles[i].car.name})", rotation=0, ha="right",
-                      va="center", fontsize=9)
+        label = f"{name}\n({r.scenario.vehicles[i].car.name})"
+        roles = [row[i] for row in r.trace.role]
+        changes = [k for k in range(1, len(roles)) if roles[k] != roles[k - 1]]
+        if changes:                 # a role change: the role it ended in, and when
+            k = changes[-1]
+            label += f"\n{roles[k]} at {t[k]:.1f} s"
+        ag.set_ylabel(label, rotation=0, ha="right", va="center", fontsize=9)
         av.plot(t, v[:, i], color="#2c7d3a", lw=1.2)
         lo, hi = float(v.min()), float(v.max())
         av.set_ylim(lo - 1, hi + 1)

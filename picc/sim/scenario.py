@@ -27,8 +27,8 @@ from picc.sim.laws.cruise import Profile
 from picc.sim.road import Road, Section
 from picc.sim.tomlpos import Path, key_positions, locate
 
-AXES = ("g_x", "f_x", "g_y", "f_y")
-DEFAULT_LAWS = {"g_x": "cruise", "f_x": "pid", "g_y": "lane", "f_y": "lane"}
+AXES = ("g_x", "f_x", "g_y", "f_y", "h_y")
+DEFAULT_LAWS = {"g_x": "cruise", "f_x": "pid", "g_y": "lane", "f_y": "lane", "h_y": "lane"}
 PROFILE_KINDS = ("constant", "brake", "sine")
 MAX_PER_GROUP = 254
 # The ranges of every scenario number (docs/simulator.md, "Ranges"): a value
@@ -60,14 +60,15 @@ MAX_PARAM = 1e6
 MAX_DECEL_M_S2 = 20.0
 MAX_FREQ_HZ = 10.0
 FAULT_KINDS = ("loss", "delay", "duplicate", "corrupt")
-EVENT_KINDS = ("silent", "resume")
+EVENT_KINDS = ("silent", "resume", "leave")
 
 
 @dataclass(frozen=True)
 class ScenarioEvent:
     """``[[events]]``: at ``t_s`` the radio of vehicle ``vehicle`` (its index)
     stops (``silent``: it sends and receives no π message and no beacon, and
-    keeps driving on its laws) or starts again (``resume``)."""
+    keeps driving on its laws) or starts again (``resume``), or the vehicle's
+    exit is where it is then (``leave``: its ``exit_dist`` reads 0)."""
 
     t_s: float
     vehicle: int
@@ -472,7 +473,7 @@ def load_scenario(path: str, diags: Diagnostics, sources: SourceMap,
 
 def _events(c: _Checker, raw: object, vehicles: list[VehicleSpec],
             duration: float) -> list[ScenarioEvent]:
-    """``[[events]]``: ``{ t_s, vehicle, kind = "silent" | "resume", duration_s }``;
+    """``[[events]]``: ``{ t_s, vehicle, kind = "silent" | "resume" | "leave", duration_s }``;
     a ``silent`` event with ``duration_s`` resumes by itself after that long."""
     if not isinstance(raw, list) or not all(isinstance(e, dict) for e in raw):
         c.err("S0003", ("events",), "`events` must be an array of tables ([[events]])")

@@ -23,6 +23,8 @@ L's lane; a vehicle not heard from reads NaN, which makes every guard false.
 
 from __future__ import annotations
 
+import math
+
 from collections.abc import Callable
 
 import numpy as np
@@ -36,7 +38,6 @@ Array = NDArray[np.float64]
 LASER_CANDIDATES = 4
 BEACON_EXPIRY_S = 1.0      # a silent vehicle's last beacon is forgotten once this old
 NAN = float("nan")
-
 
 class Sensing:
     """Beacons and laser readings for all vehicles, refreshed by the loop."""
@@ -74,6 +75,8 @@ class Sensing:
         # vehicles whose radio is off (scenario events): they send no beacon,
         # and the others forget their last one once it is BEACON_EXPIRY_S old
         self.silent = np.zeros(n, dtype=bool)
+        self.exit_s = np.full(n, np.inf)
+        self.forgotten_t = np.full(n, -np.inf)   # when a forgotten beacon was sent
         self.muted = 0
         # present truth, refreshed each period
         self.t = 0.0
@@ -100,8 +103,9 @@ class Sensing:
         acceleration, leader flag); lost beacons keep the previous one."""
         if self.muted:
             self._beacon_some(t, s, d, v, a, u, leader, ~self.silent)
-            stale = self.silent & (t - self.b_t > BEACON_EXPIRY_S)
+            stale = self.silent & np.isfinite(self.b_t) & (t - self.b_t > BEACON_EXPIRY_S)
             if stale.any():                 # a radio off for long: no longer heard
+                self.forgotten_t = np.where(stale, self.b_t, self.forgotten_t)
                 self.b_s = np.where(stale, np.nan, self.b_s)
                 self.b_d = np.where(stale, np.nan, self.b_d)
                 self.b_v = np.where(stale, np.nan, self.b_v)
@@ -165,6 +169,27 @@ class Sensing:
         gap = (s_j - self.rear[j]) - (self.s[i] + self.front[i])
         return float(gap), float(self.b_v[j]), float(self.b_u[j]), float(self.b_d[j])
 
+    def exit_at(self, i: int, t: float) -> None:
+        """Vehicle ``i``'s exit is where it is at ``t`` (a scenario's ``leave`` event)."""
+        self.exit_s[i] = self.s[i]
+
+    def exit_dist(self, i: int) -> float:
+        """How far along the road vehicle ``i``'s exit is (m; negative once passed,
+        +inf for a vehicle with none)."""
+        return float(self.exit_s[i] - self.s[i])
+
+    def beacon_age(self, i: int, vid: object) -> float:
+        """How long ago (s) ``i`` last heard a beacon of ``vid``; +inf for a
+        vehicle it has not heard (out of radio range, radio off for long)."""
+        j = self.lookup(i, vid)
+        if j < 0 or j == i:
+            return math.inf
+        if self.heard(i, j):
+            return float(self.t - self.b_t[j])
+        if not np.isfinite(self.b_t[j]) and np.isfinite(self.forgotten_t[j]):
+            return float(self.t - self.forgotten_t[j])     # silent since
+        return math.inf
+
     def dist_x(self, i: int, vid: object) -> float:
         return self.target_state(i, self.lookup(i, vid))[0]
 
@@ -174,7 +199,6 @@ class Sensing:
             return NAN
         centre = float(self.road.lane_centre(int(self.road.lane_of(np.array([d_j]))[0])))
         return float(self.d[i]) - centre
-
 
 class VehicleObservations:
     """What one vehicle's guards read (``picc.runtime.ir.Observations``)."""
@@ -188,6 +212,8 @@ class VehicleObservations:
             "dist_x": lambda vid: sensing.dist_x(i, vid),
             "dist_y": lambda vid: sensing.dist_y(i, vid),
             "speed": lambda: float(sensing.v[i]),
+            "exit_dist": lambda: sensing.exit_dist(i),
+            "beacon_age": lambda vid: sensing.beacon_age(i, vid),
         }
 
     def observe(self, name: str, *args: object) -> float:
@@ -195,7 +221,6 @@ class VehicleObservations:
         if fn is None:
             raise KeyError(f"the simulator has no observable {name!r}")
         return fn(*args)
-
 
 def targets(sen: Sensing, i_all: NDArray[np.int64], tgt: NDArray[np.int64]) -> tuple[Array, Array, Array, Array]:
     """Vectorised :meth:`Sensing.target_state` for vehicles ``i_all`` towards ``tgt``

@@ -25,7 +25,7 @@ class LaneFollow:
     """Lateral control of the vehicles ``idx`` towards each one's ``d_ref``."""
 
     name = "lane"
-    serves = ("g_y", "f_y")
+    serves = ("g_y", "f_y", "h_y")
 
     def __init__(self, idx: Index) -> None:
         self.idx = idx
