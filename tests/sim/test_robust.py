@@ -107,8 +107,10 @@ def test_a_follower_that_goes_silent_while_opening_a_gap_closes_it(tmp_path) -> 
     assert r.names[r.final_leaders[f3]] == "F2"
 
 
-def test_same_seed_same_trace() -> None:
-    path = "examples/platoon/robust_faulty.toml"
+@pytest.mark.parametrize("path", ["examples/platoon/robust_faulty.toml",
+                                  "examples/platoon/robust_leave.toml",
+                                  "examples/platoon/robust_handover.toml"])
+def test_same_seed_same_trace(path: str) -> None:
     diags = Diagnostics()
     sc, ctl = prepare(path, diags, SourceMap())
     assert report.trace_hash(run(sc, ctl)) == report.trace_hash(_run(path))
