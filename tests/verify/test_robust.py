@@ -1,8 +1,10 @@
 """The robust platoon protocol (examples/platoon/robust.pi) verified: every
-property a protocol that may give up can promise holds on a leader, a
-follower and a joiner (without faults here; under loss and crash it is a
-532 s run, in docs/robust.md), while the paper's protocol fails to release
-its threads once a frame can be lost."""
+property a protocol that may give up can promise holds on a follower and a
+joiner (the join: either may also leave, lose its leader and take over, at
+any point), and on a leader and two followers (the leave and handover
+instance) -- without faults here; under loss and crash these are longer
+runs, in docs/robust.md -- while the paper's protocol fails to release its
+threads once a frame can be lost."""
 
 from __future__ import annotations
 
@@ -23,12 +25,19 @@ def _verify(*args: str) -> dict:
 
 
 def test_robust_protocol_holds_every_required_property() -> None:
-    out = _verify("examples/platoon/robust.pi", "--instance", "Leader, Follower, Joiner")
+    out = _verify("examples/platoon/robust.pi", "--instance", "Follower, Joiner")
     verdicts = {p["name"]: p["verdict"] for p in out["properties"]}
     assert out["complete"] and out["states"] > 1000
     assert {k: verdicts[k] for k in REQUIRED} == dict.fromkeys(REQUIRED, "holds")
     # a join may be given up, so not every joiner becomes a follower
     assert verdicts["joiners_become_followers"] == "fails"
+
+
+def test_leaving_and_handing_over_hold_every_required_property() -> None:
+    out = _verify("examples/platoon/robust.pi", "--instance", "Leader, Follower x2")
+    verdicts = {p["name"]: p["verdict"] for p in out["properties"]}
+    assert out["complete"] and out["states"] > 10000
+    assert {k: verdicts[k] for k in REQUIRED} == dict.fromkeys(REQUIRED, "holds")
 
 
 @pytest.mark.parametrize("spec", ["examples/platoon/platoon.pi"])
