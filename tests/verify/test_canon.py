@@ -23,7 +23,7 @@ CASES = [
     (LOCKED, "Leader, Follower x2, Joiner@2, Joiner@3", frozenset()),
     (LOCKED, "Leader, Follower x2, Joiner@2 x2", frozenset()),
     (PLATOON, "Leader, Follower, Joiner", frozenset({"loss"})),
-    (ROBUST, "Leader, Follower, Joiner", frozenset()),
+    (ROBUST, "Follower, Joiner", frozenset()),                               # join, leave, takeover
     (PLATOON, "Leader, Follower, Joiner", frozenset({"crash"})),
     (spec("handshake"), "Leader, Follower x2", frozenset()),
 ]
