@@ -4,7 +4,9 @@ with four joiners each, one CAN group per platoon; the fleet of
 ``bench/bench_sim.py``).  Each log is made first with ``picc simulate --out``
 (not timed); then ``picc conform`` runs ``--repeat`` times in a process of
 its own: wall and CPU time, medians.  Targets: the nine-vehicle log in at most
-5 s, the 100-vehicle log in at most 60 s.
+5 s, the 100-vehicle log in at most 60 s, judged on the process's CPU time
+(the machine is shared: wall time is mostly other work's) and, printed
+beside it, on wall time.
 
 Usage: ``python bench/bench_conform.py [--repeat N] [--fleet N]``.
 """
@@ -55,7 +57,8 @@ def bench(name: str, scenario: str, tmp: str, repeat: int, target: float) -> Non
     verdict = {True: "conforms", False: "DIVERGES", None: "unknown"}[doc["conforms"]]  # type: ignore[index]
     print(f"{name:<14} {doc['vehicles']:>4} {doc['buses']:>5} {doc['messages']:>8} "
           f"{w:>8.2f} {c:>8.2f} {check:>8.2f} {doc['peak_states_per_vehicle']:>6}  {verdict} "
-          f"(exit {code}); target <= {target:g} s: {'met' if w <= target else 'NOT met'} "
+          f"(exit {code}); target <= {target:g} s: {'met' if c <= target else 'NOT met'} in CPU, "
+          f"{'met' if w <= target else 'not met'} in wall time "
           f"(log made in {wall:.0f} s)", flush=True)
 
 

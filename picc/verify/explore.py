@@ -467,6 +467,12 @@ class Explorer:
 
     # ------------------------------------------------------------ search
     def run(self) -> Result:
+        try:
+            return self._run()
+        finally:
+            gc.unfreeze()              # (frozen while it ran: see below)
+
+    def _run(self) -> Result:
         t0 = time.perf_counter()
         res = Result()
         sem = self.sem
@@ -593,7 +599,6 @@ class Explorer:
             if v.prop.kind != "eventually":
                 self._shortest(v, budget)
             res.verdicts[name] = v
-        gc.unfreeze()
         res.states = len(store)
         res.transitions = transitions
         res.parents = parents
