@@ -1,8 +1,9 @@
 """picc against SPIN on many generated specs: ``python bench/bench_differential.py
 [--specs N] [--seed S] [--batch B]``.
 
-Draws N small random well-formed specs and instances (``picc.verify.gen``,
-seeds S .. S+N-1), verifies each with picc and with SPIN property by
+Draws N small random well-formed specs, instances and faults
+(``picc.verify.gen``, timeouts and ``--faults loss,crash`` included; seeds
+S .. S+N-1), verifies each with picc and with SPIN property by
 property (``picc.verify.differential``: one pan per batch of B specs, a pan
 run per property and spec, SPIN's trail matched against picc's model on
 every violation) and prints how many agreed, how many were skipped (state
@@ -35,8 +36,10 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--specs", type=int, default=2000)
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--batch", type=int, default=25)
-    ap.add_argument("--timeout", type=float, default=10.0, help="seconds per pan run")
+    ap.add_argument("--batch", type=int, default=1,
+                    help="specs per pan (pan's state vector holds every model of its batch)")
+    ap.add_argument("--timeout", type=float, default=60.0, help="wall seconds per pan run")
+    ap.add_argument("--cpu", type=int, default=2, help="CPU seconds per pan run")
     args = ap.parse_args()
     if not available():
         print("spin or gcc is not installed")
@@ -55,11 +58,11 @@ def main() -> int:
                 return
             outcomes = compare_batch([b[3] for b in batch], os.path.join(d, "pan"),  # type: ignore[misc]
                                      timeout=args.timeout, options=Options(max_states=5000),
-                                     memlim_mb=256)
+                                     memlim_mb=256, cpu_s=args.cpu)
             for (seed, text, inst, _), oc in zip(batch, outcomes):
                 if oc.mismatches:
                     bad.append((seed, text, inst, oc.mismatches))     # type: ignore[arg-type]
-                    print(f"  DISAGREEMENT seed {seed}: "
+                    print(f"  DISAGREEMENT seed {seed} ({inst}): "
                           + "; ".join(f"{m.prop}: picc {m.picc}, SPIN {m.spin or 'no error'}"
                                       f" {m.detail[:160]}" for m in oc.mismatches), flush=True)
                 elif oc.skipped:
@@ -70,6 +73,8 @@ def main() -> int:
                         props[f"{name} {'holds' if holds else 'fails'}"] += 1
             batch.clear()
             done = agreed + skipped + len(bad)
+            if done % 100 and done != args.specs:
+                return
             print(f"  {done} specs: {agreed} agree, {skipped} skipped, {len(bad)} disagree "
                   f"({time.perf_counter() - t0:.0f} s)", flush=True)
 
@@ -84,7 +89,8 @@ def main() -> int:
                 print(f"seed {seed}: the generator made a spec that does not check:\n{g.text}")
                 return 1
             inst = parse_instance(g.instance)
-            batch.append((seed, g.text, g.instance, (path, table, inst)))
+            label = g.instance + (f" --faults {','.join(sorted(g.faults))}" if g.faults else "")
+            batch.append((seed, g.text, label, (path, table, inst, g.faults)))
             if len(batch) >= args.batch or sum(
                     channels_needed(b[3][1], b[3][2]) for b in batch) > 200:  # type: ignore[arg-type]
                 flush()

@@ -15,7 +15,8 @@ from __future__ import annotations
 import os
 import re
 import subprocess
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
+from typing import Any
 
 from picc.runtime.ir import ProgramTable
 from picc.verify.explore import Options
@@ -33,6 +34,7 @@ _GLOBALS = ("NV", "NSIG", "NPOOL", "pool", "bq", "dead", "nfresh", "started", "n
             "role", "mode", "ldr", "joinpick", "committed", "bready", "brepl", "latch",
             "latch_clear", "Auto", "Svc_join", "Svc_any", "Watch", "NCH", "peer", "crashed",
             "moved", "Crash")
+_POOL = re.compile(r"assertion violated \((M\d+_)?nfresh<\d+\)")
 _NAME = re.compile(r"\b(?:" + "|".join(_GLOBALS) + r"|lv_\w+|B_\w+|inb\d+)\b")
 
 
@@ -94,44 +96,67 @@ def channels_needed(table: ProgramTable, inst: Instance) -> int:
     return default_pool(table, inst) + len(inst.vehicles) + 2
 
 
-def compare_batch(items: list[tuple[str, ProgramTable, Instance]], workdir: str, *,
+Item = tuple[str, ProgramTable, Instance] | tuple[str, ProgramTable, Instance, frozenset[str]]
+
+
+def _faults(item: Item) -> frozenset[str]:
+    return item[3] if len(item) > 3 else frozenset()  # type: ignore[misc]
+
+
+def compare_batch(items: list[Item], workdir: str, *,
                   timeout: float = 120.0, props: list[str] | None = None,
                   hash_bits: int = 18, options: Options | None = None,
-                  memlim_mb: int = 1024) -> list[Outcome]:
-    """Verify each (name, table, instance) with picc and with SPIN, per property.
+                  memlim_mb: int = 1024, depth: int = 20_000, cpu_s: int | None = None
+                  ) -> list[Outcome]:
+    """Verify each (name, table, instance[, faults]) with picc and with SPIN,
+    per property: ``props`` (default: the safety properties, and
+    no_stuck_thread for a spec that has it -- one with timeouts or faults).
     An instance whose state space is over the caps (picc's ``options.max_states``,
-    SPIN's ``memlim_mb`` or ``timeout``) is skipped, and says so."""
-    props = props or SAFETY
-    if len(items) > 1 and sum(channels_needed(t, inst) for _, t, inst in items) > 240:
+    SPIN's ``memlim_mb``, ``depth``, ``cpu_s`` of CPU or ``timeout`` for a pan
+    run) is skipped, and says so."""
+    if len(items) > 1 and sum(channels_needed(it[1], it[2]) for it in items) > 240:
         # SPIN has 255 channels in all: split the batch
         half = len(items) // 2
-        return (compare_batch(items[:half], workdir, timeout=timeout, props=props,
-                              hash_bits=hash_bits, options=options, memlim_mb=memlim_mb)
-                + compare_batch(items[half:], workdir, timeout=timeout, props=props,
-                                hash_bits=hash_bits, options=options, memlim_mb=memlim_mb))
-    models = [export_promela(t, inst) for _, t, inst in items]
+        kw: dict[str, Any] = {"timeout": timeout, "props": props, "hash_bits": hash_bits,
+                              "options": options, "memlim_mb": memlim_mb, "depth": depth,
+                              "cpu_s": cpu_s}
+        return (compare_batch(items[:half], workdir, **kw)
+                + compare_batch(items[half:], workdir, **kw))
+    models = [export_promela(it[1], it[2], faults=_faults(it)) for it in items]
     os.makedirs(workdir, exist_ok=True)
     times = build_pan(batch_model(models), workdir, timeout=max(timeout, 600.0), optimise=False,
                       memlim_mb=memlim_mb, vectorsz=65536 * max(1, len(models) // 8))
     outcomes = []
-    for k, (name, table, inst) in enumerate(items):
+    for k, item in enumerate(items):
+        name, table, inst = item[0], item[1], item[2]
+        faults = _faults(item)
         model = Model(table)
-        report = run_verify(table, inst, properties_for(model, inst, "", None, props),
-                            options or Options(), name)
+        known = [p.name for p in properties_for(model, inst, "", None, None, faults)]
+        these = [p for p in (props or SAFETY + ["no_stuck_thread"]) if p in known]
+        report = run_verify(table, inst, properties_for(model, inst, "", None, these, faults),
+                            replace(options or Options(), faults=faults), name)
         oc = Outcome(name, {v.name: v.holds for v in report.verdicts})
         outcomes.append(oc)
         if any(h is None for h in oc.picc.values()):
             oc.skipped = f"picc: over {report.result.states} states"
             continue
-        for prop in props:
+        for prop in these:
             check, flags = PROPERTY_RUNS[prop]
             r = run_pan(workdir, check=check, flags=flags, timeout=timeout,
-                        hash_bits=hash_bits, build=times, env={"PICC_MODEL": str(k)})
+                        hash_bits=hash_bits, build=times, env={"PICC_MODEL": str(k)},
+                        depth=depth, cpu_s=cpu_s)
             oc.spin[prop] = r
             held = oc.picc.get(prop)
-            if r.kind in ("out of memory", "timeout", "depth limit") and held:
+            if r.kind in ("out of memory", "timeout", "depth limit") and r.errors <= 0:
+                # SPIN's search did not finish (and found nothing): no verdict,
+                # and the other properties' searches are as large
                 oc.skipped = f"SPIN: {r.kind} on {prop}"
-                continue
+                break
+            if r.errors > 0 and _POOL.search(r.output):
+                # the export's pool of fresh names is finite and never reused
+                # (a timed replication making a name each time runs out): no verdict
+                oc.skipped = f"SPIN: pool of fresh names exhausted on {prop}"
+                break
             if r.errors < 0:
                 oc.mismatches.append(Mismatch(prop, held, r.kind or "no verdict",
                                               r.output[-800:]))
@@ -140,17 +165,20 @@ def compare_batch(items: list[tuple[str, ProgramTable, Instance]], workdir: str,
                 oc.mismatches.append(Mismatch(prop, held, r.kind or "no error"))
                 continue
             if r.errors:
-                want = "invalid end state" if prop == "no_deadlock" else "assertion"
-                if r.kind != want:
+                want = {"no_deadlock": ("invalid end state",),
+                        "no_stuck_thread": ("invalid end state", "assertion")}.get(
+                            prop, ("assertion",))
+                if r.kind not in want:
                     oc.mismatches.append(Mismatch(prop, held, r.kind, r.output[-800:]))
                     continue
                 events = _trail(workdir, k, timeout)
                 r.events = events
-                check_ = accepts_trail(trail_semantics(model, inst, "rule"), events, prop)
+                check_ = accepts_trail(trail_semantics(model, inst, "rule", faults), events, prop)
                 if not check_.accepted:
                     oc.mismatches.append(Mismatch(prop, held, r.kind,
                                                   "trail: " + check_.reason))
     return outcomes
 
 
-__all__ = ["SAFETY", "Mismatch", "Outcome", "batch_model", "channels_needed", "compare_batch"]
+__all__ = ["SAFETY", "Item", "Mismatch", "Outcome", "batch_model", "channels_needed",
+           "compare_batch"]

@@ -25,7 +25,10 @@ The model follows the verifier's semantics (``picc/verify/step.py``):
   ``get_id``/``get_ldr`` read the state, ``join_ok`` is answered by a process
   following the join rule.
 * **start-up**: no communication before every vehicle has done its local
-  start-up steps (``timeout`` in ``init``), as in the verifier.
+  start-up steps (``timeout`` in ``init``), as in the verifier; a choice, a
+  delay, a timed replication's tick and a query with several answers wait
+  for the start-up's end too (picc's start-up takes a thread's step only
+  when it is the thread's one way on).
 * **committed threads**: ``committed[v]`` counts vehicle v's threads in
   committed states; it changes in the same atomic step as the operation that
   moves the thread.  A rendezvous passes control to the receiver, so a
@@ -416,7 +419,9 @@ class _Exporter:
                     "if " + " ".join(f":: f{b} = {10 + v}" for v in range(1, self.nv + 1)) + " fi; "
                     for b in op.binds)
                 code += self.print_event("query", [f"f{b}" for b in op.binds])
-            self.local(lab, beh, i, op.next, code)
+            # a query with more than one answer is no start-up step (as in picc)
+            several = op.name not in ("get_id", "get_ldr") and self.nv ** len(op.binds) > 1
+            self.local(lab, beh, i, op.next, code, "started; " if several else "")
         elif isinstance(op, Service):
             arg = self.operand(op.args[0]) if op.args else "0"
             kind = "Svc_join" if op.name in JOIN_SERVICES and self.services == "rule" else "Svc_any"
@@ -448,8 +453,8 @@ class _Exporter:
         elif isinstance(op, Tau):
             self.local(lab, beh, i, op.next, "")
         elif isinstance(op, After):
-            # untimed: the delay may be over at any time
-            self.local(lab, beh, i, op.next, "")
+            # untimed: the delay may be over at any time (after the start-up)
+            self.local(lab, beh, i, op.next, "", "started; ")
         elif isinstance(op, Fresh):
             code = "".join(f"assert(nfresh < NPOOL /* pool of fresh names exhausted */); "
                            f"cc = pool[nfresh]; f{s} = cc; f{s} = f{s} + 100; nfresh++; "
@@ -538,7 +543,9 @@ class _Exporter:
                 st = bt.states[i]
                 raise ExportError(f"{beh}.{st.name} (line {st.line}): a choice branch on "
                                   f"{type(bop).__name__} is not exported to Promela")
-        self.emit(f"S{i}: {setup}if {arms}fi;")
+        # a choice is no start-up step: picc's start-up takes only steps that
+        # are the thread's one way on
+        self.emit(f"S{i}: started; {setup}if {arms}fi;")
 
     def new_frame(self, tbeh: str, tdef: str, args: list[str]) -> list[str]:
         d = self.m.behaviors[tbeh].definitions[tdef]
@@ -612,7 +619,7 @@ class _Exporter:
         elif isinstance(gop, After):
             # a copy starts whenever no thread of the vehicle is inside its body
             r = self.site[(beh, i)]
-            wait = f"inb{r}[me] == 0 -> {self.tk}"
+            wait = f"started && inb{r}[me] == 0 -> {self.tk}"
             pre = ""
             if gbeh == beh:
                 # the copy runs in this process, which comes back here when the

@@ -8,7 +8,9 @@ from __future__ import annotations
 
 import os
 import re
+import resource
 import shutil
+import signal
 import subprocess
 import time
 from dataclasses import dataclass, field
@@ -83,10 +85,14 @@ def build_pan(model: str, workdir: str, *, timeout: float = 600.0, optimise: boo
 
 def run_pan(workdir: str, *, check: int | None = None, flags: tuple[str, ...] = (),
             timeout: float = 600.0, hash_bits: int = 24,
-            build: tuple[float, float] = (0.0, 0.0), env: dict[str, str] | None = None
-            ) -> SpinResult:
+            build: tuple[float, float] = (0.0, 0.0), env: dict[str, str] | None = None,
+            depth: int = 1_000_000, cpu_s: int | None = None) -> SpinResult:
     """Run a built ``pan``; ``check`` sets the model's ``chk`` (which of its
-    assertions are checked, see :mod:`picc.verify.promela`)."""
+    assertions are checked, see :mod:`picc.verify.promela`); ``depth`` is
+    pan's search depth (its stack is allocated up front: a million steps
+    cost 30 ms of CPU per run, ten thousand almost nothing); ``cpu_s`` stops
+    it after that many seconds of CPU (kind "timeout"), a bound that does not
+    depend on how busy the machine is, as ``timeout`` (wall time) does."""
     env = dict(os.environ, **(env or {}))
     if check is not None:
         env["PICC_CHECK"] = str(check)
@@ -94,11 +100,18 @@ def run_pan(workdir: str, *, check: int | None = None, flags: tuple[str, ...] = 
         if old.endswith(".trail"):
             os.remove(os.path.join(workdir, old))
     t0 = time.perf_counter()
+
+    def limit() -> None:
+        if cpu_s is not None:
+            resource.setrlimit(resource.RLIMIT_CPU, (cpu_s, cpu_s))
+
     try:
-        proc = subprocess.run(["./pan", "-m1000000", f"-w{hash_bits}", *flags], cwd=workdir,
+        proc = subprocess.run(["./pan", f"-m{depth}", f"-w{hash_bits}", *flags], cwd=workdir,
                               capture_output=True, text=True, timeout=timeout, check=False,
-                              env=env)
+                              env=env, preexec_fn=limit if cpu_s is not None else None)
         out = proc.stdout + proc.stderr
+        if proc.returncode in (-signal.SIGXCPU, -signal.SIGKILL):
+            out = "pan: timed out"
     except subprocess.TimeoutExpired:
         out = "pan: timed out"
     res = _parse(out, (build[0], build[1], time.perf_counter() - t0))

@@ -1,8 +1,11 @@
 """Differential testing: small random well-formed specs (picc.verify.gen,
 drawn by hypothesis so that a failure shrinks) verified by picc and by SPIN,
-property by property; on a violation SPIN's trail must be a path of picc's
-model.  Specs are checked in batches (one pan for 25 specs) to stay within
-CI's time; the bench (bench/bench_differential.py) runs thousands."""
+property by property -- timeouts and --faults loss,crash included; on a
+violation SPIN's trail must be a path of picc's model.  Each spec gets a pan
+of its own (a batch's pan carries every model's globals in its state vector,
+so its runs slow down with the batch's size more than its one compile saves),
+pan's depth is 20 000 steps (its stack is allocated up front) and each pan run
+at most 1 s of CPU; the bench (bench/bench_differential.py) runs thousands."""
 
 from __future__ import annotations
 
@@ -24,11 +27,10 @@ from picc.verify.spin import available
 pytestmark = pytest.mark.skipif(not available(), reason="spin or gcc is not installed "
                                 "(.ci/run installs Debian's spin package)")
 
-BATCH = 25
-# 50 specs in the suite (about a minute of CPU); issue 14 asks for 200 in CI's
-# time, which the batches do not reach yet -- PICC_DIFFERENTIAL_BATCHES=8 runs
-# them, bench/bench_differential.py runs thousands
-BATCHES = int(os.environ.get("PICC_DIFFERENTIAL_BATCHES", "2"))
+# 200 specs (about 100 s of CPU: 0.45 s of spin and gcc per pan build, the
+# rest pan runs and trails); PICC_DIFFERENTIAL_SPECS sets another number
+SPECS_N = int(os.environ.get("PICC_DIFFERENTIAL_SPECS", "200"))
+OUTCOMES: list[bool] = []          # per spec: compared (not skipped over the caps)
 
 
 @st.composite
@@ -49,26 +51,29 @@ def test_generator_makes_well_formed_specs_with_every_feature(tmp_path: object) 
         assert t is not None, (g.text, [x.message for x in d])
         seen |= g.features
     assert seen >= {"name passing", "fresh", "replication", "choice", "match", "broadcast",
-                    "locks"}
+                    "locks", "timeouts", "fault loss", "fault crash"}
 
 
-@settings(max_examples=BATCHES, deadline=None, derandomize=True, database=None,
+@settings(max_examples=SPECS_N, deadline=None, derandomize=True, database=None,
           suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
-@given(st.lists(specs(), min_size=BATCH, max_size=BATCH))
-def test_picc_and_spin_agree_on_generated_specs(batch: list[Generated]) -> None:
+@given(specs())
+def test_picc_and_spin_agree_on_generated_specs(g: Generated) -> None:
     with tempfile.TemporaryDirectory() as d:
-        items = []
-        for k, g in enumerate(batch):
-            path = os.path.join(d, f"g{k}.pi")
-            with open(path, "w", encoding="utf-8") as f:
-                f.write(g.text)
-            t, _ = load_table(path, Diagnostics())
-            assert t is not None, g.text
-            items.append((path, t, parse_instance(g.instance)))
-        outcomes = compare_batch(items, os.path.join(d, "pan"), timeout=120,
-                                 options=Options(max_states=5000), memlim_mb=256)
-    bad = [(g.text, g.instance, oc.mismatches) for g, oc in zip(batch, outcomes)
-           if oc.mismatches]
-    assert not bad, bad[0]
-    compared = sum(1 for oc in outcomes if not oc.skipped)
-    assert compared >= BATCH * 3 // 4, [oc.skipped for oc in outcomes if oc.skipped]
+        path = os.path.join(d, "g.pi")
+        with open(path, "w", encoding="utf-8") as f:
+            f.write(g.text)
+        t, _ = load_table(path, Diagnostics())
+        assert t is not None, g.text
+        (oc,) = compare_batch([(path, t, parse_instance(g.instance), g.faults)],
+                              os.path.join(d, "pan"), timeout=60,
+                              options=Options(max_states=5000), memlim_mb=64, cpu_s=1)
+    assert not oc.mismatches, (g.text, g.instance, sorted(g.faults), oc.mismatches)
+    OUTCOMES.append(not oc.skipped)
+
+
+def test_most_generated_specs_were_compared() -> None:
+    # runs after the test above (file order): a generator whose specs are
+    # mostly over the caps would compare nothing while every example passes
+    if len(OUTCOMES) < SPECS_N:
+        pytest.skip("the differential test did not run in this session")
+    assert sum(OUTCOMES) >= len(OUTCOMES) * 3 // 4, (sum(OUTCOMES), len(OUTCOMES))

@@ -46,6 +46,7 @@ CORPUS = [
     (spec("arity"), "Leader"),
     (spec("linger"), "Leader"),
     (spec("choose"), "Leader"),
+    (spec("startchoice"), "Leader, Follower"),       # a choice waits for the start-up's end
     (PLATOON, "Leader, Follower, Joiner"),
     (PLATOON, "Leader, Follower x2, Joiner@2 x2"),
     (LOCKED, "Leader, Follower, Joiner"),
