@@ -9,7 +9,9 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
+from typing import Any
 
 from picc.cli.instance_args import load_for, read_faults, read_instance
 from picc.verify.explore import Options, Progress
@@ -48,6 +50,9 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument("--json", action="store_true",
                    help="print the report as JSON (no progress bar)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--counterexample", metavar="FILE",
+                   help="write every failing property's counterexample here as JSON "
+                        "(the spec, instance and faults, and per property its steps)")
     p.set_defaults(func=run)
 
 
@@ -103,8 +108,34 @@ def run(args: argparse.Namespace) -> int:
         print(json.dumps(report.to_json(), indent=2))
     else:
         print(render_report(report))
+    if args.counterexample and not _write_counterexamples(report, args.counterexample):
+        return 2
     if report.failed:
         return 1
     if not report.ok:
         return 2
     return 0
+
+
+def _write_counterexamples(report: Any, path: str) -> bool:
+    """The failing properties of ``report`` with their steps, as JSON in
+    ``path`` (written whole or not at all); False, with V0006, if it cannot be."""
+    data = report.to_json()
+    data = {k: data[k] for k in ("spec", "instance", "faults", "complete")} | {
+        "counterexamples": [{k: p[k] for k in ("name", "text", "reason", "counterexample")}
+                            for p in data["properties"] if p["verdict"] == "fails"]}
+    tmp = f"{path}.{os.getpid()}.tmp"
+    try:
+        with open(tmp, "w", encoding="utf-8") as f:
+            json.dump(data, f, indent=2)
+            f.write("\n")
+        os.replace(tmp, path)
+    except OSError as e:
+        print(f"picc verify: error[V0006]: cannot write {path}: {e.strerror or e}",
+              file=sys.stderr)
+        try:
+            os.remove(tmp)
+        except OSError:
+            pass
+        return False
+    return True

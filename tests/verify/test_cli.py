@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import pytest
 
@@ -79,3 +80,38 @@ def test_a_counterexample_names_the_file_of_each_line(tmp_path, capsys) -> None:
     assert main(["verify", str(main_spec), "--instance", "B"]) == 1
     out = capsys.readouterr().out
     assert "cars.pi:15 " in out and "main.pi:4 " in out
+
+
+def test_counterexample_file_holds_each_failing_property(tmp_path: object,
+                                                          capsys: pytest.CaptureFixture[str]) -> None:
+    out = f"{tmp_path}/cx.json"
+    assert main(["verify", spec("handshake"), "--instance", "Leader, Follower x2",
+                 "--counterexample", out]) == 1
+    data = json.loads(Path(out).read_text(encoding="utf-8"))
+    assert data["instance"] == "1:Leader, 2:Follower, 3:Follower" and data["faults"] == []
+    assert [c["name"] for c in data["counterexamples"]] == ["no_deadlock", "no_orphan_message"]
+    steps = data["counterexamples"][0]["counterexample"]
+    assert len(steps) == 7 and steps[0]["step"] == 1
+    assert steps[0]["text"].startswith("'b<c1.1> broadcast") and steps[0]["line"] == 5
+    # the same steps as --json prints
+    capsys.readouterr()
+    main(["verify", spec("handshake"), "--instance", "Leader, Follower x2", "--json"])
+    shown = json.loads(capsys.readouterr().out)["properties"]
+    assert steps == next(p for p in shown if p["name"] == "no_deadlock")["counterexample"]
+
+
+def test_counterexample_file_of_a_spec_that_holds_is_empty(tmp_path: object) -> None:
+    out = f"{tmp_path}/cx.json"
+    assert main(["verify", spec("handshake"), "--instance", "Leader, Follower", "--faults",
+                 "crash", "--property", "exclusive_cooperation", "--counterexample", out]) == 0
+    data = json.loads(Path(out).read_text(encoding="utf-8"))
+    assert data["counterexamples"] == [] and data["faults"] == ["crash"]
+
+
+def test_counterexample_file_that_cannot_be_written_is_v0006(
+        tmp_path: object, capsys: pytest.CaptureFixture[str]) -> None:
+    bad = f"{tmp_path}/no/such/dir/cx.json"
+    assert main(["verify", spec("handshake"), "--instance", "Leader, Follower x2",
+                 "--counterexample", bad]) == 2
+    err = capsys.readouterr().err
+    assert "error[V0006]: cannot write" in err and "Traceback" not in err
