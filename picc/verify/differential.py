@@ -152,6 +152,9 @@ def compare_batch(items: list[Item], workdir: str, *,
                 # and the other properties' searches are as large
                 oc.skipped = f"SPIN: {r.kind} on {prop}"
                 break
+            if r.kind == "too many processes":
+                oc.skipped = f"SPIN: too many processes on {prop}"
+                break
             if r.errors > 0 and _POOL.search(r.output):
                 # the export's pool of fresh names is finite and never reused
                 # (a timed replication making a name each time runs out): no verdict

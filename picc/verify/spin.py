@@ -52,6 +52,10 @@ def _parse(out: str, times: tuple[float, float, float]) -> SpinResult:
         kind = "depth limit"
     elif "VECTORSZ" in out and "too small" in out:
         kind = "state vector too large"
+    if "too many processes" in out:
+        # SPIN's 255 processes (one that ends is freed only once every later
+        # one has): a bound of the export, not an error of the spec
+        kind = "too many processes"
     ms = re.search(r"(\d+) states, stored", out)
     mt = re.search(r"(\d+) transitions", out)
     return SpinResult(errors, kind, int(ms.group(1)) if ms else 0, int(mt.group(1)) if mt else 0,
