@@ -330,6 +330,7 @@ def run(sc: Scenario, ctl: Controllers, *, seed: int | None = None,
     # h_y (leave the lane): the lane beside the one the vehicle was in when the
     # law began, kept as long as the law stays on (across a role change too)
     exit_lane = np.full(n, -1, dtype=np.int64)
+    lane_kept = False                             # some vehicle is on h_y
 
     loop_started = time.perf_counter()
     cpu0 = time.process_time()
@@ -365,7 +366,7 @@ def run(sc: Scenario, ctl: Controllers, *, seed: int | None = None,
             happened.append((t, ev.vehicle, ev.kind))
             if ev.kind == "leave":
                 # the vehicle's exit is here: its exit_dist reads 0 from now on
-                sensing.exit_at(ev.vehicle, t)
+                sensing.exit_at(ev.vehicle)
                 continue
             silent[ev.vehicle] = ev.kind == "silent"
             eps[ev.vehicle].silent = bool(silent[ev.vehicle])
@@ -440,7 +441,10 @@ def run(sc: Scenario, ctl: Controllers, *, seed: int | None = None,
                     exit_lane[fresh] = np.where(own + 1 < road.lanes, own + 1,
                                                 np.maximum(own - 1, 0))[fresh]
                 ref = np.where(leaving, exit_lane * road.lane_width_m, ref)
-            exit_lane[~leaving] = -1
+                exit_lane[~leaving] = -1
+            elif lane_kept:
+                exit_lane[:] = -1           # the last vehicle on h_y has left it
+            lane_kept = bool(leaving.any())
             inp = LongInputs(t, X[plant.V], X[plant.A], gap, vt, at, d_x,
                              sensing.laser_gap, ahead_v)
             a_cmd = np.zeros(n)

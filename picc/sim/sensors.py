@@ -24,7 +24,6 @@ L's lane; a vehicle not heard from reads NaN, which makes every guard false.
 from __future__ import annotations
 
 import math
-
 from collections.abc import Callable
 
 import numpy as np
@@ -169,8 +168,8 @@ class Sensing:
         gap = (s_j - self.rear[j]) - (self.s[i] + self.front[i])
         return float(gap), float(self.b_v[j]), float(self.b_u[j]), float(self.b_d[j])
 
-    def exit_at(self, i: int, t: float) -> None:
-        """Vehicle ``i``'s exit is where it is at ``t`` (a scenario's ``leave`` event)."""
+    def exit_at(self, i: int) -> None:
+        """Vehicle ``i``'s exit is where it is now (a scenario's ``leave`` event)."""
         self.exit_s[i] = self.s[i]
 
     def exit_dist(self, i: int) -> float:

@@ -4,6 +4,7 @@ the gap a follower opened closing again -- and never a collision."""
 
 from __future__ import annotations
 
+import os
 from functools import cache
 
 import numpy as np
@@ -46,13 +47,19 @@ def test_robust_heterogeneous_experiment_completes_every_join() -> None:
     _completed_in_order(_run("examples/platoon/robust_heterogeneous.toml"))
 
 
-def _mode_changes(r: Result, i: int) -> list[tuple[float, str]]:
+def _changes(rows: list[list[str]], t: list[float], i: int) -> list[tuple[float, str]]:
+    """When vehicle ``i``'s entry of a per-period trace column (modes, roles)
+    changed, and to what (its first value at the first period)."""
     out, prev = [], None
-    for t, modes in zip(r.trace.t, r.trace.mode):
-        if modes[i] != prev:
-            out.append((t, modes[i]))
-            prev = modes[i]
+    for tk, row in zip(t, rows):
+        if row[i] != prev:
+            out.append((tk, row[i]))
+            prev = row[i]
     return out
+
+
+def _mode_changes(r: Result, i: int) -> list[tuple[float, str]]:
+    return _changes(r.trace.mode, r.trace.t, i)
 
 
 def test_faulty_run_aborts_cleanly_on_both_sides() -> None:
@@ -60,7 +67,7 @@ def test_faulty_run_aborts_cleanly_on_both_sides() -> None:
     s = report.summary(r)
     assert s["joins"]["unfinished"] == 0 and s["collisions"] == 0
     assert s["events"] == [{"t_s": 10.0, "vehicle": "F3", "kind": "silent"}]
-    gap, t = r.trace.array("gap"), np.array(r.trace.t)
+    gap = r.trace.array("gap")
     aborted = [j for j in s["per_join"] if j["status"] == "aborted"]
     assert {j["joiner"] for j in aborted} >= {"J3"}
     for j in aborted:
@@ -84,14 +91,23 @@ def test_faulty_run_aborts_cleanly_on_both_sides() -> None:
     assert [j["status"] for j in s["per_join"]].count("completed") == 4 - len(aborted)
 
 
+def _with(path: str, tmp_path, extra: str, seed: int = 1) -> str:
+    """The shipped scenario ``path`` with ``extra`` TOML and a seed, in tmp_path."""
+    with open(path, encoding="utf-8") as f:
+        text = f.read()
+    spec = os.path.abspath("examples/platoon/robust.pi")
+    text = text.replace('spec = "robust.pi"', f'spec = "{spec}"')
+    text = text.replace("seed = 1", f"seed = {seed}")
+    text = text.replace("[safety]", extra + "\n[safety]")
+    out = tmp_path / f"s{seed}.toml"
+    out.write_text(text, encoding="utf-8")
+    return str(out)
+
+
 def test_a_follower_that_goes_silent_while_opening_a_gap_closes_it(tmp_path) -> None:
-    text = open("examples/platoon/robust_homogeneous.toml", encoding="utf-8").read()
-    text = text.replace('spec = "robust.pi"', 'spec = "%s"' %
-                        __import__("os").path.abspath("examples/platoon/robust.pi"))
-    path = tmp_path / "silent.toml"
-    path.write_text(text + '\n[[events]]\nt_s = 10.0\nvehicle = "F3"\nkind = "silent"\n',
-                    encoding="utf-8")
-    r = _run(str(path))
+    path = _with("examples/platoon/robust_homogeneous.toml", tmp_path,
+                 '[[events]]\nt_s = 10.0\nvehicle = "F3"\nkind = "silent"\n')
+    r = _run(path)
     s = report.summary(r)
     assert s["collisions"] == 0 and s["joins"]["unfinished"] == 0
     by = {j["joiner"]: j for j in s["per_join"]}
@@ -119,29 +135,11 @@ def test_same_seed_same_trace(path: str) -> None:
 # ------------------------------------------------------------ leave, handover
 
 def _role_at(r: Result, i: int) -> list[tuple[float, str]]:
-    out, prev = [], None
-    for t, roles in zip(r.trace.t, r.trace.role):
-        if roles[i] != prev:
-            out.append((t, roles[i]))
-            prev = roles[i]
-    return out
+    return _changes(r.trace.role, r.trace.t, i)
 
 
 def _d_final(r: Result, name: str) -> float:
     return float(r.trace.array("d")[-1, r.names.index(name)])
-
-
-def _with(path: str, tmp_path, extra: str, seed: int = 1) -> str:
-    """The shipped scenario ``path`` with ``extra`` TOML and a seed, in tmp_path."""
-    import os
-    text = open(path, encoding="utf-8").read()
-    text = text.replace('spec = "robust.pi"', 'spec = "%s"' %
-                        os.path.abspath("examples/platoon/robust.pi"))
-    text = text.replace("seed = 1", f"seed = {seed}")
-    text = text.replace("[safety]", extra + "\n[safety]")
-    out = tmp_path / f"s{seed}.toml"
-    out.write_text(text, encoding="utf-8")
-    return str(out)
 
 
 LANE_TOL_M = 0.2            # "in the lane": within eps_y of its centre
@@ -155,7 +153,7 @@ def test_a_follower_leaves_and_the_one_behind_closes_the_gap() -> None:
     assert s["collisions"] == 0 and s["min_gap_m"] >= r.scenario.floor_m
     f2, f3 = r.names.index("F2"), r.names.index("F3")
     # the leaver: a lone vehicle in the next lane within the bound
-    (t0, first), (t1, solo) = _role_at(r, f2)
+    (_, first), (t1, solo) = _role_at(r, f2)
     assert (first, solo) == ("Follower", "Solo") and 8.0 < t1 <= 8.0 + LEAVE_WITHIN_S
     assert r.final_modes[f2] == "Away"
     assert abs(_d_final(r, "F2") - r.scenario.road.lane_width_m) < LANE_TOL_M
