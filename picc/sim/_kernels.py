@@ -407,6 +407,91 @@ def command(a_cmd: Array, steer: Array, accel_max: Array, brake_max: Array,
     return tgt, sat
 
 
+@kernel("Tuple((f8[:], f8[:], f8[:], f8[:], f8[:], f8[:], f8[:], b1[:]))(i8[:], i8[:], i8[:], i8[:], f8, f8[:], f8[:], f8[:], f8[:], f8[:], f8[:], f8[:], f8[:], f8[:], f8[:], f8[:], f8[:], f8, i8[:], f8[:], f8, i8, i8[:], f8[:], i8[:], i8[:], f8[:, :], f8[:], i8[:], f8[:], i8[:], f8[:])")
+def longitudinal(lon_law: NDArray[np.int64], lon_tgt: NDArray[np.int64],
+                 lat_law: NDArray[np.int64], lat_tgt: NDArray[np.int64], t: float, s: Array,
+                 d: Array, psi: Array, road_heading: Array, v: Array, front: Array,
+                 rear: Array, b_s: Array, b_v: Array, b_u: Array, b_d: Array, b_t: Array,
+                 radio: float, laser_hit: NDArray[np.int64], laser_gap: Array, lane_w: float,
+                 lanes: int, exit_lane: NDArray[np.int64], d_x: Array,
+                 cruise_idx: NDArray[np.int64], cruise_kind: NDArray[np.int64],
+                 cruise_prof: Array, cruise_c: Array, pid_idx: NDArray[np.int64],
+                 pid_integral: Array, pid_prev_tgt: NDArray[np.int64], pid_c: Array,
+                 ) -> tuple[Array, Array, Array, Array, Array, Array, Array,
+                            NDArray[np.bool_]]:
+    """One law period's inputs and longitudinal commands but MPC's, in one call
+    (the loop's glue, see :mod:`picc.sim.loop`): :func:`law_inputs`; the lane
+    an h_y vehicle leaves for (``exit_lane``, in place: the lane beside its own
+    when the law began, −1 off h_y) as its lateral reference; the cruise law
+    (:func:`cruise`, ``cruise_c`` = k_p, clamp, T, λ) where g_x is on or f_x
+    has lost its target; the PID (:func:`pid`, ``pid_c`` = dt, k_p, k_i, k_d,
+    band, i_max, comfort low, high, TTC) with its integral reset where the
+    target changed (``pid_prev_tgt``, in place) and bounded by the cruise law's
+    backstop behind a car ahead that is not its target.  Returns (a_cmd, gap,
+    v_t, a_t, ahead_v, d_ref, head_err, lost)."""
+    n = len(s)
+    gap, vt, at, ahead_v, ref, head_err = law_inputs(
+        lon_law, lon_tgt, lat_law, lat_tgt, t, s, d, psi, road_heading, v, front, rear, b_s,
+        b_v, b_u, b_d, b_t, radio, laser_hit, laser_gap, lane_w, lanes)
+    lost = np.zeros(n, dtype=np.bool_)
+    for i in range(n):
+        if lat_law[i] == 3:
+            if exit_lane[i] < 0:
+                own = int(min(max(np.rint(d[i] / lane_w), 0.0), lanes - 1.0))
+                exit_lane[i] = own + 1 if own + 1 < lanes else max(own - 1, 0)
+            ref[i] = exit_lane[i] * lane_w
+        else:
+            exit_lane[i] = -1
+        lost[i] = lon_law[i] == 2 and not np.isfinite(gap[i]) and lon_tgt[i] >= 0
+    a_cmd = np.zeros(n)
+    if len(cruise_idx):
+        cu = cruise(cruise_idx, t, v, laser_gap, ahead_v, cruise_kind, cruise_prof,
+                    cruise_c[0], cruise_c[1], cruise_c[2], cruise_c[3])
+        for q in range(len(cruise_idx)):
+            i = cruise_idx[q]
+            a_cmd[i] = cu[q] if (lon_law[i] == 1 or lost[i]) else 0.0
+    if len(pid_idx):
+        for q in range(len(pid_idx)):
+            tg = lon_tgt[pid_idx[q]]
+            if tg != pid_prev_tgt[q]:
+                pid_integral[q] = 0.0
+            pid_prev_tgt[q] = tg
+        u = pid(pid_idx, gap, d_x, vt, v, at, pid_integral, pid_c[0], pid_c[1], pid_c[2],
+                pid_c[3], pid_c[4], pid_c[5], pid_c[6], pid_c[7], pid_c[8])
+        acc_t, acc_lambda = cruise_c[2], cruise_c[3]
+        for q in range(len(pid_idx)):
+            i = pid_idx[q]
+            h = laser_hit[i]
+            if h >= 0 and h != lon_tgt[i]:
+                b = -((v[i] - ahead_v[i]) + acc_lambda * (-laser_gap[i] + acc_t * v[i] + 2.0)) \
+                    / acc_t
+                if np.isfinite(b) and b < u[q]:
+                    u[q] = b                 # as np.minimum: a NaN command stays NaN
+            if lon_law[i] == 2 and not lost[i]:
+                a_cmd[i] = u[q]
+    return a_cmd, gap, vt, at, ahead_v, ref, head_err, lost
+
+
+@kernel("Tuple((f8[:, :], b1[:], f8[:]))(f8[:], f8[:], f8[:], f8[:], f8[:], f8[:], f8[:], f8[:], f8[:], f8[:], b1[:], i8[:], f8[:], f8[:], f8[:])")
+def actuate(a_cmd: Array, v: Array, d: Array, d_ref: Array, heading_err: Array, curv: Array,
+            wheelbase: Array, accel_max: Array, brake_max: Array, steer_max: Array,
+            following: NDArray[np.bool_], lon_law: NDArray[np.int64], gap: Array,
+            d_x: Array, lane_c: Array) -> tuple[Array, NDArray[np.bool_], Array]:
+    """Every vehicle's lateral law (:func:`lane`, ``lane_c`` = k_d, k_ψ, v_lat,max,
+    v_min), both commands clipped (:func:`command`), and the spacing error of
+    the vehicles following on f_x (NaN for the others): (target, saturated,
+    follow_err)."""
+    n = len(a_cmd)
+    steer = lane(np.arange(n), v, d, d_ref, heading_err, curv, wheelbase, lane_c[0],
+                 lane_c[1], lane_c[2], lane_c[3])
+    tgt, sat = command(a_cmd, steer, accel_max, brake_max, steer_max)
+    err = np.full(n, np.nan)
+    for i in range(n):
+        if following[i] and lon_law[i] == 2:
+            err[i] = gap[i] - d_x[i]
+    return tgt, sat, err
+
+
 # -------------------------------------------------------------------- MPC
 @kernel("Tuple((f8[:], f8[:], f8[:], f8[:], f8[:], f8[:], b1[:]))(i8[:], f8[:], f8[:], f8[:], f8[:], f8[:], f8[:], f8[:], f8[:, :, :], f8[:, :, :], f8[:, :, :], f8[:, :], f8[:, :], f8[:], f8[:], i8[:], f8, f8, f8, i8, f8)")
 def mpc_terms(idx: NDArray[np.int64], gap: Array, d_x: Array, vt: Array, v: Array, at: Array,

@@ -31,4 +31,6 @@ near_pairs = _mod.near_pairs
 record = _mod.record
 law_inputs = _mod.law_inputs
 command = _mod.command
+longitudinal = _mod.longitudinal
+actuate = _mod.actuate
 mpc_terms = _mod.mpc_terms

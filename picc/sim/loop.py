@@ -28,8 +28,9 @@ scenario and seed: the same trace, bit for bit.
 
 from __future__ import annotations
 
+import math
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -43,8 +44,8 @@ from picc.runtime.values import Vid
 from picc.sim import kernel, plant
 from picc.sim.compiled import Controllers
 from picc.sim.joinrule import JoinRule, target_lanes
-from picc.sim.laws.base import LatInputs, LongInputs
-from picc.sim.laws.cruise import ACC_LAMBDA, ACC_T_S, Cruise
+from picc.sim.laws.base import LongInputs
+from picc.sim.laws.cruise import Cruise
 from picc.sim.laws.lateral import LaneFollow
 from picc.sim.laws.mpc import MPC
 from picc.sim.laws.pid import PID
@@ -330,7 +331,6 @@ def run(sc: Scenario, ctl: Controllers, *, seed: int | None = None,
     # h_y (leave the lane): the lane beside the one the vehicle was in when the
     # law began, kept as long as the law stays on (across a role change too)
     exit_lane = np.full(n, -1, dtype=np.int64)
-    lane_kept = False                             # some vehicle is on h_y
 
     loop_started = time.perf_counter()
     cpu0 = time.process_time()
@@ -356,7 +356,40 @@ def run(sc: Scenario, ctl: Controllers, *, seed: int | None = None,
             metrics.contacts((xk + 1) * dt, dt, pairs[0], pairs[1], hits)
             xk = k
 
-    for k in range(steps + 1):
+    def next_step(k: int) -> int:
+        # the next plant step after k with something to do: a law period, the
+        # run's last step, an event, a beacon that is built (all of them with
+        # beacon loss; without, only the last before a law period)
+        nl = (k // k_law + 1) * k_law
+        nk = min(nl, steps)
+        if not lazy_beacons:
+            nk = min(nk, (k // k_bcn + 1) * k_bcn)
+        else:
+            b = (nl - 1) // k_bcn * k_bcn
+            if b > k and b + k_bcn > nl:
+                nk = min(nk, b)
+        if events:
+            t_ev = events[0].t_s
+            ke = max(k + 1, math.ceil((t_ev - 1e-9) / dt) - 1)
+            while ke * dt + 1e-9 < t_ev:
+                ke += 1
+            nk = min(nk, ke)
+        return nk
+
+    def visits() -> Iterator[int]:
+        # the plant steps the loop visits; the beacons of the steps skipped
+        # (none is built, see next_step) are counted
+        k = 0
+        while True:
+            yield k
+            if k >= steps:
+                return
+            nk = next_step(k)
+            if lazy_beacons:
+                sensing.beacons_sent += ((nk - 1) // k_bcn - k // k_bcn) * (n - sensing.muted)
+            k = nk
+
+    for k in visits():
         t = k * dt
         law = k % k_law == 0
         control = law and k % k_ctl == 0
@@ -427,70 +460,32 @@ def run(sc: Scenario, ctl: Controllers, *, seed: int | None = None,
             for bus in advance:
                 bus.advance(t + sc.control_period_s)
         if law:
-            # ---- laws, on what the sensors report
-            gap, vt, at, ahead_v, ref, head_err = kernel.law_inputs(
+            # ---- laws, on what the sensors report: their inputs, the lane an h_y
+            # vehicle leaves for, cruise and PID (with the backstop) in one call
+            v_now = X[plant.V]
+            a_cmd, gap, vt, at, _, ref, head_err, lost = kernel.longitudinal(
                 lon_law, lon_tgt, lat_law, lat_tgt, t, s_arr, d_arr, X[plant.PSI], th_arr,
-                X[plant.V], front, rear, sensing.b_s, sensing.b_v, sensing.b_u, sensing.b_d,
+                v_now, front, rear, sensing.b_s, sensing.b_v, sensing.b_u, sensing.b_d,
                 sensing.b_t, sensing.radio, sensing.laser_hit, sensing.laser_gap,
-                road.lane_width_m, road.lanes)
-            leaving = lat_law == 3
-            if leaving.any():
-                fresh = leaving & (exit_lane < 0)
-                if fresh.any():
-                    own = road.lane_of(d_arr)
-                    exit_lane[fresh] = np.where(own + 1 < road.lanes, own + 1,
-                                                np.maximum(own - 1, 0))[fresh]
-                ref = np.where(leaving, exit_lane * road.lane_width_m, ref)
-                exit_lane[~leaving] = -1
-            elif lane_kept:
-                exit_lane[:] = -1           # the last vehicle on h_y has left it
-            lane_kept = bool(leaving.any())
-            inp = LongInputs(t, X[plant.V], X[plant.A], gap, vt, at, d_x,
-                             sensing.laser_gap, ahead_v)
-            a_cmd = np.zeros(n)
+                road.lane_width_m, road.lanes, exit_lane, d_x, cruise.idx, cruise.kinds,
+                cruise.table, cruise.consts, pid.idx, pid.integral, prev_pid_tgt, pid.consts)
             # f_x on a vehicle that nothing senses (its radio is off and the
-            # laser does not see it) drives on as g_x would: cruising, with the
-            # forward backstop, rather than holding its speed blind
-            lost = (lon_law == 2) & ~np.isfinite(gap) & (lon_tgt >= 0)
-            if len(cruise_idx):
-                cruise_u = cruise.compute(inp)
-                use = (lon_law[cruise_idx] == 1) | lost[cruise_idx]
-                a_cmd[cruise_idx] = np.where(use, cruise_u, 0.0)
-            if len(pid.idx):
-                changed = lon_tgt[pid.idx] != prev_pid_tgt
-                if changed.any():
-                    pid.reset(changed)
-                prev_pid_tgt = lon_tgt[pid.idx].copy()
-                u = pid.compute(inp)
-                # the car directly ahead in the own lane, when it is not the
-                # target (a follower making space behind a joiner in the next
-                # lane, a joiner aligning beside its place): the cruise law's
-                # backstop bounds the command, so f_x never drives into it
-                q = pid.idx
-                other = (sensing.laser_hit[q] >= 0) & (sensing.laser_hit[q] != lon_tgt[q])
-                if other.any():
-                    g_ah, v_ah, v_q = sensing.laser_gap[q], ahead_v[q], X[plant.V][q]
-                    backstop = -((v_q - v_ah) + ACC_LAMBDA * (-g_ah + ACC_T_S * v_q + 2.0)) \
-                        / ACC_T_S
-                    u = np.where(other & np.isfinite(backstop), np.minimum(u, backstop), u)
-                a_cmd[pid.idx] = np.where((lon_law[pid.idx] == 2) & ~lost[pid.idx], u,
-                                          a_cmd[pid.idx])
+            # laser does not see it) drives on as g_x would (``lost``): cruising,
+            # with the forward backstop, rather than holding its speed blind
             if len(mpc_idx):
                 if k % k_mpc == 0:
-                    mpc_inp = LongInputs(t, inp.v, inp.a, np.where(lon_law == 2, gap, np.nan),
-                                         vt, at, d_x)
+                    mpc_inp = LongInputs(t, v_now, X[plant.A],
+                                         np.where(lon_law == 2, gap, np.nan), vt, at, d_x)
                     mpc_out = mpc.compute(mpc_inp)
                 a_cmd[mpc_idx] = np.where((lon_law[mpc_idx] == 2) & ~lost[mpc_idx], mpc_out,
                                           a_cmd[mpc_idx])
-            lat_inp = LatInputs(X[plant.V], d_arr, head_err, k_arr, ref, P.wheelbase_m)
-            steer = lateral.compute(lat_inp)
-            target, saturated = kernel.command(a_cmd, steer, P.accel_max, P.brake_max,
-                                               P.steer_max)
+            target, saturated, follow_err = kernel.actuate(
+                a_cmd, v_now, d_arr, ref, head_err, k_arr, P.wheelbase_m, P.accel_max,
+                P.brake_max, P.steer_max, following, lon_law, gap, d_x, lateral.consts)
             integ.lane_reference(ref)
             a_t = target[1]
-            pairs = metrics.near_pairs(s_arr, d_arr, X[plant.V], front, rear, width, a_max,
+            pairs = metrics.near_pairs(s_arr, d_arr, v_now, front, rear, width, a_max,
                                        sc.law_period_s)
-            follow_err = np.where(following & (lon_law == 2), gap - d_x, np.nan)
             metrics.record(t, sc.law_period_s, s_arr, d_arr, X[0], X[1], X[plant.PSI],
                            X[plant.V], X[plant.A], front, rear, width, sensing.laser_gap,
                            sensing.laser_hit, saturated, follow_err, collide=k == 0)

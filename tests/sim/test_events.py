@@ -110,3 +110,31 @@ def test_bad_events_are_clear_errors(tmp_path, events: str, code: str, what: str
     assert any(c == code and what in m for c, m in got), got
     for d in diags:
         assert d.span.path == str(path) and d.span.line >= 1
+
+
+@pytest.mark.parametrize("beacon_s", [0.01, 0.03, 0.07, 0.2])
+def test_every_vehicle_with_its_radio_on_beacons_every_beacon_period(tmp_path, beacon_s) -> None:
+    """The loop visits only the plant steps with something to do (law periods,
+    events, the beacons that are read) and counts the beacons of the steps it
+    skips: the count is still one beacon per vehicle whose radio is on, every
+    beacon period, with windows of silence starting and ending between law
+    periods and between beacons."""
+    events = ('[[events]]\nt_s = 1.333\nvehicle = "L"\nkind = "silent"\nduration_s = 2.017\n'
+              '[[events]]\nt_s = 2.5\nvehicle = "J3"\nkind = "silent"\n'
+              '[[events]]\nt_s = 4.071\nvehicle = "J3"\nkind = "resume"\n')
+    path = _scenario(tmp_path, events, duration=5.0)
+    path.write_text(path.read_text(encoding="utf-8").replace(
+        "beacon_period_s = 0.01", f"beacon_period_s = {beacon_s}"), encoding="utf-8")
+    (sc, ctl), _ = _prepared(path)
+    r = run(sc, ctl)
+    dt = sc.plant_dt_s
+    k_bcn = round(beacon_s / dt)
+    windows = {"L": (1.333, 1.333 + 2.017), "J3": (2.5, 4.071)}
+    expected = 0
+    for k in range(0, r.plant_steps + 1, k_bcn):
+        t = k * dt + 1e-9
+        expected += len(sc.vehicles) - sum(a <= t < b for a, b in windows.values())
+    assert r.beacons_sent == expected
+    assert [(round(t, 2), r.names[v], kind) for t, v, kind in r.events] == [
+        (1.34, "L", "silent"), (2.5, "J3", "silent"), (3.35, "L", "resume"),
+        (4.08, "J3", "resume")]

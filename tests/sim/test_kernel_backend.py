@@ -28,7 +28,7 @@ def test_the_stamp_follows_the_source(tmp_path, monkeypatch) -> None:
 def test_every_exported_kernel_has_a_signature_and_a_facade_name() -> None:
     assert set(_jit.SIGNATURES) == {"advance", "scan", "targets", "pid", "cruise", "lane",
                                     "near_pairs", "record", "law_inputs", "command",
-                                    "mpc_terms"}
+                                    "mpc_terms", "longitudinal", "actuate"}
     for name in _jit.SIGNATURES:
         assert callable(getattr(kernel, name))
 
@@ -51,3 +51,55 @@ def test_ahead_of_time_and_just_in_time_kernels_agree_bit_for_bit() -> None:
                 rng.normal(0, 0.3, n), rng.normal(0, 0.01, n), rng.uniform(2, 3, n),
                 0.5, 1.2, 1.5, 1.0)
         assert kernel.lane(*args).tobytes() == _kernels.lane(*args).tobytes()
+
+
+def _glue_inputs(rng: np.random.Generator, n: int) -> tuple:
+    """Random inputs of the loop's glue kernels: laws and targets of every kind
+    (none, g, f, h_y), beacons missing, the laser seeing a target or another car."""
+    law = rng.integers(0, 4, n).astype(np.int64)
+    tgt = np.where(rng.random(n) < 0.2, -1, rng.integers(0, n, n)).astype(np.int64)
+    lat = rng.integers(0, 4, n).astype(np.int64)
+    lat_tgt = rng.integers(-1, n, n).astype(np.int64)
+    s = rng.uniform(0, 400, n)
+    d = rng.uniform(-1, 8, n)
+    b_s = np.where(rng.random(n) < 0.1, np.nan, s + rng.normal(0, 1, n))
+    hit = np.where(rng.random(n) < 0.5, rng.integers(0, n, n), -1).astype(np.int64)
+    cruise_idx = rng.permutation(n)[: n // 2].astype(np.int64)
+    pid_idx = rng.permutation(n)[: n // 3].astype(np.int64)
+    prof = np.column_stack([rng.uniform(10, 30, len(cruise_idx)), rng.uniform(0, 5, len(cruise_idx)),
+                            np.full(len(cruise_idx), 8.0), np.zeros(len(cruise_idx)),
+                            np.full(len(cruise_idx), 2.8), np.full(len(cruise_idx), 0.2)])
+    return (law, tgt, lat, lat_tgt, 3.0, s, d, rng.normal(0, 0.05, n), rng.normal(0, 0.02, n),
+            rng.uniform(0, 30, n), rng.uniform(3, 4, n), rng.uniform(0.8, 1.2, n), b_s,
+            rng.uniform(0, 30, n), rng.normal(0, 2, n), rng.uniform(-1, 8, n),
+            np.where(rng.random(n) < 0.1, -np.inf, rng.uniform(2, 3, n)), 300.0, hit,
+            np.where(hit >= 0, rng.uniform(-2, 60, n), np.nan), 3.5, 3,
+            np.where(rng.random(n) < 0.5, -1, rng.integers(0, 3, n)).astype(np.int64),
+            rng.uniform(5, 15, n), cruise_idx, rng.integers(0, 3, len(cruise_idx)).astype(np.int64),
+            prof, np.array([1.0, 1.5, 0.3, 0.1]), pid_idx, rng.normal(0, 2, len(pid_idx)),
+            rng.integers(-1, n, len(pid_idx)).astype(np.int64),
+            np.array([0.05, 0.2, 0.01, 0.8, 1.0, 20.0, -3.5, 2.0, 3.0]))
+
+
+@pytest.mark.skipif(kernel.BACKEND != "aot", reason="no ahead-of-time module built")
+def test_ahead_of_time_and_just_in_time_loop_glue_agree_bit_for_bit() -> None:
+    rng = np.random.default_rng(11)
+    for _ in range(20):
+        args = _glue_inputs(rng, 37)
+        a_args = tuple(a.copy() if isinstance(a, np.ndarray) else a for a in args)
+        j_args = tuple(a.copy() if isinstance(a, np.ndarray) else a for a in args)
+        out_a = kernel.longitudinal(*a_args)
+        out_j = _kernels.longitudinal(*j_args)
+        for x, y in zip(out_a, out_j):
+            assert x.tobytes() == y.tobytes()
+        # the state the kernel keeps in place: exit lanes, PID integrals, targets
+        for p in (22, 29, 30):
+            assert a_args[p].tobytes() == j_args[p].tobytes()
+        a_cmd, gap, d_ref, head_err = out_a[0], out_a[1], out_a[5], out_a[6]
+        n = len(a_cmd)
+        act = (a_cmd, args[9], args[6], d_ref, head_err, rng.normal(0, 0.01, n),
+               rng.uniform(2, 3, n), rng.uniform(0.5, 4, n), rng.uniform(1, 9, n),
+               rng.uniform(0.1, 0.6, n), rng.random(n) < 0.5, args[0], gap, args[23],
+               np.array([0.6, 2.5, 1.0, 1.0]))
+        for x, y in zip(kernel.actuate(*act), _kernels.actuate(*act)):
+            assert x.tobytes() == y.tobytes()

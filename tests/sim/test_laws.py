@@ -121,3 +121,71 @@ def test_cruise_and_lane_keeping_follow_a_curved_road() -> None:
     assert s[0] > 550                                   # through both bends
     assert worst < 0.25                                 # within 25 cm of the lane centre
     assert abs(X[plant.V, 0] - 20.0) < 0.1
+
+
+def test_the_loops_compiled_glue_computes_what_the_laws_objects_do() -> None:
+    """kernel.longitudinal and kernel.actuate (one call per law period in the
+    loop) against the laws' own objects composed in numpy: cruise where g_x is
+    on or f_x lost its target, the PID (integral reset on a new target) bounded
+    by the cruise backstop behind a car that is not its target, the lane an
+    h_y vehicle leaves for, both commands clipped -- on random inputs of every
+    kind (no law, g, f, h_y; targets missing, unheard, seen by the laser)."""
+    from picc.sim import kernel
+    from picc.sim.laws.cruise import ACC_LAMBDA, ACC_T_S, Cruise
+    from tests.sim.test_kernel_backend import _glue_inputs
+
+    rng = np.random.default_rng(5)
+    for _ in range(30):
+        n = 23
+        args = list(_glue_inputs(rng, n))
+        (lon_law, lon_tgt, lat_law, lat_tgt, t, s, d, psi, th, v, front, rear, b_s, b_v, b_u,
+         b_d, b_t, radio, hit, lgap, lane_w, lanes, exit_lane, d_x, c_idx, *_) = args
+        cruise = Cruise(c_idx, [Profile(25.0)] * len(c_idx))
+        pid = PID(args[28], 0.05)
+        pid.integral[:] = args[29]
+        prev = args[30].copy()
+        args[25:28] = [cruise.kinds, cruise.table, cruise.consts]
+        args[29], args[31] = pid.integral.copy(), pid.consts
+        exit0 = exit_lane.copy()
+        args[22] = exit_lane.copy()
+        a_cmd, gap, vt, at, ahead_v, ref, head_err, lost = kernel.longitudinal(*args)
+        # the reference: the laws' objects, the rest in numpy
+        g, vt2, at2, av2, ref2, he2 = kernel.law_inputs(
+            lon_law, lon_tgt, lat_law, lat_tgt, t, s, d, psi, th, v, front, rear, b_s, b_v,
+            b_u, b_d, b_t, radio, hit, lgap, lane_w, lanes)
+        for mine, theirs in ((gap, g), (vt, vt2), (at, at2), (ahead_v, av2), (head_err, he2)):
+            assert mine.tobytes() == theirs.tobytes()
+        leaving = lat_law == 3
+        own = np.clip(np.rint(d / lane_w), 0, lanes - 1).astype(np.int64)
+        beside = np.where(own + 1 < lanes, own + 1, np.maximum(own - 1, 0))
+        want_exit = np.where(leaving, np.where(exit0 < 0, beside, exit0), -1)
+        assert (args[22] == want_exit).all()
+        assert np.array_equal(ref, np.where(leaving, want_exit * lane_w, ref2))
+        want_lost = (lon_law == 2) & ~np.isfinite(g) & (lon_tgt >= 0)
+        assert (lost == want_lost).all()
+        inp = LongInputs(t, v, np.zeros(n), g, vt2, at2, d_x, lgap, av2)
+        want = np.zeros(n)
+        want[c_idx] = np.where((lon_law[c_idx] == 1) | want_lost[c_idx], cruise.compute(inp),
+                               0.0)
+        q = pid.idx
+        pid.reset(lon_tgt[q] != prev)
+        u = pid.compute(inp)
+        other = (hit[q] >= 0) & (hit[q] != lon_tgt[q])
+        backstop = -((v[q] - av2[q]) + ACC_LAMBDA * (-lgap[q] + ACC_T_S * v[q] + 2.0)) / ACC_T_S
+        u = np.where(other & np.isfinite(backstop), np.minimum(u, backstop), u)
+        want[q] = np.where((lon_law[q] == 2) & ~want_lost[q], u, want[q])
+        assert np.array_equal(a_cmd, want, equal_nan=True)
+        assert pid.integral.tobytes() == args[29].tobytes()
+        assert (args[30] == lon_tgt[q]).all()
+        # actuate: the lateral law over every vehicle and the clipped commands
+        P = plant.PlantParams.of([CATALOGUE["prius"]] * n)
+        following = rng.random(n) < 0.5
+        lat = LaneFollow(np.arange(n, dtype=np.int64))
+        target, sat, err = kernel.actuate(a_cmd, v, d, ref, head_err, np.zeros(n),
+                                          P.wheelbase_m, P.accel_max, P.brake_max,
+                                          P.steer_max, following, lon_law, gap, d_x, lat.consts)
+        steer = lat.compute(LatInputs(v, d, head_err, np.zeros(n), ref, P.wheelbase_m))
+        t2, s2 = kernel.command(a_cmd, steer, P.accel_max, P.brake_max, P.steer_max)
+        assert target.tobytes() == t2.tobytes() and (sat == s2).all()
+        assert np.array_equal(err, np.where(following & (lon_law == 2), gap - d_x, np.nan),
+                              equal_nan=True)

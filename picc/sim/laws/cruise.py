@@ -69,6 +69,9 @@ class Cruise:
         self.table = np.array([[p.speed_m_s, p.t0_s, p.decel_m_s2, p.to_m_s, p.amp_m_s,
                                 p.freq_hz] for p in self.profiles], dtype=np.float64
                               ).reshape(len(self.profiles), 6)
+        # the law's constants as the compiled loop glue reads them
+        # (picc.sim.kernel.longitudinal): k_p, clamp, and the backstop's T, λ
+        self.consts = np.array([K_P, CLAMP, ACC_T_S, ACC_LAMBDA])
 
     def compute(self, inp: LongInputs) -> Array:
         # while a profile brakes or accelerates, its own acceleration is the

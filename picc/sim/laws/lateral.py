@@ -12,6 +12,8 @@ about five seconds, smooth at highway speed.
 
 from __future__ import annotations
 
+import numpy as np
+
 from picc.sim import kernel
 from picc.sim.laws.base import Array, Index, LatInputs
 
@@ -29,6 +31,9 @@ class LaneFollow:
 
     def __init__(self, idx: Index) -> None:
         self.idx = idx
+        # the constants in the order picc.sim.kernel.lane takes them (the
+        # compiled loop glue, picc.sim.kernel.actuate, passes this array)
+        self.consts = np.array([K_D, K_PSI, V_LAT_MAX, V_MIN])
 
     def compute(self, inp: LatInputs) -> Array:
         return kernel.lane(self.idx, inp.v, inp.d, inp.d_ref, inp.heading_err, inp.road_curv,

@@ -39,6 +39,10 @@ class PID:
         self.idx = idx
         self.dt = dt
         self.integral = np.zeros(len(idx))
+        # the law's constants in the order picc.sim.kernel.pid takes them (the
+        # compiled loop glue, picc.sim.kernel.longitudinal, passes this array)
+        self.consts = np.array([dt, K_P, K_I, K_D, I_BAND_M, I_MAX, COMFORT[0], COMFORT[1],
+                                TTC_EMERGENCY_S])
 
     def reset(self, which: Array) -> None:
         """Forget the integral of vehicles (by position in ``idx``) whose target changed."""
