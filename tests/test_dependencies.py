@@ -18,7 +18,7 @@ PROJECT = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]
 
 # import name -> the distribution that provides it
 DIST_OF = {"can": "python-can", "lark": "lark", "jinja2": "jinja2", "cantools": "cantools",
-           "numpy": "numpy", "scipy": "scipy", "osqp": "osqp", "matplotlib": "matplotlib",
+           "numpy": "numpy", "scipy": "scipy", "matplotlib": "matplotlib",
            "numba": "numba", "tqdm": "tqdm", "dask": "dask", "distributed": "dask",
            "pyarrow": "pyarrow", "rtamt": "rtamt", "tomli_w": "tomli-w", "libsumo": "libsumo",
            "sumo": "eclipse-sumo", "hypothesis": "hypothesis"}

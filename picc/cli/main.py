@@ -104,7 +104,7 @@ def _command(argv: Sequence[str] | None, result: list[int]) -> None:
 # command run without its extra says what to install instead of a traceback.
 EXTRA_OF = {
     "can": "can", "lark": "compiler", "jinja2": "compiler", "cantools": "compiler",
-    "numpy": "sim", "scipy": "sim", "osqp": "sim", "matplotlib": "sim", "numba": "sim",
+    "numpy": "sim", "scipy": "sim", "matplotlib": "sim", "numba": "sim",
     "tqdm": "sim", "dask": "campaign", "distributed": "campaign", "pyarrow": "campaign",
     "rtamt": "campaign", "tomli_w": "campaign", "libsumo": "sumo", "sumo": "sumo",
     "hypothesis": "dev",                    # picc.verify.gen: generated specs for tests

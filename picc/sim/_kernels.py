@@ -545,3 +545,176 @@ def mpc_terms(idx: NDArray[np.int64], gap: Array, d_x: Array, vt: Array, v: Arra
         lo[first_jerk[j]] += u_prev[j]
         hi[first_jerk[j]] += u_prev[j]
     return q, qe, qv, r, lo, hi, valid
+
+
+@kernel()
+def _row_dot(r: int, n: int, y: Array) -> float:
+    """Row ``r`` of the MPC's constraint matrix [I; D] times ``y`` (D: first
+    differences, its first row u_0 itself)."""
+    if r < n:
+        return y[r]
+    k = r - n
+    return y[k] - y[k - 1] if k >= 1 else y[k]
+
+
+@kernel()
+def _qp(H: Array, Hi: Array, q: Array, lo: Array, hi: Array, x: Array, max_iter: int) -> bool:
+    """Minimise ½ xᵀHx + qᵀx subject to lo ≤ [I; D] x ≤ hi by a primal active-set
+    method (Nocedal & Wright, Algorithm 16.3) from the feasible ``x`` (in place),
+    each step solved in the range space with ``Hi`` = H⁻¹; False when it has
+    not converged within ``max_iter`` steps."""
+    n = len(x)
+    rows = 2 * n
+    in_w = np.zeros(rows, dtype=np.bool_)
+    w_row = np.empty(rows, dtype=np.int64)
+    w_up = np.zeros(rows, dtype=np.bool_)          # the upper bound is the active one
+    nw = 0
+    g = np.empty(n)
+    p = np.empty(n)
+    B = np.empty((rows, n))                        # rows of A_W H⁻¹
+    S = np.empty((rows, rows))
+    mu = np.empty(rows)
+    for _ in range(max_iter):
+        for a in range(n):
+            acc = q[a]
+            for b in range(n):
+                acc += H[a, b] * x[b]
+            g[a] = acc
+        for a in range(n):
+            acc = 0.0
+            for b in range(n):
+                acc += Hi[a, b] * g[b]
+            p[a] = -acc
+        if nw:
+            for a in range(nw):
+                r = w_row[a]
+                if r < n:
+                    for b in range(n):
+                        B[a, b] = Hi[r, b]
+                else:
+                    k = r - n
+                    for b in range(n):
+                        B[a, b] = Hi[k, b] - Hi[k - 1, b] if k >= 1 else Hi[k, b]
+            for a in range(nw):
+                mu[a] = -_row_dot(w_row[a], n, p)  # A_W H⁻¹ g
+                for b in range(nw):
+                    S[a, b] = _row_dot(w_row[b], n, B[a])
+            # S μ = A_W H⁻¹ g: S is symmetric positive definite (Cholesky in place)
+            for a in range(nw):
+                for b in range(a + 1):
+                    acc = S[a, b]
+                    for c in range(b):
+                        acc -= S[a, c] * S[b, c]
+                    if a == b:
+                        if acc <= 1e-14:
+                            return False           # the working set lost its rank
+                        S[a, a] = math.sqrt(acc)
+                    else:
+                        S[a, b] = acc / S[b, b]
+            for a in range(nw):
+                acc = mu[a]
+                for c in range(a):
+                    acc -= S[a, c] * mu[c]
+                mu[a] = acc / S[a, a]
+            for a in range(nw - 1, -1, -1):
+                acc = mu[a]
+                for c in range(a + 1, nw):
+                    acc -= S[c, a] * mu[c]
+                mu[a] = acc / S[a, a]
+            for a in range(nw):
+                for b in range(n):
+                    p[b] += mu[a] * B[a, b]
+        step = 0.0
+        scale = 1.0
+        for b in range(n):
+            step = max(step, abs(p[b]))
+            scale = max(scale, abs(x[b]))
+        if step <= 1e-11 * scale:
+            # at the working set's optimum: done unless a constraint pulls inwards
+            worst = -1e-9
+            drop = -1
+            for a in range(nw):
+                m = -mu[a] if w_up[a] else mu[a]
+                if m < worst:
+                    worst = m
+                    drop = a
+            if drop < 0:
+                return True
+            in_w[w_row[drop]] = False
+            nw -= 1
+            w_row[drop] = w_row[nw]
+            w_up[drop] = w_up[nw]
+            continue
+        alpha = 1.0
+        block = -1
+        up = False
+        for r in range(rows):
+            if in_w[r]:
+                continue
+            ap = _row_dot(r, n, p)
+            if ap < -1e-14:
+                ar = (lo[r] - _row_dot(r, n, x)) / ap
+                if ar < alpha:
+                    alpha, block, up = max(ar, 0.0), r, False
+            elif ap > 1e-14:
+                ar = (hi[r] - _row_dot(r, n, x)) / ap
+                if ar < alpha:
+                    alpha, block, up = max(ar, 0.0), r, True
+        for b in range(n):
+            x[b] += alpha * p[b]
+        if block >= 0:
+            in_w[block] = True
+            w_row[nw] = block
+            w_up[nw] = up
+            nw += 1
+    return False
+
+
+@kernel("Tuple((f8[:], b1[:], i8))(i8[:], f8[:], f8[:], f8[:], f8[:], f8[:], f8[:], f8[:], f8[:, :, :], f8[:, :, :], f8[:, :, :], f8[:, :], f8[:, :], f8[:], f8[:], i8[:], f8, f8, f8, i8, f8, f8[:, :, :, :], f8[:, :, :, :], f8[:, :], b1[:], i8)")
+def mpc_solve(idx: NDArray[np.int64], gap: Array, d_x: Array, vt: Array, v: Array, at: Array,
+              a: Array, u_prev: Array, Phi: Array, GeT: Array, GvT: Array, PsiE: Array,
+              PsiV: Array, l0: Array, u0: Array, first_jerk: NDArray[np.int64], k_e: float,
+              dv_max: float, e_scale: float, w_levels: int, r_jerk: float, H: Array,
+              Hinv: Array, x: Array, warm: NDArray[np.bool_], max_iter: int,
+              ) -> tuple[Array, NDArray[np.bool_], int]:
+    """:class:`picc.sim.laws.mpc.MPC`'s QPs, one per vehicle with a target: the
+    terms of :func:`mpc_terms`, the Hessian of the vehicle's weight band
+    (``H[j, band]``, its inverse ``Hinv[j, band]``), solved by :func:`_qp` from
+    the vehicle's previous solution (``x[j]``, in place, when ``warm[j]``) or
+    else from holding its last move.  Returns (each vehicle's first move, which
+    had a target, how many QPs did not converge)."""
+    q, _, _, _, lo, hi, valid = mpc_terms(idx, gap, d_x, vt, v, at, a, u_prev, Phi, GeT, GvT,
+                                         PsiE, PsiV, l0, u0, first_jerk, k_e, dv_max, e_scale,
+                                         w_levels, r_jerk)
+    m = len(idx)
+    n = PsiE.shape[1]
+    first = np.zeros(m)
+    failed = 0
+    for j in range(m):
+        if not valid[j]:
+            warm[j] = False
+            continue
+        i = idx[j]
+        band = int(np.rint(min(abs(gap[i] - d_x[i]) / e_scale, 1.0) * w_levels))
+        qj = q[j * n:(j + 1) * n]
+        lj = lo[j * 2 * n:(j + 1) * 2 * n]
+        hj = hi[j * 2 * n:(j + 1) * 2 * n]
+        xj = x[j]
+        ok = warm[j]
+        if ok:                                  # the previous solution, if still feasible
+            for r in range(2 * n):
+                ar = _row_dot(r, n, xj)
+                if ar < lj[r] - 1e-9 or ar > hj[r] + 1e-9:
+                    ok = False
+                    break
+        if not ok:
+            for k in range(n):
+                xj[k] = u_prev[j]
+        if _qp(H[j, band], Hinv[j, band], qj, lj, hj, xj, max_iter):
+            first[j] = xj[0]
+            warm[j] = True
+        else:
+            failed += 1
+            first[j] = u_prev[j]                # keep the last move
+            warm[j] = False
+    return first, valid, failed

@@ -34,3 +34,4 @@ command = _mod.command
 longitudinal = _mod.longitudinal
 actuate = _mod.actuate
 mpc_terms = _mod.mpc_terms
+mpc_solve = _mod.mpc_solve

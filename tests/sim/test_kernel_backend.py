@@ -28,7 +28,7 @@ def test_the_stamp_follows_the_source(tmp_path, monkeypatch) -> None:
 def test_every_exported_kernel_has_a_signature_and_a_facade_name() -> None:
     assert set(_jit.SIGNATURES) == {"advance", "scan", "targets", "pid", "cruise", "lane",
                                     "near_pairs", "record", "law_inputs", "command",
-                                    "mpc_terms", "longitudinal", "actuate"}
+                                    "mpc_terms", "longitudinal", "actuate", "mpc_solve"}
     for name in _jit.SIGNATURES:
         assert callable(getattr(kernel, name))
 
@@ -103,3 +103,28 @@ def test_ahead_of_time_and_just_in_time_loop_glue_agree_bit_for_bit() -> None:
                np.array([0.6, 2.5, 1.0, 1.0]))
         for x, y in zip(kernel.actuate(*act), _kernels.actuate(*act)):
             assert x.tobytes() == y.tobytes()
+
+
+@pytest.mark.skipif(kernel.BACKEND != "aot", reason="no ahead-of-time module built")
+def test_ahead_of_time_and_just_in_time_mpc_solvers_agree_bit_for_bit() -> None:
+    from picc.sim.cars import CATALOGUE
+    from picc.sim.laws.mpc import DV_MAX, E_SCALE, K_E, MAX_ITER, MPC, R_JERK, W_LEVELS
+    from picc.sim.plant import PlantParams
+
+    rng = np.random.default_rng(13)
+    cars = [CATALOGUE[c] for c in ("prius", "x5", "czero", "x5")]
+    P = PlantParams.of(cars)
+    law = MPC(np.arange(4), P.accel_lag_s, P.accel_max, P.brake_max)
+    for _ in range(20):
+        gap = np.where(rng.random(4) < 0.2, np.nan, rng.uniform(0, 40, 4))
+        args = (law.idx, gap, np.full(4, 10.0), rng.uniform(15, 30, 4), rng.uniform(15, 30, 4),
+                rng.normal(0, 2, 4), rng.normal(0, 1, 4), rng.uniform(-1, 1, 4), law.Phi,
+                law.GeT, law.GvT, law.PsiE, law.PsiV, law.l0, law.u0, law.first_jerk, K_E,
+                DV_MAX, E_SCALE, W_LEVELS, R_JERK, law.H, law.Hinv)
+        xa, wa = law.x.copy(), rng.random(4) < 0.5
+        xj, wj = xa.copy(), wa.copy()
+        out_a = kernel.mpc_solve(*args, xa, wa, MAX_ITER)
+        out_j = _kernels.mpc_solve(*args, xj, wj, MAX_ITER)
+        assert out_a[0].tobytes() == out_j[0].tobytes() and (out_a[1] == out_j[1]).all()
+        assert out_a[2] == out_j[2] and xa.tobytes() == xj.tobytes() and (wa == wj).all()
+        law.x = xa

@@ -189,3 +189,82 @@ def test_the_loops_compiled_glue_computes_what_the_laws_objects_do() -> None:
         assert target.tobytes() == t2.tobytes() and (sat == s2).all()
         assert np.array_equal(err, np.where(following & (lon_law == 2), gap - d_x, np.nan),
                               equal_nan=True)
+
+
+def _random_qp(rng: np.random.Generator, n: int = 20):
+    """An MPC-shaped QP: H positive definite, bounds on every move and on every
+    first difference (the first from a previous move), tight enough to bind."""
+    M = rng.normal(0, 1, (n, n))
+    H = M @ M.T / n + 0.5 * np.eye(n)
+    q = rng.normal(0, 3, n)
+    u_prev = rng.uniform(-1, 1)
+    jd = rng.uniform(0.3, 1.5)
+    lo = np.concatenate([np.full(n, -rng.uniform(1.5, 4)), np.full(n, -jd)])
+    hi = np.concatenate([np.full(n, rng.uniform(1.5, 3)), np.full(n, jd)])
+    lo[n] += u_prev
+    hi[n] += u_prev
+    return H, q, lo, hi, u_prev
+
+
+def _constraint_matrix(n: int) -> np.ndarray:
+    return np.vstack([np.eye(n), np.eye(n) - np.eye(n, k=-1)])
+
+
+def test_the_mpc_qp_solver_finds_the_constrained_optimum() -> None:
+    """The compiled active-set solver of the MPC's QP, on random problems of its
+    shape from a cold start (the last move held) and from a feasible point
+    elsewhere: feasible, the KKT conditions hold (the gradient is a combination
+    of the active constraints with multipliers of the right sign), and no
+    feasible point nearby is better."""
+    from scipy.optimize import lsq_linear
+
+    from picc.sim import _kernels
+
+    rng = np.random.default_rng(3)
+    n = 20
+    A = _constraint_matrix(n)
+    active_seen = 0
+    for trial in range(60):
+        H, q, lo, hi, u_prev = _random_qp(rng)
+        x = np.full(n, u_prev) if trial % 2 else np.clip(
+            np.cumsum(rng.uniform(-0.2, 0.2, n)) + u_prev, lo[:n] + 0.5, hi[:n] - 0.5)
+        if not ((A @ x >= lo - 1e-12) & (A @ x <= hi + 1e-12)).all():
+            x = np.full(n, u_prev)
+        assert _kernels._qp(H, np.linalg.inv(H), q, lo, hi, x, 200)
+        Ax = A @ x
+        assert ((Ax >= lo - 1e-9) & (Ax <= hi + 1e-9)).all()
+        at_lo, at_hi = np.abs(Ax - lo) < 1e-8, np.abs(Ax - hi) < 1e-8
+        act = at_lo | at_hi
+        active_seen += int(act.sum())
+        g = H @ x + q
+        if act.any():
+            # multipliers of the right sign (>= 0 at a lower bound, <= 0 at an
+            # upper) that make the gradient; several rows may be active at once
+            lb = np.where(at_lo[act], 0.0, -np.inf)
+            ub = np.where(at_lo[act], np.inf, 0.0)
+            fit = lsq_linear(A[act].T, g, bounds=(lb, ub), tol=1e-12)
+            assert np.abs(A[act].T @ fit.x - g).max() < 1e-7
+        else:
+            assert np.abs(g).max() < 1e-7
+        f = 0.5 * x @ H @ x + q @ x
+        for _ in range(20):
+            y = x + rng.normal(0, 0.05, n)
+            Ay = A @ y
+            if ((Ay >= lo) & (Ay <= hi)).all():
+                assert 0.5 * y @ H @ y + q @ y >= f - 1e-12
+    assert active_seen > 60            # the bounds did bind
+
+
+def test_mpc_holds_the_last_move_of_a_vehicle_without_target_and_solves_the_others() -> None:
+    car = CATALOGUE["prius"]
+    P = plant.PlantParams.of([car] * 3)
+    law = MPC(np.arange(3), P.accel_lag_s, P.accel_max, P.brake_max, dt=0.1)
+    gap = np.array([14.0, np.nan, 6.0])         # far, no target, too close
+    inp = LongInputs(0.0, np.full(3, 25.0), np.array([0.0, -0.4, 0.0]), gap,
+                     np.full(3, 25.0), np.zeros(3), np.full(3, D_X))
+    first = law.compute(inp)
+    assert first[0] > 0 and first[2] < 0 and first[1] == -0.4
+    assert law.failures == 0 and list(law.warm) == [True, False, True]
+    # the jerk limit holds from the previous move, and a warm start gives the same
+    again = law.compute(inp)
+    assert (np.abs(again - first) <= 12.0 * 0.1 + 1e-12).all()

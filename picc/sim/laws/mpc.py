@@ -16,26 +16,24 @@ Cost over N steps of ``dt``::
     w = min(|e_0| / e_scale, 1) in steps of 1/4     q_v = 1 + 4w, q_e = 1 − 0.7w, r = 0.5 + (1 − w)
 
 Constraints: −brake_max ≤ u ≤ accel_max (the car's limits) and the jerk
-|u_k − u_{k−1}| ≤ j_max·dt.  All the MPC vehicles' problems are one
-block-diagonal QP solved by OSQP, warm-started from the previous solution, at
-the MPC rate (10 Hz by default); between solves the first move is held.
+|u_k − u_{k−1}| ≤ j_max·dt.  Each vehicle's QP (N variables, 2N two-sided
+constraints) is solved exactly by a compiled primal active-set method
+(:func:`picc.sim._kernels.mpc_solve`) from its previous solution, at the MPC
+rate (10 Hz by default), for the vehicles that have a target; between solves
+the first move is held.
 """
 
 from __future__ import annotations
 
 from functools import lru_cache
-from typing import TYPE_CHECKING
 
 import numpy as np
 
 from picc.sim import kernel
 from picc.sim.laws.base import Array, Index, LongInputs
 
-if TYPE_CHECKING:
-    import osqp
-
-# scipy and OSQP are imported only when a scenario binds an MPC law: together
-# they cost most of a second of start-up that a PID-only run does not need
+# scipy is imported only when a scenario binds an MPC law (for the model's
+# discretisation): it costs start-up that a PID-only run does not need
 
 HORIZON = 20
 K_E = 0.25           # [1/s]
@@ -44,6 +42,7 @@ E_SCALE = 5.0        # [m]
 R_JERK = 2.0
 JERK_MAX = 12.0      # [m/s³]
 W_LEVELS = 4
+MAX_ITER = 200      # active-set steps per QP (it takes a few; 2n constraints)
 
 
 @lru_cache(maxsize=64)
@@ -94,10 +93,7 @@ class MPC:
         self.u_lo = -np.asarray(brake_max, dtype=float)
         self.u_hi = np.asarray(accel_max, dtype=float)
         D = np.eye(n) - np.eye(n, k=-1)
-        rows, cols = np.triu_indices(n)
-        order = np.lexsort((rows, cols))            # CSC order: by column, then row
-        rows, cols = rows[order], cols[order]
-        Phi, GeT, GvT, PsiE, PsiV, Ged, Gvd = [], [], [], [], [], [], []
+        Phi, GeT, GvT, PsiE, PsiV, Ge, Gv = [], [], [], [], [], [], []
         for j in range(m):
             Ad, Bd, Ed = model(float(tau_s[j]), dt)
             ph, gam, psi = prediction(Ad, Bd, Ed, n)
@@ -106,77 +102,48 @@ class MPC:
             GvT.append(gam[1::3].T)
             PsiE.append(psi[0::3, 0])
             PsiV.append(psi[1::3, 0])
-            Ged.append((gam[0::3].T @ gam[0::3])[rows, cols])
-            Gvd.append((gam[1::3].T @ gam[1::3])[rows, cols])
+            Ge.append(gam[0::3].T @ gam[0::3])
+            Gv.append(gam[1::3].T @ gam[1::3])
         self.Phi = np.array(Phi).reshape(m, 3 * n, 3)
         self.GeT = np.array(GeT).reshape(m, n, n)
         self.GvT = np.array(GvT).reshape(m, n, n)
         self.PsiE = np.array(PsiE).reshape(m, n)
         self.PsiV = np.array(PsiV).reshape(m, n)
-        k = n * (n + 1) // 2
-        self.Ged = np.array(Ged).reshape(m, k)
-        self.Gvd = np.array(Gvd).reshape(m, k)
-        self.Id = (rows == cols).astype(float)
-        self.Jd = (R_JERK * (D.T @ D))[rows, cols]
+        # the Hessian of each vehicle's QP in each of the W_LEVELS + 1 weight
+        # bands, and its inverse (the solver works in the range space)
+        jerk = R_JERK * (D.T @ D)
+        self.H = np.zeros((m, W_LEVELS + 1, n, n))
+        for j in range(m):
+            for band in range(W_LEVELS + 1):
+                w = band / W_LEVELS
+                self.H[j, band] = ((1.0 - 0.7 * w) * Ge[j] + (1.0 + 4.0 * w) * Gv[j]
+                                   + (0.5 + (1.0 - w)) * np.eye(n) + jerk)
+        self.Hinv = np.linalg.inv(self.H) if m else self.H.copy()
         jd = JERK_MAX * dt
         self.l0 = np.concatenate([np.concatenate([np.full(n, self.u_lo[j]), np.full(n, -jd)])
                                   for j in range(m)]) if m else np.zeros(0)
         self.u0 = np.concatenate([np.concatenate([np.full(n, self.u_hi[j]), np.full(n, jd)])
                                   for j in range(m)]) if m else np.zeros(0)
         self.first_jerk = np.arange(m) * 2 * n + n   # the row of u_0 − u_prev, per vehicle
-        self.solver: osqp.OSQP | None = None
+        self.x = np.zeros((m, n))                    # each vehicle's last solution
+        self.warm = np.zeros(m, dtype=bool)          # ... and whether it starts the next
         self.solves = 0
-        self.refactors = 0
-        self.weights_key = b""
         self.failures = 0
-        if m:
-            import osqp
-            from scipy import sparse
-
-            Px0 = self.Ged + self.Gvd + self.Id + self.Jd
-            P0 = sparse.block_diag([self._dense(Px0[j], rows, cols) for j in range(m)],
-                                   format="csc")
-            Ablk = sparse.vstack([sparse.eye(n), sparse.csc_matrix(D)], format="csc")
-            A = sparse.block_diag([Ablk] * m, format="csc")
-            self.solver = osqp.OSQP()
-            self.solver.setup(P=sparse.triu(P0, format="csc"), q=np.zeros(m * n), A=A,
-                              l=self.l0, u=self.u0, verbose=False, warm_starting=True,
-                              polishing=False, eps_abs=1e-4, eps_rel=1e-4, max_iter=400,
-                              check_termination=5)
-
-    def _dense(self, data: Array, rows: np.ndarray, cols: np.ndarray) -> Array:
-        M = np.zeros((self.n, self.n))
-        M[rows, cols] = data
-        return M + np.triu(M, 1).T
 
     def compute(self, inp: LongInputs) -> Array:
-        """Solve the QP; returns each vehicle's first move [m/s²]."""
-        if self.solver is None:
-            return np.zeros(0)
+        """Solve the QPs; returns each vehicle's first move [m/s²]."""
         i = self.idx
-        # the weights are scheduled over W_LEVELS + 1 error bands, so that the
-        # QP's matrix (and OSQP's factorisation) changes only when a band does;
-        # the terms are computed by a compiled kernel (picc.sim.kernel.mpc_terms)
-        q, qe, qv, r, l, u, valid = kernel.mpc_terms(
+        if not len(i):
+            return np.zeros(0)
+        # the terms and the solver are compiled (picc.sim.kernel.mpc_solve); a
+        # vehicle without a target is not solved for
+        first, valid, failed = kernel.mpc_solve(
             i, inp.gap, inp.d_x, inp.v_target, inp.v, inp.a_target, inp.a, self.u_prev,
             self.Phi, self.GeT, self.GvT, self.PsiE, self.PsiV, self.l0, self.u0,
-            self.first_jerk, K_E, DV_MAX, E_SCALE, W_LEVELS, R_JERK)
-        key = np.stack([qe, qv, r]).tobytes()
-        if key != self.weights_key:
-            self.weights_key = key
-            Px = (qe[:, None] * self.Ged + qv[:, None] * self.Gvd + r[:, None] * self.Id
-                  + self.Jd)
-            self.solver.update(Px=Px.ravel(), q=q, l=l, u=u)
-            self.refactors += 1
-        else:
-            self.solver.update(q=q, l=l, u=u)
-        res = self.solver.solve(raise_error=False)
+            self.first_jerk, K_E, DV_MAX, E_SCALE, W_LEVELS, R_JERK, self.H, self.Hinv,
+            self.x, self.warm, MAX_ITER)
         self.solves += 1
-        if res.x is None or res.info.status_val not in (1, 2):   # solved / solved inaccurate
-            self.failures += 1
-            first = self.u_prev.copy()                           # keep the last move
-        else:
-            first = res.x[0::self.n].copy()
+        self.failures += failed
         # an inactive vehicle's last move tracks its actual acceleration, so the
         # jerk constraint starts from where the car is when the law takes over
         first = np.where(valid, np.clip(first, self.u_lo, self.u_hi),
