@@ -67,12 +67,13 @@ class CountingEndpoint:
     and gives up after ``Reliability.give_up_s``).
     """
 
-    __slots__ = ("address", "inner", "received", "sent", "sent_to", "sent_while_silent",
-                 "silent")
+    __slots__ = ("address", "failed", "inner", "received", "sent", "sent_to",
+                 "sent_while_silent", "silent")
 
     def __init__(self, inner: Endpoint) -> None:
         self.inner = inner
         self.address = inner.address
+        self.failed: Callable[[], Sequence[Offer | Taken | Withdraw]] = inner.failed
         self.sent = 0
         self.received = 0
         self.sent_to: dict[int, int] = {}
@@ -91,9 +92,6 @@ class CountingEndpoint:
         got = self.inner.poll(now)
         self.received += len(got)
         return got
-
-    def failed(self) -> Sequence[Offer | Taken | Withdraw]:
-        return self.inner.failed()
 
 
 @dataclass
@@ -307,6 +305,7 @@ def run(sc: Scenario, ctl: Controllers, *, seed: int | None = None,
     joiners = [i for i, v in enumerate(vs) if v.role == "Joiner"]
     rule = JoinRule(sensing, target_lanes(vs))
     joins = {i: JoinRecord(i) for i in joiners}
+    join_of = [joins.get(i) for i in range(n)]
     unanswered: list[tuple[float, int, str]] = []
 
     # per-vehicle law selection, from the last control period
@@ -317,6 +316,10 @@ def run(sc: Scenario, ctl: Controllers, *, seed: int | None = None,
     following = np.zeros(n, dtype=bool)           # FollowerHA.Follow: spacing errors count
     roles = [v.role for v in vs]
     modes = [""] * n
+    automata = [""] * n
+    last_lon: list[Any] = [None] * n              # the law calls and leader register
+    last_lat: list[Any] = [None] * n              # ... last looked up
+    last_reg: list[Any] = [object()] * n
     leaders = [name_idx[v.leader] if v.leader else -1 for v in vs]
     metrics = Metrics(n, sc.floor_m)
     trace = Trace()
@@ -423,15 +426,24 @@ def run(sc: Scenario, ctl: Controllers, *, seed: int | None = None,
         if control:
             periods += 1
             for i in range(n):
-                out: StepOutput = controllers[i].step(t, observations[i])
-                _apply(i, out, lon_law, lat_law, lon_tgt, lat_tgt, law_names, sensing)
+                c = controllers[i]
+                out: StepOutput = c.step(t, observations[i])
+                # a mode's law calls and the leader register are the same objects
+                # until they change: only then are they looked up again
+                lon, lat = out.longitudinal, out.lateral
+                if lon is not last_lon[i] or lat is not last_lat[i]:
+                    last_lon[i], last_lat[i] = lon, lat
+                    _apply(i, out, lon_law, lat_law, lon_tgt, lat_tgt, law_names, sensing)
                 if out.role != roles[i]:
                     roles[i] = out.role
                     is_leader[i] = out.role == "Leader"
-                modes[i] = out.mode
-                following[i] = out.automaton == "FollowerHA" and out.mode == "Follow"
-                reg = controllers[i].leader
-                leaders[i] = sensing.lookup(i, reg) if reg is not None else -1
+                if out.mode is not modes[i] or out.automaton is not automata[i]:
+                    modes[i], automata[i] = out.mode, out.automaton
+                    following[i] = out.automaton == "FollowerHA" and out.mode == "Follow"
+                reg = c.leader
+                if reg is not last_reg[i]:
+                    last_reg[i] = reg
+                    leaders[i] = sensing.lookup(i, reg) if reg is not None else -1
                 for req in out.requests:
                     if req.name in JOIN_SERVICES:
                         ans = rule.answer(i, t, req.args)
@@ -446,7 +458,7 @@ def run(sc: Scenario, ctl: Controllers, *, seed: int | None = None,
                                 jr.expected_leader = leaders[jr.picked]
                     else:
                         unanswered.append((t, i, req.name))
-                jr = joins.get(i)
+                jr = join_of[i]
                 if jr is not None:
                     _join_phases(jr, out, t)
             for jr in joins.values():
