@@ -8,7 +8,9 @@
    spec (raw fields: ``pack_<m>``/``unpack_<m>`` vs ``Message.encode/decode``
    with ``scaling=False``; physical values for the scaled messages), and the
    π-level ``encode_offer``/``decode_frame`` the endpoint uses.  The ratio
-   cantools / generated is the figure.
+   cantools / generated is the figure.  Also the floor of a round trip in
+   Python: two calls of functions that do nothing, and a bare precompiled
+   ``struct`` pack+unpack, against cantools' round trip of the same message.
 3. Bus load for the paper's nine-vehicle scenario (a five-vehicle platoon,
    four joiners: ``docs/sources.md``, "The paper's experiments") at 500 kbit/s:
    nine vehicles beaconing at 10 Hz (two 8-byte frames each) plus the π
@@ -29,6 +31,7 @@ from __future__ import annotations
 
 import argparse
 import statistics
+import struct
 import sys
 import tempfile
 import time
@@ -163,6 +166,40 @@ def round_trips(cat: Catalogue, codec, db, runs: int, n: int) -> list[tuple[str,
     return rows
 
 
+def floors(cat: Catalogue, db, runs: int, n: int) -> list[tuple[str, float, float, float]]:
+    """Per message: the least a round trip in Python can cost, against cantools'
+    round trip of the same values: two calls of functions with the generated
+    codec's signatures that do nothing (return constants), and a bare
+    precompiled ``struct`` pack and unpack of the frame's bytes as one integer
+    (the C-level work with no field arithmetic).  Returns (name, two empty
+    calls, struct round trip, cantools round trip)."""
+    rows = []
+    for m in cat.messages:
+        dbm = db.get_message_by_name(m.name)
+        raw = [(f.raw_min + f.raw_max) // 3 for f in m.fields]
+        sig = dict(zip([f.name for f in m.fields], raw))
+        data = bytes(dbm.length)
+        out = tuple(raw)
+        names = ", ".join(f"a{k}" for k in range(len(raw)))
+        ns: dict[str, object] = {"DATA": data, "OUT": out}
+        # functions of the generated signatures (fixed arity, as pack_ has): the
+        # source is made of argument names a0, a1, ... only
+        exec(f"def enc({names}):\n    return DATA\ndef dec(data):\n    return OUT\n",  # noqa: S102
+             ns)
+        st = struct.Struct("<" + {1: "B", 2: "H", 4: "I", 8: "Q"}.get(dbm.length,
+                                                                      f"{dbm.length}s"))
+        value = int.from_bytes(bytes(range(1, dbm.length + 1)), "little") \
+            if dbm.length in (1, 2, 4, 8) else data
+        rows.append((m.name, per_call(_trip, n, runs, ns["enc"], ns["dec"], raw),
+                     per_call(_trip_struct, n, runs, st, value),
+                     per_call(_trip_cantools, n, runs, dbm, sig, False)))
+    return rows
+
+
+def _trip_struct(st, value):
+    return st.unpack(st.pack(value))
+
+
 def _trip(encode, decode, values):
     return decode(encode(*values))
 
@@ -257,6 +294,18 @@ def main() -> None:
           f"lowest {min(rt):.1f}x (target >= 30x: "
           f"{'met' if statistics.median(rt) >= 30 else 'NOT met'} on the median, "
           f"{'met' if min(rt) >= 30 else 'NOT met'} on every message)")
+    print("\n   the floor of a round trip in Python [µs]: two calls that do nothing, a bare")
+    print("   struct pack+unpack of the frame as one integer, cantools' round trip, and the")
+    print("   best ratio any Python codec could reach (cantools / two empty calls):")
+    print(f"   {'message':<26}{'2 calls':>9}{'struct':>9}{'cantools':>10}{'best':>7}")
+    fl = floors(cat, db, args.runs, args.calls)
+    for name, e, st, c in fl:
+        print(f"   {name:<26}{e * 1e6:9.3f}{st * 1e6:9.3f}{c * 1e6:10.2f}{c / e:7.1f}")
+    best = [c / e for _, e, _, c in fl]
+    print(f"   best possible ratio: median {statistics.median(best):.1f}x, range "
+          f"{min(best):.1f}-{max(best):.1f}x; a 30x round trip needs "
+          f"{statistics.median(c for *_, c in fl) / 30 * 1e6:.3f} µs (median), two empty "
+          f"calls take {statistics.median(e for _, e, _, _ in fl) * 1e6:.3f} µs")
     can_id, data = codec.encode_offer(2, 3, 1, Chan(3, 1), (Vid(2),))
     off_enc = per_call(codec.encode_offer, args.calls, args.runs, 2, 3, 1, Chan(3, 1), (Vid(2),))
     off_dec = per_call(codec.decode_frame, args.calls, args.runs, can_id, data)
