@@ -195,7 +195,7 @@ class CanEndpoint:
         # frame); they are folded into ``stats`` when it is read
         screen = getattr(bus, "set_screen", None)
         self._fold = None
-        if screen is not None and log is None:
+        if screen is not None and log is None and not bus.filters:
             self._fold = screen(self._memo_key, self._check_shared, self._stats)
 
     @property
@@ -381,13 +381,15 @@ class CanEndpoint:
         data = bytes(msg.data)
         fresh = -1
         if self._auth is not None:
-            fresh = self._fresh(can_id, data, now)
-            if fresh < 0:
+            n = self._pdu_len.get(can_id >> 16 & 0xFF)
+            if n is None:
+                dropped["unknown_id"] += 1
                 return
-            if not self._auth.authentic(can_id, data, self._pdu_len[can_id >> 16 & 0xFF], fresh):
-                dropped["auth_mac"] += 1
+            fresh, why = self._auth.verify(can_id, data, n, now)
+            if why:
+                dropped[why] += 1
                 return
-            data = data[: self._pdu_len[can_id >> 16 & 0xFF]]
+            data = data[:n]
         try:
             decoded = self.codec.decode_frame(can_id, data)
         except self.codec.DecodeError as e:
@@ -395,17 +397,6 @@ class CanEndpoint:
             return
         if self._admit(can_id, fresh, now):
             self._take_in(decoded, now, can_id, data)
-
-    def _fresh(self, can_id: int, data: bytes, now: float) -> int:
-        """A secured frame's freshness (the cheap checks), or -1 counted as dropped."""
-        n = self._pdu_len.get(can_id >> 16 & 0xFF)
-        if n is None:
-            self._stats.dropped["unknown_id"] += 1
-            return -1
-        fresh, why = self._auth.parse(data, n, now)  # type: ignore[union-attr]
-        if why:
-            self._stats.dropped[why] += 1
-        return fresh
 
     def _admit(self, can_id: int, fresh: int, now: float) -> bool:
         """An authentic frame (or any, without security): fresh (above the last

@@ -97,8 +97,8 @@ class Authenticator:
         self._fv_mask = (1 << (8 * sec.fv_bytes)) - 1
         self._cycle = self._fv_mask + 1
         self._window = round(sec.window_s * TICKS_PER_S)
-        # by PDU length: where the trailer ends, the frame's length, its padding
-        self._layout: dict[int, tuple[int, int, bytes]] = {}
+        # by PDU length: see _layout_of
+        self._layout: dict[int, tuple[int, int, bytes, int, int]] = {}
         # HMAC-SHA256 (RFC 2104) with the key's inner and outer blocks hashed
         # once: a MAC is then two hash copies, not a key set-up per frame
         block = sec.key if len(sec.key) <= 64 else hashlib.sha256(sec.key).digest()
@@ -122,50 +122,40 @@ class Authenticator:
             + self._mac(can_id, pdu, fresh)
         return body if len(body) <= 8 else body + bytes(fd_length(len(body)) - len(body))
 
-    def parse(self, data: bytes, pdu_len: int, now: float) -> tuple[int, str]:
-        """The frame's full freshness as this receiver rebuilds it at ``now``
-        (``(fresh, "")``), or ``(-1, reason)`` if the frame cannot be fresh:
-        the cheap checks, before any MAC is computed."""
-        layout = self._layout.get(pdu_len)
-        if layout is None:
-            end = pdu_len + self.sec.overhead
-            size = end if end <= 8 else fd_length(end)
-            layout = self._layout[pdu_len] = (end, size, bytes(size - end))
-        end, size, pad = layout
-        n = len(data)
-        if n < end:
-            return -1, "auth_short"
-        if n != size or data[end:] != pad:
-            return -1, "auth_padding"
-        tfv = int.from_bytes(data[pdu_len:pdu_len + self.sec.fv_bytes], "little")
-        clock = int(now * TICKS_PER_S)
-        # the full value with these low bits nearest the receiver's clock
-        fresh = clock - ((clock - tfv) % self._cycle)
-        if clock - fresh > self._cycle // 2:
-            fresh += self._cycle
-        if abs(fresh - clock) > self._window:
-            return -1, "auth_stale"
-        return fresh, ""
+    def _layout_of(self, pdu_len: int) -> tuple[int, int, bytes, int, int]:
+        """Where a secured frame of ``pdu_len`` PDU bytes ends its trailer, its
+        length, its padding, and where its freshness and its MAC end."""
+        end = pdu_len + self.sec.overhead
+        size = end if end <= 8 else fd_length(end)
+        fv_end = pdu_len + self.sec.fv_bytes
+        layout = self._layout[pdu_len] = (end, size, bytes(size - end), fv_end,
+                                          fv_end + self.sec.mac_bytes)
+        return layout
 
     def verify(self, can_id: int, data: bytes, pdu_len: int, now: float) -> tuple[int, str]:
-        """:meth:`parse`, then the MAC (``auth_mac``): ``(fresh, "")`` of an
-        authentic frame whose freshness is within the window at ``now``.  What
-        does not depend on the sources heard: the same for every receiver
-        with this key at ``now``."""
-        fresh, why = self.parse(data, pdu_len, now)
-        if why:
-            return fresh, why
-        start = pdu_len + self.sec.fv_bytes
-        if hmac.compare_digest(data[start:start + self.sec.mac_bytes],
-                               self._mac(can_id, data[:pdu_len], fresh)):
+        """``(fresh, "")`` of an authentic frame whose freshness, as this
+        receiver rebuilds it at ``now``, is within the window; else ``(fresh
+        or -1, reason)``.  The cheap checks come first, the MAC last: the
+        length (``auth_short``) and padding (``auth_padding``), the window
+        (``auth_stale``), then the MAC (``auth_mac``).  What does not depend on
+        the sources heard: the same for every receiver with this key at ``now``."""
+        layout = self._layout.get(pdu_len)
+        end, size, pad, fv_end, mac_end = layout if layout is not None \
+            else self._layout_of(pdu_len)
+        if len(data) != size or data[end:] != pad:
+            return -1, "auth_short" if len(data) < end else "auth_padding"
+        tfv = int.from_bytes(data[pdu_len:fv_end], "little")
+        clock = int(now * TICKS_PER_S)
+        # the full value with these low bits nearest the receiver's clock
+        cycle = self._cycle
+        fresh = clock - ((clock - tfv) % cycle)
+        if clock - fresh > cycle // 2:
+            fresh += cycle
+        if abs(fresh - clock) > self._window:
+            return -1, "auth_stale"
+        if hmac.compare_digest(data[fv_end:mac_end], self._mac(can_id, data[:pdu_len], fresh)):
             return fresh, ""
         return fresh, "auth_mac"
-
-    def authentic(self, can_id: int, data: bytes, pdu_len: int, fresh: int) -> bool:
-        """Whether the frame's MAC is the one for its ID, PDU and ``fresh``."""
-        start = pdu_len + self.sec.fv_bytes
-        return hmac.compare_digest(data[start:start + self.sec.mac_bytes],
-                                   self._mac(can_id, data[:pdu_len], fresh))
 
     def accept(self, source: int, fresh: int) -> bool:
         """Remember ``fresh`` from ``source`` if it is above the last one
@@ -178,11 +168,9 @@ class Authenticator:
     def open(self, can_id: int, data: bytes, pdu_len: int, source: int,
              now: float) -> tuple[bytes | None, str]:
         """``(pdu, "")`` of an authentic, fresh frame, else ``(None, reason)``."""
-        fresh, why = self.parse(data, pdu_len, now)
+        fresh, why = self.verify(can_id, data, pdu_len, now)
         if why:
             return None, why
-        if not self.authentic(can_id, data, pdu_len, fresh):
-            return None, "auth_mac"
         if not self.accept(source, fresh):
             return None, "auth_replay"
         return data[:pdu_len], ""

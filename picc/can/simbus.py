@@ -109,9 +109,12 @@ class _Frame:
     """A frame as the medium carries it, shared by all its receivers and never
     changed (a corrupted copy is a frame of its own).  ``decoded`` keeps the
     first receiver's decoding, ``(codec, result, reason)``, for the others
-    that decode it with the same codec: a frame is decoded once per bus."""
+    that decode it with the same codec: a frame is decoded once per bus.
+    ``bits`` keeps its length on the wire, ``(nominal, data phase, stuff)``
+    bits, once it has been transmitted: a record queued again
+    (:meth:`SimNode.send_record`) is timed once."""
 
-    __slots__ = ("brs", "can_id", "data", "decoded", "ext", "fd", "sender")
+    __slots__ = ("bits", "brs", "can_id", "data", "decoded", "ext", "fd", "sender")
     remote = False                    # remote and error frames carry no data to decode:
     error = False                     # _SpecialFrame
 
@@ -124,6 +127,7 @@ class _Frame:
         self.fd = fd
         self.brs = brs
         self.decoded: tuple[Any, ...] | None = None
+        self.bits: tuple[int, int, int] | None = None
 
     @property
     def dlc(self) -> int:
@@ -193,6 +197,14 @@ class SimNode(can.BusABC):
         self.simbus._rescreen()
         return self.simbus.fold_screened
 
+    def _apply_filters(self, filters: Any) -> None:
+        """python-can filters on this node: its frames then go through
+        :meth:`recv` and the filters, and no screen refuses (and counts) frames
+        for it that the filters would not pass."""
+        if filters and getattr(self, "_screen", None) is not None:
+            self._screen = None
+            self.simbus._rescreen()
+
     def send(self, msg: can.Message, timeout: float | None = None) -> None:
         """Queue ``msg`` at simulated time ``max(bus.now, msg.timestamp)``.
 
@@ -227,6 +239,31 @@ class SimNode(can.BusABC):
                                     (can_id >> 18 << 19 | 1 << 18 | can_id & 0x3FFFF)
                                     if extended else can_id << 19,
                                     self, _Frame(self, can_id, data, extended, fd, brs)))
+
+    def frame(self, can_id: int, data: bytes, fd: bool = False, brs: bool = False,
+              extended: bool = True) -> _Frame:
+        """A data frame of this node as the medium carries it, to queue once or
+        many times with :meth:`send_record` (checked and padded as
+        :meth:`send_frame` does)."""
+        n = len(data)
+        if n > 8 and (not fd or n > 64) or not 0 <= can_id <= (0x1FFFFFFF if extended else 0x7FF):
+            self._check(can_id, n, fd, extended, False)        # raises
+        if fd and n not in _FD_SIZES:
+            data = data + bytes(fd_length(n) - n)
+        return _Frame(self, can_id, bytes(data), extended, fd, brs)
+
+    def send_record(self, frame: _Frame, timestamp: float) -> None:
+        """Queue ``frame`` (made by :meth:`frame` of this node) at
+        ``max(bus.now, timestamp)``: the same bytes as a new frame each time,
+        timed on the wire once (``frame.bits``)."""
+        if frame.sender is not self:
+            raise ValueError("a frame record is queued by the node that made it")
+        bus = self.simbus
+        can_id = frame.can_id
+        bus._order += 1
+        heapq.heappush(bus._queue, (max(timestamp, bus.now), bus._order,
+                                    (can_id >> 18 << 19 | 1 << 18 | can_id & 0x3FFFF)
+                                    if frame.ext else can_id << 19, self, frame))
 
     @staticmethod
     def _check(can_id: int, n: int, fd: bool, extended: bool, error: bool) -> None:
@@ -287,7 +324,7 @@ class SimBus:
                  window_s: float = 0.1, name: str = "v2v") -> None:
         self.bitrate = float(bitrate)
         self.data_bitrate = float(data_bitrate)
-        self.faults = faults or NO_FAULTS
+        self.faults = faults or NO_FAULTS           # sets _faulty
         self.radio_range_m = radio_range_m
         self.position = position
         self.window_s = window_s
@@ -320,6 +357,16 @@ class SimBus:
         self._screening = False
         self._split: dict[tuple[SimNode, ...], tuple[tuple[Any, ...], tuple[SimNode, ...]]] = {}
         self._screened: dict[tuple[SimNode, ...], dict[str, int]] = {}
+
+    @property
+    def faults(self) -> Faults:
+        """The per-delivery fault probabilities."""
+        return self._faults
+
+    @faults.setter
+    def faults(self, faults: Faults) -> None:
+        self._faults = faults
+        self._faulty = bool(faults.loss or faults.delay or faults.duplicate or faults.corrupt)
 
     # ------------------------------------------------------------ nodes
     def channel(self, address: int | None = None, **kwargs: Any) -> SimNode:
@@ -572,11 +619,14 @@ class SimBus:
         can_id = frame.can_id
         data = frame.data
         s = self._stats
-        try:
-            nominal, fast, stuff = data_frame_bits(can_id, data, frame.ext, frame.fd, frame.brs)
-        except ValueError:            # queued around send(): nothing a bus could carry
-            s.malformed += 1
-            return
+        bits = frame.bits
+        if bits is None:
+            try:
+                bits = frame.bits = data_frame_bits(can_id, data, frame.ext, frame.fd, frame.brs)
+            except ValueError:            # queued around send(): nothing a bus could carry
+                s.malformed += 1
+                return
+        nominal, fast, stuff = bits
         dur = nominal / self.bitrate + (fast / (self.data_bitrate if frame.brs else self.bitrate)
                                         if fast else 0.0)
         end = start + dur
@@ -593,7 +643,7 @@ class SimBus:
         self._latencies.append(end - ready_t)
         w = self.window_s
         busy = self._window_busy
-        k = math.floor(start / w + 1e-12)
+        k = int(start / w + 1e-12)              # floor: simulated time is never negative
         if end <= (k + 1) * w:                  # the common case: inside one window
             busy[k] = busy.get(k, 0.0) + dur
         else:
@@ -611,12 +661,12 @@ class SimBus:
             or sender.address is None else None
         if receivers is None:
             receivers = self._receivers(sender)
-        f = self.faults
-        if f is NO_FAULTS or not (f.loss or f.delay or f.duplicate or f.corrupt):  # common
+        if not self._faulty:                     # the common case: no fault to draw
             self._order += 1
             self._fifo.append((end, self._order, receivers, frame))
             s.deliveries += len(receivers)
             return
+        f = self.faults
         rng = self._rng
         for node in receivers:
             if f.loss and rng.random() < f.loss:

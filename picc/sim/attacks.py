@@ -18,7 +18,14 @@ Its frames carry made-up source addresses, so the bus counts them in
   it hears), a frame of the same kind from the same source with the next
   counter and other content (values, the offer taken, the ACK's counter);
 * ``flood`` — broadcasts at ``rate_hz`` from random addresses the group does
-  not use, with random values.
+  not use, with random values.  Against a secured bus, after its first
+  :data:`FLOOD_POOL` frames it sends those again, drawn at random: each is
+  still a forgery (its MAC a guess, and a guess anew at each new time, since
+  the freshness the receiver rebuilds is its own clock's), from the same
+  made-up addresses, with the same lengths on the wire, and the simulated
+  bus times a frame it has carried once (``SimNode.send_record``).  Against
+  an unsecured bus a repeat would be a replay its receivers may count, so
+  every frame is new there.
 
 Secured frames it makes carry the freshness it last heard plus one and a
 random MAC: without the key it can do no better.  Same scenario and seed:
@@ -41,6 +48,7 @@ from picc.can.secoc import Security
 from picc.runtime.values import Value, Vid
 
 KINDS = ("spoof_offer", "replay", "forge", "flood")
+FLOOD_POOL = 1024        # a flood on a secured bus: distinct frames it makes, then repeats
 
 
 @dataclass(frozen=True)
@@ -90,6 +98,7 @@ class Attacker:
         self._pending: list[tuple[float, can.Message, str]] = []
         self._last_fv = 0
         self._flood_next: dict[int, float] = {}
+        self._flood_pool: list[Any] = []     # frame records (a secured bus: see FLOOD_POOL)
         self._listening = any(a.kind != "flood" for a in attacks)   # a flood needs not listen
         if self._listening:
             bus.add_listener(self._hear)
@@ -117,9 +126,12 @@ class Attacker:
         self._mine[key] += 1
         self.injected[kind] += 1
 
-    def _send_fast(self, can_id: int, pdu: bytes, at: float, kind: str) -> None:
-        """:meth:`_send` without a ``can.Message`` (a frame nobody listens for here)."""
-        data = self._data(pdu)
+    def _send_fast(self, can_id: int, data: bytes, at: float, kind: str) -> None:
+        """:meth:`_send` of a frame's whole ``data`` (secured: with its trailer;
+        padded here to a CAN FD length) without a ``can.Message`` where the
+        node takes frames directly."""
+        if len(data) > 8:
+            data += bytes(fd_length(len(data)) - len(data))
         fd = len(data) > 8
         send_frame = getattr(self.node, "send_frame", None)
         if send_frame is None:
@@ -202,42 +214,59 @@ class Attacker:
     def _flood(self, a: Attack, t0: float, t1: float) -> None:
         """The flood's broadcasts in ``[t0, t1)``: made-up source and vehicle
         values, a random counter and (secured) the last freshness heard plus
-        one and a random MAC: all from one random draw per frame."""
+        one and a random MAC: all from one random draw per frame; on a secured
+        simulated bus, new frames until there are :data:`FLOOD_POOL`, then
+        those again, one drawn at random each time."""
         period = 1.0 / a.rate_hz
         at = self._flood_next.get(id(a), max(t0, a.start_s))
-        n = self._bcast_arity[0]
-        vids, k = self._fake_vids, len(self._fake_vids)
-        encode = self.codec.encode_bcast
-        sec = self.sec
-        mac_bytes = sec.mac_bytes if sec is not None else 0
-        fvb = b""
-        if sec is not None:
-            fv = (self._last_fv + 1) & ((1 << (8 * sec.fv_bytes)) - 1)
-            fvb = fv.to_bytes(sec.fv_bytes, "little")   # a flood does not listen: fixed
-        draw = self.rng.getrandbits
-        width = 16 * (n + 1) + 4 + 8 * mac_bytes
+        stop = min(t1, a.stop_s)
+        node = self.node
         # straight onto a simulated bus (unless it also listens, to tell its own
         # frames from what it hears)
-        send_frame = getattr(self.node, "send_frame", None) if not self._listening else None
-        stop = min(t1, a.stop_s)
+        direct = not self._listening and hasattr(node, "send_frame")
         sent = 0
-        while at < stop:
-            r = draw(width)
-            values = (vids[(r & 0xFFFF) % k],) if n == 1 else \
-                tuple(vids[(r >> 16 * i & 0xFFFF) % k] for i in range(n))
-            r >>= 16 * n
-            fid, pdu = encode(vids[(r & 0xFFFF) % k].addr, r >> 16 & 0xF, values)
-            if send_frame is None:
-                self._send_fast(fid, pdu, at, "flood")
+        if direct and self.sec is not None and hasattr(node, "send_record"):
+            pool, make, send = self._flood_pool, self._flood_frame, node.send_record
+            draw, pick = self.rng.getrandbits, FLOOD_POOL.bit_length() - 1
+            while at < stop:
+                if len(pool) < FLOOD_POOL:
+                    fid, data = make()
+                    pool.append(node.frame(fid, data, len(data) > 8, len(data) > 8))
+                    send(pool[-1], at)
+                else:
+                    send(pool[draw(pick)], at)
+                sent += 1
                 at += period
-                continue
-            data = pdu + fvb + (r >> 20).to_bytes(mac_bytes, "little") if mac_bytes else pdu
-            if len(data) > 8:
-                data += bytes(fd_length(len(data)) - len(data))
-                send_frame(fid, data, at, True, True)
-            else:
-                send_frame(fid, data, at, False, False)
-            sent += 1
-            at += period
+        elif direct:
+            make, send_frame = self._flood_frame, node.send_frame
+            while at < stop:
+                fid, data = make()
+                fd = len(data) > 8
+                send_frame(fid, data, at, fd, fd)     # it pads a CAN FD frame
+                sent += 1
+                at += period
+        else:
+            while at < stop:
+                fid, data = self._flood_frame()
+                self._send_fast(fid, data, at, "flood")
+                at += period
         self.injected["flood"] += sent
         self._flood_next[id(a)] = at
+
+    def _flood_frame(self) -> tuple[int, bytes]:
+        """One flood broadcast ``(ID, data)`` from one random draw (secured: the
+        freshness last heard plus one and a random MAC, unpadded)."""
+        n = self._bcast_arity[0]
+        vids, k = self._fake_vids, len(self._fake_vids)
+        sec = self.sec
+        mac_bytes = sec.mac_bytes if sec is not None else 0
+        r = self.rng.getrandbits(16 * (n + 1) + 4 + 8 * mac_bytes)
+        values = (vids[(r & 0xFFFF) % k],) if n == 1 else \
+            tuple(vids[(r >> 16 * i & 0xFFFF) % k] for i in range(n))
+        r >>= 16 * n
+        fid, pdu = self.codec.encode_bcast(vids[(r & 0xFFFF) % k].addr, r >> 16 & 0xF, values)
+        if sec is None:
+            return fid, pdu
+        fv = (self._last_fv + 1) & ((1 << (8 * sec.fv_bytes)) - 1)
+        return fid, pdu + fv.to_bytes(sec.fv_bytes, "little") \
+            + (r >> 20).to_bytes(mac_bytes, "little")

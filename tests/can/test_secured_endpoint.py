@@ -15,6 +15,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from picc.can.codegen import load_interface
+from picc.can.endpoint import CanEndpoint
 from picc.can.secoc import Authenticator, RateLimit, Security
 from picc.can.simbus import SimBus
 from picc.runtime.transport import Broadcast
@@ -29,27 +30,19 @@ def codec():
 
 
 # what an attacker (or a faulty node) puts on the bus: sealed frames, some
-# replayed, some altered, some with a wrong key, garbage, odd kinds of frame
+# replayed, some altered, some with a wrong key, garbage, odd kinds of frame,
+# cut short or with the CAN FD padding set
 kinds = st.sampled_from(["good", "replay", "flip", "other_key", "garbage", "remote",
-                         "standard", "late"])
+                         "standard", "late", "short", "padding"])
+scripts = st.lists(st.tuples(kinds, st.integers(0, 2**32)), min_size=1, max_size=40)
 
 
-@settings(max_examples=60, deadline=None)
-@given(st.lists(st.tuples(kinds, st.integers(0, 2**32)), min_size=1, max_size=40),
-       st.booleans())
-def test_the_shared_check_gives_each_receiver_what_its_own_would(codec, script, secured) -> None:
-    sec = Security(KEY) if secured else None
-    bus = SimBus(500_000)
-    # the same codec and key: the first two share the bus's check; the third
-    # logs what it receives, so it checks every frame itself
-    screened = [bus.endpoint(a, codec, security=sec) for a in (1, 2)]
-    logged: list[can.Message] = []
-    own = bus.endpoint(9, codec, security=sec, log=logged.append)
-    assert own._fold is None and all(e._fold is not None for e in screened)
-    sender = bus.channel(None)
+def messages(codec, script, sec: Security | None) -> list[tuple[int, can.Message]]:
+    """The frames of ``script``, each with its ``r`` (``timestamp``: when sent)."""
     seal = Authenticator(sec) if sec else None
     stranger = Authenticator(Security(bytes(32))) if sec else None
     sent: list[tuple[int, bytes]] = []
+    out = []
     t = 0.0
     for kind, r in script:
         t += 0.001 + (r % 50) / 1000
@@ -67,11 +60,41 @@ def test_the_shared_check_gives_each_receiver_what_its_own_would(codec, script, 
             data = rng.randbytes(len(data))
         elif kind == "late":
             data = seal.seal(fid, pdu, max(0.0, t - 3.0)) if seal else data
+        elif kind == "short":                       # the trailer cut (CAN FD: to 8 bytes)
+            data = data[:8] if len(data) > 8 else data[:-1]
+        elif kind == "padding" and len(data) > 8:   # a CAN FD pad byte set
+            data = data[:-1] + bytes([1 + r % 255])
         sent.append((fid, data))
-        msg = can.Message(timestamp=t, arbitration_id=fid if kind != "standard" else 0x123,
-                          is_extended_id=kind != "standard", data=data if kind != "remote"
-                          else b"", is_remote_frame=kind == "remote", is_fd=len(data) > 8
-                          and kind != "remote", bitrate_switch=len(data) > 8)
+        out.append((r, can.Message(
+            timestamp=t, arbitration_id=fid if kind != "standard" else 0x123,
+            is_extended_id=kind != "standard", data=data if kind != "remote" else b"",
+            is_remote_frame=kind == "remote", is_fd=len(data) > 8 and kind != "remote",
+            bitrate_switch=len(data) > 8)))
+    return out
+
+
+def counts(endpoint: CanEndpoint) -> dict:
+    """What ``endpoint`` counted of what it received."""
+    s = endpoint.stats.as_dict()
+    s.pop("frames_sent"), s.pop("acks_sent")
+    return s
+
+
+@settings(max_examples=60, deadline=None)
+@given(scripts, st.booleans())
+def test_the_shared_check_gives_each_receiver_what_its_own_would(codec, script, secured) -> None:
+    sec = Security(KEY) if secured else None
+    bus = SimBus(500_000)
+    # the same codec and key: the first two share the bus's check; the third
+    # logs what it receives, so it checks every frame itself
+    screened = [bus.endpoint(a, codec, security=sec) for a in (1, 2)]
+    logged: list[can.Message] = []
+    own = bus.endpoint(9, codec, security=sec, log=logged.append)
+    assert own._fold is None and all(e._fold is not None for e in screened)
+    sender = bus.channel(None)
+    t = 0.0
+    for r, msg in messages(codec, script, sec):
+        t = msg.timestamp
         sender.send(msg)
         if r % 3 == 0:                                   # poll now and then, as a loop does
             bus.advance(t)
@@ -80,11 +103,36 @@ def test_the_shared_check_gives_each_receiver_what_its_own_would(codec, script, 
     bus.advance(t + 1.0)
     got = [e.poll(t + 1.0) for e in (*screened, own)]
     assert got[0] == got[1] == got[2]
-    stats = [e.stats.as_dict() for e in (*screened, own)]
-    for s in stats:
-        s.pop("frames_sent"), s.pop("acks_sent")
+    stats = [counts(e) for e in (*screened, own)]
     assert stats[0] == stats[1] == stats[2]
     assert stats[2]["frames_received"] == len(script) == len(logged)
+
+
+@settings(max_examples=40, deadline=None)
+@given(scripts, st.booleans())
+def test_python_can_messages_are_checked_as_the_shared_frames_are(codec, script, secured) -> None:
+    # an endpoint on a node with python-can filters (passing everything) reads
+    # python-can messages and checks them itself; polled as each frame arrives
+    # (it judges freshness at the poll, the shared check at the arrival)
+    sec = Security(KEY) if secured else None
+    bus = SimBus(500_000)
+    screened = bus.endpoint(1, codec, security=sec)
+    node = bus.channel(2, can_filters=[{"can_id": 0, "can_mask": 0}])
+    viacan = CanEndpoint(node, 2, codec, security=sec)
+    assert viacan._fold is None and screened._fold is not None
+    sender = bus.channel(None)
+    for _, msg in messages(codec, script, sec):
+        sender.send(msg)
+        t = msg.timestamp + 0.0005                      # every frame here ends within 0.5 ms
+        bus.advance(t)
+        assert screened.poll(t) == viacan.poll(t)
+    assert counts(screened) == counts(viacan)
+    assert counts(viacan)["frames_received"] == len(script)
+    if secured:
+        kinds_sent = {k for k, _ in script}
+        dropped = counts(viacan)["dropped"]
+        for kind, why in (("short", "auth_short"), ("padding", "auth_padding")):
+            assert (kind in kinds_sent) <= (dropped.get(why, 0) > 0)
 
 
 def test_an_insider_flood_is_held_to_its_rate_and_starves_no_one(codec) -> None:

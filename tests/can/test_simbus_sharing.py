@@ -127,3 +127,63 @@ def test_a_frame_queued_while_the_bus_is_busy_waits_for_arbitration() -> None:
     bus.advance(1.0)
     got = [rx.recv(0).arbitration_id for _ in range(3)]  # type: ignore[union-attr]
     assert got == [0x400, 0x010, 0x300]
+
+
+@pytest.mark.parametrize("before", [True, False])
+def test_a_filtered_endpoint_counts_no_refused_frame_its_filters_exclude(before: bool) -> None:
+    bus = SimBus(500_000)
+    only_0x1 = [{"can_id": 0x1, "can_mask": 0x1FFFFFFF, "extended": True}]
+    node = bus.channel(2, can_filters=only_0x1 if before else None)
+    from picc.can.endpoint import CanEndpoint
+    ep = CanEndpoint(node, 2, CODEC)
+    if not before:
+        node.set_filters(only_0x1)
+    raw = bus.channel(1)
+    can_id, data = CODEC.encode_bcast(1, 0, (Vid(1),))
+    raw.send(can.Message(arbitration_id=can_id, is_extended_id=True,   # a CRC the check refuses
+                         data=bytes([data[0] ^ 0xFF]) + data[1:]))
+    bus.advance(0.1)
+    assert ep.poll(0.1) == ()
+    assert ep.stats.frames_received == 0 and not ep.stats.dropped
+
+
+@pytest.mark.parametrize("data, fd", [(b"\x01\x02\x03", False), (bytes(8), False),
+                                      (b"\xff" * 8, False), (bytes(range(13)), True),
+                                      (b"\x00\xff" * 32, True)])
+def test_a_record_queued_again_is_a_new_frame_timed_as_one(data: bytes, fd: bool) -> None:
+    # the same frame sent as new frames and as one record queued three times:
+    # the same deliveries, bytes, arrival times and statistics
+    got = []
+    for again in (False, True):
+        bus = SimBus(500_000)
+        tx, rx = bus.channel(1), bus.channel(2)
+        record = tx.frame(0x0C41FF01, data, fd, fd)
+        for t in (0.0, 0.0, 0.01):
+            if again:
+                tx.send_record(record, t)
+            else:
+                tx.send_frame(0x0C41FF01, data, t, fd, fd)
+        bus.advance(1.0)
+        msgs = []
+        while (m := rx.recv(0)) is not None:
+            msgs.append((m.timestamp, bytes(m.data), m.is_fd, m.dlc))
+        stats = bus.stats()
+        got.append((msgs, stats.frames, stats.bits, stats.stuff_bits, stats.busy_s,
+                    stats.latency_max_s, stats.frames_by_id))
+    assert got[0] == got[1]
+    assert len(got[0][0]) == 3 and got[0][0][0][0] < got[0][0][1][0]   # one after the other
+    assert all(len(d) == (16 if len(data) == 13 else len(data)) for _, d, _, _ in got[0][0])
+
+
+def test_a_record_is_queued_by_its_own_node_and_fits_a_bus() -> None:
+    bus = SimBus(500_000)
+    a, b = bus.channel(1), bus.channel(2)
+    with pytest.raises(ValueError, match="node that made it"):
+        b.send_record(a.frame(0x18FF0001, b"\x01"), 0.0)
+    with pytest.raises(can.CanOperationError):
+        a.frame(0x18FF0001, bytes(9))                    # classic: 8 bytes at most
+    with pytest.raises(can.CanOperationError):
+        a.frame(0x18FF0001, bytes(65), fd=True)
+    with pytest.raises(can.CanOperationError):
+        a.frame(0x800, b"", extended=False)               # beyond 11 bits
+    assert a.frame(0x18FF0001, bytes(13), fd=True).data == bytes(16)   # padded as sent

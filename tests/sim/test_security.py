@@ -267,3 +267,38 @@ def test_bad_security_tables_are_diagnosed(can: str, message: str, tmp_path: Pat
     assert prepare(str(_scenario(tmp_path, can)), diags, SourceMap()) is None
     assert any(message in d.message and d.code == "S0003" for d in diags), \
         [d.message for d in diags]
+
+
+@pytest.mark.parametrize("secured", [True, False])
+def test_a_flood_repeats_its_frames_only_where_each_is_refused_anyway(secured: bool) -> None:
+    from picc.can.codegen import load_interface
+    from picc.can.simbus import SimBus
+    from picc.sim.attacks import FLOOD_POOL, Attack, Attacker
+    from tests.can.can_harness import platoon
+
+    codec = load_interface(platoon(), "platoon")
+    sec = Security(KEY) if secured else None
+    bus = SimBus(500_000)
+    heard: list[tuple[int, bytes]] = []
+    bus.add_listener(lambda m: heard.append((m.arbitration_id, bytes(m.data))))
+    rx = bus.endpoint(1, codec, security=sec)
+    att = Attacker(bus, codec, [Attack("flood", rate_hz=500.0)], sec, {1, 2}, seed=5)
+    for k in range(300):                                 # 3 s: 1,500 frames
+        att.step(k * 0.01, (k + 1) * 0.01)
+        bus.advance((k + 1) * 0.01)
+        rx.poll((k + 1) * 0.01)
+    bus.advance(4.0)
+    rx.poll(4.0)
+    n = len(heard)
+    assert att.injected["flood"] == n and 1499 <= n <= 1501     # 500/s for 3 s
+    assert {i & 0xFF for i, _ in heard}.isdisjoint({1, 2}) and len({i & 0xFF for i, _ in heard}) > 200
+    assert rx.stats.frames_received == n
+    if secured:
+        # made anew until FLOOD_POOL, then those again (drawn at random): each refused
+        assert len(set(heard[:FLOOD_POOL])) == FLOOD_POOL
+        assert set(heard[FLOOD_POOL:]) <= set(heard[:FLOOD_POOL])
+        assert len(set(heard[FLOOD_POOL:])) > 300
+        assert sum(rx.stats.dropped.values()) == n
+        assert set(rx.stats.dropped) <= {"auth_mac", "auth_stale"}
+    else:
+        assert len(set(heard)) > n - 10                  # every frame made anew
