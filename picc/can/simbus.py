@@ -110,11 +110,11 @@ class _Frame:
     changed (a corrupted copy is a frame of its own).  ``decoded`` keeps the
     first receiver's decoding, ``(codec, result, reason)``, for the others
     that decode it with the same codec: a frame is decoded once per bus.
-    ``bits`` keeps its length on the wire, ``(nominal, data phase, stuff)``
-    bits, once it has been transmitted: a record queued again
-    (:meth:`SimNode.send_record`) is timed once."""
+    ``wire`` keeps what its transmission took, ``(bits, stuff bits,
+    seconds)`` on its sender's bus, once it has been transmitted: a record
+    queued again (:meth:`SimNode.send_record`) is timed once."""
 
-    __slots__ = ("bits", "brs", "can_id", "data", "decoded", "ext", "fd", "sender")
+    __slots__ = ("brs", "can_id", "data", "decoded", "ext", "fd", "sender", "wire")
     remote = False                    # remote and error frames carry no data to decode:
     error = False                     # _SpecialFrame
 
@@ -127,7 +127,7 @@ class _Frame:
         self.fd = fd
         self.brs = brs
         self.decoded: tuple[Any, ...] | None = None
-        self.bits: tuple[int, int, int] | None = None
+        self.wire: tuple[int, int, float] | None = None
 
     @property
     def dlc(self) -> int:
@@ -255,7 +255,7 @@ class SimNode(can.BusABC):
     def send_record(self, frame: _Frame, timestamp: float) -> None:
         """Queue ``frame`` (made by :meth:`frame` of this node) at
         ``max(bus.now, timestamp)``: the same bytes as a new frame each time,
-        timed on the wire once (``frame.bits``)."""
+        timed on the wire once (``frame.wire``)."""
         if frame.sender is not self:
             raise ValueError("a frame record is queued by the node that made it")
         bus = self.simbus
@@ -322,8 +322,8 @@ class SimBus:
                  seed: int = 0, faults: Faults | None = None,
                  radio_range_m: float | None = None, position: Position | None = None,
                  window_s: float = 0.1, name: str = "v2v") -> None:
-        self.bitrate = float(bitrate)
-        self.data_bitrate = float(data_bitrate)
+        self._bitrate = float(bitrate)
+        self._data_bitrate = float(data_bitrate)
         self.faults = faults or NO_FAULTS           # sets _faulty
         self.radio_range_m = radio_range_m
         self.position = position
@@ -350,6 +350,8 @@ class SimBus:
         # the order of _nodes (None: not read yet in this advance)
         self._where: list[Any] | None = None
         self._where_of: dict[int, Any] = {}
+        # what a sender's frames reach in this advance: (receivers, out of range)
+        self._reach: dict[SimNode, tuple[tuple[SimNode, ...], int]] = {}
         # receivers of a sender when positions do not matter
         self._everyone: dict[SimNode, tuple[SimNode, ...]] = {}
         # screening (SimNode.set_screen): per set of receivers, the nodes of
@@ -357,6 +359,17 @@ class SimBus:
         self._screening = False
         self._split: dict[tuple[SimNode, ...], tuple[tuple[Any, ...], tuple[SimNode, ...]]] = {}
         self._screened: dict[tuple[SimNode, ...], dict[str, int]] = {}
+
+    @property
+    def bitrate(self) -> float:
+        """The nominal bit rate [bit/s], fixed for the bus's life (a frame record
+        keeps its duration: ``_Frame.wire``)."""
+        return self._bitrate
+
+    @property
+    def data_bitrate(self) -> float:
+        """The CAN FD data phase's bit rate [bit/s], fixed likewise."""
+        return self._data_bitrate
 
     @property
     def faults(self) -> Faults:
@@ -412,6 +425,7 @@ class SimBus:
     def _rescreen(self) -> None:
         """Forget what depends on the set of nodes and their screens."""
         self._everyone.clear()
+        self._reach.clear()
         self._split.clear()
         self._screening = any(n._screen is not None for n in self._nodes)
 
@@ -461,6 +475,7 @@ class SimBus:
         radio range are read once per call."""
         self._where = None
         self._where_of.clear()
+        self._reach.clear()
         q = self._queue
         ready = self._ready
         push, pop = heapq.heappush, heapq.heappop
@@ -512,15 +527,24 @@ class SimBus:
                 node._rx.append(entry)
         self.now = max(self.now, until)
 
-    def _due(self, until: float) -> list[tuple[float, int, tuple[SimNode, ...], _Frame]]:
+    def _due(self, until: float) -> Iterable[tuple[float, int, tuple[SimNode, ...], _Frame]]:
         """The deliveries due by ``until``, in (time, order): those of whole
         frames come in transmission order (a FIFO), faulted copies from a heap."""
         fifo, heap = self._fifo, self._deliveries
-        out = []
         if not heap:
-            while fifo and fifo[0][0] <= until:
-                out.append(fifo.popleft())
-            return out
+            # one frame on the wire at a time: the FIFO's arrival times never
+            # fall, so what is due is all of it but the few at its end that are not
+            if not fifo:
+                return ()
+            if fifo[-1][0] <= until:
+                self._fifo = deque()
+                return fifo
+            later = []
+            while fifo and fifo[-1][0] > until:
+                later.append(fifo.pop())
+            self._fifo = deque(reversed(later))
+            return fifo
+        out = []
         pop = heapq.heappop
         while True:
             a = fifo[0] if fifo else None
@@ -543,9 +567,14 @@ class SimBus:
 
     def _receivers(self, sender: SimNode) -> tuple[SimNode, ...]:
         """The nodes a frame of ``sender`` reaches (radio range from positions
-        read once per advance); counts the others as out of range."""
+        read once per advance, the range tested once per sender and advance);
+        counts the others as out of range."""
         if self.radio_range_m is None or self.position is None or sender.address is None:
             return self._all_receivers(sender)
+        got = self._reach.get(sender)
+        if got is not None:
+            self._stats.out_of_range += got[1]
+            return got[0]
         nodes = self._nodes
         own = sender.receive_own_messages
         where = self._where
@@ -576,7 +605,9 @@ class SimBus:
             else:
                 far += 1
         self._stats.out_of_range += far
-        return tuple(out)
+        reach = tuple(out)
+        self._reach[sender] = (reach, far)
+        return reach
 
     def _special(self, start: float, end: float, dur: float, bits: FrameBits, sender: SimNode,
                  frame: _Frame) -> None:
@@ -619,20 +650,20 @@ class SimBus:
         can_id = frame.can_id
         data = frame.data
         s = self._stats
-        bits = frame.bits
-        if bits is None:
+        wire = frame.wire
+        if wire is None:
             try:
-                bits = frame.bits = data_frame_bits(can_id, data, frame.ext, frame.fd, frame.brs)
+                nominal, fast, stuff = data_frame_bits(can_id, data, frame.ext, frame.fd, frame.brs)
             except ValueError:            # queued around send(): nothing a bus could carry
                 s.malformed += 1
                 return
-        nominal, fast, stuff = bits
-        dur = nominal / self.bitrate + (fast / (self.data_bitrate if frame.brs else self.bitrate)
-                                        if fast else 0.0)
+            wire = frame.wire = (nominal + fast, stuff, nominal / self._bitrate + (
+                fast / (self._data_bitrate if frame.brs else self._bitrate) if fast else 0.0))
+        nbits, stuff, dur = wire
         end = start + dur
         self._free_at = end
         s.frames += 1
-        s.bits += nominal + fast
+        s.bits += nbits
         s.stuff_bits += stuff
         s.busy_s += dur
         by_id = s.frames_by_id

@@ -187,3 +187,39 @@ def test_a_record_is_queued_by_its_own_node_and_fits_a_bus() -> None:
     with pytest.raises(can.CanOperationError):
         a.frame(0x800, b"", extended=False)               # beyond 11 bits
     assert a.frame(0x18FF0001, bytes(13), fd=True).data == bytes(16)   # padded as sent
+
+
+def test_in_one_advance_a_senders_frames_reach_the_same_nodes_and_each_is_counted() -> None:
+    where = {1: 0.0, 2: 50.0, 3: 150.0, 4: -90.0}
+    read: list[int] = []
+
+    def position(a: int) -> float:
+        read.append(a)
+        return where[a]
+    bus = SimBus(500_000, radio_range_m=100.0, position=position)
+    nodes = {a: bus.channel(a) for a in where}
+
+    def send(a: int, k: int) -> None:
+        nodes[a].send(can.Message(arbitration_id=0x18FF0000 | a, is_extended_id=True,
+                                  data=bytes([k])))
+
+    def heard(a: int) -> list[tuple[int, int]]:
+        out = []
+        while (m := nodes[a].recv(0)) is not None:
+            out.append((m.arbitration_id & 0xFF, m.data[0]))
+        return out
+    for k in range(3):
+        send(1, k)
+        send(3, k)
+    bus.advance(0.1)
+    assert sorted(read) == [1, 2, 3, 4]                  # each position read once
+    # all ready at once: the lower identifier (source 1) wins arbitration each time
+    assert heard(2) == [(1, 0), (1, 1), (1, 2), (3, 0), (3, 1), (3, 2)]
+    assert heard(4) == [(1, 0), (1, 1), (1, 2)]          # 3 is 240 m away
+    assert heard(1) == [] and heard(3) == []             # 150 m apart
+    assert bus.stats().out_of_range == 3 * 1 + 3 * 2     # every frame counted
+    where[3] = 60.0                                      # moved: the next advance sees it
+    send(1, 9)
+    bus.advance(0.2)
+    assert heard(3) == [(1, 9)] and heard(2) == [(1, 9)] and heard(4) == [(1, 9)]
+    assert bus.stats().out_of_range == 9
