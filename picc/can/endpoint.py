@@ -143,6 +143,12 @@ class _Out:
         self.dead = False
 
 
+# reasons a secured frame is refused before its freshness is judged: they do
+# not depend on when it arrives (a decoding error comes after the MAC, which does)
+_TIMELESS = frozenset({"error_frame", "remote_frame", "standard_id", "unknown_id",
+                       "auth_short", "auth_padding"})
+
+
 class CanEndpoint:
     """One vehicle's π transport on a python-can bus.
 
@@ -427,32 +433,60 @@ class CanEndpoint:
             self._take_in(memo[1], now, frame.can_id, memo[4])
 
     def _check_shared(self, frame: Any, t: float) -> tuple[Any, ...]:
-        """``(key, decoded, reason, freshness, PDU, t)`` of a simulated bus's
-        frame arriving at ``t``: what does not depend on the receiver's own
-        state (flags, length and padding, freshness window, MAC, decoding),
+        """``(key, decoded, reason, freshness, PDU, t, tfv)`` of a simulated
+        bus's frame arriving at ``t``: what does not depend on the receiver's
+        own state (flags, length and padding, freshness window, MAC, decoding),
         the same for every receiver with this codec and key (``reason``: why
-        it is refused, else None).  Freshness is judged at the arrival time."""
+        it is refused, else None; ``tfv``: the truncated freshness it carries,
+        -1 if none).  Freshness is judged at the arrival time.  A frame checked
+        before with this key (a record queued again, a delayed copy: the same
+        bytes) keeps what does not depend on time, and its MAC and decoding
+        while its freshness at ``t`` is the same."""
         key = self._memo_key
+        auth = self._auth
+        memo = frame.decoded
+        if memo is not None and memo[0] is key:
+            why = memo[2]
+            if auth is None or why in _TIMELESS:
+                return memo[:5] + (t, memo[6])
+            fresh = auth.freshness(memo[6], t)
+            if fresh is None:
+                return (key, None, "auth_stale", -1, frame.data, t, memo[6])
+            if fresh == memo[3] and why != "auth_stale":
+                return memo[:5] + (t, memo[6])
+            return self._authentic(frame, t, fresh, memo[6])
         if frame.error or frame.remote or not frame.ext:
             return (key, None, "error_frame" if frame.error else "remote_frame"
-                    if frame.remote else "standard_id", -1, b"", t)
+                    if frame.remote else "standard_id", -1, b"", t, -1)
         can_id, data = frame.can_id, frame.data
-        fresh = -1
-        pdu = data
-        auth = self._auth
-        if auth is not None:
-            n = self._pdu_len.get(can_id >> 16 & 0xFF)
-            if n is None:
-                return (key, None, "unknown_id", -1, data, t)
-            fresh, why = auth.verify(can_id, data, n, t)
-            if why:
-                return (key, None, why, fresh, data, t)
-            pdu = data[:n]
+        if auth is None:
+            return self._decoded(can_id, data, t, -1, -1)
+        n = self._pdu_len.get(can_id >> 16 & 0xFF)
+        if n is None:
+            return (key, None, "unknown_id", -1, data, t, -1)
+        tfv, why = auth.trailer(data, n)
+        if why:
+            return (key, None, why, -1, data, t, -1)
+        fresh = auth.freshness(tfv, t)
+        if fresh is None:
+            return (key, None, "auth_stale", -1, data, t, tfv)
+        return self._authentic(frame, t, fresh, tfv)
+
+    def _authentic(self, frame: Any, t: float, fresh: int, tfv: int) -> tuple[Any, ...]:
+        """:meth:`_check_shared` of a secured frame fresh at ``t``: its MAC, then its PDU decoded."""
+        can_id, data = frame.can_id, frame.data
+        n = self._pdu_len[can_id >> 16 & 0xFF]
+        if not self._auth.authentic(can_id, data, n, fresh):  # type: ignore[union-attr]
+            return (self._memo_key, None, "auth_mac", fresh, data, t, tfv)
+        return self._decoded(can_id, data[:n], t, fresh, tfv)
+
+    def _decoded(self, can_id: int, pdu: bytes, t: float, fresh: int,
+                 tfv: int) -> tuple[Any, ...]:
         codec = self.codec
         try:
-            return (key, codec.decode_frame(can_id, pdu), None, fresh, pdu, t)
+            return (self._memo_key, codec.decode_frame(can_id, pdu), None, fresh, pdu, t, tfv)
         except codec.DecodeError as e:
-            return (key, None, e.reason, fresh, pdu, t)
+            return (self._memo_key, None, e.reason, fresh, pdu, t, tfv)
 
     def _take_in(self, decoded: tuple[str, int, int, int, Any], now: float, can_id: int,
                  data: bytes) -> None:

@@ -132,30 +132,46 @@ class Authenticator:
                                           fv_end + self.sec.mac_bytes)
         return layout
 
-    def verify(self, can_id: int, data: bytes, pdu_len: int, now: float) -> tuple[int, str]:
-        """``(fresh, "")`` of an authentic frame whose freshness, as this
-        receiver rebuilds it at ``now``, is within the window; else ``(fresh
-        or -1, reason)``.  The cheap checks come first, the MAC last: the
-        length (``auth_short``) and padding (``auth_padding``), the window
-        (``auth_stale``), then the MAC (``auth_mac``).  What does not depend on
-        the sources heard: the same for every receiver with this key at ``now``."""
+    def trailer(self, data: bytes, pdu_len: int) -> tuple[int, str]:
+        """``(tfv, "")``: the truncated freshness value of a secured frame of
+        ``pdu_len`` PDU bytes whose length and padding are right, else ``(-1,
+        reason)`` (``auth_short``, ``auth_padding``): what does not depend on time."""
         layout = self._layout.get(pdu_len)
-        end, size, pad, fv_end, mac_end = layout if layout is not None \
-            else self._layout_of(pdu_len)
+        end, size, pad, fv_end, _ = layout if layout is not None else self._layout_of(pdu_len)
         if len(data) != size or data[end:] != pad:
             return -1, "auth_short" if len(data) < end else "auth_padding"
-        tfv = int.from_bytes(data[pdu_len:fv_end], "little")
+        return int.from_bytes(data[pdu_len:fv_end], "little"), ""
+
+    def freshness(self, tfv: int, now: float) -> int | None:
+        """The full freshness with low bits ``tfv`` nearest this receiver's clock
+        at ``now``, or None outside the window (``auth_stale``)."""
         clock = int(now * TICKS_PER_S)
-        # the full value with these low bits nearest the receiver's clock
         cycle = self._cycle
         fresh = clock - ((clock - tfv) % cycle)
         if clock - fresh > cycle // 2:
             fresh += cycle
-        if abs(fresh - clock) > self._window:
+        return fresh if abs(fresh - clock) <= self._window else None
+
+    def authentic(self, can_id: int, data: bytes, pdu_len: int, fresh: int) -> bool:
+        """Whether the frame's MAC is the one for its ID, PDU and ``fresh``."""
+        start = pdu_len + self.sec.fv_bytes
+        return hmac.compare_digest(data[start:start + self.sec.mac_bytes],
+                                   self._mac(can_id, data[:pdu_len], fresh))
+
+    def verify(self, can_id: int, data: bytes, pdu_len: int, now: float) -> tuple[int, str]:
+        """``(fresh, "")`` of an authentic frame whose freshness, as this
+        receiver rebuilds it at ``now``, is within the window; else ``(fresh
+        or -1, reason)``.  The cheap checks come first, the MAC last: the
+        length and padding (:meth:`trailer`), the window (``auth_stale``),
+        then the MAC (``auth_mac``).  What does not depend on the sources
+        heard: the same for every receiver with this key at ``now``."""
+        tfv, why = self.trailer(data, pdu_len)
+        if why:
+            return -1, why
+        fresh = self.freshness(tfv, now)
+        if fresh is None:
             return -1, "auth_stale"
-        if hmac.compare_digest(data[fv_end:mac_end], self._mac(can_id, data[:pdu_len], fresh)):
-            return fresh, ""
-        return fresh, "auth_mac"
+        return (fresh, "") if self.authentic(can_id, data, pdu_len, fresh) else (fresh, "auth_mac")
 
     def accept(self, source: int, fresh: int) -> bool:
         """Remember ``fresh`` from ``source`` if it is above the last one

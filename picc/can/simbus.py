@@ -114,7 +114,7 @@ class _Frame:
     seconds)`` on its sender's bus, once it has been transmitted: a record
     queued again (:meth:`SimNode.send_record`) is timed once."""
 
-    __slots__ = ("brs", "can_id", "data", "decoded", "ext", "fd", "sender", "wire")
+    __slots__ = ("brs", "can_id", "data", "decoded", "ext", "fd", "key", "sender", "wire")
     remote = False                    # remote and error frames carry no data to decode:
     error = False                     # _SpecialFrame
 
@@ -128,6 +128,8 @@ class _Frame:
         self.brs = brs
         self.decoded: tuple[Any, ...] | None = None
         self.wire: tuple[int, int, float] | None = None
+        # the arbitration key, set by SimNode.frame on a record (see _enqueue)
+        self.key = 0
 
     @property
     def dlc(self) -> int:
@@ -250,7 +252,10 @@ class SimNode(can.BusABC):
             self._check(can_id, n, fd, extended, False)        # raises
         if fd and n not in _FD_SIZES:
             data = data + bytes(fd_length(n) - n)
-        return _Frame(self, can_id, bytes(data), extended, fd, brs)
+        record = _Frame(self, can_id, bytes(data), extended, fd, brs)
+        record.key = (can_id >> 18 << 19 | 1 << 18 | can_id & 0x3FFFF) if extended \
+            else can_id << 19
+        return record
 
     def send_record(self, frame: _Frame, timestamp: float) -> None:
         """Queue ``frame`` (made by :meth:`frame` of this node) at
@@ -259,11 +264,8 @@ class SimNode(can.BusABC):
         if frame.sender is not self:
             raise ValueError("a frame record is queued by the node that made it")
         bus = self.simbus
-        can_id = frame.can_id
         bus._order += 1
-        heapq.heappush(bus._queue, (max(timestamp, bus.now), bus._order,
-                                    (can_id >> 18 << 19 | 1 << 18 | can_id & 0x3FFFF)
-                                    if frame.ext else can_id << 19, self, frame))
+        heapq.heappush(bus._queue, (max(timestamp, bus.now), bus._order, frame.key, self, frame))
 
     @staticmethod
     def _check(can_id: int, n: int, fd: bool, extended: bool, error: bool) -> None:
@@ -343,6 +345,9 @@ class SimBus:
         self._order = 0
         self._free_at = 0.0
         self._stats = BusStats()
+        # records transmitted again (SimNode.send_record), how many times since
+        # their counts were last added to _stats (stats() does: _fold_resent)
+        self._resent: dict[_Frame, int] = {}
         self._latencies: list[float] = []
         self._window_busy: dict[int, float] = {}
         self._listeners: list[Callable[[can.Message], object]] = []
@@ -651,26 +656,23 @@ class SimBus:
         data = frame.data
         s = self._stats
         wire = frame.wire
-        if wire is None:
+        if wire is not None:          # a record again: its counts are added up in stats()
+            nbits, stuff, dur = wire
+            resent = self._resent
+            resent[frame] = resent.get(frame, 0) + 1
+        else:
             try:
                 nominal, fast, stuff = data_frame_bits(can_id, data, frame.ext, frame.fd, frame.brs)
             except ValueError:            # queued around send(): nothing a bus could carry
                 s.malformed += 1
                 return
-            wire = frame.wire = (nominal + fast, stuff, nominal / self._bitrate + (
-                fast / (self._data_bitrate if frame.brs else self._bitrate) if fast else 0.0))
-        nbits, stuff, dur = wire
+            nbits = nominal + fast
+            dur = nominal / self._bitrate + (
+                fast / (self._data_bitrate if frame.brs else self._bitrate) if fast else 0.0)
+            frame.wire = (nbits, stuff, dur)
+            self._count(frame, 1)
         end = start + dur
         self._free_at = end
-        s.frames += 1
-        s.bits += nbits
-        s.stuff_bits += stuff
-        s.busy_s += dur
-        by_id = s.frames_by_id
-        by_id[can_id] = by_id.get(can_id, 0) + 1
-        if frame.ext and can_id & 0xFF != sender.address:
-            s.foreign_source += 1      # the medium sees it; a receiver only sees the claim
-            #                            (a node with no address has no source address of its own)
         self._latencies.append(end - ready_t)
         w = self.window_s
         busy = self._window_busy
@@ -723,6 +725,21 @@ class SimBus:
                 heapq.heappush(self._deliveries, (at + i * dur, self._order, (node,), out))
                 s.deliveries += 1
 
+    def _count(self, frame: _Frame, n: int) -> None:
+        """Add ``n`` transmissions of data frame ``frame`` to the counts."""
+        s = self._stats
+        nbits, stuff, dur = frame.wire  # type: ignore[misc]
+        can_id = frame.can_id
+        s.frames += n
+        s.bits += n * nbits
+        s.stuff_bits += n * stuff
+        s.busy_s += dur if n == 1 else n * dur
+        by_id = s.frames_by_id
+        by_id[can_id] = by_id.get(can_id, 0) + n
+        if frame.ext and can_id & 0xFF != frame.sender.address:
+            s.foreign_source += n      # the medium sees it; a receiver only sees the claim
+            #                            (a node with no address has no source address of its own)
+
     def _transmit_special(self, start: float, sender: SimNode, frame: _Frame) -> None:
         """A remote or error frame: it takes the bus and reaches every node
         (no faults drawn: it carries no data to lose or corrupt)."""
@@ -741,6 +758,9 @@ class SimBus:
     def stats(self) -> BusStats:
         """Counts so far (load over ``[0, now]``)."""
         s = self._stats
+        for frame, n in self._resent.items():
+            self._count(frame, n)
+        self._resent.clear()
         s.duration_s = self.now
         s.load = s.busy_s / self.now if self.now > 0 else 0.0
         s.max_window_load = max(self._window_busy.values(), default=0.0) / self.window_s

@@ -156,3 +156,34 @@ def test_an_insider_flood_is_held_to_its_rate_and_starves_no_one(codec) -> None:
     assert 2000 - 20 - 50 * 2 - 10 <= limited <= 2000 - 20 - 50 * 2 + 10
     assert from_insider + limited == 2000
     assert [m.values[0].addr for m in heard if m.src == 3] == list(range(20))
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.sampled_from(["good", "forged", "padding", "garbage"]), st.booleans(),
+       st.lists(st.floats(0.0, 20.0), min_size=1, max_size=30))
+def test_a_frame_checked_again_later_is_judged_as_a_new_one(codec, kind, secured, times) -> None:
+    # one record queued again and again (a flood's repeat, a delayed copy): the
+    # check kept on it for earlier arrivals gives what a first check would
+    from picc.can.simbus import _Frame
+    sec = Security(KEY) if secured else None
+    bus = SimBus(500_000)
+    ep = bus.endpoint(1, codec, security=sec)
+    node = bus.channel(None)
+    fid, pdu = codec.encode_bcast(3, 5, (Vid(7),))
+    data = Authenticator(sec).seal(fid, pdu, 4.0) if sec else pdu
+    if kind == "forged":
+        data = data[:len(pdu) + 2] + bytes(4) + data[len(pdu) + 6:]
+    elif kind == "padding" and len(data) > 8:
+        data = data[:-1] + b"\x01"
+    elif kind == "garbage":
+        data = bytes(len(data))
+    record = node.frame(fid, data, len(data) > 8, len(data) > 8)
+    reasons = set()
+    for t in sorted(times):
+        got = ep._check_shared(record, t)
+        record.decoded = got
+        fresh = ep._check_shared(_Frame(node, fid, record.data, True, record.fd, record.brs), t)
+        assert got[:6] == fresh[:6]
+        reasons.add(got[2])
+    if secured and kind == "good":             # sealed at 4 s: fresh within 1 s of it
+        assert (None in reasons) == any(3.0 <= t <= 5.0 for t in times)

@@ -168,9 +168,10 @@ def test_a_record_queued_again_is_a_new_frame_timed_as_one(data: bytes, fd: bool
         while (m := rx.recv(0)) is not None:
             msgs.append((m.timestamp, bytes(m.data), m.is_fd, m.dlc))
         stats = bus.stats()
-        got.append((msgs, stats.frames, stats.bits, stats.stuff_bits, stats.busy_s,
-                    stats.latency_max_s, stats.frames_by_id))
-    assert got[0] == got[1]
+        got.append((msgs, stats.frames, stats.bits, stats.stuff_bits, stats.latency_max_s,
+                    stats.frames_by_id, stats.busy_s))
+    # the busy time of a record's repeats is added up at the end: the same to rounding
+    assert got[0][:-1] == got[1][:-1] and got[0][-1] == pytest.approx(got[1][-1], rel=1e-12)
     assert len(got[0][0]) == 3 and got[0][0][0][0] < got[0][0][1][0]   # one after the other
     assert all(len(d) == (16 if len(data) == 13 else len(data)) for _, d, _, _ in got[0][0])
 
