@@ -44,7 +44,8 @@ def _weak(state: GState) -> tuple[Any, ...]:
 
 def concretise(sem: Semantics, canon: Callable[[GState], GState], path: list[GState],
                accept: Callable[[GState], bool] | None = None,
-               limit: int = 20_000) -> tuple[list[tuple[Label, GState]], GState]:
+               limit: int = 20_000, ordered: bool = False
+               ) -> tuple[list[tuple[Label, GState]], GState]:
     """The canonical path ``path`` (from the canonical initial state) as concrete
     (label, state) steps from the concrete initial state.
 
@@ -64,7 +65,7 @@ def concretise(sem: Semantics, canon: Callable[[GState], GState], path: list[GSt
             for lab, st in sem.successors(cur):
                 if _weak(st) != want:
                     continue
-                key = canonical(st)
+                key = canonical(st, ordered=ordered)
                 if key in seen:
                     continue
                 seen.add(key)
@@ -137,7 +138,7 @@ def _describe(model: Model, lab: Label, number: int = 0) -> Step:
             text = f"environment answers `{name}<{_vals(args)}>` with ({_vals(answer)})"
         return Step(number, kind, addr, None, beh, defn, sname, line, text, lab)
     beh, st = lab[2], lab[3]
-    if kind == "send":
+    if kind in ("send", "offer"):
         beh, st = lab[3], lab[4]
     defn, sname, line = model.state_label(beh, st)
     if kind == "send":
@@ -147,6 +148,10 @@ def _describe(model: Model, lab: Label, number: int = 0) -> Step:
         _, rname, rline = model.state_label(lab[7], lab[8])
         text = (f"'{show_value(chan)}<{_vals(values)}> {where}, taken by {lab[7]}.{rname} "
                 f"(line {rline})")
+    elif kind == "offer":
+        peer = lab[2]
+        text = (f"'{show_value(lab[5])}<{_vals(lab[6])}> offered to vehicle {peer} "
+                "(its output waits until the offer is taken)")
     elif kind == "bcast":
         got = ", ".join(map(str, lab[5])) or "nobody"
         text = f"'b<{_vals(lab[4])}> broadcast, taken by vehicle(s) {got}"

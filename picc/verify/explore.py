@@ -104,6 +104,7 @@ class Options:
     faults: frozenset[str] = frozenset()        # "loss", "crash" (docs/verifier.md)
     progress_every_s: float = 0.5
     incremental: bool = True                    # False: the plain canonical() (a reference)
+    schedule: str = "interleaving"              # or "periodic" (picc.verify.periodic)
 
 
 @dataclass
@@ -165,8 +166,11 @@ class Explorer:
         self._bcast_last: tuple[GState | None, bool] = (None, False)
         self._vholds: dict[str, dict[int, bool]] = {}
         self._canon_memo = Canon(self.classes)
+        # a schedule that runs threads in creation order keeps their order
+        # (picc.verify.periodic); the incremental form sorts them
+        self.ordered = getattr(sem, "ordered_threads", False)
         self._canon: Callable[..., tuple[tuple[int, ...], GState]] = (
-            self._canon_memo if opts.incremental else self._canon_reference)
+            self._canon_memo if opts.incremental and not self.ordered else self._canon_reference)
 
     def _b_ready(self, veh: Any) -> int:
         brecv = self.sem.brecv_at
@@ -177,7 +181,7 @@ class Explorer:
 
     def _canon_reference(self, s: GState, moved: list[int] | None = None
                          ) -> tuple[tuple[int, ...], GState]:
-        c = canonical(s, self.classes, moved)
+        c = canonical(s, self.classes, moved, self.ordered)
         pairs = [self._canon_memo.intern(v) for v in c]
         return tuple(k for _, k in pairs), tuple(v for v, _ in pairs)
 
@@ -521,10 +525,11 @@ class Explorer:
             transitions += len(cs)
             if "orphan" in want and "no_orphan_message" not in found:
                 for lab, _, _, _ in cs:
-                    if lab[0] == "sigout" and lab[5] is None:
+                    dropped = sem.dropped_signal(lab)
+                    if dropped is not None:
                         found["no_orphan_message"] = Violation(
                             self._prop("no_orphan_message"), k, lab,
-                            f"signal `{lab[4]}` sent to the automaton in a mode with no "
+                            f"signal `{dropped}` sent to the automaton in a mode with no "
                             "transition for it: it is dropped")
                         break
             if all(ck == sk or lab[0] == "crash" for lab, ck, _, _ in cs):  # a crash: no way on
@@ -629,8 +634,7 @@ class Explorer:
                 hit = None
                 found = False
                 if kind == "orphan" and v.step is not None:
-                    hit = next((lab for lab, _ in cs if lab[0] == "sigout" and lab[5] is None),
-                               None)
+                    hit = next((lab for lab, _ in cs if sem.dropped_signal(lab) is not None), None)
                     found = hit is not None
                 elif kind in ("deadlock", "orphan", "stuck") and all(
                         c == s or lab[0] == "crash" for lab, c in cs):

@@ -239,3 +239,274 @@ def replay(table: ProgramTable, instance: Instance, labels: list[Label], *,
     committed = {a: committed_now(v) for a, v in vehicles.items()}
     return Replay(events, len(expected), sum(seen.values()), diverged, threads, committed,
                   peak, self_stuck)
+
+
+# ---------------------------------------------------------------- periodic
+# A counterexample of ``picc verify --schedule periodic`` is a list of periods
+# (``("period", vehicle, long wait, service answer, steps, (automaton, mode))``);
+# replaying it steps the engine's vehicles one period each in that order.
+
+LONG_WAIT_PAD_S = 1.0       # a long wait: past every timeout of the spec by this much
+SHORT_PERIOD_S = 1e-6       # any other period: no timer falls due
+
+
+class _PeriodEndpoint:
+    __slots__ = ("addr", "bus", "inbox")
+
+    def __init__(self, bus: _PeriodBus, addr: int) -> None:
+        self.bus = bus
+        self.addr = addr
+        self.inbox: list[Any] = []
+
+    def send(self, m: Any, now: float) -> None:
+        self.bus.route(self.addr, m)
+
+    def poll(self, now: float) -> list[Any]:
+        out, self.inbox = self.inbox, []
+        return out
+
+    def failed(self) -> tuple[()]:
+        return ()
+
+
+class _PeriodBus:
+    """A zero-latency bus: what a vehicle hands out in its period is at its
+    receivers for their next period, except offers, which it holds until the
+    replay releases them (a bus may delay any frame): a receiver then takes
+    waiting offers in the counterexample's order."""
+
+    def __init__(self, addrs: list[int]) -> None:
+        self.endpoints = {a: _PeriodEndpoint(self, a) for a in addrs}
+        self.held: list[Offer] = []
+        self.starting: list[tuple[int, Any]] | None = []    # broadcasts of first periods
+
+    def started(self) -> None:
+        """Every vehicle ran its first period: their broadcasts go out."""
+        held, self.starting = self.starting or [], None
+        for src, m in held:
+            self.route(src, m)
+
+    def route(self, src: int, m: Any) -> None:
+        if type(m) is Offer:
+            self.held.append(m)
+        elif type(m).__name__ == "Broadcast" and self.starting is not None:
+            self.starting.append((src, m))
+        elif type(m).__name__ == "Broadcast":
+            for a, ep in self.endpoints.items():
+                if a != src:
+                    ep.inbox.append(m)
+        else:
+            dst = self.endpoints.get(m.dst)
+            if dst is not None:
+                dst.inbox.append(m)
+
+    def release(self, src: int, dst: int, chan: Any, values: tuple[Any, ...]) -> bool:
+        for k, o in enumerate(self.held):
+            if o.src == src and o.dst == dst and o.chan == chan and tuple(o.values) == values:
+                del self.held[k]
+                self.endpoints[dst].inbox.append(o)
+                return True
+        return False
+
+
+class _Queries:
+    """Queries other than get_id/get_ldr answered as the counterexample has them."""
+
+    def __init__(self) -> None:
+        self.answers: list[tuple[str, tuple[Any, ...]]] = []
+
+    def query(self, name: str, vehicle: Any) -> tuple[Any, ...]:
+        for k, (n, vals) in enumerate(self.answers):
+            if n == name:
+                del self.answers[k]
+                return vals
+        raise RuntimeError(f"query {name}: the counterexample has no answer for it here")
+
+
+def _expected(sub: Label, addr: int) -> list[tuple[Any, ...]]:
+    """The engine events a step of a period of vehicle ``addr`` shows."""
+    k = sub[0]
+    if k == "send":
+        chan, values = sub[5], tuple(sub[6])
+        if sub[1] == sub[2]:
+            return [("send", chan, values, addr), ("recv", chan, values, addr)]
+        return [("recv", chan, values, sub[1])]
+    if k == "offer":
+        return [("send", sub[5], tuple(sub[6]), sub[2])]
+    if k == "bcast":
+        return [("bcast", tuple(sub[4]))]
+    if k == "cmd":
+        return [("command", sub[4], tuple(sub[5]))]
+    if k == "query":
+        return [("query", sub[4], tuple(sub[5]))]
+    if k == "service":
+        return [("service", sub[4], tuple(sub[5][1:]))]
+    if k == "answer":
+        return [("answer", tuple(sub[4]))]
+    if k == "sigout":
+        return [("sig_out", sub[4])]
+    if k in ("sigin", "role"):
+        return [({"sigin": "sig_in"}.get(k, k), sub[4])]
+    if k == "fresh":
+        return [("fresh", tuple(sub[4]))]
+    if k == "timeout":
+        return [("timeout",)]
+    return []
+
+
+def _engine_event(e: Event) -> tuple[Any, ...] | None:
+    k = e.kind
+    if k in ("send", "recv"):
+        return (k, e.chan, tuple(e.values), e.peer)
+    if k == "bcast":
+        return (k, tuple(e.values))
+    if k == "brecv":
+        return (k, tuple(e.values), e.peer)
+    if k in ("command", "query", "service"):
+        return (k, e.name, tuple(e.values))
+    if k in ("answer", "fresh"):
+        return (k, tuple(e.values))
+    if k in ("sig_out", "sig_in", "role"):
+        return (k, e.name)
+    if k == "timeout":
+        return (k,)
+    return None                     # withdraw: the schedule's offers are never withdrawn
+
+
+def show_event(ev: tuple[Any, ...]) -> str:
+    from picc.verify.state import show_value
+
+    def vals(vs: Any) -> str:
+        return ", ".join(show_value(v) for v in vs)
+    k = ev[0]
+    if k in ("send", "recv"):
+        arrow = "->" if k == "send" else "<-"
+        return f"{k} {show_value(ev[1])}<{vals(ev[2])}> {arrow} V{ev[3]}"
+    if k == "bcast":
+        return f"bcast b<{vals(ev[1])}>"
+    if k == "brecv":
+        return f"brecv b<{vals(ev[1])}> from V{ev[2]}"
+    if k in ("command", "query", "service"):
+        return f"{k} {ev[1]}<{vals(ev[2])}>"
+    if k in ("answer", "fresh"):
+        return f"{k} ({vals(ev[1])})"
+    if len(ev) > 1:
+        return f"{k} {ev[1]}"
+    return k
+
+
+@dataclass
+class PeriodReplay:
+    """What the generated controllers did, period by period."""
+
+    periods: int                                    # periods replayed
+    events: list[tuple[int, int, tuple[Any, ...]]]  # (period, vehicle, event), in order
+    expected: int                                   # events the counterexample has
+    divergence: str = ""                            # the first difference, in words
+    threads: dict[int, list[str]] = field(default_factory=dict)
+
+    @property
+    def same(self) -> bool:
+        return not self.divergence
+
+
+def transition_places(table: ProgramTable) -> dict[int, tuple[str, str, int]]:
+    """id(transition) -> (automaton, mode, index in the mode's transitions)."""
+    return {id(tr): (an, mn, k) for an, at in table.automata.items()
+            for mn, mt in at.modes.items() for k, tr in enumerate(mt.transitions)}
+
+
+def _longest_timeout(table: ProgramTable) -> float:
+    from picc.runtime.ir import After
+    return max((st.op.seconds for bt in table.behaviors.values() for st in bt.states
+                if isinstance(st.op, After)), default=0.0)
+
+
+def replay_periodic(table: ProgramTable, instance: Instance, labels: list[Label]
+                    ) -> PeriodReplay:
+    """Step the engine's vehicles through the periods ``labels`` (a periodic
+    counterexample, first periods included) and compare, period by period,
+    the π events and the automaton's mode with the counterexample's."""
+    prog = controlled(table)
+    where = transition_places(table)
+    addrs = [v.addr for v in instance.vehicles]
+    bus = _PeriodBus(addrs)
+    queries = {a: _Queries() for a in addrs}
+    oracles = {a: _Oracle() for a in addrs}
+    vehicles = {v.addr: Vehicle(prog, v.addr, v.role, bus.endpoints[v.addr],  # type: ignore[arg-type]
+                                leader=Vid(v.leader) if v.leader is not None else None,
+                                lowlevel=queries[v.addr])
+                for v in instance.vehicles}
+    clock = {a: 0.0 for a in addrs}
+    long_wait = _longest_timeout(table) + LONG_WAIT_PAD_S
+    inbox: dict[int, list[tuple[Any, ...]]] = {a: [] for a in addrs}   # broadcasts on the way
+    requests: dict[int, list[tuple[int, str, tuple[Any, ...]]]] = {a: [] for a in addrs}
+    events: list[tuple[int, int, tuple[Any, ...]]] = []
+    expected_total = 0
+    first_bcasts: list[tuple[int, tuple[Any, ...]]] = []
+    for n, lab in enumerate(labels, 1):
+        if not (isinstance(lab, tuple) and lab and lab[0] == "period"):
+            raise ValueError(f"step {n} is not a period: not a periodic counterexample")
+        _, a, wait, answer, subs, mode = lab
+        if a not in vehicles:
+            raise ValueError(f"period {n}: no vehicle {a} in the instance")
+        if wait is not None and bus.starting is not None:
+            bus.started()
+            for d, ev in first_bcasts:
+                inbox[d].append(ev)
+        want = inbox[a]
+        inbox[a] = []
+        for sub in subs:
+            want.extend(_expected(sub, a))
+            if sub[0] == "bcast" and sub[5]:
+                for d in sub[5]:
+                    ev = ("brecv", tuple(sub[4]), a)
+                    if wait is None:
+                        first_bcasts.append((d, ev))
+                    else:
+                        inbox[d].append(ev)
+            elif sub[0] == "send" and sub[2] == a and sub[1] != a:
+                bus.release(sub[1], a, sub[5], tuple(sub[6]))
+            elif sub[0] == "guard":
+                oracles[a].open.add((sub[2], sub[3], sub[4].line))
+            elif sub[0] == "sigout" and sub[5] is not None and sub[5].guard is not None:
+                an, mn, _ = where[id(sub[5])]
+                oracles[a].open.add((an, mn, sub[5].line))
+            elif sub[0] == "query" and sub[4] not in ("get_id", "get_ldr"):
+                queries[a].answers.append((sub[4], tuple(sub[5])))
+        # brecv events come first (take-in), the period's own in its order
+        want.sort(key=lambda ev: ev[0] != "brecv")
+        expected_total += len(want)
+        if answer is not None:
+            k = next((i for i, (_, name, args) in enumerate(requests[a])
+                      if name == answer[2] and args == tuple(answer[3])), None)
+            if k is None:
+                return PeriodReplay(n - 1, events, expected_total,
+                                    f"period {n}, vehicle {a}: no pending request "
+                                    f"{answer[2]}<...> to answer", _threads(vehicles))
+            vehicles[a].answer(requests[a].pop(k)[0], answer[4])
+        clock[a] += long_wait if wait else SHORT_PERIOD_S     # (None: a first period)
+        out = vehicles[a].step(clock[a], oracles[a])
+        oracles[a].open.clear()
+        requests[a].extend((r.token, r.name, tuple(r.args)) for r in out.requests)
+        got = [ev for ev in map(_engine_event, out.events) if ev is not None]
+        events.extend((n, a, ev) for ev in got)
+        if got != want:
+            k = next((i for i, (x, y) in enumerate(zip(got, want)) if x != y),
+                     min(len(got), len(want)))
+            g = show_event(got[k]) if k < len(got) else "nothing more"
+            w = show_event(want[k]) if k < len(want) else "nothing more"
+            return PeriodReplay(n, events, expected_total,
+                                f"period {n}, vehicle {a}: event {k + 1} of the period is "
+                                f"`{g}`, the counterexample has `{w}`", _threads(vehicles))
+        v = vehicles[a]
+        if (v.automaton, v.mode) != (mode[0] or "", mode[1] or ""):
+            return PeriodReplay(n, events, expected_total,
+                                f"period {n}, vehicle {a}: the automaton is in "
+                                f"{v.automaton}.{v.mode}, the counterexample has "
+                                f"{mode[0]}.{mode[1]}", _threads(vehicles))
+    return PeriodReplay(len(labels), events, expected_total, "", _threads(vehicles))
+
+
+def _threads(vehicles: dict[int, Vehicle]) -> dict[int, list[str]]:
+    return {a: [f"{t.behavior}.{t.state.name}" for t in v.threads] for a, v in vehicles.items()}

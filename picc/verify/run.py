@@ -14,6 +14,7 @@ from picc.verify.counterexample import Step, concretise, render_msc, render_text
 from picc.verify.explore import Options, Result, verify
 from picc.verify.instance import Instance
 from picc.verify.model import Model
+from picc.verify.periodic import flatten
 from picc.verify.properties import (
     Property,
     PropertyError,
@@ -128,8 +129,16 @@ def check_roles(table: ProgramTable, instance: Instance) -> str | None:
 def run_verify(table: ProgramTable, instance: Instance, props: list[Property],
                opts: Options, spec_path: str = "") -> Report:
     model = Model(table)
-    sem = Semantics(model, instance, services=opts.services, freeze_inert=opts.por,
-                    faults=opts.faults)
+    sem: Semantics
+    if opts.schedule == "periodic":
+        from picc.verify.periodic import PeriodicSemantics
+        # a period is a vehicle's whole control period: the reductions, made
+        # for single steps, are off
+        sem = PeriodicSemantics(model, instance, services=opts.services)
+        opts = replace(opts, por=False)
+    else:
+        sem = Semantics(model, instance, services=opts.services, freeze_inert=opts.por,
+                        faults=opts.faults)
     if "crash" in opts.faults and opts.por:
         # a crash disables every step of its vehicle: no step is independent of
         # it, so ample sets are off (inert threads stay frozen)
@@ -144,14 +153,18 @@ def run_verify(table: ProgramTable, instance: Instance, props: list[Property],
             verdicts.append(Verdict(p.name, p.text, holds))
             continue
         path = v.path if v.path is not None else [result.store[i] for i in result.path(v.state)]
-        concrete, last = concretise(sem, explorer.canon, path)
-        labels = [lab for lab, _ in concrete]
+        concrete, last = concretise(sem, explorer.canon, path, ordered=explorer.ordered)
+        # a periodic counterexample starts with the vehicles' first periods
+        labels = (list(sem.startup_labels) if opts.schedule == "periodic" else []) + [
+            lab for lab, _ in concrete]
         reason = v.reason
         if v.step is not None:
             # the offending step, taken from the concrete last state
             step = next((lab for lab, _ in sem.successors(last)
-                         if lab[0] == v.step[0] and lab[4:5] == v.step[4:5]
-                         and (lab[0] != "sigout" or lab[5] is None)), v.step)
+                         if lab[0] == v.step[0] and (
+                             lab[4:5] == v.step[4:5] if lab[0] != "period" else
+                             lab[2:4] == v.step[2:4] and lab[5] == v.step[5])
+                         and sem.dropped_signal(lab) is not None), v.step)
             labels.append(step)
         elif p.kind == "stuck":
             lost = lost_threads(last)
@@ -166,7 +179,8 @@ def run_verify(table: ProgramTable, instance: Instance, props: list[Property],
                 for a, t in blocked_threads(model, last))
         elif p.kind == "orphan":
             reason = "never received: " + "; ".join(orphans_in(model, last))
-        verdicts.append(Verdict(p.name, p.text, False, reason, steps_of(model, labels), labels))
+        verdicts.append(Verdict(p.name, p.text, False, reason,
+                                steps_of(model, flatten(labels)), labels))
     return Report(spec_path, instance, result, verdicts, opts)
 
 

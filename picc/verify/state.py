@@ -161,12 +161,15 @@ def _refine_colours(colours: list[int], out_edges: tuple[tuple[int, int], ...]) 
 
 
 def canonical(state: GState, classes: Sequence[Sequence[int]] = (),
-              moved: list[int] | None = None) -> GState:
+              moved: list[int] | None = None, ordered: bool = False) -> GState:
     """The canonical representative of ``state`` (see the module doc).
 
     ``classes`` are the symmetry classes: lists of vehicle positions that may
     be permuted (empty: no symmetry reduction).  With ``moved`` (positions),
-    each entry is replaced by that vehicle's position in the result.
+    each entry is replaced by that vehicle's position in the result.  With
+    ``ordered`` the threads keep their order (a schedule that runs them in
+    creation order, :mod:`picc.verify.periodic`) and fields a vehicle has
+    beyond ``SERIAL`` are kept.
     """
     n = len(state)
     order = list(range(n))
@@ -185,11 +188,11 @@ def canonical(state: GState, classes: Sequence[Sequence[int]] = (),
             if moved is not None:
                 moved[:] = [ids[p + 1] - 1 for p in moved]
     names: dict[Chan, Chan] = {}
-    return tuple([_canon_vehicle(state[p], names, ids) for p in order])
+    return tuple([_canon_vehicle(state[p], names, ids, ordered) for p in order])
 
 
-def _canon_vehicle(veh: Vehicle, names: dict[Chan, Chan], ids: dict[int, int] | None
-                   ) -> Vehicle:
+def _canon_vehicle(veh: Vehicle, names: dict[Chan, Chan], ids: dict[int, int] | None,
+                   ordered: bool = False) -> Vehicle:
     """One vehicle of the canonical form: its names renamed through ``names``
     (a name not in it yet gets the next number, in the order the vehicle is
     read), vehicle ids through ``ids``, threads, requests and peers sorted."""
@@ -210,7 +213,7 @@ def _canon_vehicle(veh: Vehicle, names: dict[Chan, Chan], ids: dict[int, int] | 
     ldr = ren(veh[LDR])
     vars_ = tuple([(nm, ren(x)) for nm, x in veh[VARS]]) if veh[VARS] else ()
     threads = veh[THREADS]
-    if len(threads) > 1:
+    if len(threads) > 1 and not ordered:
         threads = sorted(threads, key=_thread_akey)
     held: set[Chan] = set()
     rthreads = []
@@ -230,7 +233,7 @@ def _canon_vehicle(veh: Vehicle, names: dict[Chan, Chan], ids: dict[int, int] | 
             else:
                 nf.append(v)
         rthreads.append((t[0], t[1], tuple(nf)))
-    if len(rthreads) > 1:
+    if len(rthreads) > 1 and not ordered:
         rthreads.sort(key=_thread_key)
     serv: tuple[Any, ...] = ()
     if veh[SERV]:
@@ -249,7 +252,7 @@ def _canon_vehicle(veh: Vehicle, names: dict[Chan, Chan], ids: dict[int, int] | 
     if join is not None and ids:
         join = ids.get(join, join)
     return (veh[ROLE], veh[AUTO], veh[MODE], vars_, ldr, peers, veh[LATCH],
-            tuple(rthreads), serv, join, 0)
+            tuple(rthreads), serv, join, 0) + (tuple(veh[SERIAL + 1:]) if ordered else ())
 
 
 def show_value(v: Any) -> str:

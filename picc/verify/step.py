@@ -283,6 +283,12 @@ class Semantics:
         for a in range(self.n):
             yield from self.vehicle_steps(state, a)
 
+    @staticmethod
+    def dropped_signal(lab: Label) -> str | None:
+        """The signal step ``lab`` sent to the automaton that no transition
+        took (it is dropped), or None."""
+        return lab[4] if lab[0] == "sigout" and lab[5] is None else None
+
     def vehicle_steps(self, state: GState, a: int) -> Iterator[tuple[Label, GState]]:
         veh = state[a]
         for i, t in enumerate(veh[THREADS]):
