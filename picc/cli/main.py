@@ -30,6 +30,7 @@ SUBCOMMANDS: tuple[str, ...] = (
     "simulate",
     "verify",
     "conform",
+    "replay",
     "export",
     "run",
     "hub",

@@ -52,7 +52,13 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--counterexample", metavar="FILE",
                    help="write every failing property's counterexample here as JSON "
-                        "(the spec, instance and faults, and per property its steps)")
+                        "(the spec, instance and faults, and per property its steps, for "
+                        "people and as data for picc replay)")
+    p.add_argument("--schedule", choices=("interleaving", "periodic"), default="interleaving",
+                   help="interleaving (default): every order of single steps; periodic: the "
+                        "runtime's control periods, one vehicle's whole period a step, so "
+                        "that a counterexample is a run the generated controllers make "
+                        "(picc replay runs them through it)")
     p.set_defaults(func=run)
 
 
@@ -82,6 +88,10 @@ def run(args: argparse.Namespace) -> int:
     faults = read_faults(args.faults, "verify")
     if faults is None:
         return 2
+    if faults and args.schedule == "periodic":
+        print("picc verify: error[V0013]: --schedule periodic does not consider faults yet; "
+              "drop --faults or use the interleaving schedule", file=sys.stderr)
+        return 2
     table = load_for(args.spec, instance, "verify", as_json=args.json)
     if isinstance(table, int):
         return table
@@ -98,7 +108,8 @@ def run(args: argparse.Namespace) -> int:
     bar = _Bar() if sys.stderr.isatty() and not (args.json or args.no_progress) else None
     opts = Options(symmetry=not args.no_symmetry, por=not args.no_por,
                    max_states=args.max_states, services=args.services,
-                   max_memory_mb=args.max_memory, progress=bar, faults=faults)
+                   max_memory_mb=args.max_memory, progress=bar, faults=faults,
+                   schedule=args.schedule)
     try:
         report = run_verify(table, instance, props, opts, args.spec)
     finally:
@@ -108,7 +119,7 @@ def run(args: argparse.Namespace) -> int:
         print(json.dumps(report.to_json(), indent=2))
     else:
         print(render_report(report))
-    if args.counterexample and not _write_counterexamples(report, args.counterexample):
+    if args.counterexample and not _write_counterexamples(report, args.counterexample, table):
         return 2
     if report.failed:
         return 1
@@ -117,12 +128,24 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def _write_counterexamples(report: Any, path: str) -> bool:
+def _write_counterexamples(report: Any, path: str, table: Any) -> bool:
     """The failing properties of ``report`` with their steps, as JSON in
-    ``path`` (written whole or not at all); False, with V0006, if it cannot be."""
+    ``path`` (written whole or not at all); False, with V0006, if it cannot be.
+    Beside the steps people read, each has its steps as data (``steps``,
+    :mod:`picc.verify.cexfile`), and the file the schedule and the spec's digest."""
+    from picc.diagnostics import Diagnostics
+    from picc.driver import read_text
+    from picc.verify.cexfile import encode, spec_digest
     data = report.to_json()
+    text = read_text(report.spec, Diagnostics())
+    labels = {v.name: v.labels for v in report.verdicts}
     data = {k: data[k] for k in ("spec", "instance", "faults", "complete")} | {
+        "vehicles": [{"addr": v.addr, "role": v.role, "leader": v.leader, "join": v.join}
+                     for v in report.instance.vehicles],
+        "schedule": report.options.schedule,
+        "spec_sha256": spec_digest(text or ""),
         "counterexamples": [{k: p[k] for k in ("name", "text", "reason", "counterexample")}
+                            | {"steps": [encode(table, lab) for lab in labels[p["name"]]]}
                             for p in data["properties"] if p["verdict"] == "fails"]}
     tmp = f"{path}.{os.getpid()}.tmp"
     try:

@@ -16,7 +16,7 @@ from .conftest import ROOT, picc
 
 SPEC = str(ROOT / "examples/platoon/platoon.pi")
 REPORTING = ("check", "graph", "compile", "can decode", "can msc", "simulate", "verify",
-             "sweep", "falsify", "run", "hub", "conform")
+             "sweep", "falsify", "run", "hub", "conform", "replay")
 
 
 def _parser(path: str):
