@@ -81,7 +81,7 @@ CASES = [
     ("defaults", "speed_m_s", ["nan", "inf", "-1.0", "101.0", '"25"']),
     ("vehicle", "speed_m_s", ["nan", "inf", "1e9"]),
     ("vehicle", "s_m", ["nan", "1e300"]),
-    ("vehicle", "group", [str(2**70), "256", "-1"]),
+    ("vehicle", "group", [str(2**70), "4096", "-1"]),
     ("vehicle", "address", ["254", "-1", str(2**40)]),
     ("vehicle", "lane", [str(2**70)]),
     ("vehicle", "params", ["{ d_x = -10.0 }", "{ d_x = 0.0 }", "{ d_x = nan }",
