@@ -258,7 +258,7 @@ def test_a_spec_whose_frames_leave_no_room_for_the_trailer_is_refused(
     ('[can.security]\nsecret = "00"\n', "has 1 bytes; a key has at least 16"),
     ('[can.security]\nmac_bytes = 2\n', "`can.security.mac_bytes` must be between 3 and 16"),
     ('[can.security]\nwindow_s = 5.0\n', "`can.security.window_s` must be"),
-    ('[can.security]\nkeys = { 300 = "00" }\n', "is not a group number"),
+    ('[can.security]\nkeys = { 4096 = "00" }\n', "is not a group number"),
     ('[[can.attacks]]\nkind = "dos"\n', "unknown attack `dos`"),
     ('[[can.attacks]]\nkind = "flood"\nrate_hz = 0\n', "`can.attacks.rate_hz` must be > 0"),
 ])
