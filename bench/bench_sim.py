@@ -115,12 +115,13 @@ def first_run(picc: str, env: dict[str, str]) -> tuple[float, float]:
 
 
 def fresh_install(tmp: str) -> tuple[float, float, float]:
-    """Seconds to install picc from this checkout into a new virtualenv, and the
+    """Seconds to install picc from this checkout with its ``sim`` extra (what
+    ``picc simulate`` needs) into a new virtualenv, and the
     wall and CPU time of its first ``picc simulate`` (every cache empty)."""
     venv = Path(tmp) / "venv"
     subprocess.run([sys.executable, "-m", "venv", str(venv)], check=True)
     t0 = time.perf_counter()
-    subprocess.run([str(venv / "bin" / "pip"), "install", "-q", str(ROOT)], check=True,
+    subprocess.run([str(venv / "bin" / "pip"), "install", "-q", f"{ROOT}[sim]"], check=True,
                    env=_env())
     install = time.perf_counter() - t0
     caches = Path(tmp) / "cache"
