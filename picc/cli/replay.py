@@ -147,6 +147,10 @@ def run(args: argparse.Namespace) -> int:
         return _error(str(e))
     except ValueError as e:
         return _error(f"{args.file}: {e}")
+    except (TypeError, KeyError, IndexError, AttributeError) as e:
+        # a step of the right kind whose fields are not what picc verify writes
+        return _error(f"{args.file}: a step's fields are not those picc verify writes "
+                      f"({type(e).__name__}: {e}); verify again with --counterexample")
     if args.scenario:
         code = _write_scenario(args, instance, results, data)
         if code:

@@ -62,6 +62,7 @@ class Report:
             "limit": r.limit or None, "faults": sorted(self.options.faults),
             "rejected_values": r.rejected,
             "reductions": {"symmetry": self.options.symmetry, "por": self.options.por},
+            "schedule": self.options.schedule,
             "properties": [
                 {"name": v.name, "text": v.text,
                  "verdict": "holds" if v.holds else ("fails" if v.holds is False else "unknown"),
@@ -192,7 +193,8 @@ def render_report(report: Report, *, msc: bool = True) -> str:
            + ("" if r.complete else " (stopped at the first counterexample of every property)"
               if r.stopped else " (memory bound reached: exploration incomplete)"
               if r.limit == "memory" else " (state limit reached: exploration incomplete)")
-           + f"  [symmetry {'on' if report.options.symmetry else 'off'}, "
+           + ("  [periodic schedule, " if report.options.schedule == "periodic" else "  [")
+           + f"symmetry {'on' if report.options.symmetry else 'off'}, "
              f"partial-order reduction {'on' if report.options.por else 'off'}]"]
     for v in report.verdicts:
         word = {True: "holds", False: "FAILS", None: "unknown"}[v.holds]

@@ -120,6 +120,9 @@ def test_bad_counterexample_files_are_clear_errors(
     chan = json.loads(json.dumps(data))
     chan["counterexamples"][0]["steps"][0][4][0][4] = {"bogus": 1}
     cases[write("value.json", chan)] = "unknown value"
+    fields = json.loads(json.dumps(data))
+    fields["counterexamples"][0]["steps"][0][4][0][5] = 7     # a command's values: a number
+    cases[write("fields.json", fields)] = "a step's fields are not those picc verify writes"
     for path, needle in cases.items():
         err = _replay_err([PLATOON, path], capsys)
         assert "error[V0014]" in err and needle in err, (path, err)
@@ -130,6 +133,15 @@ def test_bad_counterexample_files_are_clear_errors(
     assert "no counterexample of nonsense" in err
     err = _replay_err([str(tmp_path / "nope.pi"), flaw], capsys)
     assert "F0001" in err
+
+
+def test_verify_json_names_the_schedule(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["verify", spec("handshake"), "--instance", "Leader, Follower x2",
+                 "--schedule", "periodic", "--json"]) == 1
+    data = json.loads(capsys.readouterr().out)
+    assert data["schedule"] == "periodic" and data["reductions"]["por"] is False
+    fails = [p for p in data["properties"] if p["verdict"] == "fails"]
+    assert fails and all(p["counterexample"] for p in fails)
 
 
 def test_periodic_with_faults_is_refused(capsys: pytest.CaptureFixture[str]) -> None:
