@@ -48,15 +48,29 @@ from picc.runtime.ir import (
 )
 from picc.runtime.values import Chan
 from picc.verify.model import STATEFUL_COMMANDS, Model
-from picc.verify.por import FutureAnalysis, private_names
+from picc.verify.por import FutureAnalysis
 from picc.verify.properties import (
     Property,
     blocked_threads,
     committed_count,
     orphans_in,
 )
-from picc.verify.state import AUTO, JOIN, LATCH, MODE, SERV, THREADS, Canon, GState, canonical
+from picc.verify.state import (
+    AUTO,
+    JOIN,
+    LATCH,
+    MODE,
+    SERV,
+    THREADS,
+    Canon,
+    Context,
+    GState,
+    canonical,
+)
 from picc.verify.step import JOIN_SERVICES, Label, Semantics
+
+# a successor: (label, key, canonical form, position of the vehicle that moved, context)
+Succ = tuple[Label, tuple[int, ...], GState, int, "Context | None"]
 
 
 def default_memory_mb() -> int:
@@ -140,6 +154,52 @@ class Result:
         return out[::-1]
 
 
+class Facts:
+    """What the partial-order reduction asks of one vehicle value, computed
+    once per value (the explorer remembers it by identity): which names its
+    threads hold and how many of them hold each, which of those may leave in a
+    message, are held at a choice or appear in pending service requests;
+    whether a thread may yet broadcast; how many threads are committed and how
+    many wait on broadcast inputs."""
+
+    __slots__ = ("bready", "committed", "escaping", "holds", "may_bcast", "sel_held",
+                 "serv_args", "serv_reply")
+
+    def __init__(self, ex: Explorer, veh: Any) -> None:
+        m, sem = ex.m, ex.sem
+        holds: dict[Chan, int] = {}
+        escaping: set[Chan] = set()
+        sel_held: set[Chan] = set()
+        ops, escapes = sem.ops, m.escapes
+        bcasts, frozen, brecv = m.bcasts, sem.frozen_at, sem.brecv_at
+        may_bcast = False
+        bready = committed = 0
+        for beh, st, frame in veh[THREADS]:
+            esc = escapes[beh][st]
+            at_select = isinstance(ops[beh][st], Select)
+            mine = set()
+            for k, v in enumerate(frame):
+                if type(v) is Chan:
+                    mine.add(v)
+                    if k in esc:
+                        escaping.add(v)
+            for c in mine:
+                holds[c] = holds.get(c, 0) + 1
+            if at_select:
+                sel_held.update(mine)
+            may_bcast = may_bcast or (bcasts[beh][st] and not frozen[beh][st])
+            bready += brecv[beh][st]
+            committed += m.info[beh].committed[st]
+        self.holds = holds
+        self.escaping = frozenset(escaping)
+        self.sel_held = frozenset(sel_held)
+        self.serv_reply = frozenset(sv[1] for sv in veh[SERV] if type(sv[1]) is Chan)
+        self.serv_args = frozenset(x for sv in veh[SERV] for x in sv[2] if type(x) is Chan)
+        self.may_bcast = may_bcast
+        self.bready = bready
+        self.committed = committed
+
+
 class Explorer:
     def __init__(self, model: Model, sem: Semantics, props: list[Property], opts: Options) -> None:
         self.m = model
@@ -165,12 +225,71 @@ class Explorer:
         self._reads_ldr: dict[str, bool] = {}
         self._bcast_last: tuple[GState | None, bool] = (None, False)
         self._vholds: dict[str, dict[int, bool]] = {}
+        self._local: dict[tuple[int, int, int], tuple[Any, Any]] = {}
+        self._plans: dict[int, tuple[Any, list[tuple[int, Any, bool]]]] = {}
+        self._facts: dict[int, tuple[Any, Facts]] = {}
+        self._may: dict[tuple[Any, ...], tuple[Any, Any]] = {}
+        self._sfacts: tuple[GState | None, list[Facts]] = (None, [])
+        self._private: tuple[GState | None, dict[int, frozenset[Chan]]] = (None, {})
         self._canon_memo = Canon(self.classes)
         # a schedule that runs threads in creation order keeps their order
         # (picc.verify.periodic); the incremental form sorts them
         self.ordered = getattr(sem, "ordered_threads", False)
         self._canon: Callable[..., tuple[tuple[int, ...], GState]] = (
             self._canon_memo if opts.incremental and not self.ordered else self._canon_reference)
+
+    _FACTS_MAX = 1 << 18
+
+    def facts(self, veh: Any) -> Facts:
+        """:class:`Facts` of a vehicle (remembered by identity, the object kept)."""
+        hit = self._facts.get(id(veh))
+        if hit is not None and hit[0] is veh:
+            return hit[1]
+        f = Facts(self, veh)
+        if len(self._facts) > self._FACTS_MAX:
+            self._facts.clear()
+        self._facts[id(veh)] = (veh, f)
+        return f
+
+    def state_facts(self, state: GState) -> list[Facts]:
+        """:class:`Facts` of every vehicle of ``state`` (remembered for the last state)."""
+        last = self._sfacts
+        if last[0] is state:
+            return last[1]
+        memo = self._facts
+        fs = []
+        for v in state:
+            hit = memo.get(id(v))
+            fs.append(hit[1] if hit is not None and hit[0] is v else self.facts(v))
+        self._sfacts = (state, fs)
+        return fs
+
+    def private_names(self, state: GState, a: int) -> frozenset[Chan]:
+        """:func:`picc.verify.por.private_names` from the vehicles' facts."""
+        memo = self._private
+        if memo[0] is not state:
+            memo = self._private = (state, {})
+        hit = memo[1].get(a)
+        if hit is not None:
+            return hit
+        fs = self.state_facts(state)
+        f = fs[a]
+        if not f.holds:
+            out: frozenset[Chan] = frozenset()
+        else:
+            mine = f.holds.keys()
+            bad = f.escaping | f.serv_args
+            for d, g in enumerate(fs):
+                if d == a:
+                    continue
+                if g.holds:
+                    bad |= g.holds.keys() & mine
+                if g.serv_reply:
+                    bad |= g.serv_reply & mine
+                bad |= g.serv_args
+            out = frozenset(mine - bad)
+        memo[1][a] = out
+        return out
 
     def _b_ready(self, veh: Any) -> int:
         brecv = self.sem.brecv_at
@@ -192,6 +311,18 @@ class Explorer:
         key, c = self._canon(s, who)
         return key, c, who[0]
 
+    def _successor(self, lab: Label, s: GState, parent: GState, pkey: tuple[int, ...],
+                   pctx: Context | None) -> Succ:
+        """:meth:`canon_moved` of ``s``, a successor of the stored state
+        ``parent`` (key ``pkey``), and the context its own successors are
+        canonicalised from (:meth:`Canon.derive`; None for the reference)."""
+        who = [(lab[2] if lab[0] == "send" else lab[1]) - 1]
+        if pctx is None:
+            key, c = self._canon(s, who)
+            return lab, key, c, who[0], None
+        key, c, ctx = self._canon_memo.derive(s, parent, pkey, pctx, who)
+        return lab, key, c, who[0], ctx
+
     # ------------------------------------------------------------ POR
     def ample(self, state: GState, first: int = 0) -> list[tuple[Label, GState]] | None:
         """An invisible set of steps independent of every other step — of one
@@ -211,12 +342,22 @@ class Explorer:
     def _thread_ample(self, state: GState, a: int) -> list[tuple[Label, GState]] | None:
         sem = self.sem
         veh = state[a]
-        for i, t in enumerate(veh[THREADS]):
-            if sem.frozen(t):
-                continue
-            if sem.local_only(state, a, i):
-                steps = list(sem.thread_steps(state, a, i, t))
-            elif self.sync_candidate(state, a, i, t):
+        plan = self._plans.get(id(veh))
+        if plan is None or plan[0] is not veh:
+            plan = self._plan(veh)
+        for i, t, is_local in plan[1]:
+            if is_local:
+                local = self._local_steps(state, a, i, t)
+                if local is None:
+                    continue
+                moves, check_commit, check_bcast = local
+                if check_commit and not self._no_other_commit(state, a, i):
+                    continue
+                if check_bcast and self._bcast_possible(state):
+                    continue
+                head, tail = state[:a], state[a + 1:]
+                return [(lab, head + (v2,) + tail) for lab, v2 in moves]
+            if self.sync_candidate(state, a, i, t):
                 steps = list(sem.thread_steps(state, a, i, t))
                 if len(steps) != 1:
                     continue
@@ -228,14 +369,70 @@ class Explorer:
                     continue
                 # names it hands over must be its own: the peer tables it
                 # rewrites for them are read by no other thread's output
-                if any(sum(1 for w in state for u in w[THREADS] if c in u[2]) > 1
-                       for c in lab[6] if type(c) is Chan):
+                if any(self.holders(state, c) > 1 for c in lab[6] if type(c) is Chan):
                     continue
-            else:
-                continue
-            if steps and self._invisible(state, steps, (a, i)):
-                return steps
+                if steps and self._invisible(state, steps, (a, i)):
+                    return steps
         return None
+
+    _LOCAL_MAX = 1 << 17
+
+    def _plan(self, veh: Any) -> tuple[Any, list[tuple[int, Any, bool]]]:
+        """The threads of ``veh`` that :meth:`_thread_ample` looks at, in order:
+        (index, thread, at a local-only operation) for the threads that are
+        not frozen and are at a local-only operation or an output.
+        Remembered per vehicle object (kept in the entry)."""
+        sem = self.sem
+        out = []
+        for i, t in enumerate(veh[THREADS]):
+            if sem.frozen_at[t[0]][t[1]]:
+                continue
+            if sem.local_at[t[0]][t[1]]:
+                out.append((i, t, True))
+            elif isinstance(sem.ops[t[0]][t[1]], Send):
+                out.append((i, t, False))
+        if len(self._plans) > self._LOCAL_MAX:
+            self._plans.clear()
+        plan = self._plans[id(veh)] = (veh, out)
+        return plan
+
+    def _local_steps(self, state: GState, a: int, i: int, t: Any
+                     ) -> tuple[list[tuple[Label, Any]], bool, bool] | None:
+        """The steps of thread ``i`` of vehicle ``a``, at an operation that
+        touches only its own thread (they change vehicle ``a`` alone and depend
+        on nothing else), as (label, the vehicle after) — with what
+        :meth:`_invisible` would still have to ask of the rest of the state: a
+        commitment that changes (are other commitments possible first?), a
+        readiness for broadcasts that changes (may a broadcast come?).  None:
+        no step, or a visible one.  Remembered per vehicle (by identity, the
+        object kept in the entry), position and thread."""
+        veh = state[a]
+        ck = (id(veh), a, i)
+        hit = self._local.get(ck)
+        if hit is not None and hit[0] is veh:
+            return hit[1]
+        moves = [(lab, s2[a]) for lab, s2 in self.sem.thread_steps(state, a, i, t)]
+        out: tuple[list[tuple[Label, Any]], bool, bool] | None = None
+        if moves:
+            check_commit = check_bcast = False
+            visible = False
+            for _, v2 in moves:
+                if v2 is veh:
+                    continue
+                if self.watch_commits:
+                    c1, c2 = self.facts(veh).committed, committed_count(self.m, v2)
+                    if c1 != c2:
+                        if max(c1, c2) > 1:
+                            visible = True
+                            break
+                        check_commit = True
+                if self.broadcasts and self.facts(veh).bready != self._b_ready(v2):
+                    check_bcast = True
+            out = None if visible else (moves, check_commit, check_bcast)
+        if len(self._local) > self._LOCAL_MAX:
+            self._local.clear()
+        self._local[ck] = (veh, out)
+        return out
 
     # a vehicle's own steps (automaton, signals, leader register, service
     # answers, synchronisations on its private names), taken alone when nothing
@@ -254,8 +451,7 @@ class Explorer:
         bcast_possible = self._bcast_possible(state)
 
         def may(excluded: tuple[int, ...], auto_frozen: bool) -> tuple[frozenset[Any], frozenset[Any]]:
-            return self.future.may_do(state, a, frozenset(excluded), auto_frozen,
-                                      bcast_possible, sem.frozen)
+            return self.may_do(state, a, excluded, auto_frozen, bcast_possible)
 
         steps = self._private_sync_ample(state, a, may)
         if steps or not own_state:
@@ -330,10 +526,9 @@ class Explorer:
             if type(reply) is not Chan or any(sv[1] == reply or reply in sv[2]
                                               for j, sv in enumerate(veh[SERV]) if j != k):
                 continue
-            holders = [(d, u) for d, w in enumerate(state) for u in w[THREADS] if reply in u[2]]
-            if len(holders) != 1 or holders[0][0] != a:
+            if self.holders(state, reply) != 1 or reply not in self.facts(veh).holds:
                 continue
-            u = holders[0][1]
+            u = next(u for u in veh[THREADS] if reply in u[2])
             op = self.m.behaviors[u[0]].states[u[1]].op
             if not isinstance(op, Recv) or u[2][op.chan] != reply:
                 continue
@@ -365,7 +560,7 @@ class Explorer:
             if not senders or len(senders) == len(idx):
                 continue
             if private is None:
-                private = private_names(self.m, state, a)
+                private = self.private_names(state, a)
             if c not in private:
                 continue
             # every thread at an operation on c takes part; none may be at a
@@ -400,13 +595,13 @@ class Explorer:
                 if v1 is v2:
                     continue
                 if self.watch_commits:
-                    c1, c2 = committed_count(self.m, v1), committed_count(self.m, v2)
+                    c1, c2 = self.facts(v1).committed, committed_count(self.m, v2)
                     if c1 != c2:
                         if who is None or who[0] != d or max(c1, c2) > 1:
                             return False
                         if not self._no_other_commit(state, d, who[1]):
                             return False
-                if self.broadcasts and self._b_ready(v1) != self._b_ready(v2):
+                if self.broadcasts and self.facts(v1).bready != self._b_ready(v2):
                     # readiness for r(...) decides what a broadcast reaches
                     if bcast is None:
                         bcast = self._bcast_possible(state)
@@ -434,40 +629,57 @@ class Explorer:
         last = self._bcast_last
         if last[0] is state:
             return last[1]
-        bcasts, frozen = self.m.bcasts, self.sem.frozen_at
-        hit = any(bcasts[u[0]][u[1]] and not frozen[u[0]][u[1]]
-                  for w in state for u in w[THREADS])
+        hit = any(f.may_bcast for f in self.state_facts(state))
         self._bcast_last = (state, hit)
         return hit
 
     def _no_other_commit(self, state: GState, a: int, i: int) -> bool:
-        eff, _ = self.future.may_do(state, a, frozenset((i,)), False,
-                                    self._bcast_possible(state), self.sem.frozen)
+        eff, _ = self.may_do(state, a, (i,), False, self._bcast_possible(state))
         return ("commit",) not in eff
+
+    _MAY_MAX = 1 << 17
+
+    def may_do(self, state: GState, a: int, excluded: tuple[int, ...], auto_frozen: bool,
+               bcast_possible: bool) -> tuple[frozenset[Any], frozenset[Chan]]:
+        """:meth:`FutureAnalysis.may_do` for vehicle ``a``: a function of the
+        vehicle, its private names and the arguments, remembered per vehicle
+        object (kept in the entry)."""
+        veh = state[a]
+        private = self.private_names(state, a)
+        mk = (id(veh), excluded, auto_frozen, bcast_possible, private)
+        hit = self._may.get(mk)
+        if hit is not None and hit[0] is veh:
+            return hit[1]
+        out = self.future.may_do(state, a, frozenset(excluded), auto_frozen, bcast_possible,
+                                 self.sem.frozen, private)
+        if len(self._may) > self._MAY_MAX:
+            self._may.clear()
+        self._may[mk] = (veh, out)
+        return out
 
     def sync_candidate(self, state: GState, a: int, i: int, t: Any) -> bool:
         """An output on a channel that only it and one plain input hold, or to a
         replicated input (copies commute): that synchronisation is independent."""
         beh, st, frame = t
-        op = self.m.behaviors[beh].states[st].op
+        op = self.sem.ops[beh][st]
         if not isinstance(op, Send):
             return False
         chan = frame[op.chan] if op.chan < len(frame) else None
-        for veh in state:
-            for u in veh[THREADS]:
-                if chan in u[2] and isinstance(self.m.behaviors[u[0]].states[u[1]].op, Select):
-                    return False
-            for sv in veh[SERV]:
-                if sv[1] == chan or chan in sv[2]:
-                    return False
-        return True
+        if type(chan) is not Chan:
+            # no step at all (the output is stuck): as good as no candidate
+            return False
+        return not any(chan in f.sel_held or chan in f.serv_reply or chan in f.serv_args
+                        for f in self.state_facts(state))
+
+    def holders(self, state: GState, chan: Any) -> int:
+        """How many threads hold ``chan``."""
+        return sum([f.holds.get(chan, 0) for f in self.state_facts(state)])
 
     def _holders(self, state: GState, t: Any) -> int:
         """How many threads hold the channel thread ``t`` outputs on."""
         beh, st, frame = t
-        op = self.m.behaviors[beh].states[st].op
-        chan = frame[op.chan]
-        return sum(1 for veh in state for u in veh[THREADS] if chan in u[2])
+        op = self.sem.ops[beh][st]
+        return self.holders(state, frame[op.chan])
 
     # ------------------------------------------------------------ search
     def run(self) -> Result:
@@ -488,7 +700,11 @@ class Explorer:
             res.verdicts[p.name] = None
         found: dict[str, Violation] = {}
 
-        init_key, _ = self._canon(sem.initial())
+        if self._canon is self._canon_memo:
+            init_key, _, init_ctx = self._canon_memo.with_context(sem.initial())
+        else:
+            init_key, _ = self._canon(sem.initial())
+            init_ctx = None
         index: dict[tuple[int, ...], int] = {init_key: 0}    # state key -> index
         keys = [init_key]
         store = StateStore(self._canon_memo.vehicles, keys)
@@ -504,7 +720,7 @@ class Explorer:
         next_check = self.opts.check_every
         last_report = t0
 
-        def expand(k: int) -> list[tuple[Label, tuple[int, ...], GState, int]]:
+        def expand(k: int, ctx: Context | None) -> list[Succ]:
             nonlocal transitions
             s = store[k]
             sk = keys[k]
@@ -512,19 +728,20 @@ class Explorer:
                 if p.name not in found and p.pred is not None and not self._holds(p, s, sk):
                     found[p.name] = Violation(p, k)
             steps = self.ample(s, first[k]) if self.opts.por else None
-            cs: list[tuple[Label, tuple[int, ...], GState, int]] = []
+            cs: list[Succ] = []
+            succ = self._successor
             if steps is not None:
-                cs = [(lab, *self.canon_moved(lab, s2)) for lab, s2 in steps]
-                for _, ck, _, _ in cs:  # cycle proviso: never close a cycle with an ample set
-                    j = index.get(ck)
+                cs = [succ(lab, s2, s, sk, ctx) for lab, s2 in steps]
+                for c in cs:  # cycle proviso: never close a cycle with an ample set
+                    j = index.get(c[1])
                     if j is not None and on_stack[j]:
                         steps = None
                         break
             if steps is None:
-                cs = [(lab, *self.canon_moved(lab, s2)) for lab, s2 in sem.successors(s)]
+                cs = [succ(lab, s2, s, sk, ctx) for lab, s2 in sem.successors(s)]
             transitions += len(cs)
             if "orphan" in want and "no_orphan_message" not in found:
-                for lab, _, _, _ in cs:
+                for lab, _, _, _, _ in cs:
                     dropped = sem.dropped_signal(lab)
                     if dropped is not None:
                         found["no_orphan_message"] = Violation(
@@ -532,12 +749,11 @@ class Explorer:
                             f"signal `{dropped}` sent to the automaton in a mode with no "
                             "transition for it: it is dropped")
                         break
-            if all(ck == sk or lab[0] == "crash" for lab, ck, _, _ in cs):  # a crash: no way on
+            if all(c[1] == sk or c[0][0] == "crash" for c in cs):  # a crash: no way on
                 self._terminal(k, s, found)
             return cs
 
-        stack: list[tuple[int, list[tuple[Label, tuple[int, ...], GState, int]], int]] = [
-            (0, expand(0), 0)]
+        stack: list[tuple[int, list[Succ], int]] = [(0, expand(0, init_ctx), 0)]
         on_stack[0] = 1
         safety = [p.name for p in self.props if p.kind != "eventually"]
         while stack:
@@ -551,7 +767,7 @@ class Explorer:
                 on_stack[k] = 0
                 continue
             stack[-1] = (k, cs, pos + 1)
-            _, ck, _, moved = cs[pos]
+            _, ck, _, moved, cctx = cs[pos]
             j = index.get(ck)
             if j is None:
                 if len(store) >= max_states:
@@ -581,7 +797,7 @@ class Explorer:
                 if need_graph:
                     edges.append(k)
                     edges.append(j)
-                stack.append((j, expand(j), 0))
+                stack.append((j, expand(j, cctx), 0))
                 continue
             if need_graph and j != k:
                 edges.append(k)

@@ -100,7 +100,8 @@ class FutureAnalysis:
         self._cache: dict[tuple[Any, ...], tuple[frozenset[Effect], frozenset[Any]]] = {}
 
     def may_do(self, state: GState, a: int, excluded: frozenset[int], auto_frozen: bool,
-               bcast_possible: bool, frozen: Any) -> tuple[frozenset[Effect], frozenset[Chan]]:
+               bcast_possible: bool, frozen: Any, private: frozenset[Chan] | None = None
+               ) -> tuple[frozenset[Effect], frozenset[Chan]]:
         """(effects, names waited on) of vehicle ``a`` in runs avoiding ``A``.
 
         ``excluded``: indices of the vehicle's threads whose every step is in
@@ -110,10 +111,12 @@ class FutureAnalysis:
         never step.  Effects: ``("sigout", s)``, ``("sigin", s)``,
         ``("role",)``, ``("set_ldr",)``, ``("get_ldr",)``, ``("commit",)`` (a
         thread comes to a committed state); names: every private
-        name some moving thread comes to an operation on.
+        name some moving thread comes to an operation on.  ``private``: the
+        vehicle's :func:`private_names`, when the caller knows them.
         """
         veh = state[a]
-        private = private_names(self.m, state, a)
+        if private is None:
+            private = private_names(self.m, state, a)
         local: dict[Chan, int] = {}
 
         def abst(v: Any) -> Any:

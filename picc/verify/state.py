@@ -313,16 +313,34 @@ def _target(v: Any) -> int | None:
 class _VInfo:
     """What the canonical form needs of one vehicle value, computed once."""
 
-    __slots__ = ("chans", "join", "ldr", "outs", "sig", "veh")
+    __slots__ = ("chans", "fixed", "join", "ldr", "okey", "outs", "outs0", "sig", "veh")
 
-    def __init__(self, veh: Vehicle, sig: tuple[Any, ...]) -> None:
+    def __init__(self, veh: Vehicle, sig: tuple[Any, ...], okeys: dict[Any, int]) -> None:
         self.veh = veh
         self.sig = sig
         self.chans = _chans_in_order(veh)
         self.ldr = _target(veh[LDR])
         self.join = _target(veh[JOIN])
+        # a number for (signature, leader register's and join pick's targets):
+        # all the vehicles' order reads of it
+        ok = (id(sig), self.ldr, self.join)
+        self.okey = okeys.setdefault(ok, len(okeys))
         # (numbers of its names, permutation or None) -> (interned vehicle, its id)
-        self.outs: dict[tuple[Any, ...], tuple[Vehicle, int]] = {}
+        self.outs: dict[tuple[Any, ...], tuple[Vehicle, int, _VInfo]] = {}
+        # the same for no permutation, by the numbers alone
+        self.outs0: dict[tuple[int, ...], tuple[Vehicle, int, _VInfo]] = {}
+        # per number of names before it: whether the canonical form of this
+        # (interned) vehicle is itself when the names below keep their numbers
+        self.fixed: dict[int, bool] = {}
+
+
+# What :meth:`Canon.derive` needs of a canonical state to canonicalise its
+# successors: per vehicle its info, how many names the vehicles up to it hold
+# (they hold names 0 .. n - 1), the key of the vehicles' order (None without
+# symmetry), and whether the vehicle is its own canonical form there
+# (:meth:`Canon._fixed`).
+Context = tuple[tuple["_VInfo", ...], tuple[int, ...], tuple[int, ...] | None,
+                tuple[bool, ...]]
 
 
 class Canon:
@@ -347,6 +365,8 @@ class Canon:
         self._ids: dict[Vehicle, int] = {}             # interned vehicle -> id
         self._by_id: dict[int, _VInfo] = {}            # id(interned object) -> info
         self._by_value: dict[Vehicle, _VInfo] = {}     # other vehicle values -> info
+        self._by_obj: dict[int, tuple[Vehicle, _VInfo]] = {}   # id(other vehicle object) -> it, info
+        self._okeys: dict[tuple[Any, ...], int] = {}   # see _VInfo.okey (sigs are kept)
         self._sigs: dict[tuple[Any, ...], tuple[Any, ...]] = {}
         self._orders: dict[tuple[Any, ...], tuple[int, ...]] = {}
         self._ident: tuple[int, ...] = ()
@@ -364,19 +384,25 @@ class Canon:
         info = self._by_id.get(id(veh))
         if info is not None and info.veh is veh:
             return info
+        hit = self._by_obj.get(id(veh))
+        if hit is not None and hit[0] is veh:
+            return hit[1]
         info = self._by_value.get(veh)
         if info is None:
             if len(self._by_value) > self._EPHEMERAL_MAX:
                 self._by_value.clear()
             sig = signature(veh) if self.classes else ()
             sig = self._sigs.setdefault(sig, sig)
-            info = self._by_value[veh] = _VInfo(veh, sig)
+            info = self._by_value[veh] = _VInfo(veh, sig, self._okeys)
+        if len(self._by_obj) > self._EPHEMERAL_MAX:
+            self._by_obj.clear()
+        self._by_obj[id(veh)] = (veh, info)
         return info
 
     def _order(self, infos: list[_VInfo]) -> tuple[int, ...]:
         """The vehicles' order in the canonical form: a function of their
         (interned) signatures and of whom they point at, remembered."""
-        mk = (tuple([id(i.sig) for i in infos]), tuple([(i.ldr, i.join) for i in infos]))
+        mk = tuple([i.okey for i in infos])
         order = self._orders.get(mk)
         if order is None:
             if len(self._orders) > self._VALUES_MAX:
@@ -405,13 +431,22 @@ class Canon:
     def __call__(self, state: GState, moved: list[int] | None = None
                  ) -> tuple[tuple[int, ...], GState]:
         """(key, canonical form) of ``state``; ``moved`` as for :func:`canonical`."""
-        by_id = self._by_id
-        infos = []
-        for v in state:
-            info = by_id.get(id(v))
-            if info is None or info.veh is not v:
-                info = self._info(v)
-            infos.append(info)
+        key, out, _ = self.with_context(state, moved)
+        return key, out
+
+    def with_context(self, state: GState, moved: list[int] | None = None,
+                     infos: list[_VInfo] | None = None
+                     ) -> tuple[tuple[int, ...], GState, Context]:
+        """(key, canonical form, its :data:`Context`) of ``state``, from scratch
+        (``infos``: its vehicles' infos, when known)."""
+        if infos is None:
+            by_id = self._by_id
+            infos = []
+            for v in state:
+                info = by_id.get(id(v))
+                if info is None or info.veh is not v:
+                    info = self._info(v)
+                infos.append(info)
         n = len(state)
         ids: dict[int, int] | None = None
         perm: tuple[int, ...] | None = None
@@ -425,6 +460,7 @@ class Canon:
         get = names.get
         key: list[int] = []
         out: list[Vehicle] = []
+        tops: list[int] = []
         for p in order:
             info = infos[p]
             nums = []
@@ -433,13 +469,135 @@ class Canon:
                 if m is None:
                     m = names[c] = len(names)
                 nums.append(m)
-            ok = (tuple(nums), perm)
-            hit = info.outs.get(ok)
-            if hit is None:
-                hit = self._vehicle_out(info, nums, ids, ok)
+            if perm is None:
+                tn = tuple(nums)
+                hit = info.outs0.get(tn)
+                if hit is None:
+                    hit = self._vehicle_out(info, nums, None, tn)
+            else:
+                ok = (tuple(nums), perm)
+                hit = info.outs.get(ok)
+                if hit is None:
+                    hit = self._vehicle_out(info, nums, ids, ok)
             out.append(hit[0])
             key.append(hit[1])
-        return tuple(key), tuple(out)
+            tops.append(len(names))
+        res = tuple(out)
+        return tuple(key), res, self._context(res, tops)
+
+    def _context(self, out: GState, tops: list[int]) -> Context:
+        by_id = self._by_id
+        infos = tuple([by_id[id(v)] for v in out])
+        fixed = tuple([self._fixed(info, tops[p - 1] if p else 0)
+                       for p, info in enumerate(infos)])
+        if not self.classes:
+            return infos, tuple(tops), None, fixed
+        return infos, tuple(tops), tuple([i.okey for i in infos]), fixed
+
+    def _fixed(self, info: _VInfo, low: int) -> bool:
+        """Whether the interned vehicle of ``info``, placed after vehicles
+        holding the names 0 .. low - 1, is its own canonical form: its other
+        names come in its reading order as low, low + 1, ..., and renaming and
+        sorting leave it as it is.  (Not always: two threads alike but for
+        their names are read in their stored order, which the sort after the
+        renaming may have changed.)"""
+        hit = info.fixed.get(low)
+        if hit is None:
+            names: dict[Chan, int] = {}
+            nums = []
+            for c in info.chans:
+                if c[0] == 0 and c[1] < low:
+                    nums.append(c[1])
+                else:
+                    nums.append(names.setdefault(c, low + len(names)))
+            tn = tuple(nums)
+            out = info.outs0.get(tn)
+            if out is None:
+                out = self._vehicle_out(info, nums, None, tn)
+            hit = info.fixed[low] = out[0] is info.veh
+        return hit
+
+    def derive(self, state: GState, parent: GState, pkey: tuple[int, ...], pctx: Context,
+               moved: list[int] | None = None) -> tuple[tuple[int, ...], GState, Context]:
+        """:meth:`with_context` of ``state``, a successor of the canonical
+        state ``parent`` (key ``pkey``, context ``pctx``) that shares the
+        parent's vehicle objects where they did not change.
+
+        While the vehicles keep their order (the common case: a step rarely
+        reorders a symmetry class), the vehicles before the first one that
+        changed are the parent's, with the same names: the parent numbered its
+        names in reading order, so those vehicles hold exactly the names
+        0 .. tops[p - 1] - 1, each its own number.  From the first changed
+        vehicle on, names are numbered as :meth:`with_context` would; once
+        the numbering is the parent's again (every name so far its own
+        number, as many names as the parent had there), the unchanged
+        vehicles up to the next changed one are the parent's too."""
+        n = len(state)
+        changed = [p for p in range(n) if state[p] is not parent[p]]
+        if not changed:
+            return pkey, parent, pctx
+        pinfos, ptops, pmk, pfixed = pctx
+        infos = list(pinfos)
+        for p in changed:
+            infos[p] = self._info(state[p])
+        mk = None
+        if pmk is not None:
+            okeys = list(pmk)
+            for p in changed:
+                okeys[p] = infos[p].okey
+            mk = tuple(okeys)
+            order = self._orders.get(mk)
+            if order is None:
+                if len(self._orders) > self._VALUES_MAX:
+                    self._orders.clear()
+                order = self._orders[mk] = tuple(self._order_of(infos))
+            if order != self._identity(n):
+                return self.with_context(state, moved, infos)
+        key = list(pkey)
+        out = list(state)
+        tops = list(ptops)
+        fixed = list(pfixed)
+        # the vehicles before the first changed one are the parent's if each
+        # is its own canonical form
+        p = 0
+        first = changed[0]
+        while p < first and pfixed[p]:
+            p += 1
+        count = low = ptops[p - 1] if p else 0   # names below `low` keep their numbers
+        names: dict[Chan, int] = {}
+        same = True                      # every name numbered so far kept its number
+        while p < n:
+            if state[p] is parent[p] and same and count == ptops[p - 1] and pfixed[p]:
+                # the numbering is the parent's and the vehicle its own
+                # canonical form: it is the parent's
+                p += 1
+                if count != ptops[p - 1]:
+                    count = low = ptops[p - 1]
+                    names.clear()
+                continue
+            info = infos[p]
+            nums = []
+            for c in info.chans:
+                if c[0] == 0 and c[1] < low:
+                    nums.append(c[1])
+                    continue
+                m = names.get(c)
+                if m is None:
+                    m = names[c] = count
+                    count += 1
+                    if same and (c[0] != 0 or c[1] != m):
+                        same = False
+                nums.append(m)
+            tn = tuple(nums)
+            hit = info.outs0.get(tn)
+            if hit is None:
+                hit = self._vehicle_out(info, nums, None, tn)
+            out[p], key[p], infos[p] = hit
+            fixed[p] = self._fixed(hit[2], tops[p - 1] if p else 0)
+            tops[p] = count
+            p += 1
+        res = tuple(out)
+        return tuple(key), res, (tuple(infos), tuple(tops), mk, tuple(fixed))
 
     def _identity(self, n: int) -> tuple[int, ...]:
         ident = self._ident
@@ -448,20 +606,25 @@ class Canon:
         return ident
 
     def _vehicle_out(self, info: _VInfo, nums: list[int], ids: dict[int, int] | None,
-                     ok: tuple[Any, ...]) -> tuple[Vehicle, int]:
+                     ok: tuple[Any, ...]) -> tuple[Vehicle, int, _VInfo]:
+        """The interned canonical form of ``info``'s vehicle with its names
+        numbered ``nums`` and ids renamed by ``ids``, remembered in ``info``
+        under ``ok`` (the numbers alone when ``ids`` is None)."""
         local = {c: Chan(0, m) for c, m in zip(info.chans, nums)}
         v, k = self.intern(_canon_vehicle(info.veh, local, ids))
-        if id(v) not in self._by_id:
-            self._by_id[id(v)] = self._info_for_interned(v)
-        if len(info.outs) > self._OUTS_MAX:
-            info.outs.clear()
-        hit = info.outs[ok] = (v, k)
+        vinfo = self._by_id.get(id(v))
+        if vinfo is None:
+            vinfo = self._by_id[id(v)] = self._info_for_interned(v)
+        outs = info.outs0 if ids is None else info.outs
+        if len(outs) > self._OUTS_MAX:
+            outs.clear()
+        hit = outs[ok] = (v, k, vinfo)
         return hit
 
     def _info_for_interned(self, v: Vehicle) -> _VInfo:
         info = self._by_value.pop(v, None)
         if info is None:
             sig = signature(v) if self.classes else ()
-            info = _VInfo(v, self._sigs.setdefault(sig, sig))
+            info = _VInfo(v, self._sigs.setdefault(sig, sig), self._okeys)
         info.veh = v
         return info

@@ -4,15 +4,17 @@ its holder keeps cannot interfere; once it holds the lock, it can."""
 
 from __future__ import annotations
 
+from picc.runtime.ir import Select, Send
+from picc.runtime.values import Chan
 from picc.verify.explore import Explorer, Options
 from picc.verify.instance import parse_instance
 from picc.verify.model import Model
 from picc.verify.por import private_names
 from picc.verify.run import properties_for
-from picc.verify.state import THREADS, GState
+from picc.verify.state import SERV, THREADS, GState
 from picc.verify.step import Semantics
 
-from .helpers import spec, table, verdicts, verify
+from .helpers import LOCKED, PLATOON, spec, table, verdicts, verify
 
 GATED = spec("gated")
 
@@ -70,3 +72,39 @@ def test_reduced_and_full_agree_on_the_gated_spec() -> None:
     assert verdicts(red) == verdicts(full)
     assert verdicts(red)["no_orphan_message"] is False   # Later first: align_start dropped
     assert red.result.states < full.result.states
+
+
+def test_the_explorers_vehicle_facts_agree_with_the_direct_analysis() -> None:
+    """The explorer answers the reduction's questions about names (private
+    names, holders of a name, outputs that are synchronisation candidates,
+    whether a broadcast may still come) from per-vehicle facts it
+    remembers; on every state of instances with locks, sessions, service
+    requests and broadcasts they are what a look at the whole state gives."""
+    checked = 0
+    for path, instance in ((LOCKED, "Leader, Follower x2, Joiner@2, Joiner@3"),
+                           (PLATOON, "Leader, Follower x2, Joiner x2"), (GATED, "Leader")):
+        t = table(path)
+        inst = parse_instance(instance)
+        model = Model(t)
+        sem = Semantics(model, inst, freeze_inert=True)
+        ex = Explorer(model, sem, properties_for(model, inst, path, None, None), Options())
+        res = ex.run()
+        for s in res.store[:400]:
+            held = [c for w in s for u in w[THREADS] for c in u[2] if type(c) is Chan]
+            for a in range(len(s)):
+                assert ex.private_names(s, a) == private_names(model, s, a)
+            for c in set(held):
+                assert ex.holders(s, c) == sum(1 for w in s for u in w[THREADS] if c in u[2])
+                at_choice = any(c in u[2] and isinstance(sem.ops[u[0]][u[1]], Select)
+                                for w in s for u in w[THREADS])
+                in_request = any(sv[1] == c or c in sv[2] for w in s for sv in w[SERV])
+                for a, w in enumerate(s):
+                    for i, u in enumerate(w[THREADS]):
+                        op = sem.ops[u[0]][u[1]]
+                        if isinstance(op, Send) and u[2][op.chan] == c:
+                            assert ex.sync_candidate(s, a, i, u) == (
+                                not at_choice and not in_request)
+                            checked += 1
+            assert ex._bcast_possible(s) == any(
+                model.bcasts[u[0]][u[1]] and not sem.frozen(u) for w in s for u in w[THREADS])
+    assert checked > 200
