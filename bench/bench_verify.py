@@ -19,6 +19,12 @@ is printed (the state counts must be equal).  States per second are per CPU
 second of the ``picc verify`` process (the machine is shared: wall time is
 mostly other work's); SPIN's per state ratio uses pan's own time.
 
+At the end a summary puts side by side, per instance: picc's states per CPU
+second, the baseline's (and the ratio), the ratio to the figures the verifier
+speed issue started from (740-1,400 states/s, printed with it), and pan's
+states per second with its ratio to picc's; then the paper's four-joiner
+instance against its target of 30 s and the largest instance that finished.
+
 Runs are capped (``--max-states``, ``--timeout``); a capped run prints
 ``>N``.  Usage: ``python bench/bench_verify.py [--joiners K] [--spec FILE]...
 [--baseline DIR]``; by default the paper's protocol runs up to four joiners and
@@ -35,6 +41,8 @@ import subprocess
 import sys
 import tempfile
 import time
+from dataclasses import dataclass
+from typing import Any
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, ROOT)
@@ -45,13 +53,38 @@ from picc.verify.promela import export_promela
 from picc.verify.run import load_table
 from picc.verify.spin import available, run_spin
 
+# The verifier's speed when the speed issue was filed: 740-1,400 states/s
+# (the four properties, symmetry and partial-order reduction, these platoon
+# instances); the summary prints the ratio to both ends.
+ISSUE_RATE = (740.0, 1400.0)
+FOUR_JOINERS_TARGET_S = 30.0
+
+
+
+@dataclass
+class Row:
+    """One instance of the summary."""
+
+    spec: str
+    k: int
+    states: int
+    cpu: float                  # of the picc verify process
+    wall: float
+    rate: float                 # states per CPU second of the exploration
+    complete: bool
+    base_rate: float | None = None
+    pan_rate: float | None = None
+
+
+SUMMARY: list[Row] = []
+
 
 def instance(k: int) -> str:
     return f"Leader, Follower x{k}, " + ", ".join(f"Joiner@{i + 2}" for i in range(k))
 
 
 def run_picc(spec: str, inst: str, reduced: bool, max_states: int, timeout: float,
-             checkout: str = ROOT) -> dict[str, object]:
+             checkout: str = ROOT) -> dict[str, Any]:
     """``picc verify`` of one instance in a process of its own (``checkout``:
     the source tree whose picc runs); adds its wall and CPU time."""
     cmd = [sys.executable, "-m", "picc", "verify", spec, "--instance", inst, "--json",
@@ -119,7 +152,33 @@ def main() -> None:
     print(f"load average at the start: {os.getloadavg()[0]:.1f} (2 cores)")
     for spec, joiners in specs:
         bench_spec(spec, joiners, args)
+    summary()
     print(f"load average at the end: {os.getloadavg()[0]:.1f}")
+
+
+def summary() -> None:
+    lo, hi = ISSUE_RATE
+    print(f"summary: states per CPU second; the issue's figures: {lo:.0f}-{hi:.0f} states/s")
+    print(f"{'spec':<18} {'k':>2} {'states':>9} {'CPU s':>7} {'picc':>7} {'baseline':>8} "
+          f"{'ratio':>6} {'/issue':>10} {'pan':>8} {'pan/picc':>8}")
+    for r in SUMMARY:
+        base = (f"{r.base_rate:>8.0f} {r.rate / r.base_rate:>5.1f}x" if r.base_rate
+                else f"{'-':>8} {'-':>6}")
+        pan = (f"{r.pan_rate:>8.0f} {r.pan_rate / r.rate:>7.1f}x" if r.pan_rate
+               else f"{'-':>8} {'-':>8}")
+        states = fmt_states(r.states, r.complete)
+        print(f"{r.spec:<18} {r.k:>2} {states:>9} {r.cpu:>7.1f} {r.rate:>7.0f} {base} "
+              f"{r.rate / hi:>4.0f}-{r.rate / lo:<4.0f}x {pan}")
+    for r in SUMMARY:
+        if r.spec == "platoon.pi" and r.k == 4 and r.complete:
+            verdict = "met" if r.cpu <= FOUR_JOINERS_TARGET_S else "NOT met"
+            print(f"the paper's four-joiner instance: {r.states} states in {r.cpu:.1f} s CPU, "
+                  f"{r.wall:.1f} s wall (target <= {FOUR_JOINERS_TARGET_S:.0f} s): {verdict}")
+    done = [r for r in SUMMARY if r.complete]
+    if done:
+        big = max(done, key=lambda r: r.states)
+        print(f"largest instance that finished: {big.spec} with {big.k} joiners, "
+              f"{big.states} states, {big.cpu:.1f} s CPU")
 
 
 def bench_spec(spec: str, joiners: int, args: argparse.Namespace) -> None:
@@ -135,6 +194,7 @@ def bench_spec(spec: str, joiners: int, args: argparse.Namespace) -> None:
         print(f"-- k={k}: {inst}")
         picc_total = None
         picc_rate: dict[str, tuple[float, int]] = {}
+        row: Row | None = None
         runs = [("picc sym+por", True, ROOT)]
         if args.baseline and k <= args.baseline_joiners:
             runs.append(("baseline sym+por", True, args.baseline))
@@ -152,6 +212,11 @@ def bench_spec(spec: str, joiners: int, args: argparse.Namespace) -> None:
             # its start-up's (measured once per checkout on a trivial instance)
             rate = int(d["states"]) / max(cpu - startup_cpu(checkout, spec), 1e-3)
             picc_rate[name] = (rate, int(d["states"]))
+            if name == "picc sym+por":
+                row = Row(os.path.basename(spec), k, int(d["states"]), cpu, secs, rate, complete)
+                SUMMARY.append(row)
+            elif name == "baseline sym+por" and row is not None:
+                row.base_rate = rate
             verdict = "all hold" if ok else ", ".join(
                 f"{p['name']}={p['verdict']}" for p in d["properties"] if p["verdict"] != "holds")
             print(f"{k:>2} {name:<16} {fmt_states(d['states'], complete):>10} "
@@ -182,6 +247,8 @@ def bench_spec(spec: str, joiners: int, args: argparse.Namespace) -> None:
         verdict = ("no errors" if r.errors == 0 else f"{r.errors} error(s): {r.kind}") if done \
             else (r.kind or "did not finish")
         rate = r.states / max(r.pan_s, 1e-9)
+        if row is not None:
+            row.pan_rate = rate
         print(f"{k:>2} {'spin (total)':<16} {fmt_states(r.states, done):>10} {r.transitions:>10} "
               f"{r.total_s:>8.2f} {'':>8} {rate:>9.0f} {'':>6}  {verdict} "
               f"(spin {r.spin_s:.2f} + gcc {r.gcc_s:.2f} + pan {r.pan_s:.2f} s)", flush=True)
