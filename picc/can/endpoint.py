@@ -8,13 +8,16 @@ number mod 16 (``SEQ``).  The stream is stop-and-wait: one frame in flight, the
 next only once ``PI_ACK`` came back.  A frame not acknowledged within the
 retransmission timeout is sent again, the timeout doubling from
 ``rto_s`` up to ``max_rto_s``; after ``give_up_s`` without an ACK the endpoint
-gives up: the message, every message queued behind it and every later message
-to that peer come back from :meth:`CanEndpoint.failed` (the peer is silent for
-good, and the runtime counts them as *undeliverable*; the offering thread
-stays blocked, as a π output with no receiver does).  The receiver delivers a
-frame only if its number is the next one expected from that peer, and
-acknowledges every copy: a duplicate is acknowledged and dropped.  So loss
-delays a message but never duplicates or reorders it.
+gives up on that message: it comes back from :meth:`CanEndpoint.failed` (the
+runtime counts it as *undeliverable*; the offering thread stays blocked, as a
+π output with no receiver does) and the stream goes on with the next one.
+The receiver delivers a frame if its number is the next one expected from
+that peer, or up to seven ahead of it (the sender gave up on the frames
+between: the receiver counts them in ``skipped`` and resynchronises), and
+acknowledges every copy: a frame up to eight behind is a duplicate,
+acknowledged and dropped.  So loss delays a message, or after ``give_up_s``
+loses it, but never duplicates or reorders it, and a peer that was out of
+reach for a while is reached again when it is back.
 
 Broadcasts are not acknowledged (at most once): a 4-bit counter lets the
 receiver drop a copy it already took from that sender within ``dup_window_s``.
@@ -64,7 +67,7 @@ class Reliability:
 
     rto_s: float = 0.25           # first retransmission timeout (> the round trip)
     max_rto_s: float = 1.0        # backoff bound
-    give_up_s: float = 5.0        # no ACK for this long: the peer is silent for good
+    give_up_s: float = 5.0        # no ACK for this long: that message is given up on
     dup_window_s: float = 1.0     # broadcasts: a counter seen this recently is a duplicate
 
 
@@ -102,6 +105,7 @@ class EndpointStats:
     acks_sent: int = 0
     delivered: int = 0            # π messages handed to the runtime
     failed: int = 0               # π messages given up on
+    skipped: int = 0              # frames a peer gave up on, stepped over on resynchronising
     beacons: int = 0
     not_for_me: int = 0           # addressed to another vehicle (normal on a shared medium)
     send_errors: int = 0          # the bus refused a frame (counted as lost)
@@ -134,13 +138,12 @@ class _InFlight:
 class _Out:
     """My stream to one peer."""
 
-    __slots__ = ("dead", "inflight", "next_index", "queue")
+    __slots__ = ("inflight", "next_index", "queue")
 
     def __init__(self) -> None:
         self.next_index = 0
         self.queue: deque[tuple[int, Offer | Taken | Withdraw]] = deque()
         self.inflight: _InFlight | None = None
-        self.dead = False
 
 
 # reasons a secured frame is refused before its freshness is judged: they do
@@ -228,9 +231,6 @@ class CanEndpoint:
         out = self._out.get(peer)
         if out is None:
             out = self._out[peer] = _Out()
-        if out.dead:
-            self._fail(message)
-            return
         if isinstance(message, Offer):
             # check it encodes before it takes a stream number (a channel serial
             # over 65535, an arity the catalogue lacks): else it would block the stream
@@ -297,7 +297,11 @@ class CanEndpoint:
         fl = out.inflight
         if fl is not None:
             if now - fl.first >= rel.give_up_s:
-                self._kill(out)
+                # the peer did not acknowledge it in time: give this message
+                # up, and go on with the next (the peer resynchronises on it)
+                out.inflight = None
+                self._fail(fl.message)
+                self._pump_stream(peer, out, now)
                 return
             if now - fl.last < fl.rto:
                 return
@@ -318,14 +322,6 @@ class CanEndpoint:
             can_id, data = self.codec.encode_taken(self.address, peer, index, m.seq)
         out.inflight = _InFlight(index, m, can_id, data, now, rel.rto_s)
         self._transmit(can_id, data, now)
-
-    def _kill(self, out: _Out) -> None:
-        out.dead = True
-        if out.inflight is not None:
-            self._fail(out.inflight.message)
-            out.inflight = None
-        while out.queue:
-            self._fail(out.queue.popleft()[1])
 
     def _fail(self, m: Offer | Taken | Withdraw) -> None:
         if isinstance(m, Offer):
@@ -364,7 +360,7 @@ class CanEndpoint:
         return got
 
     def failed(self) -> Sequence[Offer | Taken | Withdraw]:
-        """Messages given up on since the last call (the peer went silent for good)."""
+        """Messages given up on since the last call (no ACK within ``give_up_s``)."""
         if not self._failed:
             return ()
         out, self._failed = self._failed, []
@@ -524,12 +520,16 @@ class CanEndpoint:
         self._transmit(can_id, data, now)
         self._stats.acks_sent += 1
         expect = self._expect.get(sa, 0)
-        if seq != expect & 0xF:
+        ahead = (seq - expect) & 0xF
+        if ahead >= 8:                       # up to eight behind: a copy already taken
             self._stats.duplicates += 1
             taken = self._last_rx.get(sa, {}).get(seq)
             if taken is not None and taken != data:
                 self._stats.conflicts += 1
             return
+        if ahead:                            # the peer gave up on the frames between
+            self._stats.skipped += ahead
+            expect += ahead
         self._expect[sa] = expect + 1
         self._last_rx.setdefault(sa, {})[seq] = data
         if kind == "offer":

@@ -84,5 +84,5 @@ class Endpoint(Protocol):
         ...
 
     def failed(self) -> Sequence[Offer | Taken | Withdraw]:
-        """Messages the transport gave up on (peer silent for good); drained on read."""
+        """Messages the transport gave up on (no acknowledgement in time); drained on read."""
         ...

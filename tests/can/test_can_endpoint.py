@@ -91,9 +91,57 @@ def test_silent_peer_gives_up_with_bounded_backoff() -> None:
     assert times == pytest.approx([0.0, 0.25, 0.75, 1.75, 2.75, 3.75, 4.75], abs=0.011)
     assert failed_at == pytest.approx(5.0, abs=0.011)
     assert a.stats.retransmissions == 6 and a.stats.failed == 1
-    # the peer is silent for good: later messages to it fail at once
+    # the stream goes on: a later message to the peer is sent and retried in
+    # its turn (the peer may be back), and given up on after give_up_s again
     a.send(Offer(1, 7, 2, Chan(1, 2), (False,)), failed_at)
-    assert [m.seq for m in a.failed()] == [2]
+    assert a.failed() == ()
+    for k in range(501, 1100):
+        now = k * 0.01
+        bus.advance(now)
+        a.poll(now)
+        if a.failed():
+            break
+    assert len(times) == 14 and times[7] == pytest.approx(5.0, abs=0.011)
+    assert a.stats.failed == 2
+    bus.close()
+
+
+@pytest.mark.parametrize("heard_first", [False, True])
+def test_a_peer_back_in_reach_resynchronises_on_the_next_message(heard_first: bool) -> None:
+    """A message given up on does not cut the pair off: the receiver steps over
+    the frame it never got (``skipped``), or over nothing when only its ACKs
+    were lost, and delivers the next message, once."""
+    bus, a, b, _ = _pair()
+    a.reliability = Reliability(rto_s=0.25, max_rto_s=1.0, give_up_s=2.0)
+    node_b = b.bus
+    first = Offer(1, 2, 1, Chan(1, 1), (True,))
+    got: list[object] = []
+    if heard_first:                  # b takes the frame; every ACK of it is lost
+        a.send(first, 0.0)
+        bus.advance(0.01)
+        got += b.poll(0.01)
+        bus._detach(node_b)
+    else:                            # b is out of reach before the frame goes
+        bus._detach(node_b)
+        a.send(first, 0.0)
+    now = 0.0
+    while not a.failed():
+        now += 0.01
+        bus.advance(now)
+        a.poll(now)
+    assert a.stats.failed == 1
+    bus._attach(node_b)              # back in reach
+    second = Offer(1, 2, 2, Chan(1, 2), (False,))
+    a.send(second, now)
+    for _ in range(50):
+        now += 0.01
+        bus.advance(now)
+        a.poll(now)
+        got += b.poll(now)
+    assert [(m.chan, m.values) for m in got] == \
+        ([(first.chan, first.values)] if heard_first else []) + [(second.chan, second.values)]
+    assert b.stats.skipped == (0 if heard_first else 1)
+    assert a.failed() == () and a._out[2].inflight is None      # the second was acknowledged
     bus.close()
 
 
