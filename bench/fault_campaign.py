@@ -13,10 +13,10 @@ adds to the scenario, per seed:
 * ``silent``: one follower or joiner, drawn per seed, goes silent (its radio
   stops for good) at a time drawn uniformly in [0, 20] s.
 
-For each configuration it prints the joins completed / aborted / unfinished
-(over all runs), the runs with a collision and the collisions, the smallest
+For each configuration it prints the joins completed (and their share) /
+aborted / unfinished (over all runs), the runs with a collision and the collisions, the smallest
 gap seen in any run and the median of the runs' smallest gaps, and the median
-time to settle (the time the last join of a run completed or aborted; a run
+and the largest time to settle (the time the last join of a run completed or aborted; a run
 with an unfinished join has not settled).  The seed of a run is its number:
 the same command gives the same table.
 """
@@ -83,8 +83,8 @@ def campaign(scenario: Path, config: str, seeds: int, tmp: Path) -> dict[str, An
              if line.strip().startswith("name") and "=" in line][1:]
     out = {"config": config, "runs": 0, "completed": 0, "aborted": 0, "unfinished": 0,
            "runs_with_collision": 0, "collisions": 0, "min_gap_m": None,
-           "median_min_gap_m": None, "median_settle_s": None, "settled_runs": 0,
-           "wall_s": 0.0}
+           "median_min_gap_m": None, "median_settle_s": None, "max_settle_s": None,
+           "settled_runs": 0, "completed_pct": None, "wall_s": 0.0}
     gaps: list[float] = []
     settles: list[float] = []
     ctl = None
@@ -126,6 +126,10 @@ def campaign(scenario: Path, config: str, seeds: int, tmp: Path) -> dict[str, An
     out["settled_runs"] = len(settles)
     if settles:
         out["median_settle_s"] = round(statistics.median(settles), 1)
+        out["max_settle_s"] = round(max(settles), 1)
+    joins = out["completed"] + out["aborted"] + out["unfinished"]
+    if joins:
+        out["completed_pct"] = round(100.0 * out["completed"] / joins, 1)
     return out
 
 
@@ -146,11 +150,13 @@ def main(argv: list[str] | None = None) -> int:
             row = campaign(args.scenario, c, args.seeds, Path(tmp))
             rows.append(row)
             print(f"{args.scenario.name} {c:8s} runs {row['runs']:4d}  joins completed "
-                  f"{row['completed']:4d} aborted {row['aborted']:4d} unfinished "
+                  f"{row['completed']:4d} ({row['completed_pct']} %) aborted "
+                  f"{row['aborted']:4d} unfinished "
                   f"{row['unfinished']:4d}  collisions {row['collisions']:3d} "
                   f"(in {row['runs_with_collision']} runs)  min gap {row['min_gap_m']} m "
                   f"(median {row['median_min_gap_m']} m)  settle median "
-                  f"{row['median_settle_s']} s over {row['settled_runs']} settled runs  "
+                  f"{row['median_settle_s']} s, slowest {row['max_settle_s']} s, over "
+                  f"{row['settled_runs']} settled runs  "
                   f"[{row['wall_s']} s]", flush=True)
     if args.json:
         args.json.write_text(json.dumps(rows, indent=2) + "\n", encoding="utf-8")
