@@ -113,24 +113,26 @@ def test_a_peer_back_in_reach_resynchronises_on_the_next_message(heard_first: bo
     were lost, and delivers the next message, once."""
     bus, a, b, _ = _pair()
     a.reliability = Reliability(rto_s=0.25, max_rto_s=1.0, give_up_s=2.0)
-    node_b = b.bus
     first = Offer(1, 2, 1, Chan(1, 1), (True,))
     got: list[object] = []
-    if heard_first:                  # b takes the frame; every ACK of it is lost
-        a.send(first, 0.0)
-        bus.advance(0.01)
-        got += b.poll(0.01)
-        bus._detach(node_b)
+    if heard_first:                  # b takes the frame, and every ACK it sends is lost
+        b._transmit = lambda *args, **kw: None          # type: ignore[method-assign]
     else:                            # b is out of reach before the frame goes
-        bus._detach(node_b)
-        a.send(first, 0.0)
+        bus._detach(b.bus)
+    a.send(first, 0.0)
     now = 0.0
-    while not a.failed():
+    for _ in range(1000):
         now += 0.01
         bus.advance(now)
         a.poll(now)
-    assert a.stats.failed == 1
-    bus._attach(node_b)              # back in reach
+        got += b.poll(now)
+        if a.failed():
+            break
+    assert a.stats.failed == 1 and now < 2.1
+    if heard_first:
+        del b._transmit                                 # b's ACKs get through again
+    else:
+        bus._attach(b.bus)           # back in reach
     second = Offer(1, 2, 2, Chan(1, 2), (False,))
     a.send(second, now)
     for _ in range(50):
