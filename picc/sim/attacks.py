@@ -100,6 +100,11 @@ class Attacker:
         self._flood_next: dict[int, float] = {}
         self._flood_pool: list[Any] = []     # frame records (a secured bus: see FLOOD_POOL)
         self._listening = any(a.kind != "flood" for a in attacks)   # a flood needs not listen
+        self._floods = [a for a in attacks if a.kind == "flood"] if self._bcast_arity else []
+        # straight onto a simulated bus (unless it also listens, to tell its own
+        # frames from what it hears); repeats where the bus is secured
+        self._direct = not self._listening and hasattr(self.node, "send_frame")
+        self._pooled = self._direct and security is not None and hasattr(self.node, "send_record")
         if self._listening:
             bus.add_listener(self._hear)
 
@@ -203,13 +208,15 @@ class Attacker:
     # ------------------------------------------------------------ time
     def step(self, t0: float, t1: float) -> None:
         """Send what is due in ``[t0, t1)``: replays, and the flood's frames."""
-        due = [p for p in self._pending if p[0] < t1]
-        if due:
-            self._pending = [p for p in self._pending if p[0] >= t1]
-            for _, msg, kind in due:
-                self._send(msg, kind)
-        for a in self._active("flood", t0) if self._bcast_arity else ():
-            self._flood(a, t0, t1)
+        if self._pending:
+            due = [p for p in self._pending if p[0] < t1]
+            if due:
+                self._pending = [p for p in self._pending if p[0] >= t1]
+                for _, msg, kind in due:
+                    self._send(msg, kind)
+        for a in self._floods:
+            if a.start_s <= t0 < a.stop_s:
+                self._flood(a, t0, t1)
 
     def _flood(self, a: Attack, t0: float, t1: float) -> None:
         """The flood's broadcasts in ``[t0, t1)``: made-up source and vehicle
@@ -221,23 +228,21 @@ class Attacker:
         at = self._flood_next.get(id(a), max(t0, a.start_s))
         stop = min(t1, a.stop_s)
         node = self.node
-        # straight onto a simulated bus (unless it also listens, to tell its own
-        # frames from what it hears)
-        direct = not self._listening and hasattr(node, "send_frame")
         sent = 0
-        if direct and self.sec is not None and hasattr(node, "send_record"):
-            pool, make, send = self._flood_pool, self._flood_frame, node.send_record
-            draw, pick = self.rng.getrandbits, FLOOD_POOL.bit_length() - 1
-            while at < stop:
-                if len(pool) < FLOOD_POOL:
-                    fid, data = make()
-                    pool.append(node.frame(fid, data, len(data) > 8, len(data) > 8))
-                    send(pool[-1], at)
-                else:
-                    send(pool[draw(pick)], at)
+        if self._pooled:
+            pool, send = self._flood_pool, node.send_record
+            while at < stop and len(pool) < FLOOD_POOL:
+                fid, data = self._flood_frame()
+                pool.append(node.frame(fid, data, len(data) > 8, len(data) > 8))
+                send(pool[-1], at)
                 sent += 1
                 at += period
-        elif direct:
+            draw, pick = self.rng.getrandbits, FLOOD_POOL.bit_length() - 1
+            while at < stop:
+                send(pool[draw(pick)], at)
+                sent += 1
+                at += period
+        elif self._direct:
             make, send_frame = self._flood_frame, node.send_frame
             while at < stop:
                 fid, data = make()
