@@ -58,6 +58,9 @@ from picc.verify.spin import available, run_spin
 # instances); the summary prints the ratio to both ends.
 ISSUE_RATE = (740.0, 1400.0)
 FOUR_JOINERS_TARGET_S = 30.0
+# pan stopped at one of its own bounds: it did not finish
+PAN_LIMITS = ("out of memory", "depth limit", "state vector too large", "too many processes",
+              "timeout")
 
 
 
@@ -243,11 +246,11 @@ def bench_spec(spec: str, joiners: int, args: argparse.Namespace) -> None:
             except subprocess.TimeoutExpired:
                 print(f"{k:>2} {'spin':<16} {'timeout':>10}")
                 continue
-        done = r.errors >= 0 and r.kind not in ("out of memory", "depth limit")
+        done = r.errors >= 0 and r.kind not in PAN_LIMITS
         verdict = ("no errors" if r.errors == 0 else f"{r.errors} error(s): {r.kind}") if done \
             else (r.kind or "did not finish")
         rate = r.states / max(r.pan_s, 1e-9)
-        if row is not None:
+        if row is not None and r.states >= 2000:
             row.pan_rate = rate
         print(f"{k:>2} {'spin (total)':<16} {fmt_states(r.states, done):>10} {r.transitions:>10} "
               f"{r.total_s:>8.2f} {'':>8} {rate:>9.0f} {'':>6}  {verdict} "
