@@ -34,6 +34,7 @@ from __future__ import annotations
 from typing import Any
 
 from picc.runtime.ir import (
+    After,
     Bcast,
     BRecv,
     Call,
@@ -239,7 +240,8 @@ class _AbstractRun:
         beh, st, frame = node
         op = self.m.behaviors[beh].states[st].op
         val, add = self.val, self.add
-        if isinstance(op, (Tau, Bcast)):
+        if isinstance(op, (Tau, Bcast, After)):
+            # a delay may end at any time (the verifier explores time untimed)
             add(beh, op.next, frame)
         elif isinstance(op, Command):
             if op.name == "set_ldr":

@@ -108,3 +108,24 @@ def test_the_explorers_vehicle_facts_agree_with_the_direct_analysis() -> None:
             assert ex._bcast_possible(s) == any(
                 model.bcasts[u[0]][u[1]] and not sem.frozen(u) for w in s for u in w[THREADS])
     assert checked > 200
+
+
+def test_a_thread_behind_a_delay_may_still_become_a_partner() -> None:
+    # the look-ahead passes a delay: the delayed thread may come to input on
+    # `a`, so the synchronisation of the first two threads is no ample set
+    path = spec("timed/delayed_partner")
+    t = table(path)
+    inst = parse_instance("Leader")
+    model = Model(t)
+    sem = Semantics(model, inst, freeze_inert=True)
+    ex = Explorer(model, sem, properties_for(model, inst, path, None, None), Options())
+    s = sem.initial()
+    ops = [type(model.behaviors[b].states[st].op).__name__ for b, st, _ in s[0][THREADS]]
+    assert sorted(ops) == ["After", "Recv", "Send"]
+    partners = frozenset(i for i, op in enumerate(ops) if op != "After")
+    _, names = ex.future.may_do(s, 0, partners, True, False, sem.frozen)
+    assert len(names) == 1            # the delayed thread comes to wait on `a`
+    red = verify(path, "Leader")
+    full = verify(path, "Leader", symmetry=False, por=False)
+    assert verdicts(red) == verdicts(full)
+    assert verdicts(red)["no_orphan_message"] is False    # 'a to the delayed thread: 'g waits
