@@ -278,15 +278,20 @@ class _Exporter:
 
     def peers(self, chan: str | None) -> str:
         """With loss: the peer tables a message across vehicles updates (as the
-        verifier's), which say whether an output goes to another vehicle."""
+        verifier's), which say whether an output goes to another vehicle.
+        Receiving from vehicle s makes s the receiver's peer of the channel
+        (``chan``; None for a broadcast) and of every channel among the values;
+        a point-to-point offer also makes the receiver the sender's peer of
+        those values, a broadcast does not (it is no offer to anyone)."""
         if "loss" not in self.faults:
             return ""
         code = "if :: ra != 0 && ra != me -> "
         if chan is not None:
             code += f"peer[me * NCH + {chan}] = ra; "
         for k in range(self.arity):
+            back = "" if chan is None else f"peer[ra * NCH + m{k} - 100] = me "
             code += (f"if :: m{k} >= 100 -> peer[me * NCH + m{k} - 100] = ra; "
-                     f"peer[ra * NCH + m{k} - 100] = me :: else fi; ")
+                     f"{back}:: else fi; ")
         return code + ":: else fi; "
 
     def adjust(self) -> str:

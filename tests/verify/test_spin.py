@@ -47,6 +47,7 @@ CORPUS = [
     (spec("linger"), "Leader"),
     (spec("choose"), "Leader"),
     (spec("startchoice"), "Leader, Follower"),       # a choice waits for the start-up's end
+    (spec("bpeer"), "Leader, Follower"),             # a broadcast is no offer (see TIMED)
     (PLATOON, "Leader, Follower, Joiner"),
     (PLATOON, "Leader, Follower x2, Joiner@2 x2"),
     (LOCKED, "Leader, Follower, Joiner"),
@@ -115,6 +116,11 @@ TIMED = [
     (spec("timed/beacon"), "Leader, Follower", "crash"),
     (spec("timed/retry"), "Leader, Follower", ""),
     (spec("timed/retry"), "Leader, Follower", "loss,crash"),
+    # disagreement classes of the differential bench: the reduction's look-ahead
+    # past a delay; a broadcast that changed the sender's peer table
+    (spec("timed/delayed_partner"), "Leader", ""),
+    (spec("bpeer"), "Leader, Follower", "loss"),
+    (spec("bpeer"), "Leader, Follower", "loss,crash"),
 ]
 
 
