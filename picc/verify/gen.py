@@ -7,10 +7,10 @@ instance is one leader and zero to two followers.  Processes are drawn from
 a grammar of the constructs the verifier and the Promela export share:
 output and input with name passing (fresh names travel over channels),
 ``new``, replication guarded by an input or a broadcast input, choice
-between inputs and ``tau``, match on received values, broadcast ``'b<x>`` and
-``r(x)``, a lock server (``Lock(acq, rel) = acq . rel . Lock(acq, rel)``)
-whose clients commit past a ``True`` arm between taking and giving back the
-lock, commands and ``get_id``; timeouts: a delay ``after(t) . P``, a timeout
+between inputs, broadcast inputs and ``tau``, match on received values,
+broadcast ``'b<x>`` and ``r(x)``, a lock server (``Lock(acq, rel) = acq .
+rel . Lock(acq, rel)``) whose clients commit past a ``True`` arm between
+taking and giving back the lock, commands and ``get_id``; timeouts: a delay ``after(t) . P``, a timeout
 branch in a choice, an output that gives up (``'c<v> . P + after(t) . Q``)
 and a timed replication ``!after(t) . P``; and the faults the spec is
 verified under (none, ``loss``, ``crash`` or both).  Every name is bound
@@ -195,6 +195,14 @@ class _Gen:
                 if k and self.timed and c.integer(0, 3) == 0:
                     self.features.add("timeouts")
                     branches.append(f"after({self.seconds()}) . {self.proc(sc, depth - 1, budget)}")
+                    continue
+                if c.integer(0, 4) == 0:
+                    # a broadcast input as a branch: the broadcast commits the choice
+                    self.features.add("broadcast")
+                    self.features.add("broadcast in a choice")
+                    x = self.fresh("x")
+                    inner = _Scope(sc.chans, sc.vals + [x], sc.lock)
+                    branches.append(f"r({x}) . {self.proc(inner, depth - 1, budget)}")
                     continue
                 ch = self.chan(sc)
                 if ch is None or c.integer(0, 3) == 0:
