@@ -31,11 +31,11 @@ SAFETY = ["no_deadlock", "exclusive_cooperation", "no_orphan_message"]
 
 # the export's global names (see picc/verify/promela.py), renamed per model
 _GLOBALS = ("NV", "NSIG", "NPOOL", "pool", "bq", "dead", "nfresh", "started", "nout", "nserv",
-            "role", "mode", "ldr", "joinpick", "committed", "bready", "brepl", "latch",
+            "role", "mode", "ldr", "joinpick", "committed", "latch",
             "latch_clear", "Auto", "Svc_join", "Svc_any", "Watch", "NCH", "peer", "crashed",
             "moved", "Crash")
 _POOL = re.compile(r"assertion violated \((M\d+_)?nfresh<\d+\)")
-_NAME = re.compile(r"\b(?:" + "|".join(_GLOBALS) + r"|lv_\w+|B_\w+|inb\d+)\b")
+_NAME = re.compile(r"\b(?:" + "|".join(_GLOBALS) + r"|lv_\w+|B_\w+|bc_\w+|inb\d+)\b")
 
 
 @dataclass

@@ -12,12 +12,23 @@ The model follows the verifier's semantics (``picc/verify/step.py``):
   behavior's states; a call within the behavior is a ``goto`` with a new
   frame, ``||`` and replication ``run`` new processes, a call into another
   behavior's entry changes ``role[me]`` (and the automaton) and runs it.
-  Point-to-point communication is rendezvous on the channel (every channel of
-  the corpus is known to two vehicles at most, where this agrees with routing
-  by peer table).
-* **broadcast** is one atomic step that puts a copy into the inbox of every
-  other vehicle for each of its threads ready on ``r`` (replicated listeners
-  are always ready); nobody ready, the message is lost.
+  Point-to-point communication is rendezvous on the channel, routed by peer
+  table as picc routes it: peer tables are kept (``peer[]``) and a message
+  names the vehicle it is for -- the sender's own, or the sender's peer of
+  the channel -- which the receive matches (``eval(me)``).
+* **broadcast** is delivered in one step, as in picc: a process whose thread
+  waits on ``r`` -- an input, a choice with ``r`` branches, a replicated
+  ``!r`` -- is registered as a listener of its vehicle (``bc_reg[_pid]``) in
+  the atomic step that brings it there; the broadcast marks every listener
+  of the vehicles it reaches as owing a take (``bc_elig``, counted in
+  ``bc_pend``) and leaves the message in a buffer; each takes it by the
+  first of its branches the message fits (a choice commits), or leaves it.
+  While takes are owed, every step that does not commute with them waits
+  (another broadcast, a synchronisation, a crash, a tick, a lost offer, a
+  step into a committed state): so the deliveries are one step with the
+  broadcast, a listener going on to another ``r`` is ready for the next
+  broadcast, and steps on a process's own variables keep SPIN's
+  partial-order reduction.  Nobody listening, the message is lost.
 * **automata** keep their discrete skeleton: ``mode[v]``, leader variables,
   latched output signals; a signal fires its transition at once, a guarded
   transition fires at any time (a process per vehicle), ``become`` switches.
@@ -64,6 +75,8 @@ The model follows the verifier's semantics (``picc/verify/step.py``):
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 from picc.runtime.ir import (
     After,
     Bcast,
@@ -96,6 +109,9 @@ CHECK_EXCLUSIVE = 1
 CHECK_ORPHAN = 2
 CHECK_STUCK = 4
 
+
+# a thread comes to a committed state (asserted by exclusive_cooperation)
+_INC = "committed[me]++; "
 
 # kind codes in messages (KIND(v) in the model): what picc.runtime.kinds needs
 _KIND_CODE = {"bool": "1", "vehicle": "2", "chan": "3"}
@@ -151,6 +167,26 @@ class _Exporter:
                     if isinstance(gop, After):
                         self.site[(b, i)] = len(self.bodies)
                         self.bodies.append((gbeh, self.m.reach_within(gbeh, gop.next)))
+        # broadcast listeners: threads at a state ready on ``r`` (an input, a
+        # choice with an ``r`` branch, a replicated ``!r``); with broadcasts
+        # and listeners, the model delivers a broadcast as the module doc says
+        self.listening = {b: [self._listens(b, st.op) for st in self.m.behaviors[b].states]
+                          for b in sorted(table.behaviors)}
+        # routing by peer table (docs/semantics.md): an output reaches a local
+        # receiver, or one on the vehicle its sender's peer table names
+        self.route = self.nv > 1
+        self.peer_tables = self.route or "loss" in faults
+        self.bc = (any(any(v) for v in self.listening.values())
+                   and any(isinstance(st.op, Bcast) for bt in self.m.behaviors.values()
+                           for st in bt.states))
+
+    def _listens(self, beh: str, op: object) -> bool:
+        if isinstance(op, Select):
+            return any(isinstance(self.m.behaviors[beh].states[b].op, BRecv) for b in op.branches)
+        if isinstance(op, Replicate):
+            gbeh = beh if op.target is None else op.target[0]
+            return isinstance(self.m.behaviors[gbeh].states[op.guard].op, BRecv)
+        return isinstance(op, BRecv)
 
     # ------------------------------------------------------------ helpers
     def emit(self, line: str = "") -> None:
@@ -186,7 +222,7 @@ class _Exporter:
         if d < 0:
             return "committed[me]--; "
         if d > 0:
-            return "committed[me]++; " + self.excl("committed[me] <= 1")
+            return _INC + self.excl("committed[me] <= 1")
         return ""
 
     def body_delta(self, beh: str, src: int | None, dst: int | None) -> list[tuple[int, int]]:
@@ -228,42 +264,68 @@ class _Exporter:
 
     def answer(self, v: str) -> str:
         """A service answer: one boolean, from the environment (sender 0)."""
-        return f"1, {self.pad(['1'])}, {self.pad([v])}, 0, 0{self.alive_field()}"
+        return f"1, {self.pad(['1'])}, {self.pad([v])}, 0, 0{self.tail_fields('0', 'me')}"
 
     def kind_of(self, v: str) -> str:
         return "1" if v in ("1", "2") else ("0" if v == "0" else f"KIND({v})")
 
-    def message(self, vals: list[str], delta: int) -> str:
+    def message(self, vals: list[str], delta: int, listen: str = "0", to: str = "me") -> str:
         """A message: the values, the sending vehicle and the change of its
         committed count, which the receiver applies in the step that takes it
         (a rendezvous passes control to the receiver: a change the sender made
-        after the send would let a third process run in between)."""
+        after the send would let a third process run in between); with
+        broadcasts, the sender's change of listening too (:meth:`send_listen`)."""
         kinds = [self.kind_of(v) for v in vals]
-        return f"{len(vals)}, {self.pad(kinds)}, {self.pad(vals)}, me, {delta}{self.alive_field()}"
+        return (f"{len(vals)}, {self.pad(kinds)}, {self.pad(vals)}, me, {delta}"
+                f"{self.tail_fields(listen, to)}")
 
-    def alive_field(self, receive: bool = False) -> str:
-        """With crash, a message's last field is 0 and a receive takes it only
-        as ``eval(crashed[me])``: a crashed vehicle's process may still sit at
-        a receive (it leaves by its ``unless`` escape only when it is next
-        scheduled), and a rendezvous must never reach it."""
-        if not self.crash:
-            return ""
-        return ", eval(crashed[me])" if receive else ", 0"
+    def offers(self, chan: str, vals: list[str], delta: int, listen: str) -> list[str]:
+        """The sends of an output on ``chan`` (a chan variable): to a receiver
+        on the sender's vehicle, or (routing) to one on the vehicle the
+        sender's peer table names for the channel."""
+        out = [f"{chan} ! {self.message(vals, delta, listen)}"]
+        if self.route:
+            out.append(f"{chan} ! {self.message(vals, delta, listen, f'peer[me * NCH + {chan}]')}")
+        return out
 
-    def fields(self, beh: str | None = None, st: int | None = None) -> str:
+    def tail_fields(self, listen: str, to: str) -> str:
+        """The fields after the committed change: with broadcasts, the
+        sender's change of listening; with crash or broadcasts, a guard: the
+        sender puts ``bc_pend > 0`` (0 with crash alone) and a receive takes
+        the message only as ``eval(2 * bc_elig[_pid] + 4 * crashed[me])`` --
+        so nothing synchronises while copies of a broadcast are owed, nor on
+        a crashed vehicle (whose process may still sit at a receive until
+        its ``unless`` escape is scheduled).  With routing, first the vehicle
+        the message is for (``to``), which a receive matches as ``eval(me)``."""
+        out = f", {to}" if self.route else ""
+        out += f", {listen}" if self.bc else ""
+        if self.crash or self.bc:
+            out += ", (bc_pend > 0)" if self.bc else ", 0"
+        return out
+
+    def receive_tail(self) -> str:
+        out = ", eval(me)" if self.route else ""
+        out += ", rg" if self.bc else ""
+        terms = (["2 * bc_elig[_pid]"] if self.bc else []) + (
+            ["4 * crashed[me]" if self.bc else "crashed[me]"] if self.crash else [])
+        if terms:
+            out += f", eval({' + '.join(terms)})"
+        return out
+
+    def nfields(self) -> int:
+        return (2 * self.arity + 3 + int(self.route) + int(self.bc)
+                + int(self.crash or self.bc))
+
+    def fields(self, beh: str, st: int) -> str:
         """The receive of a message by the input at state ``st``: the count
         and the kinds its uses need are constants, so a message that does not
         fit is never taken (:mod:`picc.runtime.kinds`, as the runtime checks
-        it); without a state, everything into variables (checked by
-        :meth:`fit_test`)."""
-        if beh is None or st is None:
-            head = ["mn"] + [f"mk{k}" for k in range(self.arity)]
-        else:
-            need = self.kinds.get((beh, st), ())
-            head = [str(len(need))] + [_KIND_CODE.get(need[k], "_") if k < len(need) else "_"
-                                       for k in range(self.arity)]
+        it)."""
+        need = self.kinds.get((beh, st), ())
+        head = [str(len(need))] + [_KIND_CODE.get(need[k], "_") if k < len(need) else "_"
+                                   for k in range(self.arity)]
         return (", ".join(head + [f"m{k}" for k in range(self.arity)] + ["ra", "rd"])
-                + self.alive_field(True))
+                + self.receive_tail())
 
     def fit_test(self, beh: str, st: int) -> str:
         """Whether a message received into variables fits the input at ``st``."""
@@ -277,13 +339,13 @@ class _Exporter:
         return "".join(f"{prefix}{b} = m{k}; " for k, b in enumerate(binds))
 
     def peers(self, chan: str | None) -> str:
-        """With loss: the peer tables a message across vehicles updates (as the
+        """The peer tables a message across vehicles updates (as the
         verifier's), which say whether an output goes to another vehicle.
         Receiving from vehicle s makes s the receiver's peer of the channel
         (``chan``; None for a broadcast) and of every channel among the values;
         a point-to-point offer also makes the receiver the sender's peer of
         those values, a broadcast does not (it is no offer to anyone)."""
-        if "loss" not in self.faults:
+        if not self.peer_tables:
             return ""
         code = "if :: ra != 0 && ra != me -> "
         if chan is not None:
@@ -294,9 +356,65 @@ class _Exporter:
                      f"{back}:: else fi; ")
         return code + ":: else fi; "
 
+    def free(self, join: str = "", code: str | None = None) -> str:
+        """``bc_pend == 0`` (after ``join``) for a step that must wait while
+        copies of a broadcast are owed -- with ``code``, only if the step
+        increments its vehicle's committed count (whose assertion must not
+        see a state between a broadcast and its deliveries); "" else."""
+        if not self.bc or (code is not None and _INC not in code):
+            return ""
+        return f"{join}bc_pend == 0"
+
+    def gate(self, code: str) -> str:
+        """The guard that opens an atomic step running ``code`` (see :meth:`free`)."""
+        f = self.free("", code)
+        return f"{f} -> " if f else ""
+
     def adjust(self) -> str:
-        return ("committed[ra] = committed[ra] + rd; " + self.tk
+        code = ("committed[ra] = committed[ra] + rd; " + self.tk
                 + self.excl("rd <= 0 || committed[ra] <= 1"))
+        if self.bc:
+            code += ("if :: rg > 0 -> bc_reg[rg - 1] = ra :: rg < 0 -> bc_reg[-rg - 1] = 0 "
+                     ":: else fi; rg = 0; ")
+        return code
+
+    # ------------------------------------------------------------ broadcast delivery
+    def take(self, chain: str) -> str:
+        """The atomic step in which a listener takes its copy of a broadcast
+        (it owes one while ``bc_elig[_pid]``): the message from the buffer
+        into ``mn``, ``mk<k>``, ``m<k>``, ``ra``, then ``chain`` (which ends
+        with :meth:`took`)."""
+        read = ("mn = bc_n; " + "".join(f"mk{k} = bc_k[{k}]; m{k} = bc_v[{k}]; "
+                                        for k in range(self.arity)) + "ra = bc_from; ")
+        return f"atomic {{ bc_elig[_pid] -> {read}bc_pend--; {chain} }}"
+
+    def took(self) -> str:
+        """The end of a take: the last one clears the buffer and checks every
+        vehicle's committed count (a state between two takes is none of
+        picc's), then the message's variables are cleared."""
+        clear = ("bc_n = 0; " + "".join(f"bc_k[{k}] = 0; bc_v[{k}] = 0; "
+                                        for k in range(self.arity)) + "bc_from = 0; ")
+        check = self.excl(" && ".join(f"committed[{v}] <= 1" for v in range(1, self.nv + 1)))
+        return (f"if :: bc_pend == 0 -> {clear}{check}:: else fi; "
+                "mn = 0; " + "".join(f"mk{k} = 0; m{k} = 0; " for k in range(self.arity))
+                + "ra = 0; bc_elig[_pid] = 0; ")
+
+    def delivered(self, binds: str, mv: str, jump: str) -> str:
+        """A listener took the broadcast: the values bound, peer tables, the
+        step's bookkeeping ``mv`` without its own committed assertion (the
+        last take checks every vehicle, :meth:`took`), then ``jump``."""
+        mv = mv.replace(self.excl("committed[me] <= 1"), "")
+        return f"{binds}{self.peers(None)}{mv}{self.tk}{self.took()}{jump}"
+
+    def first_fit(self, beh: str, inputs: list[int], arm: Callable[[int], str],
+                  otherwise: str) -> str:
+        """Code that takes the first of the broadcast inputs at ``inputs``
+        the message fits (``arm(state)``: what taking it does), else
+        ``otherwise`` (a listener the message does not fit does not take it)."""
+        code = otherwise
+        for st in reversed(inputs):
+            code = f"if :: {self.fit_test(beh, st)} -> {arm(st)} :: else -> {code} fi"
+        return code
 
     def print_sync(self, chan: str) -> str:
         fmt = " %d" * (self.arity + 3)
@@ -317,11 +435,45 @@ class _Exporter:
     def step(self, beh: str, src: int, dst: int) -> tuple[str, str]:
         """(bookkeeping inside the step's atomic block, the jump after it)."""
         target, jump = self.dest(beh, dst)
-        return self.move(beh, src, target) + self.inside(beh, src, dst), jump
+        return (self.move(beh, src, target) + self.inside(beh, src, dst)
+                + self.listen_move(beh, src, target)), jump
+
+    def listens(self, beh: str, st: int | None) -> bool:
+        return st is not None and self.bc and self.listening[beh][st]
+
+    def listen_move(self, beh: str, src: int | None, dst: int | None) -> str:
+        """A thread's process comes to listen for broadcasts (``bc_reg[_pid]``
+        is its vehicle) or stops, in the atomic step that moves the thread."""
+        a, b = self.listens(beh, src), self.listens(beh, dst)
+        if b and not a:
+            return "bc_reg[_pid] = me; "
+        if a and not b:
+            return "bc_reg[_pid] = 0; "
+        return ""
 
     def send_delta(self, beh: str, src: int, dst: int) -> int:
         self.no_inside(beh, src, dst)
         return self.delta(beh, src, self.dest(beh, dst)[0])
+
+    def send_listen(self, beh: str, src: int, dst: int) -> str:
+        """A sender's change of listening travels in its message (as its
+        committed change does) and the receiver makes it: ``_pid + 1`` comes
+        to listen, ``-(_pid + 1)`` stops, 0 neither."""
+        target = self.dest(beh, dst)[0]
+        a, b = self.listens(beh, src), self.listens(beh, target)
+        if b and not a:
+            return "_pid + 1"
+        if a and not b:
+            return "-(_pid + 1)"
+        return "0"
+
+    def spawn(self, beh: str, st: int, args: str, who: str = "me") -> str:
+        """``run`` a process for a new thread of ``beh`` at ``st``; a listener
+        is registered in the same atomic step."""
+        run = f"run B_{_ident(beh)}({who}, {st}, {args}); "
+        if not self.listens(beh, st):
+            return run
+        return f"bc_p = {run}bc_reg[bc_p] = {who}; bc_p = 0; "
 
     def auto_start(self, auto: str | None, carry: bool) -> str:
         if auto is None or auto not in self.t.automata:
@@ -360,7 +512,8 @@ class _Exporter:
         """A step that only the thread itself takes: ``code`` and the bookkeeping
         in one atomic block, then the jump."""
         mv, jump = self.step(beh, i, dst)
-        self.emit(f"{lab}: {pre}atomic {{ {code}{mv}{self.tk}skip }}; {jump};")
+        self.emit(f"{lab}: {pre}atomic {{ {self.gate(code + mv)}{code}{mv}{self.tk}skip }}; "
+                  f"{jump};")
 
     # ------------------------------------------------------------ states
     def state(self, beh: str, i: int) -> None:
@@ -375,13 +528,16 @@ class _Exporter:
             c = f"f{op.chan}"
             vals = [self.operand(a) for a in op.args]
             _, jump = self.step(beh, i, op.next)
-            send = f"cc ! {self.message(vals, self.send_delta(beh, i, op.next))}"
+            opts = self.offers("cc", vals, self.send_delta(beh, i, op.next),
+                               self.send_listen(beh, i, op.next))
             if "loss" in self.faults:
                 # an offer to another vehicle may be lost for good: the thread waits for ever
-                lost = (f"atomic {{ peer[me * NCH + cc] != 0 && peer[me * NCH + cc] != me -> "
+                lost = (f"atomic {{ peer[me * NCH + cc] != 0 && peer[me * NCH + cc] != me"
+                        f"{self.free(' && ')} -> "
                         f"{self.print_event('lost', [c])}{self.tk}"
                         f"assert(!(chk & {CHECK_STUCK})) }}; (false)")
-                send = f"if :: {send} :: {lost} fi"
+                opts.append(lost)
+            send = opts[0] if len(opts) == 1 else "if " + " ".join(f":: {o}" for o in opts) + " fi"
             self.emit(f"{lab}: nout[me]++; started; ({c} >= 100); cc = {c} - 100; "
                       f"{send}; nout[me]--; {jump};")
         elif isinstance(op, Recv):
@@ -391,23 +547,16 @@ class _Exporter:
                       f"cc ? {self.fields(beh, i)}; {self.binds_into(op.binds)}{self.adjust()}"
                       f"{self.peers('cc')}{self.print_sync(c)}{mv}}}; {jump};")
         elif isinstance(op, BRecv):
+            if not self.bc:
+                # nobody broadcasts: the input waits for ever
+                self.emit(f"{lab}: {end}(false);")
+                return
             mv, jump = self.step(beh, i, op.next)
-            self.emit(f"{lab}: bready[me]++; {end}atomic {{ bq[me] ? {self.fields()}; "
-                      f"if :: {self.fit_test(beh, i)} -> {self.binds_into(op.binds)}"
-                      f"{self.peers(None)}{mv}skip :: else -> goto S{i} fi }}; {jump};")
+            arm = self.delivered(self.binds_into(op.binds), mv, jump)
+            self.emit(f"{lab}: {end}" + self.take(self.first_fit(
+                beh, [i], lambda _: arm, f"{self.took()}goto S{i}")) + ";")
         elif isinstance(op, Bcast):
-            vals = [self.operand(a) for a in op.args]
-            msg = self.message(vals, 0)
-            body = ""
-            for d in range(1, self.nv + 1):
-                miss = " :: skip" if "loss" in self.faults else ""
-                body += (f"if :: me != {d} -> k = brepl[{d}] + bready[{d}]; "
-                         f"if :: k > 0 -> bready[{d}] = 0; "
-                         f"do :: k > 0 -> bq[{d}] ! {msg}; k-- :: else -> break od{miss} "
-                         f":: else fi "
-                         f":: else -> skip fi; ")
-            self.local(lab, beh, i, op.next, body + self.print_event("bcast", self.pad(vals).split(", ")),
-                       "started; ")
+            self.bcast(beh, i, op)
         elif isinstance(op, Command):
             code = "skip; "
             if op.name == "set_ldr" and op.args:
@@ -452,7 +601,8 @@ class _Exporter:
         elif isinstance(op, SigIn):
             k = f"me * NSIG + {self.signals.index(op.name)}"
             mv, jump = self.step(beh, i, op.next)
-            self.emit(f"{lab}: started; {end}atomic {{ latch[{k}] == 1 -> latch[{k}] = 0; "
+            self.emit(f"{lab}: started; {end}atomic {{ latch[{k}] == 1{self.free(' && ', mv)} -> "
+                      f"latch[{k}] = 0; "
                       f"{mv}{self.tk}}}; "
                       f"{jump};")
         elif isinstance(op, Tau):
@@ -473,8 +623,7 @@ class _Exporter:
                 if self.m.info[beh].inert[b] and not isinstance(bt.states[b].op, End):
                     continue
                 frame = [f"f{k}" for k in range(self.nslots[beh])]
-                runs += (self.move(beh, None, b)
-                         + f"run B_{_ident(beh)}(me, {b}, {self.frame_args(beh, frame)}); ")
+                runs += self.move(beh, None, b) + self.spawn(beh, b, self.frame_args(beh, frame))
             self.local(lab, beh, i, op.branches[0], runs)
         elif isinstance(op, Replicate):
             self.replicate(beh, i, op)
@@ -485,14 +634,14 @@ class _Exporter:
             for pat, tgt in op.arms:
                 cond = " && ".join(prior + [f"{subject} == {self.operand(pat)}"])
                 mv, jump = self.step(beh, i, tgt)
-                arms += f":: atomic {{ ({cond}) -> {mv}{self.tk}skip }}; {jump} "
+                arms += f":: atomic {{ ({cond}){self.free(' && ', mv)} -> {mv}{self.tk}skip }}; {jump} "
                 prior.append(f"{subject} != {self.operand(pat)}")
             cond = " && ".join(prior) or "true"
             if op.default is not None:
                 mv, jump = self.step(beh, i, op.default)
             else:
                 mv, jump = self.move(beh, i, None) + self.inside(beh, i, None), self.fin(beh)
-            arms += f":: atomic {{ ({cond}) -> {mv}{self.tk}skip }}; {jump} "
+            arms += f":: atomic {{ ({cond}){self.free(' && ', mv)} -> {mv}{self.tk}skip }}; {jump} "
             self.emit(f"{lab}: if {arms}fi;")
         elif isinstance(op, Select):
             self.select(beh, i, op)
@@ -502,16 +651,58 @@ class _Exporter:
             self.emit(f"{lab}: atomic {{ {self.move(beh, i, None)}{self.inside(beh, i, None)}"
                       f"{self.tk}skip }}; {self.fin(beh)};")
 
+    def bcast(self, beh: str, i: int, op: Bcast) -> None:
+        """A broadcast, in one atomic step: every listener of each vehicle it
+        reaches (every other live vehicle; under loss any subset of them)
+        comes to owe a delivery (``bc_elig``), ``bc_pend`` counts them and
+        the message waits in the buffer ``bc_n``/``bc_k``/``bc_v``/``bc_from``.
+        While ``bc_pend > 0`` every step that does not commute with the
+        deliveries waits (:meth:`free`: broadcasts, synchronisations, crashes,
+        ticks, lost offers, a step into a committed state) and the listeners
+        that owe one take nothing else; so the broadcast and its deliveries
+        are one step as in picc, and a listener that goes on to another ``r``
+        is ready for the next
+        broadcast."""
+        vals = [self.operand(a) for a in op.args]
+        printed = self.print_event("bcast", self.pad(vals).split(", "))
+        mv, jump = self.step(beh, i, op.next)
+        if not self.bc:
+            self.emit(f"S{i}: started; atomic {{ {printed}{mv}{self.tk}skip }}; {jump};")
+            return
+        reach = ""
+        for d in range(1, self.nv + 1):
+            live = f" && crashed[{d}] == 0" if self.crash else ""
+            miss = f"; if :: skip :: bc_dl[{d}] = 0 fi" if "loss" in self.faults else ""
+            reach += f"if :: me != {d}{live} -> bc_dl[{d}] = 1{miss} :: else fi; "
+        mark = ("bc_p = 0; do :: bc_p < _nr_pr -> if :: bc_reg[bc_p] != 0 && bc_dl[bc_reg[bc_p]] "
+                "-> bc_elig[bc_p] = 1; bc_pend++ :: else fi; bc_p++ :: else -> break od; bc_p = 0; "
+                + "".join(f"bc_dl[{d}] = 0; " for d in range(1, self.nv + 1)))
+        kinds = [self.kind_of(v) for v in vals]
+        buf = (f"bc_n = {len(vals)}; "
+               + "".join(f"bc_k[{k}] = {kd}; bc_v[{k}] = {v}; "
+                         for k, (kd, v) in enumerate(zip(kinds, vals)))
+               + "bc_from = me; ")
+        self.emit(f"S{i}: started; atomic {{ bc_pend == 0 -> {reach}{mark}"
+                  f"if :: bc_pend > 0 -> {buf}:: else fi; {printed}{mv}{self.tk}skip }}; "
+                  f"{jump};")
+
     def select(self, beh: str, i: int, op: Select) -> None:
         """A choice: each input branch's receive is the guard of its option, so
         the choice is made by the partner that comes first; a timeout branch
         may be taken whenever the choice is current (untimed); an output
         branch's send is the guard of its option.  Beside an output branch, a
         timeout, tau or match branch may also commit while a ready receiver
-        takes the withdrawn offer (the race the runtime accepts)."""
+        takes the withdrawn offer (the race the runtime accepts).  Broadcast
+        input branches are one option, the take of a broadcast the choice's
+        process owes (:meth:`bcast`): the first of them the message fits
+        commits; while it owes one, no other option is open (a guard, and
+        the messages' guard field), so the broadcast commits the choice in
+        the step that delivers it, as in picc."""
         bt = self.m.behaviors[beh]
         setup = ""
         arms = ""
+        # the other options wait while the process owes a broadcast delivery
+        owes = " && bc_elig[_pid] == 0" if self.listens(beh, i) else ""
         out: tuple[str, list[str]] | None = None
         for b in op.branches:
             bop = bt.states[b].op
@@ -531,23 +722,37 @@ class _Exporter:
             elif isinstance(bop, SigIn):
                 sk = f"me * NSIG + {self.signals.index(bop.name)}"
                 mv, jump = self.step(beh, i, bop.next)
-                arms += (f":: atomic {{ latch[{sk}] == 1 -> latch[{sk}] = 0; {mv}{self.tk}}}; "
-                         f"{jump} ")
+                arms += (f":: atomic {{ latch[{sk}] == 1{owes}{self.free(' && ', mv)} -> "
+                         f"latch[{sk}] = 0; {mv}{self.tk}}}; {jump} ")
             elif isinstance(bop, (Tau, Match, After)):
                 dst = bop.next if isinstance(bop, After) else b
                 mv, jump = self.step(beh, i, dst)
-                arms += f":: atomic {{ skip; {mv}{self.tk}}}; {jump} "
+                arms += f":: atomic {{ true{owes}{self.free(' && ', mv)} -> {mv}{self.tk}}}; {jump} "
                 if out is not None:
-                    msg = self.message(out[1], self.send_delta(beh, i, dst))
-                    arms += f":: co ! {msg}; {jump} "
+                    arms += "".join(f":: {o}; {jump} " for o in self.offers(
+                        "co", out[1], self.send_delta(beh, i, dst), self.send_listen(beh, i, dst)))
             elif isinstance(bop, Send):
-                msg = self.message(out[1] if out else [], self.send_delta(beh, i, bop.next))
                 _, jump = self.step(beh, i, bop.next)
-                arms += f":: co ! {msg}; {jump} "
+                arms += "".join(f":: {o}; {jump} " for o in self.offers(
+                    "co", out[1] if out else [], self.send_delta(beh, i, bop.next),
+                    self.send_listen(beh, i, bop.next)))
+            elif isinstance(bop, BRecv):
+                continue
             else:
                 st = bt.states[i]
                 raise ExportError(f"{beh}.{st.name} (line {st.line}): a choice branch on "
                                   f"{type(bop).__name__} is not exported to Promela")
+        listen = [b for b in op.branches if isinstance(bt.states[b].op, BRecv)]
+        if listen and self.bc:
+            def arm(b: int) -> str:
+                bop = bt.states[b].op
+                assert isinstance(bop, BRecv)
+                mv, jump = self.step(beh, i, bop.next)
+                return self.delivered(self.binds_into(bop.binds), mv, jump)
+            arms += ":: " + self.take(self.first_fit(beh, listen, arm,
+                                                     f"{self.took()}goto S{i}")) + " "
+        if not arms:
+            arms = ":: (false) "        # only broadcast inputs, and nobody broadcasts
         # a choice is no start-up step: picc's start-up takes only steps that
         # are the thread's one way on
         self.emit(f"S{i}: started; {setup}if {arms}fi;")
@@ -581,9 +786,10 @@ class _Exporter:
         target, _ = self.dest(tbeh, entry)
         run = "" if target is None else (
             self.move(tbeh, None, entry)
-            + f"run B_{_ident(tbeh)}(me, {entry}, {self.frame_args(tbeh, frame)}); ")
+            + self.spawn(tbeh, entry, self.frame_args(tbeh, frame)))
         run += self.inside(beh, i, None) + self.inside(tbeh, None, entry)
-        self.emit(f"S{i}: atomic {{ {self.move(beh, i, None)}{change}{run}{self.tk}skip }}; "
+        code = f"{self.move(beh, i, None)}{change}{run}"
+        self.emit(f"S{i}: atomic {{ {self.gate(code)}{code}{self.tk}skip }}; "
                   f"{self.fin(beh)}; "
                   f"/* {st.name} */")
 
@@ -613,18 +819,29 @@ class _Exporter:
             wait += self.print_sync(f"g{gop.chan}")
             pre = f"cc = g{gop.chan} - 100; "
         elif isinstance(gop, BRecv):
-            wait = (f"bq[me] ? {self.fields()}; if :: {self.fit_test(gbeh, op.guard)} -> "
-                    + self.binds_into(gop.binds, "g") + self.peers(None))
-            pre = "brepl[me]++; "
-            wait += self.tk
+            # always ready: the process takes each broadcast it owes, and a
+            # copy starts for each that fits
+            self.emit(f"S{i}: atomic {{ {setup}skip }};")
+            if not self.bc:
+                self.emit(f"end_R{i}: (false);")
+                return
+            nxt = gop.next
+            target, _ = self.dest(gbeh, nxt)
+            spawn = self.inside(gbeh, None, nxt) + ("" if target is None else (
+                self.move(gbeh, None, nxt) + self.spawn(
+                    gbeh, nxt, ", ".join(f"g{k}" for k in range(self.nslots[gbeh])))))
+            arm = self.delivered(self.binds_into(gop.binds, "g"), spawn + setup, f"goto end_R{i}")
+            self.emit(f"end_R{i}: " + self.take(self.first_fit(
+                gbeh, [op.guard], lambda _: arm, f"{self.took()}goto end_R{i}")) + ";")
+            return
         elif isinstance(gop, SigIn):
             k = f"me * NSIG + {self.signals.index(gop.name)}"
-            wait = f"latch[{k}] == 1 -> latch[{k}] = 0; {self.tk}"
+            wait = f"latch[{k}] == 1{self.free(' && ')} -> latch[{k}] = 0; {self.tk}"
             pre = ""
         elif isinstance(gop, After):
             # a copy starts whenever no thread of the vehicle is inside its body
             r = self.site[(beh, i)]
-            wait = f"started && inb{r}[me] == 0 -> {self.tk}"
+            wait = f"started && inb{r}[me] == 0{self.free(' && ')} -> {self.tk}"
             pre = ""
             if gbeh == beh:
                 # the copy runs in this process, which comes back here when the
@@ -636,19 +853,17 @@ class _Exporter:
                 start = "".join(f"f{k} = g{k}; " for k in range(self.nslots[beh]))
                 self.emit(f"S{i}: atomic {{ {setup}skip }};")
                 self.emit(f"end_R{i}: atomic {{ {wait}{self.inside(gbeh, None, nxt)}"
-                          f"{self.move(gbeh, None, target)}{start}rep = {r + 1} }}; {jump};")
+                          f"{self.move(gbeh, None, target)}{self.listen_move(gbeh, None, target)}"
+                          f"{start}rep = {r + 1} }}; {jump};")
                 return
         else:
             raise ExportError(f"replication guarded by {type(gop).__name__} is not exported")
         nxt = gop.next
         target, _ = self.dest(gbeh, nxt)
         spawn = self.inside(gbeh, None, nxt) + ("" if target is None else (
-            self.move(gbeh, None, nxt) + f"run B_{_ident(gbeh)}(me, {nxt}, "
-            + ", ".join(f"g{k}" for k in range(self.nslots[gbeh])) + "); "))
+            self.move(gbeh, None, nxt) + self.spawn(
+                gbeh, nxt, ", ".join(f"g{k}" for k in range(self.nslots[gbeh])))))
         self.emit(f"S{i}: atomic {{ {setup}{pre}skip }};")
-        close = " :: else fi; " if isinstance(gop, BRecv) else ""
-        if close:
-            spawn += close
         self.emit(f"end_R{i}: atomic {{ {wait}{spawn}{setup}skip }}; goto end_R{i};")
 
     # ------------------------------------------------------------ whole model
@@ -661,7 +876,7 @@ class _Exporter:
         names = (["cc", "k", "ra", "rd"] + [f"m{k}" for k in range(self.arity)]
                  + [f"t{k}" for k in range(n)] + [f"g{k}" for k in range(max(self.nslots.values()))]
                  + [f"cs{k}" for k in range(nsel)] + ["co"] + [f"mk{k}" for k in range(self.arity)]
-                 + ["mn"] + (["rep"] if self.inline_sites(beh) else []))
+                 + ["mn"] + (["rep"] if self.inline_sites(beh) else []) + (["rg"] if self.bc else []))
         chans = {"cc", "co"} | {f"cs{k}" for k in range(nsel)}
         self.emit("  " + " ".join(f"{'chan' if x in chans else 'int'} {x};" for x in names))
         self.emit(f"  {self.body_open()}if")
@@ -693,6 +908,8 @@ class _Exporter:
         if not self.crash:
             return ""
         clear = "".join(f"{x} = 0; " for x in local) + "".join(f"{x} = dead; " for x in chans)
+        if self.bc:
+            clear += "bc_reg[_pid] = 0; bc_elig[_pid] = 0; "
         return f" }} unless {{ atomic {{ crashed[me] -> {clear}skip }} }}"
 
     def crash_process(self) -> None:
@@ -705,17 +922,14 @@ class _Exporter:
         gathered into one step between two steps of the model."""
         e = self.emit
         # what nobody reads after the crash is cleared (fewer states for SPIN)
-        drain = ("do :: nempty(bq[V]) -> bq[V] ? " + ", ".join(["_"] * (2 * self.arity + 4))
-                 + " :: else -> break od; ")
         arms = "".join(
             f"if :: crashed[{v}] == 0 -> crashed[{v}] = 1; nout[{v}] = 0; nserv[{v}] = 0; "
-            f"bready[{v}] = 0; brepl[{v}] = 0; committed[{v}] = 0; mode[{v}] = 0; "
-            f"latch_clear({v}); {drain.replace('V', str(v))}"
+            f"committed[{v}] = 0; mode[{v}] = 0; latch_clear({v}); "
             + "".join(f"inb{r}[{v}] = 0; " for r in range(len(self.bodies))) +
             f"printf(\"@E crash {v}\\n\") :: skip fi; "
             for v in range(1, self.nv + 1))
         e("proctype Crash() {")
-        e(f"end_c: do :: atomic {{ started && moved -> moved = 0; {arms}}} od")
+        e(f"end_c: do :: atomic {{ started && moved{self.free(' && ')} -> moved = 0; {arms}}} od")
         e("}")
         e()
 
@@ -728,9 +942,8 @@ class _Exporter:
         e(f"#define NSIG {max(1, len(self.signals))}")
         e(f"#define NPOOL {self.pool}")
         e("#define KIND(v) ((v) == 0 -> 0 : ((v) <= 2 -> 1 : ((v) < 100 -> 2 : 3)))")
-        fields = ", ".join(["int"] * (2 * self.arity + 3 + int(self.crash)))
+        fields = ", ".join(["int"] * self.nfields())
         e(f"chan pool[NPOOL] = [0] of {{ {fields} }};")
-        e(f"chan bq[NV + 1] = [{4 * nv}] of {{ {fields} }};")
         e(f"chan dead = [0] of {{ {fields} }};     /* an input on a value that is no channel */")
         e("int nfresh = 0; bit started = 0;")
         e("int nout[NV + 1]; int nserv[NV + 1];  /* per vehicle: threads at an output, "
@@ -738,14 +951,21 @@ class _Exporter:
         e(f"byte chk = {CHECK_EXCLUSIVE | CHECK_ORPHAN};  /* which assertions are checked "
           "(environment variable PICC_CHECK) */")
         e("int role[NV + 1]; int mode[NV + 1]; int ldr[NV + 1]; int joinpick[NV + 1];")
-        e("int committed[NV + 1]; int bready[NV + 1]; int brepl[NV + 1];")
+        e("int committed[NV + 1];")
+        if self.bc:
+            e("/* broadcast delivery: per process, the vehicle it listens for (0: none) and")
+            e("   whether it owes the pending broadcast a take; the copies owed; the")
+            e("   message; scratch (always 0 between steps) */")
+            e("byte bc_reg[255]; bit bc_elig[255]; int bc_pend = 0;")
+            e(f"int bc_n = 0; int bc_k[{self.arity}]; int bc_v[{self.arity}]; int bc_from = 0;")
+            e("byte bc_p = 0; bit bc_dl[NV + 1];")
         e("bit latch[(NV + 1) * NSIG];")
         for r, (gbeh, _) in enumerate(self.bodies):
             e(f"int inb{r}[NV + 1];  /* threads inside timed replication {r}'s body ({gbeh}) */")
         if self.crash:
             e("bit crashed[NV + 1]; bit moved = 1;  /* crashed vehicles; a step since the last "
               "crash */")
-        if "loss" in self.faults:
+        if self.peer_tables:
             e("#define NCH 256")
             e("byte peer[(NV + 1) * NCH];  /* peer tables: channel -> vehicle */")
         for var in self.vars:
@@ -824,8 +1044,7 @@ class _Exporter:
             if counts:
                 e(f"    {counts}")
             if not self.m.info[v.role].inert[entry]:
-                e(f"    run B_{_ident(v.role)}({v.addr}, {entry}, "
-                  f"{self.frame_args(v.role, [])});")
+                e("    " + self.spawn(v.role, entry, self.frame_args(v.role, []), str(v.addr)))
         e("  }")
         e("  timeout -> started = 1")
         e("}")

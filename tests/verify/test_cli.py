@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 from pathlib import Path
 
 import pytest
@@ -56,7 +57,20 @@ def test_export_promela(tmp_path: object, capsys: pytest.CaptureFixture[str]) ->
     with open(out, encoding="utf-8") as f:
         text = f.read()
     assert "proctype B_Follower" in text and "chan pool[NPOOL]" in text
-    assert "cc ! " in text and "bq[" in text
+    assert "cc ! " in text and "bc_elig[_pid] ->" in text      # a listener's take
+
+
+def test_export_carries_a_broadcast_input_in_a_choice(tmp_path: object) -> None:
+    # robust.pi's membership loop waits on `r(x, who) + leader_lost`: exported
+    # as the choice's take of a broadcast, beside the signal's option
+    out = f"{tmp_path}/m.pml"
+    robust = os.path.join(os.path.dirname(PLATOON), "robust.pi")
+    assert main(["export", "--promela", robust, "--instance", "Follower, Joiner",
+                 "-o", out]) == 0
+    with open(out, encoding="utf-8") as f:
+        text = f.read()
+    take = [ln for ln in text.splitlines() if ln.startswith("S") and ":: atomic { bc_elig[_pid] ->" in ln]
+    assert take and all("bc_elig[_pid] == 0" in ln for ln in take)   # the other options wait
 
 
 def test_a_counterexample_names_the_file_of_each_line(tmp_path, capsys) -> None:

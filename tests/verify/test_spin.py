@@ -48,6 +48,15 @@ CORPUS = [
     (spec("choose"), "Leader"),
     (spec("startchoice"), "Leader, Follower"),       # a choice waits for the start-up's end
     (spec("bpeer"), "Leader, Follower"),             # a broadcast is no offer (see TIMED)
+    # a broadcast is delivered in one step: the listener that goes on to
+    # another broadcast input is ready at once, each listener takes one copy,
+    # and a broadcast input as a branch of a choice commits the choice
+    (spec("relisten"), "Leader, Follower x2"),
+    (spec("bcopies"), "Leader, Follower x2"),
+    (spec("bchoice"), "Leader, Follower"),
+    (spec("bchoice"), "Leader, Follower x2"),
+    (spec("bfirst"), "Leader, Follower"),
+    (spec("routing"), "Leader, Follower"),           # an output goes to the sender's peer
     (PLATOON, "Leader, Follower, Joiner"),
     (PLATOON, "Leader, Follower x2, Joiner@2 x2"),
     (LOCKED, "Leader, Follower, Joiner"),
@@ -121,6 +130,11 @@ TIMED = [
     (spec("timed/delayed_partner"), "Leader", ""),
     (spec("bpeer"), "Leader, Follower", "loss"),
     (spec("bpeer"), "Leader, Follower", "loss,crash"),
+    # a broadcast input beside a timeout
+    (spec("timed/bchoice_timeout"), "Leader, Follower", ""),
+    (spec("timed/bchoice_timeout"), "Leader, Follower x2", "loss"),
+    (spec("timed/bchoice_timeout"), "Leader, Follower", "loss,crash"),
+    (spec("bcopies"), "Leader, Follower", "crash"),
 ]
 
 
