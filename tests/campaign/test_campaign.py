@@ -264,7 +264,11 @@ def test_a_run_that_raises_is_a_row_and_the_campaign_goes_on(tmp_path, monkeypat
 
 
 def test_resume_after_an_interrupted_campaign(tmp_path):
-    p = campaign(tmp_path, SMALL.replace('"trabant"', '"x5"'))
+    # runs of 30 s (about 0.1 s of CPU each): with runs of 2 s the eight took
+    # less time than the poll below needs to see three done and send the
+    # signal, so the campaign ended before it was interrupted
+    p = campaign(tmp_path, SMALL.replace('"trabant"', '"x5"')
+                 .replace("duration_s = 2.0", "duration_s = 30.0"))
     # on a loaded machine the signal can land outside the engine's loop (the
     # generic "picc: interrupted"); such a try is started again, up to three
     for attempt in range(3):
@@ -277,7 +281,7 @@ def test_resume_after_an_interrupted_campaign(tmp_path):
         while time.monotonic() < deadline and proc.poll() is None:
             if runs.is_file() and len(runs.read_text(encoding="utf-8").splitlines()) >= 3:
                 break
-            time.sleep(0.05)
+            time.sleep(0.01)
         proc.send_signal(signal.SIGINT)       # Ctrl-C: the run in flight is given up
         err = proc.communicate(timeout=60)[1].decode()
         if "interrupted with" in err:
