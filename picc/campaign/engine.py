@@ -84,9 +84,14 @@ def cluster(workers: int | None, scheduler: str | None) -> Iterator[Any]:
         finally:
             client.close()
         return
+    import dask
     n = workers or os.cpu_count() or 1
-    with LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
-                      dashboard_address="127.0.0.1:0", silence_logs=logging.CRITICAL) as lc, \
+    # the workers' statistical profiler samples the task's stack every 10 ms
+    # under the GIL: +10 % of CPU on every run of a campaign (79.6 against
+    # 69.9 ms a 30 s run, against +4 % without it); nobody reads it here
+    with dask.config.set({"distributed.worker.profile.enabled": False}), \
+            LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
+                         dashboard_address="127.0.0.1:0", silence_logs=logging.CRITICAL) as lc, \
             Client(lc) as client:
         yield client
 
