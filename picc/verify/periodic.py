@@ -145,24 +145,7 @@ class PeriodicSemantics(Semantics):
         """``values`` broadcast by vehicle ``a`` reach every input ready on
         ``r`` of every other vehicle (as :meth:`Semantics.thread_steps` does)."""
         s2 = list(state)
-        got: list[int] = []
-        chans = _chans(values)
-        for d in range(self.n):
-            if d == a:
-                continue
-            dv = s2[d]
-            dnew = list(dv[THREADS])
-            hit = False
-            for j, u in enumerate(dv[THREADS]):
-                for kind, _, binds, spawn, c in self.inputs(u):
-                    if kind == "brecv" and self.fit(c, values):
-                        self._receive(dnew, j, spawn, c, binds, values)
-                        hit = True
-                        break
-            if hit:
-                got.append(d + 1)
-                s2[d] = self._replace(dv, threads=tuple(dnew),
-                                      peers=_set_peers(dv[PEERS], chans, a + 1))
+        got = self._deliver_bcast(s2, a, values)
         return tuple(got), self._woken(state, tuple(s2), a)
 
     @staticmethod

@@ -268,6 +268,30 @@ class Semantics:
         elif isinstance(op, SigIn):
             out.append(("sig", op.name, (), spawn, (beh, op.next, frame)))
 
+    def _deliver_bcast(self, s2: list[Any], a: int, values: tuple[Any, ...]) -> list[int]:
+        """``values`` broadcast by vehicle ``a`` taken, in ``s2``, by the first
+        fitting input ready on ``r`` of each thread of every other vehicle;
+        returns the vehicles (addresses) that took it."""
+        got: list[int] = []
+        chans = _chans(values)
+        for d in range(self.n):
+            if d == a:
+                continue
+            dv = s2[d]
+            dnew = list(dv[THREADS])
+            hit = False
+            for j, u in enumerate(dv[THREADS]):
+                for kind, _, binds, spawn, c in self.inputs(u):
+                    if kind == "brecv" and self.fit(c, values):
+                        self._receive(dnew, j, spawn, c, binds, values)
+                        hit = True
+                        break
+            if hit:
+                got.append(d + 1)
+                s2[d] = self._replace(dv, threads=tuple(dnew),
+                                      peers=_set_peers(dv[PEERS], chans, a + 1))
+        return got
+
     def _receive(self, threads: list[Thread], idx: int, spawn: bool, cont: Thread,
                  binds: tuple[int, ...], values: tuple[Any, ...]) -> None:
         """Deliver ``values`` to input ``idx`` of ``threads`` (in place)."""
@@ -517,24 +541,7 @@ class Semantics:
             new[i] = self.thread(beh, op.next, frame)
             s2 = list(state)
             s2[a] = self._replace(veh, threads=tuple(new))
-            got: list[int] = []
-            chans = _chans(values)
-            for d in range(self.n):
-                if d == a:
-                    continue
-                dv = s2[d]
-                dnew = list(dv[THREADS])
-                hit = False
-                for j, u in enumerate(dv[THREADS]):
-                    for kind, _, binds, spawn, c in self.inputs(u):
-                        if kind == "brecv" and self.fit(c, values):
-                            self._receive(dnew, j, spawn, c, binds, values)
-                            hit = True
-                            break
-                if hit:
-                    got.append(d + 1)
-                    s2[d] = self._replace(dv, threads=tuple(dnew),
-                                          peers=_set_peers(dv[PEERS], chans, addr))
+            got = self._deliver_bcast(s2, a, values)
             yield (("bcast", addr, beh, st, values, tuple(got)), tuple(s2))
             if self.loss and got:
                 # the broadcast misses some of the vehicles in range
