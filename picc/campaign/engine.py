@@ -72,6 +72,26 @@ class Recorder:
         self.f.close()
 
 
+# Dask's defaults are made for interactive clusters that someone watches.
+# The embedded cluster's processes do nothing but runs, so the watching is
+# switched off or slowed down:
+# * the workers' statistical profiler samples the running task's stack every
+#   10 ms under the GIL: +10 % of CPU on every run (79.6 against 69.9 ms a
+#   30 s run, +4 % without it); nobody reads a campaign's profiles;
+# * the event-loop health tick (every 20 ms), the system monitor (every
+#   500 ms: psutil's CPU, memory, network and disk counters) and the memory
+#   monitor (every 100 ms) wake each process's event loop, which then takes
+#   the GIL from the run: an idle cluster of two held 0.04 of a core in the
+#   submitting process and 0.045 in its workers, 0.009 and 0.007 with these.
+#   The memory limits are still enforced, checked every second.
+EMBEDDED_CONFIG: dict[str, Any] = {
+    "distributed.worker.profile.enabled": False,
+    "distributed.admin.tick.interval": "1s",
+    "distributed.admin.system-monitor.interval": "5s",
+    "distributed.worker.memory.monitor-interval": "1s",
+}
+
+
 @contextmanager
 def cluster(workers: int | None, scheduler: str | None) -> Iterator[Any]:
     """A Dask client: on ``scheduler``'s cluster, else on an embedded LocalCluster
@@ -86,10 +106,7 @@ def cluster(workers: int | None, scheduler: str | None) -> Iterator[Any]:
         return
     import dask
     n = workers or os.cpu_count() or 1
-    # the workers' statistical profiler samples the task's stack every 10 ms
-    # under the GIL: +10 % of CPU on every run of a campaign (79.6 against
-    # 69.9 ms a 30 s run, against +4 % without it); nobody reads it here
-    with dask.config.set({"distributed.worker.profile.enabled": False}), \
+    with dask.config.set(EMBEDDED_CONFIG), \
             LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
                          dashboard_address="127.0.0.1:0", silence_logs=logging.CRITICAL) as lc, \
             Client(lc) as client:

@@ -398,6 +398,37 @@ def test_same_table_on_a_dask_cluster_and_on_the_embedded_one(tmp_path, dask_clu
     assert got[0]["robustness"] == got[1]["robustness"] and got[0]["values"] == got[1]["values"]
 
 
+def test_the_embedded_clusters_workers_do_not_watch_themselves():
+    """The embedded cluster's workers run with the profiler off and the
+    monitors slowed (picc.campaign.engine.EMBEDDED_CONFIG), and so does the
+    submitting process's scheduler: it is what the campaign's speed rests on."""
+    import dask
+    import distributed  # noqa: F401 - loads Dask's distributed configuration
+
+    from picc.campaign.engine import EMBEDDED_CONFIG, cluster
+
+    def seen(dask_worker) -> dict:
+        import dask
+        w = dask_worker
+        return {"config": {k: dask.config.get(k) for k in EMBEDDED_CONFIG},
+                "profiling": "profile" in w.periodic_callbacks,
+                "tick_ms": w.periodic_callbacks["tick"].callback_time}
+
+    before = {k: dask.config.get(k) for k in EMBEDDED_CONFIG}
+    with cluster(2, None) as client:
+        got = client.run(seen)
+        sched_tick = client.run_on_scheduler(
+            lambda dask_scheduler: dask_scheduler.periodic_callbacks["tick"].callback_time)
+    assert len(got) == 2
+    for w in got.values():
+        assert w["config"] == EMBEDDED_CONFIG
+        assert not w["profiling"]                        # no sampling of the runs' stacks
+        assert w["tick_ms"] == 1000
+    assert sched_tick == 1000
+    # the settings are the cluster's own: the caller's configuration is left as it was
+    assert {k: dask.config.get(k) for k in EMBEDDED_CONFIG} == before
+
+
 # ------------------------------------------------------------- falsify
 
 def test_falsify_finds_the_violation_and_its_toml_replays_it(tmp_path, capsys):
