@@ -81,22 +81,25 @@ def _overlap(X: Array, i: int, j: int, front: Array, rear: Array, width: Array,
     return True
 
 
-@kernel("Tuple((f8[:, :], b1[:, :]))(f8[:, :], f8[:, :], f8[:], f8[:, :], f8[:], f8, i8, i8[:], i8[:], f8[:], f8[:], f8[:])")
+@kernel("b1(f8[:, :], f8[:, :], f8[:], f8[:, :], f8[:], f8, i8, i8[:], i8[:], f8[:], f8[:], f8[:], f8[:, :], b1[:, :])")
 def advance(X: Array, tgt: Array, inv_wb: Array, inv_lag: Array, rate: Array, dt: float,
             k: int, pi: NDArray[np.int64], pj: NDArray[np.int64], front: Array, rear: Array,
-            width: Array) -> tuple[Array, NDArray[np.bool_]]:
+            width: Array, Xc: Array, hits: NDArray[np.bool_]) -> bool:
     """``k`` RK4 steps of ``dt`` from ``X`` (6, N) with ``tgt`` = [δ_cmd, a_cmd] (2, N)
-    held; returns the new state and ``hits`` (k, P): did pair ``(pi[p], pj[p])``
-    overlap after step ``s``."""
+    held, the new state written to ``Xc`` (6, N), and ``hits[s, p]`` (its first
+    ``k`` rows and P columns) whether pair ``(pi[p], pj[p])`` overlapped after
+    step ``s``; returns whether any did.  The caller passes the arrays to
+    write into: a kernel's returned array costs the ahead-of-time module a
+    microsecond to box (docs/runtime.md)."""
     n = X.shape[1]
-    Xc = X.copy()
+    Xc[:, :] = X
     k1 = np.empty_like(X)
     k2 = np.empty_like(X)
     k3 = np.empty_like(X)
     k4 = np.empty_like(X)
     St = np.empty_like(X)
     C = np.empty((2, 4, 2))
-    hits = np.zeros((k, len(pi)), dtype=np.bool_)
+    anyhit = False
     h = 0.5 * dt
     w = dt / 6.0
     for step in range(k):
@@ -122,21 +125,24 @@ def advance(X: Array, tgt: Array, inv_wb: Array, inv_lag: Array, rate: Array, dt
                 Xc[2, i] = max(Xc[2, i], 0.0)
                 Xc[5, i] = max(Xc[5, i], 0.0)
         for p in range(len(pi)):
-            hits[step, p] = _overlap(Xc, pi[p], pj[p], front, rear, width, C)
-    return Xc, hits
+            hit = _overlap(Xc, pi[p], pj[p], front, rear, width, C)
+            hits[step, p] = hit
+            anyhit = anyhit or hit
+    return anyhit
 
 
 # ---------------------------------------------------------------- sensors
-@kernel("Tuple((i8[:], f8[:]))(f8[:], f8[:], f8[:], f8[:], f8[:], f8, i8)")
+@kernel("void(f8[:], f8[:], f8[:], f8[:], f8[:], f8, i8, i8[:], f8[:])")
 def scan(s: Array, d: Array, front: Array, rear: Array, width: Array, laser_range: float,
-         candidates: int) -> tuple[NDArray[np.int64], Array]:
+         candidates: int, hit: NDArray[np.int64], gap: Array) -> None:
     """The forward range sensor of every vehicle (:meth:`Sensing.scan`): the first
     of the next ``candidates`` vehicles in road order that overlaps laterally
-    and is within range; (hit index or −1, gap [m] or NaN)."""
+    and is within range; written to ``hit`` (its index or −1) and ``gap`` ([m]
+    or NaN)."""
     n = len(s)
     order = np.argsort(s, kind="mergesort")
-    hit = np.full(n, -1, dtype=np.int64)
-    gap = np.full(n, np.nan)
+    hit[:] = -1
+    gap[:] = np.nan
     for q in range(n):
         i = order[q]
         for k in range(1, candidates + 1):
@@ -148,7 +154,6 @@ def scan(s: Array, d: Array, front: Array, rear: Array, width: Array, laser_rang
                 hit[i] = j
                 gap[i] = g
                 break
-    return hit, gap
 
 
 @kernel("UniTuple(f8[:], 4)(i8[:], i8[:], f8, f8[:], f8[:], f8[:], f8[:], f8[:], f8[:], f8[:], f8[:], f8, i8[:], f8[:], f8[:], f8[:])")
@@ -268,20 +273,20 @@ def lane(idx: NDArray[np.int64], v: Array, d: Array, d_ref: Array, heading_err: 
 
 
 # ---------------------------------------------------------------- metrics
-@kernel("UniTuple(i8[:], 2)(f8[:], f8[:], f8[:], f8[:], f8[:], f8[:], f8[:], f8)")
+@kernel("i8(f8[:], f8[:], f8[:], f8[:], f8[:], f8[:], f8[:], f8, i8[:], i8[:])")
 def near_pairs(s: Array, d: Array, v: Array, front: Array, rear: Array, width: Array,
-               a_max: Array, T: float) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+               a_max: Array, T: float, pi: NDArray[np.int64], pj: NDArray[np.int64]) -> int:
     """:meth:`picc.sim.metrics.Metrics.near_pairs`: for each car, every car ahead of
     it in road order until none further can be near (the reference points are
-    sorted, so the scan stops once s_j − s_i exceeds the largest reach)."""
+    sorted, so the scan stops once s_j − s_i exceeds the largest reach).  The
+    pairs are written to ``pi``, ``pj`` as far as they hold; returns how many
+    there are (more than ``len(pi)``: call again with larger arrays)."""
     n = len(s)
-    order = np.argsort(s, kind="mergesort")
-    cap = 4 * n + 16
-    pi = np.empty(cap, dtype=np.int64)
-    pj = np.empty(cap, dtype=np.int64)
-    m = 0
     if n < 2:
-        return pi[:0], pj[:0]
+        return 0
+    order = np.argsort(s, kind="mergesort")
+    cap = len(pi)
+    m = 0
     rear_max = rear.max()
     a_top = a_max.max()
     v_spread = v.max() - v.min()
@@ -297,17 +302,11 @@ def near_pairs(s: Array, d: Array, v: Array, front: Array, rear: Array, width: A
             lat = (abs(v[i]) + abs(v[j]) + a2 * T) * T
             if (s[j] - rear[j]) - (s[i] + front[i]) < 1.0 + lon and \
                     abs(d[j] - d[i]) < 0.5 * (width[i] + width[j]) + 0.5 + lat:
-                if m == cap:
-                    cap *= 2
-                    pi2 = np.empty(cap, dtype=np.int64)
-                    pj2 = np.empty(cap, dtype=np.int64)
-                    pi2[:m] = pi[:m]
-                    pj2[:m] = pj[:m]
-                    pi, pj = pi2, pj2
-                pi[m] = i
-                pj[m] = j
+                if m < cap:
+                    pi[m] = i
+                    pj[m] = j
                 m += 1
-    return pi[:m], pj[:m]
+    return m
 
 
 @kernel("Tuple((f8, i8, f8, f8, b1))(f8, f8[:], f8[:], f8[:], i8[:], b1[:], f8[:], f8, b1, f8[:], f8[:], f8[:], f8[:], f8[:], f8[:], f8[:], f8[:], f8[:], f8[:])")
@@ -407,7 +406,7 @@ def command(a_cmd: Array, steer: Array, accel_max: Array, brake_max: Array,
     return tgt, sat
 
 
-@kernel("Tuple((f8[:], f8[:], f8[:], f8[:], f8[:], f8[:], f8[:], b1[:]))(i8[:], i8[:], i8[:], i8[:], f8, f8[:], f8[:], f8[:], f8[:], f8[:], f8[:], f8[:], f8[:], f8[:], f8[:], f8[:], f8[:], f8, i8[:], f8[:], f8, i8, i8[:], f8[:], i8[:], i8[:], f8[:, :], f8[:], i8[:], f8[:], i8[:], f8[:])")
+@kernel("void(i8[:], i8[:], i8[:], i8[:], f8, f8[:], f8[:], f8[:], f8[:], f8[:], f8[:], f8[:], f8[:], f8[:], f8[:], f8[:], f8[:], f8, i8[:], f8[:], f8, i8, i8[:], f8[:], i8[:], i8[:], f8[:, :], f8[:], i8[:], f8[:], i8[:], f8[:], f8[:], f8[:], f8[:], f8[:], f8[:], f8[:], f8[:], b1[:])")
 def longitudinal(lon_law: NDArray[np.int64], lon_tgt: NDArray[np.int64],
                  lat_law: NDArray[np.int64], lat_tgt: NDArray[np.int64], t: float, s: Array,
                  d: Array, psi: Array, road_heading: Array, v: Array, front: Array,
@@ -417,8 +416,8 @@ def longitudinal(lon_law: NDArray[np.int64], lon_tgt: NDArray[np.int64],
                  cruise_idx: NDArray[np.int64], cruise_kind: NDArray[np.int64],
                  cruise_prof: Array, cruise_c: Array, pid_idx: NDArray[np.int64],
                  pid_integral: Array, pid_prev_tgt: NDArray[np.int64], pid_c: Array,
-                 ) -> tuple[Array, Array, Array, Array, Array, Array, Array,
-                            NDArray[np.bool_]]:
+                 a_cmd: Array, gap: Array, vt: Array, at: Array, ahead_v: Array, ref: Array,
+                 head_err: Array, lost: NDArray[np.bool_]) -> None:
     """One law period's inputs and longitudinal commands but MPC's, in one call
     (the loop's glue, see :mod:`picc.sim.loop`): :func:`law_inputs`; the lane
     an h_y vehicle leaves for (``exit_lane``, in place: the lane beside its own
@@ -427,13 +426,19 @@ def longitudinal(lon_law: NDArray[np.int64], lon_tgt: NDArray[np.int64],
     has lost its target; the PID (:func:`pid`, ``pid_c`` = dt, k_p, k_i, k_d,
     band, i_max, comfort low, high, TTC) with its integral reset where the
     target changed (``pid_prev_tgt``, in place) and bounded by the cruise law's
-    backstop behind a car ahead that is not its target.  Returns (a_cmd, gap,
-    v_t, a_t, ahead_v, d_ref, head_err, lost)."""
+    backstop behind a car ahead that is not its target.  Writes (a_cmd, gap,
+    v_t, a_t, ahead_v, d_ref, head_err, lost), the last eight arguments."""
     n = len(s)
-    gap, vt, at, ahead_v, ref, head_err = law_inputs(
+    g, v_t, a_t, a_v, d_ref, h_err = law_inputs(
         lon_law, lon_tgt, lat_law, lat_tgt, t, s, d, psi, road_heading, v, front, rear, b_s,
         b_v, b_u, b_d, b_t, radio, laser_hit, laser_gap, lane_w, lanes)
-    lost = np.zeros(n, dtype=np.bool_)
+    gap[:] = g
+    vt[:] = v_t
+    at[:] = a_t
+    ahead_v[:] = a_v
+    ref[:] = d_ref
+    head_err[:] = h_err
+    lost[:] = False
     for i in range(n):
         if lat_law[i] == 3:
             if exit_lane[i] < 0:
@@ -443,7 +448,7 @@ def longitudinal(lon_law: NDArray[np.int64], lon_tgt: NDArray[np.int64],
         else:
             exit_lane[i] = -1
         lost[i] = lon_law[i] == 2 and not np.isfinite(gap[i]) and lon_tgt[i] >= 0
-    a_cmd = np.zeros(n)
+    a_cmd[:] = 0.0
     if len(cruise_idx):
         cu = cruise(cruise_idx, t, v, laser_gap, ahead_v, cruise_kind, cruise_prof,
                     cruise_c[0], cruise_c[1], cruise_c[2], cruise_c[3])
@@ -469,27 +474,27 @@ def longitudinal(lon_law: NDArray[np.int64], lon_tgt: NDArray[np.int64],
                     u[q] = b                 # as np.minimum: a NaN command stays NaN
             if lon_law[i] == 2 and not lost[i]:
                 a_cmd[i] = u[q]
-    return a_cmd, gap, vt, at, ahead_v, ref, head_err, lost
 
 
-@kernel("Tuple((f8[:, :], b1[:], f8[:]))(f8[:], f8[:], f8[:], f8[:], f8[:], f8[:], f8[:], f8[:], f8[:], f8[:], b1[:], i8[:], f8[:], f8[:], f8[:])")
+@kernel("void(f8[:], f8[:], f8[:], f8[:], f8[:], f8[:], f8[:], f8[:], f8[:], f8[:], b1[:], i8[:], f8[:], f8[:], f8[:], f8[:, :], b1[:], f8[:])")
 def actuate(a_cmd: Array, v: Array, d: Array, d_ref: Array, heading_err: Array, curv: Array,
             wheelbase: Array, accel_max: Array, brake_max: Array, steer_max: Array,
             following: NDArray[np.bool_], lon_law: NDArray[np.int64], gap: Array,
-            d_x: Array, lane_c: Array) -> tuple[Array, NDArray[np.bool_], Array]:
+            d_x: Array, lane_c: Array, tgt: Array, sat: NDArray[np.bool_], err: Array) -> None:
     """Every vehicle's lateral law (:func:`lane`, ``lane_c`` = k_d, k_ψ, v_lat,max,
     v_min), both commands clipped (:func:`command`), and the spacing error of
-    the vehicles following on f_x (NaN for the others): (target, saturated,
-    follow_err)."""
+    the vehicles following on f_x (NaN for the others), written to (target,
+    saturated, follow_err), the last three arguments."""
     n = len(a_cmd)
     steer = lane(np.arange(n), v, d, d_ref, heading_err, curv, wheelbase, lane_c[0],
                  lane_c[1], lane_c[2], lane_c[3])
-    tgt, sat = command(a_cmd, steer, accel_max, brake_max, steer_max)
-    err = np.full(n, np.nan)
+    t2, s2 = command(a_cmd, steer, accel_max, brake_max, steer_max)
+    tgt[:, :] = t2
+    sat[:] = s2
+    err[:] = np.nan
     for i in range(n):
         if following[i] and lon_law[i] == 2:
             err[i] = gap[i] - d_x[i]
-    return tgt, sat, err
 
 
 # -------------------------------------------------------------------- MPC
@@ -670,25 +675,27 @@ def _qp(H: Array, Hi: Array, q: Array, lo: Array, hi: Array, x: Array, max_iter:
     return False
 
 
-@kernel("Tuple((f8[:], b1[:], i8))(i8[:], f8[:], f8[:], f8[:], f8[:], f8[:], f8[:], f8[:], f8[:, :, :], f8[:, :, :], f8[:, :, :], f8[:, :], f8[:, :], f8[:], f8[:], i8[:], f8, f8, f8, i8, f8, f8[:, :, :, :], f8[:, :, :, :], f8[:, :], b1[:], i8)")
+@kernel("i8(i8[:], f8[:], f8[:], f8[:], f8[:], f8[:], f8[:], f8[:], f8[:, :, :], f8[:, :, :], f8[:, :, :], f8[:, :], f8[:, :], f8[:], f8[:], i8[:], f8, f8, f8, i8, f8, f8[:, :, :, :], f8[:, :, :, :], f8[:, :], b1[:], i8, f8[:], b1[:])")
 def mpc_solve(idx: NDArray[np.int64], gap: Array, d_x: Array, vt: Array, v: Array, at: Array,
               a: Array, u_prev: Array, Phi: Array, GeT: Array, GvT: Array, PsiE: Array,
               PsiV: Array, l0: Array, u0: Array, first_jerk: NDArray[np.int64], k_e: float,
               dv_max: float, e_scale: float, w_levels: int, r_jerk: float, H: Array,
-              Hinv: Array, x: Array, warm: NDArray[np.bool_], max_iter: int,
-              ) -> tuple[Array, NDArray[np.bool_], int]:
+              Hinv: Array, x: Array, warm: NDArray[np.bool_], max_iter: int, first: Array,
+              valid: NDArray[np.bool_]) -> int:
     """:class:`picc.sim.laws.mpc.MPC`'s QPs, one per vehicle with a target: the
     terms of :func:`mpc_terms`, the Hessian of the vehicle's weight band
     (``H[j, band]``, its inverse ``Hinv[j, band]``), solved by :func:`_qp` from
     the vehicle's previous solution (``x[j]``, in place, when ``warm[j]``) or
-    else from holding its last move.  Returns (each vehicle's first move, which
-    had a target, how many QPs did not converge)."""
-    q, _, _, _, lo, hi, valid = mpc_terms(idx, gap, d_x, vt, v, at, a, u_prev, Phi, GeT, GvT,
-                                         PsiE, PsiV, l0, u0, first_jerk, k_e, dv_max, e_scale,
-                                         w_levels, r_jerk)
+    else from holding its last move.  Writes each vehicle's first move to
+    ``first`` and whether it had a target to ``valid``; returns how many QPs
+    did not converge."""
+    q, _, _, _, lo, hi, has = mpc_terms(idx, gap, d_x, vt, v, at, a, u_prev, Phi, GeT, GvT,
+                                        PsiE, PsiV, l0, u0, first_jerk, k_e, dv_max, e_scale,
+                                        w_levels, r_jerk)
     m = len(idx)
     n = PsiE.shape[1]
-    first = np.zeros(m)
+    valid[:] = has
+    first[:] = 0.0
     failed = 0
     for j in range(m):
         if not valid[j]:
@@ -717,4 +724,4 @@ def mpc_solve(idx: NDArray[np.int64], gap: Array, d_x: Array, vt: Array, v: Arra
             failed += 1
             first[j] = u_prev[j]                # keep the last move
             warm[j] = False
-    return first, valid, failed
+    return failed

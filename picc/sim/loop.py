@@ -324,10 +324,13 @@ def run(sc: Scenario, ctl: Controllers, *, seed: int | None = None,
     metrics = Metrics(n, sc.floor_m)
     trace = Trace()
     a_t = np.zeros(n)
+    mpc_out = np.zeros(len(mpc_idx))
+    # what the compiled law glue (kernel.longitudinal, kernel.actuate) writes each
+    # law period: arrays passed in cost it less than arrays handed back
+    a_cmd, gap, vt, at, ahead_v, ref, head_err, follow_err = (np.zeros(n) for _ in range(8))
+    lost = np.zeros(n, dtype=bool)
     target = np.zeros((2, n))
     saturated = np.zeros(n, dtype=bool)
-    mpc_out = np.zeros(len(mpc_idx))
-    a_cmd = np.zeros(n)
     prev_pid_tgt = np.full(len(pid.idx), -1, dtype=np.int64)
     is_leader = np.array([r == "Leader" for r in roles])
     law_names = {"g_x": 1, "f_x": 2, "g_y": 1, "f_y": 2, "h_y": 3}
@@ -475,12 +478,13 @@ def run(sc: Scenario, ctl: Controllers, *, seed: int | None = None,
             # ---- laws, on what the sensors report: their inputs, the lane an h_y
             # vehicle leaves for, cruise and PID (with the backstop) in one call
             v_now = X[plant.V]
-            a_cmd, gap, vt, at, _, ref, head_err, lost = kernel.longitudinal(
+            kernel.longitudinal(
                 lon_law, lon_tgt, lat_law, lat_tgt, t, s_arr, d_arr, X[plant.PSI], th_arr,
                 v_now, front, rear, sensing.b_s, sensing.b_v, sensing.b_u, sensing.b_d,
                 sensing.b_t, sensing.radio, sensing.laser_hit, sensing.laser_gap,
                 road.lane_width_m, road.lanes, exit_lane, d_x, cruise.idx, cruise.kinds,
-                cruise.table, cruise.consts, pid.idx, pid.integral, prev_pid_tgt, pid.consts)
+                cruise.table, cruise.consts, pid.idx, pid.integral, prev_pid_tgt, pid.consts,
+                a_cmd, gap, vt, at, ahead_v, ref, head_err, lost)
             # f_x on a vehicle that nothing senses (its radio is off and the
             # laser does not see it) drives on as g_x would (``lost``): cruising,
             # with the forward backstop, rather than holding its speed blind
@@ -491,9 +495,9 @@ def run(sc: Scenario, ctl: Controllers, *, seed: int | None = None,
                     mpc_out = mpc.compute(mpc_inp)
                 a_cmd[mpc_idx] = np.where((lon_law[mpc_idx] == 2) & ~lost[mpc_idx], mpc_out,
                                           a_cmd[mpc_idx])
-            target, saturated, follow_err = kernel.actuate(
-                a_cmd, v_now, d_arr, ref, head_err, k_arr, P.wheelbase_m, P.accel_max,
-                P.brake_max, P.steer_max, following, lon_law, gap, d_x, lateral.consts)
+            kernel.actuate(a_cmd, v_now, d_arr, ref, head_err, k_arr, P.wheelbase_m,
+                           P.accel_max, P.brake_max, P.steer_max, following, lon_law, gap, d_x,
+                           lateral.consts, target, saturated, follow_err)
             integ.lane_reference(ref)
             a_t = target[1]
             pairs = metrics.near_pairs(s_arr, d_arr, v_now, front, rear, width, a_max,

@@ -113,7 +113,14 @@ class Metrics:
         stays apart, so checking these after every plant step misses no contact."""
         if len(s) < 2:
             return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
-        return kernel.near_pairs(s, d, v, front, rear, width, a_max, horizon_s)
+        cap = 4 * len(s) + 16
+        while True:
+            pi = np.empty(cap, dtype=np.int64)
+            pj = np.empty(cap, dtype=np.int64)
+            m = kernel.near_pairs(s, d, v, front, rear, width, a_max, horizon_s, pi, pj)
+            if m <= cap:
+                return pi[:m], pj[:m]
+            cap = m
 
     def contacts(self, t0: float, dt: float, pi: NDArray[np.int64], pj: NDArray[np.int64],
                  hits: NDArray[np.bool_]) -> None:

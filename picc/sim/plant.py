@@ -173,8 +173,11 @@ class Integrator:
             front = rear = width = z
         else:
             (pi, pj), (front, rear, width) = pairs, shape
-        return advance(np.ascontiguousarray(X), np.ascontiguousarray(target), self.inv_wb,
-                       self.inv_lag, self.rate, dt, k, pi, pj, front, rear, width)
+        out = np.empty((6, X.shape[1]))
+        hits = np.empty((k, len(pi)), dtype=np.bool_)
+        advance(np.ascontiguousarray(X), np.ascontiguousarray(target), self.inv_wb,
+                self.inv_lag, self.rate, dt, k, pi, pj, front, rear, width, out, hits)
+        return out, hits
 
 
 class Plant(Protocol):

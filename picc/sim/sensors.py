@@ -138,9 +138,8 @@ class Sensing:
         """The forward range sensor of every vehicle (the next
         :data:`LASER_CANDIDATES` vehicles in road order, all at once; compiled:
         :func:`picc.sim.kernel.scan`)."""
-        self.laser_hit, self.laser_gap = kernel.scan(
-            self.s, self.d, self.front, self.rear, self.width, self.laser_range,
-            LASER_CANDIDATES)
+        kernel.scan(self.s, self.d, self.front, self.rear, self.width, self.laser_range,
+                    LASER_CANDIDATES, self.laser_hit, self.laser_gap)
 
     # ------------------------------------------------------------- reading
     def lookup(self, i: int, vid: object) -> int:

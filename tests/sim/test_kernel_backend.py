@@ -81,6 +81,24 @@ def _glue_inputs(rng: np.random.Generator, n: int) -> tuple:
             np.array([0.05, 0.2, 0.01, 0.8, 1.0, 20.0, -3.5, 2.0, 3.0]))
 
 
+def longitudinal(f, args: tuple) -> list[np.ndarray]:
+    """``f`` (kernel.longitudinal or its source) on ``args``, its eight outputs
+    written into arrays that hold garbage before (every element is written)."""
+    n = len(args[5])
+    outs = [np.full(n, 7.5) for _ in range(7)] + [np.ones(n, dtype=bool)]
+    f(*args, *outs)
+    return outs
+
+
+def actuate(f, args: tuple) -> list[np.ndarray]:
+    """``f`` (kernel.actuate or its source) on ``args``, its outputs as for
+    :func:`longitudinal`."""
+    n = len(args[0])
+    outs = [np.full((2, n), 7.5), np.ones(n, dtype=bool), np.full(n, 7.5)]
+    f(*args, *outs)
+    return outs
+
+
 @pytest.mark.skipif(kernel.BACKEND != "aot", reason="no ahead-of-time module built")
 def test_ahead_of_time_and_just_in_time_loop_glue_agree_bit_for_bit() -> None:
     rng = np.random.default_rng(11)
@@ -88,8 +106,8 @@ def test_ahead_of_time_and_just_in_time_loop_glue_agree_bit_for_bit() -> None:
         args = _glue_inputs(rng, 37)
         a_args = tuple(a.copy() if isinstance(a, np.ndarray) else a for a in args)
         j_args = tuple(a.copy() if isinstance(a, np.ndarray) else a for a in args)
-        out_a = kernel.longitudinal(*a_args)
-        out_j = _kernels.longitudinal(*j_args)
+        out_a = longitudinal(kernel.longitudinal, a_args)
+        out_j = longitudinal(_kernels.longitudinal, j_args)
         for x, y in zip(out_a, out_j):
             assert x.tobytes() == y.tobytes()
         # the state the kernel keeps in place: exit lanes, PID integrals, targets
@@ -101,7 +119,7 @@ def test_ahead_of_time_and_just_in_time_loop_glue_agree_bit_for_bit() -> None:
                rng.uniform(2, 3, n), rng.uniform(0.5, 4, n), rng.uniform(1, 9, n),
                rng.uniform(0.1, 0.6, n), rng.random(n) < 0.5, args[0], gap, args[23],
                np.array([0.6, 2.5, 1.0, 1.0]))
-        for x, y in zip(kernel.actuate(*act), _kernels.actuate(*act)):
+        for x, y in zip(actuate(kernel.actuate, act), actuate(_kernels.actuate, act)):
             assert x.tobytes() == y.tobytes()
 
 
@@ -123,8 +141,9 @@ def test_ahead_of_time_and_just_in_time_mpc_solvers_agree_bit_for_bit() -> None:
                 DV_MAX, E_SCALE, W_LEVELS, R_JERK, law.H, law.Hinv)
         xa, wa = law.x.copy(), rng.random(4) < 0.5
         xj, wj = xa.copy(), wa.copy()
-        out_a = kernel.mpc_solve(*args, xa, wa, MAX_ITER)
-        out_j = _kernels.mpc_solve(*args, xj, wj, MAX_ITER)
-        assert out_a[0].tobytes() == out_j[0].tobytes() and (out_a[1] == out_j[1]).all()
-        assert out_a[2] == out_j[2] and xa.tobytes() == xj.tobytes() and (wa == wj).all()
+        fa, va, fj, vj = np.full(4, 7.5), np.ones(4, bool), np.full(4, -7.5), np.zeros(4, bool)
+        failed_a = kernel.mpc_solve(*args, xa, wa, MAX_ITER, fa, va)
+        failed_j = _kernels.mpc_solve(*args, xj, wj, MAX_ITER, fj, vj)
+        assert fa.tobytes() == fj.tobytes() and (va == vj).all()
+        assert failed_a == failed_j and xa.tobytes() == xj.tobytes() and (wa == wj).all()
         law.x = xa

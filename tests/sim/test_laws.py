@@ -132,7 +132,7 @@ def test_the_loops_compiled_glue_computes_what_the_laws_objects_do() -> None:
     kind (no law, g, f, h_y; targets missing, unheard, seen by the laser)."""
     from picc.sim import kernel
     from picc.sim.laws.cruise import ACC_LAMBDA, ACC_T_S, Cruise
-    from tests.sim.test_kernel_backend import _glue_inputs
+    from tests.sim.test_kernel_backend import _glue_inputs, actuate, longitudinal
 
     rng = np.random.default_rng(5)
     for _ in range(30):
@@ -148,7 +148,8 @@ def test_the_loops_compiled_glue_computes_what_the_laws_objects_do() -> None:
         args[29], args[31] = pid.integral.copy(), pid.consts
         exit0 = exit_lane.copy()
         args[22] = exit_lane.copy()
-        a_cmd, gap, vt, at, ahead_v, ref, head_err, lost = kernel.longitudinal(*args)
+        a_cmd, gap, vt, at, ahead_v, ref, head_err, lost = longitudinal(kernel.longitudinal,
+                                                                        tuple(args))
         # the reference: the laws' objects, the rest in numpy
         g, vt2, at2, av2, ref2, he2 = kernel.law_inputs(
             lon_law, lon_tgt, lat_law, lat_tgt, t, s, d, psi, th, v, front, rear, b_s, b_v,
@@ -181,9 +182,9 @@ def test_the_loops_compiled_glue_computes_what_the_laws_objects_do() -> None:
         P = plant.PlantParams.of([CATALOGUE["prius"]] * n)
         following = rng.random(n) < 0.5
         lat = LaneFollow(np.arange(n, dtype=np.int64))
-        target, sat, err = kernel.actuate(a_cmd, v, d, ref, head_err, np.zeros(n),
-                                          P.wheelbase_m, P.accel_max, P.brake_max,
-                                          P.steer_max, following, lon_law, gap, d_x, lat.consts)
+        target, sat, err = actuate(kernel.actuate, (
+            a_cmd, v, d, ref, head_err, np.zeros(n), P.wheelbase_m, P.accel_max, P.brake_max,
+            P.steer_max, following, lon_law, gap, d_x, lat.consts))
         steer = lat.compute(LatInputs(v, d, head_err, np.zeros(n), ref, P.wheelbase_m))
         t2, s2 = kernel.command(a_cmd, steer, P.accel_max, P.brake_max, P.steer_max)
         assert target.tobytes() == t2.tobytes() and (sat == s2).all()

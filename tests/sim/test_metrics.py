@@ -51,3 +51,35 @@ def test_contacts_count_each_new_contact_once_at_its_plant_step() -> None:
     assert [(round(t, 6), a, b) for t, a, b in m.collisions] == [(0.02, 0, 1), (0.03, 1, 2)]
     m.contacts(0.05, 0.01, pi, pj, np.array([[True, True]]))     # (1, 2) still touching
     assert [(a, b) for _, a, b in m.collisions] == [(0, 1), (1, 2), (0, 1)]
+
+
+def test_near_pairs_lists_every_near_pair_however_many_there_are() -> None:
+    """More near pairs than the kernel's first guess of 4 n + 16 (a pile-up:
+    every pair near): none is lost, each once, as the brute-force test says."""
+    rng = np.random.default_rng(9)
+    for n, spread in ((40, 8.0), (40, 200.0), (3, 1.0), (1, 0.0)):
+        cars = [CATALOGUE["prius"]] * n
+        P = plant.PlantParams.of(cars)
+        front = np.array([c.front_m for c in cars])
+        rear = np.array([c.rear_overhang_m for c in cars])
+        width = np.array([c.width_m for c in cars])
+        a_max = np.maximum(P.accel_max, P.brake_max)
+        s = rng.uniform(0.0, spread, n)
+        d = rng.uniform(-0.5, 0.5, n)
+        v = rng.uniform(0.0, 3.0, n)
+        pi, pj = Metrics(n, 2.0).near_pairs(s, d, v, front, rear, width, a_max, 0.05)
+        got = [(min(a, b), max(a, b)) for a, b in zip(pi.tolist(), pj.tolist())]
+        want = set()
+        for i in range(n):
+            for j in range(n):
+                if s[j] < s[i] or (s[j] == s[i] and j <= i):
+                    continue
+                a2 = a_max[i] + a_max[j]
+                lon = abs(v[j] - v[i]) * 0.05 + 0.5 * a2 * 0.05 ** 2
+                lat = (v[i] + v[j] + a2 * 0.05) * 0.05
+                if (s[j] - rear[j]) - (s[i] + front[i]) < 1.0 + lon and \
+                        abs(d[j] - d[i]) < 0.5 * (width[i] + width[j]) + 0.5 + lat:
+                    want.add((min(i, j), max(i, j)))
+        assert len(got) == len(set(got)) and set(got) == want
+        if n == 40 and spread == 8.0:
+            assert len(got) > 4 * n + 16             # the kernel had to be asked again

@@ -137,11 +137,13 @@ class MPC:
             return np.zeros(0)
         # the terms and the solver are compiled (picc.sim.kernel.mpc_solve); a
         # vehicle without a target is not solved for
-        first, valid, failed = kernel.mpc_solve(
+        first = np.empty(len(i))
+        valid = np.empty(len(i), dtype=bool)
+        failed = kernel.mpc_solve(
             i, inp.gap, inp.d_x, inp.v_target, inp.v, inp.a_target, inp.a, self.u_prev,
             self.Phi, self.GeT, self.GvT, self.PsiE, self.PsiV, self.l0, self.u0,
             self.first_jerk, K_E, DV_MAX, E_SCALE, W_LEVELS, R_JERK, self.H, self.Hinv,
-            self.x, self.warm, MAX_ITER)
+            self.x, self.warm, MAX_ITER, first, valid)
         self.solves += 1
         self.failures += failed
         # an inactive vehicle's last move tracks its actual acceleration, so the
