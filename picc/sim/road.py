@@ -38,6 +38,7 @@ class Road:
     lane_width_m: float = 3.5
     sections: tuple[Section, ...] = ()
     _starts: tuple[tuple[float, float, float, float], ...] = field(init=False, repr=False)
+    _straight: bool = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         starts = []
@@ -54,11 +55,13 @@ class Road:
             s += L
         starts.append((x, y, th, s))          # the straight continuation
         object.__setattr__(self, "_starts", tuple(starts))
+        object.__setattr__(self, "_straight", all(
+            sec.curvature_1_m == 0.0 for sec in self.sections) and all(
+            st[2] == 0.0 for st in self._starts))
 
     @property
     def straight(self) -> bool:
-        return all(sec.curvature_1_m == 0.0 for sec in self.sections) and \
-            all(st[2] == 0.0 for st in self._starts)
+        return self._straight
 
     def lane_centre(self, lane: int | NDArray[Any]) -> Any:
         """The ``d`` of a lane's centre [m]."""
@@ -71,9 +74,9 @@ class Road:
     # ------------------------------------------------------------ projections
     def frenet(self, x: Array, y: Array) -> tuple[Array, Array, Array, Array]:
         """(s, d, road heading, road curvature) at each point."""
-        if self.straight:
-            z = np.zeros_like(x)
-            return x.copy(), y.copy(), z, z.copy()
+        if self._straight:
+            n = len(x)
+            return x.copy(), y.copy(), np.zeros(n), np.zeros(n)
         n = len(x)
         best_s = np.zeros(n)
         best_d = np.full(n, np.inf)

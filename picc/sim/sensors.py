@@ -24,6 +24,7 @@ L's lane; a vehicle not heard from reads NaN, which makes every guard false.
 from __future__ import annotations
 
 import math
+import sys
 from collections.abc import Callable
 
 import numpy as np
@@ -150,7 +151,7 @@ class Sensing:
 
     def heard(self, i: int, j: int) -> bool:
         """Has ``i`` a beacon from ``j`` (sent within radio range)?"""
-        return (j != i and np.isfinite(self.b_t[j])
+        return (j != i and math.isfinite(self.b_t[j])
                 and abs(self.b_s[j] - self.s[i]) <= self.radio)
 
     def target_state(self, i: int, j: int) -> tuple[float, float, float, float]:
@@ -158,8 +159,9 @@ class Sensing:
         if j < 0:
             return NAN, NAN, NAN, NAN
         if self.laser_hit[i] == j:
-            return (float(self.laser_gap[i]), float(self.b_v[j]) if np.isfinite(self.b_v[j])
-                    else float(self.v[j]), float(np.nan_to_num(self.b_u[j])), float(self.d[j]))
+            v_j = float(self.b_v[j])
+            return (float(self.laser_gap[i]), v_j if math.isfinite(v_j) else float(self.v[j]),
+                    _nan_to_num(float(self.b_u[j])), float(self.d[j]))
         if not self.heard(i, j):
             return NAN, NAN, NAN, NAN
         age = self.t - self.b_t[j]
@@ -193,10 +195,20 @@ class Sensing:
 
     def dist_y(self, i: int, vid: object) -> float:
         d_j = self.target_state(i, self.lookup(i, vid))[3]
-        if not np.isfinite(d_j):
+        if not math.isfinite(d_j):
             return NAN
-        centre = float(self.road.lane_centre(int(self.road.lane_of(np.array([d_j]))[0])))
-        return float(self.d[i]) - centre
+        # Road.lane_of and lane_centre for one value (np.rint and round both
+        # round half to even)
+        road = self.road
+        lane = min(max(round(d_j / road.lane_width_m), 0), road.lanes - 1)
+        return float(self.d[i]) - lane * road.lane_width_m
+
+def _nan_to_num(x: float) -> float:
+    """``np.nan_to_num`` of one float: NaN is 0, an infinity the largest float."""
+    if math.isfinite(x):
+        return x
+    return 0.0 if x != x else math.copysign(sys.float_info.max, x)
+
 
 class VehicleObservations:
     """What one vehicle's guards read (``picc.runtime.ir.Observations``)."""
