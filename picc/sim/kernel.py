@@ -23,6 +23,7 @@ except ImportError:
 
 advance = _mod.advance
 scan = _mod.scan
+sense = _mod.sense
 targets = _mod.targets
 pid = _mod.pid
 cruise = _mod.cruise

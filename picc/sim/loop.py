@@ -51,10 +51,13 @@ from picc.sim.laws.mpc import MPC
 from picc.sim.laws.pid import PID
 from picc.sim.metrics import Metrics
 from picc.sim.scenario import Scenario
-from picc.sim.sensors import Sensing, VehicleObservations
+from picc.sim.sensors import LASER_CANDIDATES, Sensing, VehicleObservations
 
 Array = NDArray[np.float64]
 JOIN_SERVICES = ("join_ok", "check_join")
+# False: every period on the general path, the reference the fast paths are
+# tested against (tests/sim/test_loop_fast.py)
+FAST_PATHS = True
 
 
 class CountingEndpoint:
@@ -362,6 +365,37 @@ def run(sc: Scenario, ctl: Controllers, *, seed: int | None = None,
             metrics.contacts((xk + 1) * dt, dt, pairs[0], pairs[1], hits)
             xk = k
 
+    # the fast path of a law period's start (kernel.sense: the plant, the
+    # Frenet positions, the beacons, the laser in one call), where it computes
+    # what the general path does: the bundled plant on a straight road, every
+    # beacon sent and none lost, each law period's step a beacon's.  Its
+    # arrays are written in place each time (nothing keeps the last period's)
+    rk4 = integ if isinstance(integ, plant.Integrator) else None
+    fast = (FAST_PATHS and rk4 is not None and road.straight and lazy_beacons
+            and k_law % k_bcn == 0)
+    f_s, f_d, f_v, f_a, f_u, f_t = (np.zeros(n) for _ in range(6))
+    f_leader = np.zeros(n, dtype=bool)
+    flat = np.zeros(n)                            # the straight road's heading and curvature
+
+    def sense_fast(k: int, t: float) -> None:
+        nonlocal X, xk
+        assert rk4 is not None
+        X_new = np.empty((plant.N_STATE, n))
+        hits = np.empty((k - xk, len(pairs[0])), dtype=bool)
+        touched = kernel.sense(X, target, rk4.inv_wb, rk4.inv_lag, rk4.rate, dt, k - xk,
+                               pairs[0], pairs[1], front, rear, width, X_new, hits, t, a_t,
+                               is_leader, sensing.laser_range, LASER_CANDIDATES, f_s, f_d,
+                               f_v, f_a, f_u, f_t, f_leader, sensing.laser_hit,
+                               sensing.laser_gap)
+        if k > xk:
+            if touched:
+                metrics.contacts((xk + 1) * dt, dt, pairs[0], pairs[1], hits)
+            else:
+                metrics.apart()
+        X, xk = X_new, k
+        sensing.beaconed(f_s, f_d, f_v, f_a, f_u, f_t, f_leader)
+        sensing.update(t, f_s, f_d, X[plant.V])
+
     def next_step(k: int) -> int:
         # the next plant step after k with something to do: a law period, the
         # run's last step, an event, a beacon that is built (all of them with
@@ -410,22 +444,27 @@ def run(sc: Scenario, ctl: Controllers, *, seed: int | None = None,
             silent[ev.vehicle] = ev.kind == "silent"
             eps[ev.vehicle].silent = bool(silent[ev.vehicle])
             sensing.mute(ev.vehicle, bool(silent[ev.vehicle]), t)
-        if k % k_bcn == 0:
-            # without loss only the last beacon before a law period is ever
-            # read, so the others are counted but not built
-            nxt = -(-k // k_law) * k_law
-            if not lazy_beacons or k + k_bcn > nxt:
-                sync(k)
-                fr = road.frenet(X[0], X[1])
-                sensing.beacon(t, fr[0], fr[1], X[plant.V], X[plant.A], a_t, is_leader)
-            else:
-                sensing.beacons_sent += n - sensing.muted
-        if law:
-            sync(k)
-            s_arr, d_arr, th_arr, k_arr = fr if fr is not None else road.frenet(X[0], X[1])
+        if fast and law and not sensing.muted:
+            sense_fast(k, t)
+            s_arr, d_arr, th_arr, k_arr = f_s, f_d, flat, flat
             state["s"] = s_arr
-            sensing.update(t, s_arr, d_arr, X[plant.V])
-            sensing.scan()
+        else:
+            if k % k_bcn == 0:
+                # without loss only the last beacon before a law period is ever
+                # read, so the others are counted but not built
+                nxt = -(-k // k_law) * k_law
+                if not lazy_beacons or k + k_bcn > nxt:
+                    sync(k)
+                    fr = road.frenet(X[0], X[1])
+                    sensing.beacon(t, fr[0], fr[1], X[plant.V], X[plant.A], a_t, is_leader)
+                else:
+                    sensing.beacons_sent += n - sensing.muted
+            if law:
+                sync(k)
+                s_arr, d_arr, th_arr, k_arr = fr if fr is not None else road.frenet(X[0], X[1])
+                state["s"] = s_arr
+                sensing.update(t, s_arr, d_arr, X[plant.V])
+                sensing.scan()
         if control:
             periods += 1
             for i in range(n):

@@ -139,6 +139,10 @@ class Metrics:
                     self.collisions.append((t0 + k * dt, key[0], key[1]))
             self._colliding = now
 
+    def apart(self) -> None:
+        """:meth:`contacts` of plant steps after which no pair overlapped."""
+        self._colliding = set()
+
     def _collide(self, t: float, s: Array, d: Array, x: Array, y: Array, psi: Array,
                  front: Array, rear: Array, width: Array) -> None:
         n = len(s)

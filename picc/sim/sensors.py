@@ -122,6 +122,14 @@ class Sensing:
             return
         self._beacon_some(t, s, d, v, a, u, leader, self.rng.random(len(s)) >= self.loss)
 
+    def beaconed(self, s: Array, d: Array, v: Array, a: Array, u: Array, t: Array,
+                 leader: NDArray[np.bool_]) -> None:
+        """Every vehicle has beaconed, none lost (what :meth:`beacon` does then, its
+        arrays already written: ``t`` the time for each)."""
+        self.b_s, self.b_d, self.b_v, self.b_a, self.b_u, self.b_t = s, d, v, a, u, t
+        self.b_leader = leader
+        self.beacons_sent += len(s)
+
     def _beacon_some(self, t: float, s: Array, d: Array, v: Array, a: Array, u: Array,
                      leader: NDArray[np.bool_], sent: NDArray[np.bool_]) -> None:
         if self.muted and self.loss > 0.0:
@@ -207,7 +215,7 @@ def _nan_to_num(x: float) -> float:
     """``np.nan_to_num`` of one float: NaN is 0, an infinity the largest float."""
     if math.isfinite(x):
         return x
-    return 0.0 if x != x else math.copysign(sys.float_info.max, x)
+    return 0.0 if math.isnan(x) else math.copysign(sys.float_info.max, x)
 
 
 class VehicleObservations:

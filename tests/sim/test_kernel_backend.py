@@ -28,7 +28,8 @@ def test_the_stamp_follows_the_source(tmp_path, monkeypatch) -> None:
 def test_every_exported_kernel_has_a_signature_and_a_facade_name() -> None:
     assert set(_jit.SIGNATURES) == {"advance", "scan", "targets", "pid", "cruise", "lane",
                                     "near_pairs", "record", "law_inputs", "command",
-                                    "mpc_terms", "longitudinal", "actuate", "mpc_solve"}
+                                    "mpc_terms", "longitudinal", "actuate", "mpc_solve",
+                                    "sense"}
     for name in _jit.SIGNATURES:
         assert callable(getattr(kernel, name))
 
@@ -147,3 +148,44 @@ def test_ahead_of_time_and_just_in_time_mpc_solvers_agree_bit_for_bit() -> None:
         assert fa.tobytes() == fj.tobytes() and (va == vj).all()
         assert failed_a == failed_j and xa.tobytes() == xj.tobytes() and (wa == wj).all()
         law.x = xa
+
+
+@pytest.mark.skipif(kernel.BACKEND != "aot", reason="no ahead-of-time module built")
+def test_ahead_of_time_and_just_in_time_law_period_starts_agree_bit_for_bit() -> None:
+    """kernel.sense (plant steps, beacons, laser in one call), cars bunched so
+    that pairs touch, from zero steps to a control period's."""
+    from picc.sim import plant
+    from picc.sim.cars import CATALOGUE
+
+    rng = np.random.default_rng(17)
+    n = 12
+    cars = [CATALOGUE[c] for c in rng.choice(["prius", "x5", "czero"], n)]
+    P = plant.PlantParams.of(cars)
+    integ = plant.Integrator(P)
+    front = np.array([c.front_m for c in cars])
+    rear = np.array([c.rear_overhang_m for c in cars])
+    width = np.array([c.width_m for c in cars])
+    touches = 0
+    for k in (0, 1, 5, 10):
+        X = plant.initial_state(np.sort(rng.uniform(0, 60, n)), rng.choice([0.0, 3.5], n),
+                                rng.uniform(0, 30, n), rng.normal(0, 0.05, n))
+        tgt = np.vstack([rng.normal(0, 0.2, n), rng.uniform(-9, 4, n)])
+        pi, pj = np.triu_indices(n, 1)
+        leader = rng.random(n) < 0.3
+        outs = []
+        for f in (kernel.sense, _kernels.sense):
+            # X, hits, s, d, b_v, b_a, b_u, b_t, b_leader, laser hit and gap
+            bufs = [np.full((6, n), 7.5), np.ones((k, len(pi)), dtype=bool)] + \
+                [np.full(n, 7.5) for _ in range(6)] + \
+                [np.zeros(n, dtype=bool), np.zeros(n, dtype=np.int64), np.full(n, 7.5)]
+            touched = f(X, tgt, integ.inv_wb, integ.inv_lag, integ.rate, 0.01, k, pi, pj,
+                        front, rear, width, bufs[0], bufs[1], 1.25, tgt[1], leader, 150.0, 4,
+                        *bufs[2:])
+            outs.append((touched, bufs))
+        (ta, a), (tj, j) = outs
+        assert ta == tj and ta == bool(a[1].any())
+        touches += ta
+        assert (a[8] == leader).all() and (a[2] == a[0][0]).all()
+        for x, y in zip(a, j):
+            assert x.tobytes() == y.tobytes()
+    assert touches                                   # some pair did touch
