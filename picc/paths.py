@@ -8,6 +8,20 @@ from __future__ import annotations
 import errno
 import os
 import stat
+from pathlib import Path
+
+
+def cache_root() -> Path:
+    """picc's cache folder (compiled controllers, the parser's tables, SUMO
+    networks): ``$PICC_CACHE_DIR``, else ``$XDG_CACHE_HOME/picc``, else
+    ``~/.cache/picc``.  Everything in it can be deleted at any time."""
+    env = os.environ.get("PICC_CACHE_DIR")
+    if env:
+        return Path(env)
+    xdg = os.environ.get("XDG_CACHE_HOME")
+    base = Path(xdg) if xdg else Path.home() / ".cache"
+    return base / "picc"
+
 
 # file errors that are usage errors: the commands exit with 2 for them
 USAGE_CODES = frozenset({"F0001", "F0008"})

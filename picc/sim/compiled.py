@@ -26,6 +26,7 @@ from typing import TYPE_CHECKING
 
 from picc import __version__
 from picc.diagnostics import Diagnostics, SourceMap, split_lines
+from picc.paths import cache_root
 
 if TYPE_CHECKING:
     from picc.runtime.ir import ProgramTable
@@ -41,15 +42,6 @@ class Controllers:
     program: ProgramTable
     path: Path
     from_cache: bool
-
-
-def cache_root() -> Path:
-    env = os.environ.get("PICC_CACHE_DIR")
-    if env:
-        return Path(env)
-    xdg = os.environ.get("XDG_CACHE_HOME")
-    base = Path(xdg) if xdg else Path.home() / ".cache"
-    return base / "picc"
 
 
 _LOADED: dict[str, Controllers] = {}

@@ -160,7 +160,7 @@ def build_network(road: Road, s_from: float, s_to: float, folder: str) -> str:
     of the same road reuses it."""
     import hashlib
 
-    from picc.sim.compiled import cache_root
+    from picc.paths import cache_root
     exe = netconvert()
     if exe is None:
         raise SumoUnavailable(f"SUMO's netconvert is not installed: {INSTALL_HINT}")

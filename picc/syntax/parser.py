@@ -74,12 +74,54 @@ def _grammar() -> str:
     return resources.files("picc.syntax").joinpath("picc.lark").read_text(encoding="utf-8")
 
 
+def build_parser(name: str, transformer: Any = None, **options: Any) -> Lark:
+    """The grammar's LALR parser with ``options``, its tables from picc's cache.
+
+    Lark's analysis of the grammar (the LALR tables, the contextual lexers and
+    their checks for colliding terminals) costs a quarter to half a second of
+    CPU; a process that parses one spec, as a campaign's worker or `picc
+    simulate` does, would spend more on it than on the parse.  It is made
+    once per grammar, lark version and options, and kept in picc's cache
+    folder (:func:`picc.paths.cache_root`, beside the compiled controllers):
+    lark's own cache file, which it loads in a few milliseconds, checks
+    against the grammar's hash and builds anew when it differs or is damaged.
+    Processes that start together (a campaign's workers) take turns on it
+    under a lock on ``parsers/.lock``, so none reads a file another is
+    writing.  With no writable cache folder the parser is built in memory.
+    ``transformer`` is attached after loading: it is not part of the file."""
+    import hashlib
+
+    import lark
+
+    from picc.paths import cache_root
+
+    grammar = _grammar()
+    key = hashlib.sha256("\0".join(
+        [grammar, lark.__version__, repr(sorted(options.items()))]).encode()).hexdigest()[:16]
+    folder = cache_root() / "parsers"
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        lock = open(folder / ".lock", "ab")          # noqa: SIM115 - held across the build
+    except OSError:
+        return Lark(grammar, transformer=transformer, **options)
+    with lock:
+        try:
+            import fcntl
+        except ImportError:                          # no POSIX locks: lark's checks remain
+            fcntl = None  # type: ignore[assignment]
+        if fcntl is not None:
+            fcntl.flock(lock, fcntl.LOCK_EX)         # released when the file is closed
+        # lark writes the file after building (and says nothing if it cannot)
+        return Lark(grammar, cache=str(folder / f"{name}-{key}.lark"),
+                    transformer=transformer, **options)
+
+
 @lru_cache(maxsize=1)
 def _lark() -> tuple[Lark, _ToAst]:
     """The parser with the AST builder embedded (one per process; see :data:`_LOCK`)."""
     builder = _ToAst()
-    return Lark(_grammar(), parser="lalr", lexer="contextual", maybe_placeholders=True,
-                transformer=builder), builder
+    return build_parser("spec", builder, parser="lalr", lexer="contextual",
+                        maybe_placeholders=True), builder
 
 
 _LOCK = threading.Lock()   # the embedded builder holds the path of the file being parsed
@@ -88,7 +130,7 @@ _LOCK = threading.Lock()   # the embedded builder holds the path of the file bei
 @lru_cache(maxsize=1)
 def bare_lark() -> Lark:
     """The grammar with no transformer: lark's own parse tree (for benchmarks)."""
-    return Lark(_grammar(), parser="lalr", lexer="contextual")
+    return build_parser("bare", parser="lalr", lexer="contextual")
 
 
 def _describe(term: str) -> str:
