@@ -150,7 +150,8 @@ class Authenticator:
         fresh = clock - ((clock - tfv) % cycle)
         if clock - fresh > cycle // 2:
             fresh += cycle
-        return fresh if abs(fresh - clock) <= self._window else None
+        # (a freshness below 0 is a time before any sender's clock started)
+        return fresh if abs(fresh - clock) <= self._window and fresh >= 0 else None
 
     def authentic(self, can_id: int, data: bytes, pdu_len: int, fresh: int) -> bool:
         """Whether the frame's MAC is the one for its ID, PDU and ``fresh``."""

@@ -16,7 +16,7 @@ from hypothesis import strategies as st
 
 from picc.can.codegen import load_interface
 from picc.can.endpoint import CanEndpoint
-from picc.can.secoc import Authenticator, RateLimit, Security
+from picc.can.secoc import TICKS_PER_S, Authenticator, RateLimit, Security
 from picc.can.simbus import SimBus
 from picc.runtime.transport import Broadcast
 from picc.runtime.values import Vid
@@ -187,3 +187,18 @@ def test_a_frame_checked_again_later_is_judged_as_a_new_one(codec, kind, secured
         reasons.add(got[2])
     if secured and kind == "good":             # sealed at 4 s: fresh within 1 s of it
         assert (None in reasons) == any(3.0 <= t <= 5.0 for t in times)
+
+
+def test_a_freshness_before_the_clocks_started_is_stale_not_a_crash(codec) -> None:
+    # at 0.5 s the low bits 0xFFFF rebuild to -1, within the window: no sender
+    # ever had it (it would be a time before 0), and no MAC can be made of it
+    auth = Authenticator(Security(KEY))
+    assert auth.freshness(0xFFFF, 0.5) is None
+    fid, pdu = codec.encode_bcast(7, 0, (Vid(1),))
+    data = pdu + (0xFFFF).to_bytes(2, "little") + bytes(4)
+    bus = SimBus(500_000)
+    ep = bus.endpoint(1, codec, security=Security(KEY))
+    bus.channel(2).send_frame(fid, data, 0.5 - 1 / TICKS_PER_S, True, True)   # padded to 12
+    bus.advance(1.0)
+    ep.poll(1.0)
+    assert ep.stats.dropped == {"auth_stale": 1}
