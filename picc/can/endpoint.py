@@ -48,6 +48,7 @@ never reads a clock or starts a thread (python-can's ``Notifier`` and
 
 from __future__ import annotations
 
+import hmac
 from collections import Counter, deque
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -55,6 +56,7 @@ from types import ModuleType
 from typing import Any, NamedTuple
 
 import can
+import numpy as np
 
 from picc.can.secoc import Authenticator, Buckets, RateLimit, Security
 from picc.runtime.transport import Broadcast, Message, Offer, Taken, Withdraw
@@ -152,6 +154,65 @@ _TIMELESS = frozenset({"error_frame", "remote_frame", "standard_id", "unknown_id
                        "auth_short", "auth_padding"})
 
 
+class _SetMemo:
+    """What an endpoint's check keeps per record of a frame set queued in bulk
+    (``CanEndpoint._check_many``): ``tfv`` the truncated freshness each
+    carries (-1: its fate does not depend on time, ``fixed`` holds it as an
+    index into ``reasons``, 0: it passes), ``timed`` how many carry one,
+    ``uniform`` the one they all carry (else None); ``code`` the reason each
+    is refused at the freshness ``fresh`` it was last judged at; ``head`` and
+    ``mac`` what its MAC covers but the freshness, and its MAC."""
+
+    __slots__ = ("code", "fixed", "fresh", "head", "mac", "reasons", "tfv", "tfvs", "timed",
+                 "uniform")
+
+    def __init__(self, ep: CanEndpoint, frames: Sequence[Any]) -> None:
+        self.reasons: list[str | None] = [None, "auth_stale"]
+        tfv: list[int] = []
+        fixed: list[int] = []
+        for frame in frames:
+            got = ep._timeless(frame, 0.0)
+            if got.__class__ is tuple:
+                tfv.append(-1)
+                fixed.append(self.code_of(got[2]))  # type: ignore[index]
+            else:
+                tfv.append(got)  # type: ignore[arg-type]
+                fixed.append(0)
+        self.tfvs: list[int] = tfv
+        self.tfv = np.array(tfv, dtype=np.int64)
+        self.timed = sum(1 for x in tfv if x >= 0)
+        self.uniform = tfv[0] if tfv and tfv[0] >= 0 and len(set(tfv)) == 1 else None
+        self.fixed = np.array(fixed, dtype=np.int64)
+        self.code = np.zeros(len(tfv), dtype=np.int64)
+        self.fresh = np.full(len(tfv), -1, dtype=np.int64)   # none judged (a freshness is >= 0)
+        self.head: list[bytes] = []
+        self.mac: list[bytes] = []
+        auth = ep._auth
+        for frame, x in zip(frames, tfv):
+            if x < 0 or auth is None:
+                self.head.append(b"")
+                self.mac.append(b"")
+                continue
+            n = ep._pdu_len[frame.can_id >> 16 & 0xFF]
+            self.head.append(frame.can_id.to_bytes(4, "big") + frame.data[:n])
+            self.mac.append(frame.data[n + auth.sec.fv_bytes:n + auth.sec.overhead])
+
+    def code_of(self, reason: str | None) -> int:
+        if reason is None:
+            return 0
+        try:
+            return self.reasons.index(reason)
+        except ValueError:
+            self.reasons.append(reason)
+            return len(self.reasons) - 1
+
+    def tally(self, codes: Any) -> tuple[dict[str, int], list[int]]:
+        """``({reason: count}, positions that pass)`` of reason codes."""
+        n = np.bincount(codes, minlength=len(self.reasons)).tolist()
+        return ({self.reasons[c]: k for c, k in enumerate(n) if k and c},  # type: ignore[misc]
+                np.flatnonzero(codes == 0).tolist() if n[0] else [])
+
+
 class CanEndpoint:
     """One vehicle's π transport on a python-can bus.
 
@@ -205,7 +266,8 @@ class CanEndpoint:
         screen = getattr(bus, "set_screen", None)
         self._fold = None
         if screen is not None and log is None and not bus.filters:
-            self._fold = screen(self._memo_key, self._check_shared, self._stats)
+            self._fold = screen(self._memo_key, self._check_shared, self._stats,
+                                self._check_many)
 
     @property
     def stats(self) -> EndpointStats:
@@ -451,10 +513,24 @@ class CanEndpoint:
             if fresh == memo[3] and why != "auth_stale":
                 return memo[:5] + (t, memo[6])
             return self._authentic(frame, t, fresh, memo[6])
+        got = self._timeless(frame, t)
+        if got.__class__ is tuple:
+            return got  # type: ignore[return-value]
+        fresh = auth.freshness(got, t)  # type: ignore[union-attr, arg-type]
+        if fresh is None:
+            return (key, None, "auth_stale", -1, frame.data, t, got)
+        return self._authentic(frame, t, fresh, got)  # type: ignore[arg-type]
+
+    def _timeless(self, frame: Any, t: float) -> tuple[Any, ...] | int:
+        """:meth:`_check_shared`'s memo of a frame whose fate does not depend on
+        when it arrives (flags, identifier, length and padding; without
+        security, all of it), else the truncated freshness it carries."""
+        key = self._memo_key
         if frame.error or frame.remote or not frame.ext:
             return (key, None, "error_frame" if frame.error else "remote_frame"
                     if frame.remote else "standard_id", -1, b"", t, -1)
         can_id, data = frame.can_id, frame.data
+        auth = self._auth
         if auth is None:
             return self._decoded(can_id, data, t, -1, -1)
         n = self._pdu_len.get(can_id >> 16 & 0xFF)
@@ -463,10 +539,56 @@ class CanEndpoint:
         tfv, why = auth.trailer(data, n)
         if why:
             return (key, None, why, -1, data, t, -1)
-        fresh = auth.freshness(tfv, t)
-        if fresh is None:
-            return (key, None, "auth_stale", -1, data, t, tfv)
-        return self._authentic(frame, t, fresh, tfv)
+        return tfv
+
+    def _check_many(self, fset: Any, idx: Any, t: Any) -> tuple[dict[str, int], list[int]]:
+        """:meth:`_check_shared` of records ``fset.frames[idx[i]]`` arriving at
+        ``t[i]`` (a simulated bus's frames queued in bulk, ``SimNode.set_screen``;
+        ``t`` not falling): ``({reason: frames refused}, positions of those that
+        pass)``.  Each frame's freshness is rebuilt at its own arrival (at once:
+        where the records carry one truncated freshness and it rebuilds to the
+        same at the first and the last arrival, it is that for all,
+        :meth:`Authenticator.freshness_over`; else
+        :meth:`Authenticator.freshness_many`); a record's MAC and decoding are
+        kept, in ``fset.memo``, for the freshness they were judged at, as
+        :meth:`_check_shared` keeps them on the frame."""
+        memo = fset.memo.get(self._memo_key)
+        if memo is None:
+            memo = fset.memo[self._memo_key] = _SetMemo(self, fset.frames)
+        auth = self._auth
+        if auth is None or not memo.timed:             # every record's fate is timeless
+            return memo.tally(memo.fixed[idx])
+        if memo.uniform is not None:
+            same, fresh = auth.freshness_over(memo.uniform, float(t[0]), float(t[-1]))
+            if same:
+                if fresh is None:
+                    return {"auth_stale": len(idx)}, []
+                need = np.flatnonzero(memo.fresh[idx] != fresh)
+                if len(need):
+                    for r in idx[need].tolist():
+                        self._judge(fset, memo, r, fresh, float(t[0]))
+                return memo.tally(memo.code[idx])
+        tfv = memo.tfv[idx]
+        fresh_at, stale = auth.freshness_many(tfv, t)
+        codes = memo.fixed[idx]
+        stale &= tfv >= 0
+        codes[stale] = 1                                # auth_stale
+        for p in np.flatnonzero((tfv >= 0) & ~stale).tolist():
+            r, f = int(idx[p]), int(fresh_at[p])
+            if memo.fresh[r] != f:
+                self._judge(fset, memo, r, f, float(t[p]))
+            codes[p] = memo.code[r]
+        return memo.tally(codes)
+
+    def _judge(self, fset: Any, memo: _SetMemo, r: int, fresh: int, t: float) -> None:
+        """Record ``r``'s MAC at ``fresh`` (and, if it holds, its decoding), kept."""
+        if not hmac.compare_digest(memo.mac[r], self._auth.mac_over(  # type: ignore[union-attr]
+                memo.head[r], fresh)):
+            memo.code[r] = memo.code_of("auth_mac")
+        else:
+            memo.code[r] = memo.code_of(self._authentic(fset.frames[r], t, fresh,
+                                                        memo.tfvs[r])[2])
+        memo.fresh[r] = fresh
 
     def _authentic(self, frame: Any, t: float, fresh: int, tfv: int) -> tuple[Any, ...]:
         """:meth:`_check_shared` of a secured frame fresh at ``t``: its MAC, then its PDU decoded."""

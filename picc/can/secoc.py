@@ -44,6 +44,9 @@ from __future__ import annotations
 import hashlib
 import hmac
 from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
 
 from picc.can.frames import fd_length
 
@@ -108,8 +111,12 @@ class Authenticator:
 
     def _mac(self, can_id: int, pdu: bytes, fresh: int) -> bytes:
         """HMAC-SHA256 over ``CAN ID || PDU || freshness``, truncated."""
+        return self.mac_over(can_id.to_bytes(4, "big") + pdu, fresh)
+
+    def mac_over(self, head: bytes, fresh: int) -> bytes:
+        """:meth:`_mac` of a frame whose ``CAN ID || PDU`` is ``head``."""
         inner = self._inner.copy()
-        inner.update(can_id.to_bytes(4, "big") + pdu + fresh.to_bytes(8, "big"))
+        inner.update(head + fresh.to_bytes(8, "big"))
         outer = self._outer.copy()
         outer.update(inner.digest())
         return outer.digest()[: self.sec.mac_bytes]
@@ -152,6 +159,33 @@ class Authenticator:
             fresh += cycle
         # (a freshness below 0 is a time before any sender's clock started)
         return fresh if abs(fresh - clock) <= self._window and fresh >= 0 else None
+
+    def freshness_over(self, tfv: int, first: float, last: float) -> tuple[bool, int | None]:
+        """``(True, fresh)`` if :meth:`freshness` of ``tfv`` is ``fresh`` (an int,
+        or None: stale) at every time in ``[first, last]``; ``(False, None)`` if
+        it may change in between.  The rebuilt value moves with the clock
+        and wraps once a cycle: the same value at both ends is the same
+        throughout; stale at both ends is stale throughout unless the span
+        could cross the whole window."""
+        f0 = self.freshness(tfv, first)
+        f1 = self.freshness(tfv, last)
+        if f0 != f1:
+            return False, None
+        if f0 is None and int(last * TICKS_PER_S) - int(first * TICKS_PER_S) >= self._window:
+            return False, None
+        return True, f0
+
+    def freshness_many(self, tfv: Any, now: Any) -> tuple[Any, Any]:
+        """:meth:`freshness` of arrays: ``(fresh, stale)``, the full freshness of
+        each ``tfv[i]`` at ``now[i]`` and whether it is outside the window."""
+        clock = (now * TICKS_PER_S).astype(np.int64)      # int(): now is never negative
+        cycle = self._cycle
+        # fresh = clock - e, e = clock - tfv modulo the cycle, in
+        # [cycle//2 + 1 - cycle, cycle//2]: as freshness() picks it
+        shift = cycle - cycle // 2 - 1
+        e = (clock - tfv + shift) % cycle - shift
+        fresh = clock - e
+        return fresh, (np.abs(e) > self._window) | (fresh < 0)
 
     def authentic(self, can_id: int, data: bytes, pdu_len: int, fresh: int) -> bool:
         """Whether the frame's MAC is the one for its ID, PDU and ``fresh``."""

@@ -47,6 +47,7 @@ from types import ModuleType
 from typing import TYPE_CHECKING, Any
 
 import can
+import numpy as np
 
 from picc.can.endpoint import CanEndpoint, Reliability
 from picc.can.frames import (
@@ -62,6 +63,8 @@ if TYPE_CHECKING:
     from picc.can.logs import RunLog
 
 Position = Callable[[int], "float | tuple[float, float]"]
+# a screen's check of frames of a set queued in bulk: see SimNode.set_screen
+CheckMany = Callable[[Any, Any, Any], "tuple[dict[str, int], list[int]]"]
 
 
 @dataclass(frozen=True, slots=True)
@@ -163,6 +166,86 @@ class _SpecialFrame(_Frame):
         return self._dlc
 
 
+class _FrameSet:
+    """Frame records of one node, timed once, to queue in bulk many times
+    (:meth:`SimNode.frame_set`, :meth:`SimNode.send_set`): a flood's pool.
+    ``dur`` holds each record's time on the wire, ``counts`` its
+    transmissions not yet added to the bus's counts (``sent``: the records
+    of runs transmitted since they were last added up), ``memo`` what a
+    screen keeps per record (by its key, for ``check_many``: see
+    :meth:`SimNode.set_screen`)."""
+
+    __slots__ = ("counts", "dur", "frames", "memo", "sender", "sent")
+
+    def __init__(self, sender: SimNode, frames: list[_Frame], dur: list[float]) -> None:
+        self.sender = sender
+        self.frames = frames
+        self.dur = np.array(dur, dtype=np.float64)
+        self.counts = np.zeros(len(frames), dtype=np.int64)
+        self.sent: list[Any] = []
+        self.memo: dict[object, Any] = {}
+
+    def fold(self) -> None:
+        """Add ``sent`` up into ``counts``."""
+        if self.sent:
+            self.counts += np.bincount(np.concatenate(self.sent), minlength=len(self.frames))
+            self.sent.clear()
+
+
+class _Batch:
+    """Frames of a set queued in one call, in time order: ``idx`` (which
+    record), ``times`` (when each is ready), ``order`` (the queueing order of
+    the first; the others follow), ``head`` (the first not yet on the bus)."""
+
+    __slots__ = ("fset", "head", "idx", "order", "times")
+
+    def __init__(self, fset: _FrameSet, idx: Any, times: Any, order: int) -> None:
+        self.fset = fset
+        self.idx = idx
+        self.times = times
+        self.order = order
+        self.head = 0
+
+    def entry(self) -> tuple[float, int, int, SimNode, _Frame]:
+        """The head as a queue entry (as :meth:`SimNode.send_record` makes it); moves on."""
+        h = self.head
+        self.head = h + 1
+        frame = self.fset.frames[self.idx[h]]
+        return (float(self.times[h]), self.order + h, frame.key, frame.sender, frame)
+
+
+class _Chunk:
+    """Consecutive frames of a set that went on the bus alone, one after the
+    other, delivered as one entry of the bus's FIFO: ``t`` their arrival
+    times, ``order`` the delivery order of the first."""
+
+    __slots__ = ("fset", "idx", "order", "t")
+
+    def __init__(self, fset: _FrameSet, idx: Any, t: Any, order: int) -> None:
+        self.fset = fset
+        self.idx = idx
+        self.t = t
+        self.order = order
+
+    def entries(self) -> list[tuple[float, _Frame]]:
+        """``(arrival, frame)`` of each, in order."""
+        frames = self.fset.frames
+        return [(t, frames[i]) for t, i in zip(self.t.tolist(), self.idx.tolist())]
+
+    def split(self, until: float) -> tuple[_Chunk | None, _Chunk | None]:
+        """The frames arrived by ``until`` and the others (None: none)."""
+        j = int(np.searchsorted(self.t, until, side="right"))
+        if j == 0:
+            return None, self
+        if j == len(self.t):
+            return self, None
+        return (_Chunk(self.fset, self.idx[:j], self.t[:j], self.order),
+                _Chunk(self.fset, self.idx[j:], self.t[j:], self.order + j))
+
+    def fifo_entry(self, receivers: tuple[SimNode, ...]) -> tuple[float, int, Any, Any]:
+        return (float(self.t[-1]), self.order, receivers, self)
+
+
 class SimNode(can.BusABC):
     """One node on a :class:`SimBus`; a python-can bus.
 
@@ -183,19 +266,25 @@ class SimNode(can.BusABC):
         self.channel_info = f"picc simulated bus {channel!r}"
         self._rx: list[tuple[float, _Frame]] = []
         self._rx_head = 0
-        # (key, check, counts): see set_screen
-        self._screen: tuple[object, Callable[[_Frame, float], tuple[Any, ...]], Any] | None = None
+        # (key, check, counts, check_many): see set_screen
+        self._screen: tuple[object, Callable[[_Frame, float], tuple[Any, ...]], Any,
+                            CheckMany | None] | None = None
         self.simbus._attach(self)
 
     def set_screen(self, key: object, check: Callable[[_Frame, float], tuple[Any, ...]],
-                   counts: Any) -> Callable[[], None]:
+                   counts: Any, check_many: CheckMany | None = None) -> Callable[[], None]:
         """Have the bus check every frame for this node on delivery: ``check(frame,
         t)`` returns ``(key, decoded, reason, ...)`` and is called once per frame
         for all the nodes with the same ``key`` (kept on the frame, as
         ``frame.decoded``); a frame with a ``reason`` is not handed over but
         counted, in ``counts.frames_received`` and ``counts.dropped[reason]``.
-        Returns the function that brings ``counts`` up to date."""
-        self._screen = (key, check, counts)
+        ``check_many(fset, idx, t)``, if given, does the same for frames of a
+        set queued in bulk (:meth:`send_set`): records ``fset.frames[idx[i]]``
+        arriving at ``t[i]`` (arrays), each judged as ``check`` would; it returns
+        ``({reason: frames refused}, positions of the frames that pass)`` and may
+        keep what it needs per record in ``fset.memo[key]``.  Returns the
+        function that brings ``counts`` up to date."""
+        self._screen = (key, check, counts, check_many)
         self.simbus._rescreen()
         return self.simbus.fold_screened
 
@@ -256,6 +345,50 @@ class SimNode(can.BusABC):
         record.key = (can_id >> 18 << 19 | 1 << 18 | can_id & 0x3FFFF) if extended \
             else can_id << 19
         return record
+
+    def frame_set(self, frames: Iterable[_Frame]) -> _FrameSet:
+        """Records of this node (:meth:`frame`) to queue in bulk with
+        :meth:`send_set`, each timed on the wire once, here."""
+        records = list(frames)
+        if any(f.sender is not self for f in records):
+            raise ValueError("a frame record is queued by the node that made it")
+        bus = self.simbus
+        dur = []
+        for f in records:
+            if f.wire is None:
+                f.wire = bus._wire(f)
+            dur.append(f.wire[2])
+        fset = _FrameSet(self, records, dur)
+        bus._sets.append(fset)
+        return fset
+
+    def send_set(self, fset: _FrameSet, idx: Any, times: Any) -> None:
+        """Queue record ``fset.frames[idx[i]]`` at ``max(bus.now, times[i])`` for
+        each ``i``, in that order: what :meth:`send_record` of each would do, in
+        one call (``times`` not falling; each frame still takes the bus, goes
+        through arbitration and reaches every receiver, but a run of them that
+        go on the bus alone is timed, counted and delivered at once)."""
+        if fset.sender is not self:
+            raise ValueError("a frame set is queued by the node that made it")
+        bus = self.simbus
+        idx = np.asarray(idx, dtype=np.int64)
+        times = np.asarray(times, dtype=np.float64)
+        n = len(idx)
+        if n != len(times):
+            raise ValueError("a frame set's indices and times differ in length")
+        if not n:
+            return
+        if n and (idx.min() < 0 or idx.max() >= len(fset.frames)):
+            raise IndexError("a frame set's index out of range")
+        if times[0] < bus.now:
+            times = np.maximum(times, bus.now)
+        pending = bus._bulk
+        if (times[1:] < times[:-1]).any() or pending and pending[-1].times[-1] > times[0]:
+            for i, t in zip(idx.tolist(), times.tolist()):   # out of order: one by one
+                self.send_record(fset.frames[i], t)
+            return
+        pending.append(_Batch(fset, idx, times, bus._order + 1))
+        bus._order += n
 
     def send_record(self, frame: _Frame, timestamp: float) -> None:
         """Queue ``frame`` (made by :meth:`frame` of this node) at
@@ -341,14 +474,20 @@ class SimBus:
         # receiver and copy when faults apply
         self._deliveries: list[tuple[float, int, tuple[SimNode, ...], _Frame]] = []
         # whole frames arrive in the order they were sent: no heap for them
-        self._fifo: deque[tuple[float, int, tuple[SimNode, ...], _Frame]] = deque()
+        # (the frame slot holds a _Chunk for a run of a set's frames: _bulk_run)
+        self._fifo: deque[tuple[float, int, tuple[SimNode, ...], Any]] = deque()
         self._order = 0
         self._free_at = 0.0
         self._stats = BusStats()
         # records transmitted again (SimNode.send_record), how many times since
         # their counts were last added to _stats (stats() does: _fold_resent)
         self._resent: dict[_Frame, int] = {}
+        # frames of sets queued in bulk (SimNode.send_set), batches in time
+        # order; the sets made on this bus (their counts: stats() adds them up)
+        self._bulk: deque[_Batch] = deque()
+        self._sets: list[_FrameSet] = []
         self._latencies: list[float] = []
+        self._lat_runs: list[Any] = []        # of frames of a set sent in bulk: arrays
         self._window_busy: dict[int, float] = {}
         self._listeners: list[Callable[[can.Message], object]] = []
         # positions for the radio range, read once per advance: per node, in
@@ -436,19 +575,19 @@ class SimBus:
 
     def _split_of(self, receivers: tuple[SimNode, ...]
                   ) -> tuple[tuple[Any, ...], tuple[SimNode, ...]]:
-        """``((key, check, nodes, refused), ...), others`` of a set of receivers:
+        """``((key, check, nodes, refused, check_many), ...), others`` of a set of receivers:
         ``refused`` counts by reason the frames refused for that check's nodes."""
-        groups: dict[object, tuple[Any, list[SimNode]]] = {}
+        groups: dict[object, tuple[Any, Any, list[SimNode]]] = {}
         others = []
         for node in receivers:
             scr = node._screen
             if scr is None:
                 others.append(node)
             else:
-                groups.setdefault(scr[0], (scr[1], []))[1].append(node)
+                groups.setdefault(scr[0], (scr[1], scr[3], []))[2].append(node)
         tally = self._screened
-        split = (tuple((key, check, tuple(nodes), tally.setdefault(tuple(nodes), {}))
-                       for key, (check, nodes) in groups.items()), tuple(others))
+        split = (tuple((key, check, tuple(nodes), tally.setdefault(tuple(nodes), {}), many)
+                       for key, (check, many, nodes) in groups.items()), tuple(others))
         if len(self._split) >= 4096:
             self._split.clear()
         self._split[receivers] = split
@@ -483,8 +622,31 @@ class SimBus:
         self._reach.clear()
         q = self._queue
         ready = self._ready
+        bulk = self._bulk
         push, pop = heapq.heappush, heapq.heappop
-        while q or ready:
+        while q or ready or bulk:
+            if bulk:
+                # frames of a set queued in bulk: a run of them that go on the
+                # bus alone at once; else the next ones as queue entries
+                b = bulk[0]
+                tb = float(b.times[b.head])
+                if not ready and self._free_at <= tb and (not q or tb < q[0][0]):
+                    if tb > until:
+                        break
+                    if self._bulk_run(b, until, q[0][0] if q else math.inf,
+                                      float(bulk[1].times[0]) if len(bulk) > 1 else math.inf):
+                        if b.head == len(b.idx):
+                            bulk.popleft()
+                        continue
+                start = self._free_at if ready else max(self._free_at,
+                                                        min(tb, q[0][0]) if q else tb)
+                if start > until:
+                    break
+                while bulk and bulk[0].times[bulk[0].head] <= start:
+                    b = bulk[0]
+                    push(q, b.entry())
+                    if b.head == len(b.idx):
+                        bulk.popleft()
             # frames ready before the bus frees up wait in ``ready`` (their
             # ready time is then at most ``_free_at``)
             start = self._free_at if ready else max(self._free_at, q[0][0])
@@ -502,6 +664,11 @@ class SimBus:
         due = self._due(until)
         if not self._screening:
             for t, _, receivers, frame in due:
+                if frame.__class__ is _Chunk:
+                    entries = frame.entries()
+                    for node in receivers:
+                        node._rx.extend(entries)
+                    continue
                 entry = (t, frame)
                 for node in receivers:
                     node._rx.append(entry)
@@ -518,7 +685,10 @@ class SimBus:
                 last = receivers
                 got = splits.get(receivers)
                 split = got if got is not None else split_of(receivers)
-            for key, check, nodes, refused in split[0]:
+            if frame.__class__ is _Chunk:
+                self._deliver_chunk(frame, split)
+                continue
+            for key, check, nodes, refused, _ in split[0]:
                 memo = frame.decoded
                 if memo is None or memo[0] is not key or memo[5] != t:
                     memo = frame.decoded = check(frame, t)
@@ -531,6 +701,116 @@ class SimBus:
             for node in split[1]:
                 node._rx.append(entry)
         self.now = max(self.now, until)
+
+    def _bulk_run(self, b: _Batch, until: float, queued: float, after: float) -> int:
+        """Transmit the run of ``b``'s frames from its head that go on the bus
+        alone, each at its own time: the bus free when it is ready (the one
+        before has ended), no other frame ready by then (the next of the
+        queue at ``queued``, of the next batch at ``after``), starting by
+        ``until``.  What :meth:`_transmit` does for each, for all at once:
+        the bus's time, latencies, load windows and counts, one FIFO entry
+        for their deliveries.  Returns how many (0: the head is not alone,
+        or faults are drawn per delivery: the caller takes it one by one)."""
+        if self._faulty:
+            return 0
+        h = b.head
+        T = b.times[h:]
+        # ready before the queue's next (by ``until`` if that comes first)
+        m = int(T.searchsorted(queued, "left") if queued <= until else T.searchsorted(until, "right"))
+        T = T[:m]
+        idx = b.idx[h:h + m]
+        fset = b.fset
+        D = fset.dur[idx]
+        E = T + D
+        late = np.flatnonzero(E[:-1] > T[1:])      # waits for the one before: not at its time
+        k = int(late[0]) + 1 if len(late) else m
+        following = T[k] if k < m else (b.times[h + m] if h + m < len(b.times) else after)
+        if following <= T[k - 1]:                   # ready with the last: arbitration
+            k -= 1
+        if k == 0:
+            return 0
+        if k < m:
+            T, E, D, idx = T[:k], E[:k], D[:k], idx[:k]
+        last = float(E[-1])
+        self._free_at = last
+        self._lat_runs.append(E - T)
+        # load windows: as _transmit, the window a frame starts in; all in one
+        # (the common case) unless the first and the last start in different
+        # ones or the last ends in the next (the others end before it starts)
+        w = self.window_s
+        busy = self._window_busy
+        first = float(T[0])
+        kw = int(first / w + 1e-12)
+        if int(float(T[-1]) / w + 1e-12) == kw and last <= (kw + 1) * w:
+            busy[kw] = busy.get(kw, 0.0) + float(D.sum())
+        else:
+            for t, end, d in zip(T.tolist(), E.tolist(), D.tolist()):
+                kw = int(t / w + 1e-12)
+                if end <= (kw + 1) * w:
+                    busy[kw] = busy.get(kw, 0.0) + d
+                    continue
+                while t < end - 1e-15:
+                    kw = math.floor(t / w + 1e-12)
+                    seg_end = min(end, (kw + 1) * w)
+                    busy[kw] = busy.get(kw, 0.0) + (seg_end - t)
+                    t = seg_end
+        fset.sent.append(idx)
+        if len(fset.sent) >= 1024:
+            fset.fold()
+        if self._listeners:
+            frames, name = fset.frames, self.name
+            for t, i in zip(T.tolist(), idx.tolist()):
+                logged = frames[i].message(t, name, False)
+                for listener in self._listeners:
+                    listener(logged)
+        sender = fset.sender
+        receivers = self._everyone.get(sender) if self.radio_range_m is None \
+            or sender.address is None else None
+        if receivers is None:
+            receivers = self._receivers(sender)
+            reach = self._reach.get(sender)
+            if reach is not None:
+                self._stats.out_of_range += reach[1] * (k - 1)
+        self._stats.deliveries += len(receivers) * k
+        self._fifo.append((last, self._order + 1, receivers, _Chunk(fset, idx, E, self._order + 1)))
+        self._order += k
+        b.head = h + k
+        return k
+
+    def _deliver_chunk(self, chunk: _Chunk,
+                       split: tuple[tuple[Any, ...], tuple[SimNode, ...]]) -> None:
+        """The deliveries of a run of a set's frames (:meth:`_bulk_run`) to their
+        receivers, split by screen: what the per-frame delivery does for each."""
+        entries = None
+        for key, check, nodes, refused, many in split[0]:
+            if many is not None:
+                counts, passed = many(chunk.fset, chunk.idx, chunk.t)
+                for why, n in counts.items():
+                    refused[why] = refused.get(why, 0) + n
+                if passed:
+                    frames, idx, t = chunk.fset.frames, chunk.idx, chunk.t
+                    got = [(float(t[p]), frames[idx[p]]) for p in passed]
+                    for node in nodes:
+                        node._rx.extend(got)
+                continue
+            if entries is None:
+                entries = chunk.entries()
+            for entry in entries:
+                t, frame = entry
+                memo = frame.decoded
+                if memo is None or memo[0] is not key or memo[5] != t:
+                    memo = frame.decoded = check(frame, t)
+                why = memo[2]
+                if why is None:
+                    for node in nodes:
+                        node._rx.append(entry)
+                else:
+                    refused[why] = refused.get(why, 0) + 1
+        if split[1]:
+            if entries is None:
+                entries = chunk.entries()
+            for node in split[1]:
+                node._rx.extend(entries)
 
     def _due(self, until: float) -> Iterable[tuple[float, int, tuple[SimNode, ...], _Frame]]:
         """The deliveries due by ``until``, in (time, order): those of whole
@@ -546,9 +826,22 @@ class SimBus:
                 return fifo
             later = []
             while fifo and fifo[-1][0] > until:
-                later.append(fifo.pop())
+                e = fifo.pop()
+                if e[3].__class__ is _Chunk:          # a run: some of it may have arrived
+                    now, rest = e[3].split(until)
+                    later.append(rest.fifo_entry(e[2]))  # type: ignore[union-attr]
+                    if now is not None:
+                        fifo.append(now.fifo_entry(e[2]))
+                        break
+                else:
+                    later.append(e)
             self._fifo = deque(reversed(later))
             return fifo
+        if any(e[3].__class__ is _Chunk for e in fifo):   # merged with faulted copies: one by one
+            fifo = self._fifo = deque(
+                x for e in fifo for x in ([e] if e[3].__class__ is not _Chunk else
+                                          [(t, e[3].order + i, e[2], f) for i, (t, f)
+                                           in enumerate(e[3].entries())]))
         out = []
         pop = heapq.heappop
         while True:
@@ -657,20 +950,17 @@ class SimBus:
         s = self._stats
         wire = frame.wire
         if wire is not None:          # a record again: its counts are added up in stats()
-            nbits, stuff, dur = wire
+            dur = wire[2]
             resent = self._resent
             resent[frame] = resent.get(frame, 0) + 1
         else:
             try:
-                nominal, fast, stuff = data_frame_bits(can_id, data, frame.ext, frame.fd, frame.brs)
+                frame.wire = self._wire(frame)
             except ValueError:            # queued around send(): nothing a bus could carry
                 s.malformed += 1
                 return
-            nbits = nominal + fast
-            dur = nominal / self._bitrate + (
-                fast / (self._data_bitrate if frame.brs else self._bitrate) if fast else 0.0)
-            frame.wire = (nbits, stuff, dur)
             self._count(frame, 1)
+            dur = frame.wire[2]
         end = start + dur
         self._free_at = end
         self._latencies.append(end - ready_t)
@@ -725,6 +1015,15 @@ class SimBus:
                 heapq.heappush(self._deliveries, (at + i * dur, self._order, (node,), out))
                 s.deliveries += 1
 
+    def _wire(self, frame: _Frame) -> tuple[int, int, float]:
+        """``(bits, stuff bits, seconds)`` of data frame ``frame`` on this bus
+        (ValueError: nothing a bus could carry)."""
+        nominal, fast, stuff = data_frame_bits(frame.can_id, frame.data, frame.ext, frame.fd,
+                                               frame.brs)
+        dur = nominal / self._bitrate + (
+            fast / (self._data_bitrate if frame.brs else self._bitrate) if fast else 0.0)
+        return nominal + fast, stuff, dur
+
     def _count(self, frame: _Frame, n: int) -> None:
         """Add ``n`` transmissions of data frame ``frame`` to the counts."""
         s = self._stats
@@ -761,9 +1060,18 @@ class SimBus:
         for frame, n in self._resent.items():
             self._count(frame, n)
         self._resent.clear()
+        for fset in self._sets:
+            fset.fold()
+            counts = fset.counts
+            for i in np.flatnonzero(counts).tolist():
+                self._count(fset.frames[i], int(counts[i]))
+            counts[:] = 0
         s.duration_s = self.now
         s.load = s.busy_s / self.now if self.now > 0 else 0.0
         s.max_window_load = max(self._window_busy.values(), default=0.0) / self.window_s
+        if self._lat_runs:
+            self._latencies.extend(np.concatenate(self._lat_runs).tolist())
+            self._lat_runs.clear()
         lat = sorted(self._latencies)
         if lat:
             s.latency_median_s = lat[len(lat) // 2]
