@@ -86,6 +86,12 @@ def making_frames(sc, ctl, seconds: float) -> float:
         def send_record(self, *args: object) -> None:
             pass
 
+        def frame_set(self, *args: object) -> object:
+            return args
+
+        def send_set(self, *args: object) -> None:
+            pass
+
     sec = sc.security.for_group(0) if sc.security is not None else None
     att = attacks.Attacker(SimBus(), ctl.codec, [a for a in sc.attacks if a.group == 0], sec,
                            {v.address for v in sc.vehicles}, 0)

@@ -42,6 +42,7 @@ from types import ModuleType
 from typing import Any
 
 import can
+import numpy as np
 
 from picc.can.frames import fd_length
 from picc.can.secoc import Security
@@ -99,12 +100,17 @@ class Attacker:
         self._last_fv = 0
         self._flood_next: dict[int, float] = {}
         self._flood_pool: list[Any] = []     # frame records (a secured bus: see FLOOD_POOL)
+        self._flood_set: Any = None          # the pool as the bus's frame set, once full
+        self._flood_draw: np.random.Generator | None = None   # which record to repeat
+        self._flood_block: tuple[Any, int] = (np.zeros(0, dtype=np.int64), 0)  # drawn, next
+        self._flood_steps: dict[float, Any] = {}
         self._listening = any(a.kind != "flood" for a in attacks)   # a flood needs not listen
         self._floods = [a for a in attacks if a.kind == "flood"] if self._bcast_arity else []
         # straight onto a simulated bus (unless it also listens, to tell its own
         # frames from what it hears); repeats where the bus is secured
         self._direct = not self._listening and hasattr(self.node, "send_frame")
         self._pooled = self._direct and security is not None and hasattr(self.node, "send_record")
+        self._bulk = self._pooled and hasattr(self.node, "send_set")
         if self._listening:
             bus.add_listener(self._hear)
 
@@ -229,7 +235,20 @@ class Attacker:
         stop = min(t1, a.stop_s)
         node = self.node
         sent = 0
-        if self._pooled:
+        if self._bulk:
+            # on a simulated bus: the period's frames in one call, at the times
+            # the loops below make (cumsum adds in order), the pool's frames
+            # in the order they were made, then repeats drawn at random
+            if at < stop:
+                if self._flood_set is None:
+                    self._fill_pool()
+                times = self._steps(period, math.ceil((stop - at) / period) + 2)
+                times[0] = at
+                times.cumsum(out=times)
+                sent = int(times.searchsorted(stop, "left"))
+                node.send_set(self._flood_set, self._draws(sent), times[:sent])
+                at = float(times[sent])
+        elif self._pooled:
             pool, send = self._flood_pool, node.send_record
             while at < stop and len(pool) < FLOOD_POOL:
                 fid, data = self._flood_frame()
@@ -257,6 +276,36 @@ class Attacker:
                 at += period
         self.injected["flood"] += sent
         self._flood_next[id(a)] = at
+
+    def _fill_pool(self) -> None:
+        """The flood's :data:`FLOOD_POOL` frames, made at once when it starts
+        (the frames it would make one by one: it does not listen, so nothing
+        it hears in between changes them), as the bus's frame set."""
+        node = self.node
+        for _ in range(FLOOD_POOL):
+            fid, data = self._flood_frame()
+            self._flood_pool.append(node.frame(fid, data, len(data) > 8, len(data) > 8))
+        self._flood_set = node.frame_set(self._flood_pool)
+        self._flood_draw = np.random.default_rng(self.rng.getrandbits(64))
+        self._flood_block = (np.arange(FLOOD_POOL, dtype=np.int64), 0)
+
+    def _steps(self, period: float, n: int) -> Any:
+        """``n`` times ``period``, a new array (copied from one kept per period)."""
+        got = self._flood_steps.get(period)
+        if got is None or len(got) < n:
+            got = self._flood_steps[period] = np.full(max(n, 256), period)
+        return got[:n].copy()
+
+    def _draws(self, n: int) -> Any:
+        """The next ``n`` records of the pool to repeat, drawn at random (in
+        blocks: a slice of the block is all a period takes)."""
+        block, at = self._flood_block
+        if at + n > len(block):
+            block = np.concatenate([block[at:], self._flood_draw.integers(  # type: ignore[union-attr]
+                0, FLOOD_POOL, max(4096, n))])
+            at = 0
+        self._flood_block = (block, at + n)
+        return block[at:at + n]
 
     def _flood_frame(self) -> tuple[int, bytes]:
         """One flood broadcast ``(ID, data)`` from one random draw (secured: the

@@ -12,6 +12,7 @@ from __future__ import annotations
 import hmac
 import os
 from pathlib import Path
+from typing import Any
 
 import pytest
 from hypothesis import given, settings
@@ -158,6 +159,67 @@ def test_with_authentication_a_flood_from_made_up_addresses_starves_nothing(tmp_
     # every flood frame refused by each of the nine vehicles, and counted
     assert sum(sec["rejected"].values()) == 9 * sec["attack_frames"]["flood"]
     assert set(sec["rejected"]) <= {"auth_mac", "auth_stale"}
+
+
+def _run(tmp_path: Path, can: str, duration: float = 60.0) -> Any:
+    got = prepare(str(_scenario(tmp_path, can, duration)), Diagnostics(), SourceMap())
+    assert got is not None
+    return run(*got)
+
+
+UNTIMED = ("loop_s", "loop_cpu_s", "setup_s", "wall_time_s", "real_time_factor")
+
+
+def test_a_flood_takes_the_bus_and_each_vehicle_refuses_and_counts_every_frame(
+        tmp_path: Path) -> None:
+    from picc.can.simbus import SimBus
+
+    quiet = _run(tmp_path, 'security = "hmac-sha256"\n')
+    flooded = _run(tmp_path, 'security = "hmac-sha256"\n[[can.attacks]]\nkind = "flood"\n'
+                   'rate_hz = 500.0\n')
+    n = flooded.attacks_injected["flood"]
+    s, q = report.summary(flooded), report.summary(quiet)
+    assert s["joins"]["completed"] == 4 and s["collisions"] == 0
+    # each of the nine vehicles got every flood frame besides what it got
+    # without the flood, refused each (forged MAC, or a freshness out of its
+    # window) and counted it; none reached a controller
+    for got, alone in zip(flooded.endpoint_stats, quiet.endpoint_stats, strict=True):
+        assert got["frames_received"] == alone["frames_received"] + n
+        assert got["dropped"]["auth_mac"] + got["dropped"]["auth_stale"] == n
+        assert got["delivered"] == alone["delivered"]
+    # on the bus: every flood frame counted, its time on the wire in the load
+    assert s["can"]["frames"] == q["can"]["frames"] + n
+    one = SimBus(500_000)._wire(SimBus(500_000).channel(None).frame(
+        0x0C41FF80, bytes(12), True, True))[2]           # a flood frame: 12 bytes, CAN FD
+    extra = (s["can"]["mean_bus_load"] - q["can"]["mean_bus_load"]) * 60.0
+    assert extra == pytest.approx(n * one, rel=0.05)
+    assert s["can"]["max_bus_load"] > q["can"]["max_bus_load"] + 0.05
+
+
+def test_a_flood_queued_in_bulk_runs_as_its_frames_queued_one_by_one(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    from picc.can.simbus import SimNode
+
+    can = 'security = "hmac-sha256"\n[[can.attacks]]\nkind = "flood"\nrate_hz = 500.0\n'
+    bulk = _run(tmp_path, can, 20.0)
+
+    def one_by_one(self: SimNode, fset: object, idx: object, times: object) -> None:
+        for i, t in zip(list(idx), list(times)):           # type: ignore[call-overload]
+            self.send_record(fset.frames[int(i)], float(t))  # type: ignore[attr-defined]
+    monkeypatch.setattr(SimNode, "send_set", one_by_one)
+    single = _run(tmp_path, can, 20.0)
+
+    def untimed(r: object) -> dict:
+        out = {k: v for k, v in report.summary(r).items() if k not in UNTIMED}
+        out["can"] = {k: v for k, v in out["can"].items() if "load" not in k}
+        return out
+    assert untimed(bulk) == untimed(single)            # the trace's hash among them
+    assert report.trace_hash(bulk) == report.trace_hash(single)
+    assert bulk.endpoint_stats == single.endpoint_stats
+    for a, b in zip(bulk.bus_stats, single.bus_stats, strict=True):
+        assert (a.frames, a.bits, a.deliveries, a.frames_by_id, a.latency_median_s) == \
+            (b.frames, b.bits, b.deliveries, b.frames_by_id, b.latency_median_s)
+        assert a.busy_s == pytest.approx(b.busy_s, rel=1e-12)   # added up in bulk
 
 
 @pytest.mark.parametrize("can", ['security = "hmac-sha256"\n', ""])
