@@ -734,6 +734,8 @@ class SimBus:
         last = float(E[-1])
         self._free_at = last
         self._lat_runs.append(E - T)
+        if len(self._lat_runs) >= 1024:
+            self._fold_latencies()
         # load windows: as _transmit, the window a frame starts in; all in one
         # (the common case) unless the first and the last start in different
         # ones or the last ends in the next (the others end before it starts)
@@ -1069,14 +1071,17 @@ class SimBus:
         s.duration_s = self.now
         s.load = s.busy_s / self.now if self.now > 0 else 0.0
         s.max_window_load = max(self._window_busy.values(), default=0.0) / self.window_s
-        if self._lat_runs:
-            self._latencies.extend(np.concatenate(self._lat_runs).tolist())
-            self._lat_runs.clear()
+        self._fold_latencies()
         lat = sorted(self._latencies)
         if lat:
             s.latency_median_s = lat[len(lat) // 2]
             s.latency_max_s = lat[-1]
         return s
+
+    def _fold_latencies(self) -> None:
+        if self._lat_runs:
+            self._latencies.extend(np.concatenate(self._lat_runs).tolist())
+            self._lat_runs.clear()
 
     def window_loads(self) -> list[float]:
         """Bus load of each ``window_s`` window from 0 to ``now``."""

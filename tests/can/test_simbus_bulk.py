@@ -52,9 +52,9 @@ def pool(seed: int, n: int) -> list[tuple[int, bytes]]:
 
 
 def run(bulk: bool, script: list, frames: list[tuple[int, bytes]], *, faults: Faults | None,
-        ranged: bool, listen: bool) -> tuple:
+        ranged: bool, listen: bool, addressed: bool, switch: bool = False) -> tuple:
     bus = SimBus(500_000, seed=7, faults=faults, radio_range_m=100.0 if ranged else None,
-                 position=(lambda a: {1: 0.0, 2: 150.0, 3: 50.0, 4: 90.0, 5: 20.0}[a])
+                 position=(lambda a: {1: 0.0, 2: 150.0, 3: 50.0, 4: 90.0, 5: 20.0, 6: 75.0}[a])
                  if ranged else None)
     logged: list[tuple] = []
     if listen:
@@ -63,11 +63,13 @@ def run(bulk: bool, script: list, frames: list[tuple[int, bytes]], *, faults: Fa
     a, b = bus.channel(1), bus.channel(2)
     plain = bus.channel(3)                              # python-can style: every frame
     eps = [bus.endpoint(4, CODEC, security=SEC), bus.endpoint(5, CODEC, security=SEC)]
-    x = bus.channel(None, receive=False)                # the flood's node
+    x = bus.channel(6 if addressed else None, receive=False)   # the flood's node
     records = [x.frame(fid, data, len(data) > 8, len(data) > 8) for fid, data in frames]
     fset = x.frame_set(records) if bulk else None
     got: list = []
-    for until, real, idx, times in script:
+    for k, (until, real, idx, times) in enumerate(script):
+        if k == 1 and switch:                          # faults from the second step on
+            bus.faults = Faults(delay=0.3, delay_s=0.003, duplicate=0.2)
         for who, can_id, data, t in real:
             (a if who else b).send_frame(can_id, data, t, len(data) > 8, len(data) > 8)
         if bulk:
@@ -117,14 +119,16 @@ def scripts(draw: st.DrawFn) -> tuple[list, int]:
 
 
 @settings(max_examples=150, deadline=None)
-@given(scripts(), st.integers(0, 2**16), st.booleans(), st.booleans(), st.booleans())
+@given(scripts(), st.integers(0, 2**16), st.booleans(), st.booleans(), st.booleans(),
+       st.booleans(), st.booleans())
 def test_a_set_queued_in_bulk_is_what_its_records_queued_one_by_one_make(
-        script: tuple[list, int], seed: int, faulty: bool, ranged: bool, listen: bool) -> None:
+        script: tuple[list, int], seed: int, faulty: bool, ranged: bool, listen: bool,
+        addressed: bool, switch: bool) -> None:
     steps, n_pool = script
     frames = pool(seed, n_pool)
     faults = Faults(loss=0.1, delay=0.1, delay_s=0.003, duplicate=0.1) if faulty else None
-    one, many = (run(bulk, steps, frames, faults=faults, ranged=ranged, listen=listen)
-                 for bulk in (False, True))
+    one, many = (run(bulk, steps, frames, faults=faults, ranged=ranged, listen=listen,
+                     addressed=addressed, switch=switch) for bulk in (False, True))
     assert many[0] == one[0]                           # deliveries, in order, at the same times
     assert many[1] == one[1]                           # what the bus's listeners see
     assert many[2] == one[2]                           # counts, latencies
