@@ -97,6 +97,12 @@ def _imports_digest(spec_path: str, text: bytes) -> bytes:
     small part of compiling, but a campaign loads the same spec for every run:
     the digest is kept per spec path and reused while nothing it covers has
     changed (the imported files are read again and compared, not parsed)."""
+    if b"import" not in text:
+        # no import declaration can be in it (the keyword is the literal
+        # `import`): the digest of no files, without importing and running
+        # the front end, most of a process's first load of a spec (each of
+        # a campaign's workers, `picc simulate`)
+        return hashlib.sha256().digest()
     from picc.driver import load as load_spec
     from picc.syntax.parser import no_gc
 

@@ -76,6 +76,30 @@ def test_loading_the_same_spec_again_does_not_parse_it(tmp_path: Path, monkeypat
     assert len(calls) > parsed
 
 
+def test_a_spec_without_imports_is_keyed_without_a_parse(tmp_path: Path, monkeypatch) -> None:
+    """A spec whose text has no `import` keyword imports nothing: its key is
+    the digest of no files, the one a parse of it gives, found without one."""
+    from picc.sim import compiled
+    assert b"import" not in EXAMPLE.encode()
+    spec = tmp_path / "spec.pi"
+    spec.write_text(EXAMPLE, encoding="utf-8")
+    calls = _count_parses(monkeypatch)
+    assert compiled._imports_digest(str(spec), spec.read_bytes()) == compiled.hashlib.sha256().digest()
+    assert calls == []
+    # the same text with the word in a comment takes the parse, and the same key
+    commented = tmp_path / "commented.pi"
+    commented.write_text("# nothing to import here\n" + EXAMPLE, encoding="utf-8")
+    assert compiled._imports_digest(str(commented), commented.read_bytes()) == (
+        compiled.hashlib.sha256().digest())
+    assert calls == [str(commented)]
+    # and a spec that does import is still keyed by the imported file's text
+    (tmp_path / "proto.pi").write_text(EXAMPLE, encoding="utf-8")
+    main = tmp_path / "main.pi"
+    main.write_text('import "proto.pi"\n', encoding="utf-8")
+    assert compiled._imports_digest(str(main), main.read_bytes()) != (
+        compiled.hashlib.sha256().digest())
+
+
 def test_an_import_retargeted_or_rewritten_after_the_memo_is_seen(tmp_path: Path) -> None:
     (tmp_path / "a.pi").write_text(EXAMPLE, encoding="utf-8")
     (tmp_path / "b.pi").write_text(EXAMPLE + EXTRA, encoding="utf-8")
