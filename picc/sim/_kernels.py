@@ -527,6 +527,37 @@ def actuate(a_cmd: Array, v: Array, d: Array, d_ref: Array, heading_err: Array, 
             err[i] = gap[i] - d_x[i]
 
 
+@kernel("i8(f8[:], f8[:], f8[:], f8[:], f8[:], f8[:], f8[:], f8[:], f8[:], f8[:], b1[:], i8[:], f8[:], f8[:], f8[:], f8[:, :], b1[:], f8[:], f8[:], f8[:], f8[:], f8[:], f8[:], f8, i8[:], i8[:], f8[:], f8[:], i8[:], f8, f8, b1, f8[:], f8[:], f8[:], f8[:], f8[:], f8[:], f8[:], f8[:], f8[:], f8[:], f8[:])")
+def act(a_cmd: Array, v: Array, d: Array, d_ref: Array, heading_err: Array, curv: Array,
+        wheelbase: Array, accel_max: Array, brake_max: Array, steer_max: Array,
+        following: NDArray[np.bool_], lon_law: NDArray[np.int64], gap: Array, d_x: Array,
+        lane_c: Array, tgt: Array, sat: NDArray[np.bool_], err: Array, s: Array,
+        front: Array, rear: Array, width: Array, a_max: Array, horizon: float,
+        pi: NDArray[np.int64], pj: NDArray[np.int64], a: Array, laser_gap: Array,
+        laser_hit: NDArray[np.int64], dt: float, floor: float, first: bool,
+        veh_min_gap: Array, peak_accel: Array, peak_brake: Array, peak_jerk: Array,
+        sat_time: Array, err_max: Array, err_sq: Array, err_n: Array, a_prev: Array,
+        v_prev: Array, res: Array) -> int:
+    """A law period's end in one call (the loop's glue, see :mod:`picc.sim.loop`):
+    :func:`actuate` into ``tgt``, ``sat``, ``err``; :func:`near_pairs` of the
+    cars at ``s``, ``d`` within ``horizon`` into ``pi``, ``pj`` (returns how many
+    pairs there are, as it does); :func:`record` of the metrics, its five
+    results in ``res`` (least gap, its vehicle, least headway, least TTC, 1.0
+    if a gap is under the floor else 0.0)."""
+    actuate(a_cmd, v, d, d_ref, heading_err, curv, wheelbase, accel_max, brake_max, steer_max,
+            following, lon_law, gap, d_x, lane_c, tgt, sat, err)
+    m = near_pairs(s, d, v, front, rear, width, a_max, horizon, pi, pj)
+    g_min, g_at, hw, ttc, below = record(dt, v, a, laser_gap, laser_hit, sat, err, floor, first,
+                                         veh_min_gap, peak_accel, peak_brake, peak_jerk,
+                                         sat_time, err_max, err_sq, err_n, a_prev, v_prev)
+    res[0] = g_min
+    res[1] = g_at
+    res[2] = hw
+    res[3] = ttc
+    res[4] = 1.0 if below else 0.0
+    return m
+
+
 # -------------------------------------------------------------------- MPC
 @kernel("Tuple((f8[:], f8[:], f8[:], f8[:], f8[:], f8[:], b1[:]))(i8[:], f8[:], f8[:], f8[:], f8[:], f8[:], f8[:], f8[:], f8[:, :, :], f8[:, :, :], f8[:, :, :], f8[:, :], f8[:, :], f8[:], f8[:], i8[:], f8, f8, f8, i8, f8)")
 def mpc_terms(idx: NDArray[np.int64], gap: Array, d_x: Array, vt: Array, v: Array, at: Array,

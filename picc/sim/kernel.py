@@ -34,5 +34,6 @@ law_inputs = _mod.law_inputs
 command = _mod.command
 longitudinal = _mod.longitudinal
 actuate = _mod.actuate
+act = _mod.act
 mpc_terms = _mod.mpc_terms
 mpc_solve = _mod.mpc_solve

@@ -357,6 +357,12 @@ def run(sc: Scenario, ctl: Controllers, *, seed: int | None = None,
     a_max = np.maximum(P.accel_max, P.brake_max)
     pairs = metrics.near_pairs(s_arr, d_arr, X[plant.V], front, rear, width, a_max,
                                sc.law_period_s)
+    # what kernel.act writes: the near pairs (the last period's are read by the
+    # plant steps before it writes the next), the metrics' five results
+    pair_i = np.empty(4 * n + 16, dtype=np.int64)
+    pair_j = np.empty(4 * n + 16, dtype=np.int64)
+    law_res = np.zeros(5)
+    metrics_state = metrics.state()
 
     def sync(k: int) -> None:
         nonlocal X, xk
@@ -534,16 +540,27 @@ def run(sc: Scenario, ctl: Controllers, *, seed: int | None = None,
                     mpc_out = mpc.compute(mpc_inp)
                 a_cmd[mpc_idx] = np.where((lon_law[mpc_idx] == 2) & ~lost[mpc_idx], mpc_out,
                                           a_cmd[mpc_idx])
-            kernel.actuate(a_cmd, v_now, d_arr, ref, head_err, k_arr, P.wheelbase_m,
+            # ---- the commands, the pairs that could touch by the next law
+            # period, the metrics: one call (kernel.act)
+            n_pairs = kernel.act(a_cmd, v_now, d_arr, ref, head_err, k_arr, P.wheelbase_m,
                            P.accel_max, P.brake_max, P.steer_max, following, lon_law, gap, d_x,
-                           lateral.consts, target, saturated, follow_err)
+                           lateral.consts, target, saturated, follow_err, s_arr, front, rear,
+                           width, a_max, sc.law_period_s, pair_i, pair_j, X[plant.A],
+                           sensing.laser_gap, sensing.laser_hit, sc.law_period_s, metrics.floor_m,
+                           metrics.first, *metrics_state, law_res)
             integ.lane_reference(ref)
             a_t = target[1]
-            pairs = metrics.near_pairs(s_arr, d_arr, v_now, front, rear, width, a_max,
-                                       sc.law_period_s)
-            metrics.record(t, sc.law_period_s, s_arr, d_arr, X[0], X[1], X[plant.PSI],
-                           X[plant.V], X[plant.A], front, rear, width, sensing.laser_gap,
-                           sensing.laser_hit, saturated, follow_err, collide=k == 0)
+            if n_pairs <= len(pair_i):
+                pairs = (pair_i[:n_pairs], pair_j[:n_pairs])
+            else:                                 # more than ever before: larger arrays
+                pairs = metrics.near_pairs(s_arr, d_arr, v_now, front, rear, width, a_max,
+                                           sc.law_period_s)
+                pair_i = np.empty(2 * n_pairs, dtype=np.int64)
+                pair_j = np.empty(2 * n_pairs, dtype=np.int64)
+            g_min, g_at, hw, ttc, below = law_res.tolist()
+            metrics.recorded(t, sc.law_period_s, g_min, int(g_at), hw, ttc, below != 0.0)
+            if k == 0:
+                metrics.collide(t, s_arr, d_arr, X[0], X[1], X[plant.PSI], front, rear, width)
         if control:
             trace.add(t, x=X[0], y=X[1], s=s_arr, d=d_arr, v=X[plant.V], a=X[plant.A],
                       a_cmd=a_cmd, gap=sensing.laser_gap, steer=X[plant.DELTA])

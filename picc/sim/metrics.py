@@ -86,8 +86,29 @@ class Metrics:
         # (compiled: picc.sim.kernel.record)
         g_min, g_at, hw, ttc, below = kernel.record(
             dt, v, a, laser_gap, laser_hit, saturated, follow_err, self.floor_m, self._first,
-            self.veh_min_gap, self.peak_accel, self.peak_brake, self.peak_jerk, self.sat_time,
-            self.err_max, self.err_sq, self.err_n, self._a_prev, self._v_prev)
+            *self.state())
+        self.recorded(t, dt, g_min, g_at, hw, ttc, below)
+        # collisions among neighbours in road order (the loop passes
+        # ``collide=False`` when it checks every plant step: :meth:`contacts`)
+        if collide:
+            self.collide(t, s, d, x, y, psi, front, rear, width)
+
+    def state(self) -> tuple[Array, ...]:
+        """The per-vehicle arrays :func:`picc.sim.kernel.record` updates in place,
+        in its order (after ``self.floor_m`` and ``self.first``)."""
+        return (self.veh_min_gap, self.peak_accel, self.peak_brake, self.peak_jerk,
+                self.sat_time, self.err_max, self.err_sq, self.err_n, self._a_prev,
+                self._v_prev)
+
+    @property
+    def first(self) -> bool:
+        """Whether no period has been recorded yet."""
+        return self._first
+
+    def recorded(self, t: float, dt: float, g_min: float, g_at: int, hw: float, ttc: float,
+                 below: bool) -> None:
+        """The rest of :meth:`record` after the compiled part (its results), but the
+        neighbours' collision test."""
         self._first = False
         if g_min < self.min_gap_m:
             self.min_gap_m = float(g_min)
@@ -96,16 +117,12 @@ class Metrics:
         self.min_ttc_s = min(self.min_ttc_s, ttc)
         if below:
             self.below_floor_s += dt
-        # collisions among neighbours in road order (the loop passes
-        # ``collide=False`` when it checks every plant step: :meth:`contacts`)
-        if collide:
-            self._collide(t, s, d, x, y, psi, front, rear, width)
 
     def near_pairs(self, s: Array, d: Array, v: Array, front: Array, rear: Array,
                    width: Array, a_max: Array, horizon_s: float,
                    ) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
         """The pairs that could touch within ``horizon_s`` [s]: every pair of cars
-        (not only :meth:`_collide`'s next few in road order) within its margins
+        (not only :meth:`collide`'s next few in road order) within its margins
         widened by how far the two can
         move towards each other meanwhile (along the road |v_i − v_j| T +
         ½ (a_i + a_j) T², across it (v_i + v_j + (a_i + a_j) T) T, with ``a_max``
@@ -143,8 +160,10 @@ class Metrics:
         """:meth:`contacts` of plant steps after which no pair overlapped."""
         self._colliding = set()
 
-    def _collide(self, t: float, s: Array, d: Array, x: Array, y: Array, psi: Array,
-                 front: Array, rear: Array, width: Array) -> None:
+    def collide(self, t: float, s: Array, d: Array, x: Array, y: Array, psi: Array,
+                front: Array, rear: Array, width: Array) -> None:
+        """Collisions at ``t`` among neighbours in road order (the first period's
+        test, before any plant step is checked by :meth:`contacts`)."""
         n = len(s)
         if n < 2:
             return

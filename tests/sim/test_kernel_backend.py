@@ -29,7 +29,7 @@ def test_every_exported_kernel_has_a_signature_and_a_facade_name() -> None:
     assert set(_jit.SIGNATURES) == {"advance", "scan", "targets", "pid", "cruise", "lane",
                                     "near_pairs", "record", "law_inputs", "command",
                                     "mpc_terms", "longitudinal", "actuate", "mpc_solve",
-                                    "sense"}
+                                    "sense", "act"}
     for name in _jit.SIGNATURES:
         assert callable(getattr(kernel, name))
 
