@@ -70,18 +70,30 @@ class CountingEndpoint:
     and gives up after ``Reliability.give_up_s``).
     """
 
-    __slots__ = ("address", "failed", "inner", "received", "sent", "sent_to",
+    __slots__ = ("_received", "address", "failed", "inner", "poll", "sent", "sent_to",
                  "sent_while_silent", "silent")
 
-    def __init__(self, inner: Endpoint) -> None:
+    def __init__(self, inner: Endpoint, *, counts: bool = False) -> None:
         self.inner = inner
         self.address = inner.address
         self.failed: Callable[[], Sequence[Offer | Taken | Withdraw]] = inner.failed
+        # an endpoint that ``counts`` the π messages it delivers itself (a CAN
+        # endpoint's stats.delivered) is polled directly: one call less per
+        # vehicle and period
+        self._received: int | None = None if counts else 0
+        self.poll: Callable[[float], Sequence[Message]] = \
+            inner.poll if self._received is None else self._poll
         self.sent = 0
-        self.received = 0
         self.sent_to: dict[int, int] = {}
         self.silent = False
         self.sent_while_silent = 0
+
+    @property
+    def received(self) -> int:
+        """The π messages the vehicle got so far."""
+        if self._received is None:
+            return int(self.inner.stats.delivered)  # type: ignore[attr-defined]
+        return self._received
 
     def send(self, message: Message, now: float) -> None:
         if self.silent:
@@ -91,9 +103,10 @@ class CountingEndpoint:
             self.sent_to[message.dst] = self.sent_to.get(message.dst, 0) + 1
         self.inner.send(message, now)
 
-    def poll(self, now: float) -> Sequence[Message]:
+    def _poll(self, now: float) -> Sequence[Message]:
         got = self.inner.poll(now)
-        self.received += len(got)
+        assert self._received is not None
+        self._received += len(got)
         return got
 
 
@@ -282,12 +295,13 @@ def run(sc: Scenario, ctl: Controllers, *, seed: int | None = None,
         bus = buses[v.group]
         inner = bus.endpoint(v.address, ctl.codec, security=security(v.group)) \
             if not isinstance(bus, MemoryTransport) else bus.endpoint(v.address)
-        ep = CountingEndpoint(inner)
+        ep = CountingEndpoint(inner, counts=not isinstance(bus, MemoryTransport))
         eps.append(ep)
         leader = Vid(vs[name_idx[v.leader]].address) if v.leader else None
         controllers.append(ctl.controller.VehicleController(
             v.address, v.role, ep, leader=leader, params=v.params or None, trace=False))
     observations = [VehicleObservations(sensing, i) for i in range(n)]
+    units = list(zip(range(n), controllers, observations))
 
     # laws bound per vehicle
     def bound(axis: str, impl: str) -> NDArray[np.int64]:
@@ -473,42 +487,27 @@ def run(sc: Scenario, ctl: Controllers, *, seed: int | None = None,
                 sensing.scan()
         if control:
             periods += 1
-            for i in range(n):
-                c = controllers[i]
-                out: StepOutput = c.step(t, observations[i])
+            for i, c, obs in units:
+                out: StepOutput = c.step(t, obs)
                 # a mode's law calls and the leader register are the same objects
                 # until they change: only then are they looked up again
-                lon, lat = out.longitudinal, out.lateral
-                if lon is not last_lon[i] or lat is not last_lat[i]:
-                    last_lon[i], last_lat[i] = lon, lat
+                if out.longitudinal is not last_lon[i] or out.lateral is not last_lat[i]:
+                    last_lon[i], last_lat[i] = out.longitudinal, out.lateral
                     _apply(i, out, lon_law, lat_law, lon_tgt, lat_tgt, law_names, sensing)
-                if out.role != roles[i]:
+                if out.role is not roles[i]:
                     roles[i] = out.role
                     is_leader[i] = out.role == "Leader"
                 if out.mode is not modes[i] or out.automaton is not automata[i]:
                     modes[i], automata[i] = out.mode, out.automaton
                     following[i] = out.automaton == "FollowerHA" and out.mode == "Follow"
-                reg = c.leader
-                if reg is not last_reg[i]:
-                    last_reg[i] = reg
+                if c.leader is not last_reg[i]:
+                    reg = last_reg[i] = c.leader
                     leaders[i] = sensing.lookup(i, reg) if reg is not None else -1
-                for req in out.requests:
-                    if req.name in JOIN_SERVICES:
-                        ans = rule.answer(i, t, req.args)
-                        controllers[i].answer(req.token, ans)
-                        jr = joins.get(i)
-                        if jr is not None:
-                            jr.answers.append((t, rule.asked[i][-1][1], bool(ans[0])))
-                        if jr is not None and jr.requested_at is None:
-                            jr.requested_at = t
-                            jr.picked = rule.choice.get(i)
-                            if jr.picked is not None:
-                                jr.expected_leader = leaders[jr.picked]
-                    else:
-                        unanswered.append((t, i, req.name))
+                if out.requests:
+                    _serve(i, t, out, rule, c, joins, leaders, unanswered)
                 jr = join_of[i]
-                if jr is not None:
-                    _join_phases(jr, out, t)
+                if jr is not None and _join_phases(jr, out, t):
+                    join_of[i] = None             # every phase is over: nothing to note
             for jr in joins.values():
                 if jr.picked is not None and jr.align_at is not None and jr.done_at is None \
                         and jr.expected_leader is not None and jr.expected_leader >= 0:
@@ -608,7 +607,30 @@ def _apply(i: int, out: StepOutput, lon_law: NDArray[np.int64], lat_law: NDArray
     lat_tgt[i] = sensing.lookup(i, lat.target) if lat.target is not None else -1
 
 
-def _join_phases(jr: JoinRecord, out: StepOutput, t: float) -> None:
+def _serve(i: int, t: float, out: StepOutput, rule: JoinRule, c: Any,
+           joins: dict[int, JoinRecord], leaders: list[int],
+           unanswered: list[tuple[float, int, str]]) -> None:
+    """Vehicle ``i``'s service requests: the join rule answers the join services
+    (noted in the joiner's record), the others stay unanswered."""
+    for req in out.requests:
+        if req.name in JOIN_SERVICES:
+            ans = rule.answer(i, t, req.args)
+            c.answer(req.token, ans)
+            jr = joins.get(i)
+            if jr is not None:
+                jr.answers.append((t, rule.asked[i][-1][1], bool(ans[0])))
+            if jr is not None and jr.requested_at is None:
+                jr.requested_at = t
+                jr.picked = rule.choice.get(i)
+                if jr.picked is not None:
+                    jr.expected_leader = leaders[jr.picked]
+        else:
+            unanswered.append((t, i, req.name))
+
+
+def _join_phases(jr: JoinRecord, out: StepOutput, t: float) -> bool:
+    """Note the phases of the join ``jr`` that ``out`` begins; True once every
+    phase has its time (nothing the joiner does later changes the record)."""
     if out.commands and jr.aborted_at is None and jr.done_at is None:
         for name, _ in out.commands:
             if name == "join_abort":
@@ -622,3 +644,4 @@ def _join_phases(jr: JoinRecord, out: StepOutput, t: float) -> None:
             jr.merge_at = t
     if out.role == "Follower" and jr.done_at is None:
         jr.done_at = t
+    return None not in (jr.align_at, jr.wait_at, jr.merge_at, jr.done_at)
