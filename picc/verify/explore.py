@@ -48,7 +48,7 @@ from picc.runtime.ir import (
 )
 from picc.runtime.values import Chan
 from picc.verify.model import STATEFUL_COMMANDS, Model
-from picc.verify.por import FutureAnalysis
+from picc.verify.por import FutureAnalysis, crash_absorbs
 from picc.verify.properties import (
     Property,
     blocked_threads,
@@ -214,6 +214,7 @@ class Explorer:
                 groups.setdefault((v.role, v.leader), []).append(i)
             self.classes = [g for g in groups.values() if len(g) > 1]
         self.roles = tuple(roles)
+        self.crash = "crash" in opts.faults
         # the vehicle-level reduction assumes properties blind to modes and registers
         self.vehicle_por = all(p.kind != "invariant" or p.name == "exclusive_cooperation"
                                for p in props) and all(
@@ -335,7 +336,7 @@ class Explorer:
             steps = self._thread_ample(state, a)
             if steps is None:
                 steps = self.vehicle_ample(state, a, self.vehicle_por)
-            if steps:
+            if steps and (not self.crash or crash_absorbs(state, a, steps)):
                 return steps
         return None
 

@@ -55,7 +55,7 @@ from picc.runtime.ir import (
 )
 from picc.runtime.values import Chan
 from picc.verify.model import Model
-from picc.verify.state import LATCH, SERV, THREADS, GState
+from picc.verify.state import JOIN, LATCH, LDR, ROLE, SERV, THREADS, GState
 
 UNKNOWN = "?"          # an abstract value: anything but a private name
 
@@ -319,3 +319,33 @@ class _AbstractRun:
                 self.add(gbeh, gop.next, gframe)
         else:
             self.add(gbeh, op.guard, gframe)
+
+
+def crash_absorbs(state: GState, a: int, steps: list[tuple[Any, GState]]) -> bool:
+    """With ``--faults crash``: whether a crash of vehicle ``a`` *absorbs*
+    every step of the candidate ample set ``steps`` (all of them steps of
+    ``a``): each changes only what a crash wipes (threads, automaton, mode and
+    its variables, latched signals, pending requests, and peer entries and
+    name counters, which the canonical form drops for a vehicle holding no
+    names), so that crashing after the step reaches the state crashing before
+    it does.
+
+    A crash of ``a`` is dependent on every step of ``a`` (it disables them),
+    so an ample set of ``a``'s steps without it breaks condition C1; but when
+    ``crash(step(s)) == crash(s)``, a run that crashes ``a`` first is matched,
+    state for state after the crash, by one that takes the step and then
+    crashes ``a`` — the reduced graph still reaches every state the full one
+    does after the crash, and nothing observable happened at the step (it is
+    invisible).  A crash of another vehicle touches none of ``a``'s state and
+    commutes with these steps, so it needs nothing.  A step that also moves
+    another vehicle (a message between two vehicles), or changes ``a``'s role,
+    leader register or join pick (which a crashed vehicle keeps), is not
+    absorbed: the state is then expanded by another set or fully."""
+    veh = state[a]
+    for _, s2 in steps:
+        v2 = s2[a]
+        if (v2[ROLE] != veh[ROLE] or v2[LDR] != veh[LDR] or v2[JOIN] != veh[JOIN]
+                or any(s2[d] is not state[d] and s2[d] != state[d]
+                       for d in range(len(state)) if d != a)):
+            return False
+    return True

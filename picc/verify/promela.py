@@ -998,7 +998,7 @@ class _Exporter:
                          f"joinpick[me] = {d}" for d in range(1, nv + 1))
         other = " ".join(f":: (role[{d}] != {self.roles.get('Leader', -1)} && me != {d}) -> "
                          f"joinpick[me] = {d}" for d in range(1, nv + 1))
-        e(f"  {self.body_open()}atomic {{ if :: joinpick[me] == 0 -> if {picks} :: else -> if {other} fi fi "
+        e(f"  {self.body_open()}atomic {{ if :: joinpick[me] == 0 -> if {picks} :: else -> if {other} :: else -> skip fi fi "
           ":: else -> skip fi };")
         e("  c = reply - 100;")
         e(f"end_s: if :: arg == 10 + joinpick[me] -> c ! {self.answer('2')} "

@@ -140,10 +140,6 @@ def run_verify(table: ProgramTable, instance: Instance, props: list[Property],
     else:
         sem = Semantics(model, instance, services=opts.services, freeze_inert=opts.por,
                         faults=opts.faults)
-    if "crash" in opts.faults and opts.por:
-        # a crash disables every step of its vehicle: no step is independent of
-        # it, so ample sets are off (inert threads stay frozen)
-        opts = replace(opts, por=False)
     result, explorer = verify(model, sem, props, opts)
     result.rejected = sem.rejected
     verdicts = []

@@ -116,12 +116,29 @@ class Semantics:
         # there is frozen, takes a step touching only itself, and how many
         # broadcast inputs it is ready on
         self.ops = {b: [st.op for st in bt.states] for b, bt in model.behaviors.items()}
+        # an inert thread inside a timed replication's body is not frozen: it
+        # may still end, and until it does the replication starts no copy
+        timed = self._timed_bodies()
         self.frozen_at = {b: [freeze_inert and model.info[b].inert[i] and not isinstance(op, End)
+                              and (b, i) not in timed
                               for i, op in enumerate(ops)] for b, ops in self.ops.items()}
         self.local_at = {b: [self._local_op(b, op) for op in ops] for b, ops in self.ops.items()}
         self.brecv_at = {b: [self._brecv_count(b, op) for op in ops]
                          for b, ops in self.ops.items()}
         self._inputs: dict[Thread, list[tuple[str, Any, tuple[int, ...], bool, Thread]]] = {}
+
+    def _timed_bodies(self) -> set[tuple[str, int]]:
+        """The states inside the body of some timed replication ``!after(t) . P``."""
+        out: set[tuple[str, int]] = set()
+        for b, ops in self.ops.items():
+            for op in ops:
+                if not isinstance(op, Replicate):
+                    continue
+                gbeh = op.target[0] if op.target is not None else b
+                gop = self.m.behaviors[gbeh].states[op.guard].op
+                if isinstance(gop, After):
+                    out.update((gbeh, j) for j in self.m.reach_within(gbeh, gop.next))
+        return out
 
     # ------------------------------------------------------------ initial
     def initial(self) -> GState:
@@ -482,7 +499,7 @@ class Semantics:
         veh = state[a]
         if veh[THREADS] or veh[AUTO] is not None or veh[SERV] or veh[LATCH]:
             yield (("crash", a + 1), self._with(state, a, self._replace(
-                veh, threads=(), auto=None, mode=None, serv=(), latch=())))
+                veh, threads=(), auto=None, mode=None, vars=(), serv=(), latch=())))
 
     def thread_steps(self, state: GState, a: int, i: int, t: Thread
                      ) -> Iterator[tuple[Label, GState]]:
@@ -730,6 +747,10 @@ class Semantics:
                 picks = [d + 1 for d in range(self.n) if d != a and state[d][ROLE] == "Follower"]
                 picks = picks or [d + 1 for d in range(self.n)
                                   if d != a and state[d][ROLE] != "Leader"]
+            if not picks:
+                # nobody to merge in front of (every other vehicle leads): the
+                # rule, like the geometry it stands for, says no
+                return [((False,) + (False,) * (arity - 1), None)]
             out = []
             for p in picks:
                 ok = bool(args) and args[0] == Vid(p)
