@@ -7,7 +7,13 @@ from __future__ import annotations
 import argparse
 import sys
 
-from picc.cli.instance_args import load_for, read_faults, read_instance
+from picc.cli.instance_args import (
+    add_assume_never,
+    load_for,
+    read_faults,
+    read_instance,
+    with_assumptions,
+)
 from picc.verify.promela import ExportError, export_promela
 
 
@@ -28,6 +34,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument("--pool", type=int, metavar="N", help="number of fresh channels (default: estimated)")
     p.add_argument("--faults", metavar="LIST", default="",
                    help="carry faults into the model: loss, crash or loss,crash")
+    add_assume_never(p)
     p.add_argument("-o", "--output", metavar="FILE", help="write here instead of standard output")
     p.set_defaults(func=run)
 
@@ -46,6 +53,10 @@ def run(args: argparse.Namespace) -> int:
     table = load_for(args.spec, instance, "export")
     if isinstance(table, int):
         return table
+    assumed = with_assumptions(args, instance, table, "export")
+    if assumed is None:
+        return 2
+    instance = assumed
     try:
         text = export_promela(table, instance, services=args.services, pool=args.pool,
                               faults=faults)

@@ -10,7 +10,13 @@ import sys
 from picc.diagnostics import Diagnostics, render_all
 from picc.paths import USAGE_CODES
 from picc.runtime.ir import ProgramTable
-from picc.verify.instance import Instance, InstanceError, load_scenario, parse_instance
+from picc.verify.instance import (
+    Instance,
+    InstanceError,
+    assume_never,
+    load_scenario,
+    parse_instance,
+)
 from picc.verify.run import check_roles, load_table
 
 
@@ -21,6 +27,25 @@ def read_instance(args: argparse.Namespace, command: str) -> Instance | None:
     except InstanceError as e:
         print(f"picc {command}: error[V0001]: {e}", file=sys.stderr)
         return None
+
+
+def add_assume_never(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--assume-never", action="append", metavar="SIGNAL[,SIGNAL]",
+                   help="an assumption about the environment: the automata's guarded "
+                        "transitions that emit SIGNAL never fire (e.g. leave_wanted: nobody "
+                        "wishes to leave); repeatable, stated in the report")
+
+
+def with_assumptions(args: argparse.Namespace, instance: Instance, table: ProgramTable,
+                     command: str) -> Instance | None:
+    """``instance`` with the ``--assume-never`` signals; None after printing V0015."""
+    for text in args.assume_never or ():
+        try:
+            instance = assume_never(instance, table, text)
+        except InstanceError as e:
+            print(f"picc {command}: error[V0015]: {e}", file=sys.stderr)
+            return None
+    return instance
 
 
 def load_for(spec: str, instance: Instance, command: str,

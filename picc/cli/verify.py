@@ -13,7 +13,13 @@ import os
 import sys
 from typing import Any
 
-from picc.cli.instance_args import load_for, read_faults, read_instance
+from picc.cli.instance_args import (
+    add_assume_never,
+    load_for,
+    read_faults,
+    read_instance,
+    with_assumptions,
+)
 from picc.verify.explore import Options, Progress
 from picc.verify.properties import PropertyError
 from picc.verify.run import properties_for, render_report, run_verify
@@ -45,6 +51,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument("--faults", metavar="LIST", default="",
                    help="faults to consider: loss (broadcasts miss vehicles, offers are lost "
                         "for good), crash (a vehicle stops for good), or loss,crash")
+    add_assume_never(p)
     p.add_argument("--no-symmetry", action="store_true", help="switch symmetry reduction off")
     p.add_argument("--no-por", action="store_true", help="switch partial-order reduction off")
     p.add_argument("--json", action="store_true",
@@ -95,6 +102,10 @@ def run(args: argparse.Namespace) -> int:
     table = load_for(args.spec, instance, "verify", as_json=args.json)
     if isinstance(table, int):
         return table
+    assumed = with_assumptions(args, instance, table, "verify")
+    if assumed is None:
+        return 2
+    instance = assumed
     from picc.verify.model import Model
     try:
         props = properties_for(Model(table), instance, args.spec, args.props, args.property,

@@ -460,7 +460,7 @@ class Explorer:
         auto, mode = veh[AUTO], veh[MODE]
         trs = (self.m.table.automata[auto].modes[mode].transitions
                if auto is not None and mode is not None and auto in self.m.table.automata else ())
-        guards = [tr for tr in trs if tr.signal is None]
+        guards = [tr for tr in trs if tr.signal is None and sem.may_fire(tr)]
         if guards:
             emits = {e for tr in guards for e in tr.emits}
             reads_ldr = any(_reads_ldr(tr) for tr in guards)

@@ -28,7 +28,8 @@ from __future__ import annotations
 
 import re
 import tomllib
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
+from typing import Any
 
 _ITEM = re.compile(r"^\s*([A-Z][A-Za-z0-9_]*)\s*(?:@\s*([0-9]+))?\s*(?:[xX\*]\s*([0-9]+))?\s*$")
 
@@ -53,6 +54,13 @@ class Instance:
 
     vehicles: tuple[VehicleSpec, ...]
     text: str = ""
+    # an assumption about the environment (``--assume-never``): the automata's
+    # guarded transitions that emit one of these signals never fire
+    never: frozenset[str] = frozenset()
+
+    def assumptions(self) -> list[str]:
+        """The environment assumptions, one sentence each (empty: none)."""
+        return [f"no automaton guard that emits `{s}` ever fires" for s in sorted(self.never)]
 
     def describe(self) -> str:
         parts = []
@@ -60,6 +68,27 @@ class Instance:
             extra = f"@{v.join}" if v.join is not None else ""
             parts.append(f"{v.addr}:{v.role}{extra}")
         return ", ".join(parts)
+
+
+def guard_signals(table: Any) -> frozenset[str]:
+    """The signals the automata of ``table`` emit on guarded transitions (the
+    environment's moves, which ``--assume-never`` may switch off)."""
+    return frozenset(e for a in table.automata.values() for m in a.modes.values()
+                     for tr in m.transitions if tr.signal is None for e in tr.emits)
+
+
+def assume_never(instance: Instance, table: Any, text: str) -> Instance:
+    """``instance`` with the assumption ``--assume-never SIGNAL[,SIGNAL]``;
+    :class:`InstanceError` for a signal no guarded transition emits."""
+    names = frozenset(s.strip() for s in text.split(",") if s.strip())
+    if not names:
+        raise InstanceError("--assume-never needs a signal name")
+    known = guard_signals(table)
+    bad = sorted(names - known)
+    if bad:
+        raise InstanceError(f"--assume-never: no automaton guard emits {', '.join(bad)}; "
+                            f"guards emit: {', '.join(sorted(known)) or 'nothing'}")
+    return replace(instance, never=instance.never | names)
 
 
 def _finish(items: list[tuple[str, int | None, int | None]], text: str) -> Instance:

@@ -87,6 +87,9 @@ class BehaviorInfo:
     committed: list[bool] = field(default_factory=list)
     def_of: list[str] = field(default_factory=list)       # state -> definition name
     server: list[bool] = field(default_factory=list)      # entry input of a server loop
+    # waits for a signal that only guards assumed never to fire emit
+    # (``--assume-never``): idle by assumption; set by Model.assume_never
+    awaits_never: list[bool] = field(default_factory=list)
 
 
 class Model:
@@ -108,6 +111,27 @@ class Model:
         self.auto_vars = {a: t.variables for a, t in table.automata.items()}
         self.escapes = self._escapes()
         self._reach_cache: dict[tuple[str, int], frozenset[int]] = {}
+        self.assume_never(frozenset())
+
+    def assume_never(self, never: frozenset[str]) -> None:
+        """The instance assumes that the guarded transitions emitting a signal
+        of ``never`` do not fire: a thread waiting for a signal that only those
+        transitions emit (at a signal input, or a choice with such a branch)
+        waits for an event that never comes by assumption, and counts as idle,
+        like a listener, in the terminal-state checks."""
+        self.never = never
+        on = {e for a in self.table.automata.values() for m in a.modes.values()
+              for tr in m.transitions
+              if not (tr.signal is None and never.intersection(tr.emits)) for e in tr.emits}
+        dead = never - on
+        for bi in self.info.values():
+            states = bi.table.states
+
+            def waits(op: Op) -> bool:
+                return isinstance(op, SigIn) and op.name in dead
+
+            bi.awaits_never = [bool(dead) and (waits(st.op) or isinstance(st.op, Select) and any(
+                waits(states[b].op) for b in st.op.branches)) for st in states]
         self._dead: dict[tuple[str, int, int], tuple[int, ...]] = {}
 
     # ----------------------------------------------------------- analyses

@@ -692,6 +692,8 @@ class PeriodicSemantics(Semantics):
             for tr in sorted(trs, key=lambda x: x.priority):
                 if tr.signal is not None and tr.signal not in sent:
                     continue
+                if tr.signal is None and not self.may_fire(tr):
+                    continue          # the instance assumes this guard never fires
                 if tr.guard is None and not tr.guard_text:
                     options.append(tr)
                     definite = True

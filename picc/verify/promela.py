@@ -130,6 +130,7 @@ class _Exporter:
                  faults: frozenset[str] = frozenset()) -> None:
         self.t = table
         self.m = Model(table)
+        self.m.assume_never(inst.never)
         self.inst = inst
         self.services = services
         self.pool = pool
@@ -521,7 +522,9 @@ class _Exporter:
         st = bt.states[i]
         op = st.op
         lab = f"S{i}"
-        server = self.m.info[beh].server[i]
+        # idle waits: a server loop's entry, a wait only an assumed-away
+        # guard could end (--assume-never)
+        server = self.m.info[beh].server[i] or self.m.info[beh].awaits_never[i]
         end = f"end_S{i}: " if server else ""
         self.emit(f"  /* {st.name}, line {st.line} */")
         if isinstance(op, Send):
@@ -755,7 +758,8 @@ class _Exporter:
             arms = ":: (false) "        # only broadcast inputs, and nobody broadcasts
         # a choice is no start-up step: picc's start-up takes only steps that
         # are the thread's one way on
-        self.emit(f"S{i}: started; {setup}if {arms}fi;")
+        end = f"end_S{i}: " if self.m.info[beh].awaits_never[i] else ""
+        self.emit(f"S{i}: started; {setup}{end}if {arms}fi;")
 
     def new_frame(self, tbeh: str, tdef: str, args: list[str]) -> list[str]:
         d = self.m.behaviors[tbeh].definitions[tdef]
@@ -938,6 +942,8 @@ class _Exporter:
         e = self.emit
         e(f"/* Promela export of {self.t.spec_path} for the instance "
           f"{self.inst.describe()}, by picc export --promela. */")
+        for a in self.inst.assumptions():
+            e(f"/* assumed: {a} */")
         e(f"#define NV {nv}")
         e(f"#define NSIG {max(1, len(self.signals))}")
         e(f"#define NPOOL {self.pool}")
@@ -980,7 +986,7 @@ class _Exporter:
         arms = ""
         for (auto, mode), num in self.modes.items():
             for tr in self.t.automata[auto].modes[mode].transitions:
-                if tr.signal is None:
+                if tr.signal is None and not self.inst.never.intersection(tr.emits):
                     arms += (f"  :: atomic {{ started && mode[me] == {num} -> "
                              f"{self.fire(auto, mode, tr)}{self.tk}}}\n")
         if arms:

@@ -90,7 +90,7 @@ class PropertyError(ValueError):
 
 def idle(model: Model, beh: str, st: int) -> bool:
     info = model.info[beh]
-    return (info.inert[st] or info.server[st]
+    return (info.inert[st] or info.server[st] or info.awaits_never[st]
             or isinstance(model.behaviors[beh].states[st].op, Replicate))
 
 

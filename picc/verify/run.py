@@ -60,6 +60,7 @@ class Report:
             "states": r.states, "transitions": r.transitions, "seconds": round(r.seconds, 4),
             "max_rss_mb": round(r.max_rss_mb, 1), "complete": r.complete, "stopped": r.stopped,
             "limit": r.limit or None, "faults": sorted(self.options.faults),
+            "assume_never": sorted(self.instance.never),
             "rejected_values": r.rejected,
             "reductions": {"symmetry": self.options.symmetry, "por": self.options.por},
             "schedule": self.options.schedule,
@@ -192,6 +193,7 @@ def render_report(report: Report, *, msc: bool = True) -> str:
            + ("  [periodic schedule, " if report.options.schedule == "periodic" else "  [")
            + f"symmetry {'on' if report.options.symmetry else 'off'}, "
              f"partial-order reduction {'on' if report.options.por else 'off'}]"]
+    out += [f"  assumed: {a} (--assume-never)" for a in report.instance.assumptions()]
     for v in report.verdicts:
         word = {True: "holds", False: "FAILS", None: "unknown"}[v.holds]
         out.append(f"  {v.name}: {word}  ({v.text})")

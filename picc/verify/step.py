@@ -101,6 +101,7 @@ class Semantics:
                  freeze_inert: bool = False, startup: bool = True,
                  faults: frozenset[str] = frozenset()) -> None:
         self.m = model
+        model.assume_never(instance.never)
         self.faults = faults
         self.loss = "loss" in faults
         self.crash = "crash" in faults
@@ -708,9 +709,14 @@ class Semantics:
         auto, mode = veh[AUTO], veh[MODE]
         if auto is not None and mode is not None:
             for tr in self.m.table.automata[auto].modes[mode].transitions:
-                if tr.signal is None:
+                if tr.signal is None and self.may_fire(tr):
                     yield (("guard", a + 1, auto, mode, tr),
                            self._with(state, a, self._apply(veh, tr)))
+
+    def may_fire(self, tr: Any) -> bool:
+        """Whether the environment may fire the guarded transition ``tr``: not
+        when the instance assumes it never emits one of its signals."""
+        return not (self.inst.never and self.inst.never.intersection(tr.emits))
 
     def env_steps(self, state: GState, a: int) -> Iterator[tuple[Label, GState]]:
         veh = state[a]
