@@ -21,9 +21,10 @@ LEADER_REGISTER = "ldr"     # a reset source naming the leader register
 
 
 class _ModeInfo:
-    """A mode with its transitions sorted and the signals it reacts to."""
+    """A mode with its transitions sorted, the signals it reacts to, and whether
+    any transition can fire without one (``unsignalled``: a guard alone)."""
 
-    __slots__ = ("handled", "table", "transitions")
+    __slots__ = ("handled", "table", "transitions", "unsignalled")
 
     def __init__(self, table: ModeTable) -> None:
         self.table = table
@@ -31,6 +32,7 @@ class _ModeInfo:
                        key=lambda i: (table.transitions[i].priority, i))
         self.transitions: tuple[TransitionTable, ...] = tuple(table.transitions[i] for i in order)
         self.handled = frozenset(t.signal for t in table.transitions if t.signal is not None)
+        self.unsignalled = any(t.signal is None for t in table.transitions)
 
 
 class AutomatonRunner:

@@ -1126,8 +1126,8 @@ class Vehicle:
     # ------------------------------------------------------------ 3. automaton
     def _step_automaton(self, obs: Observations, now: float) -> tuple[str, tuple[str, ...]]:
         aut = self._aut
-        if not self._sig_to and aut.mode is not None and not aut.mode.transitions:
-            return aut.name, ()             # nothing can happen (the Leader's Drive)
+        if not self._sig_to and aut.mode is not None and not aut.mode.unsignalled:
+            return aut.name, ()             # no signal, and every transition needs one
         fired, change, dropped, ignored = aut.step(self._sig_to, obs, self.leader, now)
         if dropped:
             self.stats.dropped_signals += dropped
