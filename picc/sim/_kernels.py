@@ -357,21 +357,22 @@ def record(dt: float, v: Array, a: Array, laser_gap: Array, laser_hit: NDArray[n
 
 
 # ------------------------------------------------------------ loop glue
-@kernel("b1(f8[:, :], f8[:, :], f8[:], f8[:, :], f8[:], f8, i8, i8[:], i8[:], f8[:], f8[:], f8[:], f8[:, :], b1[:, :], f8, f8[:], b1[:], f8, i8, f8[:], f8[:], f8[:], f8[:], f8[:], f8[:], b1[:], i8[:], f8[:])")
-def sense(X: Array, tgt: Array, inv_wb: Array, inv_lag: Array, rate: Array, dt: float,
-          k: int, pi: NDArray[np.int64], pj: NDArray[np.int64], front: Array, rear: Array,
-          width: Array, Xc: Array, hits: NDArray[np.bool_], t: float, u: Array,
-          leader: NDArray[np.bool_], laser_range: float, candidates: int, s: Array,
-          d: Array, b_v: Array, b_a: Array, b_u: Array, b_t: Array,
-          b_leader: NDArray[np.bool_], laser_hit: NDArray[np.int64], laser_gap: Array,
-          ) -> bool:
+@kernel("b1(f8[:, :], f8[:], f8[:, :], f8[:], f8, f8[:], f8[:], f8[:], f8[:], b1[:], f8, i8, f8[:], f8[:], f8[:], f8[:], f8[:], f8[:], b1[:], i8[:], f8[:], b1[:, :], f8[:, :], i8, i8[:], i8[:], f8[:, :], f8)")
+def sense(tgt: Array, inv_wb: Array, inv_lag: Array, rate: Array, dt: float, front: Array,
+          rear: Array, width: Array, u: Array, leader: NDArray[np.bool_], laser_range: float,
+          candidates: int, s: Array, d: Array, b_v: Array, b_a: Array, b_u: Array,
+          b_t: Array, b_leader: NDArray[np.bool_], laser_hit: NDArray[np.int64],
+          laser_gap: Array, hits: NDArray[np.bool_], X: Array, k: int,
+          pi: NDArray[np.int64], pj: NDArray[np.int64], Xc: Array, t: float) -> bool:
     """A law period's start on a straight road when every vehicle beacons and
     none is lost, in one call (the loop's fast path, see :mod:`picc.sim.loop`):
     :func:`advance` of ``k`` plant steps into ``Xc`` and ``hits`` (returns
     whether any pair touched); the Frenet position (``s`` = x, ``d`` = y);
     every vehicle's beacon (speed, acceleration, the controller's
     acceleration ``u``, the time ``t``, the ``leader`` flag; its position is
-    ``s``, ``d``); :func:`scan` into ``laser_hit``, ``laser_gap``."""
+    ``s``, ``d``); :func:`scan` into ``laser_hit``, ``laser_gap``.  The
+    arguments that are the same arrays every period come first (the loop
+    binds them once)."""
     anyhit = advance(X, tgt, inv_wb, inv_lag, rate, dt, k, pi, pj, front, rear, width, Xc,
                      hits)
     n = X.shape[1]

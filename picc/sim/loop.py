@@ -32,6 +32,7 @@ import math
 import time
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
+from functools import partial
 from typing import Any
 
 import numpy as np
@@ -340,13 +341,13 @@ def run(sc: Scenario, ctl: Controllers, *, seed: int | None = None,
     leaders = [name_idx[v.leader] if v.leader else -1 for v in vs]
     metrics = Metrics(n, sc.floor_m)
     trace = Trace()
-    a_t = np.zeros(n)
     mpc_out = np.zeros(len(mpc_idx))
     # what the compiled law glue (kernel.longitudinal, kernel.actuate) writes each
     # law period: arrays passed in cost it less than arrays handed back
     a_cmd, gap, vt, at, ahead_v, ref, head_err, follow_err = (np.zeros(n) for _ in range(8))
     lost = np.zeros(n, dtype=bool)
     target = np.zeros((2, n))
+    a_t = target[1]                               # the controller's acceleration (beaconed)
     saturated = np.zeros(n, dtype=bool)
     prev_pid_tgt = np.full(len(pid.idx), -1, dtype=np.int64)
     is_leader = np.array([r == "Leader" for r in roles])
@@ -397,19 +398,28 @@ def run(sc: Scenario, ctl: Controllers, *, seed: int | None = None,
     f_leader = np.zeros(n, dtype=bool)
     flat = np.zeros(n)                            # the straight road's heading and curvature
 
-    def sense_fast(k: int, t: float) -> None:
-        nonlocal X, xk
+    def sense_bound(hits: NDArray[np.bool_]) -> Callable[..., bool]:
+        # kernel.sense with the arguments that are the same arrays every period
         assert rk4 is not None
+        return partial(kernel.sense, target, rk4.inv_wb, rk4.inv_lag, rk4.rate, dt, front,
+                       rear, width, a_t, is_leader, sensing.laser_range, LASER_CANDIDATES,
+                       f_s, f_d, f_v, f_a, f_u, f_t, f_leader, sensing.laser_hit,
+                       sensing.laser_gap, hits)
+
+    f_hits = np.zeros((k_law, 4 * n + 16), dtype=bool)   # grown with the pairs
+    sense = sense_bound(f_hits)
+
+    def sense_fast(k: int, t: float) -> None:
+        nonlocal X, xk, f_hits, sense
+        pi, pj = pairs
+        if k - xk > f_hits.shape[0] or len(pi) > f_hits.shape[1]:
+            f_hits = np.zeros((max(k - xk, k_law), 2 * len(pi)), dtype=bool)
+            sense = sense_bound(f_hits)
         X_new = np.empty((plant.N_STATE, n))
-        hits = np.empty((k - xk, len(pairs[0])), dtype=bool)
-        touched = kernel.sense(X, target, rk4.inv_wb, rk4.inv_lag, rk4.rate, dt, k - xk,
-                               pairs[0], pairs[1], front, rear, width, X_new, hits, t, a_t,
-                               is_leader, sensing.laser_range, LASER_CANDIDATES, f_s, f_d,
-                               f_v, f_a, f_u, f_t, f_leader, sensing.laser_hit,
-                               sensing.laser_gap)
+        touched = sense(X, k - xk, pi, pj, X_new, t)
         if k > xk:
             if touched:
-                metrics.contacts((xk + 1) * dt, dt, pairs[0], pairs[1], hits)
+                metrics.contacts((xk + 1) * dt, dt, pi, pj, f_hits[:k - xk, :len(pi)])
             else:
                 metrics.apart()
         X, xk = X_new, k
