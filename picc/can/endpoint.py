@@ -233,6 +233,8 @@ class CanEndpoint:
         self._stats = EndpointStats()
         self.log = log       # called with every frame sent and received (e.g. a RunLog)
         self._out: dict[int, _Out] = {}
+        # peers whose stream has a frame in flight or queued (what poll pumps)
+        self._busy: set[int] = set()
         self._expect: dict[int, int] = {}  # peer -> next stream index expected from it
         # offers I made still waiting for Taken: (peer, index mod 65536) -> runtime seq
         self._pending: dict[tuple[int, int], int] = {}
@@ -355,6 +357,13 @@ class CanEndpoint:
             self.log(msg)  # type: ignore[operator]
 
     def _pump_stream(self, peer: int, out: _Out, now: float) -> None:
+        self._pump(peer, out, now)
+        if out.inflight is None and not out.queue:
+            self._busy.discard(peer)
+        else:
+            self._busy.add(peer)
+
+    def _pump(self, peer: int, out: _Out, now: float) -> None:
         rel = self.reliability
         fl = out.inflight
         if fl is not None:
@@ -363,7 +372,7 @@ class CanEndpoint:
                 # up, and go on with the next (the peer resynchronises on it)
                 out.inflight = None
                 self._fail(fl.message)
-                self._pump_stream(peer, out, now)
+                self._pump(peer, out, now)
                 return
             if now - fl.last < fl.rto:
                 return
@@ -412,9 +421,10 @@ class CanEndpoint:
                 if msg is None:
                     break
                 self._receive(msg, now)
-        for peer, out in self._out.items():
-            if out.inflight is not None or out.queue:
-                self._pump_stream(peer, out, now)
+        if self._busy:                  # in the order the streams began, as ever
+            for peer, out in self._out.items():
+                if out.inflight is not None or out.queue:
+                    self._pump_stream(peer, out, now)
         if not self._inbox:
             return ()
         got, self._inbox = self._inbox, []

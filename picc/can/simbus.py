@@ -41,7 +41,7 @@ import heapq
 import math
 import random
 from collections import deque
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 from types import ModuleType
 from typing import TYPE_CHECKING, Any
@@ -79,6 +79,7 @@ class Faults:
 
 
 NO_FAULTS = Faults()
+_NONE: tuple[tuple[float, _Frame], ...] = ()
 _FD_SIZES = frozenset(FD_LENGTHS)
 
 
@@ -409,10 +410,12 @@ class SimNode(can.BusABC):
             raise can.CanOperationError(f"ID {can_id:#x} does not fit "
                                         f"{'29' if extended else '11'} bits")
 
-    def take_frames(self) -> list[tuple[float, _Frame]]:
+    def take_frames(self) -> Sequence[tuple[float, _Frame]]:
         """Every frame delivered and not yet received, with its arrival time, in
         order (unfiltered: for a caller that filters itself)."""
         rx, head = self._rx, self._rx_head
+        if not rx:
+            return _NONE              # the common case in a fleet: nothing arrived
         self._rx = []
         self._rx_head = 0
         return rx[head:] if head else rx
@@ -617,6 +620,9 @@ class SimBus:
         """Run the bus to simulated time ``until``: transmit what starts by then
         and deliver, in time order, what has arrived by then.  Positions for the
         radio range are read once per call."""
+        if not (self._queue or self._ready or self._fifo or self._deliveries):
+            self.now = max(self.now, until)     # nothing to send or deliver: an idle bus
+            return
         self._where = None
         self._where_of.clear()
         self._reach.clear()

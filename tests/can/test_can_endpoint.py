@@ -70,6 +70,44 @@ def test_no_frame_is_fatal(can_id: int, data: bytes, extended: bool) -> None:
     bus.close()
 
 
+def test_a_stream_idle_after_its_ack_retransmits_its_next_message() -> None:
+    # poll pumps only the streams with a frame in flight or queued: one that
+    # went idle (its ACK came back) and busy again is still retransmitted, on
+    # every pair of streams (to one peer, to several), from a bus left idle between
+    rel = Reliability(rto_s=0.25, max_rto_s=1.0, give_up_s=5.0)
+    bus = SimBus(500_000)
+    sent: list[tuple[float, int]] = []
+    bus.add_listener(lambda m: sent.append((m.timestamp, m.arbitration_id)))
+    a = CanEndpoint(bus.channel(1), 1, CODEC, rel)
+    peers = {p: CanEndpoint(bus.channel(p), p, CODEC, rel) for p in (2, 3)}
+    for p in peers:
+        a.send(Offer(1, p, p, Chan(1, 1), (True,)), 0.0)
+    for k in range(1, 11):                      # both offers go out, are taken, acked
+        now = k * 0.01
+        bus.advance(now)
+        a.poll(now)
+        for e in peers.values():
+            assert len(e.poll(now)) <= 1
+    assert a._busy == set() and a.stats.retransmissions == 0
+    for k in range(11, 100):                    # an idle bus: nothing sent or pumped
+        bus.advance(k * 0.01)
+        a.poll(k * 0.01)
+    quiet = len(sent)
+    peers[3].bus.shutdown()                     # vehicle 3 leaves: its ACKs stop
+    a.send(Offer(1, 3, 7, Chan(1, 1), (True,)), 1.0)
+    a.send(Offer(1, 2, 8, Chan(1, 1), (True,)), 1.0)
+    for k in range(100, 200):
+        now = k * 0.01
+        bus.advance(now)
+        a.poll(now)
+        peers[2].poll(now)
+    again = [t for t, can_id in sent[quiet:] if can_id & 0xFF == 1]
+    # to 3: at 1.0, then 1.25 and 1.75; to 2: once, acknowledged
+    assert a.stats.retransmissions == 2
+    assert len(again) == 4 and again[-1] == pytest.approx(1.75, abs=0.011)
+    assert a._busy == {3}
+
+
 def test_silent_peer_gives_up_with_bounded_backoff() -> None:
     rel = Reliability(rto_s=0.25, max_rto_s=1.0, give_up_s=5.0)
     bus = SimBus(500_000)
