@@ -620,8 +620,10 @@ class SimBus:
         """Run the bus to simulated time ``until``: transmit what starts by then
         and deliver, in time order, what has arrived by then.  Positions for the
         radio range are read once per call."""
-        if not (self._queue or self._ready or self._fifo or self._deliveries):
-            self.now = max(self.now, until)     # nothing to send or deliver: an idle bus
+        if not (self._queue or self._ready or self._bulk or self._fifo or self._deliveries):
+            # nothing queued (one by one or in bulk) and nothing on its way: an
+            # idle bus, as most of a fleet's are most periods
+            self.now = max(self.now, until)
             return
         self._where = None
         self._where_of.clear()
