@@ -56,7 +56,6 @@ from types import ModuleType
 from typing import Any, NamedTuple
 
 import can
-import numpy as np
 
 from picc.can.secoc import Authenticator, Buckets, RateLimit, Security
 from picc.runtime.transport import Broadcast, Message, Offer, Taken, Withdraw
@@ -156,45 +155,43 @@ _TIMELESS = frozenset({"error_frame", "remote_frame", "standard_id", "unknown_id
 
 class _SetMemo:
     """What an endpoint's check keeps per record of a frame set queued in bulk
-    (``CanEndpoint._check_many``): ``tfv`` the truncated freshness each
+    (``CanEndpoint._check_many``): ``tfvs`` the truncated freshness each
     carries (-1: its fate does not depend on time, ``fixed`` holds it as an
     index into ``reasons``, 0: it passes), ``timed`` how many carry one,
     ``uniform`` the one they all carry (else None); ``code`` the reason each
-    is refused at the freshness ``fresh`` it was last judged at; ``head`` and
-    ``mac`` what its MAC covers but the freshness, and its MAC."""
+    is refused at the freshness ``fresh`` it was last judged at; ``head`` its
+    MAC's hash with all but the freshness taken in
+    (:meth:`Authenticator.mac_head`), ``mac`` the MAC it carries."""
 
-    __slots__ = ("code", "fixed", "fresh", "head", "mac", "reasons", "tfv", "tfvs", "timed",
-                 "uniform")
+    __slots__ = ("code", "fixed", "fresh", "head", "mac", "reasons", "tfvs", "timed", "uniform")
 
     def __init__(self, ep: CanEndpoint, frames: Sequence[Any]) -> None:
         self.reasons: list[str | None] = [None, "auth_stale"]
-        tfv: list[int] = []
-        fixed: list[int] = []
+        self.tfvs: list[int] = []
+        self.fixed: list[int] = []
         for frame in frames:
             got = ep._timeless(frame, 0.0)
             if got.__class__ is tuple:
-                tfv.append(-1)
-                fixed.append(self.code_of(got[2]))  # type: ignore[index]
+                self.tfvs.append(-1)
+                self.fixed.append(self.code_of(got[2]))  # type: ignore[index]
             else:
-                tfv.append(got)  # type: ignore[arg-type]
-                fixed.append(0)
-        self.tfvs: list[int] = tfv
-        self.tfv = np.array(tfv, dtype=np.int64)
-        self.timed = sum(1 for x in tfv if x >= 0)
-        self.uniform = tfv[0] if tfv and tfv[0] >= 0 and len(set(tfv)) == 1 else None
-        self.fixed = np.array(fixed, dtype=np.int64)
-        self.code = np.zeros(len(tfv), dtype=np.int64)
-        self.fresh = np.full(len(tfv), -1, dtype=np.int64)   # none judged (a freshness is >= 0)
-        self.head: list[bytes] = []
+                self.tfvs.append(got)  # type: ignore[arg-type]
+                self.fixed.append(0)
+        tfvs = self.tfvs
+        self.timed = sum(1 for x in tfvs if x >= 0)
+        self.uniform = tfvs[0] if tfvs and tfvs[0] >= 0 and len(set(tfvs)) == 1 else None
+        self.code = [0] * len(tfvs)
+        self.fresh = [-1] * len(tfvs)          # none judged yet (a freshness is >= 0)
+        self.head: list[Any] = []
         self.mac: list[bytes] = []
         auth = ep._auth
-        for frame, x in zip(frames, tfv):
+        for frame, x in zip(frames, tfvs):
             if x < 0 or auth is None:
-                self.head.append(b"")
+                self.head.append(None)
                 self.mac.append(b"")
                 continue
             n = ep._pdu_len[frame.can_id >> 16 & 0xFF]
-            self.head.append(frame.can_id.to_bytes(4, "big") + frame.data[:n])
+            self.head.append(auth.mac_head(frame.can_id, frame.data[:n]))
             self.mac.append(frame.data[n + auth.sec.fv_bytes:n + auth.sec.overhead])
 
     def code_of(self, reason: str | None) -> int:
@@ -206,11 +203,12 @@ class _SetMemo:
             self.reasons.append(reason)
             return len(self.reasons) - 1
 
-    def tally(self, codes: Any) -> tuple[dict[str, int], list[int]]:
-        """``({reason: count}, positions that pass)`` of reason codes."""
-        n = np.bincount(codes, minlength=len(self.reasons)).tolist()
-        return ({self.reasons[c]: k for c, k in enumerate(n) if k and c},  # type: ignore[misc]
-                np.flatnonzero(codes == 0).tolist() if n[0] else [])
+    def tally(self, idx: Sequence[int], codes: list[int]) -> tuple[dict[str, int], list[int]]:
+        """``({reason: count}, positions that pass)`` of the frames whose reason
+        codes are ``codes[idx[i]]``."""
+        n = Counter(map(codes.__getitem__, idx))
+        passed = [p for p, r in enumerate(idx) if codes[r] == 0] if n[0] else []
+        return {self.reasons[c]: k for c, k in n.items() if c}, passed  # type: ignore[misc]
 
 
 class CanEndpoint:
@@ -551,48 +549,61 @@ class CanEndpoint:
             return (key, None, why, -1, data, t, -1)
         return tfv
 
-    def _check_many(self, fset: Any, idx: Any, t: Any) -> tuple[dict[str, int], list[int]]:
+    def _check_many(self, fset: Any, idx: list[int], t: list[float]
+                    ) -> tuple[dict[str, int], list[int]]:
         """:meth:`_check_shared` of records ``fset.frames[idx[i]]`` arriving at
         ``t[i]`` (a simulated bus's frames queued in bulk, ``SimNode.set_screen``;
         ``t`` not falling): ``({reason: frames refused}, positions of those that
-        pass)``.  Each frame's freshness is rebuilt at its own arrival (at once:
+        pass)``.  Each frame's freshness is the one rebuilt at its own arrival:
         where the records carry one truncated freshness and it rebuilds to the
-        same at the first and the last arrival, it is that for all,
-        :meth:`Authenticator.freshness_over`; else
-        :meth:`Authenticator.freshness_many`); a record's MAC and decoding are
-        kept, in ``fset.memo``, for the freshness they were judged at, as
-        :meth:`_check_shared` keeps them on the frame."""
+        same at the first and the last arrival, that for all
+        (:meth:`Authenticator.freshness_over`), else frame by frame; a record's
+        MAC and decoding are kept, in ``fset.memo``, for the freshness they
+        were judged at, as :meth:`_check_shared` keeps them on the frame."""
         memo = fset.memo.get(self._memo_key)
         if memo is None:
             memo = fset.memo[self._memo_key] = _SetMemo(self, fset.frames)
         auth = self._auth
         if auth is None or not memo.timed:             # every record's fate is timeless
-            return memo.tally(memo.fixed[idx])
+            return memo.tally(idx, memo.fixed)
+        code = memo.code
         if memo.uniform is not None:
-            same, fresh = auth.freshness_over(memo.uniform, float(t[0]), float(t[-1]))
+            same, fresh = auth.freshness_over(memo.uniform, t[0], t[-1])
             if same:
                 if fresh is None:
                     return {"auth_stale": len(idx)}, []
-                need = np.flatnonzero(memo.fresh[idx] != fresh)
-                if len(need):
-                    for r in idx[need].tolist():
-                        self._judge(fset, memo, r, fresh, float(t[0]))
-                return memo.tally(memo.code[idx])
-        tfv = memo.tfv[idx]
-        fresh_at, stale = auth.freshness_many(tfv, t)
-        codes = memo.fixed[idx]
-        stale &= tfv >= 0
-        codes[stale] = 1                                # auth_stale
-        for p in np.flatnonzero((tfv >= 0) & ~stale).tolist():
-            r, f = int(idx[p]), int(fresh_at[p])
-            if memo.fresh[r] != f:
-                self._judge(fset, memo, r, f, float(t[p]))
-            codes[p] = memo.code[r]
-        return memo.tally(codes)
+                at = memo.fresh
+                need = [r for r in set(idx) if at[r] != fresh]
+                if need:
+                    # the records not judged at this freshness, each once: their
+                    # MACs at once (a third of the flood's frames come here)
+                    ok = auth.authentic_at(need, memo.head, memo.mac, fresh)
+                    forged = memo.code_of("auth_mac")
+                    for r in need:
+                        code[r] = forged
+                        at[r] = fresh
+                    for r in ok:                                # authentic: decoded
+                        self._judge(fset, memo, r, fresh, t[0])
+                return memo.tally(idx, code)
+        # frame by frame
+        codes = []
+        tfvs, fixed, at = memo.tfvs, memo.fixed, memo.fresh
+        for r, when in zip(idx, t):
+            if tfvs[r] < 0:
+                codes.append(fixed[r])
+                continue
+            f = auth.freshness(tfvs[r], when)
+            if f is None:
+                codes.append(1)                         # auth_stale
+                continue
+            if at[r] != f:
+                self._judge(fset, memo, r, f, when)
+            codes.append(code[r])
+        return memo.tally(range(len(codes)), codes)
 
     def _judge(self, fset: Any, memo: _SetMemo, r: int, fresh: int, t: float) -> None:
         """Record ``r``'s MAC at ``fresh`` (and, if it holds, its decoding), kept."""
-        if not hmac.compare_digest(memo.mac[r], self._auth.mac_over(  # type: ignore[union-attr]
+        if not hmac.compare_digest(memo.mac[r], self._auth.mac_from(  # type: ignore[union-attr]
                 memo.head[r], fresh)):
             memo.code[r] = memo.code_of("auth_mac")
         else:

@@ -46,8 +46,6 @@ import hmac
 from dataclasses import dataclass
 from typing import Any
 
-import numpy as np
-
 from picc.can.frames import fd_length
 
 TICKS_PER_S = 16384
@@ -111,12 +109,40 @@ class Authenticator:
 
     def _mac(self, can_id: int, pdu: bytes, fresh: int) -> bytes:
         """HMAC-SHA256 over ``CAN ID || PDU || freshness``, truncated."""
-        return self.mac_over(can_id.to_bytes(4, "big") + pdu, fresh)
-
-    def mac_over(self, head: bytes, fresh: int) -> bytes:
-        """:meth:`_mac` of a frame whose ``CAN ID || PDU`` is ``head``."""
         inner = self._inner.copy()
-        inner.update(head + fresh.to_bytes(8, "big"))
+        inner.update(can_id.to_bytes(4, "big") + pdu + fresh.to_bytes(8, "big"))
+        outer = self._outer.copy()
+        outer.update(inner.digest())
+        return outer.digest()[: self.sec.mac_bytes]
+
+    def mac_head(self, can_id: int, pdu: bytes) -> Any:
+        """The MAC's inner hash with ``CAN ID || PDU`` taken in: what a frame's
+        MAC at any freshness starts from (:meth:`mac_from`)."""
+        inner = self._inner.copy()
+        inner.update(can_id.to_bytes(4, "big") + pdu)
+        return inner
+
+    def authentic_at(self, which: list[int], heads: list[Any], macs: list[bytes],
+                     fresh: int) -> list[int]:
+        """Which of frames ``which`` (whose :meth:`mac_head` is ``heads[r]``)
+        carry the MAC ``macs[r]`` for ``fresh``: each one's MAC (:meth:`mac_from`)."""
+        fv = fresh.to_bytes(8, "big")
+        outer, n, same = self._outer, self.sec.mac_bytes, hmac.compare_digest
+        out = []
+        for r in which:
+            mac = macs[r]
+            inner = heads[r].copy()
+            inner.update(fv)
+            o = outer.copy()
+            o.update(inner.digest())
+            if same(o.digest()[:n], mac):
+                out.append(r)
+        return out
+
+    def mac_from(self, head: Any, fresh: int) -> bytes:
+        """:meth:`_mac` at ``fresh`` of the frame whose :meth:`mac_head` is ``head``."""
+        inner = head.copy()
+        inner.update(fresh.to_bytes(8, "big"))
         outer = self._outer.copy()
         outer.update(inner.digest())
         return outer.digest()[: self.sec.mac_bytes]
@@ -174,18 +200,6 @@ class Authenticator:
         if f0 is None and int(last * TICKS_PER_S) - int(first * TICKS_PER_S) >= self._window:
             return False, None
         return True, f0
-
-    def freshness_many(self, tfv: Any, now: Any) -> tuple[Any, Any]:
-        """:meth:`freshness` of arrays: ``(fresh, stale)``, the full freshness of
-        each ``tfv[i]`` at ``now[i]`` and whether it is outside the window."""
-        clock = (now * TICKS_PER_S).astype(np.int64)      # int(): now is never negative
-        cycle = self._cycle
-        # fresh = clock - e, e = clock - tfv modulo the cycle, in
-        # [cycle//2 + 1 - cycle, cycle//2]: as freshness() picks it
-        shift = cycle - cycle // 2 - 1
-        e = (clock - tfv + shift) % cycle - shift
-        fresh = clock - e
-        return fresh, (np.abs(e) > self._window) | (fresh < 0)
 
     def authentic(self, can_id: int, data: bytes, pdu_len: int, fresh: int) -> bool:
         """Whether the frame's MAC is the one for its ID, PDU and ``fresh``."""

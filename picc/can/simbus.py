@@ -37,17 +37,17 @@ its time).
 
 from __future__ import annotations
 
+import bisect
 import heapq
 import math
 import random
-from collections import deque
+from collections import Counter, deque
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 from types import ModuleType
 from typing import TYPE_CHECKING, Any
 
 import can
-import numpy as np
 
 from picc.can.endpoint import CanEndpoint, Reliability
 from picc.can.frames import (
@@ -174,55 +174,65 @@ class _FrameSet:
     transmissions not yet added to the bus's counts (``sent``: the records
     of runs transmitted since they were last added up), ``memo`` what a
     screen keeps per record (by its key, for ``check_many``: see
-    :meth:`SimNode.set_screen`)."""
+    :meth:`SimNode.set_screen`).  Plain lists throughout: a run is tens of
+    frames, where a list's work per frame costs less than an array's per call."""
 
     __slots__ = ("counts", "dur", "frames", "memo", "sender", "sent")
 
     def __init__(self, sender: SimNode, frames: list[_Frame], dur: list[float]) -> None:
         self.sender = sender
         self.frames = frames
-        self.dur = np.array(dur, dtype=np.float64)
-        self.counts = np.zeros(len(frames), dtype=np.int64)
-        self.sent: list[Any] = []
+        self.dur = dur
+        self.counts: Counter[int] = Counter()
+        self.sent: list[list[int]] = []
         self.memo: dict[object, Any] = {}
 
     def fold(self) -> None:
         """Add ``sent`` up into ``counts``."""
-        if self.sent:
-            self.counts += np.bincount(np.concatenate(self.sent), minlength=len(self.frames))
-            self.sent.clear()
+        for run in self.sent:
+            self.counts.update(run)
+        self.sent.clear()
 
 
 class _Batch:
     """Frames of a set queued in one call, in time order: ``idx`` (which
     record), ``times`` (when each is ready), ``order`` (the queueing order of
-    the first; the others follow), ``head`` (the first not yet on the bus)."""
+    the first; the others follow), ``head`` (the first not yet on the bus).
+    What does not depend on the other traffic is worked out here, once:
+    each one's end if it starts when it is ready (``ends``), its time on the
+    wire (``dur``), and where the next is ready before it would end
+    (``late``: positions ``i`` with ``ends[i] > times[i + 1]``)."""
 
-    __slots__ = ("fset", "head", "idx", "order", "times")
+    __slots__ = ("dur", "ends", "fset", "head", "idx", "late", "order", "times")
 
-    def __init__(self, fset: _FrameSet, idx: Any, times: Any, order: int) -> None:
+    def __init__(self, fset: _FrameSet, idx: list[int], times: list[float], order: int) -> None:
         self.fset = fset
         self.idx = idx
         self.times = times
         self.order = order
         self.head = 0
+        of = fset.dur
+        self.dur = dur = [of[i] for i in idx]
+        self.ends = ends = list(map(float.__add__, times, dur))
+        self.late = [i for i, (e, t) in enumerate(zip(ends, times[1:])) if e > t] \
+            if max(map(float.__sub__, ends[:-1], times[1:]), default=0.0) > 0.0 else []
 
     def entry(self) -> tuple[float, int, int, SimNode, _Frame]:
         """The head as a queue entry (as :meth:`SimNode.send_record` makes it); moves on."""
         h = self.head
         self.head = h + 1
         frame = self.fset.frames[self.idx[h]]
-        return (float(self.times[h]), self.order + h, frame.key, frame.sender, frame)
+        return (self.times[h], self.order + h, frame.key, frame.sender, frame)
 
 
 class _Chunk:
     """Consecutive frames of a set that went on the bus alone, one after the
-    other, delivered as one entry of the bus's FIFO: ``t`` their arrival
-    times, ``order`` the delivery order of the first."""
+    other, delivered as one entry of the bus's FIFO: ``idx`` which records,
+    ``t`` their arrival times, ``order`` the delivery order of the first."""
 
     __slots__ = ("fset", "idx", "order", "t")
 
-    def __init__(self, fset: _FrameSet, idx: Any, t: Any, order: int) -> None:
+    def __init__(self, fset: _FrameSet, idx: list[int], t: list[float], order: int) -> None:
         self.fset = fset
         self.idx = idx
         self.t = t
@@ -231,11 +241,11 @@ class _Chunk:
     def entries(self) -> list[tuple[float, _Frame]]:
         """``(arrival, frame)`` of each, in order."""
         frames = self.fset.frames
-        return [(t, frames[i]) for t, i in zip(self.t.tolist(), self.idx.tolist())]
+        return [(t, frames[i]) for t, i in zip(self.t, self.idx)]
 
     def split(self, until: float) -> tuple[_Chunk | None, _Chunk | None]:
         """The frames arrived by ``until`` and the others (None: none)."""
-        j = int(np.searchsorted(self.t, until, side="right"))
+        j = bisect.bisect_right(self.t, until)
         if j == 0:
             return None, self
         if j == len(self.t):
@@ -244,7 +254,7 @@ class _Chunk:
                 _Chunk(self.fset, self.idx[j:], self.t[j:], self.order + j))
 
     def fifo_entry(self, receivers: tuple[SimNode, ...]) -> tuple[float, int, Any, Any]:
-        return (float(self.t[-1]), self.order, receivers, self)
+        return (self.t[-1], self.order, receivers, self)
 
 
 class SimNode(can.BusABC):
@@ -372,20 +382,21 @@ class SimNode(can.BusABC):
         if fset.sender is not self:
             raise ValueError("a frame set is queued by the node that made it")
         bus = self.simbus
-        idx = np.asarray(idx, dtype=np.int64)
-        times = np.asarray(times, dtype=np.float64)
+        idx = list(map(int, idx.tolist() if hasattr(idx, "tolist") else idx))
+        times = list(map(float, times.tolist() if hasattr(times, "tolist") else times))
         n = len(idx)
         if n != len(times):
             raise ValueError("a frame set's indices and times differ in length")
         if not n:
             return
-        if n and (idx.min() < 0 or idx.max() >= len(fset.frames)):
+        if min(idx) < 0 or max(idx) >= len(fset.frames):
             raise IndexError("a frame set's index out of range")
-        if times[0] < bus.now:
-            times = np.maximum(times, bus.now)
+        now = bus.now
+        if times[0] < now:
+            times = [max(t, now) for t in times]
         pending = bus._bulk
-        if (times[1:] < times[:-1]).any() or pending and pending[-1].times[-1] > times[0]:
-            for i, t in zip(idx.tolist(), times.tolist()):   # out of order: one by one
+        if times != sorted(times) or pending and pending[-1].times[-1] > times[0]:
+            for i, t in zip(idx, times):                 # out of order: one by one
                 self.send_record(fset.frames[i], t)
             return
         pending.append(_Batch(fset, idx, times, bus._order + 1))
@@ -490,7 +501,6 @@ class SimBus:
         self._bulk: deque[_Batch] = deque()
         self._sets: list[_FrameSet] = []
         self._latencies: list[float] = []
-        self._lat_runs: list[Any] = []        # of frames of a set sent in bulk: arrays
         self._window_busy: dict[int, float] = {}
         self._listeners: list[Callable[[can.Message], object]] = []
         # positions for the radio range, read once per advance: per node, in
@@ -637,12 +647,12 @@ class SimBus:
                 # frames of a set queued in bulk: a run of them that go on the
                 # bus alone at once; else the next ones as queue entries
                 b = bulk[0]
-                tb = float(b.times[b.head])
+                tb = b.times[b.head]
                 if not ready and self._free_at <= tb and (not q or tb < q[0][0]):
                     if tb > until:
                         break
                     if self._bulk_run(b, until, q[0][0] if q else math.inf,
-                                      float(bulk[1].times[0]) if len(bulk) > 1 else math.inf):
+                                      bulk[1].times[0] if len(bulk) > 1 else math.inf):
                         if b.head == len(b.idx):
                             bulk.popleft()
                         continue
@@ -722,39 +732,38 @@ class SimBus:
         if self._faulty:
             return 0
         h = b.head
-        T = b.times[h:]
+        tl = b.times
+        n = len(tl)
         # ready before the queue's next (by ``until`` if that comes first)
-        m = int(T.searchsorted(queued, "left") if queued <= until else T.searchsorted(until, "right"))
-        T = T[:m]
-        idx = b.idx[h:h + m]
-        fset = b.fset
-        D = fset.dur[idx]
-        E = T + D
-        late = np.flatnonzero(E[:-1] > T[1:])      # waits for the one before: not at its time
-        k = int(late[0]) + 1 if len(late) else m
-        following = T[k] if k < m else (b.times[h + m] if h + m < len(b.times) else after)
-        if following <= T[k - 1]:                   # ready with the last: arbitration
+        m = (bisect.bisect_left(tl, queued, h) if queued <= until
+             else bisect.bisect_right(tl, until, h)) - h
+        # the first that is ready before the one ahead of it has ended
+        late = b.late
+        j = bisect.bisect_left(late, h)
+        k = late[j] + 1 - h if j < len(late) and late[j] < h + m - 1 else m
+        following = tl[h + k] if h + k < n else after
+        if following <= tl[h + k - 1]:              # ready with the last: arbitration
             k -= 1
         if k == 0:
             return 0
-        if k < m:
-            T, E, D, idx = T[:k], E[:k], D[:k], idx[:k]
-        last = float(E[-1])
+        stop = h + k
+        E = b.ends[h:stop]
+        last = E[-1]
         self._free_at = last
-        self._lat_runs.append(E - T)
-        if len(self._lat_runs) >= 1024:
-            self._fold_latencies()
+        self._latencies.extend([e - t for e, t in zip(E, tl[h:stop])])
         # load windows: as _transmit, the window a frame starts in; all in one
         # (the common case) unless the first and the last start in different
         # ones or the last ends in the next (the others end before it starts)
         w = self.window_s
         busy = self._window_busy
-        first = float(T[0])
-        kw = int(first / w + 1e-12)
-        if int(float(T[-1]) / w + 1e-12) == kw and last <= (kw + 1) * w:
-            busy[kw] = busy.get(kw, 0.0) + float(D.sum())
+        kw = int(tl[h] / w + 1e-12)
+        if int(tl[stop - 1] / w + 1e-12) == kw and last <= (kw + 1) * w:
+            v = busy.get(kw, 0.0)
+            for d in b.dur[h:stop]:                 # added in order, as one by one
+                v += d
+            busy[kw] = v
         else:
-            for t, end, d in zip(T.tolist(), E.tolist(), D.tolist()):
+            for t, end, d in zip(tl[h:stop], E, b.dur[h:stop]):
                 kw = int(t / w + 1e-12)
                 if end <= (kw + 1) * w:
                     busy[kw] = busy.get(kw, 0.0) + d
@@ -764,12 +773,14 @@ class SimBus:
                     seg_end = min(end, (kw + 1) * w)
                     busy[kw] = busy.get(kw, 0.0) + (seg_end - t)
                     t = seg_end
+        idx = b.idx[h:stop]
+        fset = b.fset
         fset.sent.append(idx)
         if len(fset.sent) >= 1024:
             fset.fold()
         if self._listeners:
             frames, name = fset.frames, self.name
-            for t, i in zip(T.tolist(), idx.tolist()):
+            for t, i in zip(tl[h:stop], idx):
                 logged = frames[i].message(t, name, False)
                 for listener in self._listeners:
                     listener(logged)
@@ -798,8 +809,8 @@ class SimBus:
                 for why, n in counts.items():
                     refused[why] = refused.get(why, 0) + n
                 if passed:
-                    frames, idx, t = chunk.fset.frames, chunk.idx, chunk.t
-                    got = [(float(t[p]), frames[idx[p]]) for p in passed]
+                    frames, idx, at = chunk.fset.frames, chunk.idx, chunk.t
+                    got = [(at[p], frames[idx[p]]) for p in passed]
                     for node in nodes:
                         node._rx.extend(got)
                 continue
@@ -1072,24 +1083,17 @@ class SimBus:
         self._resent.clear()
         for fset in self._sets:
             fset.fold()
-            counts = fset.counts
-            for i in np.flatnonzero(counts).tolist():
-                self._count(fset.frames[i], int(counts[i]))
-            counts[:] = 0
+            for i, n in fset.counts.items():
+                self._count(fset.frames[i], n)
+            fset.counts.clear()
         s.duration_s = self.now
         s.load = s.busy_s / self.now if self.now > 0 else 0.0
         s.max_window_load = max(self._window_busy.values(), default=0.0) / self.window_s
-        self._fold_latencies()
         lat = sorted(self._latencies)
         if lat:
             s.latency_median_s = lat[len(lat) // 2]
             s.latency_max_s = lat[-1]
         return s
-
-    def _fold_latencies(self) -> None:
-        if self._lat_runs:
-            self._latencies.extend(np.concatenate(self._lat_runs).tolist())
-            self._lat_runs.clear()
 
     def window_loads(self) -> list[float]:
         """Bus load of each ``window_s`` window from 0 to ``now``."""

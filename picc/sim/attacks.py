@@ -102,8 +102,7 @@ class Attacker:
         self._flood_pool: list[Any] = []     # frame records (a secured bus: see FLOOD_POOL)
         self._flood_set: Any = None          # the pool as the bus's frame set, once full
         self._flood_draw: np.random.Generator | None = None   # which record to repeat
-        self._flood_block: tuple[Any, int] = (np.zeros(0, dtype=np.int64), 0)  # drawn, next
-        self._flood_steps: dict[float, Any] = {}
+        self._flood_block: tuple[list[int], int] = ([], 0)     # drawn, the next to take
         self._listening = any(a.kind != "flood" for a in attacks)   # a flood needs not listen
         self._floods = [a for a in attacks if a.kind == "flood"] if self._bcast_arity else []
         # straight onto a simulated bus (unless it also listens, to tell its own
@@ -242,12 +241,12 @@ class Attacker:
             if at < stop:
                 if self._flood_set is None:
                     self._fill_pool()
-                times = self._steps(period, math.ceil((stop - at) / period) + 2)
-                times[0] = at
-                times.cumsum(out=times)
-                sent = int(times.searchsorted(stop, "left"))
-                node.send_set(self._flood_set, self._draws(sent), times[:sent])
-                at = float(times[sent])
+                times = []
+                while at < stop:
+                    times.append(at)
+                    at += period
+                sent = len(times)
+                node.send_set(self._flood_set, self._draws(sent), times)
         elif self._pooled:
             pool, send = self._flood_pool, node.send_record
             while at < stop and len(pool) < FLOOD_POOL:
@@ -287,22 +286,15 @@ class Attacker:
             self._flood_pool.append(node.frame(fid, data, len(data) > 8, len(data) > 8))
         self._flood_set = node.frame_set(self._flood_pool)
         self._flood_draw = np.random.default_rng(self.rng.getrandbits(64))
-        self._flood_block = (np.arange(FLOOD_POOL, dtype=np.int64), 0)
+        self._flood_block = (list(range(FLOOD_POOL)), 0)
 
-    def _steps(self, period: float, n: int) -> Any:
-        """``n`` times ``period``, a new array (copied from one kept per period)."""
-        got = self._flood_steps.get(period)
-        if got is None or len(got) < n:
-            got = self._flood_steps[period] = np.full(max(n, 256), period)
-        return got[:n].copy()
-
-    def _draws(self, n: int) -> Any:
+    def _draws(self, n: int) -> list[int]:
         """The next ``n`` records of the pool to repeat, drawn at random (in
         blocks: a slice of the block is all a period takes)."""
         block, at = self._flood_block
         if at + n > len(block):
-            block = np.concatenate([block[at:], self._flood_draw.integers(  # type: ignore[union-attr]
-                0, FLOOD_POOL, max(4096, n))])
+            block = block[at:] + self._flood_draw.integers(  # type: ignore[union-attr]
+                0, FLOOD_POOL, max(4096, n)).tolist()
             at = 0
         self._flood_block = (block, at + n)
         return block[at:at + n]

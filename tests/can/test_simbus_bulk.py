@@ -84,8 +84,8 @@ def run(bulk: bool, script: list, frames: list[tuple[int, bytes]], *, faults: Fa
     s = bus.stats()
     exact = (s.frames, s.bits, s.stuff_bits, s.deliveries, s.lost, s.out_of_range, s.delayed,
              s.duplicated, s.corrupted, s.foreign_source, s.frames_by_id, s.latency_median_s,
-             s.latency_max_s, s.duration_s)
-    close = (s.busy_s, s.max_window_load, *bus.window_loads())
+             s.latency_max_s, s.duration_s, s.max_window_load, bus.window_loads())
+    close = s.busy_s
     return got, logged, exact, close, [e.stats.as_dict() for e in eps]
 
 
@@ -131,8 +131,8 @@ def test_a_set_queued_in_bulk_is_what_its_records_queued_one_by_one_make(
                      addressed=addressed, switch=switch) for bulk in (False, True))
     assert many[0] == one[0]                           # deliveries, in order, at the same times
     assert many[1] == one[1]                           # what the bus's listeners see
-    assert many[2] == one[2]                           # counts, latencies
-    assert many[3] == pytest.approx(one[3], rel=1e-9, abs=1e-15)   # load: added up in bulk
+    assert many[2] == one[2]                           # counts, latencies, load per window
+    assert many[3] == pytest.approx(one[3], rel=1e-12)  # busy time: a record's added up at the end
     assert many[4] == one[4]                           # each endpoint's counts, by reason
 
 
@@ -170,19 +170,16 @@ def test_a_flood_set_is_refused_and_counted_by_every_receiver_and_takes_the_bus(
 
 
 @settings(max_examples=300, deadline=None)
-@given(st.lists(st.integers(0, (1 << 16) - 1), min_size=1, max_size=20),
-       st.floats(0.0, 1e4), st.floats(0.0, 2.0))
-def test_freshness_of_arrays_and_of_a_span_is_freshness_of_each(tfvs: list[int], t0: float,
-                                                                span: float) -> None:
+@given(st.integers(0, (1 << 16) - 1), st.floats(0.0, 1e4), st.floats(0.0, 2.0))
+def test_a_freshness_the_same_at_both_ends_of_a_span_is_the_same_throughout(
+        tfv: int, t0: float, span: float) -> None:
     auth = Authenticator(SEC)
-    times = np.sort(t0 + np.array([span * i / max(1, len(tfvs) - 1) for i in range(len(tfvs))]))
-    fresh, stale = auth.freshness_many(np.array(tfvs, dtype=np.int64), times)
-    each = [auth.freshness(u, float(t)) for u, t in zip(tfvs, times)]
-    assert [None if s else int(f) for f, s in zip(fresh, stale)] == each
-    same, f = auth.freshness_over(tfvs[0], float(times[0]), float(times[-1]))
+    same, f = auth.freshness_over(tfv, t0, t0 + span)
+    inside = [auth.freshness(tfv, t) for t in np.linspace(t0, t0 + span, 400).tolist()]
     if same:
-        assert all(auth.freshness(tfvs[0], t) == f
-                   for t in np.linspace(times[0], times[-1], 200).tolist())
+        assert set(inside) == {f}
+    else:
+        assert len(set(inside)) > 1 or inside[0] is None    # it changes, or may: stale at both ends
 
 
 def test_a_set_is_queued_by_its_node_with_indices_in_range() -> None:
@@ -199,3 +196,7 @@ def test_a_set_is_queued_by_its_node_with_indices_in_range() -> None:
         a.send_set(fset, [-1], [0.0])
     with pytest.raises(ValueError, match="length"):
         a.send_set(fset, [0, 0], [0.0])
+    a.send_set(fset, np.zeros(2, dtype=np.int32), np.array([0, 1]))   # any ints, any numbers
+    a.send_set(fset, (0, 0), (2, 2.5))
+    bus.advance(3.0)
+    assert bus.stats().frames == 4
