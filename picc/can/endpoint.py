@@ -159,11 +159,13 @@ class _SetMemo:
     carries (-1: its fate does not depend on time, ``fixed`` holds it as an
     index into ``reasons``, 0: it passes), ``timed`` how many carry one,
     ``uniform`` the one they all carry (else None); ``code`` the reason each
-    is refused at the freshness ``fresh`` it was last judged at; ``head`` its
+    is refused at the freshness ``fresh`` it was last judged at (``other``:
+    the records judged at all and not found forged); ``head`` its
     MAC's hash with all but the freshness taken in
     (:meth:`Authenticator.mac_head`), ``mac`` the MAC it carries."""
 
-    __slots__ = ("code", "fixed", "fresh", "head", "mac", "reasons", "tfvs", "timed", "uniform")
+    __slots__ = ("code", "fixed", "fresh", "head", "mac", "other", "reasons", "tfvs", "timed",
+                 "uniform")
 
     def __init__(self, ep: CanEndpoint, frames: Sequence[Any]) -> None:
         self.reasons: list[str | None] = [None, "auth_stale"]
@@ -182,6 +184,7 @@ class _SetMemo:
         self.uniform = tfvs[0] if tfvs and tfvs[0] >= 0 and len(set(tfvs)) == 1 else None
         self.code = [0] * len(tfvs)
         self.fresh = [-1] * len(tfvs)          # none judged yet (a freshness is >= 0)
+        self.other: set[int] = set()           # judged and not refused as forged
         self.head: list[Any] = []
         self.mac: list[bytes] = []
         auth = ep._auth
@@ -573,7 +576,8 @@ class CanEndpoint:
                 if fresh is None:
                     return {"auth_stale": len(idx)}, []
                 at = memo.fresh
-                need = [r for r in set(idx) if at[r] != fresh]
+                rs = set(idx)
+                need = [r for r in rs if at[r] != fresh]
                 if need:
                     # the records not judged at this freshness, each once: their
                     # MACs at once (a third of the flood's frames come here)
@@ -582,8 +586,11 @@ class CanEndpoint:
                     for r in need:
                         code[r] = forged
                         at[r] = fresh
+                    memo.other.difference_update(need)
                     for r in ok:                                # authentic: decoded
                         self._judge(fset, memo, r, fresh, t[0])
+                if memo.other.isdisjoint(rs):                   # all judged forged at fresh
+                    return {"auth_mac": len(idx)}, []
                 return memo.tally(idx, code)
         # frame by frame
         codes = []
@@ -610,6 +617,10 @@ class CanEndpoint:
             memo.code[r] = memo.code_of(self._authentic(fset.frames[r], t, fresh,
                                                         memo.tfvs[r])[2])
         memo.fresh[r] = fresh
+        if memo.code[r] == memo.code_of("auth_mac"):
+            memo.other.discard(r)
+        else:
+            memo.other.add(r)
 
     def _authentic(self, frame: Any, t: float, fresh: int, tfv: int) -> tuple[Any, ...]:
         """:meth:`_check_shared` of a secured frame fresh at ``t``: its MAC, then its PDU decoded."""

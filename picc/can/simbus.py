@@ -40,6 +40,7 @@ from __future__ import annotations
 import bisect
 import heapq
 import math
+import operator
 import random
 from collections import Counter, deque
 from collections.abc import Callable, Iterable, Sequence
@@ -213,9 +214,9 @@ class _Batch:
         self.head = 0
         of = fset.dur
         self.dur = dur = [of[i] for i in idx]
-        self.ends = ends = list(map(float.__add__, times, dur))
+        self.ends = ends = list(map(operator.add, times, dur))
         self.late = [i for i, (e, t) in enumerate(zip(ends, times[1:])) if e > t] \
-            if max(map(float.__sub__, ends[:-1], times[1:]), default=0.0) > 0.0 else []
+            if max(map(operator.sub, ends[:-1], times[1:]), default=0.0) > 0.0 else []
 
     def entry(self) -> tuple[float, int, int, SimNode, _Frame]:
         """The head as a queue entry (as :meth:`SimNode.send_record` makes it); moves on."""
@@ -382,8 +383,10 @@ class SimNode(can.BusABC):
         if fset.sender is not self:
             raise ValueError("a frame set is queued by the node that made it")
         bus = self.simbus
-        idx = list(map(int, idx.tolist() if hasattr(idx, "tolist") else idx))
-        times = list(map(float, times.tolist() if hasattr(times, "tolist") else times))
+        if type(idx) is not list:
+            idx = list(map(int, idx.tolist() if hasattr(idx, "tolist") else idx))
+        if type(times) is not list:
+            times = list(map(float, times.tolist() if hasattr(times, "tolist") else times))
         n = len(idx)
         if n != len(times):
             raise ValueError("a frame set's indices and times differ in length")

@@ -34,10 +34,12 @@ the same attacks.
 
 from __future__ import annotations
 
+import bisect
 import math
 import random
 from collections import Counter
 from dataclasses import dataclass
+from itertools import accumulate, repeat
 from types import ModuleType
 from typing import Any
 
@@ -241,12 +243,14 @@ class Attacker:
             if at < stop:
                 if self._flood_set is None:
                     self._fill_pool()
-                times = []
-                while at < stop:
-                    times.append(at)
-                    at += period
-                sent = len(times)
-                node.send_set(self._flood_set, self._draws(sent), times)
+                # at, at + period, ... as the loops below add them (accumulate adds in order)
+                times = list(accumulate(repeat(period, math.ceil((stop - at) / period) + 1),
+                                        initial=at))
+                while times[-1] < stop:
+                    times.append(times[-1] + period)
+                sent = bisect.bisect_left(times, stop)
+                at = times[sent]
+                node.send_set(self._flood_set, self._draws(sent), times[:sent])
         elif self._pooled:
             pool, send = self._flood_pool, node.send_record
             while at < stop and len(pool) < FLOOD_POOL:

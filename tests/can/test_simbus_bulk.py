@@ -136,6 +136,34 @@ def test_a_set_queued_in_bulk_is_what_its_records_queued_one_by_one_make(
     assert many[4] == one[4]                           # each endpoint's counts, by reason
 
 
+def test_an_authentic_frame_among_forgeries_of_one_freshness_passes_as_it_would_alone() -> None:
+    # every record carries the same truncated freshness (the flood's own
+    # case, judged once per run of frames), one of them sealed with the key:
+    # where fresh it passes, once (then its repeats are replays), as one by one
+    seal = Authenticator(SEC)
+    rng = random.Random(9)
+    fid, pdu = CODEC.encode_bcast(120, 3, (Vid(7),))
+    good = seal.seal(fid, pdu, 2.0)
+    tfv = int.from_bytes(good[len(pdu):len(pdu) + 2], "little")
+    frames = [(fid, good)]
+    for _ in range(30):
+        f, p = CODEC.encode_bcast(100 + rng.randrange(50), rng.randrange(16), (Vid(9),))
+        frames.append((f, p + tfv.to_bytes(2, "little") + rng.randbytes(4)))
+    script = []
+    for k in range(40):                                # 1 s to 5 s, the sealed one now and then
+        t0 = 1.0 + 0.1 * k
+        times = [t0 + 0.002 * i for i in range(40)]
+        script.append((round(t0 + 0.1, 6), [], [rng.randrange(len(frames)) if i % 13 else 0
+                                                  for i in range(40)], times))
+    one, many = (run(bulk, script, frames, faults=None, ranged=False, listen=False,
+                     addressed=False) for bulk in (False, True))
+    assert many[:3] == one[:3] and many[4] == one[4]
+    assert many[3] == pytest.approx(one[3], rel=1e-12)
+    stats = many[4][0]
+    assert stats["delivered"] == 1 and stats["dropped"]["auth_replay"] > 0
+    assert stats["dropped"]["auth_mac"] > 0 and stats["dropped"]["auth_stale"] > 0
+
+
 def test_a_flood_set_is_refused_and_counted_by_every_receiver_and_takes_the_bus() -> None:
     bus = SimBus(500_000)
     eps = [bus.endpoint(a, CODEC, security=SEC) for a in range(1, 6)]
