@@ -13,9 +13,12 @@ the compiled controllers come from the cache, so set-up is not in the figures:
    broadcast starts a thread in every follower), the slowdown grows with time;
 4. secured + flood, 60 s: the flood is refused (one check per frame on the
    simulated bus, shared by all receivers) and the joins complete.  Against
-   a secured bus the attacker repeats its first 1,024 frames (each is refused
-   whatever its content: ``picc.sim.attacks.FLOOD_POOL``), and the bus times
-   a repeated frame once.
+   a secured bus the attacker repeats 1,024 frames made when it starts (each
+   is refused whatever its content: ``picc.sim.attacks.FLOOD_POOL``), the
+   bus times a repeated frame once, and each period's frames are queued at
+   once (``SimNode.send_set``: a run of them that go on the bus alone is
+   timed, counted, delivered and checked in one step, with the result of
+   queuing each alone; docs/security.md, "Frames queued in bulk").
 
 Printed per configuration: joins completed, collisions, the busiest 100 ms
 window's bus load, median frame latency, frames refused (summed over the

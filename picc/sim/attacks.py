@@ -18,14 +18,17 @@ Its frames carry made-up source addresses, so the bus counts them in
   it hears), a frame of the same kind from the same source with the next
   counter and other content (values, the offer taken, the ACK's counter);
 * ``flood`` — broadcasts at ``rate_hz`` from random addresses the group does
-  not use, with random values.  Against a secured bus, after its first
-  :data:`FLOOD_POOL` frames it sends those again, drawn at random: each is
+  not use, with random values.  Against a secured bus, it sends
+  :data:`FLOOD_POOL` frames and then those again, drawn at random: each is
   still a forgery (its MAC a guess, and a guess anew at each new time, since
   the freshness the receiver rebuilds is its own clock's), from the same
   made-up addresses, with the same lengths on the wire, and the simulated
-  bus times a frame it has carried once (``SimNode.send_record``).  Against
-  an unsecured bus a repeat would be a replay its receivers may count, so
-  every frame is new there.
+  bus times a frame it has carried once (``SimNode.send_record``).  On a
+  simulated bus it makes the pool when it starts (it does not listen, so
+  these are the frames it would make one by one) and queues each period's
+  frames in one call (``SimNode.send_set``).  Against an unsecured bus a
+  repeat would be a replay its receivers may count, so every frame is new
+  there.
 
 Secured frames it makes carry the freshness it last heard plus one and a
 random MAC: without the key it can do no better.  Same scenario and seed:
@@ -229,8 +232,8 @@ class Attacker:
         """The flood's broadcasts in ``[t0, t1)``: made-up source and vehicle
         values, a random counter and (secured) the last freshness heard plus
         one and a random MAC: all from one random draw per frame; on a secured
-        simulated bus, new frames until there are :data:`FLOOD_POOL`, then
-        those again, one drawn at random each time."""
+        bus, :data:`FLOOD_POOL` frames in the order made, then those again, one
+        drawn at random each time."""
         period = 1.0 / a.rate_hz
         at = self._flood_next.get(id(a), max(t0, a.start_s))
         stop = min(t1, a.stop_s)
