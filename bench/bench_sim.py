@@ -17,7 +17,11 @@
 3. fleets of 10, 100, 1,000 and 5,000 vehicles: platoons of six (leader +
    five followers) with four joiners alongside, one bus per platoon (a V2V
    cell; radio range 300 m, platoons 1 km apart), run 40 s so that the joins
-   complete (the table says how many did).  Against SUMO in the same run:
+   complete (the table says how many did; medians of three runs up to 1,000
+   vehicles, one at 5,000), and the fixed and per-vehicle cost of a control
+   period through the two smallest fleets, against which the larger ones'
+   cost per vehicle-period is given.  Against SUMO in the same run, each fleet
+   run followed by a SUMO run of as many vehicles (medians likewise):
    libsumo, a straight two-lane highway, Krauss car following, 10 ms steps,
    no protocol, no CAN (``bench/sumo_highway.py``), in its own virtualenv,
    which this script creates on first use (``--sumo-venv``, default
@@ -43,6 +47,7 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import Any
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
@@ -143,20 +148,45 @@ def in_loop(path: str, repeat: int) -> dict[str, float]:
             "joins": sum(j.completed for j in r.joins), "of": len(r.joins)}
 
 
-def fleet(path: str, repeat: int) -> dict[str, float]:
+def fleet_runs(path: str, n: int, repeat: int, sumo_py: Path | None,
+               sumo_steps: int) -> tuple[dict[str, Any], dict[str, Any] | None]:
+    """The fleet ``repeat`` times and SUMO as often, alternating (each pair of
+    runs sees the same load on the shared machine): medians of each."""
     sc, ctl = _prepare(path)
-    best = None
+    run(sc, ctl, duration_s=1.0)                           # warm: kernels, caches
+    rows, sumos = [], []
     for _ in range(repeat):
         r = run(sc, ctl)
-        if best is None or r.loop_cpu_s < best.loop_cpu_s:
-            best = r
-    assert best is not None
-    n = len(sc.vehicles)
-    return {"vehicles": n, "sim_s": best.sim_time_s, "cpu_s": best.loop_cpu_s,
-            "wall_s": best.loop_s, "updates_per_s": n * best.plant_steps / best.loop_cpu_s,
-            "us_per_vp": 1e6 * best.loop_cpu_s / (n * best.control_periods),
-            "joins": sum(1 for j in best.joins if j.completed), "of": len(best.joins),
-            "frames": sum(b.frames for b in best.bus_stats)}
+        rows.append(r)
+        if sumo_py is not None:
+            got = sumo(sumo_py, n, sumo_steps)
+            if got is not None:
+                sumos.append(got)
+    rows.sort(key=lambda r: r.loop_cpu_s)
+    mid = rows[len(rows) // 2]               # the median run (odd repeat), its joins
+    cpu = statistics.median(r.loop_cpu_s for r in rows)
+    nv = len(sc.vehicles)
+    f = {"vehicles": nv, "sim_s": mid.sim_time_s, "cpu_s": cpu,
+         "wall_s": statistics.median(r.loop_s for r in rows),
+         "updates_per_s": nv * mid.plant_steps / cpu,
+         "us_per_vp": 1e6 * cpu / (nv * mid.control_periods),
+         "us_per_period": 1e6 * cpu / mid.control_periods,
+         "joins": min(sum(1 for j in r.joins if j.completed) for r in rows),
+         "of": len(mid.joins), "frames": sum(b.frames for b in mid.bus_stats),
+         "spread": rows[-1].loop_cpu_s / rows[0].loop_cpu_s}
+    s = None
+    if sumos:
+        s = {"updates_per_s": statistics.median(x["updates_per_s"] for x in sumos),
+             "vehicles": sumos[0]["vehicles"], "runs": len(sumos)}
+    return f, s
+
+
+def fixed_and_per_vehicle(small: dict[str, Any], large: dict[str, Any]) -> tuple[float, float]:
+    """(fixed, per vehicle): the CPU time of a control period [µs] as
+    ``fixed + per_vehicle * n`` through two fleets' figures: what the loop
+    costs a period whatever the fleet's size, and what each vehicle adds."""
+    b = (large["us_per_period"] - small["us_per_period"]) / (large["vehicles"] - small["vehicles"])
+    return small["us_per_period"] - b * small["vehicles"], b
 
 
 def sumo_python(venv: Path, install: bool) -> Path | None:
@@ -246,9 +276,8 @@ def main() -> int:
             path = os.path.join(tmp, f"fleet{n}.toml")
             Path(path).write_text(fleet_toml(n, str(ROOT / "examples/platoon/platoon.pi")),
                                   encoding="utf-8")
-            f = fleet(path, 1 if n >= 1000 else min(args.repeat, 3))
-            s = sumo(py, n, int(min(4000, max(300, 1_000_000 // n)))) if py else None
-            rows.append((f, s))
+            rep = max(1, min(args.repeat, 3)) if n <= 1000 else 1
+            rows.append(fleet_runs(path, n, rep, py, int(min(4000, max(300, 1_000_000 // n)))))
     print(f"   {'vehicles':>8} {'CPU s':>7} {'wall s':>7} {'µs/veh-period':>14} "
           f"{'veh-updates/s':>14} {'joins':>9} {'frames':>8} {'SUMO upd/s':>12} {'ratio':>6}")
     for f, s in rows:
@@ -258,6 +287,15 @@ def main() -> int:
         print(f"   {f['vehicles']:>8} {f['cpu_s']:>7.2f} {f['wall_s']:>7.2f} "
               f"{f['us_per_vp']:>14.1f} {f['updates_per_s']:>14,.0f} "
               f"{joins:>9} {f['frames']:>8} {sumo_cell:>12} {ratio:>6}")
+    print("   (medians: 3 runs up to 1,000 vehicles, each followed by a SUMO run, 1 at 5,000; "
+          "slowest / fastest run: " + ", ".join(f"{f['spread']:.2f}" for f, _ in rows) + ")")
+    if len(rows) > 1:
+        a, b = fixed_and_per_vehicle(rows[0][0], rows[1][0])
+        print(f"   through the {rows[0][0]['vehicles']} and {rows[1][0]['vehicles']} vehicle "
+              f"fleets a control period costs {a:,.0f} µs whatever the size and {b:.1f} µs per "
+              "vehicle" + ("; the larger fleets' cost per vehicle-period over that line: " +
+                           ", ".join(f"{f['vehicles']:,}: {f['us_per_vp'] / (b + a / f['vehicles']):.2f}x"
+                                     for f, _ in rows[2:]) if len(rows) > 2 else ""))
     costs = [f["us_per_vp"] for f, _ in rows]
     spread = max(costs) / min(costs)
     targets.append(f"cost per vehicle-period flat within 1.5x over {sizes[0]}..{sizes[-1]}: "
