@@ -528,23 +528,24 @@ def actuate(a_cmd: Array, v: Array, d: Array, d_ref: Array, heading_err: Array, 
             err[i] = gap[i] - d_x[i]
 
 
-@kernel("i8(f8[:], f8[:], f8[:], f8[:], f8[:], f8[:], f8[:], f8[:], f8[:], f8[:], b1[:], i8[:], f8[:], f8[:], f8[:], f8[:, :], b1[:], f8[:], f8[:], f8[:], f8[:], f8[:], f8[:], f8, i8[:], i8[:], f8[:], f8[:], i8[:], f8, f8, b1, f8[:], f8[:], f8[:], f8[:], f8[:], f8[:], f8[:], f8[:], f8[:], f8[:], f8[:])")
-def act(a_cmd: Array, v: Array, d: Array, d_ref: Array, heading_err: Array, curv: Array,
-        wheelbase: Array, accel_max: Array, brake_max: Array, steer_max: Array,
-        following: NDArray[np.bool_], lon_law: NDArray[np.int64], gap: Array, d_x: Array,
-        lane_c: Array, tgt: Array, sat: NDArray[np.bool_], err: Array, s: Array,
-        front: Array, rear: Array, width: Array, a_max: Array, horizon: float,
-        pi: NDArray[np.int64], pj: NDArray[np.int64], a: Array, laser_gap: Array,
-        laser_hit: NDArray[np.int64], dt: float, floor: float, first: bool,
-        veh_min_gap: Array, peak_accel: Array, peak_brake: Array, peak_jerk: Array,
-        sat_time: Array, err_max: Array, err_sq: Array, err_n: Array, a_prev: Array,
-        v_prev: Array, res: Array) -> int:
+@kernel("i8(f8[:], f8[:], f8[:], f8[:], f8[:], f8[:], f8[:], b1[:], i8[:], f8[:], f8[:], f8[:], f8[:, :], b1[:], f8[:], f8[:], f8[:], f8[:], f8[:], f8, f8[:], i8[:], f8, f8, f8[:], f8[:], f8[:], f8[:], f8[:], f8[:], f8[:], f8[:], f8[:], f8[:], f8[:], i8[:], i8[:], f8[:], f8[:], f8[:], f8[:], f8[:], b1)")
+def act(a_cmd: Array, d_ref: Array, heading_err: Array, wheelbase: Array, accel_max: Array,
+        brake_max: Array, steer_max: Array, following: NDArray[np.bool_],
+        lon_law: NDArray[np.int64], gap: Array, d_x: Array, lane_c: Array, tgt: Array,
+        sat: NDArray[np.bool_], err: Array, front: Array, rear: Array, width: Array,
+        a_max: Array, horizon: float, laser_gap: Array, laser_hit: NDArray[np.int64],
+        dt: float, floor: float, veh_min_gap: Array, peak_accel: Array, peak_brake: Array,
+        peak_jerk: Array, sat_time: Array, err_max: Array, err_sq: Array, err_n: Array,
+        a_prev: Array, v_prev: Array, res: Array, pi: NDArray[np.int64],
+        pj: NDArray[np.int64], v: Array, d: Array, curv: Array, s: Array, a: Array,
+        first: bool) -> int:
     """A law period's end in one call (the loop's glue, see :mod:`picc.sim.loop`):
     :func:`actuate` into ``tgt``, ``sat``, ``err``; :func:`near_pairs` of the
     cars at ``s``, ``d`` within ``horizon`` into ``pi``, ``pj`` (returns how many
     pairs there are, as it does); :func:`record` of the metrics, its five
     results in ``res`` (least gap, its vehicle, least headway, least TTC, 1.0
-    if a gap is under the floor else 0.0)."""
+    if a gap is under the floor else 0.0).  The arguments that are the same
+    arrays every period come first (the loop binds them once)."""
     actuate(a_cmd, v, d, d_ref, heading_err, curv, wheelbase, accel_max, brake_max, steer_max,
             following, lon_law, gap, d_x, lane_c, tgt, sat, err)
     m = near_pairs(s, d, v, front, rear, width, a_max, horizon, pi, pj)

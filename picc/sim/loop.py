@@ -377,7 +377,15 @@ def run(sc: Scenario, ctl: Controllers, *, seed: int | None = None,
     pair_i = np.empty(4 * n + 16, dtype=np.int64)
     pair_j = np.empty(4 * n + 16, dtype=np.int64)
     law_res = np.zeros(5)
-    metrics_state = metrics.state()
+
+    def act_bound() -> Callable[..., int]:
+        # kernel.act with the arguments that are the same arrays every period
+        return partial(kernel.act, a_cmd, ref, head_err, P.wheelbase_m, P.accel_max,
+                       P.brake_max, P.steer_max, following, lon_law, gap, d_x, lateral.consts,
+                       target, saturated, follow_err, front, rear, width, a_max,
+                       sc.law_period_s, sensing.laser_gap, sensing.laser_hit, sc.law_period_s,
+                       metrics.floor_m, *metrics.state(), law_res, pair_i, pair_j)
+    act = act_bound()
 
     def sync(k: int) -> None:
         nonlocal X, xk
@@ -551,12 +559,7 @@ def run(sc: Scenario, ctl: Controllers, *, seed: int | None = None,
                                           a_cmd[mpc_idx])
             # ---- the commands, the pairs that could touch by the next law
             # period, the metrics: one call (kernel.act)
-            n_pairs = kernel.act(a_cmd, v_now, d_arr, ref, head_err, k_arr, P.wheelbase_m,
-                           P.accel_max, P.brake_max, P.steer_max, following, lon_law, gap, d_x,
-                           lateral.consts, target, saturated, follow_err, s_arr, front, rear,
-                           width, a_max, sc.law_period_s, pair_i, pair_j, X[plant.A],
-                           sensing.laser_gap, sensing.laser_hit, sc.law_period_s, metrics.floor_m,
-                           metrics.first, *metrics_state, law_res)
+            n_pairs = act(v_now, d_arr, k_arr, s_arr, X[plant.A], metrics.first)
             integ.lane_reference(ref)
             a_t = target[1]
             if n_pairs <= len(pair_i):
@@ -566,6 +569,7 @@ def run(sc: Scenario, ctl: Controllers, *, seed: int | None = None,
                                            sc.law_period_s)
                 pair_i = np.empty(2 * n_pairs, dtype=np.int64)
                 pair_j = np.empty(2 * n_pairs, dtype=np.int64)
+                act = act_bound()
             g_min, g_at, hw, ttc, below = law_res.tolist()
             metrics.recorded(t, sc.law_period_s, g_min, int(g_at), hw, ttc, below != 0.0)
             if k == 0:
