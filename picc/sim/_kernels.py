@@ -437,18 +437,18 @@ def command(a_cmd: Array, steer: Array, accel_max: Array, brake_max: Array,
     return tgt, sat
 
 
-@kernel("void(i8[:], i8[:], i8[:], i8[:], f8, f8[:], f8[:], f8[:], f8[:], f8[:], f8[:], f8[:], f8[:], f8[:], f8[:], f8[:], f8[:], f8, i8[:], f8[:], f8, i8, i8[:], f8[:], i8[:], i8[:], f8[:, :], f8[:], i8[:], f8[:], i8[:], f8[:], f8[:], f8[:], f8[:], f8[:], f8[:], f8[:], f8[:], b1[:])")
+@kernel("void(i8[:], i8[:], i8[:], i8[:], f8[:], f8[:], f8, i8[:], f8[:], f8, i8, i8[:], f8[:], i8[:], i8[:], f8[:, :], f8[:], i8[:], f8[:], i8[:], f8[:], f8[:], f8[:], f8[:], f8[:], f8[:], f8[:], f8[:], b1[:], f8, f8[:], f8[:], f8[:], f8[:], f8[:], f8[:], f8[:], f8[:], f8[:], f8[:])")
 def longitudinal(lon_law: NDArray[np.int64], lon_tgt: NDArray[np.int64],
-                 lat_law: NDArray[np.int64], lat_tgt: NDArray[np.int64], t: float, s: Array,
-                 d: Array, psi: Array, road_heading: Array, v: Array, front: Array,
-                 rear: Array, b_s: Array, b_v: Array, b_u: Array, b_d: Array, b_t: Array,
-                 radio: float, laser_hit: NDArray[np.int64], laser_gap: Array, lane_w: float,
-                 lanes: int, exit_lane: NDArray[np.int64], d_x: Array,
+                 lat_law: NDArray[np.int64], lat_tgt: NDArray[np.int64], front: Array,
+                 rear: Array, radio: float, laser_hit: NDArray[np.int64], laser_gap: Array,
+                 lane_w: float, lanes: int, exit_lane: NDArray[np.int64], d_x: Array,
                  cruise_idx: NDArray[np.int64], cruise_kind: NDArray[np.int64],
                  cruise_prof: Array, cruise_c: Array, pid_idx: NDArray[np.int64],
                  pid_integral: Array, pid_prev_tgt: NDArray[np.int64], pid_c: Array,
                  a_cmd: Array, gap: Array, vt: Array, at: Array, ahead_v: Array, ref: Array,
-                 head_err: Array, lost: NDArray[np.bool_]) -> None:
+                 head_err: Array, lost: NDArray[np.bool_], t: float, s: Array, d: Array,
+                 psi: Array, road_heading: Array, v: Array, b_s: Array, b_v: Array,
+                 b_u: Array, b_d: Array, b_t: Array) -> None:
     """One law period's inputs and longitudinal commands but MPC's, in one call
     (the loop's glue, see :mod:`picc.sim.loop`): :func:`law_inputs`; the lane
     an h_y vehicle leaves for (``exit_lane``, in place: the lane beside its own
@@ -458,7 +458,10 @@ def longitudinal(lon_law: NDArray[np.int64], lon_tgt: NDArray[np.int64],
     band, i_max, comfort low, high, TTC) with its integral reset where the
     target changed (``pid_prev_tgt``, in place) and bounded by the cruise law's
     backstop behind a car ahead that is not its target.  Writes (a_cmd, gap,
-    v_t, a_t, ahead_v, d_ref, head_err, lost), the last eight arguments."""
+    v_t, a_t, ahead_v, d_ref, head_err, lost), the eight arguments after
+    ``pid_c``.  The arguments that are the same arrays every period come
+    first (the loop binds them once), the time and what the plant and the
+    beacons give after ``lost``."""
     n = len(s)
     g, v_t, a_t, a_v, d_ref, h_err = law_inputs(
         lon_law, lon_tgt, lat_law, lat_tgt, t, s, d, psi, road_heading, v, front, rear, b_s,

@@ -144,8 +144,12 @@ class Trace:
 
     def add(self, t: float, **arrays: Array) -> None:
         self.t.append(t)
+        cols = self.cols
         for k, v in arrays.items():
-            self.cols.setdefault(k, []).append(v.copy())
+            col = cols.get(k)
+            if col is None:
+                col = cols[k] = []
+            col.append(v.copy())
 
     def array(self, name: str) -> Array:
         return np.array(self.cols[name])
@@ -386,6 +390,12 @@ def run(sc: Scenario, ctl: Controllers, *, seed: int | None = None,
                        sc.law_period_s, sensing.laser_gap, sensing.laser_hit, sc.law_period_s,
                        metrics.floor_m, *metrics.state(), law_res, pair_i, pair_j)
     act = act_bound()
+    # kernel.longitudinal likewise (its arrays are never replaced)
+    longitudinal = partial(
+        kernel.longitudinal, lon_law, lon_tgt, lat_law, lat_tgt, front, rear, sensing.radio,
+        sensing.laser_hit, sensing.laser_gap, road.lane_width_m, road.lanes, exit_lane, d_x,
+        cruise.idx, cruise.kinds, cruise.table, cruise.consts, pid.idx, pid.integral,
+        prev_pid_tgt, pid.consts, a_cmd, gap, vt, at, ahead_v, ref, head_err, lost)
 
     def sync(k: int) -> None:
         nonlocal X, xk
@@ -540,13 +550,8 @@ def run(sc: Scenario, ctl: Controllers, *, seed: int | None = None,
             # ---- laws, on what the sensors report: their inputs, the lane an h_y
             # vehicle leaves for, cruise and PID (with the backstop) in one call
             v_now = X[plant.V]
-            kernel.longitudinal(
-                lon_law, lon_tgt, lat_law, lat_tgt, t, s_arr, d_arr, X[plant.PSI], th_arr,
-                v_now, front, rear, sensing.b_s, sensing.b_v, sensing.b_u, sensing.b_d,
-                sensing.b_t, sensing.radio, sensing.laser_hit, sensing.laser_gap,
-                road.lane_width_m, road.lanes, exit_lane, d_x, cruise.idx, cruise.kinds,
-                cruise.table, cruise.consts, pid.idx, pid.integral, prev_pid_tgt, pid.consts,
-                a_cmd, gap, vt, at, ahead_v, ref, head_err, lost)
+            longitudinal(t, s_arr, d_arr, X[plant.PSI], th_arr, v_now, sensing.b_s, sensing.b_v,
+                         sensing.b_u, sensing.b_d, sensing.b_t)
             # f_x on a vehicle that nothing senses (its radio is off and the
             # laser does not see it) drives on as g_x would (``lost``): cruising,
             # with the forward backstop, rather than holding its speed blind
@@ -560,8 +565,8 @@ def run(sc: Scenario, ctl: Controllers, *, seed: int | None = None,
             # ---- the commands, the pairs that could touch by the next law
             # period, the metrics: one call (kernel.act)
             n_pairs = act(v_now, d_arr, k_arr, s_arr, X[plant.A], metrics.first)
-            integ.lane_reference(ref)
-            a_t = target[1]
+            if rk4 is None:                       # the bundled plant steers by target[0]
+                integ.lane_reference(ref)
             if n_pairs <= len(pair_i):
                 pairs = (pair_i[:n_pairs], pair_j[:n_pairs])
             else:                                 # more than ever before: larger arrays

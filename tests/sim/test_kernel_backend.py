@@ -83,11 +83,13 @@ def _glue_inputs(rng: np.random.Generator, n: int) -> tuple:
 
 
 def longitudinal(f, args: tuple) -> list[np.ndarray]:
-    """``f`` (kernel.longitudinal or its source) on ``args``, its eight outputs
-    written into arrays that hold garbage before (every element is written)."""
+    """``f`` (kernel.longitudinal or its source) on ``args`` (in
+    :func:`_glue_inputs`' order: law_inputs' arguments, then the lane to leave
+    for, d_x and the laws' state), its eight outputs written into arrays that
+    hold garbage before (every element is written)."""
     n = len(args[5])
     outs = [np.full(n, 7.5) for _ in range(7)] + [np.ones(n, dtype=bool)]
-    f(*args, *outs)
+    f(*args[0:4], args[10], args[11], *args[17:32], *outs, *args[4:10], *args[12:17])
     return outs
 
 
