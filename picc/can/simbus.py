@@ -38,6 +38,7 @@ its time).
 from __future__ import annotations
 
 import bisect
+import functools
 import heapq
 import math
 import operator
@@ -212,8 +213,7 @@ class _Batch:
         self.times = times
         self.order = order
         self.head = 0
-        of = fset.dur
-        self.dur = dur = [of[i] for i in idx]
+        self.dur = dur = list(map(fset.dur.__getitem__, idx))
         self.ends = ends = list(map(operator.add, times, dur))
         self.late = [i for i, (e, t) in enumerate(zip(ends, times[1:])) if e > t] \
             if max(map(operator.sub, ends[:-1], times[1:]), default=0.0) > 0.0 else []
@@ -398,7 +398,8 @@ class SimNode(can.BusABC):
         if times[0] < now:
             times = [max(t, now) for t in times]
         pending = bus._bulk
-        if times != sorted(times) or pending and pending[-1].times[-1] > times[0]:
+        if not all(map(operator.le, times, times[1:])) \
+                or pending and pending[-1].times[-1] > times[0]:
             for i, t in zip(idx, times):                 # out of order: one by one
                 self.send_record(fset.frames[i], t)
             return
@@ -753,7 +754,7 @@ class SimBus:
         E = b.ends[h:stop]
         last = E[-1]
         self._free_at = last
-        self._latencies.extend([e - t for e, t in zip(E, tl[h:stop])])
+        self._latencies.extend(map(operator.sub, E, tl[h:stop]))
         # load windows: as _transmit, the window a frame starts in; all in one
         # (the common case) unless the first and the last start in different
         # ones or the last ends in the next (the others end before it starts)
@@ -761,10 +762,8 @@ class SimBus:
         busy = self._window_busy
         kw = int(tl[h] / w + 1e-12)
         if int(tl[stop - 1] / w + 1e-12) == kw and last <= (kw + 1) * w:
-            v = busy.get(kw, 0.0)
-            for d in b.dur[h:stop]:                 # added in order, as one by one
-                v += d
-            busy[kw] = v
+            # added in order, as one by one
+            busy[kw] = functools.reduce(operator.add, b.dur[h:stop], busy.get(kw, 0.0))
         else:
             for t, end, d in zip(tl[h:stop], E, b.dur[h:stop]):
                 kw = int(t / w + 1e-12)
