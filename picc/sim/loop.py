@@ -425,7 +425,8 @@ def run(sc: Scenario, ctl: Controllers, *, seed: int | None = None,
                        sensing.laser_gap, hits)
 
     f_hits = np.zeros((k_law, 4 * n + 16), dtype=bool)   # grown with the pairs
-    sense = sense_bound(f_hits)
+    # bound for the fast path only: another plant (SUMO) has no RK4 constants
+    sense: Callable[..., bool] | None = sense_bound(f_hits) if fast else None
 
     def sense_fast(k: int, t: float) -> None:
         nonlocal X, xk, f_hits, sense
@@ -434,6 +435,7 @@ def run(sc: Scenario, ctl: Controllers, *, seed: int | None = None,
             f_hits = np.zeros((max(k - xk, k_law), 2 * len(pi)), dtype=bool)
             sense = sense_bound(f_hits)
         X_new = np.empty((plant.N_STATE, n))
+        assert sense is not None
         touched = sense(X, k - xk, pi, pj, X_new, t)
         if k > xk:
             if touched:
