@@ -346,7 +346,7 @@ def run(sc: Scenario, ctl: Controllers, *, seed: int | None = None,
     metrics = Metrics(n, sc.floor_m)
     trace = Trace()
     mpc_out = np.zeros(len(mpc_idx))
-    # what the compiled law glue (kernel.longitudinal, kernel.actuate) writes each
+    # what the compiled law glue (kernel.longitudinal, kernel.act) writes each
     # law period: arrays passed in cost it less than arrays handed back
     a_cmd, gap, vt, at, ahead_v, ref, head_err, follow_err = (np.zeros(n) for _ in range(8))
     lost = np.zeros(n, dtype=bool)

@@ -64,3 +64,27 @@ def test_the_fast_paths_compute_what_the_general_path_does(
     _assert_same(fast, general)
     if "braking_heterogeneous" in path:
         assert fast.metrics.collisions                      # the touched branch ran
+
+
+def test_a_pile_up_with_more_near_pairs_than_the_first_arrays_hold(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """Thirty leaders stacked 0.3 m apart in one lane (a state no scenario file
+    may start from, S0014, but a crash can reach): hundreds of pairs touch, more
+    than the loop's pair and contact arrays first hold (4 n + 16); every
+    touching pair is a collision, on the fast path as on the general one."""
+    diags = Diagnostics()
+    out = prepare("examples/platoon/homogeneous.toml", diags, SourceMap())
+    assert out is not None
+    sc, ctl = out
+    v0 = next(v for v in sc.vehicles if v.role == "Leader")
+    stack = [dataclasses.replace(v0, name=f"V{i}", address=v0.address + i, s_m=100.0 + 0.3 * i,
+                                 speed_m_s=5.0) for i in range(30)]
+    sc = dataclasses.replace(sc, vehicles=stack, events=[])
+    fast = loop.run(sc, ctl, duration_s=1.0)
+    monkeypatch.setattr(loop, "FAST_PATHS", False)
+    general = loop.run(sc, ctl, duration_s=1.0)
+    _assert_same(fast, general)
+    pairs = {(a, b) for _, a, b in fast.metrics.collisions}
+    length = v0.car.front_m + v0.car.rear_overhang_m
+    want = {(i, j) for i in range(30) for j in range(i + 1, 30) if 0.3 * (j - i) < length}
+    assert want <= pairs and len(want) > 4 * 30 + 16
