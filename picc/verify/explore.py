@@ -225,7 +225,8 @@ class Explorer:
         self.watch_commits = any(p.name == "exclusive_cooperation" for p in props)
         self._reads_ldr: dict[str, bool] = {}
         self._bcast_last: tuple[GState | None, bool] = (None, False)
-        self._vholds: dict[str, dict[int, bool]] = {}
+        # per vehicle-wise invariant: [vehicles tested so far, those that failed]
+        self._vholds: dict[str, list[Any]] = {}
         self._local: dict[tuple[int, int, int], tuple[Any, Any]] = {}
         self._plans: dict[int, tuple[Any, list[tuple[int, Any, bool]]]] = {}
         self._facts: dict[int, tuple[Any, Facts]] = {}
@@ -331,12 +332,20 @@ class Explorer:
         None.  Vehicle ``first`` (position) is tried first: going on with the
         vehicle that moved last keeps a vehicle's work together, as a control
         period does, which symmetry's reordering of vehicles would scatter."""
-        n = len(state)
-        for a in [first] + [x for x in range(n) if x != first]:
-            steps = self._thread_ample(state, a)
+        thread_ample, vehicle_ample, own = self._thread_ample, self.vehicle_ample, self.vehicle_por
+        crash = self.crash
+        steps = thread_ample(state, first)
+        if steps is None:
+            steps = vehicle_ample(state, first, own)
+        if steps and (not crash or crash_absorbs(state, first, steps)):
+            return steps
+        for a in range(len(state)):
+            if a == first:
+                continue
+            steps = thread_ample(state, a)
             if steps is None:
-                steps = self.vehicle_ample(state, a, self.vehicle_por)
-            if steps and (not self.crash or crash_absorbs(state, a, steps)):
+                steps = vehicle_ample(state, a, own)
+            if steps and (not crash or crash_absorbs(state, a, steps)):
                 return steps
         return None
 
@@ -612,18 +621,25 @@ class Explorer:
 
     def _holds(self, p: Property, s: GState, key: tuple[int, ...]) -> bool:
         """An invariant in a state; one that is a test of each vehicle is
-        remembered per (interned) vehicle."""
+        asked once per interned vehicle: vehicles are numbered as they are
+        interned, every number below ``checked`` has been tested, and the
+        state holds unless one of its vehicles is among those that failed."""
         if p.vpred is None:
             assert p.pred is not None
             return p.pred(s)
-        memo = self._vholds.setdefault(p.name, {})
-        for vid, veh in zip(key, s):
-            ok = memo.get(vid)
-            if ok is None:
-                ok = memo[vid] = p.vpred(veh)
-            if not ok:
-                return False
-        return True
+        memo = self._vholds.get(p.name)
+        if memo is None:
+            memo = self._vholds[p.name] = [0, set()]
+        top = max(key) if key else -1
+        if top >= memo[0]:
+            vehicles = self._canon_memo.vehicles
+            vpred = p.vpred
+            for vid in range(memo[0], top + 1):
+                if not vpred(vehicles[vid]):
+                    memo[1].add(vid)
+            memo[0] = top + 1
+        bad = memo[1]
+        return not bad or bad.isdisjoint(key)
 
     def _bcast_possible(self, state: GState) -> bool:
         """Some thread may yet broadcast (remembered for the last state asked about)."""
@@ -683,11 +699,20 @@ class Explorer:
         return self.holders(state, frame[op.chan])
 
     # ------------------------------------------------------------ search
+    # the collector's first threshold while the search runs: a state's
+    # successors allocate thousands of short-lived tuples, almost none of them
+    # in a cycle, and the default (700) collects the youngest generation
+    # several times per state for nothing
+    GC_THRESHOLD = 100_000
+
     def run(self) -> Result:
+        thresholds = gc.get_threshold()
+        gc.set_threshold(max(thresholds[0], self.GC_THRESHOLD), *thresholds[1:])
         try:
             return self._run()
         finally:
             gc.unfreeze()              # (frozen while it ran: see below)
+            gc.set_threshold(*thresholds)
 
     def _run(self) -> Result:
         t0 = time.perf_counter()
@@ -701,10 +726,11 @@ class Explorer:
             res.verdicts[p.name] = None
         found: dict[str, Violation] = {}
 
+        init_ctx: Context | None
         if self._canon is self._canon_memo:
-            init_key, _, init_ctx = self._canon_memo.with_context(sem.initial())
+            init_key, init, init_ctx = self._canon_memo.with_context(sem.initial())
         else:
-            init_key, _ = self._canon(sem.initial())
+            init_key, init = self._canon(sem.initial())
             init_ctx = None
         index: dict[tuple[int, ...], int] = {init_key: 0}    # state key -> index
         keys = [init_key]
@@ -720,17 +746,30 @@ class Explorer:
         progress = self.opts.progress
         next_check = self.opts.check_every
         last_report = t0
+        # per eventually property: whether it holds in each state, by index
+        goods = [(p.pred, bytearray()) for p in eventuallies if p.pred is not None]
+        dropped_signal = sem.dropped_signal
+        derive = self._canon_memo.derive
 
-        def expand(k: int, ctx: Context | None) -> list[Succ]:
+        def derived(lab: Label, s2: GState, parent: GState, pkey: tuple[int, ...],
+                    pctx: Context | None) -> Succ:
+            # _successor with a context, inlined
+            who = [(lab[2] if lab[0] == "send" else lab[1]) - 1]
+            assert pctx is not None
+            key, c, cctx = derive(s2, parent, pkey, pctx, who)
+            return lab, key, c, who[0], cctx
+
+        def expand(k: int, s: GState, ctx: Context | None) -> list[Succ]:
             nonlocal transitions
-            s = store[k]
             sk = keys[k]
             for p in invariants:
                 if p.name not in found and p.pred is not None and not self._holds(p, s, sk):
                     found[p.name] = Violation(p, k)
+            for pred, good in goods:
+                good.append(1 if pred(s) else 0)
             steps = self.ample(s, first[k]) if self.opts.por else None
             cs: list[Succ] = []
-            succ = self._successor
+            succ = self._successor if ctx is None else derived
             if steps is not None:
                 cs = [succ(lab, s2, s, sk, ctx) for lab, s2 in steps]
                 for c in cs:  # cycle proviso: never close a cycle with an ample set
@@ -743,7 +782,7 @@ class Explorer:
             transitions += len(cs)
             if "orphan" in want and "no_orphan_message" not in found:
                 for lab, _, _, _, _ in cs:
-                    dropped = sem.dropped_signal(lab)
+                    dropped = dropped_signal(lab)
                     if dropped is not None:
                         found["no_orphan_message"] = Violation(
                             self._prop("no_orphan_message"), k, lab,
@@ -754,7 +793,7 @@ class Explorer:
                 self._terminal(k, s, found)
             return cs
 
-        stack: list[tuple[int, list[Succ], int]] = [(0, expand(0, init_ctx), 0)]
+        stack: list[tuple[int, list[Succ], int]] = [(0, expand(0, init, init_ctx), 0)]
         on_stack[0] = 1
         safety = [p.name for p in self.props if p.kind != "eventually"]
         while stack:
@@ -768,7 +807,7 @@ class Explorer:
                 on_stack[k] = 0
                 continue
             stack[-1] = (k, cs, pos + 1)
-            _, ck, _, moved, cctx = cs[pos]
+            _, ck, cstate, moved, cctx = cs[pos]
             j = index.get(ck)
             if j is None:
                 if len(store) >= max_states:
@@ -798,17 +837,17 @@ class Explorer:
                 if need_graph:
                     edges.append(k)
                     edges.append(j)
-                stack.append((j, expand(j, cctx), 0))
+                stack.append((j, expand(j, cstate, cctx), 0))
                 continue
             if need_graph and j != k:
                 edges.append(k)
                 edges.append(j)
         if need_graph:
-            for p in eventuallies:
+            for p, (_, good) in zip(eventuallies, goods):
                 if not res.complete:
                     res.unknown.add(p.name)
                     continue
-                bad = self._ag_ef(store, edges, p)
+                bad = self._ag_ef(len(store), edges, good)
                 if bad is not None:
                     found[p.name] = Violation(p, bad, None,
                                               "from this state no state where it holds is reachable")
@@ -892,10 +931,10 @@ class Explorer:
                     kinds["orphan"], k, None, "never received: " + "; ".join(orphans))
 
     @staticmethod
-    def _ag_ef(store: Sequence[GState], edges: array[int], p: Property) -> int | None:
+    def _ag_ef(n: int, edges: array[int], good: bytearray) -> int | None:
         """The first state (in BFS order) from which no p-state is reachable, if
-        any; ``edges``: the graph as (from, to) pairs."""
-        n = len(store)
+        any; ``edges``: the graph of the ``n`` states as (from, to) pairs;
+        ``good``: per state, whether p holds there."""
         # predecessors in compressed rows: those of j are pred[start[j]:start[j + 1]]
         start = array("I", bytes(4 * (n + 1)))
         for j in edges[1::2]:
@@ -908,23 +947,16 @@ class Explorer:
             pred[fill[j]] = i
             fill[j] += 1
         del fill
-        good = bytearray(n)
-        stack = []
-        assert p.pred is not None
-        for i, s in enumerate(store):
-            if p.pred(s):
-                good[i] = 1
-                stack.append(i)
+        good = bytearray(good)
+        stack = [i for i in range(n) if good[i]]
         while stack:
             j = stack.pop()
             for i in pred[start[j]:start[j + 1]]:
                 if not good[i]:
                     good[i] = 1
                     stack.append(i)
-        for i in range(n):
-            if not good[i]:
-                return i
-        return None
+        bad = good.find(0)
+        return bad if bad >= 0 else None
 
 
 class StateStore(Sequence[GState]):

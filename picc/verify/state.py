@@ -538,8 +538,11 @@ class Canon:
             return pkey, parent, pctx
         pinfos, ptops, pmk, pfixed = pctx
         infos = list(pinfos)
+        by_id = self._by_id
         for p in changed:
-            infos[p] = self._info(state[p])
+            v = state[p]
+            info = by_id.get(id(v))
+            infos[p] = info if info is not None and info.veh is v else self._info(v)
         mk = None
         if pmk is not None:
             okeys = list(pmk)
@@ -567,13 +570,13 @@ class Canon:
         names: dict[Chan, int] = {}
         same = True                      # every name numbered so far kept its number
         while p < n:
-            if state[p] is parent[p] and same and count == ptops[p - 1] and pfixed[p]:
+            if same and pfixed[p] and state[p] is parent[p] and count == ptops[p - 1]:
                 # the numbering is the parent's and the vehicle its own
                 # canonical form: it is the parent's
-                p += 1
-                if count != ptops[p - 1]:
-                    count = low = ptops[p - 1]
+                if count != ptops[p]:
+                    count = low = ptops[p]
                     names.clear()
+                p += 1
                 continue
             info = infos[p]
             nums = []
@@ -592,12 +595,14 @@ class Canon:
             hit = info.outs0.get(tn)
             if hit is None:
                 hit = self._vehicle_out(info, nums, None, tn)
-            out[p], key[p], infos[p] = hit
-            fixed[p] = self._fixed(hit[2], tops[p - 1] if p else 0)
+            out[p], key[p], vinfo = hit
+            infos[p] = vinfo
+            before = tops[p - 1] if p else 0
+            fx = vinfo.fixed.get(before)
+            fixed[p] = fx if fx is not None else self._fixed(vinfo, before)
             tops[p] = count
             p += 1
-        res = tuple(out)
-        return tuple(key), res, (tuple(infos), tuple(tops), mk, tuple(fixed))
+        return tuple(key), tuple(out), (tuple(infos), tuple(tops), mk, tuple(fixed))
 
     def _identity(self, n: int) -> tuple[int, ...]:
         ident = self._ident
