@@ -162,8 +162,8 @@ class Facts:
     whether a thread may yet broadcast; how many threads are committed and how
     many wait on broadcast inputs."""
 
-    __slots__ = ("bready", "committed", "escaping", "holds", "may_bcast", "sel_held",
-                 "serv_args", "serv_reply")
+    __slots__ = ("blocked", "bready", "committed", "escaping", "holds", "may_bcast",
+                 "sel_held", "serv_args", "serv_reply")
 
     def __init__(self, ex: Explorer, veh: Any) -> None:
         m, sem = ex.m, ex.sem
@@ -195,6 +195,8 @@ class Facts:
         self.sel_held = frozenset(sel_held)
         self.serv_reply = frozenset(sv[1] for sv in veh[SERV] if type(sv[1]) is Chan)
         self.serv_args = frozenset(x for sv in veh[SERV] for x in sv[2] if type(x) is Chan)
+        # held at a choice or in a pending request: no synchronisation on it is independent
+        self.blocked = self.sel_held | self.serv_reply | self.serv_args
         self.may_bcast = may_bcast
         self.bready = bready
         self.committed = committed
@@ -685,8 +687,7 @@ class Explorer:
         if type(chan) is not Chan:
             # no step at all (the output is stuck): as good as no candidate
             return False
-        return not any(chan in f.sel_held or chan in f.serv_reply or chan in f.serv_args
-                        for f in self.state_facts(state))
+        return not any(chan in f.blocked for f in self.state_facts(state))
 
     def holders(self, state: GState, chan: Any) -> int:
         """How many threads hold ``chan``."""
@@ -796,11 +797,15 @@ class Explorer:
         stack: list[tuple[int, list[Succ], int]] = [(0, expand(0, init, init_ctx), 0)]
         on_stack[0] = 1
         safety = [p.name for p in self.props if p.kind != "eventually"]
+        stop_early = not eventuallies and bool(safety)
+        nfound = -1                       # len(found) when last looked at
         while stack:
-            if not eventuallies and safety and all(n in found for n in safety):
-                res.complete = False      # every property already has its counterexample
-                res.stopped = True
-                break
+            if stop_early and len(found) != nfound:
+                nfound = len(found)
+                if all(n in found for n in safety):
+                    res.complete = False      # every property already has its counterexample
+                    res.stopped = True
+                    break
             k, cs, pos = stack[-1]
             if pos >= len(cs):
                 stack.pop()
@@ -810,11 +815,11 @@ class Explorer:
             _, ck, cstate, moved, cctx = cs[pos]
             j = index.get(ck)
             if j is None:
-                if len(store) >= max_states:
+                if len(keys) >= max_states:
                     res.complete = False
                     res.limit = "states"
                     continue
-                if len(store) >= next_check:
+                if len(keys) >= next_check:
                     next_check += self.opts.check_every
                     # what is stored stays: the collector need not scan it again
                     gc.freeze()
