@@ -65,10 +65,16 @@ def run(prog: Program, diags: Diagnostics) -> None:
         if name not in bound and not any(r.behavior.text == name for r in roles):
             diags.error("E0309", f"behavior `{name}` is bound to no automaton; add "
                         f"`role {name} : {unbound_hint}`", beh.name.span)
+    # a vehicle whose automaton `become`s another keeps its threads: the
+    # signals they send may reach the new automaton too
+    inherited: dict[str, set[str]] = {}
+    for name, r in bound.items():
+        for t in _becomes(prog.automata[r.automaton.text]):
+            inherited.setdefault(t.target.text, set()).update(behavior_use(prog, name).sent())
     for name, r in bound.items():
         a = prog.automata[r.automaton.text]
         use = behavior_use(prog, name)
-        _signals(prog, name, a, use, diags)
+        _signals(prog, name, a, use, diags, inherited.get(a.name.text, set()))
         _role_change(prog, name, a, use, diags)
     targets = {t.target.text for a in automata for t in _becomes(a)}
     used = {r.automaton.text for r in roles}
@@ -80,7 +86,7 @@ def run(prog: Program, diags: Diagnostics) -> None:
 
 
 def _signals(prog: Program, name: str, a: ast.Automaton, use: BehaviorUse,
-             diags: Diagnostics) -> None:
+             diags: Diagnostics, inherited: frozenset[str] | set[str] = frozenset()) -> None:
     ins, outs = automaton_inputs(a), automaton_outputs(a)
     sent, received = use.sent(), use.received()
     an = a.name.text
@@ -108,7 +114,8 @@ def _signals(prog: Program, name: str, a: ast.Automaton, use: BehaviorUse,
     for m in a.modes:
         for t in m.transitions:
             if t.signal is not None and t.signal.text in signals \
-                    and t.signal.text not in sent and t.signal.text not in received:
+                    and t.signal.text not in sent and t.signal.text not in received \
+                    and t.signal.text not in inherited:
                 diags.warning("W0301", f"this transition can never fire: behavior `{name}` "
                               f"never sends `{t.signal.text}` (`'{t.signal.text}`)",
                               t.signal.span)

@@ -71,3 +71,19 @@ def test_random_automata_check_without_crashing(text: str) -> None:
         assert d.span.path == "r.pi" and 1 <= d.span.line <= n_lines, d
     if not diags.has_errors:
         graphs(program)
+
+
+def test_a_signal_the_threads_send_after_a_role_change_is_no_dead_transition(
+        tmp_path: Path) -> None:
+    # robust.pi: a follower that takes over as the leader (`become LeaderHA`)
+    # keeps its join sessions, whose `'align_start` reaches LeaderHA; its
+    # `on align_start` is no transition that can never fire (W0301)
+    from .helpers import check_text
+    robust = Path(__file__).resolve().parents[2] / "examples" / "platoon" / "robust.pi"
+    text = robust.read_text(encoding="utf-8")
+    assert "W0301" not in {c for c, _, _ in check_text(tmp_path, text)}
+    # a signal no behavior that may reach LeaderHA sends is still reported
+    lone = text.replace("        on align_start -> Drive\n",
+                        "        on align_start -> Drive\n        on relead -> Drive\n", 1)
+    lone = lone.replace("'relead", "'abort")
+    assert "W0301" in {c for c, _, _ in check_text(tmp_path, lone)}

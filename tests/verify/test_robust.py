@@ -1,10 +1,11 @@
 """The robust platoon protocol (examples/platoon/robust.pi) verified: every
 property a protocol that may give up can promise holds on a follower and a
 joiner (the join: either may also leave, lose its leader and take over, at
-any point), and on a leader and two followers (the leave and handover
-instance) -- without faults here; under loss and crash these are longer
-runs, in docs/robust.md -- while the paper's protocol fails to release its
-threads once a frame can be lost."""
+any point), with and without loss and crash, and on a leader and two
+followers (the leave and handover instance; under loss and crash it is a
+longer run, bench/verify_robust.py, and a leader and one follower here) --
+while the paper's protocol fails to release its threads once a frame can be
+lost."""
 
 from __future__ import annotations
 
@@ -24,8 +25,11 @@ def _verify(*args: str) -> dict:
     return json.loads(run.stdout)
 
 
-def test_robust_protocol_holds_every_required_property() -> None:
-    out = _verify("examples/platoon/robust.pi", "--instance", "Follower, Joiner")
+@pytest.mark.parametrize("faults", ["", "loss,crash"])
+def test_robust_protocol_holds_every_required_property(faults: str) -> None:
+    out = _verify("examples/platoon/robust.pi", "--instance", "Follower, Joiner",
+                  *(["--faults", faults] if faults else []))
+    assert out["faults"] == sorted(f for f in faults.split(",") if f)
     verdicts = {p["name"]: p["verdict"] for p in out["properties"]}
     assert out["complete"] and out["states"] > 1000
     assert {k: verdicts[k] for k in REQUIRED} == dict.fromkeys(REQUIRED, "holds")
@@ -37,6 +41,14 @@ def test_leaving_and_handing_over_hold_every_required_property() -> None:
     out = _verify("examples/platoon/robust.pi", "--instance", "Leader, Follower x2")
     verdicts = {p["name"]: p["verdict"] for p in out["properties"]}
     assert out["complete"] and out["states"] > 10000
+    assert {k: verdicts[k] for k in REQUIRED} == dict.fromkeys(REQUIRED, "holds")
+
+
+def test_a_handover_holds_every_required_property_under_loss_and_crash() -> None:
+    out = _verify("examples/platoon/robust.pi", "--instance", "Leader, Follower",
+                  "--faults", "loss,crash")
+    verdicts = {p["name"]: p["verdict"] for p in out["properties"]}
+    assert out["complete"] and out["states"] > 1000 and out["reductions"]["por"]
     assert {k: verdicts[k] for k in REQUIRED} == dict.fromkeys(REQUIRED, "holds")
 
 

@@ -19,7 +19,9 @@ from picc.verify.promela import export_promela
 from picc.verify.spin import available, check_properties
 from picc.verify.trail import accepts_trail, trail_semantics
 
-from .helpers import LOCKED, PLATOON, SPECS, spec, table, verify
+from .helpers import LOCKED, PLATOON, ROOT, SPECS, spec, table, verify
+
+ROBUST = os.path.join(ROOT, "examples", "platoon", "robust.pi")
 
 pytestmark = pytest.mark.skipif(not available(), reason="spin or gcc is not installed "
                                 "(.ci/run installs Debian's spin package)")
@@ -135,12 +137,17 @@ TIMED = [
     (spec("timed/bchoice_timeout"), "Leader, Follower x2", "loss"),
     (spec("timed/bchoice_timeout"), "Leader, Follower", "loss,crash"),
     (spec("bcopies"), "Leader, Follower", "crash"),
+    # the robust protocol's leave and handover on the instance SPIN finishes
+    # in CI time (46 760 SPIN states, 1 128 of picc's; docs/robust.md)
+    (ROBUST, "Leader, Follower", ""),
+    (ROBUST, "Leader, Follower", "loss"),
 ]
 
 
 def test_timed_corpus_covers_every_timed_spec() -> None:
     named = {p for p, _, _ in TIMED}
     assert set(glob.glob(os.path.join(SPECS, "timed", "*.pi"))) <= named
+    assert ROBUST in named
 
 
 @pytest.mark.parametrize("path,instance,faults", TIMED,
