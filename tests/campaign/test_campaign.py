@@ -264,11 +264,12 @@ def test_a_run_that_raises_is_a_row_and_the_campaign_goes_on(tmp_path, monkeypat
 
 
 def test_resume_after_an_interrupted_campaign(tmp_path):
-    # runs of 30 s (about 0.1 s of CPU each): with runs of 2 s the eight took
-    # less time than the poll below needs to see three done and send the
-    # signal, so the campaign ended before it was interrupted
+    # runs of 120 s of simulated time: with runs of 2 s the eight took less
+    # time than the poll below needs to see three done and send the signal,
+    # so the campaign ended before it was interrupted; 30 s were enough
+    # until the simulator's loop became twice as fast
     p = campaign(tmp_path, SMALL.replace('"trabant"', '"x5"')
-                 .replace("duration_s = 2.0", "duration_s = 30.0"))
+                 .replace("duration_s = 2.0", "duration_s = 120.0"))
     # on a loaded machine the signal can land outside the engine's loop (the
     # generic "picc: interrupted"); such a try is started again, up to three
     for attempt in range(3):

@@ -93,8 +93,9 @@ LONG = {
     # the paper's four-joiner experiment: minutes of exploration
     "verify": ["verify", SPEC, "--instance",
                "Leader, Follower x4, Joiner@2, Joiner@3, Joiner@4, Joiner@5"],
-    # an hour of simulated driving
-    "simulate": ["simulate", SCENARIO, "--duration", "3600", "--no-progress"],
+    # a day of simulated driving (an hour now runs in about 3.5 s on an idle
+    # machine, within the 4 s the test waits before it interrupts)
+    "simulate": ["simulate", SCENARIO, "--duration", "86400", "--no-progress"],
 }
 
 
