@@ -12,7 +12,7 @@ import gc
 import re
 import threading
 from collections.abc import Iterable, Iterator
-from contextlib import contextmanager
+from contextlib import contextmanager, suppress
 from functools import lru_cache
 from importlib import resources
 from typing import Any
@@ -110,7 +110,10 @@ def build_parser(name: str, transformer: Any = None, **options: Any) -> Lark:
         except ImportError:                          # no POSIX locks: lark's checks remain
             fcntl = None  # type: ignore[assignment]
         if fcntl is not None:
-            fcntl.flock(lock, fcntl.LOCK_EX)         # released when the file is closed
+            # released when the file is closed; where locks fail (a network
+            # file system without them) lark's own checks remain
+            with suppress(OSError):
+                fcntl.flock(lock, fcntl.LOCK_EX)
         # lark writes the file after building (and says nothing if it cannot)
         return Lark(grammar, cache=str(folder / f"{name}-{key}.lark"),
                     transformer=transformer, **options)

@@ -89,6 +89,25 @@ def test_without_a_writable_cache_folder_the_parser_is_built_in_memory(tmp_path,
         (ro / "parsers").chmod(0o700)
 
 
+def test_a_folder_without_locks_still_gives_the_parser(tmp_path, monkeypatch):
+    fcntl = pytest.importorskip("fcntl")
+    monkeypatch.setenv("PICC_CACHE_DIR", str(tmp_path / "cache"))
+    good = trees()
+
+    tried = []
+
+    def no_locks(*args, **kwargs):
+        tried.append(args)
+        raise OSError(37, "No locks available")
+
+    monkeypatch.setattr(fcntl, "flock", no_locks)
+    assert trees() == good                                   # loaded
+    for f in (tmp_path / "cache" / "parsers").glob("*.lark"):
+        f.unlink()
+    assert trees() == good                                   # built and written
+    assert len(tried) == 4 and len(list((tmp_path / "cache" / "parsers").glob("*.lark"))) == 2
+
+
 def _root() -> bool:
     """Whether this process can write into a read-only folder (root can)."""
     import os
