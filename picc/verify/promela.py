@@ -445,12 +445,14 @@ class _Exporter:
     def listen_move(self, beh: str, src: int | None, dst: int | None) -> str:
         """A thread's process comes to listen for broadcasts (``bc_reg[_pid]``
         is its vehicle) or stops, in the atomic step that moves the thread."""
+        return {1: "bc_reg[_pid] = me; ", -1: "bc_reg[_pid] = 0; "}.get(
+            self.listen_change(beh, src, dst), "")
+
+    def listen_change(self, beh: str, src: int | None, dst: int | None) -> int:
+        """1 when a thread going from ``src`` to ``dst`` comes to listen for
+        broadcasts, -1 when it stops, 0 when neither."""
         a, b = self.listens(beh, src), self.listens(beh, dst)
-        if b and not a:
-            return "bc_reg[_pid] = me; "
-        if a and not b:
-            return "bc_reg[_pid] = 0; "
-        return ""
+        return 1 if b and not a else -1 if a and not b else 0
 
     def send_delta(self, beh: str, src: int, dst: int) -> int:
         self.no_inside(beh, src, dst)
@@ -460,13 +462,8 @@ class _Exporter:
         """A sender's change of listening travels in its message (as its
         committed change does) and the receiver makes it: ``_pid + 1`` comes
         to listen, ``-(_pid + 1)`` stops, 0 neither."""
-        target = self.dest(beh, dst)[0]
-        a, b = self.listens(beh, src), self.listens(beh, target)
-        if b and not a:
-            return "_pid + 1"
-        if a and not b:
-            return "-(_pid + 1)"
-        return "0"
+        return {1: "_pid + 1", -1: "-(_pid + 1)"}.get(
+            self.listen_change(beh, src, self.dest(beh, dst)[0]), "0")
 
     def spawn(self, beh: str, st: int, args: str, who: str = "me") -> str:
         """``run`` a process for a new thread of ``beh`` at ``st``; a listener
