@@ -187,7 +187,7 @@ def cluster_round(base: Base, runs: list[Run], workers: int | None
     """(start, warm-up, campaign, records, workers) on a new embedded cluster."""
     recs: list[dict[str, Any]] = []
     t = time.perf_counter()
-    with cluster(workers, None) as client:
+    with cluster(workers, None, base) as client:
         up = time.perf_counter() - t
 
         def workers_cpu() -> float:

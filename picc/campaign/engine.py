@@ -18,6 +18,7 @@ import csv
 import json
 import logging
 import os
+import sys
 import threading
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
@@ -25,7 +26,7 @@ from pathlib import Path
 from typing import Any
 
 from .spec import Campaign, Run
-from .worker import Base, run_one
+from .worker import Base, run_one, warm
 
 RUNS_FILE = "runs.jsonl"
 FIGURES = ("sim_time_s", "vehicles", "joins_requested", "joins_completed", "joins_aborted",
@@ -92,10 +93,31 @@ EMBEDDED_CONFIG: dict[str, Any] = {
 }
 
 
+def start_method() -> str:
+    """How the embedded cluster starts its worker processes: ``fork`` on Linux,
+    else ``spawn`` (Dask's default; macOS's fork is unsafe with its system
+    libraries, Windows has none).
+
+    A spawned worker is a new interpreter that imports Dask and picc, loads
+    the compiled controllers and parses the requirements before its first
+    run: 0.5-0.7 s of CPU each, the better part of the cluster's start.  A
+    forked one is a copy of this process, where all of that is done once,
+    before the fork (:func:`picc.campaign.worker.warm`)."""
+    import multiprocessing
+    if sys.platform.startswith("linux") and "fork" in multiprocessing.get_all_start_methods():
+        return "fork"
+    return "spawn"
+
+
 @contextmanager
-def cluster(workers: int | None, scheduler: str | None) -> Iterator[Any]:
+def cluster(workers: int | None, scheduler: str | None,
+            base: Base | None = None) -> Iterator[Any]:
     """A Dask client: on ``scheduler``'s cluster, else on an embedded LocalCluster
-    of ``workers`` single-threaded worker processes (default: one per core)."""
+    of ``workers`` single-threaded worker processes (default: one per core).
+
+    With ``base`` (the campaign's) and workers that are forked
+    (:func:`start_method`), this process is warmed for its runs first, so that
+    every worker starts warm."""
     from distributed import Client, LocalCluster
     if scheduler:
         client = Client(scheduler, timeout="20s")
@@ -106,7 +128,11 @@ def cluster(workers: int | None, scheduler: str | None) -> Iterator[Any]:
         return
     import dask
     n = workers or os.cpu_count() or 1
-    with dask.config.set(EMBEDDED_CONFIG), \
+    method = start_method()
+    if method == "fork" and base is not None:
+        warm(base)
+    config = {**EMBEDDED_CONFIG, "distributed.worker.multiprocessing-method": method}
+    with dask.config.set(config), \
             LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
                          dashboard_address="127.0.0.1:0", silence_logs=logging.CRITICAL) as lc, \
             Client(lc) as client:

@@ -94,6 +94,26 @@ def figures(summary: dict[str, Any]) -> dict[str, Any]:
     return row
 
 
+def warm(base: Base) -> None:
+    """Make this process ready for the campaign's runs without making one: the
+    simulator imported, the base scenario checked (its requirements' STL
+    parsed) and its spec's compiled controllers loaded.  Workers forked from
+    a warm process start with all of it.  A base that does not prepare is
+    left to its runs, which record the error."""
+    from picc.sim import loop, report  # noqa: F401 - imported for the forked workers
+    from picc.sim.prepare import prepare
+
+    path = None
+    try:
+        path = scenario_file(base, -1, {})
+        prepare(str(path), Diagnostics(), SourceMap())
+    except Exception:  # noqa: BLE001, S110 - each run reports what is wrong with the base
+        pass
+    finally:
+        if path is not None:
+            path.unlink(missing_ok=True)
+
+
 def run_one(base: Base, index: int, key: str, overrides: dict[str, Any]) -> dict[str, Any]:
     """One run: its record (``status`` ok or error, the figures, or the error)."""
     from picc.sim import report

@@ -97,10 +97,10 @@ def run(args: argparse.Namespace) -> int:
     def record(rec: dict[str, Any]) -> None:
         recorder(rec)
         progress.tick(rec.get("status") != "ok")
-    from picc.campaign.engine import Stopped
+    from picc.campaign.engine import Stopped, base_of
     from picc.cli.interrupt import graceful
     try:
-        with graceful() as stop, engine_client(args) as client:
+        with graceful() as stop, engine_client(args, base_of(c)) as client:
             res = search(c, name, budget, client, population=c.falsify.population, seed=seed,
                          on_record=record, stop=stop)
     except (KeyboardInterrupt, Stopped):

@@ -83,14 +83,15 @@ class Progress:
             self.bar.close()
 
 
-def engine_client(args: argparse.Namespace) -> Any:
-    """A context manager giving the Dask client (None for --workers 0)."""
+def engine_client(args: argparse.Namespace, base: Any = None) -> Any:
+    """A context manager giving the Dask client (None for --workers 0); ``base``,
+    the campaign's, warms the embedded cluster's workers (engine.cluster)."""
     from contextlib import nullcontext
 
     from picc.campaign.engine import cluster
     if args.workers == 0:
         return nullcontext(None)
-    return cluster(args.workers, args.scheduler)
+    return cluster(args.workers, args.scheduler, base)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -132,8 +133,9 @@ def run(args: argparse.Namespace) -> int:
     interrupted = False
     try:
         if todo:
-            with graceful() as stop, engine_client(args) as client:
-                execute(base_of(c), todo, client, record, stop=stop)
+            base = base_of(c)
+            with graceful() as stop, engine_client(args, base) as client:
+                execute(base, todo, client, record, stop=stop)
     except (KeyboardInterrupt, Stopped):
         interrupted = True
     except OSError as e:          # the scheduler cannot be reached

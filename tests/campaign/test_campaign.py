@@ -25,6 +25,7 @@ from picc.cli.main import main
 from picc.diagnostics import Diagnostics, SourceMap, render_all
 from picc.sim.scenario import load_scenario
 
+ROOT = Path(__file__).resolve().parents[2]
 DATA = Path(__file__).parent / "data"
 PAIR = DATA / "pair.toml"
 BIN = Path(sys.executable).parent
@@ -428,6 +429,57 @@ def test_the_embedded_clusters_workers_do_not_watch_themselves():
     assert sched_tick == 1000
     # the settings are the cluster's own: the caller's configuration is left as it was
     assert {k: dask.config.get(k) for k in EMBEDDED_CONFIG} == before
+
+
+def test_the_embedded_clusters_workers_start_warm(tmp_path, monkeypatch):
+    """On Linux the embedded cluster forks its workers from this process once
+    it has been warmed for the campaign (picc.campaign.worker.warm): before
+    any run, each worker has the spec's compiled controllers loaded.  Spawned
+    workers (macOS, Windows) start cold and give the same records."""
+    from picc.campaign import engine
+    from picc.campaign.engine import base_of, cluster, execute, start_method
+    from picc.sim import compiled
+    # a spec of its own (a new comment, a new cache key): nothing has loaded it yet
+    spec = tmp_path / "platoon.pi"
+    spec.write_text(f"# {tmp_path.name}\n" + (ROOT / "examples/platoon/platoon.pi").read_text(
+        encoding="utf-8"), encoding="utf-8")
+    pair = tmp_path / "pair.toml"
+    pair.write_text(PAIR.read_text(encoding="utf-8").replace(
+        'spec = "../../../examples/platoon/platoon.pi"', 'spec = "platoon.pi"'), encoding="utf-8")
+    p = tmp_path / "c.toml"
+    p.write_text(f'[campaign]\nname = "t"\nscenario = "{pair}"\n' + SMALL, encoding="utf-8")
+    c = load_campaign(str(p), Diagnostics(), SourceMap())
+    assert c is not None
+    base, runs = base_of(c), c.runs()
+    before = sorted(compiled._LOADED)
+
+    def loaded_since(before: list[str]) -> list[str]:
+        from picc.sim import compiled
+        return sorted(set(compiled._LOADED) - set(before))
+
+    assert start_method() == ("fork" if sys.platform.startswith("linux") else "spawn")
+    records: dict[str, list] = {}
+    for how in ("fork", "spawn"):
+        if how == "fork" and start_method() != "fork":
+            continue
+        monkeypatch.setattr(engine, "start_method", lambda how=how: how)
+        got: list[dict] = []
+        with cluster(2, None, base) as client:
+            seen = client.run(loaded_since, before)
+            execute(base, runs, client, got.append)
+        assert len(seen) == 2
+        if how == "fork":
+            new = sorted(set(compiled._LOADED) - set(before))  # warm() loaded it here
+            assert len(new) == 1
+        assert all(v == (new if how == "fork" else []) for v in seen.values()), (how, seen)
+        records[how] = sorted((r["index"], r["status"], r.get("trace_sha256")) for r in got)
+    assert len({tuple(v) for v in records.values()}) == 1
+    assert len(next(iter(records.values()))) == len(runs)
+    assert sum(r[1] == "ok" for r in next(iter(records.values()))) == 4
+    # outside Linux, no fork
+    monkeypatch.undo()
+    monkeypatch.setattr(sys, "platform", "darwin")
+    assert start_method() == "spawn"
 
 
 # ------------------------------------------------------------- falsify
