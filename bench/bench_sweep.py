@@ -24,6 +24,11 @@ requirements monitored in every run; ``--runs`` runs in all.
    the workers' warm-up (picc imported, the compiled controllers loaded, one
    run each) and the campaign itself; the speedup is given with the start and
    warm-up counted and without them.
+4. with ``--whole-process ROUNDS``: ``picc sweep`` as a user runs it, each a
+   new process with a new output folder, ``--workers 0`` (serially, in that
+   process) against the default embedded cluster, alternating: wall time of
+   the whole command (Python's start, imports, the campaign's check, the
+   runs, the table and the report's plots).
 
 The machine is shared: for every timed phase the bench reads the machine's
 CPU use (/proc/stat) and prints how many cores other work held meanwhile
@@ -202,6 +207,34 @@ def cluster_round(base: Base, runs: list[Run], workers: int | None
     return up, warm, ph, recs, len(got)
 
 
+def whole_process(campaign: Path, tmp: Path, rounds: int, wait: float) -> None:
+    """Part 4: ``picc sweep`` as whole processes, serial against the cluster."""
+    import subprocess
+    picc = [sys.executable, "-m", "picc"]
+    walls: dict[str, list[float]] = {"serial": [], "cluster": []}
+    for k in range(rounds):
+        if wait > 0:
+            print(f"   round {k + 1}: {wait_quiet(wait)}", flush=True)
+        order = ("serial", "cluster") if k % 2 == 0 else ("cluster", "serial")
+        got = {}
+        for what in order:
+            out = tmp / f"whole-{k}-{what}"
+            extra = ["--workers", "0"] if what == "serial" else []
+            with Phase() as ph:
+                subprocess.run([*picc, "sweep", str(campaign), "--no-progress", "--out", str(out),
+                                *extra], check=True, stdout=subprocess.DEVNULL,
+                               stderr=subprocess.DEVNULL)
+            walls[what].append(ph.wall)
+            got[what] = (out / "results.csv").read_text(encoding="utf-8")
+        assert got["serial"] == got["cluster"], "the tables differ"
+        s, c = walls["serial"][-1], walls["cluster"][-1]
+        print(f"4.{k + 1} picc sweep --workers 0 {s:6.2f} s | picc sweep (cluster) {c:6.2f} s "
+              f"| {s / c:.2f}x; tables identical  [load {os.getloadavg()[0]:.1f}]", flush=True)
+    print(f"   whole process, medians of {rounds}: serial {med(walls['serial']):.2f} s, cluster "
+          f"{med(walls['cluster']):.2f} s, speedup "
+          f"{med([a / b for a, b in zip(walls['serial'], walls['cluster'])]):.2f}x")
+
+
 def med(xs: list[float]) -> float:
     return statistics.median(xs)
 
@@ -216,10 +249,13 @@ def main() -> None:
     ap.add_argument("--repeat-run", type=int, default=20, help="runs for the medians of 1 and 2")
     ap.add_argument("--wait-quiet", type=float, default=0.0, metavar="SECONDS",
                     help="before each round, wait up to this long for other work to stop")
+    ap.add_argument("--whole-process", type=int, default=0, metavar="ROUNDS",
+                    help="also time picc sweep as whole processes, serial and cluster, "
+                         "this many rounds")
     args = ap.parse_args()
     tmp = Path(tempfile.mkdtemp(prefix="bench-sweep-"))
-    c = load_campaign(str(campaign_file(tmp, args.runs, args.duration)), Diagnostics(),
-                      SourceMap())
+    campaign = campaign_file(tmp, args.runs, args.duration)
+    c = load_campaign(str(campaign), Diagnostics(), SourceMap())
     assert c is not None
     runs = c.runs()
     base = base_of(c)
@@ -268,6 +304,8 @@ def main() -> None:
           f"threads included); the whole campaign's CPU on the cluster (workers, scheduler, "
           f"client) {med(cpu_ratio):.2f}x the serial campaign's; load average "
           f"{os.getloadavg()[0]:.1f} at the end")
+    if args.whole_process:
+        whole_process(campaign, tmp, args.whole_process, args.wait_quiet)
 
 
 if __name__ == "__main__":
