@@ -35,11 +35,27 @@ class _ModeInfo:
         self.unsignalled = any(t.signal is None for t in table.transitions)
 
 
+# a mode's _ModeInfo, shared by every runner of its automaton (it never
+# changes): by the mode table's identity, the table kept with it
+_INFO: dict[int, tuple[ModeTable, _ModeInfo]] = {}
+_MAX_MODES = 4096
+
+
+def _info_of(table: ModeTable) -> _ModeInfo:
+    got = _INFO.get(id(table))
+    if got is not None and got[0] is table:
+        return got[1]
+    info = _ModeInfo(table)
+    if len(_INFO) >= _MAX_MODES:
+        _INFO.clear()
+    _INFO[id(table)] = (table, info)
+    return info
+
+
 class AutomatonRunner:
     """The automaton part of a vehicle's state."""
 
     __slots__ = (
-        "_info",
         "_laws",
         "automata",
         "leader_vars",
@@ -57,7 +73,6 @@ class AutomatonRunner:
         self.mode: _ModeInfo | None = None
         self.params: dict[str, float] = dict(self.user_params)
         self.leader_vars: dict[str, Vid | None] = {}
-        self._info: dict[tuple[str, str], _ModeInfo] = {}
         self._laws: tuple[LawCall, LawCall] | None = (NO_LAW, NO_LAW)
 
     # ------------------------------------------------------------ queries
@@ -84,11 +99,7 @@ class AutomatonRunner:
 
     # ------------------------------------------------------------ changes
     def _mode_info(self, table: AutomatonTable, mode: str) -> _ModeInfo:
-        key = (table.name, mode)
-        info = self._info.get(key)
-        if info is None:
-            info = self._info[key] = _ModeInfo(table.modes[mode])
-        return info
+        return _info_of(table.modes[mode])
 
     def start(self, automaton: str | None, leader: Vid | None) -> None:
         """Enter ``automaton``'s initial mode applying its initial resets;

@@ -152,6 +152,25 @@ class _Def:
         return frame
 
 
+# a program's definitions resolved for calls, shared by every vehicle running
+# it (they never change): one table a fleet's controllers all read stays in
+# the CPU's caches, a table per vehicle does not.  By the program's identity
+# (the program is kept with its table, so the identity is not reused)
+_DEFS: dict[int, tuple[ProgramTable, dict[tuple[str, str], _Def]]] = {}
+_MAX_PROGRAMS = 64
+
+
+def _defs_of(program: ProgramTable) -> dict[tuple[str, str], _Def]:
+    got = _DEFS.get(id(program))
+    if got is not None and got[0] is program:
+        return got[1]
+    defs = {(b.name, d): _Def(b, d) for b in program.behaviors.values() for d in b.definitions}
+    if len(_DEFS) >= _MAX_PROGRAMS:
+        _DEFS.clear()
+    _DEFS[id(program)] = (program, defs)
+    return defs
+
+
 def _vals(args: tuple[Operand, ...], frame: list[Value | None]) -> tuple[Value, ...]:
     """The values of operands in a frame."""
     vals = [frame[a] if type(a) is int else a.value for a in args]  # type: ignore[union-attr]
@@ -186,8 +205,7 @@ class Vehicle:
         self.stats = Stats()
         self.now = 0.0
         self._vid = Vid(address)
-        self._defs: dict[tuple[str, str], _Def] = {
-            (b.name, d): _Def(b, d) for b in program.behaviors.values() for d in b.definitions}
+        self._defs = _defs_of(program)
         self._threads: list[Thread] = []
         self._yielded: list[Thread] = []          # made a call this period
         self._ndone = 0                           # ended since the last clean-up
