@@ -28,12 +28,13 @@ scenario and seed: the same trace, bit for bit.
 
 from __future__ import annotations
 
+import gc
 import math
 import time
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
 from functools import partial
-from typing import Any
+from typing import Any, Self
 
 import numpy as np
 from numpy.typing import NDArray
@@ -59,6 +60,8 @@ JOIN_SERVICES = ("join_ok", "check_join")
 # False: every period on the general path, the reference the fast paths are
 # tested against (tests/sim/test_loop_fast.py)
 FAST_PATHS = True
+# False: the garbage collector passes over the setup's objects too (_FrozenSetup)
+FREEZE_SETUP = True
 
 
 class CountingEndpoint:
@@ -237,10 +240,42 @@ def _transports(sc: Scenario, ctl: Controllers | None, s_now: Callable[[], Array
     return buses, advance
 
 
+class _FrozenSetup:
+    """Keeps what a run's setup built (controllers, endpoints, buses: hundreds
+    of objects per vehicle) out of the cyclic garbage collector's passes while
+    the loop runs (``gc.freeze``), and gives them back after it: they live as
+    long as the run, and a full collection over a fleet's of them cost 12 %
+    of a 5,000-vehicle loop.  Only where nothing else has frozen objects
+    (``gc.unfreeze`` would thaw those too)."""
+
+    def __init__(self) -> None:
+        self.frozen = False
+
+    def freeze(self) -> None:
+        if FREEZE_SETUP and gc.isenabled() and gc.get_freeze_count() == 0:
+            gc.freeze()
+            self.frozen = True
+
+    def __enter__(self) -> Self:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        if self.frozen:
+            gc.unfreeze()
+            self.frozen = False
+
+
 def run(sc: Scenario, ctl: Controllers, *, seed: int | None = None,
         progress: Callable[[float], None] | None = None, keep_frames: bool = False,
         duration_s: float | None = None) -> Result:
     """Run the scenario with the generated controllers ``ctl`` in the loop."""
+    with _FrozenSetup() as setup:
+        return _run(sc, ctl, seed, progress, keep_frames, duration_s, setup)
+
+
+def _run(sc: Scenario, ctl: Controllers, seed: int | None,
+         progress: Callable[[float], None] | None, keep_frames: bool,
+         duration_s: float | None, setup: _FrozenSetup) -> Result:
     wall0 = time.perf_counter()
     seed = sc.seed if seed is None else seed
     rng = np.random.default_rng(seed)
@@ -360,6 +395,7 @@ def run(sc: Scenario, ctl: Controllers, *, seed: int | None = None,
     # law began, kept as long as the law stays on (across a role change too)
     exit_lane = np.full(n, -1, dtype=np.int64)
 
+    setup.freeze()
     loop_started = time.perf_counter()
     cpu0 = time.process_time()
     setup_s = loop_started - wall0
@@ -479,6 +515,20 @@ def run(sc: Scenario, ctl: Controllers, *, seed: int | None = None,
                 sensing.beacons_sent += ((nk - 1) // k_bcn - k // k_bcn) * (n - sensing.muted)
             k = nk
 
+    # a control period group by group: a group's controllers step, then its bus
+    # advances, while what they touched is still in the CPU's caches (a
+    # fleet's thousands of controllers do not stay there from one pass to the
+    # next).  The same work in the same order for each group: a bus carries
+    # only its group's frames, and nothing a controller step does reaches
+    # another group's bus.  Where a group's vehicles are not one run of
+    # indices, or an attacker steps between the controllers and the buses,
+    # all controllers step first, then every bus.
+    cp = sc.control_period_s
+    blocks = _group_blocks(units, groups, buses) if FAST_PATHS and not attackers else None
+    by_group = blocks is not None
+    if blocks is None:
+        blocks = [(units, None)]
+
     for k in visits():
         t = k * dt
         law = k % k_law == 0
@@ -517,27 +567,30 @@ def run(sc: Scenario, ctl: Controllers, *, seed: int | None = None,
                 sensing.scan()
         if control:
             periods += 1
-            for i, c, obs in units:
-                out: StepOutput = c.step(t, obs)
-                # a mode's law calls and the leader register are the same objects
-                # until they change: only then are they looked up again
-                if out.longitudinal is not last_lon[i] or out.lateral is not last_lat[i]:
-                    last_lon[i], last_lat[i] = out.longitudinal, out.lateral
-                    _apply(i, out, lon_law, lat_law, lon_tgt, lat_tgt, law_names, sensing)
-                if out.role is not roles[i]:
-                    roles[i] = out.role
-                    is_leader[i] = out.role == "Leader"
-                if out.mode is not modes[i] or out.automaton is not automata[i]:
-                    modes[i], automata[i] = out.mode, out.automaton
-                    following[i] = out.automaton == "FollowerHA" and out.mode == "Follow"
-                if c.leader is not last_reg[i]:
-                    reg = last_reg[i] = c.leader
-                    leaders[i] = sensing.lookup(i, reg) if reg is not None else -1
-                if out.requests:
-                    _serve(i, t, out, rule, c, joins, leaders, unanswered)
-                jr = join_of[i]
-                if jr is not None and _join_phases(jr, out, t):
-                    join_of[i] = None             # every phase is over: nothing to note
+            for block, block_bus in blocks:
+                for i, c, obs in block:
+                    out: StepOutput = c.step(t, obs)
+                    # a mode's law calls and the leader register are the same objects
+                    # until they change: only then are they looked up again
+                    if out.longitudinal is not last_lon[i] or out.lateral is not last_lat[i]:
+                        last_lon[i], last_lat[i] = out.longitudinal, out.lateral
+                        _apply(i, out, lon_law, lat_law, lon_tgt, lat_tgt, law_names, sensing)
+                    if out.role is not roles[i]:
+                        roles[i] = out.role
+                        is_leader[i] = out.role == "Leader"
+                    if out.mode is not modes[i] or out.automaton is not automata[i]:
+                        modes[i], automata[i] = out.mode, out.automaton
+                        following[i] = out.automaton == "FollowerHA" and out.mode == "Follow"
+                    if c.leader is not last_reg[i]:
+                        reg = last_reg[i] = c.leader
+                        leaders[i] = sensing.lookup(i, reg) if reg is not None else -1
+                    if out.requests:
+                        _serve(i, t, out, rule, c, joins, leaders, unanswered)
+                    jr = join_of[i]
+                    if jr is not None and _join_phases(jr, out, t):
+                        join_of[i] = None             # every phase is over: nothing to note
+                if block_bus is not None:
+                    block_bus.advance(t + cp)
             for jr in joins.values():
                 if jr.picked is not None and jr.align_at is not None and jr.done_at is None \
                         and jr.expected_leader is not None and jr.expected_leader >= 0:
@@ -545,9 +598,10 @@ def run(sc: Scenario, ctl: Controllers, *, seed: int | None = None,
                     space = (s_arr[ldr] - rear[ldr]) - (s_arr[f] + front[f])
                     jr.peak_gap_m = max(jr.peak_gap_m, float(space))
             for att in attackers:
-                att.step(t, t + sc.control_period_s)
-            for bus in advance:
-                bus.advance(t + sc.control_period_s)
+                att.step(t, t + cp)
+            if not by_group:
+                for bus in advance:
+                    bus.advance(t + cp)
         if law:
             # ---- laws, on what the sensors report: their inputs, the lane an h_y
             # vehicle leaves for, cruise and PID (with the backstop) in one call
@@ -616,6 +670,27 @@ def run(sc: Scenario, ctl: Controllers, *, seed: int | None = None,
         d_x=d_x, events=happened, pi_stats=[c.stats.as_dict() for c in controllers],
         sent_while_silent=[e.sent_while_silent for e in eps], endpoint_stats=ep_stats,
         attacks_injected=injected, secured=sc.security is not None)
+
+
+def _group_blocks(units: list[Any], groups: NDArray[np.int64], buses: dict[int, Any]
+                  ) -> list[tuple[list[Any], Any]] | None:
+    """The control period's blocks ``(units, bus)``, one per group in the
+    order of the buses (the groups sorted), where each group's vehicles are one
+    run of indices in that order; else None.  ``bus`` is None for a group on
+    the memory transport (nothing to advance)."""
+    gs = groups.tolist()
+    if gs != sorted(gs):
+        return None
+    blocks = []
+    lo = 0
+    for g in sorted(buses):
+        hi = lo
+        while hi < len(gs) and gs[hi] == g:
+            hi += 1
+        bus = buses[g]
+        blocks.append((units[lo:hi], None if isinstance(bus, MemoryTransport) else bus))
+        lo = hi
+    return blocks if lo == len(gs) else None
 
 
 def _apply(i: int, out: StepOutput, lon_law: NDArray[np.int64], lat_law: NDArray[np.int64],

@@ -7,8 +7,11 @@ plant step or every law period."""
 from __future__ import annotations
 
 import dataclasses
+import gc
+from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pytest
 
 from picc.diagnostics import Diagnostics, SourceMap
@@ -88,3 +91,85 @@ def test_a_pile_up_with_more_near_pairs_than_the_first_arrays_hold(
     length = v0.car.front_m + v0.car.rear_overhang_m
     want = {(i, j) for i in range(30) for j in range(i + 1, 30) if 0.3 * (j - i) < length}
     assert want <= pairs and len(want) > 4 * 30 + 16
+
+
+def _fleet(tmp_path: Any, groups: list[int], *, transport: str = "can",
+           events: str = "") -> str:
+    """Platoons of six with four joiners each, one bus per platoon: the
+    ``i``-th platoon in the file on bus ``groups[i]``."""
+    spec = Path(__file__).resolve().parents[2] / "examples" / "platoon" / "platoon.pi"
+    out = [(f'[scenario]\nname = "fleet"\nspec = "{spec}"\nduration_s = 25.0\nseed = 3\n'
+            f'transport = "{transport}"\n'),
+           "[road]\nlanes = 2\n", "[radio]\nrange_m = 300.0\nbeacon_period_s = 0.01\n",
+           ('[defaults]\ncar = "prius"\nlaws = { g_x = "cruise", f_x = "pid", g_y = "lane", '
+            'f_y = "lane" }\n')]
+    for p, g in enumerate(groups):
+        out.append(f'[[platoons]]\nname = "p{p}"\ns_m = {200.0 + 1000.0 * p}\nspeed_m_s = 25.0\n'
+                   f"size = 6\nspacing_m = 10.0\njoiners = 4\ngroup = {g}\n")
+    path = tmp_path / "fleet.toml"
+    path.write_text("\n".join(out) + events, encoding="utf-8")
+    return str(path)
+
+
+@pytest.mark.parametrize("groups, transport, events, by_group", [
+    ([0, 1, 2], "can", "", True),                  # every join, on three buses
+    ([2, 0, 1], "can", "", False),                 # buses not in the vehicles' order
+    ([0, 1, 1], "can", "", True),                  # two platoons share a bus
+    ([0, 1, 2], "memory", "", True),               # nothing to advance
+    ([0, 1, 2], "can", '\n[[events]]\nt_s = 4.0\nvehicle = "p1.0"\nkind = "silent"\n', True),
+])
+def test_a_control_period_group_by_group_is_the_same_as_all_controllers_then_all_buses(
+        tmp_path: Any, groups: list[int], transport: str, events: str, by_group: bool,
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """Each group's controllers step, then its bus advances (while what they
+    touched is in the caches), where the groups' vehicles are runs of indices
+    in the buses' order; the reference steps every controller, then every bus.
+    Trace, summary (joins, frames, π counts) and CAN frames are the same."""
+    path = _fleet(tmp_path, groups, transport=transport, events=events)
+    diags = Diagnostics()
+    out = prepare(path, diags, SourceMap())
+    assert out is not None, [d.message for d in diags]
+    sc, _ = out
+    vgroups = np.array([v.group for v in sc.vehicles], dtype=np.int64)
+    buses = {g: object() for g in set(groups)}
+    blocks = loop._group_blocks(list(range(len(sc.vehicles))), vgroups, buses)
+    assert (blocks is not None) == by_group
+    if blocks is not None:                      # a block per bus, its vehicles' indices
+        assert [b for _, b in blocks] == [buses[g] for g in sorted(buses)]
+        assert [i for units, _ in blocks for i in units] == list(range(len(sc.vehicles)))
+        assert all(vgroups[i] == g for (units, _), g in zip(blocks, sorted(buses)) for i in units)
+    fast, general = _runs(path, 25.0, monkeypatch)
+    _assert_same(fast, general)
+    assert fast.messages_sent == general.messages_sent and fast.pi_stats == general.pi_stats
+    assert fast.endpoint_stats == general.endpoint_stats
+    if not events:
+        assert all(j.completed for j in fast.joins)         # the joins' traffic ran
+
+
+def test_the_setup_is_frozen_only_while_the_loop_runs(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The garbage collector leaves the setup's objects alone during the loop
+    and has them back after it, the trace unchanged; where something else
+    froze objects before, the run leaves them (and the collector) as they were."""
+    diags = Diagnostics()
+    out = prepare("examples/platoon/homogeneous.toml", diags, SourceMap())
+    assert out is not None
+    sc, ctl = out
+    seen: list[int] = []
+    a = loop.run(sc, ctl, duration_s=3.0, progress=lambda t: seen.append(gc.get_freeze_count()))
+    assert min(seen) > 1000 and gc.get_freeze_count() == 0
+    gc.freeze()
+    try:
+        before = gc.get_freeze_count()
+        seen.clear()
+        b = loop.run(sc, ctl, duration_s=3.0, progress=lambda t: seen.append(gc.get_freeze_count()))
+        # nothing more frozen, nothing thawed (frozen objects freed do leave)
+        assert before - 100 < min(seen) and max(seen) <= before
+        assert before - 100 < gc.get_freeze_count() <= before
+    finally:
+        gc.unfreeze()
+    monkeypatch.setattr(loop, "FREEZE_SETUP", False)
+    seen.clear()
+    c = loop.run(sc, ctl, duration_s=3.0, progress=lambda t: seen.append(gc.get_freeze_count()))
+    assert set(seen) == {0}
+    _assert_same(a, b)
+    _assert_same(a, c)
