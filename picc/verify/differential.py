@@ -183,5 +183,35 @@ def compare_batch(items: list[Item], workdir: str, *,
     return outcomes
 
 
-__all__ = ["SAFETY", "Item", "Mismatch", "Outcome", "batch_model", "channels_needed",
-           "compare_batch"]
+REDUCTIONS: dict[str, Options] = {
+    "default": Options(),
+    "no-por": Options(por=False),
+    "no-symmetry": Options(symmetry=False),
+    "neither": Options(por=False, symmetry=False),
+}
+
+
+def compare_reductions(table: ProgramTable, inst: Instance, faults: frozenset[str] = frozenset(),
+                       *, max_states: int = 20_000, name: str = "spec"
+                       ) -> tuple[dict[str, dict[str, bool | None]], list[str]]:
+    """Verify one instance with every combination of the reductions
+    (:data:`REDUCTIONS`: partial-order reduction and symmetry on or off) and
+    compare the verdicts property by property: a reduction must not change
+    one.  Returns the verdicts per combination and the disagreements (a
+    combination over ``max_states`` states has no verdict and is left out)."""
+    model = Model(table)
+    props = properties_for(model, inst, "", None, None, faults)
+    out: dict[str, dict[str, bool | None]] = {}
+    for label, opts in REDUCTIONS.items():
+        report = run_verify(table, inst, props, replace(opts, faults=faults, max_states=max_states),
+                            name)
+        out[label] = {v.name: v.holds for v in report.verdicts}
+    base = out["default"]
+    bad = [f"{p}: default {base[p]}, {label} {got[p]}"
+           for label, got in out.items() for p in base
+           if base[p] is not None and got.get(p) is not None and got[p] != base[p]]
+    return out, bad
+
+
+__all__ = ["REDUCTIONS", "SAFETY", "Item", "Mismatch", "Outcome", "batch_model",
+           "channels_needed", "compare_batch", "compare_reductions"]

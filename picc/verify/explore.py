@@ -751,6 +751,9 @@ class Explorer:
         goods = [(p.pred, bytearray()) for p in eventuallies if p.pred is not None]
         dropped_signal = sem.dropped_signal
         derive = self._canon_memo.derive
+        # without partial-order reduction inert threads step: their steps are
+        # stuttering, as for the reduced search (which freezes them)
+        marked = None if sem.freeze_inert else sem.successors_marked
 
         def derived(lab: Label, s2: GState, parent: GState, pkey: tuple[int, ...],
                     pctx: Context | None) -> Succ:
@@ -778,8 +781,15 @@ class Explorer:
                     if j is not None and on_stack[j]:
                         steps = None
                         break
+            stutter: list[bool] | None = None
             if steps is None:
-                cs = [succ(lab, s2, s, sk, ctx) for lab, s2 in sem.successors(s)]
+                if marked is None:
+                    cs = [succ(lab, s2, s, sk, ctx) for lab, s2 in sem.successors(s)]
+                else:
+                    cs, stutter = [], []
+                    for lab, s2, inert in marked(s):
+                        cs.append(succ(lab, s2, s, sk, ctx))
+                        stutter.append(inert)
             transitions += len(cs)
             if "orphan" in want and "no_orphan_message" not in found:
                 for lab, _, _, _, _ in cs:
@@ -790,7 +800,9 @@ class Explorer:
                             f"signal `{dropped}` sent to the automaton in a mode with no "
                             "transition for it: it is dropped")
                         break
-            if all(c[1] == sk or c[0][0] == "crash" for c in cs):  # a crash: no way on
+            # without the reduction, inert threads' steps are stuttering
+            moving = cs if stutter is None else [c for c, x in zip(cs, stutter) if not x]
+            if all(c[1] == sk or c[0][0] == "crash" for c in moving):  # a crash: no way on
                 self._terminal(k, s, found)
             return cs
 

@@ -8,7 +8,8 @@ a grammar of the constructs the verifier and the Promela export share:
 output and input with name passing (fresh names travel over channels),
 ``new``, replication guarded by an input or a broadcast input, choice
 between inputs, broadcast inputs and ``tau``, match on received values,
-broadcast ``'b<x>`` and ``r(x)``, a lock server (``Lock(acq, rel) = acq .
+broadcast ``'b<x>`` and ``r(x)``, an endless command loop
+(``Loop = 'drive . 'keep_dist . Loop``, inert) beside a process, a lock server (``Lock(acq, rel) = acq .
 rel . Lock(acq, rel)``) whose clients commit past a ``True`` arm between
 taking and giving back the lock, commands and ``get_id``; timeouts: a delay ``after(t) . P``, a timeout
 branch in a choice, an output that gives up (``'c<v> . P + after(t) . Q``)
@@ -89,6 +90,7 @@ class _Gen:
         self.n = 0
         self.features: set[str] = set()
         self.used: set[str] = set()
+        self.loops: list[str] = []        # the command loops' definitions
 
     def seconds(self) -> str:
         return self.c.pick(["0.5", "1.0", "2.0"])
@@ -111,7 +113,7 @@ class _Gen:
             return self.c.pick(["0", "'drive"])
         budget[0] -= 1
         kinds = ["end", "cmd", "tau", "new", "send", "recv", "bcast", "brecv", "match",
-                 "choice", "par", "repl", "query"]
+                 "choice", "par", "repl", "query", "loop"]
         if self.timed:
             kinds += ["delay", "giveup", "tick"]
         if sc.lock is not None:
@@ -124,6 +126,14 @@ class _Gen:
             return f"'drive . {self.proc(sc, depth - 1, budget)}"
         if kind == "tau":
             return f"tau . {self.proc(sc, depth - 1, budget)}"
+        if kind == "loop":
+            # an endless command loop (inert: the reduced search freezes it)
+            # beside the rest of the process
+            self.features.add("command loop")
+            name = self.fresh("Loop")
+            delay = f"after({self.seconds()}) . " if self.timed and c.integer(0, 1) else ""
+            self.loops.append(f"    {name} = 'drive . {delay}'keep_dist . {name}")
+            return f"({name} || {self.proc(sc, depth - 1, budget)})"
         if kind == "delay":
             self.features.add("timeouts")
             return f"after({self.seconds()}) . {self.proc(sc, depth - 1, budget)}"
@@ -245,6 +255,8 @@ class _Gen:
         else:
             top = self.proc(sc, depth, [size])
         defs.append(f"    {name} = {top}")
+        defs += self.loops
+        self.loops = []
         return "behavior " + name + " {\n" + "\n".join(defs) + "\n}\n"
 
 

@@ -160,6 +160,11 @@ class PeriodicSemantics(Semantics):
                 if s2 != state:
                     yield lab, s2
 
+    def successors_marked(self, state: GState) -> Iterator[tuple[Label, GState, bool]]:
+        # a period is one step of the whole vehicle: none is an inert thread's alone
+        for lab, s2 in self.successors(state):
+            yield lab, s2, False
+
     # ------------------------------------------------------------ one period
     def periods(self, state: GState, a: int, first: bool = False
                 ) -> Iterator[tuple[Label, GState]]:

@@ -120,9 +120,12 @@ class Semantics:
         # an inert thread inside a timed replication's body is not frozen: it
         # may still end, and until it does the replication starts no copy
         timed = self._timed_bodies()
-        self.frozen_at = {b: [freeze_inert and model.info[b].inert[i] and not isinstance(op, End)
-                              and (b, i) not in timed
-                              for i, op in enumerate(ops)] for b, ops in self.ops.items()}
+        # (inert_at: where a thread is inert, whether frozen or not; its steps
+        # are the stuttering a terminal state may still have, see stutters)
+        self.inert_at = {b: [model.info[b].inert[i] and not isinstance(op, End)
+                             and (b, i) not in timed
+                             for i, op in enumerate(ops)] for b, ops in self.ops.items()}
+        self.frozen_at = {b: [freeze_inert and x for x in xs] for b, xs in self.inert_at.items()}
         self.local_at = {b: [self._local_op(b, op) for op in ops] for b, ops in self.ops.items()}
         self.brecv_at = {b: [self._brecv_count(b, op) for op in ops]
                          for b, ops in self.ops.items()}
@@ -345,6 +348,26 @@ class Semantics:
         """Inert threads take no steps when ``freeze_inert`` (a partial-order
         reduction); a thread about to end still ends."""
         return self.frozen_at[t[0]][t[1]]
+
+    def successors_marked(self, state: GState) -> Iterator[tuple[Label, GState, bool]]:
+        """:meth:`successors`, each with whether it is a step of an inert thread
+        (one the reduced search freezes: stuttering).  A state whose other
+        steps are self-loops and crashes is terminal (docs/verifier.md,
+        Properties); the explorer asks this without the reduction
+        (``--no-por``), so that both searches call the same states terminal."""
+        inert = self.inert_at
+        for a in range(self.n):
+            for i, t in enumerate(state[a][THREADS]):
+                if self.frozen(t):
+                    continue
+                stutter = inert[t[0]][t[1]]
+                for lab, s2 in self.thread_steps(state, a, i, t):
+                    yield lab, s2, stutter
+            for lab, s2 in self.env_steps(state, a):
+                yield lab, s2, False
+            if self.crash:
+                for lab, s2 in self.crash_steps(state, a):
+                    yield lab, s2, False
 
     def local_only(self, state: GState, a: int, i: int) -> bool:
         """Whether thread ``i`` of vehicle ``a`` is at an operation that touches

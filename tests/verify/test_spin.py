@@ -59,6 +59,7 @@ CORPUS = [
     (spec("bchoice"), "Leader, Follower x2"),
     (spec("bfirst"), "Leader, Follower"),
     (spec("routing"), "Leader, Follower"),           # an output goes to the sender's peer
+    (spec("loopwait"), "Leader"),                    # --no-por: an inert loop stutters
     (PLATOON, "Leader, Follower, Joiner"),
     (PLATOON, "Leader, Follower x2, Joiner@2 x2"),
     (LOCKED, "Leader, Follower, Joiner"),
@@ -137,6 +138,9 @@ TIMED = [
     (spec("timed/bchoice_timeout"), "Leader, Follower x2", "loss"),
     (spec("timed/bchoice_timeout"), "Leader, Follower", "loss,crash"),
     (spec("bcopies"), "Leader, Follower", "crash"),
+    # a disagreement of --no-por with the default: an inert loop with a delay
+    (spec("timed/loopwait_timed"), "Leader", ""),
+    (spec("timed/loopwait_timed"), "Leader", "loss,crash"),
     # the robust protocol's leave and handover on the instance SPIN finishes
     # in CI time (46 760 SPIN states, 1 128 of picc's; docs/robust.md)
     (ROBUST, "Leader, Follower", ""),
