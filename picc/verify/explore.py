@@ -33,7 +33,7 @@ from array import array
 from collections import deque
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Final
 
 from picc.runtime.ir import (
     Bcast,
@@ -242,7 +242,7 @@ class Explorer:
         self._canon: Callable[..., tuple[tuple[int, ...], GState]] = (
             self._canon_memo if opts.incremental and not self.ordered else self._canon_reference)
 
-    _FACTS_MAX = 1 << 18
+    _FACTS_MAX: Final = 1 << 18
 
     def facts(self, veh: Any) -> Facts:
         """:class:`Facts` of a vehicle (remembered by identity, the object kept)."""
@@ -282,14 +282,15 @@ class Explorer:
             out: frozenset[Chan] = frozenset()
         else:
             mine = f.holds.keys()
-            bad = f.escaping | f.serv_args
+            bad: set[Chan] = set(f.escaping)
+            bad |= f.serv_args
             for d, g in enumerate(fs):
                 if d == a:
                     continue
                 if g.holds:
                     bad |= g.holds.keys() & mine
                 if g.serv_reply:
-                    bad |= g.serv_reply & mine
+                    bad |= mine & g.serv_reply
                 bad |= g.serv_args
             out = frozenset(mine - bad)
         memo[1][a] = out
@@ -387,7 +388,7 @@ class Explorer:
                     return steps
         return None
 
-    _LOCAL_MAX = 1 << 17
+    _LOCAL_MAX: Final = 1 << 17
 
     def _plan(self, veh: Any) -> tuple[Any, list[tuple[int, Any, bool]]]:
         """The threads of ``veh`` that :meth:`_thread_ample` looks at, in order:
@@ -656,7 +657,7 @@ class Explorer:
         eff, _ = self.may_do(state, a, (i,), False, self._bcast_possible(state))
         return ("commit",) not in eff
 
-    _MAY_MAX = 1 << 17
+    _MAY_MAX: Final = 1 << 17
 
     def may_do(self, state: GState, a: int, excluded: tuple[int, ...], auto_frozen: bool,
                bcast_possible: bool) -> tuple[frozenset[Any], frozenset[Chan]]:
@@ -704,7 +705,7 @@ class Explorer:
     # successors allocate thousands of short-lived tuples, almost none of them
     # in a cycle, and the default (700) collects the youngest generation
     # several times per state for nothing
-    GC_THRESHOLD = 100_000
+    GC_THRESHOLD: Final = 100_000
 
     def run(self) -> Result:
         thresholds = gc.get_threshold()

@@ -27,11 +27,22 @@ which no property can tell apart.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import Any
+from typing import Any, Final
 
 from picc.runtime.values import Chan, Vid
 
-ROLE, AUTO, MODE, VARS, LDR, PEERS, LATCH, THREADS, SERV, JOIN, SERIAL = range(11)
+# (Final: the compiled modules inline them, picc/verify/_native)
+ROLE: Final = 0
+AUTO: Final = 1
+MODE: Final = 2
+VARS: Final = 3
+LDR: Final = 4
+PEERS: Final = 5
+LATCH: Final = 6
+THREADS: Final = 7
+SERV: Final = 8
+JOIN: Final = 9
+SERIAL: Final = 10
 
 Vehicle = tuple[Any, ...]
 GState = tuple[Vehicle, ...]
@@ -87,7 +98,7 @@ def _abstract(v: object) -> Any:
 
 _AKEYS: dict[tuple[Any, ...], tuple[Any, ...]] = {}
 _KEYS: dict[tuple[Any, ...], tuple[Any, ...]] = {}
-_CACHE_MAX = 1 << 20
+_CACHE_MAX: Final = 1 << 20
 
 
 def _thread_akey(t: tuple[Any, ...]) -> tuple[Any, ...]:
@@ -355,9 +366,9 @@ class Canon:
     vehicles' ids (cheap to hash and store).
     """
 
-    _OUTS_MAX = 256
-    _VALUES_MAX = 1 << 18
-    _EPHEMERAL_MAX = 1 << 14           # vehicle values not (yet) in a stored state
+    _OUTS_MAX: Final = 256
+    _VALUES_MAX: Final = 1 << 18
+    _EPHEMERAL_MAX: Final = 1 << 14          # vehicle values not (yet) in a stored state
 
     def __init__(self, classes: Sequence[Sequence[int]] = ()) -> None:
         self.classes = [list(c) for c in classes]
@@ -370,6 +381,7 @@ class Canon:
         self._sigs: dict[tuple[Any, ...], tuple[Any, ...]] = {}
         self._orders: dict[tuple[Any, ...], tuple[int, ...]] = {}
         self._ident: tuple[int, ...] = ()
+        self.fallbacks = 0          # successors derive computed from scratch (tests count them)
 
     def intern(self, veh: Vehicle) -> tuple[Vehicle, int]:
         k = self._ids.get(veh)
@@ -555,6 +567,7 @@ class Canon:
                     self._orders.clear()
                 order = self._orders[mk] = tuple(self._order_of(infos))
             if order != self._identity(n):
+                self.fallbacks += 1
                 return self.with_context(state, moved, infos)
         key = list(pkey)
         out = list(state)

@@ -80,14 +80,14 @@ def test_canon_equals_canonical_on_raw_successors(symmetry: bool) -> None:
 
 
 @pytest.mark.parametrize("symmetry", [True, False])
-def test_derive_equals_with_context(symmetry: bool, monkeypatch: pytest.MonkeyPatch) -> None:
+def test_derive_equals_with_context(symmetry: bool) -> None:
     """:meth:`Canon.derive` (from the parent's context) gives every successor
     of every state the key, canonical form, moved position and context that
     :meth:`Canon.with_context` computes from scratch — also where two threads
     alike but for their names make a stored vehicle not its own canonical
     form (the open join rule: a joiner asking about two followers at once)."""
     checked = 0
-    fallbacks: list[int] = []
+    fallbacks = 0
     for path, instance in ((PLATOON, "Leader, Follower x2, Joiner x2"),
                            (LOCKED, "Leader, Follower x3, Joiner@2, Joiner@3"),
                            (PLATOON, "Leader, Follower, Joiner")):
@@ -101,12 +101,11 @@ def test_derive_equals_with_context(symmetry: bool, monkeypatch: pytest.MonkeyPa
                 for who in range(len(s2)):
                     m1, m2 = [who], [who]
                     fresh = canon.with_context(s2, m2)
-                    with monkeypatch.context() as mp:      # count derive's fallbacks
-                        mp.setattr(canon, "with_context", lambda *a, c=canon: (
-                            fallbacks.append(1), Canon.with_context(c, *a))[1])
-                        got = canon.derive(s2, parent, pkey, pctx, m1)
+                    before = canon.fallbacks                # count derive's fallbacks
+                    got = canon.derive(s2, parent, pkey, pctx, m1)
+                    fallbacks += canon.fallbacks - before
                     assert got == fresh
                     assert m1 == m2
                     checked += 1
     assert checked > 2000
-    assert len(fallbacks) < checked / 4       # mostly the incremental path
+    assert fallbacks < checked / 4            # mostly the incremental path
