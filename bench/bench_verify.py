@@ -15,7 +15,10 @@ picks it verifies clean) and on the locked correction
 With ``--baseline DIR`` (a checkout of an earlier revision, e.g. made by
 ``git archive REV | tar -x -C DIR``) the reduced runs are repeated with that
 revision's picc on the same instances, and the ratio of states per CPU second
-is printed (the state counts must be equal).  States per second are per CPU
+is printed (the state counts must be equal).  The verifier's inner loop runs
+compiled where ``setup.py`` built it (mypyc, ``picc/verify/_native``); the
+bench prints which, and with ``--interpreted`` repeats the reduced runs with
+``PICC_NATIVE=0`` (the same modules interpreted) and prints that ratio too.  States per second are per CPU
 second of the ``picc verify`` process (the machine is shared: wall time is
 mostly other work's); SPIN's per state ratio uses pan's own time.
 
@@ -76,6 +79,7 @@ class Row:
     rate: float                 # states per CPU second of the exploration
     complete: bool
     base_rate: float | None = None
+    interp_rate: float | None = None
     pan_rate: float | None = None
 
 
@@ -87,14 +91,14 @@ def instance(k: int) -> str:
 
 
 def run_picc(spec: str, inst: str, reduced: bool, max_states: int, timeout: float,
-             checkout: str = ROOT) -> dict[str, Any]:
+             checkout: str = ROOT, native: bool = True) -> dict[str, Any]:
     """``picc verify`` of one instance in a process of its own (``checkout``:
     the source tree whose picc runs); adds its wall and CPU time."""
     cmd = [sys.executable, "-m", "picc", "verify", spec, "--instance", inst, "--json",
            "--max-states", str(max_states)]
     if not reduced:
         cmd += ["--no-symmetry", "--no-por"]
-    env = dict(os.environ, PYTHONPATH=checkout)
+    env = dict(os.environ, PYTHONPATH=checkout, PICC_NATIVE="1" if native else "0")
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
     try:
@@ -110,15 +114,15 @@ def run_picc(spec: str, inst: str, reduced: bool, max_states: int, timeout: floa
     return data
 
 
-_STARTUP: dict[tuple[str, str], float] = {}
+_STARTUP: dict[tuple[str, str, bool], float] = {}
 
 
-def startup_cpu(checkout: str, spec: str) -> float:
+def startup_cpu(checkout: str, spec: str, native: bool = True) -> float:
     """CPU seconds of ``picc verify`` on an instance of one vehicle: start-up
     (imports, compiling the spec) with next to no exploration; the median of 3."""
-    key = (checkout, spec)
+    key = (checkout, spec, native)
     if key not in _STARTUP:
-        runs = sorted(float(run_picc(spec, "Leader", True, 1000, 120.0, checkout)["cpu"])
+        runs = sorted(float(run_picc(spec, "Leader", True, 1000, 120.0, checkout, native)["cpu"])
                       for _ in range(3))
         _STARTUP[key] = runs[1]
     return _STARTUP[key]
@@ -138,6 +142,9 @@ def main() -> None:
     ap.add_argument("--baseline-joiners", type=int, default=4, metavar="K",
                     help="run the baseline for k up to this (default 4)")
     ap.add_argument("--no-spin", action="store_true", help="leave SPIN out")
+    ap.add_argument("--interpreted", action="store_true",
+                    help="also run the reduced instances with the verifier interpreted "
+                         "(PICC_NATIVE=0)")
     ap.add_argument("--spec", action="append", default=None,
                     help="spec to measure (repeatable; default: platoon.pi and platoon_locked.pi)")
     ap.add_argument("--max-states", type=int, default=3_000_000)
@@ -152,6 +159,10 @@ def main() -> None:
         for n, k in (("platoon.pi", 4), ("platoon_locked.pi", 5))]
     if args.baseline:
         print(f"baseline: {args.baseline}")
+    mode = subprocess.run([sys.executable, "-c", ("from picc.verify import _native; "
+                           "print(_native.status()[1])")], capture_output=True, text=True,
+                          cwd=ROOT, env=dict(os.environ, PYTHONPATH=ROOT), check=True)
+    print(f"picc's verifier: {mode.stdout.strip()}")
     print(f"load average at the start: {os.getloadavg()[0]:.1f} (2 cores)")
     for spec, joiners in specs:
         bench_spec(spec, joiners, args)
@@ -163,10 +174,12 @@ def summary() -> None:
     lo, hi = ISSUE_RATE
     print(f"summary: states per CPU second; the issue's figures: {lo:.0f}-{hi:.0f} states/s")
     print(f"{'spec':<18} {'k':>2} {'states':>9} {'CPU s':>7} {'picc':>7} {'baseline':>8} "
-          f"{'ratio':>6} {'/issue':>10} {'pan':>8} {'pan/picc':>8}")
+          f"{'ratio':>6} {'interp.':>7} {'ratio':>6} {'/issue':>10} {'pan':>8} {'pan/picc':>8}")
     for r in SUMMARY:
         base = (f"{r.base_rate:>8.0f} {r.rate / r.base_rate:>5.1f}x" if r.base_rate
                 else f"{'-':>8} {'-':>6}")
+        base += (f" {r.interp_rate:>7.0f} {r.rate / r.interp_rate:>5.1f}x" if r.interp_rate
+                 else f" {'-':>7} {'-':>6}")
         pan = (f"{r.pan_rate:>8.0f} {r.pan_rate / r.rate:>7.1f}x" if r.pan_rate
                else f"{'-':>8} {'-':>8}")
         states = fmt_states(r.states, r.complete)
@@ -198,13 +211,15 @@ def bench_spec(spec: str, joiners: int, args: argparse.Namespace) -> None:
         picc_total = None
         picc_rate: dict[str, tuple[float, int]] = {}
         row: Row | None = None
-        runs = [("picc sym+por", True, ROOT)]
+        runs = [("picc sym+por", True, ROOT, True)]
+        if args.interpreted:
+            runs.append(("interp. sym+por", True, ROOT, False))
         if args.baseline and k <= args.baseline_joiners:
-            runs.append(("baseline sym+por", True, args.baseline))
+            runs.append(("baseline sym+por", True, args.baseline, False))
         if k <= args.unreduced_up_to:
-            runs.append(("picc no-reduct.", False, ROOT))
-        for name, reduced, checkout in runs:
-            d = run_picc(spec, inst, reduced, args.max_states, args.timeout, checkout)
+            runs.append(("picc no-reduct.", False, ROOT, True))
+        for name, reduced, checkout, native in runs:
+            d = run_picc(spec, inst, reduced, args.max_states, args.timeout, checkout, native)
             if d.get("timeout"):
                 print(f"{k:>2} {name:<16} {'timeout':>10}")
                 continue
@@ -213,13 +228,15 @@ def bench_spec(spec: str, joiners: int, args: argparse.Namespace) -> None:
             secs, cpu = float(d["wall"]), float(d["cpu"])
             # per CPU second of the exploration: the process's CPU time less
             # its start-up's (measured once per checkout on a trivial instance)
-            rate = int(d["states"]) / max(cpu - startup_cpu(checkout, spec), 1e-3)
+            rate = int(d["states"]) / max(cpu - startup_cpu(checkout, spec, native), 1e-3)
             picc_rate[name] = (rate, int(d["states"]))
             if name == "picc sym+por":
                 row = Row(os.path.basename(spec), k, int(d["states"]), cpu, secs, rate, complete)
                 SUMMARY.append(row)
             elif name == "baseline sym+por" and row is not None:
                 row.base_rate = rate
+            elif name == "interp. sym+por" and row is not None:
+                row.interp_rate = rate
             verdict = "all hold" if ok else ", ".join(
                 f"{p['name']}={p['verdict']}" for p in d["properties"] if p["verdict"] != "holds")
             print(f"{k:>2} {name:<16} {fmt_states(d['states'], complete):>10} "
@@ -234,6 +251,10 @@ def bench_spec(spec: str, joiners: int, args: argparse.Namespace) -> None:
                 print(f"   states/s now / baseline = {new / old:.1f}x ({same})")
             else:
                 print(f"   ({same}; too few states to compare the speed)")
+        if "interp. sym+por" in picc_rate and "picc sym+por" in picc_rate:
+            (new, n1), (old, n0) = picc_rate["picc sym+por"], picc_rate["interp. sym+por"]
+            same = "same states" if n1 == n0 else f"STATE COUNTS DIFFER: {n1} vs {n0}"
+            print(f"   states/s compiled / interpreted = {new / old:.1f}x ({same})")
         if args.no_spin:
             continue
         if not available():
