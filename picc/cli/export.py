@@ -31,7 +31,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     g.add_argument("--scenario", metavar="TOML", help="take the vehicles from a scenario file")
     p.add_argument("--services", choices=("rule", "any"), default="rule",
                    help="answer join_ok by the join rule (default) or with every possible answer")
-    p.add_argument("--pool", type=int, metavar="N", help="number of fresh channels (default: estimated)")
+    p.add_argument("--pool", type=int, metavar="N", help="number of fresh channels, shared out equally among the vehicles (default: estimated)")
     p.add_argument("--faults", metavar="LIST", default="",
                    help="carry faults into the model: loss, crash or loss,crash")
     add_assume_never(p)

@@ -34,7 +34,7 @@ _GLOBALS = ("NV", "NSIG", "NPOOL", "pool", "bq", "dead", "nfresh", "started", "n
             "role", "mode", "ldr", "joinpick", "committed", "latch",
             "latch_clear", "Auto", "Svc_join", "Svc_any", "Watch", "NCH", "peer", "crashed",
             "moved", "Crash")
-_POOL = re.compile(r"assertion violated \((M\d+_)?nfresh<\d+\)")
+_POOL = re.compile(r"assertion violated \((M\d+_)?nfresh\[me\]<\d+\)")
 _NAME = re.compile(r"\b(?:" + "|".join(_GLOBALS) + r"|lv_\w+|B_\w+|bc_\w+|inb\d+)\b")
 
 
@@ -64,6 +64,8 @@ def _prefixed(text: str, k: int) -> str:
     out = '"'.join(parts)
     out = re.sub(r"^  c_code \{.*\};\n", "", out, flags=re.MULTILINE)
     out = re.sub(r"^byte chk = .*\n", "", out, flags=re.MULTILINE)
+    # SPIN numbers the channels of every model in the file together
+    out = re.sub(r"^#define (M\d+_NCH) .*$", r"#define \1 256", out, flags=re.MULTILINE)
     return out.replace("\ninit {", f"\nproctype M{k}_init() {{")
 
 

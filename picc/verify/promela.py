@@ -2,12 +2,16 @@
 
 The model follows the verifier's semantics (``picc/verify/step.py``):
 
-* **values** are ``int``: 0 none, 1 False, 2 True, ``10 + a`` vehicle ``a``,
-  ``100 + c`` the channel whose SPIN channel number is ``c``.  Channels travel
-  inside messages of other channels: Promela's channels of channels carry
-  the π-calculus's mobility.  ``(new x)`` takes the next channel of a global
-  pool of rendezvous channels (``NPOOL`` of them; running out is an
-  assertion failure that says so).
+* **values** are ``int`` (``short`` in a process): 0 none, 1 False, 2 True,
+  ``10 + a`` vehicle ``a``, ``100 + c`` the channel whose SPIN channel
+  number is ``c``.  Channels travel inside messages of other channels:
+  Promela's channels of channels carry the π-calculus's mobility.
+  ``(new x)`` takes the next channel of the vehicle's pool of rendezvous
+  channels (``NPER`` each, ``NPOOL`` in all; running out is an assertion
+  failure that says so).  A frame slot picc's canonical form clears (dead at
+  the thread's state) is set to 0 in the step that makes it dead, and a
+  receive's scratch variables once it has used them: values nobody reads
+  again keep no states apart.
 * **threads** are processes: one proctype per behavior whose labels are the
   behavior's states; a call within the behavior is a ``goto`` with a new
   frame, ``||`` and replication ``run`` new processes, a call into another
@@ -437,7 +441,19 @@ class _Exporter:
         """(bookkeeping inside the step's atomic block, the jump after it)."""
         target, jump = self.dest(beh, dst)
         return (self.move(beh, src, target) + self.inside(beh, src, dst)
-                + self.listen_move(beh, src, target)), jump
+                + self.listen_move(beh, src, target) + self.forget(beh, target)), jump
+
+    def forget(self, beh: str, dst: int | None) -> str:
+        """The frame slots dead at ``dst`` (every slot when the thread ends:
+        None) set to 0, in the step that brings the thread there: picc's
+        canonical form clears them, and a value nobody reads again would keep
+        states apart that picc merges."""
+        live = frozenset() if dst is None else self.m.info[beh].live[dst]
+        return "".join(f"f{k} = 0; " for k in range(self.nslots[beh]) if k not in live)
+
+    def scratch(self) -> str:
+        """The message's variables cleared once a receive has used them."""
+        return "ra = 0; rd = 0; " + "".join(f"m{k} = 0; " for k in range(self.arity))
 
     def listens(self, beh: str, st: int | None) -> bool:
         return st is not None and self.bc and self.listening[beh][st]
@@ -467,7 +483,10 @@ class _Exporter:
 
     def spawn(self, beh: str, st: int, args: str, who: str = "me") -> str:
         """``run`` a process for a new thread of ``beh`` at ``st``; a listener
-        is registered in the same atomic step."""
+        is registered in the same atomic step.  Slots dead at ``st`` start as 0
+        (:meth:`forget`)."""
+        live = self.m.info[beh].live[st]
+        args = ", ".join(a if k in live else "0" for k, a in enumerate(args.split(", ")))
         run = f"run B_{_ident(beh)}({who}, {st}, {args}); "
         if not self.listens(beh, st):
             return run
@@ -538,14 +557,16 @@ class _Exporter:
                         f"assert(!(chk & {CHECK_STUCK})) }}; (false)")
                 opts.append(lost)
             send = opts[0] if len(opts) == 1 else "if " + " ".join(f":: {o}" for o in opts) + " fi"
+            after = self.forget(beh, self.dest(beh, op.next)[0])
             self.emit(f"{lab}: nout[me]++; started; ({c} >= 100); cc = {c} - 100; "
-                      f"{send}; nout[me]--; {jump};")
+                      f"{send}; atomic {{ nout[me]--; cc = dead; {after}}}; {jump};")
         elif isinstance(op, Recv):
             c = f"f{op.chan}"
             mv, jump = self.step(beh, i, op.next)
             self.emit(f"{lab}: ({c} >= 100); cc = {c} - 100; {end}atomic {{ "
                       f"cc ? {self.fields(beh, i)}; {self.binds_into(op.binds)}{self.adjust()}"
-                      f"{self.peers('cc')}{self.print_sync(c)}{mv}}}; {jump};")
+                      f"{self.peers('cc')}{self.print_sync(c)}{mv}{self.scratch()}cc = dead; }}; "
+                      f"{jump};")
         elif isinstance(op, BRecv):
             if not self.bc:
                 # nobody broadcasts: the input waits for ever
@@ -611,8 +632,9 @@ class _Exporter:
             # untimed: the delay may be over at any time (after the start-up)
             self.local(lab, beh, i, op.next, "", "started; ")
         elif isinstance(op, Fresh):
-            code = "".join(f"assert(nfresh < NPOOL /* pool of fresh names exhausted */); "
-                           f"cc = pool[nfresh]; f{s} = cc; f{s} = f{s} + 100; nfresh++; "
+            code = "".join(f"assert(nfresh[me] < NPER /* pool of fresh names exhausted */); "
+                           f"cc = pool[(me - 1) * NPER + nfresh[me]]; f{s} = cc; f{s} = f{s} + 100; "
+                           "nfresh[me]++; "
                            for s in op.slots)
             code += self.print_event("fresh", [f"f{s}" for s in op.slots])
             self.local(lab, beh, i, op.next, code)
@@ -640,7 +662,8 @@ class _Exporter:
             if op.default is not None:
                 mv, jump = self.step(beh, i, op.default)
             else:
-                mv, jump = self.move(beh, i, None) + self.inside(beh, i, None), self.fin(beh)
+                mv, jump = (self.move(beh, i, None) + self.inside(beh, i, None)
+                            + self.forget(beh, None), self.fin(beh))
             arms += f":: atomic {{ ({cond}){self.free(' && ', mv)} -> {mv}{self.tk}skip }}; {jump} "
             self.emit(f"{lab}: if {arms}fi;")
         elif isinstance(op, Select):
@@ -649,7 +672,7 @@ class _Exporter:
             self.call(beh, i, op)
         elif isinstance(op, End):
             self.emit(f"{lab}: atomic {{ {self.move(beh, i, None)}{self.inside(beh, i, None)}"
-                      f"{self.tk}skip }}; {self.fin(beh)};")
+                      f"{self.forget(beh, None)}{self.tk}skip }}; {self.fin(beh)};")
 
     def bcast(self, beh: str, i: int, op: Bcast) -> None:
         """A broadcast, in one atomic step: every listener of each vehicle it
@@ -704,6 +727,10 @@ class _Exporter:
         # the other options wait while the process owes a broadcast delivery
         owes = " && bc_elig[_pid] == 0" if self.listens(beh, i) else ""
         out: tuple[str, list[str]] | None = None
+        # the channel variables the choice sets up, cleared by the option taken
+        kinds = [type(bt.states[b].op) for b in op.branches]
+        clear = ("co = dead; " if Send in kinds else "") + "".join(
+            f"cs{k} = dead; " for k, kd in enumerate(kinds) if kd is Recv)
         for b in op.branches:
             bop = bt.states[b].op
             if isinstance(bop, Send):
@@ -718,16 +745,17 @@ class _Exporter:
                 mv, jump = self.step(beh, i, bop.next)
                 arms += (f":: atomic {{ cs{k} ? {self.fields(beh, b)} -> "
                          f"{self.binds_into(bop.binds)}{self.adjust()}{self.peers(f'cs{k}')}"
-                         f"{self.print_sync(c)}{mv}}}; {jump} ")
+                         f"{self.print_sync(c)}{mv}{self.scratch()}{clear}}}; {jump} ")
             elif isinstance(bop, SigIn):
                 sk = f"me * NSIG + {self.signals.index(bop.name)}"
                 mv, jump = self.step(beh, i, bop.next)
                 arms += (f":: atomic {{ latch[{sk}] == 1{owes}{self.free(' && ', mv)} -> "
-                         f"latch[{sk}] = 0; {mv}{self.tk}}}; {jump} ")
+                         f"latch[{sk}] = 0; {mv}{clear}{self.tk}}}; {jump} ")
             elif isinstance(bop, (Tau, Match, After)):
                 dst = bop.next if isinstance(bop, After) else b
                 mv, jump = self.step(beh, i, dst)
-                arms += f":: atomic {{ true{owes}{self.free(' && ', mv)} -> {mv}{self.tk}}}; {jump} "
+                arms += (f":: atomic {{ true{owes}{self.free(' && ', mv)} -> {mv}{clear}{self.tk}}}; "
+                         f"{jump} ")
                 if out is not None:
                     arms += "".join(f":: {o}; {jump} " for o in self.offers(
                         "co", out[1], self.send_delta(beh, i, dst), self.send_listen(beh, i, dst)))
@@ -748,7 +776,7 @@ class _Exporter:
                 bop = bt.states[b].op
                 assert isinstance(bop, BRecv)
                 mv, jump = self.step(beh, i, bop.next)
-                return self.delivered(self.binds_into(bop.binds), mv, jump)
+                return self.delivered(self.binds_into(bop.binds), mv + clear, jump)
             arms += ":: " + self.take(self.first_fit(beh, listen, arm,
                                                      f"{self.took()}goto S{i}")) + " "
         if not arms:
@@ -772,6 +800,7 @@ class _Exporter:
             tmp = "".join(f"t{k} = {v}; " for k, v in enumerate(frame))
             assign = "".join(f"f{k} = t{k}; " for k in range(len(frame)))
             clear = "".join(f"f{k} = 0; " for k in range(len(frame), self.nslots[beh]))
+            clear += "".join(f"t{k} = 0; " for k in range(len(frame)))
             self.local(f"S{i}", beh, i, entry, tmp + assign + clear)
             return
         change = ""
@@ -817,7 +846,7 @@ class _Exporter:
         if isinstance(gop, Recv):
             wait = (f"cc ? {self.fields(gbeh, op.guard)}; " + self.binds_into(gop.binds, "g")
                     + self.adjust() + self.peers("cc"))
-            wait += self.print_sync(f"g{gop.chan}")
+            wait += self.print_sync(f"g{gop.chan}") + self.scratch()
             pre = f"cc = g{gop.chan} - 100; "
         elif isinstance(gop, BRecv):
             # always ready: the process takes each broadcast it owes, and a
@@ -871,7 +900,7 @@ class _Exporter:
     def behavior(self, beh: str) -> None:
         bt = self.m.behaviors[beh]
         n = self.nslots[beh]
-        params = "; ".join(f"int f{k}" for k in range(n))
+        params = "; ".join(f"short f{k}" for k in range(n))
         self.emit(f"proctype B_{_ident(beh)}(int me; int st; {params}) {{")
         nsel = max([0] + [len(st.op.branches) for st in bt.states if isinstance(st.op, Select)])
         names = (["cc", "k", "ra", "rd"] + [f"m{k}" for k in range(self.arity)]
@@ -879,7 +908,8 @@ class _Exporter:
                  + [f"cs{k}" for k in range(nsel)] + ["co"] + [f"mk{k}" for k in range(self.arity)]
                  + ["mn"] + (["rep"] if self.inline_sites(beh) else []) + (["rg"] if self.bc else []))
         chans = {"cc", "co"} | {f"cs{k}" for k in range(nsel)}
-        self.emit("  " + " ".join(f"{'chan' if x in chans else 'int'} {x};" for x in names))
+        # values fit a short (at most 100 + 255): a smaller state vector for pan
+        self.emit("  " + " ".join(f"{'chan' if x in chans else 'short'} {x};" for x in names))
         self.emit(f"  {self.body_open()}if")
         for i in range(len(bt.states)):
             self.emit(f"  :: st == {i} -> goto S{i}")
@@ -943,12 +973,17 @@ class _Exporter:
             e(f"/* assumed: {a} */")
         e(f"#define NV {nv}")
         e(f"#define NSIG {max(1, len(self.signals))}")
-        e(f"#define NPOOL {self.pool}")
+        # each vehicle takes its fresh names from a pool of its own: which
+        # vehicle made a name first is no longer part of the state (picc's
+        # canonical form renames names by first use)
+        per = max(1, self.pool // nv)
+        e(f"#define NPER {per}  /* fresh names per vehicle */")
+        e(f"#define NPOOL {per * nv}")
         e("#define KIND(v) ((v) == 0 -> 0 : ((v) <= 2 -> 1 : ((v) < 100 -> 2 : 3)))")
         fields = ", ".join(["int"] * self.nfields())
         e(f"chan pool[NPOOL] = [0] of {{ {fields} }};")
         e(f"chan dead = [0] of {{ {fields} }};     /* an input on a value that is no channel */")
-        e("int nfresh = 0; bit started = 0;")
+        e("int nfresh[NV + 1]; bit started = 0;  /* per vehicle: fresh names taken */")
         e("int nout[NV + 1]; int nserv[NV + 1];  /* per vehicle: threads at an output, "
           "unanswered service requests */")
         e(f"byte chk = {CHECK_EXCLUSIVE | CHECK_ORPHAN};  /* which assertions are checked "
@@ -969,7 +1004,8 @@ class _Exporter:
             e("bit crashed[NV + 1]; bit moved = 1;  /* crashed vehicles; a step since the last "
               "crash */")
         if self.peer_tables:
-            e("#define NCH 256")
+            # SPIN numbers channels from 1: the pool, then ``dead``
+            e("#define NCH (NPOOL + 2)")
             e("byte peer[(NV + 1) * NCH];  /* peer tables: channel -> vehicle */")
         for var in self.vars:
             e(f"int {self.var(var)}[NV + 1];")
@@ -1064,12 +1100,13 @@ def signal_names(table: ProgramTable) -> list[str]:
 
 
 def default_pool(table: ProgramTable, instance: Instance) -> int:
-    """Enough fresh names for the instance: each ``(new ...)`` site may run once per
-    vehicle and per vehicle it meets (a session per pair), at most 200."""
+    """Enough fresh names for the instance: each vehicle has a pool of its own
+    (:meth:`_Exporter.render`), in which each ``(new ...)`` site may run once
+    per vehicle it meets (a session per pair); at most 200 in all."""
     sites = sum(len(st.op.slots) for bt in table.behaviors.values() for st in bt.states
                 if isinstance(st.op, Fresh))
     n = len(instance.vehicles)
-    return max(4, min(200, sites * n + n))
+    return n * max(4, min(sites * n + 1, 200 // n))
 
 
 def export_promela(table: ProgramTable, instance: Instance, *, services: str = "rule",

@@ -142,7 +142,7 @@ TIMED = [
     (spec("timed/loopwait_timed"), "Leader", ""),
     (spec("timed/loopwait_timed"), "Leader", "loss,crash"),
     # the robust protocol's leave and handover on the instance SPIN finishes
-    # in CI time (46 760 SPIN states, 1 128 of picc's; docs/robust.md)
+    # in CI time (38 528 SPIN states, 1 128 of picc's; docs/robust.md)
     (ROBUST, "Leader, Follower", ""),
     (ROBUST, "Leader, Follower", "loss"),
 ]
