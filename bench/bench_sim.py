@@ -1,6 +1,7 @@
 """Simulator benchmark: start-up, the loop's real-time factor, fleets against SUMO.
 
     .venv/bin/python bench/bench_sim.py [--quick] [--repeat N] [--no-sumo] [--fresh-install]
+                                        [--fleets-only]
 
 1. ``picc simulate examples/platoon/homogeneous.toml``, the whole process
    (interpreter, imports, the spec's package from picc's cache, the 60 s
@@ -17,12 +18,13 @@
 3. fleets of 10, 100, 1,000 and 5,000 vehicles: platoons of six (leader +
    five followers) with four joiners alongside, one bus per platoon (a V2V
    cell; radio range 300 m, platoons 1 km apart), run 40 s so that the joins
-   complete (the table says how many did; medians of three runs up to 1,000
-   vehicles, one at 5,000), and the fixed and per-vehicle cost of a control
-   period through the two smallest fleets, against which the larger ones'
-   cost per vehicle-period is given.  Against SUMO in the same run, each fleet
-   run followed by a SUMO run of as many vehicles (medians likewise):
-   libsumo, a straight two-lane highway, Krauss car following, 10 ms steps,
+   complete (the table says how many did; medians of ``min(--repeat, 3)``
+   rounds, each round every size once, smallest first, so that a load that
+   changes during the benchmark falls on every size), and the fixed and
+   per-vehicle cost of a control period through the two smallest fleets,
+   against which the larger ones' cost per vehicle-period is given.
+   Against SUMO in the same run, each fleet run followed by a SUMO run of
+   as many vehicles (medians likewise): libsumo, a straight two-lane highway, Krauss car following, 10 ms steps,
    no protocol, no CAN (``bench/sumo_highway.py``), in its own virtualenv,
    which this script creates on first use (``--sumo-venv``, default
    ``~/.cache/picc/bench-sumo``: ``pip install eclipse-sumo libsumo``).
@@ -148,37 +150,53 @@ def in_loop(path: str, repeat: int) -> dict[str, float]:
             "joins": sum(j.completed for j in r.joins), "of": len(r.joins)}
 
 
-def fleet_runs(path: str, n: int, repeat: int, sumo_py: Path | None,
-               sumo_steps: int) -> tuple[dict[str, Any], dict[str, Any] | None]:
-    """The fleet ``repeat`` times and SUMO as often, alternating (each pair of
-    runs sees the same load on the shared machine): medians of each."""
-    sc, ctl = _prepare(path)
-    run(sc, ctl, duration_s=1.0)                           # warm: kernels, caches
-    rows, sumos = [], []
+def _fleet_row(r: Any, nv: int) -> dict[str, Any]:
+    """What the table needs of one fleet run (the run's trace is let go)."""
+    return {"cpu_s": r.loop_cpu_s, "wall_s": r.loop_s, "sim_s": r.sim_time_s,
+            "plant_steps": r.plant_steps, "periods": r.control_periods,
+            "joins": sum(1 for j in r.joins if j.completed), "of": len(r.joins),
+            "frames": sum(b.frames for b in r.bus_stats), "vehicles": nv}
+
+
+def fleet_rounds(paths: dict[int, str], repeat: int, sumo_py: Path | None
+                 ) -> list[tuple[dict[str, Any], dict[str, Any] | None]]:
+    """Each fleet ``repeat`` times in rounds (every size once a round, smallest
+    first), each run followed by a SUMO run of as many vehicles: a load that
+    changes during the benchmark falls on every size alike, and each pair of
+    runs sees the same load.  Medians per size."""
+    prepared = {}
+    for n, path in paths.items():
+        sc, ctl = _prepare(path)
+        run(sc, ctl, duration_s=1.0)                       # warm: kernels, caches
+        prepared[n] = (sc, ctl)
+    rows: dict[int, list[dict[str, Any]]] = {n: [] for n in paths}
+    sumos: dict[int, list[dict[str, Any]]] = {n: [] for n in paths}
     for _ in range(repeat):
-        r = run(sc, ctl)
-        rows.append(r)
-        if sumo_py is not None:
-            got = sumo(sumo_py, n, sumo_steps)
-            if got is not None:
-                sumos.append(got)
-    rows.sort(key=lambda r: r.loop_cpu_s)
-    mid = rows[len(rows) // 2]               # the median run (odd repeat), its joins
-    cpu = statistics.median(r.loop_cpu_s for r in rows)
-    nv = len(sc.vehicles)
-    f = {"vehicles": nv, "sim_s": mid.sim_time_s, "cpu_s": cpu,
-         "wall_s": statistics.median(r.loop_s for r in rows),
-         "updates_per_s": nv * mid.plant_steps / cpu,
-         "us_per_vp": 1e6 * cpu / (nv * mid.control_periods),
-         "us_per_period": 1e6 * cpu / mid.control_periods,
-         "joins": min(sum(1 for j in r.joins if j.completed) for r in rows),
-         "of": len(mid.joins), "frames": sum(b.frames for b in mid.bus_stats),
-         "spread": rows[-1].loop_cpu_s / rows[0].loop_cpu_s}
-    s = None
-    if sumos:
-        s = {"updates_per_s": statistics.median(x["updates_per_s"] for x in sumos),
-             "vehicles": sumos[0]["vehicles"], "runs": len(sumos)}
-    return f, s
+        for n, (sc, ctl) in prepared.items():
+            rows[n].append(_fleet_row(run(sc, ctl), len(sc.vehicles)))
+            if sumo_py is not None:
+                got = sumo(sumo_py, n, int(min(4000, max(300, 1_000_000 // n))))
+                if got is not None:
+                    sumos[n].append(got)
+    out = []
+    for n in paths:
+        rs = sorted(rows[n], key=lambda r: r["cpu_s"])
+        mid = rs[len(rs) // 2]               # the median run (odd repeat), its joins
+        cpu = statistics.median(r["cpu_s"] for r in rs)
+        nv = mid["vehicles"]
+        f = {"vehicles": nv, "sim_s": mid["sim_s"], "cpu_s": cpu,
+             "wall_s": statistics.median(r["wall_s"] for r in rs),
+             "updates_per_s": nv * mid["plant_steps"] / cpu,
+             "us_per_vp": 1e6 * cpu / (nv * mid["periods"]),
+             "us_per_period": 1e6 * cpu / mid["periods"],
+             "joins": min(r["joins"] for r in rs), "of": mid["of"], "frames": mid["frames"],
+             "spread": rs[-1]["cpu_s"] / rs[0]["cpu_s"]}
+        s = None
+        if sumos[n]:
+            s = {"updates_per_s": statistics.median(x["updates_per_s"] for x in sumos[n]),
+                 "vehicles": sumos[n][0]["vehicles"], "runs": len(sumos[n])}
+        out.append((f, s))
+    return out
 
 
 def fixed_and_per_vehicle(small: dict[str, Any], large: dict[str, Any]) -> tuple[float, float]:
@@ -227,6 +245,8 @@ def main() -> int:
     ap.add_argument("--repeat", type=int, default=5)
     ap.add_argument("--no-sumo", action="store_true", help="skip the SUMO comparison")
     ap.add_argument("--sumo-venv", type=Path, default=SUMO_VENV)
+    ap.add_argument("--fleets-only", action="store_true",
+                    help="section 3 alone (the fleets and SUMO)")
     ap.add_argument("--fresh-install", action="store_true",
                     help="also time the first run after installing into a new virtualenv")
     args = ap.parse_args()
@@ -236,48 +256,49 @@ def main() -> int:
           f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores)")
     targets: list[str] = []
 
-    print("\n1. picc simulate homogeneous (60 s simulated), whole process")
-    w = whole_process(picc, args.repeat)
-    print(f"   warm: {w['wall_s']:.2f} s wall, {w['cpu_s']:.2f} s CPU; the summary's "
-          f"startup_s {w['startup_s']:.2f} s, loop_s {w['loop_s']:.3f} s")
-    targets.append(f"whole process warm <= 1.0 s: {w['cpu_s']:.2f} s CPU, {w['wall_s']:.2f} s "
-                   f"wall: {verdict(w['cpu_s'] <= 1.0)} (CPU)")
-    with tempfile.TemporaryDirectory() as tmp:
-        wall, cpu = first_run(picc, _env(PICC_CACHE_DIR=str(Path(tmp) / "picc"),
-                                         NUMBA_CACHE_DIR=str(Path(tmp) / "numba")))
-        print(f"   first run of the spec (empty picc and numba caches): {wall:.2f} s wall, "
-              f"{cpu:.2f} s CPU")
-    if args.fresh_install:
+    if not args.fleets_only:
+        print("\n1. picc simulate homogeneous (60 s simulated), whole process")
+        w = whole_process(picc, args.repeat)
+        print(f"   warm: {w['wall_s']:.2f} s wall, {w['cpu_s']:.2f} s CPU; the summary's "
+              f"startup_s {w['startup_s']:.2f} s, loop_s {w['loop_s']:.3f} s")
+        targets.append(f"whole process warm <= 1.0 s: {w['cpu_s']:.2f} s CPU, {w['wall_s']:.2f} s "
+                       f"wall: {verdict(w['cpu_s'] <= 1.0)} (CPU)")
         with tempfile.TemporaryDirectory() as tmp:
-            install, wall, cpu = fresh_install(tmp)
-        print(f"   fresh install (pip install of this checkout into a new virtualenv: "
-              f"{install:.0f} s), then its first run: {wall:.2f} s wall, {cpu:.2f} s CPU")
-        targets.append(f"first run after a fresh install <= 5 s: {wall:.2f} s wall: "
-                       f"{verdict(wall <= 5.0)}")
+            wall, cpu = first_run(picc, _env(PICC_CACHE_DIR=str(Path(tmp) / "picc"),
+                                             NUMBA_CACHE_DIR=str(Path(tmp) / "numba")))
+            print(f"   first run of the spec (empty picc and numba caches): {wall:.2f} s wall, "
+                  f"{cpu:.2f} s CPU")
+        if args.fresh_install:
+            with tempfile.TemporaryDirectory() as tmp:
+                install, wall, cpu = fresh_install(tmp)
+            print(f"   fresh install (pip install of this checkout into a new virtualenv: "
+                  f"{install:.0f} s), then its first run: {wall:.2f} s wall, {cpu:.2f} s CPU")
+            targets.append(f"first run after a fresh install <= 5 s: {wall:.2f} s wall: "
+                           f"{verdict(wall <= 5.0)}")
 
-    print("\n2. the loop's real-time factor (setup excluded), everything in the loop")
-    for name, path, target in (("homogeneous", HOMOGENEOUS, 1000.0),
-                               ("heterogeneous", HETEROGENEOUS, 500.0)):
-        h = in_loop(path, args.repeat)
-        rtf_cpu, rtf_wall = h["sim_s"] / h["loop_cpu_s"], h["sim_s"] / h["loop_s"]
-        print(f"   {name}: {h['sim_s']:g} s simulated in {h['loop_cpu_s']:.3f} s CPU "
-              f"({h['loop_s']:.3f} s wall): {rtf_cpu:,.0f}x real time on CPU, {rtf_wall:,.0f}x "
-              f"on wall; {h['mpc_solves']} MPC solves; joins {h['joins']}/{h['of']}")
-        targets.append(f"in-loop real-time factor {name} >= {target:,.0f}x: {rtf_cpu:,.0f}x "
-                       f"(CPU): {verdict(rtf_cpu >= target)}")
+        print("\n2. the loop's real-time factor (setup excluded), everything in the loop")
+        for name, path, target in (("homogeneous", HOMOGENEOUS, 1000.0),
+                                   ("heterogeneous", HETEROGENEOUS, 500.0)):
+            h = in_loop(path, args.repeat)
+            rtf_cpu, rtf_wall = h["sim_s"] / h["loop_cpu_s"], h["sim_s"] / h["loop_s"]
+            print(f"   {name}: {h['sim_s']:g} s simulated in {h['loop_cpu_s']:.3f} s CPU "
+                  f"({h['loop_s']:.3f} s wall): {rtf_cpu:,.0f}x real time on CPU, {rtf_wall:,.0f}x "
+                  f"on wall; {h['mpc_solves']} MPC solves; joins {h['joins']}/{h['of']}")
+            targets.append(f"in-loop real-time factor {name} >= {target:,.0f}x: {rtf_cpu:,.0f}x "
+                           f"(CPU): {verdict(rtf_cpu >= target)}")
 
     sizes = (10, 100) if args.quick else (10, 100, 1000, 5000)
     print(f"\n3. fleets, {FLEET_S:g} s simulated, everything in the loop; SUMO (libsumo, "
           "Krauss, 10 ms steps, no protocol) in the same run")
     py = None if args.no_sumo else sumo_python(args.sumo_venv, install=True)
-    rows = []
+    rounds = max(1, min(args.repeat, 3))
     with tempfile.TemporaryDirectory() as tmp:
+        paths = {}
         for n in sizes:
-            path = os.path.join(tmp, f"fleet{n}.toml")
-            Path(path).write_text(fleet_toml(n, str(ROOT / "examples/platoon/platoon.pi")),
-                                  encoding="utf-8")
-            rep = max(1, min(args.repeat, 3)) if n <= 1000 else 1
-            rows.append(fleet_runs(path, n, rep, py, int(min(4000, max(300, 1_000_000 // n)))))
+            paths[n] = os.path.join(tmp, f"fleet{n}.toml")
+            Path(paths[n]).write_text(fleet_toml(n, str(ROOT / "examples/platoon/platoon.pi")),
+                                      encoding="utf-8")
+        rows = fleet_rounds(paths, rounds, py)
     print(f"   {'vehicles':>8} {'CPU s':>7} {'wall s':>7} {'µs/veh-period':>14} "
           f"{'veh-updates/s':>14} {'joins':>9} {'frames':>8} {'SUMO upd/s':>12} {'ratio':>6}")
     for f, s in rows:
@@ -287,14 +308,15 @@ def main() -> int:
         print(f"   {f['vehicles']:>8} {f['cpu_s']:>7.2f} {f['wall_s']:>7.2f} "
               f"{f['us_per_vp']:>14.1f} {f['updates_per_s']:>14,.0f} "
               f"{joins:>9} {f['frames']:>8} {sumo_cell:>12} {ratio:>6}")
-    print("   (medians: 3 runs up to 1,000 vehicles, each followed by a SUMO run, 1 at 5,000; "
-          "slowest / fastest run: " + ", ".join(f"{f['spread']:.2f}" for f, _ in rows) + ")")
+    print(f"   (medians of {rounds} rounds, every size once a round, each run followed by a SUMO "
+          "run; slowest / fastest run: " + ", ".join(f"{f['spread']:.2f}" for f, _ in rows) + ")")
     if len(rows) > 1:
         a, b = fixed_and_per_vehicle(rows[0][0], rows[1][0])
         print(f"   through the {rows[0][0]['vehicles']} and {rows[1][0]['vehicles']} vehicle "
               f"fleets a control period costs {a:,.0f} µs whatever the size and {b:.1f} µs per "
               "vehicle" + ("; the larger fleets' cost per vehicle-period over that line: " +
-                           ", ".join(f"{f['vehicles']:,}: {f['us_per_vp'] / (b + a / f['vehicles']):.2f}x"
+                           ", ".join(f"{f['vehicles']:,}: "
+                                     f"{f['us_per_vp'] / (b + a / f['vehicles']):.2f}x"
                                      for f, _ in rows[2:]) if len(rows) > 2 else ""))
     costs = [f["us_per_vp"] for f, _ in rows]
     spread = max(costs) / min(costs)

@@ -161,7 +161,8 @@ def test_the_setup_is_frozen_only_while_the_loop_runs(monkeypatch: pytest.Monkey
     try:
         before = gc.get_freeze_count()
         seen.clear()
-        b = loop.run(sc, ctl, duration_s=3.0, progress=lambda t: seen.append(gc.get_freeze_count()))
+        b = loop.run(sc, ctl, duration_s=3.0,
+                     progress=lambda t: seen.append(gc.get_freeze_count()))
         # nothing more frozen, nothing thawed (frozen objects freed do leave)
         assert before - 100 < min(seen) and max(seen) <= before
         assert before - 100 < gc.get_freeze_count() <= before
