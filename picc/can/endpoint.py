@@ -406,7 +406,7 @@ class CanEndpoint:
     def poll(self, now: float) -> Sequence[Message]:
         """Take in every frame the bus has, acknowledge, retransmit what is due,
         and return the π messages delivered since the last poll, in order."""
-        if self._take is not None and not self.bus.filters:
+        if self._take is not None and self.bus.unfiltered:  # type: ignore[attr-defined]
             # a simulated bus: its shared frames, all of them (nothing is
             # left for recv); a frame bad in any way is counted and dropped
             for t, frame in self._take():

@@ -304,6 +304,9 @@ class SimNode(can.BusABC):
         """python-can filters on this node: its frames then go through
         :meth:`recv` and the filters, and no screen refuses (and counts) frames
         for it that the filters would not pass."""
+        # read by CanEndpoint.poll each period, where the filters property
+        # (python-can's) would cost a call
+        self.unfiltered = not filters
         if filters and getattr(self, "_screen", None) is not None:
             self._screen = None
             self.simbus._rescreen()

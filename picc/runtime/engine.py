@@ -202,7 +202,10 @@ class Vehicle:
         self.trace = trace
         self.leader: Vid | None = leader          # the leader register
         self.role = role
-        self.stats = Stats()
+        # the counters; periods and commands are counted on the vehicle itself
+        # (one object fewer touched per period) and copied in when read (stats)
+        self._stats = Stats()
+        self._ncommands = 0
         self.now = 0.0
         self._vid = Vid(address)
         self._defs = _defs_of(program)
@@ -245,6 +248,14 @@ class Vehicle:
         self._spawn(role, entry.states, entry.entry, entry.frame(()), READY)
 
     # ------------------------------------------------------------ inspection
+    @property
+    def stats(self) -> Stats:
+        """The vehicle's counters since it was made."""
+        st = self._stats
+        st.periods = self._period
+        st.commands = self._ncommands
+        return st
+
     @property
     def automaton(self) -> str:
         """The name of the vehicle's current automaton (``""`` if its role has none)."""
@@ -290,7 +301,6 @@ class Vehicle:
         """Run one control period at time ``now`` [s]."""
         self.now = now
         self._period += 1
-        self.stats.periods += 1
         self._take_in(now)
         self._run()
         automaton, emitted = self._step_automaton(observations, now)
@@ -341,13 +351,13 @@ class Vehicle:
                 if tp is Offer:
                     assert isinstance(m, Offer)
                     if m.dst != addr:
-                        self.stats.misrouted += 1
+                        self._stats.misrouted += 1
                         continue
                     if m.src == addr:
-                        self.stats.own_frames += 1     # a vehicle never takes its own offer
+                        self._stats.own_frames += 1     # a vehicle never takes its own offer
                         continue
                     if self._npending >= MAX_PENDING_OFFERS:
-                        self.stats.offers_overflow += 1
+                        self._stats.offers_overflow += 1
                         continue
                     q = self._offers.get(m.chan)
                     if q is None:
@@ -361,9 +371,9 @@ class Vehicle:
                     if t is None or t.offer is None:
                         if m.dst == addr and m.seq in self._withdrawn:
                             del self._withdrawn[m.seq]
-                            self.stats.late_taken += 1    # taken as its sender gave up
+                            self._stats.late_taken += 1    # taken as its sender gave up
                         else:
-                            self.stats.misrouted += 1
+                            self._stats.misrouted += 1
                         continue
                     idx = t.offer[1]
                     t.offer = None
@@ -378,16 +388,16 @@ class Vehicle:
                     if m.src != addr:
                         self._deliver_broadcast(m)
                     else:
-                        self.stats.own_frames += 1
+                        self._stats.own_frames += 1
                 elif tp is Withdraw:
                     assert isinstance(m, Withdraw)
                     if m.dst != addr:
-                        self.stats.misrouted += 1
+                        self._stats.misrouted += 1
                     else:
                         self._withdraw_offer(m)
         failed = self.endpoint.failed()
         if failed:
-            self.stats.undeliverable += len(failed)
+            self._stats.undeliverable += len(failed)
 
     def _withdraw_offer(self, m: Withdraw) -> None:
         """The offerer gave up its offer ``m.seq``: drop it if no thread took it yet."""
@@ -399,9 +409,9 @@ class Vehicle:
                     self._npending -= 1
                     if not q:
                         del self._offers[chan]
-                    self.stats.offers_withdrawn += 1
+                    self._stats.offers_withdrawn += 1
                     return
-        self.stats.late_withdrawals += 1      # already taken: the receiver went on with it
+        self._stats.late_withdrawals += 1      # already taken: the receiver went on with it
 
     def _wake_receivers(self, chan: Chan) -> None:
         regs = self._recv_wait.pop(chan, None)
@@ -469,7 +479,7 @@ class Vehicle:
             else:
                 continue
             taken = True
-            self.stats.broadcasts_received += 1
+            self._stats.broadcasts_received += 1
             for v in m.values:
                 if type(v) is Chan:
                     self._set_peer(v, m.src)
@@ -478,9 +488,9 @@ class Vehicle:
                                                   st.name,
                                           st.line, t.tid, None, None, m.src, m.values)))
         if not taken:
-            self.stats.broadcasts_lost += 1
+            self._stats.broadcasts_lost += 1
             if refused:
-                self.stats.rejected += 1
+                self._stats.rejected += 1
 
     # ------------------------------------------------------------ 2. run
     def _run(self) -> None:
@@ -548,7 +558,7 @@ class Vehicle:
                     continue
                 t.since = self.now                  # the next copy a period later
                 nt = self._spawn(rep[0], rep[1], gop.next, rep[3].copy(), READY)
-                self.stats.timeouts += 1
+                self._stats.timeouts += 1
                 if self.trace:
                     self._event("timeout", nt, rep[1][rep[2]])
                 fired = True
@@ -557,7 +567,7 @@ class Vehicle:
                 continue
             t.gen += 1
             t.status = READY
-            self.stats.timeouts += 1
+            self._stats.timeouts += 1
             if self.trace:
                 self._event("timeout", t, st)
             fired = True
@@ -579,7 +589,7 @@ class Vehicle:
             w[seq] = None
             if len(w) > _MAX_WITHDRAWN:
                 del w[next(iter(w))]
-            self.stats.withdrawals += 1
+            self._stats.withdrawals += 1
             if self.trace:
                 st = t.states[idx]
                 self._events.append(_tnew(Event, ("withdraw", self.now, self.address,
@@ -599,8 +609,8 @@ class Vehicle:
     def _bad_use(self, t: Thread, st: State, what: str, v: object) -> None:
         """A value reached a use it does not fit (a spec that uses a name in two
         ways): the thread ends, counted -- the vehicle goes on."""
-        self.stats.bad_values += 1
-        self.stats.last_bad_value = f"{st.name} (line {st.line}): {what} {v!r}"
+        self._stats.bad_values += 1
+        self._stats.last_bad_value = f"{st.name} (line {st.line}): {what} {v!r}"
         t.status = DONE
         self._ndone += 1
         self._leave(t)
@@ -618,7 +628,7 @@ class Vehicle:
                 assert isinstance(op, Command)
                 vals = _vals(op.args, frame) if op.args else ()
                 self._commands.append((op.name, vals))
-                self.stats.commands += 1
+                self._ncommands += 1
                 if op.name == "set_ldr":
                     self.leader = vals[0] if vals else None   # type: ignore[assignment]
                 if trace:
@@ -630,8 +640,10 @@ class Vehicle:
                 d = self._defs[op.target]
                 if op.args:
                     t.frame = d.frame(_vals(op.args, frame))
-                else:
+                elif d.nslots or frame:
                     t.frame = d.blank.copy()
+                # else the thread keeps its empty frame ('drive . Leader each
+                # period): an empty frame is never written, only copied
                 t.pc = d.entry
                 t.status = YIELDED
                 self._yielded.append(t)
@@ -671,7 +683,7 @@ class Vehicle:
                 assert isinstance(op, SigIn)
                 if self._latched.get(op.name):
                     self._latched[op.name] -= 1
-                    self.stats.signals_in += 1
+                    self._stats.signals_in += 1
                     if trace:
                         self._event("sig_in", t, st, name=op.name)
                     pc = op.next
@@ -683,14 +695,14 @@ class Vehicle:
             elif tp is SigOut:
                 assert isinstance(op, SigOut)
                 self._sig_to.append(op.name)
-                self.stats.signals_out += 1
+                self._stats.signals_out += 1
                 if trace:
                     self._event("sig_out", t, st, name=op.name)
                 pc = op.next
             elif tp is Query:
                 assert isinstance(op, Query)
                 vals = self._query(op.name)
-                self.stats.queries += 1
+                self._stats.queries += 1
                 self._bind(frame, op.binds, vals)
                 if trace:
                     self._event("query", t, st, name=op.name, values=vals)
@@ -720,7 +732,7 @@ class Vehicle:
                 assert isinstance(op, Bcast)
                 vals = _vals(op.args, frame) if op.args else ()
                 self._out.append(Broadcast(self.address, vals))
-                self.stats.broadcasts += 1
+                self._stats.broadcasts += 1
                 if trace:
                     self._event("bcast", t, st, values=vals)
                 pc = op.next
@@ -754,7 +766,7 @@ class Vehicle:
                     return
                 self._services[self._token] = z
                 self._requests.append(ServiceRequest(self._token, op.name, vals))
-                self.stats.requests += 1
+                self._stats.requests += 1
                 if trace:
                     self._event("service", t, st, name=op.name, chan=z, values=vals)
                 pc = op.next
@@ -789,7 +801,7 @@ class Vehicle:
         t = Thread(self._next_tid, behavior, states, pc, frame, status)
         self._next_tid += 1
         self._threads.append(t)
-        self.stats.threads_spawned += 1
+        self._stats.threads_spawned += 1
         if len(self._threads) > MAX_THREADS:
             raise RuntimeError(f"vehicle {self.address}: more than {MAX_THREADS} threads "
                                f"(a replication that never stops?)")
@@ -812,7 +824,7 @@ class Vehicle:
     def _bind(self, frame: list[Value | None], binds: tuple[int, ...],
               values: tuple[Value, ...]) -> None:
         if len(binds) != len(values):
-            self.stats.arity_mismatches += 1
+            self._stats.arity_mismatches += 1
         for slot, v in zip(binds, values):
             frame[slot] = v
 
@@ -843,7 +855,7 @@ class Vehicle:
         self._out.append(Offer(self.address, dst, self._seq, chan, vals))
         self._taken_wait[self._seq] = t
         t.offer = (self._seq, idx, dst)
-        self.stats.offers += 1
+        self._stats.offers += 1
         for v in vals:
             if type(v) is Chan:
                 self._peers[v] = dst
@@ -851,7 +863,7 @@ class Vehicle:
     def _send(self, t: Thread, st: State, op: Send, c: Chan, vals: tuple[Value, ...],
               idx: int) -> bool:
         """An output; True if it completed (local synchronisation)."""
-        self.stats.sends += 1
+        self._stats.sends += 1
         if self._send_local(t, st, c, vals):
             return True
         self._block(t)
@@ -884,7 +896,7 @@ class Vehicle:
                     regs.pop(0)
                 if not regs:
                     del self._recv_wait[c]
-                self.stats.local_syncs += 1
+                self._stats.local_syncs += 1
                 if self.trace:
                     self._event("send", t, st, chan=c, peer=self.address, values=vals)
                 self._deliver_local(r, c, vals)
@@ -898,7 +910,7 @@ class Vehicle:
         ist = states[idx]
         iop = ist.op
         assert isinstance(iop, Recv)
-        self.stats.receives += 1
+        self._stats.receives += 1
         if kind == _REPLICA:
             assert rt.rep is not None
             frame = rt.rep[3].copy()
@@ -927,7 +939,7 @@ class Vehicle:
             if not q:
                 del self._offers[c]
             if kinds is not None and not fits(kinds, o.values):
-                self.stats.rejected += 1          # never answered: its sender may time out
+                self._stats.rejected += 1          # never answered: its sender may time out
                 q = self._offers.get(c)
                 continue
             self._out.append(Taken(self.address, o.src, o.seq))
@@ -943,10 +955,10 @@ class Vehicle:
                 del self._send_wait[c]
             if st_ is None:
                 if kinds is not None and not fits(kinds, vals):
-                    self.stats.rejected += 1
+                    self._stats.rejected += 1
                     w = self._send_wait.get(c)
                     continue
-                self.stats.answers += 1
+                self._stats.answers += 1
                 return vals, None, 2
             if st_.gen == gen and st_.status == BLOCKED and st_.offer is None:
                 op = st_.states[idx].op
@@ -960,7 +972,7 @@ class Vehicle:
                 st_.pc = op.next
                 st_.gen += 1
                 st_.status = READY
-                self.stats.local_syncs += 1
+                self._stats.local_syncs += 1
                 return vals, self.address, 1
         return None
 
@@ -971,7 +983,7 @@ class Vehicle:
             return False
         vals, peer, how = got
         self._bind(frame, op.binds, vals)
-        self.stats.receives += 1
+        self._stats.receives += 1
         if self.trace:
             self._event("answer" if how == 2 else "recv", t, st, chan=c,  # type: ignore[arg-type]
                         peer=peer, values=vals)
@@ -1020,7 +1032,7 @@ class Vehicle:
             elif tb is Recv:
                 assert isinstance(bop, Recv)
                 if type(frame[bop.chan]) is not Chan:
-                    self.stats.bad_values += 1      # this branch can never proceed
+                    self._stats.bad_values += 1      # this branch can never proceed
                     continue
                 if self._recv(t, bst, bop, frame, b):
                     self._leave(t)
@@ -1029,7 +1041,7 @@ class Vehicle:
                 assert isinstance(bop, SigIn)
                 if self._latched.get(bop.name):
                     self._latched[bop.name] -= 1
-                    self.stats.signals_in += 1
+                    self._stats.signals_in += 1
                     if self.trace:
                         self._event("sig_in", t, bst, name=bop.name)
                     self._leave(t)
@@ -1038,12 +1050,12 @@ class Vehicle:
                 assert isinstance(bop, Send)
                 c = frame[bop.chan]
                 if type(c) is not Chan:
-                    self.stats.bad_values += 1
+                    self._stats.bad_values += 1
                     continue
                 if t.offer is None:
                     vals = _vals(bop.args, frame) if bop.args else ()
                     if self._send_local(t, bst, c, vals):   # type: ignore[arg-type]
-                        self.stats.sends += 1
+                        self._stats.sends += 1
                         self._leave(t)
                         return bop.next
                     send_at = b
@@ -1069,7 +1081,7 @@ class Vehicle:
             assert isinstance(bop, Send)
             c = frame[bop.chan]
             vals = _vals(bop.args, frame) if bop.args else ()
-            self.stats.sends += 1
+            self._stats.sends += 1
             self._offer_or_wait(t, c, vals, send_at)  # type: ignore[arg-type]
         return None
 
@@ -1108,7 +1120,7 @@ class Vehicle:
                 vals, peer, how = got
                 frame = template.copy()
                 self._bind(frame, gop.binds, vals)
-                self.stats.receives += 1
+                self._stats.receives += 1
                 nt = self._spawn(behavior, states, gop.next, frame, READY)
                 if self.trace:
                     self._event("answer" if how == 2 else "recv", nt, gst, chan=c,
@@ -1118,7 +1130,7 @@ class Vehicle:
             assert isinstance(gop, SigIn)
             while self._latched.get(gop.name):
                 self._latched[gop.name] -= 1
-                self.stats.signals_in += 1
+                self._stats.signals_in += 1
                 nt = self._spawn(behavior, states, gop.next, template.copy(), READY)
                 if self.trace:
                     self._event("sig_in", nt, gst, name=gop.name)
@@ -1132,7 +1144,7 @@ class Vehicle:
     def _change_role(self, behavior: str, t: Thread, st: State) -> None:
         old_aut, old_mode = self._aut.name, self._aut.mode_name
         self.role = behavior
-        self.stats.role_changes += 1
+        self._stats.role_changes += 1
         if self.trace:
             self._event("role", t, st, name=behavior)
         bound = self.program.roles.get(behavior)
@@ -1148,14 +1160,14 @@ class Vehicle:
             return aut.name, ()             # no signal, and every transition needs one
         fired, change, dropped, ignored = aut.step(self._sig_to, obs, self.leader, now)
         if dropped:
-            self.stats.dropped_signals += dropped
+            self._stats.dropped_signals += dropped
         if ignored:
-            self.stats.ignored_signals += ignored
+            self._stats.ignored_signals += ignored
         if fired is None:
             return aut.name, ()
         assert change is not None
         self._changes.append(change)
-        self.stats.transitions += 1
+        self._stats.transitions += 1
         for s in fired.emits:
             self._latched[s] = self._latched.get(s, 0) + 1
             regs = self._sig_wait.pop(s, None)
