@@ -250,7 +250,7 @@ class CanEndpoint:
         self._beacons: dict[int, Beacon] = {}
         # a picc.can.simbus node: frames without python-can messages, decoded
         # once per bus (python-can filters set on the node: the ordinary path)
-        self._take = getattr(bus, "take_frames", None)
+        self._sim = hasattr(bus, "take_frames")
         self._send_frame = getattr(bus, "send_frame", None)
         self.security = security
         self._auth = Authenticator(security) if security is not None else None
@@ -406,10 +406,11 @@ class CanEndpoint:
     def poll(self, now: float) -> Sequence[Message]:
         """Take in every frame the bus has, acknowledge, retransmit what is due,
         and return the π messages delivered since the last poll, in order."""
-        if self._take is not None and self.bus.unfiltered:  # type: ignore[attr-defined]
+        bus = self.bus
+        if self._sim and bus.unfiltered:  # type: ignore[attr-defined]
             # a simulated bus: its shared frames, all of them (nothing is
             # left for recv); a frame bad in any way is counted and dropped
-            for t, frame in self._take():
+            for t, frame in bus.take_frames():  # type: ignore[attr-defined]
                 self._receive_frame(frame, t, now)
         else:
             recv = self.bus.recv
