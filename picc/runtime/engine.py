@@ -312,8 +312,9 @@ class Vehicle:
             out.clear()
         aut = self._aut
         lon, lat = aut.laws()
-        cmds, reqs, sigs, changes, evs = (self._commands, self._requests, self._sig_to,
-                                          self._changes, self._events)
+        cmds, reqs, sigs, changes = self._commands, self._requests, self._sig_to, self._changes
+        # events are made only with trace on (the list is not read otherwise)
+        evs: list[Event] | tuple[()] = self._events if self.trace else ()
         result = make_output(
             now, self.role, automaton, aut.mode.table.name if aut.mode is not None else "",
             lon, lat, tuple(cmds) if cmds else (), tuple(reqs) if reqs else (),
