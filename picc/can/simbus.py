@@ -474,6 +474,16 @@ class SimNode(can.BusABC):
 class SimBus:
     """A simulated-time CAN bus; see the module docstring."""
 
+    # slots: more attributes than CPython shares the keys of (30); a dict of
+    # its own per bus would be read all over at every advance (``__dict__``,
+    # ``__weakref__``: other attributes and weak references as before)
+    __slots__ = ("__dict__", "__weakref__", "_bitrate", "_bulk", "_data_bitrate", "_deliveries",
+                 "_everyone", "_faults", "_faulty", "_fifo", "_free_at", "_latencies",
+                 "_listeners", "_nodes", "_order", "_queue", "_reach", "_ready", "_resent",
+                 "_rng", "_screened", "_screening", "_sets", "_split", "_stats", "_where",
+                 "_where_of", "_window_busy", "name", "now", "position", "radio_range_m",
+                 "window_s")
+
     def __init__(self, bitrate: float = 500_000, *, data_bitrate: float = 2_000_000,
                  seed: int = 0, faults: Faults | None = None,
                  radio_range_m: float | None = None, position: Position | None = None,

@@ -189,6 +189,17 @@ class Vehicle:
     ``lowlevel`` answers queries other than ``get_id`` / ``get_ldr``.
     """
 
+    # slots: a vehicle has more attributes than CPython shares the keys of
+    # (30), and without them each vehicle's would be a dict of its own, ~1.5 kB
+    # read all over at every step (a fleet's thousands of them); ``__dict__``
+    # and ``__weakref__`` keep other attributes and weak references possible
+    __slots__ = ("__dict__", "__weakref__", "_aut", "_changes", "_commands", "_defs", "_events",
+                 "_kinds", "_latched", "_ncommands", "_ndone", "_next_tid", "_npending",
+                 "_ntimed", "_offers", "_out", "_peers", "_period", "_recv_wait", "_requests",
+                 "_send_wait", "_seq", "_serial", "_services", "_sig_to", "_sig_wait", "_stats",
+                 "_taken_wait", "_threads", "_token", "_vid", "_withdrawn", "_yielded", "address",
+                 "endpoint", "leader", "lowlevel", "now", "program", "role", "trace")
+
     def __init__(self, program: ProgramTable, address: int, role: str, endpoint: Endpoint, *,
                  leader: Vid | None = None, params: Mapping[str, float] | None = None,
                  lowlevel: LowLevel | None = None, trace: bool = True) -> None:
