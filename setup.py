@@ -27,6 +27,21 @@ from picc.verify import _native  # stdlib only at import
 KERNELS = f"picc.sim.{_jit.aot_name()}"
 
 
+def verifier_extensions(stamp: str, build_temp: str) -> list[Extension]:
+    """mypyc's extensions for the verifier's modules, the per-module ones
+    renamed into picc/verify/_native (see there)."""
+    from mypyc.build import mypycify
+
+    paths = [f"picc/verify/{m}.py" for m in _native.MODULES]
+    exts = mypycify(paths, opt_level="3", debug_level="0", group_name=_native.group_name(stamp),
+                    target_dir=os.path.join(build_temp, "mypyc"))
+    for e in exts:
+        short = e.name.rsplit(".", 1)[1]
+        if short in _native.MODULES:
+            e.name = f"{_native.PACKAGE}._native.{short}"
+    return exts
+
+
 class BuildKernels(build_ext):
     def run(self) -> None:
         super().run()
@@ -38,8 +53,8 @@ class BuildKernels(build_ext):
         folder.mkdir(parents=True, exist_ok=True)
         _native.clean(folder)
         try:
-            exts, record = _native.extensions(self.build_temp)
-            for ext in exts:
+            record = _native.record()
+            for ext in verifier_extensions(record["stamp"], self.build_temp):
                 # what build_ext.finalize_options sets on the extensions it is given
                 ext._full_name = ext.name
                 ext._links_to_dynamic = ext._needs_stub = False

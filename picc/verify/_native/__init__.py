@@ -163,7 +163,14 @@ def status() -> tuple[bool, str]:
     return _STATUS
 
 
-# -- the build (setup.py) -----------------------------------------------------
+# -- for the build (setup.py, which runs mypyc) -------------------------------
+
+
+def record(root: Path = ROOT) -> dict[str, Any]:
+    """What ``BUILD`` records of a build of the sources as they are now."""
+    files = sources(root)
+    return {"stamp": stamp(files, root), "python": sys.implementation.cache_tag,
+            "files": [f.relative_to(root).as_posix() for f in files]}
 
 
 def clean(folder: Path) -> None:
@@ -173,22 +180,3 @@ def clean(folder: Path) -> None:
         if p.name.startswith("g") and "__mypyc" in p.name or (
                 p.name.split(".")[0] in MODULES and p.suffix in (".so", ".pyd")):
             p.unlink()
-
-
-def extensions(build_temp: str, root: Path = ROOT) -> tuple[list[Any], dict[str, Any]]:
-    """mypyc's extensions for :data:`MODULES` (the shims renamed into this
-    folder) and the BUILD record to write once they are built."""
-    from mypyc.build import mypycify
-
-    files = sources(root)
-    s = stamp(files, root)
-    paths = [str((root / "picc" / "verify" / f"{m}.py").relative_to(root)) for m in MODULES]
-    exts = mypycify(paths, opt_level="3", debug_level="0", group_name=group_name(s),
-                    target_dir=os.path.join(build_temp, "mypyc"))
-    for e in exts:
-        short = e.name.rsplit(".", 1)[1]
-        if short in MODULES:
-            e.name = f"{PACKAGE}._native.{short}"
-    record = {"stamp": s, "python": sys.implementation.cache_tag,
-              "files": [f.relative_to(root).as_posix() for f in files]}
-    return exts, record
