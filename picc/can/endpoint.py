@@ -433,6 +433,17 @@ class CanEndpoint:
         self._stats.delivered += len(got)
         return got
 
+    def quiet(self) -> bool:
+        """Whether a :meth:`poll` now would do nothing, and would go on doing
+        nothing until a frame arrives at the node (``bus.has_frames()``): on a
+        simulated bus, no frame waiting, no stream with a message in flight or
+        queued (nothing to retransmit or give up), nothing delivered or failed
+        and not yet handed out.  Always False on another bus."""
+        bus = self.bus
+        return (self._sim and bus.unfiltered and not self._busy  # type: ignore[attr-defined]
+                and not self._inbox and not self._failed
+                and not bus.has_frames())  # type: ignore[attr-defined]
+
     def failed(self) -> Sequence[Offer | Taken | Withdraw]:
         """Messages given up on since the last call (no ACK within ``give_up_s``)."""
         if not self._failed:

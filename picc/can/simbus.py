@@ -428,6 +428,10 @@ class SimNode(can.BusABC):
             raise can.CanOperationError(f"ID {can_id:#x} does not fit "
                                         f"{'29' if extended else '11'} bits")
 
+    def has_frames(self) -> bool:
+        """Whether a frame was delivered to the node and not yet received."""
+        return self._rx_head < len(self._rx)
+
     def take_frames(self) -> Sequence[tuple[float, _Frame]]:
         """Every frame delivered and not yet received, with its arrival time, in
         order (unfiltered: for a caller that filters itself)."""

@@ -156,19 +156,45 @@ class _Def:
 # it (they never change): one table a fleet's controllers all read stays in
 # the CPU's caches, a table per vehicle does not.  By the program's identity
 # (the program is kept with its table, so the identity is not reused)
-_DEFS: dict[int, tuple[ProgramTable, dict[tuple[str, str], _Def]]] = {}
+_DEFS: dict[int, tuple[ProgramTable, dict[tuple[str, str], _Def], dict[tuple[str, int], int]]] \
+    = {}
 _MAX_PROGRAMS = 64
 
 
-def _defs_of(program: ProgramTable) -> dict[tuple[str, str], _Def]:
+def _defs_of(program: ProgramTable) -> tuple[dict[tuple[str, str], _Def],
+                                              dict[tuple[str, int], int]]:
+    """The program's definitions resolved for calls, and its steady loops."""
     got = _DEFS.get(id(program))
     if got is not None and got[0] is program:
-        return got[1]
+        return got[1], got[2]
     defs = {(b.name, d): _Def(b, d) for b in program.behaviors.values() for d in b.definitions}
     if len(_DEFS) >= _MAX_PROGRAMS:
         _DEFS.clear()
-    _DEFS[id(program)] = (program, defs)
-    return defs
+    steady = _steady_loops(defs)
+    _DEFS[id(program)] = (program, defs, steady)
+    return defs, steady
+
+
+def _steady_loops(defs: Mapping[tuple[str, str], _Def]) -> dict[tuple[str, int], int]:
+    """The definitions that are a steady loop, ``D = 'c1 . ... . 'ck . D``
+    (``Follow = 'keep_dist . Follow``): argument-less commands other than
+    ``set_ldr`` (which writes the leader register), then a call of ``D``
+    itself without arguments and with no slots.  A thread at such a
+    definition's entry does the same each period whatever happens around it.
+    By ``(behavior, entry index)``: the number of commands it issues a period."""
+    out: dict[tuple[str, int], int] = {}
+    for d in defs.values():
+        if d.nslots:
+            continue
+        pc, n = d.entry, 0
+        op = d.states[pc].op
+        while type(op) is Command and not op.args and op.name != "set_ldr":
+            n += 1
+            pc = op.next
+            op = d.states[pc].op
+        if type(op) is Call and not op.args and defs.get(op.target) is d:
+            out[(d.behavior, d.entry)] = n
+    return out
 
 
 def _vals(args: tuple[Operand, ...], frame: list[Value | None]) -> tuple[Value, ...]:
@@ -196,7 +222,7 @@ class Vehicle:
     __slots__ = ("__dict__", "__weakref__", "_aut", "_changes", "_commands", "_defs", "_events",
                  "_kinds", "_latched", "_ncommands", "_ndone", "_next_tid", "_npending",
                  "_ntimed", "_offers", "_out", "_peers", "_period", "_recv_wait", "_requests",
-                 "_send_wait", "_seq", "_serial", "_services", "_sig_to", "_sig_wait", "_stats",
+                 "_send_wait", "_seq", "_serial", "_services", "_sig_to", "_sig_wait", "_stats", "_steady",
                  "_taken_wait", "_threads", "_token", "_vid", "_withdrawn", "_yielded", "address",
                  "endpoint", "leader", "lowlevel", "now", "program", "role", "trace")
 
@@ -219,7 +245,7 @@ class Vehicle:
         self._ncommands = 0
         self.now = 0.0
         self._vid = Vid(address)
-        self._defs = _defs_of(program)
+        self._defs, self._steady = _defs_of(program)
         self._threads: list[Thread] = []
         self._yielded: list[Thread] = []          # made a call this period
         self._ndone = 0                           # ended since the last clean-up
@@ -342,6 +368,54 @@ class Vehicle:
         if evs:
             evs.clear()
         return result
+
+    # ------------------------------------------------------------ idle periods
+    def idle_commands(self) -> int | None:
+        """Whether the vehicle is idle: while its endpoint delivers nothing,
+        each of its next periods does only what the last did, the same
+        commands from the same steady loops (``Follow = 'keep_dist . Follow``)
+        and nothing else -- every other thread blocked on a communication or
+        a signal with no timer running, no signal latched or sent, no
+        service request open, no local sender waiting, no offer of its own
+        out, the automaton in a mode none of whose transitions can fire
+        without a signal (so that it reads no observation), and no trace
+        kept.  Returns the number of commands such a period issues, or None
+        when the next period may do more.  What the vehicle's transport
+        holds is the caller's to check (:meth:`skip`)."""
+        if (self.trace or self._ntimed or self._services or self._send_wait
+                or self._taken_wait or self._sig_to or self._out):
+            return None
+        mode = self._aut.mode
+        if mode is not None and mode.unsignalled:
+            return None
+        for latched in self._latched.values():
+            if latched:
+                return None
+        steady = self._steady
+        total = 0
+        for t in self._threads:
+            s = t.status
+            if s == BLOCKED or s == DONE:
+                continue
+            if s != YIELDED or t.frame:
+                return None
+            got = steady.get((t.behavior, t.pc))
+            if got is None:
+                return None
+            total += got
+        return total
+
+    def skip(self, periods: int, commands: int, now: float) -> None:
+        """Count ``periods`` idle periods, the last at ``now``, as run without
+        running them: the counters (periods; ``commands`` each, as
+        :meth:`idle_commands` said) and the clock, what :meth:`step` would
+        have left after them.  Only for a vehicle that :meth:`idle_commands`
+        found idle, its endpoint having delivered nothing in those periods
+        (a caller that skips the steps of idle vehicles, and steps one again
+        as soon as anything arrives for it)."""
+        self._period += periods
+        self._ncommands += periods * commands
+        self.now = now
 
     def answer(self, token: int, values: Sequence[Value]) -> None:
         """Answer service request ``token``: ``values`` become an output on its

@@ -62,6 +62,9 @@ JOIN_SERVICES = ("join_ok", "check_join")
 FAST_PATHS = True
 # False: the garbage collector passes over the setup's objects too (_FrozenSetup)
 FREEZE_SETUP = True
+# False: every vehicle stepped every period, idle or not (the reference the
+# skipping of idle vehicles is tested against)
+IDLE_SKIP = True
 
 
 class CountingEndpoint:
@@ -195,6 +198,8 @@ class Result:
     endpoint_stats: list[dict[str, Any]] = field(default_factory=list)   # per vehicle (CAN)
     attacks_injected: dict[str, int] = field(default_factory=dict)       # frames, by attack
     secured: bool = False
+    # vehicle-periods in which an idle vehicle was not stepped (counted as stepped)
+    idle_periods: int = 0
 
 
 # a silent vehicle is placed this far down the road for the radio's range test,
@@ -515,6 +520,36 @@ def _run(sc: Scenario, ctl: Controllers, seed: int | None,
                 sensing.beacons_sent += ((nk - 1) // k_bcn - k // k_bcn) * (n - sensing.muted)
             k = nk
 
+    # idle vehicles (Vehicle.idle_commands: nothing to do but the same steady
+    # loops' commands, their endpoint quiet) are not stepped while nothing
+    # arrives for them: each such step would do what the last did, and they
+    # are counted as stepped (Vehicle.skip) when one is stepped again (a frame
+    # at its node, an event for it) and at the end.  quiet[i]: the commands
+    # of vehicle i's idle period, or None while it is stepped; quiet_from[i]:
+    # the number of the first period it was not stepped in
+    quiet: list[int | None] = [None] * n
+    quiet_from = [0] * n
+    idle_ok = [FAST_PATHS and IDLE_SKIP and getattr(e.inner, "quiet", None) is not None
+               and hasattr(c, "idle_commands") for e, c in zip(eps, controllers)]
+    ep_quiet = [e.inner.quiet if ok else None  # type: ignore[attr-defined]
+                for e, ok in zip(eps, idle_ok)]
+    frames_for = [e.inner.bus.has_frames if ok else None  # type: ignore[attr-defined]
+                  for e, ok in zip(eps, idle_ok)]
+    last_ctl_t = 0.0                              # the time of the last control period
+    idle_periods = 0
+
+    def wake(i: int, done: int) -> None:
+        # vehicle i is stepped again after ``done`` periods: the ones it was
+        # not stepped in counted as stepped
+        nonlocal idle_periods
+        q = quiet[i]
+        if q is not None:
+            skipped = done - quiet_from[i] + 1
+            if skipped > 0:
+                controllers[i].skip(skipped, q, last_ctl_t)
+                idle_periods += skipped
+            quiet[i] = None
+
     # a control period group by group: a group's controllers step, then its bus
     # advances, while what they touched is still in the CPU's caches (a
     # fleet's thousands of controllers do not stay there from one pass to the
@@ -538,9 +573,11 @@ def _run(sc: Scenario, ctl: Controllers, seed: int | None,
             ev = events.pop(0)
             happened.append((t, ev.vehicle, ev.kind))
             if ev.kind == "leave":
+                wake(ev.vehicle, periods)
                 # the vehicle's exit is here: its exit_dist reads 0 from now on
                 sensing.exit_at(ev.vehicle)
                 continue
+            wake(ev.vehicle, periods)
             silent[ev.vehicle] = ev.kind == "silent"
             eps[ev.vehicle].silent = bool(silent[ev.vehicle])
             sensing.mute(ev.vehicle, bool(silent[ev.vehicle]), t)
@@ -569,6 +606,10 @@ def _run(sc: Scenario, ctl: Controllers, seed: int | None,
             periods += 1
             for block, block_bus in blocks:
                 for i, c, obs in block:
+                    if quiet[i] is not None:
+                        if not frames_for[i]():     # type: ignore[misc]
+                            continue                # idle, and nothing arrived
+                        wake(i, periods - 1)
                     out: StepOutput = c.step(t, obs)
                     # a mode's law calls and the leader register are the same objects
                     # until they change: only then are they looked up again
@@ -587,8 +628,14 @@ def _run(sc: Scenario, ctl: Controllers, seed: int | None,
                     if out.requests:
                         _serve(i, t, out, rule, c, joins, leaders, unanswered)
                     jr = join_of[i]
-                    if jr is not None and _join_phases(jr, out, t):
-                        join_of[i] = None             # every phase is over: nothing to note
+                    if jr is not None:
+                        if _join_phases(jr, out, t):
+                            join_of[i] = None         # every phase is over: nothing to note
+                    elif idle_ok[i] and not out.transitions:
+                        idle = c.idle_commands()
+                        if idle is not None and ep_quiet[i]():   # type: ignore[misc]
+                            quiet[i] = idle
+                            quiet_from[i] = periods + 1
                 if block_bus is not None:
                     block_bus.advance(t + cp)
             for jr in joins.values():
@@ -597,6 +644,7 @@ def _run(sc: Scenario, ctl: Controllers, seed: int | None,
                     f, ldr = jr.picked, jr.expected_leader
                     space = (s_arr[ldr] - rear[ldr]) - (s_arr[f] + front[f])
                     jr.peak_gap_m = max(jr.peak_gap_m, float(space))
+            last_ctl_t = t
             for att in attackers:
                 att.step(t, t + cp)
             if not by_group:
@@ -643,6 +691,8 @@ def _run(sc: Scenario, ctl: Controllers, seed: int | None,
             trace.leader.append(list(leaders))
             if progress is not None:
                 progress(t)
+    for i in range(n):
+        wake(i, periods)
     sync(steps)
     loop_end = time.perf_counter()
     loop_cpu = time.process_time() - cpu0
@@ -669,7 +719,7 @@ def _run(sc: Scenario, ctl: Controllers, seed: int | None,
         mpc_solves=mpc.solves, mpc_failures=mpc.failures, unanswered_services=unanswered,
         d_x=d_x, events=happened, pi_stats=[c.stats.as_dict() for c in controllers],
         sent_while_silent=[e.sent_while_silent for e in eps], endpoint_stats=ep_stats,
-        attacks_injected=injected, secured=sc.security is not None)
+        attacks_injected=injected, secured=sc.security is not None, idle_periods=idle_periods)
 
 
 def _group_blocks(units: list[Any], groups: NDArray[np.int64], buses: dict[int, Any]

@@ -174,3 +174,66 @@ def test_the_setup_is_frozen_only_while_the_loop_runs(monkeypatch: pytest.Monkey
     assert set(seen) == {0}
     _assert_same(a, b)
     _assert_same(a, c)
+
+
+
+def _with_and_without_idle_skip(path: str, duration: float, monkeypatch: pytest.MonkeyPatch
+                                ) -> tuple[loop.Result, loop.Result]:
+    diags = Diagnostics()
+    out = prepare(path, diags, SourceMap())
+    assert out is not None, [d.message for d in diags]
+    sc, ctl = out
+    skipping = loop.run(sc, ctl, duration_s=duration, keep_frames=True)
+    monkeypatch.setattr(loop, "IDLE_SKIP", False)
+    stepped = loop.run(sc, ctl, duration_s=duration, keep_frames=True)
+    return skipping, stepped
+
+
+def _attack_scenario(tmp_path: Any, can: str) -> str:
+    text = Path("examples/platoon/homogeneous.toml").read_text(encoding="utf-8")
+    spec = Path("examples/platoon/platoon.pi").resolve()
+    path = tmp_path / "attack.toml"
+    path.write_text(text.replace('spec = "platoon.pi"', f'spec = "{spec}"') + "\n[can]\n" + can,
+                    encoding="utf-8")
+    return str(path)
+
+
+@pytest.mark.parametrize("case", ["fleet", "silent", "leave", "spoof", "replay", "flood"])
+def test_idle_vehicles_not_stepped_give_the_run_of_every_vehicle_stepped(
+        case: str, tmp_path: Any, monkeypatch: pytest.MonkeyPatch) -> None:
+    """A vehicle with nothing to do (steady loops, its endpoint quiet) is not
+    stepped until something arrives for it or an event hits it, and its
+    periods are counted as stepped: trace, summary, CAN frames, every
+    vehicle's π and endpoint counters are those of the run that steps every
+    vehicle every period -- after the joins, with a follower going silent and
+    back or reaching its exit after them (an event wakes it), with forged
+    frames arriving (a frame wakes it: offers spoofed, broadcasts replayed
+    10 s later, without authentication; a flood that authentication refuses on the bus, which
+    wakes nobody)."""
+    duration = 25.0
+    if case == "fleet":
+        path = _fleet(tmp_path, [0, 1, 2])
+    elif case == "silent":
+        path = _fleet(tmp_path, [0, 1, 2], events=(
+            '\n[[events]]\nt_s = 19.0\nvehicle = "p1.2"\nkind = "silent"\n'
+            '\n[[events]]\nt_s = 21.0\nvehicle = "p1.2"\nkind = "resume"\n'))
+    elif case == "leave":
+        path = _fleet(tmp_path, [0, 1, 2], events=(
+            '\n[[events]]\nt_s = 20.0\nvehicle = "p2.1"\nkind = "leave"\n'))
+    elif case == "spoof":
+        path = _attack_scenario(tmp_path, '[[can.attacks]]\nkind = "spoof_offer"\n')
+    elif case == "replay":
+        path = _attack_scenario(tmp_path, '[[can.attacks]]\nkind = "replay"\ndelay_s = 10.0\n')
+    else:
+        path = _attack_scenario(tmp_path, 'security = "hmac-sha256"\n[[can.attacks]]\n'
+                                'kind = "flood"\nrate_hz = 50.0\n')
+    skipping, stepped = _with_and_without_idle_skip(path, duration, monkeypatch)
+    _assert_same(skipping, stepped)
+    assert skipping.pi_stats == stepped.pi_stats
+    assert skipping.endpoint_stats == stepped.endpoint_stats
+    assert skipping.messages_sent == stepped.messages_sent
+    assert skipping.messages_received == stepped.messages_received
+    assert skipping.control_periods == stepped.control_periods
+    # idle vehicles were skipped (else this compares a run with itself)
+    assert stepped.idle_periods == 0
+    assert skipping.idle_periods > 0
