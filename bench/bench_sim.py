@@ -30,7 +30,9 @@
    ``~/.cache/picc/bench-sumo``: ``pip install eclipse-sumo libsumo``).
 
 A vehicle update is one vehicle advanced by one plant step (10 ms); a
-vehicle-period one vehicle over one 100 ms control period.  Rates and costs
+vehicle-period one vehicle over one 100 ms control period (an idle vehicle,
+one with nothing to do until a frame arrives for it, is not stepped and its
+periods are counted as stepped: the table's ``idle`` column).  Rates and costs
 are on CPU time (``time.process_time``, the child's rusage for whole
 processes): the machine is shared, and wall time also counts the time other
 work holds the CPU; wall figures are printed beside them.  Child processes
@@ -155,7 +157,8 @@ def _fleet_row(r: Any, nv: int) -> dict[str, Any]:
     return {"cpu_s": r.loop_cpu_s, "wall_s": r.loop_s, "sim_s": r.sim_time_s,
             "plant_steps": r.plant_steps, "periods": r.control_periods,
             "joins": sum(1 for j in r.joins if j.completed), "of": len(r.joins),
-            "frames": sum(b.frames for b in r.bus_stats), "vehicles": nv}
+            "frames": sum(b.frames for b in r.bus_stats), "vehicles": nv,
+            "idle": r.idle_periods / (nv * r.control_periods)}
 
 
 def fleet_rounds(paths: dict[int, str], repeat: int, sumo_py: Path | None
@@ -190,6 +193,7 @@ def fleet_rounds(paths: dict[int, str], repeat: int, sumo_py: Path | None
              "us_per_vp": 1e6 * cpu / (nv * mid["periods"]),
              "us_per_period": 1e6 * cpu / mid["periods"],
              "joins": min(r["joins"] for r in rs), "of": mid["of"], "frames": mid["frames"],
+             "idle": mid["idle"],
              "spread": rs[-1]["cpu_s"] / rs[0]["cpu_s"]}
         s = None
         if sumos[n]:
@@ -300,16 +304,19 @@ def main() -> int:
                                       encoding="utf-8")
         rows = fleet_rounds(paths, rounds, py)
     print(f"   {'vehicles':>8} {'CPU s':>7} {'wall s':>7} {'µs/veh-period':>14} "
-          f"{'veh-updates/s':>14} {'joins':>9} {'frames':>8} {'SUMO upd/s':>12} {'ratio':>6}")
+          f"{'veh-updates/s':>14} {'joins':>9} {'frames':>8} {'idle':>5} {'SUMO upd/s':>12} "
+          f"{'ratio':>6}")
     for f, s in rows:
         ratio = f"{f['updates_per_s'] / s['updates_per_s']:.2f}" if s else "-"
         sumo_cell = f"{s['updates_per_s']:,.0f}" if s else "-"
         joins = f"{f['joins']}/{f['of']}"
         print(f"   {f['vehicles']:>8} {f['cpu_s']:>7.2f} {f['wall_s']:>7.2f} "
               f"{f['us_per_vp']:>14.1f} {f['updates_per_s']:>14,.0f} "
-              f"{joins:>9} {f['frames']:>8} {sumo_cell:>12} {ratio:>6}")
+              f"{joins:>9} {f['frames']:>8} {f['idle']:>5.0%} {sumo_cell:>12} {ratio:>6}")
     print(f"   (medians of {rounds} rounds, every size once a round, each run followed by a SUMO "
-          "run; slowest / fastest run: " + ", ".join(f"{f['spread']:.2f}" for f, _ in rows) + ")")
+          "run; slowest / fastest run: " + ", ".join(f"{f['spread']:.2f}" for f, _ in rows) + "; "
+          "idle: the vehicle-periods in which a vehicle with nothing to do was not stepped, "
+          "counted as stepped)")
     if len(rows) > 1:
         a, b = fixed_and_per_vehicle(rows[0][0], rows[1][0])
         print(f"   through the {rows[0][0]['vehicles']} and {rows[1][0]['vehicles']} vehicle "
