@@ -29,10 +29,10 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from picc.cli.compile import write_package  # noqa: E402
-from picc.driver import compile_file  # noqa: E402
-from picc.runtime import MemoryTransport, StaticObservations, Vid  # noqa: E402
-from picc.runtime.transport import Broadcast  # noqa: E402
+from picc.cli.compile import write_package
+from picc.driver import compile_file
+from picc.runtime import MemoryTransport, StaticObservations, Vid
+from picc.runtime.transport import Broadcast
 
 QUICK = "--quick" in sys.argv
 REPEAT = 3 if QUICK else 7

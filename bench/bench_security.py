@@ -46,10 +46,10 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from picc.diagnostics import Diagnostics, SourceMap, render_all  # noqa: E402
-from picc.sim import attacks, report  # noqa: E402
-from picc.sim.loop import run  # noqa: E402
-from picc.sim.prepare import prepare  # noqa: E402
+from picc.diagnostics import Diagnostics, SourceMap, render_all
+from picc.sim import attacks, report
+from picc.sim.loop import run
+from picc.sim.prepare import prepare
 
 HOMOGENEOUS = ROOT / "examples/platoon/homogeneous.toml"
 

@@ -36,10 +36,10 @@ from typing import Any
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from picc.diagnostics import Diagnostics, SourceMap, render_all  # noqa: E402
-from picc.sim import report  # noqa: E402
-from picc.sim.loop import run  # noqa: E402
-from picc.sim.prepare import prepare  # noqa: E402
+from picc.diagnostics import Diagnostics, SourceMap, render_all
+from picc.sim import report
+from picc.sim.loop import run
+from picc.sim.prepare import prepare
 
 CONFIGS = {
     "loss10": '[can]\nfaults = [{ kind = "loss", probability = 0.1 }]\n',

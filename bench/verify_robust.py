@@ -75,10 +75,10 @@ def picc_verify(spec: str, instance: str, faults: str, never: str, max_states: i
 
 def spin_verdicts(spec: str, instance: str, faults: str, never: str, cpu_s: int
                   ) -> dict[str, str]:
+    from picc.diagnostics import Diagnostics
     from picc.verify.instance import assume_never, parse_instance
     from picc.verify.promela import export_promela
     from picc.verify.run import load_table
-    from picc.diagnostics import Diagnostics
     from picc.verify.spin import PROPERTY_RUNS, build_pan, run_pan
     table, _ = load_table(str(ROOT / spec), Diagnostics())
     assert table is not None

@@ -19,7 +19,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
-from typing import Protocol, Union
+from typing import Protocol
 
 
 @dataclass(frozen=True, slots=True)
@@ -29,7 +29,7 @@ class Lit:
     value: bool
 
 
-Operand = Union[int, Lit]          # a frame slot, or a literal
+Operand = int | Lit          # a frame slot, or a literal
 
 
 # --------------------------------------------------------------- π operations
@@ -202,8 +202,8 @@ class End:
     """``0``: the thread ends."""
 
 
-Op = Union[Send, Recv, Bcast, BRecv, Command, Query, Service, SigOut, SigIn, Tau, After,
-           Fresh, Fork, Replicate, Match, Select, Call, End]
+Op = (Send | Recv | Bcast | BRecv | Command | Query | Service | SigOut | SigIn | Tau | After
+      | Fresh | Fork | Replicate | Match | Select | Call | End)
 
 
 @dataclass(frozen=True, slots=True)

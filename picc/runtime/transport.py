@@ -22,7 +22,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Protocol, Union
+from typing import Protocol
 
 from picc.runtime.values import Chan, Value
 
@@ -67,7 +67,7 @@ class Withdraw:
     seq: int
 
 
-Message = Union[Offer, Taken, Broadcast, Withdraw]
+Message = Offer | Taken | Broadcast | Withdraw
 
 
 class Endpoint(Protocol):

@@ -14,7 +14,7 @@ Both classes are NamedTuples: hashable, ordered, cheap to compare and copy.
 
 from __future__ import annotations
 
-from typing import NamedTuple, Union
+from typing import NamedTuple
 
 
 class Chan(NamedTuple):
@@ -36,7 +36,7 @@ class Vid(NamedTuple):
         return f"Vid({self.addr})"
 
 
-Value = Union[Chan, Vid, bool]
+Value = Chan | Vid | bool
 
 
 def show(v: Value | None) -> str:

@@ -649,9 +649,9 @@ def plant_problems(vehicles: list[VehicleSpec], road: Road, plant: str) -> list[
         for k, v in enumerate(vehicles):
             off = v.d_m - float(road.lane_centre(v.lane))
             if abs(off) > 1e-9:
-                out.append((k, f"`{v.name}` starts {off:+g} m off its lane's centre "
-                            "(`d_m`): the SUMO plant places vehicles on lane centres "
-                            "(drop `d_m`, or use the bundled plant)"))
+                out.append((k, (f"`{v.name}` starts {off:+g} m off its lane's centre "
+                                "(`d_m`): the SUMO plant places vehicles on lane centres "
+                                "(drop `d_m`, or use the bundled plant)")))
     return out
 
 

@@ -7,7 +7,6 @@ and roles.  Nothing here refers to lark; the parser converts.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Union
 
 from picc.diagnostics import Span
 
@@ -30,7 +29,7 @@ class Const:
     span: Span
 
 
-Value = Union[Ident, Const]
+Value = Ident | Const
 
 # --------------------------------------------------------------- prefixes
 
@@ -73,7 +72,7 @@ class After:
     span: Span
 
 
-Prefix = Union[Output, Input, Tau, After]
+Prefix = Output | Input | Tau | After
 
 # -------------------------------------------------------------- processes
 
@@ -156,7 +155,7 @@ class Call:
     has_parens: bool = False
 
 
-Process = Union[Nil, Seq, Par, Choice, Repl, Restrict, Match, Call]
+Process = Nil | Seq | Par | Choice | Repl | Restrict | Match | Call
 
 # ------------------------------------------------------------- behaviors
 
@@ -268,7 +267,7 @@ class BinOp:
     span: Span
 
 
-Expr = Union[Number, Name, ObsCall, Abs, Neg, BinOp]
+Expr = Number | Name | ObsCall | Abs | Neg | BinOp
 
 
 @dataclass(frozen=True, slots=True)
@@ -298,7 +297,7 @@ class Not:
     span: Span
 
 
-Guard = Union[Compare, BoolOp, Not]
+Guard = Compare | BoolOp | Not
 
 
 @dataclass(frozen=True, slots=True)
@@ -412,7 +411,7 @@ class Import:
     span: Span
 
 
-Item = Union[Behavior, Interface, Automaton, Role, Import]
+Item = Behavior | Interface | Automaton | Role | Import
 
 
 @dataclass(frozen=True, slots=True)

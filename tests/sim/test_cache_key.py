@@ -127,7 +127,7 @@ def test_a_missing_import_that_appears_later_is_compiled(tmp_path: Path) -> None
 
 
 def test_another_picc_version_is_a_new_package(tmp_path: Path, monkeypatch) -> None:
-    import picc.sim.compiled as compiled
+    from picc.sim import compiled
     spec = tmp_path / "spec.pi"
     spec.write_text(EXAMPLE, encoding="utf-8")
     first = _load(spec)

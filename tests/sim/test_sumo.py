@@ -248,7 +248,7 @@ def test_missing_libsumo_says_how_to_install_it(tmp_path, capsys, monkeypatch) -
 
 @needs_sumo
 def test_a_start_off_the_lane_centre_cannot_go_to_sumo(tmp_path, capsys) -> None:
-    rc, path, line = _scenario(tmp_path, 'plant = "sumo"\n')
+    rc, path, _line = _scenario(tmp_path, 'plant = "sumo"\n')
     assert rc == 0
     capsys.readouterr()
     text = Path(path).read_text().replace("s_m = 189.7\n", "s_m = 189.7\nd_m = 3.0\n")
