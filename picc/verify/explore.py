@@ -67,7 +67,7 @@ from picc.verify.state import (
     GState,
     canonical,
 )
-from picc.verify.step import JOIN_SERVICES, Label, Semantics
+from picc.verify.step import IN_PLACE, JOIN_SERVICES, STUTTER, Label, Semantics
 
 # a successor: (label, key, canonical form, position of the vehicle that moved, context)
 Succ = tuple[Label, tuple[int, ...], GState, int, "Context | None"]
@@ -782,15 +782,15 @@ class Explorer:
                     if j is not None and on_stack[j]:
                         steps = None
                         break
-            stutter: list[bool] | None = None
+            stutter: list[int] | None = None
             if steps is None:
                 if marked is None:
                     cs = [succ(lab, s2, s, sk, ctx) for lab, s2 in sem.successors(s)]
                 else:
                     cs, stutter = [], []
-                    for lab, s2, inert in marked(s):
+                    for lab, s2, mark in marked(s):
                         cs.append(succ(lab, s2, s, sk, ctx))
-                        stutter.append(inert)
+                        stutter.append(mark)
             transitions += len(cs)
             if "orphan" in want and "no_orphan_message" not in found:
                 for lab, _, _, _, _ in cs:
@@ -801,12 +801,23 @@ class Explorer:
                             f"signal `{dropped}` sent to the automaton in a mode with no "
                             "transition for it: it is dropped")
                         break
-            # without the reduction, inert threads' steps are stuttering
-            moving = cs if stutter is None else [c for c, x in zip(cs, stutter) if not x]
-            if all(c[1] == sk or c[0][0] == "crash" for c in moving):  # a crash: no way on
+            # without the reduction, inert threads' steps are stuttering; a
+            # self-loop is no way on unless it did work in place (a period)
+            if stutter is None:
+                end = all(c[1] == sk or c[0][0] == "crash" for c in cs)
+            else:
+                end = all(x == STUTTER or c[0][0] == "crash" or (c[1] == sk and x != IN_PLACE)
+                          for c, x in zip(cs, stutter))
+            if end:  # a crash: no way on
                 self._terminal(k, s, found)
             return cs
 
+        dropped0 = sem.startup_dropped() if "orphan" in want else None
+        if dropped0 is not None:     # in a first period (the periodic schedule's start-up)
+            found["no_orphan_message"] = Violation(
+                self._prop("no_orphan_message"), 0, None,
+                f"signal `{dropped0}` sent to the automaton in a mode with no transition "
+                "for it (in the vehicle's first period): it is dropped")
         stack: list[tuple[int, list[Succ], int]] = [(0, expand(0, init, init_ctx), 0)]
         on_stack[0] = 1
         safety = [p.name for p in self.props if p.kind != "eventually"]

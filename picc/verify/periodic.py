@@ -31,8 +31,12 @@ way :meth:`picc.runtime.engine.Vehicle.step` computes it
    a receiver takes several in the counterexample's order).
 
 Vehicles take their periods in any order, one at a time.  A period that
-changes nothing (the leader's ``'drive . Leader``) is no step.  Invariants are
-checked between periods — where the generated controllers can be observed.
+changes nothing (the leader's ``'drive . Leader``) is no step; for the
+terminal-state checks a period of inert threads alone is stuttering and one
+that did other work in place goes on (:meth:`PeriodicSemantics.successors_marked`).
+Invariants are checked between periods — where the generated controllers can
+be observed; a signal dropped in a first period is an orphan too
+(:meth:`PeriodicSemantics.startup_dropped`).
 
 Threads keep their creation order in the state (the canonical form does not
 sort them), since the runtime runs them in that order.  What this schedule
@@ -68,13 +72,25 @@ from picc.runtime.values import Chan
 from picc.verify.instance import Instance
 from picc.verify.model import Model
 from picc.verify.state import LATCH, PEERS, SERV, THREADS, GState
-from picc.verify.step import Label, Semantics, Thread, _chans, _set_peers, _val
+from picc.verify.step import (
+    IN_PLACE,
+    STEP,
+    STUTTER,
+    Label,
+    Semantics,
+    Thread,
+    _chans,
+    _set_peers,
+    _val,
+)
 
 FRESH = 1       # moved to its state in this period and not run there yet
 YIELDED = 2     # performed a call in this period
 MOVED = 4       # moved in this period (its timer, if any, started in this period)
 
 MAX_PASSES = 10_000
+# the steps an inert thread can take (its state says whether it is inert)
+INERT_STEPS = frozenset({"cmd", "tau", "fork", "call", "after", "timeout"})
 READY = 11      # the vehicle field this schedule adds: per thread, 1 if it runs next period
 
 
@@ -154,16 +170,37 @@ class PeriodicSemantics(Semantics):
             return next((s[4] for s in lab[4] if s[0] == "sigout" and s[5] is None), None)
         return Semantics.dropped_signal(lab)
 
+    def startup_dropped(self) -> str | None:
+        """A signal dropped in a vehicle's first period (the initial state is
+        the one after them: the explorer sees no step of theirs)."""
+        return next((d for d in map(self.dropped_signal, self.startup_labels)
+                     if d is not None), None)
+
     def successors(self, state: GState) -> Iterator[tuple[Label, GState]]:
         for a in range(self.n):
             for lab, s2 in self.periods(state, a):
                 if s2 != state:
                     yield lab, s2
 
-    def successors_marked(self, state: GState) -> Iterator[tuple[Label, GState, bool]]:
-        # a period is one step of the whole vehicle: none is an inert thread's alone
-        for lab, s2 in self.successors(state):
-            yield lab, s2, False
+    def successors_marked(self, state: GState) -> Iterator[tuple[Label, GState, int]]:
+        """Every period, each with how it counts for the terminal-state checks:
+        a period in which only inert threads moved (an endless command loop
+        with a delay in it) is STUTTER, as an inert thread's step is for the
+        interleaving search; a period that did other work and came back to
+        its state (a beacon's broadcast, a loop's request answered) is
+        IN_PLACE: it goes on, as its single steps do in the interleaving
+        search.  So both schedules call the same states terminal
+        (docs/verifier.md, Properties)."""
+        inert = self.inert_at
+        for a in range(self.n):
+            for lab, s2 in self.periods(state, a):
+                steps = lab[4]
+                if steps and all(x[0] in INERT_STEPS and inert[x[2]][x[3]] for x in steps):
+                    yield lab, s2, STUTTER
+                elif s2 != state:
+                    yield lab, s2, STEP
+                elif steps:
+                    yield lab, s2, IN_PLACE
 
     # ------------------------------------------------------------ one period
     def periods(self, state: GState, a: int, first: bool = False

@@ -175,7 +175,7 @@ def run_verify(table: ProgramTable, instance: Instance, props: list[Property],
             reason = "no step is possible; blocked: " + ", ".join(
                 f"vehicle {a} at {model.behaviors[t[0]].states[t[1]].name}"
                 for a, t in blocked_threads(model, last))
-        elif p.kind == "orphan":
+        elif p.kind == "orphan" and reason.startswith("never received"):
             reason = "never received: " + "; ".join(orphans_in(model, last))
         verdicts.append(Verdict(p.name, p.text, False, reason,
                                 steps_of(model, flatten(labels)), labels))

@@ -69,6 +69,12 @@ LOST = "lost"
 
 STARTUP_OPS = (Tau, Fresh, Fork, Match, Call, Command, Query, End)
 JOIN_SERVICES = frozenset({"join_ok", "check_join"})
+# how a step counts for the terminal-state checks (successors_marked): a step,
+# the stuttering of an inert thread (no way on), or a step that did work and
+# came back to its state (a periodic schedule's period: it goes on)
+STEP = 0
+STUTTER = 1
+IN_PLACE = 2
 
 Label = tuple[Any, ...]
 Thread = tuple[str, int, tuple[Any, ...]]
@@ -334,6 +340,11 @@ class Semantics:
         took (it is dropped), or None."""
         return lab[4] if lab[0] == "sigout" and lab[5] is None else None
 
+    def startup_dropped(self) -> str | None:
+        """A signal dropped on the way to the initial state (none here: the
+        start-up's local steps send no signal)."""
+        return None
+
     def vehicle_steps(self, state: GState, a: int) -> Iterator[tuple[Label, GState]]:
         veh = state[a]
         for i, t in enumerate(veh[THREADS]):
@@ -349,25 +360,26 @@ class Semantics:
         reduction); a thread about to end still ends."""
         return self.frozen_at[t[0]][t[1]]
 
-    def successors_marked(self, state: GState) -> Iterator[tuple[Label, GState, bool]]:
-        """:meth:`successors`, each with whether it is a step of an inert thread
-        (one the reduced search freezes: stuttering).  A state whose other
-        steps are self-loops and crashes is terminal (docs/verifier.md,
-        Properties); the explorer asks this without the reduction
-        (``--no-por``), so that both searches call the same states terminal."""
+    def successors_marked(self, state: GState) -> Iterator[tuple[Label, GState, int]]:
+        """:meth:`successors`, each with how it counts: STUTTER for a step of
+        an inert thread (one the reduced search freezes), else STEP.  A state
+        whose other steps are self-loops and crashes is terminal
+        (docs/verifier.md, Properties); the explorer asks this without the
+        reduction (``--no-por``), so that both searches call the same states
+        terminal."""
         inert = self.inert_at
         for a in range(self.n):
             for i, t in enumerate(state[a][THREADS]):
                 if self.frozen(t):
                     continue
-                stutter = inert[t[0]][t[1]]
+                mark = STUTTER if inert[t[0]][t[1]] else STEP
                 for lab, s2 in self.thread_steps(state, a, i, t):
-                    yield lab, s2, stutter
+                    yield lab, s2, mark
             for lab, s2 in self.env_steps(state, a):
-                yield lab, s2, False
+                yield lab, s2, STEP
             if self.crash:
                 for lab, s2 in self.crash_steps(state, a):
-                    yield lab, s2, False
+                    yield lab, s2, STEP
 
     def local_only(self, state: GState, a: int, i: int) -> bool:
         """Whether thread ``i`` of vehicle ``a`` is at an operation that touches

@@ -90,7 +90,10 @@ def test_a_changed_counterexample_does_not_replay() -> None:
 
 
 TIMED = [("timed/handshake_timed", "Leader, Follower x2"), ("timed/delay", "Leader"),
-         ("timed/giveup", "Leader, Follower"), ("timed/retry", "Leader, Follower")]
+         ("timed/giveup", "Leader, Follower"), ("timed/retry", "Leader, Follower"),
+         ("timed/beacon", "Leader, Follower"), ("timed/bchoice_timeout", "Leader, Follower"),
+         ("timed/delayed_partner", "Leader"), ("timed/hostile", "Leader, Follower"),
+         ("timed/loopwait_timed", "Leader")]
 
 
 @pytest.mark.parametrize("name,inst", [(n, i) for n, i, _, _ in CORPUS] + TIMED)
@@ -127,3 +130,89 @@ def test_timeouts_fire_only_in_a_period_after_a_long_wait() -> None:
                 assert lab[2] is True          # only after a long wait
         state = steps[0][1]
     assert fired
+
+
+# Where the periodic schedule and the interleaving one must agree on every
+# property: the terminal states (docs/verifier.md, Properties).  Each spec is a
+# loop beside a thread that waits for ever; whether the loop counts as going on
+# decides no_deadlock.
+AGREE = [
+    # an inert loop that takes several periods (a delay ends a period): its
+    # periods are stuttering, the state is terminal (the missed deadlock)
+    ("timed/loopwait_timed", "Leader", False),
+    ("loopwait", "Leader", False),
+    ("""behavior Leader {
+    Leader = Beat || r(x) . 'drive
+    Beat   = 'drive . after(0.5) . 'keep_dist . after(0.2) . (Beat || 0)
+}""", "Leader", False),
+    # a loop that does work (broadcasts) and is back at its state after one
+    # period: it goes on, as its single steps do for the interleaving search
+    ("timed/beacon", "Leader", True),
+    ("""behavior Leader {
+    Leader = (new c)(Beat(c) || c . 'drive)
+    Beat(c) = 'b<c> . Beat(c)
+}""", "Leader", True),
+    ("""behavior Leader {
+    Leader = (new c)(Beat(c) || c . 'drive)
+    Beat(c) = 'b<c> . after(0.5) . Beat(c)
+}""", "Leader", True),
+]
+
+
+@pytest.mark.parametrize("text,inst,alive", AGREE, ids=[f"agree{k}" for k in range(len(AGREE))])
+def test_loops_beside_a_waiting_thread_count_alike_under_both_schedules(
+        tmp_path, text: str, inst: str, alive: bool) -> None:
+    if "\n" in text:
+        path = str(tmp_path / "loop.pi")
+        with open(path, "w", encoding="utf-8") as f:
+            f.write(text + "\n")
+    else:
+        path = spec(text)
+    every = verify(path, inst)
+    report = periodic(path, inst)
+    assert report.result.complete
+    got = {v.name: v.holds for v in report.verdicts}
+    assert got == {v.name: v.holds for v in every.verdicts}
+    assert got["no_deadlock"] is alive
+    if "no_stuck_thread" in got:
+        assert got["no_stuck_thread"] is alive
+    for v in report.verdicts:
+        if v.holds is False:
+            rp = replay_periodic(table(path), parse_instance(inst), v.labels)
+            assert rp.same, (v.name, rp.divergence)
+
+
+@pytest.mark.parametrize("name", ["dropped", "race"])
+def test_a_signal_dropped_in_a_first_period_is_an_orphan(name: str) -> None:
+    # the vehicles' first periods make the initial state: a signal their
+    # automaton drops there is no step the explorer sees, and was missed
+    path = spec(name)
+    v = periodic(path, "Leader", ("no_orphan_message",)).verdicts[0]
+    assert v.holds is False
+    assert "`align_start`" in v.reason and "first period" in v.reason
+    assert [lab[0] for lab in v.labels] == ["period"]       # the first period alone
+    rp = replay_periodic(table(path), parse_instance("Leader"), v.labels)
+    assert rp.same, rp.divergence
+
+
+# generated specs (picc.verify.gen, seeds of RandomChooser) on which the two
+# schedules disagreed: a command loop with a delay beside a waiting thread
+# (16, 80, 105, 136: the periodic schedule missed the deadlock) and a timed
+# replication ticking in place beside one (212: it reported a deadlock)
+@pytest.mark.parametrize("seed", [16, 80, 105, 136, 212])
+def test_generated_loops_count_alike_under_both_schedules(tmp_path, seed: int) -> None:
+    from picc.verify.gen import RandomChooser, generate
+    g = generate(RandomChooser(seed))
+    assert not g.faults
+    path = str(tmp_path / f"g{seed}.pi")
+    with open(path, "w", encoding="utf-8") as f:
+        f.write(g.text)
+    every = {v.name: v.holds for v in verify(path, g.instance).verdicts}
+    got = {v.name: v.holds for v in periodic(path, g.instance).verdicts}
+    if seed == 212:
+        # the followers' first branch (the runtime's choice) leads to the ticking
+        # replication, so nothing is terminal; the interleaving search also
+        # takes the timeout branch, which deadlocks
+        assert every["no_deadlock"] is False and got["no_deadlock"] is True
+    else:
+        assert got["no_deadlock"] is every["no_deadlock"] is False
