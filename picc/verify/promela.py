@@ -430,10 +430,19 @@ class _Exporter:
         fmt = " %d" * (len(vals) + 1)
         return f'printf("@E {kind}{fmt}\\n", {", ".join(["me"] + vals)}); '
 
+    def frozen(self, beh: str, st: int) -> bool:
+        """Whether a thread at ``st`` is left out: an inert state (it only loops,
+        and the verifier freezes it), but not one inside a timed replication's
+        body, where the thread still steps and ends, and only then may the
+        replication start its next copy (as :class:`picc.verify.step.Semantics`
+        has it)."""
+        return (self.m.info[beh].inert[st]
+                and not isinstance(self.m.behaviors[beh].states[st].op, End)
+                and not any(b == beh and st in body for b, body in self.bodies))
+
     def dest(self, beh: str, dst: int) -> tuple[int | None, str]:
-        """Where a thread goes on at ``dst``: an inert state ends the process (it
-        only loops, and the verifier freezes it)."""
-        if self.m.info[beh].inert[dst] and not isinstance(self.m.behaviors[beh].states[dst].op, End):
+        """Where a thread goes on at ``dst``: a frozen state ends the process."""
+        if self.frozen(beh, dst):
             return None, "goto END"
         return dst, f"goto S{dst}"
 
@@ -642,7 +651,7 @@ class _Exporter:
             runs = ""
             for b in op.branches[1:]:
                 runs += self.inside(beh, None, b)
-                if self.m.info[beh].inert[b] and not isinstance(bt.states[b].op, End):
+                if self.frozen(beh, b):
                     continue
                 frame = [f"f{k}" for k in range(self.nslots[beh])]
                 runs += self.move(beh, None, b) + self.spawn(beh, b, self.frame_args(beh, frame))
@@ -1082,7 +1091,7 @@ class _Exporter:
             counts = self.inside(v.role, None, entry).replace("[me]", f"[{v.addr}]")
             if counts:
                 e(f"    {counts}")
-            if not self.m.info[v.role].inert[entry]:
+            if not self.frozen(v.role, entry):
                 e("    " + self.spawn(v.role, entry, self.frame_args(v.role, []), str(v.addr)))
         e("  }")
         e("  timeout -> started = 1")

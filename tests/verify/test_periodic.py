@@ -93,7 +93,8 @@ TIMED = [("timed/handshake_timed", "Leader, Follower x2"), ("timed/delay", "Lead
          ("timed/giveup", "Leader, Follower"), ("timed/retry", "Leader, Follower"),
          ("timed/beacon", "Leader, Follower"), ("timed/bchoice_timeout", "Leader, Follower"),
          ("timed/delayed_partner", "Leader"), ("timed/hostile", "Leader, Follower"),
-         ("timed/loopwait_timed", "Leader")]
+         ("timed/loopwait_timed", "Leader"), ("timed/tailcopy", "Leader"),
+         ("timed/beacon_drive", "Leader, Follower")]
 
 
 @pytest.mark.parametrize("name,inst", [(n, i) for n, i, _, _ in CORPUS] + TIMED)

@@ -141,6 +141,12 @@ TIMED = [
     # a disagreement of --no-por with the default: an inert loop with a delay
     (spec("timed/loopwait_timed"), "Leader", ""),
     (spec("timed/loopwait_timed"), "Leader", "loss,crash"),
+    # a timed replication's copy that goes on inert: it runs to its end, and
+    # only then does the next copy start (the export ended it there)
+    (spec("timed/tailcopy"), "Leader", ""),
+    (spec("timed/tailcopy"), "Leader", "crash"),
+    (spec("timed/beacon_drive"), "Leader, Follower", ""),
+    (spec("timed/beacon_drive"), "Leader, Follower", "loss"),
     # the robust protocol's leave and handover on the instance SPIN finishes
     # in CI time (38 528 SPIN states, 1 128 of picc's; docs/robust.md)
     (ROBUST, "Leader, Follower", ""),
