@@ -30,12 +30,14 @@ def table(path: str) -> ProgramTable:
 
 def verify(path: str, instance: str, *, only: list[str] | None = None, symmetry: bool = True,
            por: bool = True, props: str | None = None, services: str = "rule",
-           faults: frozenset[str] = frozenset()) -> Report:
+           faults: frozenset[str] = frozenset(), max_states: int | None = None) -> Report:
     t = table(path)
     inst = parse_instance(instance)
     ps = properties_for(Model(t), inst, path, props, only, faults)
-    return run_verify(t, inst, ps, Options(symmetry=symmetry, por=por, services=services,
-                                           faults=faults), path)
+    opts = Options(symmetry=symmetry, por=por, services=services, faults=faults)
+    if max_states is not None:
+        opts.max_states = max_states
+    return run_verify(t, inst, ps, opts, path)
 
 
 def verdicts(report: Report) -> dict[str, bool | None]:

@@ -26,6 +26,7 @@ from .helpers import LOCKED, PLATOON, SPECS, spec, table, verdicts, verify
 
 CRASH = frozenset({"crash"})
 LOSS_CRASH = frozenset({"loss", "crash"})
+FULL_CAP = 12_000                  # states of a full exploration worth comparing
 TIMED_SPECS = sorted(glob.glob(os.path.join(SPECS, "timed", "*.pi")))
 
 
@@ -75,9 +76,11 @@ def test_generated_specs_agree_with_and_without_the_reduction(faults: frozenset[
                                                               tmp_path: object) -> None:
     # seed 16 (none and crash): an inert thread inside a timed replication's
     # body was frozen, so the replication never started another copy and the
-    # reduced exploration found a deadlock the full one does not have
+    # reduced exploration found a deadlock the full one does not have.
+    # A spec whose full exploration passes FULL_CAP states is left out: two of
+    # the first forty (217,360 and 139,968 states) took 93 % of the test's time.
     compared = 0
-    for seed in range(40):
+    for seed in range(50):
         g = generate(RandomChooser(seed), depth=3, size=5, faults=False)
         path = os.path.join(str(tmp_path), f"g{seed}.pi")
         with open(path, "w", encoding="utf-8") as f:
@@ -85,9 +88,15 @@ def test_generated_specs_agree_with_and_without_the_reduction(faults: frozenset[
         t, _ = load_table(path, Diagnostics())
         if t is None:
             continue
-        _agree(path, g.instance, faults)
+        full = verify(path, g.instance, faults=faults, por=False, max_states=FULL_CAP)
+        if not full.result.complete:
+            continue
+        red = verify(path, g.instance, faults=faults)
+        assert red.result.complete and red.options.por
+        assert verdicts(red) == verdicts(full), (g.text, g.instance, faults)
+        assert red.result.states <= full.result.states
         compared += 1
-    assert compared >= 30
+    assert compared >= 35
 
 
 def _sem(path: str, instance: str) -> tuple[Semantics, Explorer]:
