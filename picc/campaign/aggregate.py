@@ -31,6 +31,54 @@ def _numeric_axis(c: Campaign, recs: list[dict[str, Any]]) -> str | None:
     return cand[0].name if cand else None
 
 
+PLOTS = ("joins.png", "min_gap.png", "robustness.png")
+GROUPS_MAX = 60       # more groups than this: the report goes by the plots' axis alone
+
+
+def _group_axes(c: Campaign, recs: list[dict[str, Any]]) -> list[str]:
+    """The axes the report's table goes by: every axis but the seed that takes
+    more than one value (a protocol against a loss rate, say), or the plots'
+    axis alone when that makes too many groups or there is no such axis."""
+    varying = [a.name for a in c.axes if len(set(map(str, a.sweep_values))) > 1
+               and a.path != "scenario.seed"]
+    if varying and len({tuple(str(r[a]) for a in varying) for r in recs}) <= GROUPS_MAX:
+        return varying
+    axis = _numeric_axis(c, recs)
+    return [axis] if axis is not None else []
+
+
+def _in_axis_order(c: Campaign, by: list[str],
+                   keys: list[tuple[Any, ...]]) -> list[tuple[Any, ...]]:
+    """Groups in the campaign's order: each axis's values as the file gives them."""
+    axes = {a.name: a for a in c.axes}
+    order = {a: {str(v): i for i, v in enumerate(axes[a].sweep_values)} for a in by}
+    return sorted(keys, key=lambda k: [(order[a].get(str(x), len(order[a])), str(type(x)), x)
+                                       for a, x in zip(by, k)])
+
+
+def _label(key: tuple[Any, ...]) -> str:
+    return ", ".join(f"{v:g}" if isinstance(v, float) else str(v) for v in key)
+
+
+def _group_line(g: list[dict[str, Any]]) -> str:
+    """One group's figures: joins completed / aborted / unfinished, collisions,
+    the least gap and when the runs settled (every join ended)."""
+    jr = sum(r["joins_requested"] for r in g)
+    jc = sum(r["joins_completed"] for r in g)
+    ja = sum(r["joins_aborted"] for r in g)
+    gp = [r["min_gap_m"] for r in g if r["min_gap_m"] is not None]
+    coll = sum(r["collisions"] for r in g)
+    line = (f"{_runs(len(g))}, joins {jc}/{jr} completed, {ja} aborted, "
+            f"{jr - jc - ja} unfinished, collisions {coll}, "
+            f"least gap {min(gp) if gp else math.nan:.3f} m")
+    settled = sorted(r["settle_s"] for r in g if r.get("settle_s") is not None)
+    if jr:
+        line += (f", settled {len(settled)}/{len(g)}" + (
+            f" (median {settled[len(settled) // 2]:.1f} s, slowest {settled[-1]:.1f} s)"
+            if settled else ""))
+    return line
+
+
 def text(c: Campaign, cols: list[str], rows: list[list[Any]]) -> str:
     recs = _rows(cols, rows)
     ok = [r for r in recs if r["status"] == "ok"]
@@ -55,19 +103,15 @@ def text(c: Campaign, cols: list[str], rows: list[list[Any]]) -> str:
                 sat = sum(1 for v in vals if v > 0)
                 out.append(f"  requirement {k[4:]}: satisfied in {sat}/{len(vals)} runs, "
                            f"least robustness {min(vals):.4g} (run {worst['run']})")
-        axis = _numeric_axis(c, recs)
-        if axis is not None:
-            out.append(f"  by {axis}:")
-            groups: dict[Any, list[dict[str, Any]]] = defaultdict(list)
+        by = _group_axes(c, recs)
+        if by:
+            out.append(f"  by {', '.join(by)}:")
+            groups: dict[tuple[Any, ...], list[dict[str, Any]]] = defaultdict(list)
             for r in ok:
-                groups[r[axis]].append(r)
-            for v in sorted(groups, key=lambda x: (str(type(x)), x)):
-                g = groups[v]
-                jr = sum(r["joins_requested"] for r in g)
-                jc = sum(r["joins_completed"] for r in g)
-                gp = [r["min_gap_m"] for r in g if r["min_gap_m"] is not None]
-                out.append(f"    {v!s:>10}: {_runs(len(g))}, joins {jc}/{jr} completed, "
-                           f"least gap {min(gp) if gp else math.nan:.3f} m")
+                groups[tuple(r[a] for a in by)].append(r)
+            width = max(len(_label(k)) for k in groups)
+            for key in _in_axis_order(c, by, list(groups)):
+                out.append(f"    {_label(key):>{max(10, width)}}: {_group_line(groups[key])}")
     for r in failed[:10]:
         out.append(f"  run {r['run']} {r['status']}: {r['error']}")
     if len(failed) > 10:
@@ -81,21 +125,25 @@ def plots(c: Campaign, cols: list[str], rows: list[list[Any]], out: Path) -> lis
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     from matplotlib.ticker import MaxNLocator
+    for name in PLOTS:              # a plot this campaign no longer makes is not left stale
+        (out / name).unlink(missing_ok=True)
     recs = [r for r in _rows(cols, rows) if r["status"] == "ok"]
     if not recs:
         return []
     written = []
     axis = _numeric_axis(c, recs)
-    if axis is not None and any(r["joins_requested"] for r in recs):
-        joins: dict[Any, list[int]] = defaultdict(lambda: [0, 0, 0])
+    by = _group_axes(c, recs)
+    if by and any(r["joins_requested"] for r in recs):
+        joins: dict[tuple[Any, ...], list[int]] = defaultdict(lambda: [0, 0, 0])
         for r in recs:
-            g = joins[r[axis]]
+            g = joins[tuple(r[a] for a in by)]
             g[0] += r["joins_completed"]
             g[1] += r["joins_aborted"]
             g[2] += r["joins_unfinished"]
-        xs = sorted(joins, key=lambda x: (str(type(x)), x))
-        labels = [f"{x:g}" if isinstance(x, float) else str(x) for x in xs]
-        fig, ax = plt.subplots(figsize=(7, 4))
+        xs = _in_axis_order(c, by, list(joins))
+        labels = [_label(x) for x in xs]
+        slanted = len(xs) > 6 or max(len(lb) for lb in labels) > 10
+        fig, ax = plt.subplots(figsize=(max(7.0, 0.45 * len(xs) + 2), 4.6 if slanted else 4))
         bottom = [0] * len(xs)
         for k, (name, colour) in enumerate((("completed", "tab:green"),
                                             ("aborted", "tab:red"),
@@ -104,10 +152,13 @@ def plots(c: Campaign, cols: list[str], rows: list[list[Any]], out: Path) -> lis
             ax.bar(labels, vals, bottom=bottom, label=name, color=colour)
             bottom = [b + v for b, v in zip(bottom, vals)]
         ax.set_ylim(0, max(bottom) * 1.35 if max(bottom) else 1)    # room for the legend
-        ax.set_xlabel(axis)
+        if slanted:
+            plt.setp(ax.get_xticklabels(), rotation=35, ha="right")
+        title = " and ".join(by)
+        ax.set_xlabel(", ".join(by))
         ax.set_ylabel("joins (all runs)")
         ax.yaxis.set_major_locator(MaxNLocator(integer=True))      # counts
-        ax.set_title(f"{c.name}: joins against {axis}")
+        ax.set_title(f"{c.name}: joins by {title}")
         ax.legend(ncol=3, loc="upper center")
         fig.tight_layout()
         fig.savefig(out / "joins.png", dpi=110)
@@ -130,12 +181,14 @@ def plots(c: Campaign, cols: list[str], rows: list[list[Any]], out: Path) -> lis
         plt.close(fig)
         written.append("min_gap.png")
     reqs = [k for k in cols if k.startswith("req_")]
-    if reqs and axis is not None:
+    series = {col: [(r[axis], r[col]) for r in recs if r[col] is not None]
+              for col in reqs} if axis is not None else {}
+    series = {col: pts for col, pts in series.items()
+              if pts and all(isinstance(x, (int, float)) for x, _ in pts)}
+    if series and axis is not None:                # against a numeric axis only
         fig, ax = plt.subplots(figsize=(7, 4))
-        for col in reqs:
-            pts = [(r[axis], r[col]) for r in recs if r[col] is not None]
-            if pts and all(isinstance(x, (int, float)) for x, _ in pts):
-                ax.scatter([p[0] for p in pts], [p[1] for p in pts], label=col[4:], s=18)
+        for col, pts in series.items():
+            ax.scatter([p[0] for p in pts], [p[1] for p in pts], label=col[4:], s=18)
         ax.axhline(0.0, color="black", lw=0.8)
         if all(isinstance(r[axis], int) for r in recs):           # seeds, counts: no 1.25
             ax.xaxis.set_major_locator(MaxNLocator(integer=True))

@@ -32,7 +32,7 @@ RUNS_FILE = "runs.jsonl"
 FIGURES = ("sim_time_s", "vehicles", "joins_requested", "joins_completed", "joins_aborted",
            "joins_unfinished", "collisions", "min_gap_m", "time_below_floor_s",
            "min_time_headway_s", "min_ttc_s", "spacing_error_max_m", "join_time_max_s",
-           "can_frames", "can_lost", "can_max_bus_load", "can_latency_max_s", "pi_messages",
+           "settle_s", "can_frames", "can_lost", "can_max_bus_load", "can_latency_max_s", "pi_messages",
            "mpc_failures", "unanswered_services", "trace_sha256")
 FINAL = ("ok", "error")
 

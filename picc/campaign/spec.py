@@ -252,6 +252,19 @@ def _axis(r: _Reader, name: str, spec: Any, at: KeyPath) -> Axis | None:
     return Axis(name, path, "range", (), float(lo), float(hi))
 
 
+def _spec_overrides(axes: list[Axis]) -> list[dict[str, Any]]:
+    """The overrides of the axes' values that name another spec (an axis over
+    `scenario.spec`, or variants that set it): their specs go to the workers too."""
+    out = []
+    for a in axes:
+        if a.kind in ("list", "variants"):
+            for v in a.sweep_values:
+                ov = a.overrides(v)
+                if isinstance(ov.get("scenario.spec"), str):
+                    out.append(ov)
+    return out
+
+
 def _bundle(scenario_path: str, data: dict[str, Any]) -> dict[str, str]:
     """The files a run needs on a worker: the spec and what it imports."""
     files: dict[str, str] = {}
@@ -373,6 +386,8 @@ def load_campaign(path: str, diags: Diagnostics, sources: SourceMap, *,
     if diags.has_errors:
         return None
     files = {scen: scen_text, **_bundle(scen, apply(base, fixed))}
+    for ov in _spec_overrides(axes + (falsify.axes or [])):   # an axis of protocols
+        files.update(_bundle(scen, apply(base, {**fixed, **ov})))
     h = hashlib.sha256(__version__.encode())
     for p in sorted(files):
         h.update(p.encode() + b"\0" + files[p].encode() + b"\0")

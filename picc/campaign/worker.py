@@ -82,6 +82,7 @@ def figures(summary: dict[str, Any]) -> dict[str, Any]:
         "min_ttc_s": summary["min_ttc_s"],
         "spacing_error_max_m": max(errs) if errs else None,
         "join_time_max_s": max(totals) if totals else None,
+        "settle_s": settle_time(summary),
         "can_frames": c["frames"], "can_lost": c["lost"],
         "can_max_bus_load": c["max_bus_load"], "can_latency_max_s": c["latency_max_s"],
         "pi_messages": c["pi_messages"],
@@ -92,6 +93,21 @@ def figures(summary: dict[str, Any]) -> dict[str, Any]:
     for name, req in summary.get("requirements", {}).items():
         row[f"req_{name}"] = req["robustness"]
     return row
+
+
+def settle_time(summary: dict[str, Any]) -> float | None:
+    """When the run's last join ended, completed or aborted (simulated
+    seconds); None while a join is unfinished at the run's end, 0 with no join."""
+    ends = []
+    for pj in summary["per_join"]:
+        if pj["status"] == "completed":
+            ends.append(pj["phases"]["total_s"])
+        elif pj["status"] == "aborted":
+            ends.append(pj["aborted_at_s"] if pj["aborted_at_s"] is not None
+                        else pj["requested_at_s"] or 0.0)
+        else:
+            return None
+    return max(ends) if ends else 0.0
 
 
 def warm(base: Base) -> None:

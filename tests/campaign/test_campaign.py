@@ -527,3 +527,78 @@ def test_the_report_counts_one_run_in_the_singular(tmp_path):
     assert "t: 2 runs, 2 ok, 0 failed" in report
     assert "4: 1 run, joins" in report and "5: 1 run, joins" in report    # by seed
     assert not re.search(r"(?<![/\d])1 runs", report), report
+
+
+# ------------------------------------------------------------------ protocols and faults
+
+def test_settle_time_is_when_the_last_join_ended() -> None:
+    from picc.campaign.worker import settle_time
+
+    def join(status: str, done: float | None = None, aborted: float | None = None,
+             requested: float | None = 3.0) -> dict:
+        return {"status": status, "phases": {"total_s": done}, "aborted_at_s": aborted,
+                "requested_at_s": requested}
+    assert settle_time({"per_join": []}) == 0.0
+    assert settle_time({"per_join": [join("completed", 21.5),
+                                      join("aborted", aborted=30.25)]}) == 30.25
+    assert settle_time({"per_join": [join("completed", 41.0),
+                                      join("aborted", aborted=30.25)]}) == 41.0
+    assert settle_time({"per_join": [join("completed", 21.5), join("unfinished")]}) is None
+
+
+def test_a_campaign_over_protocols_and_faults_reports_them_side_by_side(tmp_path) -> None:
+    # an axis of specs (variants setting scenario.spec), as examples/platoon/faults.toml
+    p = tmp_path / "f.toml"
+    p.write_text(f'''[campaign]
+name = "pf"
+scenario = "{ROOT / 'examples/platoon/homogeneous.toml'}"
+[set]
+"scenario.duration_s" = 30.0
+[axes.protocol.variants.paper]
+"scenario.spec" = "platoon.pi"
+[axes.protocol.variants.robust]
+"scenario.spec" = "robust.pi"
+[axes.fault.variants.none]
+"can.faults" = []
+[axes.fault.variants.loss50]
+"can.faults" = [{{ kind = "loss", probability = 0.5 }}]
+[axes]
+seed = [1]
+''', encoding="utf-8")
+    d = Diagnostics()
+    c = load_campaign(str(p), d, SourceMap())
+    assert c is not None
+    assert {Path(f).name for f in c.files} >= {"platoon.pi", "robust.pi"}  # both go to workers
+    assert sweep(str(p), "--out", str(tmp_path / "o"), "--workers", "0") == 0
+    rows = csv_rows(tmp_path / "o" / "results.csv")
+    assert [(r["protocol"], r["fault"]) for r in rows] == [
+        ("paper", "none"), ("paper", "loss50"), ("robust", "none"), ("robust", "loss50")]
+    assert all(r["status"] == "ok" for r in rows), [r["error"] for r in rows]
+    assert len({r["trace_sha256"] for r in rows}) == 4
+    for r in rows:          # settled when no join is left unfinished, after the last one
+        if int(r["joins_unfinished"]):
+            assert r["settle_s"] == ""
+        else:
+            assert float(r["settle_s"]) >= float(r["join_time_max_s"] or 0.0)
+    report = (tmp_path / "o" / "report.txt").read_text(encoding="utf-8")
+    lines = [ln.strip() for ln in report.splitlines()]
+    head = lines.index("by protocol, fault:")
+    assert [ln.split(":")[0] for ln in lines[head + 1:head + 5]] == [
+        "paper, none", "paper, loss50", "robust, none", "robust, loss50"]     # the file's order
+    for r, ln in zip(rows, lines[head + 1:head + 5]):
+        assert (f"joins {r['joins_completed']}/{r['joins_requested']} completed, "
+                f"{r['joins_aborted']} aborted, {r['joins_unfinished']} unfinished") in ln
+    # joins by protocol and fault; no robustness plot against a non-numeric axis
+    assert (tmp_path / "o" / "joins.png").is_file()
+    assert not (tmp_path / "o" / "robustness.png").exists()
+
+
+@pytest.mark.parametrize("name", ["faults.toml", "faults_silent.toml"])
+def test_the_shipped_fault_campaigns_check(name: str) -> None:
+    d = Diagnostics()
+    sources = SourceMap()
+    c = load_campaign(str(ROOT / "examples/platoon" / name), d, sources)
+    assert c is not None, render_all(d, sources)
+    runs = c.runs()
+    assert len(runs) == {"faults.toml": 1600, "faults_silent.toml": 400}[name]
+    assert {Path(f).name for f in c.files} >= {"platoon.pi", "robust.pi"}
