@@ -47,6 +47,7 @@ from picc.runtime.ir import (
     SigOut,
 )
 from picc.runtime.values import Chan
+from picc.verify.deadwait import DeadChoices
 from picc.verify.model import STATEFUL_COMMANDS, Model
 from picc.verify.por import FutureAnalysis, crash_absorbs
 from picc.verify.properties import (
@@ -119,6 +120,7 @@ class Options:
     progress_every_s: float = 0.5
     incremental: bool = True                    # False: the plain canonical() (a reference)
     schedule: str = "interleaving"              # or "periodic" (picc.verify.periodic)
+    dead_choices: bool = True                   # (with por) picc.verify.deadwait
 
 
 @dataclass
@@ -224,6 +226,8 @@ class Explorer:
         self.broadcasts = any(isinstance(st.op, Bcast) for bt in model.behaviors.values()
                               for st in bt.states)
         self.future = FutureAnalysis(model)
+        # a choice no other thread can ever answer takes its timeout alone
+        self.dead_choices: DeadChoices | None = DeadChoices(model) if opts.dead_choices else None
         self.watch_commits = any(p.name == "exclusive_cooperation" for p in props)
         self._reads_ldr: dict[str, bool] = {}
         self._bcast_last: tuple[GState | None, bool] = (None, False)
@@ -358,8 +362,9 @@ class Explorer:
         plan = self._plans.get(id(veh))
         if plan is None or plan[0] is not veh:
             plan = self._plan(veh)
+        dead = self.dead_choices
         for i, t, is_local in plan[1]:
-            if is_local:
+            if is_local or dead is not None and dead.dead(state, a, i, t):
                 local = self._local_steps(state, a, i, t)
                 if local is None:
                     continue
@@ -393,7 +398,8 @@ class Explorer:
     def _plan(self, veh: Any) -> tuple[Any, list[tuple[int, Any, bool]]]:
         """The threads of ``veh`` that :meth:`_thread_ample` looks at, in order:
         (index, thread, at a local-only operation) for the threads that are
-        not frozen and are at a local-only operation or an output.
+        not frozen and are at a local-only operation, an output or a choice
+        that may be dead (:mod:`picc.verify.deadwait`).
         Remembered per vehicle object (kept in the entry)."""
         sem = self.sem
         out = []
@@ -402,7 +408,8 @@ class Explorer:
                 continue
             if sem.local_at[t[0]][t[1]]:
                 out.append((i, t, True))
-            elif isinstance(sem.ops[t[0]][t[1]], Send):
+            elif isinstance(sem.ops[t[0]][t[1]], Send) or (
+                    self.dead_choices is not None and self.dead_choices.candidate(t)):
                 out.append((i, t, False))
         if len(self._plans) > self._LOCAL_MAX:
             self._plans.clear()

@@ -7,6 +7,7 @@ and the automata's discrete skeleton.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 from picc.runtime.ir import (
@@ -264,6 +265,14 @@ class Model:
         calls, forks and replicated copies; a binding input, query or ``new``
         ends the slot's old value.  A name in no such slot never leaves the
         threads that hold it (used by :mod:`picc.verify.por`)."""
+        return self.slot_flow(lambda op: _slots(op.args) if isinstance(op, (Send, Bcast))
+                              else set())
+
+    def slot_flow(self, seed: Callable[[Op], set[int]]) -> dict[str, list[frozenset[int]]]:
+        """Per state: the frame slots whose value may yet reach a use that
+        ``seed(op)`` names (the slots an operation uses that way), following
+        the value through calls, forks and replicated copies; a binding input,
+        query or ``new`` ends the slot's old value."""
         esc: dict[tuple[str, int], set[int]] = {
             (b, i): set() for b, bi in self.info.items() for i in range(len(bi.table.states))}
 
@@ -279,9 +288,7 @@ class Model:
                 for i, st in enumerate(bi.table.states):
                     op = st.op
                     new: set[int]
-                    if isinstance(op, (Send, Bcast)):
-                        new = _slots(op.args) | esc[(b, op.next)]
-                    elif isinstance(op, Call):
+                    if isinstance(op, Call):
                         tb, td = op.target
                         new = mapped(tb, self.behaviors[tb].definitions[td].entry, op.args)
                     elif isinstance(op, Replicate):
@@ -295,6 +302,7 @@ class Model:
                         for j in succ:
                             new |= esc[(b, j)]
                         new -= defined
+                        new |= seed(op)
                     if not new <= esc[(b, i)]:
                         esc[(b, i)] |= new
                         changed = True
