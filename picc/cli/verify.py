@@ -20,6 +20,7 @@ from picc.cli.instance_args import (
     read_instance,
     with_assumptions,
 )
+from picc.cli.main import leave_to_exit
 from picc.verify.explore import Options, Progress
 from picc.verify.properties import PropertyError
 from picc.verify.run import properties_for, render_report, run_verify
@@ -123,6 +124,10 @@ def run(args: argparse.Namespace) -> int:
                    schedule=args.schedule)
     try:
         report = run_verify(table, instance, props, opts, args.spec)
+        # the states and the explorer's caches (millions of objects) are freed
+        # by the process's end, not object by object and by a last collection
+        # of the garbage collector (a fifth of the CPU of a run of a few seconds)
+        leave_to_exit(report)
     finally:
         if bar is not None:
             bar.close()

@@ -741,9 +741,10 @@ class Explorer:
         else:
             init_key, init = self._canon(sem.initial())
             init_ctx = None
-        index: dict[tuple[int, ...], int] = {init_key: 0}    # state key -> index
-        keys = [init_key]
-        store = StateStore(self._canon_memo.vehicles, keys)
+        table = StateTable(len(init_key), self._canon_memo.vehicles)   # state key -> index
+        table.add(init_key)
+        find = table.find
+        store = StateStore(self._canon_memo.vehicles, table)
         parents = array("i", [-1])
         edges = array("I")                # (from, to) pairs of the graph, for eventually
         on_stack = bytearray(1)
@@ -771,9 +772,8 @@ class Explorer:
             key, c, cctx = derive(s2, parent, pkey, pctx, who)
             return lab, key, c, who[0], cctx
 
-        def expand(k: int, s: GState, ctx: Context | None) -> list[Succ]:
+        def expand(k: int, sk: tuple[int, ...], s: GState, ctx: Context | None) -> list[Succ]:
             nonlocal transitions
-            sk = keys[k]
             for p in invariants:
                 if p.name not in found and p.pred is not None and not self._holds(p, s, sk):
                     found[p.name] = Violation(p, k)
@@ -785,8 +785,8 @@ class Explorer:
             if steps is not None:
                 cs = [succ(lab, s2, s, sk, ctx) for lab, s2 in steps]
                 for c in cs:  # cycle proviso: never close a cycle with an ample set
-                    j = index.get(c[1])
-                    if j is not None and on_stack[j]:
+                    j = find(c[1])
+                    if j >= 0 and on_stack[j]:
                         steps = None
                         break
             stutter: list[int] | None = None
@@ -825,7 +825,7 @@ class Explorer:
                 self._prop("no_orphan_message"), 0, None,
                 f"signal `{dropped0}` sent to the automaton in a mode with no transition "
                 "for it (in the vehicle's first period): it is dropped")
-        stack: list[tuple[int, list[Succ], int]] = [(0, expand(0, init, init_ctx), 0)]
+        stack: list[tuple[int, list[Succ], int]] = [(0, expand(0, init_key, init, init_ctx), 0)]
         on_stack[0] = 1
         safety = [p.name for p in self.props if p.kind != "eventually"]
         stop_early = not eventuallies and bool(safety)
@@ -844,13 +844,13 @@ class Explorer:
                 continue
             stack[-1] = (k, cs, pos + 1)
             _, ck, cstate, moved, cctx = cs[pos]
-            j = index.get(ck)
-            if j is None:
-                if len(keys) >= max_states:
+            j = find(ck)
+            if j < 0:
+                if len(table) >= max_states:
                     res.complete = False
                     res.limit = "states"
                     continue
-                if len(keys) >= next_check:
+                if len(table) >= next_check:
                     next_check += self.opts.check_every
                     # what is stored stays: the collector need not scan it again
                     gc.freeze()
@@ -864,16 +864,14 @@ class Explorer:
                         last_report = now
                         progress(Progress(len(store), len(store) / max(now - t0, 1e-9),
                                           len(stack), mb))
-                j = len(keys)
-                index[ck] = j
-                keys.append(ck)
+                j = table.add(ck)
                 parents.append(k)
                 on_stack.append(1)
                 first.append(moved)
                 if need_graph:
                     edges.append(k)
                     edges.append(j)
-                stack.append((j, expand(j, cstate, cctx), 0))
+                stack.append((j, expand(j, ck, cstate, cctx), 0))
                 continue
             if need_graph and j != k:
                 edges.append(k)
@@ -995,27 +993,122 @@ class Explorer:
         return bad if bad >= 0 else None
 
 
-class StateStore(Sequence[GState]):
-    """The explored states by index, kept as their keys (tuples of interned
-    vehicle ids); a state is put together again when asked for."""
+class StateTable:
+    """The visited set, compact: per state its key (the ids of its interned
+    vehicles, ``width`` of them) packed into one array of 16-bit numbers
+    (32-bit once an id needs it), the low 32 bits of the key's hash, and an
+    open-addressing table of state indices (linear probing, at most half
+    full).  About ``2 * width + 12`` bytes per state, against some 250 for a
+    dictionary from key tuples to indices (the tuple, its entry, the index
+    as an int object)."""
 
-    def __init__(self, vehicles: list[Any], keys: list[tuple[int, ...]]) -> None:
-        self._vehicles = vehicles
-        self._keys = keys
+    _START: Final = 1 << 10
+
+    def __init__(self, width: int, vehicles: list[Any]) -> None:
+        self.width = width
+        self.vehicles = vehicles                 # id -> interned vehicle (ids are below its length)
+        self.ids = array("H")                    # keys, ``width`` numbers per state
+        self.wide = False                        # ids are 32-bit numbers
+        self.hashes = array("I")                 # per state: its key's hash, low 32 bits
+        self.slots = array("i", [-1]) * self._START   # a state's index, or -1
+        self.mask = self._START - 1
+        self.count = 0
 
     def __len__(self) -> int:
-        return len(self._keys)
+        return self.count
+
+    def find(self, key: tuple[int, ...]) -> int:
+        """The index of the state with this key, or -1."""
+        h = hash(key) & 0xFFFFFFFF
+        slots, hashes, ids, w, mask = self.slots, self.hashes, self.ids, self.width, self.mask
+        pos = h & mask
+        while True:
+            j = slots[pos]
+            if j < 0:
+                return -1
+            if hashes[j] == h:
+                base = j * w
+                t = 0
+                while t < w and ids[base + t] == key[t]:
+                    t += 1
+                if t == w:
+                    return j
+            pos = (pos + 1) & mask
+
+    def add(self, key: tuple[int, ...]) -> int:
+        """Store a key not stored yet; its index."""
+        if len(key) != self.width:
+            raise ValueError(f"a key of {len(key)} vehicles in a table of {self.width}")
+        if not self.wide and len(self.vehicles) > 0x10000:
+            self.ids = array("I", self.ids)
+            self.wide = True
+        j = self.count
+        h = hash(key) & 0xFFFFFFFF
+        self.ids.extend(key)
+        self.hashes.append(h)
+        self.count = j + 1
+        if 2 * self.count > self.mask + 1:
+            self._grow()
+        else:
+            self._place(j, h)
+        return j
+
+    def _place(self, j: int, h: int) -> None:
+        slots, mask = self.slots, self.mask
+        pos = h & mask
+        while slots[pos] >= 0:
+            pos = (pos + 1) & mask
+        slots[pos] = j
+
+    def _grow(self) -> None:
+        size = 2 * (self.mask + 1)
+        self.slots = array("i", [-1]) * size
+        self.mask = size - 1
+        slots, mask, hashes = self.slots, self.mask, self.hashes
+        for j in range(self.count):
+            pos = hashes[j] & mask
+            while slots[pos] >= 0:
+                pos = (pos + 1) & mask
+            slots[pos] = j
+
+    def key(self, i: int) -> tuple[int, ...]:
+        w = self.width
+        return tuple(self.ids[i * w:(i + 1) * w])
+
+    def nbytes(self) -> int:
+        """The bytes its arrays take."""
+        return sum(a.buffer_info()[1] * a.itemsize for a in (self.ids, self.hashes, self.slots))
+
+
+class StateStore(Sequence[GState]):
+    """The explored states by index, kept as their keys (:class:`StateTable`);
+    a state is put together again when asked for."""
+
+    def __init__(self, vehicles: list[Any], table: StateTable) -> None:
+        self._vehicles = vehicles
+        self.table = table
+
+    def __len__(self) -> int:
+        return len(self.table)
+
+    def key(self, i: int) -> tuple[int, ...]:
+        return self.table.key(i)
 
     def __getitem__(self, i: Any) -> Any:
         vs = self._vehicles
         if isinstance(i, slice):
-            return [tuple([vs[x] for x in key]) for key in self._keys[i]]
-        return tuple([vs[x] for x in self._keys[i]])
+            return [tuple([vs[x] for x in self.table.key(k)])
+                    for k in range(*i.indices(len(self.table)))]
+        if i < 0:
+            i += len(self.table)
+        if not 0 <= i < len(self.table):
+            raise IndexError(i)
+        return tuple([vs[x] for x in self.table.key(i)])
 
     def __iter__(self) -> Iterator[GState]:
         vs = self._vehicles
-        for key in self._keys:
-            yield tuple([vs[x] for x in key])
+        for k in range(len(self.table)):
+            yield tuple([vs[x] for x in self.table.key(k)])
 
 
 def _reads_ldr(tr: Any) -> bool:
@@ -1029,4 +1122,4 @@ def verify(model: Model, sem: Semantics, props: list[Property], opts: Options) -
     return ex.run(), ex
 
 
-__all__ = ["Any", "Explorer", "Options", "Result", "Violation", "verify"]
+__all__ = ["Any", "Explorer", "Options", "Result", "StateTable", "Violation", "verify"]

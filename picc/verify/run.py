@@ -44,6 +44,9 @@ class Report:
     result: Result
     verdicts: list[Verdict]
     options: Options
+    # the explorer that made it, with its caches (a command leaves them to the
+    # process's end: picc.cli.main.leave_to_exit)
+    explorer: Any = field(default=None, repr=False, compare=False)
 
     @property
     def ok(self) -> bool:
@@ -179,7 +182,7 @@ def run_verify(table: ProgramTable, instance: Instance, props: list[Property],
             reason = "never received: " + "; ".join(orphans_in(model, last))
         verdicts.append(Verdict(p.name, p.text, False, reason,
                                 steps_of(model, flatten(labels)), labels))
-    return Report(spec_path, instance, result, verdicts, opts)
+    return Report(spec_path, instance, result, verdicts, opts, explorer)
 
 
 def render_report(report: Report, *, msc: bool = True) -> str:

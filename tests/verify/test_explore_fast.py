@@ -36,7 +36,7 @@ def _check_vehicle_wise(ex: Explorer, name: str) -> None:
     p = next(p for p in ex.props if p.name == name)
     assert p.vpred is not None and p.pred is not None
     states = list(res.store)
-    keys = res.store._keys  # type: ignore[attr-defined]
+    keys = [res.store.key(k) for k in range(len(states))]  # type: ignore[attr-defined]
     plain = [bool(p.pred(s)) for s in states]
     assert False in plain                 # the instance violates it
     # the search reports the first state (in search order) where it fails
