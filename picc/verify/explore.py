@@ -204,6 +204,34 @@ class Facts:
         self.committed = committed
 
 
+# what vehicle_ample's threads are at (:class:`_VehiclePlan`)
+_SIGOUT: Final = 0
+_SIGIN: Final = 1
+_GET_LDR: Final = 2
+_COMMAND: Final = 3
+
+
+class _VehiclePlan:
+    """What :meth:`Explorer.vehicle_ample` reads of one vehicle value alone:
+    the names some but not all of whose operations are outputs, with those
+    threads (its private synchronisations' candidates); whether the automaton
+    may move by itself (guards), what those moves emit and whether they read
+    the leader register; and the threads at a signal, the leader register or
+    a stateful command worth asking about, in order."""
+
+    __slots__ = ("guard_emits", "guards", "guards_read_ldr", "own", "syncs", "veh")
+
+    def __init__(self, veh: Any) -> None:
+        self.veh = veh
+        self.syncs: list[tuple[Chan, list[int], list[int]]] = []
+        self.guards = False
+        self.guard_emits: frozenset[str] = frozenset()
+        self.guards_read_ldr = False
+        # (thread index, kind, signal or operation name, what firing it emits,
+        # whether that reads the leader register)
+        self.own: list[tuple[int, int, str, frozenset[str], bool]] = []
+
+
 class Explorer:
     def __init__(self, model: Model, sem: Semantics, props: list[Property], opts: Options) -> None:
         self.m = model
@@ -235,6 +263,7 @@ class Explorer:
         self._vholds: dict[str, list[Any]] = {}
         self._local: dict[tuple[int, int, int], tuple[Any, Any]] = {}
         self._plans: dict[int, tuple[Any, list[tuple[int, Any, bool]]]] = {}
+        self._vplans: dict[int, _VehiclePlan] = {}
         self._facts: dict[int, tuple[Any, Facts]] = {}
         self._may: dict[tuple[Any, ...], tuple[Any, Any]] = {}
         self._sfacts: tuple[GState | None, list[Facts]] = (None, [])
@@ -473,57 +502,95 @@ class Explorer:
         def may(excluded: tuple[int, ...], auto_frozen: bool) -> tuple[frozenset[Any], frozenset[Any]]:
             return self.may_do(state, a, excluded, auto_frozen, bcast_possible)
 
-        steps = self._private_sync_ample(state, a, may)
+        plan = self._vplans.get(id(veh))
+        if plan is None or plan.veh is not veh:
+            plan = self._vplan(veh)
+        steps = self._private_sync_ample(state, a, may, plan.syncs)
         if steps or not own_state:
             return steps
-        auto, mode = veh[AUTO], veh[MODE]
-        trs = (self.m.table.automata[auto].modes[mode].transitions
-               if auto is not None and mode is not None and auto in self.m.table.automata else ())
-        guards = [tr for tr in trs if tr.signal is None and sem.may_fire(tr)]
-        if guards:
-            emits = {e for tr in guards for e in tr.emits}
-            reads_ldr = any(_reads_ldr(tr) for tr in guards)
+        if plan.guards:
+            emits, reads_ldr = plan.guard_emits, plan.guards_read_ldr
             eff, _ = may((), True)
             if not any(e[0] in ("sigout", "role") or e[0] == "sigin" and e[1] in emits
                        or e[0] == "set_ldr" and reads_ldr for e in eff):
                 steps = list(sem.guard_steps(state, a))
                 if self._invisible(state, steps):
                     return steps
+        for i, kind, name, emits, reads_ldr in plan.own:
+            if kind == _SIGOUT:
+                eff, _ = may((i,), True)
+                bad = any(e[0] in ("sigout", "role") or e[0] == "sigin" and e[1] in emits
+                          or e[0] == "set_ldr" and reads_ldr for e in eff)
+            elif kind == _SIGIN:
+                eff, _ = may((i,), True)
+                bad = any(e[0] in ("sigout", "role") or e == ("sigin", name) for e in eff)
+            elif kind == _GET_LDR:
+                eff, _ = may((i,), False)
+                bad = ("set_ldr",) in eff
+            else:
+                eff, _ = may((i,), False)
+                bad = any(e[0] in ("sigout", "role", "get_ldr", "set_ldr") for e in eff)
+            if not bad:
+                steps = list(sem.thread_steps(state, a, i, threads[i]))
+                if steps and self._invisible(state, steps, (a, i)):
+                    return steps
+        return None
+
+    _VPLANS_MAX: Final = 1 << 17
+
+    def _vplan(self, veh: Any) -> _VehiclePlan:
+        """What :meth:`vehicle_ample` reads of the vehicle alone, remembered per
+        vehicle object (kept in the entry)."""
+        sem = self.sem
+        plan = _VehiclePlan(veh)
+        threads = veh[THREADS]
+        # _private_sync_ample: per name, the threads at an operation on it,
+        # when some but not all of them output
+        by_chan: dict[Chan, list[int]] = {}
+        for i, t in enumerate(threads):
+            op = sem.ops[t[0]][t[1]]
+            if isinstance(op, (Send, Recv)):
+                c = t[2][op.chan] if op.chan < len(t[2]) else None
+                if type(c) is Chan:
+                    by_chan.setdefault(c, []).append(i)
+        for c, idx in by_chan.items():
+            senders = [i for i in idx if isinstance(sem.ops[threads[i][0]][threads[i][1]], Send)]
+            if senders and len(senders) != len(idx):
+                plan.syncs.append((c, idx, senders))
+        auto, mode = veh[AUTO], veh[MODE]
+        trs = (self.m.table.automata[auto].modes[mode].transitions
+               if auto is not None and mode is not None and auto in self.m.table.automata else ())
+        guards = [tr for tr in trs if tr.signal is None and sem.may_fire(tr)]
+        plan.guards = bool(guards)
+        if guards:
+            plan.guard_emits = frozenset(e for tr in guards for e in tr.emits)
+            plan.guards_read_ldr = any(_reads_ldr(tr) for tr in guards)
         for i, t in enumerate(threads):
             if sem.frozen(t):
                 continue
-            op = self.m.behaviors[t[0]].states[t[1]].op
+            op = sem.ops[t[0]][t[1]]
             if isinstance(op, SigOut):
                 if guards:
                     continue          # the environment may move the automaton first
                 fired = [tr for tr in trs if tr.signal == op.name]
-                emits = {e for tr in fired for e in tr.emits}
-                reads_ldr = any(_reads_ldr(tr) for tr in fired)
-                eff, _ = may((i,), True)
-                bad = any(e[0] in ("sigout", "role") or e[0] == "sigin" and e[1] in emits
-                          or e[0] == "set_ldr" and reads_ldr for e in eff)
+                plan.own.append((i, _SIGOUT, op.name, frozenset(e for tr in fired for e in tr.emits),
+                                 any(_reads_ldr(tr) for tr in fired)))
             elif isinstance(op, SigIn):
                 if guards or op.name not in veh[LATCH]:
                     continue
-                eff, _ = may((i,), True)
-                bad = any(e[0] in ("sigout", "role") or e == ("sigin", op.name) for e in eff)
+                plan.own.append((i, _SIGIN, op.name, frozenset(), False))
             elif isinstance(op, Query) and op.name == "get_ldr":
-                eff, _ = may((i,), False)
-                bad = ("set_ldr",) in eff
+                plan.own.append((i, _GET_LDR, op.name, frozenset(), False))
             elif isinstance(op, Command) and op.name in STATEFUL_COMMANDS:
                 # signals the threads send are in `bad`; the environment's moves
                 # (guards) must not read the register
                 if guards and auto is not None and self._auto_reads_ldr(auto):
                     continue
-                eff, _ = may((i,), False)
-                bad = any(e[0] in ("sigout", "role", "get_ldr", "set_ldr") for e in eff)
-            else:
-                continue
-            if not bad:
-                steps = list(sem.thread_steps(state, a, i, t))
-                if steps and self._invisible(state, steps, (a, i)):
-                    return steps
-        return None
+                plan.own.append((i, _COMMAND, op.name, frozenset(), False))
+        if len(self._vplans) > self._VPLANS_MAX:
+            self._vplans.clear()
+        self._vplans[id(veh)] = plan
+        return plan
 
     def _auto_reads_ldr(self, auto: str) -> bool:
         hit = self._reads_ldr.get(auto)
@@ -559,26 +626,19 @@ class Explorer:
                 return steps
         return None
 
-    def _private_sync_ample(self, state: GState, a: int, may: Any
+    def _private_sync_ample(self, state: GState, a: int, may: Any,
+                            syncs: list[tuple[Chan, list[int], list[int]]]
                             ) -> list[tuple[Label, GState]] | None:
         """Every synchronisation on one name only vehicle ``a`` holds, when no
         thread of the vehicle may come to compete for it first (the order in
-        which a lock serves its waiters is then settled here alone)."""
-        veh = state[a]
-        threads = veh[THREADS]
+        which a lock serves its waiters is then settled here alone).
+        ``syncs``: per name, the threads at an operation on it and those of
+        them that output (:meth:`_vplan`)."""
+        if not syncs:
+            return None
+        threads = state[a][THREADS]
         private = None
-        by_chan: dict[Chan, list[int]] = {}
-        for i, t in enumerate(threads):
-            op = self.m.behaviors[t[0]].states[t[1]].op
-            if isinstance(op, (Send, Recv)):
-                c = t[2][op.chan] if op.chan < len(t[2]) else None
-                if type(c) is Chan:
-                    by_chan.setdefault(c, []).append(i)
-        for c, idx in by_chan.items():
-            senders = [i for i in idx if isinstance(
-                self.m.behaviors[threads[i][0]].states[threads[i][1]].op, Send)]
-            if not senders or len(senders) == len(idx):
-                continue
+        for c, idx, senders in syncs:
             if private is None:
                 private = self.private_names(state, a)
             if c not in private:
