@@ -20,7 +20,9 @@ compiled where ``setup.py`` built it (mypyc, ``picc/verify/_native``); the
 bench prints which, and with ``--interpreted`` repeats the reduced runs with
 ``PICC_NATIVE=0`` (the same modules interpreted) and prints that ratio too.  States per second are per CPU
 second of the ``picc verify`` process (the machine is shared: wall time is
-mostly other work's); SPIN's per state ratio uses pan's own time.
+mostly other work's); SPIN's per state ratio uses pan's own time.  ``B/state``
+is the peak memory above the start-up's per state (from 2,000 states on;
+the caches included).
 
 At the end a summary puts side by side, per instance: picc's states per CPU
 second, the baseline's (and the ratio), the ratio to the figures the verifier
@@ -114,18 +116,24 @@ def run_picc(spec: str, inst: str, reduced: bool, max_states: int, timeout: floa
     return data
 
 
-_STARTUP: dict[tuple[str, str, bool], float] = {}
+_STARTUP: dict[tuple[str, str, bool], tuple[float, float]] = {}
+
+
+def startup(checkout: str, spec: str, native: bool = True) -> tuple[float, float]:
+    """CPU seconds and peak MB of ``picc verify`` on an instance of one vehicle:
+    start-up (imports, compiling the spec) with next to no exploration; the
+    median of 3 each."""
+    key = (checkout, spec, native)
+    if key not in _STARTUP:
+        runs = [run_picc(spec, "Leader", True, 1000, 120.0, checkout, native) for _ in range(3)]
+        cpu = sorted(float(r["cpu"]) for r in runs)[1]
+        mb = sorted(float(r["max_rss_mb"]) for r in runs)[1]
+        _STARTUP[key] = (cpu, mb)
+    return _STARTUP[key]
 
 
 def startup_cpu(checkout: str, spec: str, native: bool = True) -> float:
-    """CPU seconds of ``picc verify`` on an instance of one vehicle: start-up
-    (imports, compiling the spec) with next to no exploration; the median of 3."""
-    key = (checkout, spec, native)
-    if key not in _STARTUP:
-        runs = sorted(float(run_picc(spec, "Leader", True, 1000, 120.0, checkout, native)["cpu"])
-                      for _ in range(3))
-        _STARTUP[key] = runs[1]
-    return _STARTUP[key]
+    return startup(checkout, spec, native)[0]
 
 
 def fmt_states(n: object, complete: bool) -> str:
@@ -203,7 +211,7 @@ def bench_spec(spec: str, joiners: int, args: argparse.Namespace) -> None:
     print(f"spec {os.path.relpath(spec, ROOT)}; caps: {args.max_states} states, "
           f"{args.timeout:.0f} s per run, pan {args.spin_memlim} MB")
     print(f"{'k':>2} {'tool':<16} {'states':>10} {'trans':>10} {'wall s':>8} {'CPU s':>8} "
-          f"{'states/s':>9} {'MB':>6}  verdict")
+          f"{'states/s':>9} {'MB':>6} {'B/state':>7}  verdict")
     largest_both: tuple[int, float, float] | None = None
     for k in range(1, joiners + 1):
         inst = instance(k)
@@ -239,9 +247,13 @@ def bench_spec(spec: str, joiners: int, args: argparse.Namespace) -> None:
                 row.interp_rate = rate
             verdict = "all hold" if ok else ", ".join(
                 f"{p['name']}={p['verdict']}" for p in d["properties"] if p["verdict"] != "holds")
+            # the peak memory above the start-up's, per state (caches included)
+            per = ((float(d["max_rss_mb"]) - startup(checkout, spec, native)[1]) * (1 << 20)
+                   / int(d["states"]))
+            per_s = f"{per:>7.0f}" if int(d["states"]) >= 2000 else f"{'-':>7}"
             print(f"{k:>2} {name:<16} {fmt_states(d['states'], complete):>10} "
                   f"{d['transitions']:>10} {secs:>8.2f} {cpu:>8.2f} {rate:>9.0f} "
-                  f"{float(d['max_rss_mb']):>6.0f}  {verdict}", flush=True)
+                  f"{float(d['max_rss_mb']):>6.0f} {per_s}  {verdict}", flush=True)
             if name == "picc sym+por" and complete:
                 picc_total = secs
         if "baseline sym+por" in picc_rate and "picc sym+por" in picc_rate:
