@@ -628,12 +628,16 @@ def _run(sc: Scenario, ctl: Controllers, seed: int | None,
                     if out.requests:
                         _serve(i, t, out, rule, c, joins, leaders, unanswered)
                     jr = join_of[i]
-                    if jr is not None:
-                        if _join_phases(jr, out, t):
-                            join_of[i] = None         # every phase is over: nothing to note
-                    elif idle_ok[i] and not out.transitions:
+                    if jr is not None and _join_phases(jr, out, t):
+                        join_of[i] = None             # every phase is over: nothing to note
+                        jr = None
+                    if idle_ok[i] and not out.transitions:
+                        # a joiner whose join is under way only if its idle
+                        # periods issue no command: then they have nothing
+                        # for its record (no transition, its role as now)
                         idle = c.idle_commands()
-                        if idle is not None and ep_quiet[i]():   # type: ignore[misc]
+                        if idle is not None and (jr is None or idle == 0) \
+                                and ep_quiet[i]():   # type: ignore[misc]
                             quiet[i] = idle
                             quiet_from[i] = periods + 1
                 if block_bus is not None:

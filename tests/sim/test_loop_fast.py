@@ -234,6 +234,8 @@ def test_idle_vehicles_not_stepped_give_the_run_of_every_vehicle_stepped(
     assert skipping.messages_sent == stepped.messages_sent
     assert skipping.messages_received == stepped.messages_received
     assert skipping.control_periods == stepped.control_periods
+    # every join's record, phase by phase (a waiting joiner is skipped too)
+    assert [vars(j) for j in skipping.joins] == [vars(j) for j in stepped.joins]
     # idle vehicles were skipped (else this compares a run with itself)
     assert stepped.idle_periods == 0
     assert skipping.idle_periods > 0
