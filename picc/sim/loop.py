@@ -140,13 +140,30 @@ class JoinRecord:
 
 @dataclass
 class Trace:
-    """Per control period, per vehicle (arrays of shape (periods, N))."""
+    """Per control period, per vehicle (arrays of shape (periods, N)).
+
+    ``cols`` maps each column's name to its arrays, one per period.  The
+    loop adds a period with :meth:`add_state`: one copy of the plant's state
+    matrix (its rows named in ``rows``) and a copy of each of ``extras``'
+    arrays; the state's rows become their columns when ``cols`` is read."""
 
     t: list[float] = field(default_factory=list)
-    cols: dict[str, list[Array]] = field(default_factory=dict)
     mode: list[list[str]] = field(default_factory=list)
     role: list[list[str]] = field(default_factory=list)
     leader: list[list[int]] = field(default_factory=list)
+    # the plant state's named rows, and the names of add_state's other arrays
+    rows: dict[str, int] = field(default_factory=dict)
+    extras: tuple[str, ...] = ()
+    _cols: dict[str, list[Array]] = field(default_factory=dict, repr=False)
+    _states: list[Array] = field(default_factory=list, repr=False)
+
+    @property
+    def cols(self) -> dict[str, list[Array]]:
+        if self._states:
+            states, self._states = self._states, []
+            for name, r in self.rows.items():
+                self._cols[name].extend([x[r] for x in states])
+        return self._cols
 
     def add(self, t: float, **arrays: Array) -> None:
         self.t.append(t)
@@ -155,6 +172,22 @@ class Trace:
             col = cols.get(k)
             if col is None:
                 col = cols[k] = []
+            col.append(v.copy())
+
+    def add_state(self, t: float, state: Array, extras: tuple[Array, ...]) -> None:
+        """A period at ``t``: ``state``'s rows and ``extras`` (copied), as
+        :meth:`add` of each by its name, in one copy of the state matrix
+        (about half the time of a copy per column, for a small fleet)."""
+        self.t.append(t)
+        cols = self._cols
+        if not cols:
+            for name in self.rows:
+                cols[name] = []
+        self._states.append(state.copy())
+        for name, v in zip(self.extras, extras):
+            col = cols.get(name)
+            if col is None:
+                col = cols[name] = []
             col.append(v.copy())
 
     def array(self, name: str) -> Array:
@@ -384,7 +417,8 @@ def _run(sc: Scenario, ctl: Controllers, seed: int | None,
     last_reg: list[Any] = [object()] * n
     leaders = [name_idx[v.leader] if v.leader else -1 for v in vs]
     metrics = Metrics(n, sc.floor_m)
-    trace = Trace()
+    trace = Trace(rows={"x": plant.X_, "y": plant.Y_, "v": plant.V, "a": plant.A,
+                        "steer": plant.DELTA}, extras=("s", "d", "a_cmd", "gap"))
     mpc_out = np.zeros(len(mpc_idx))
     # what the compiled law glue (kernel.longitudinal, kernel.act) writes each
     # law period: arrays passed in cost it less than arrays handed back
@@ -688,8 +722,7 @@ def _run(sc: Scenario, ctl: Controllers, seed: int | None,
             if k == 0:
                 metrics.collide(t, s_arr, d_arr, X[0], X[1], X[plant.PSI], front, rear, width)
         if control:
-            trace.add(t, x=X[0], y=X[1], s=s_arr, d=d_arr, v=X[plant.V], a=X[plant.A],
-                      a_cmd=a_cmd, gap=sensing.laser_gap, steer=X[plant.DELTA])
+            trace.add_state(t, X, (s_arr, d_arr, a_cmd, sensing.laser_gap))
             trace.mode.append(list(modes))
             trace.role.append(list(roles))
             trace.leader.append(list(leaders))

@@ -239,3 +239,27 @@ def test_idle_vehicles_not_stepped_give_the_run_of_every_vehicle_stepped(
     # idle vehicles were skipped (else this compares a run with itself)
     assert stepped.idle_periods == 0
     assert skipping.idle_periods > 0
+
+
+def test_a_trace_of_plant_states_reads_as_one_of_columns() -> None:
+    """Trace.add_state (one copy of the state matrix a period, its rows named)
+    gives the columns Trace.add gives for the same arrays -- read midway and
+    at the end, the loop's arrays changed in place after each period."""
+    rng = np.random.default_rng(5)
+    rows = {"x": 0, "v": 2, "steer": 4}
+    a = loop.Trace(rows=rows, extras=("s", "gap"))
+    b = loop.Trace()
+    state = rng.normal(size=(6, 7))
+    s, gap = rng.normal(size=7), rng.normal(size=7)
+    for p in range(9):
+        a.add_state(0.1 * p, state, (s, gap))
+        b.add(0.1 * p, x=state[0], v=state[2], steer=state[4], s=s, gap=gap)
+        state[:] = rng.normal(size=state.shape)       # the loop's arrays change in place
+        s[:] = rng.normal(size=7)
+        if p == 4:                                     # read midway
+            assert sorted(a.cols) == sorted(b.cols)
+            assert all(a.array(k).tobytes() == b.array(k).tobytes() for k in b.cols)
+    assert a.t == b.t and sorted(a.cols) == sorted(b.cols)
+    for k in b.cols:
+        assert a.array(k).shape == (9, 7)
+        assert a.array(k).tobytes() == b.array(k).tobytes(), k
