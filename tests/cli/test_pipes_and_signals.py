@@ -72,17 +72,39 @@ def test_head_reads_one_line_and_nothing_complains(homogeneous_run: Path,
     assert pipeline.stderr == ""
 
 
+def _catches_sigint(pid: int) -> bool | None:
+    """Whether the process has a handler for SIGINT yet (Linux: /proc's SigCgt
+    mask); None where that cannot be read."""
+    try:
+        with open(f"/proc/{pid}/status", encoding="ascii") as f:
+            for line in f:
+                if line.startswith("SigCgt:"):
+                    return bool(int(line.split()[1], 16) >> (signal.SIGINT - 1) & 1)
+    except OSError:
+        pass
+    return None
+
+
 def _interrupt_after(args: list[str], env: dict[str, str], seconds: float
                      ) -> tuple[int, str, float]:
+    code, err, took, _ = _interrupt_after_seen(args, env, seconds)
+    return code, err, took
+
+
+def _interrupt_after_seen(args: list[str], env: dict[str, str], seconds: float
+                          ) -> tuple[int, str, float, bool | None]:
+    """Run picc, send SIGINT after ``seconds``: its status, stderr, how long it
+    took to stop, and whether it had its SIGINT handler when the signal went."""
     proc = subprocess.Popen([sys.executable, "-m", "picc", *args], cwd=ROOT, env=env,
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     try:
         time.sleep(seconds)
         assert proc.poll() is None, "finished before it could be interrupted"
+        caught = _catches_sigint(proc.pid)
         sent = time.monotonic()
         proc.send_signal(signal.SIGINT)
         _, err = proc.communicate(timeout=30)
-        return proc.returncode, err, time.monotonic() - sent
+        return proc.returncode, err, time.monotonic() - sent, caught
     finally:
         if proc.poll() is None:
             proc.kill()
@@ -108,6 +130,12 @@ def test_ctrl_c_stops_a_long_command_with_one_line(name: str, picc_env: dict[str
 
 
 def test_ctrl_c_while_starting_up(picc_env: dict[str, str]) -> None:
-    code, err, _ = _interrupt_after(LONG["verify"], picc_env, 0.8)
+    code, err, _, caught = _interrupt_after_seen(LONG["verify"], picc_env, 0.8)
+    if caught is False and code == -signal.SIGINT:
+        # on a loaded machine the interpreter may not have set up its own
+        # handler 0.8 s in: the signal's default action ends it, which a shell
+        # shows as status 130 too, with nothing written
+        assert err == "", err
+        return
     assert code == 130
     assert "Traceback" not in err and err.strip() == "picc: interrupted", err
