@@ -71,7 +71,9 @@ The model follows the verifier's semantics (``picc/verify/step.py``):
   picc's model of a crash, terminal states included).
 * **timed replication** ``!after(t) . P``: a copy starts while ``inb<r>[me]``,
   the vehicle's count of threads inside P, is 0; it runs in the
-  replication's own process, which comes back when the copy's thread ends.
+  replication's own process, which comes back when the copy's thread ends
+  (a thread inside P is never left out as inert: it runs to its end, which
+  the next copy waits for).
 * **events**: every step that shows in the π-calculus prints ``@E ...``
   (see :mod:`picc.verify.trail`), so a trail replayed with ``spin -t`` can be
   matched against picc's model.
