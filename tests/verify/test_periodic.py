@@ -4,6 +4,8 @@ counterexample replays on the generated controllers with the same events."""
 
 from __future__ import annotations
 
+import glob
+import os
 from functools import cache
 
 import pytest
@@ -15,7 +17,7 @@ from picc.verify.periodic import PeriodicSemantics, flatten
 from picc.verify.replay import replay_periodic
 from picc.verify.run import Report, properties_for, run_verify
 
-from .helpers import PLATOON, spec, table, verify
+from .helpers import PLATOON, SPECS, spec, table, verify
 from .test_verdicts import CORPUS, NAMES
 
 FLAW = "Leader, Follower x2, Joiner@2 x2"
@@ -95,6 +97,11 @@ TIMED = [("timed/handshake_timed", "Leader, Follower x2"), ("timed/delay", "Lead
          ("timed/delayed_partner", "Leader"), ("timed/hostile", "Leader, Follower"),
          ("timed/loopwait_timed", "Leader"), ("timed/tailcopy", "Leader"),
          ("timed/beacon_drive", "Leader, Follower")]
+
+
+def test_the_periodic_corpus_covers_every_timed_spec() -> None:
+    named = {spec(n) for n, _ in TIMED}
+    assert set(glob.glob(os.path.join(SPECS, "timed", "*.pi"))) <= named
 
 
 @pytest.mark.parametrize("name,inst", [(n, i) for n, i, _, _ in CORPUS] + TIMED)
