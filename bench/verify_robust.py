@@ -9,10 +9,9 @@ the verdicts compared.
         [--spin-cpu S] [--max-states N] [--json FILE]
 
 Exit status 1 when a property the table expects to hold does not, when the
-paper's protocol does not fail under loss, or when SPIN disagrees.  The big
-instances take minutes (the join instance with two followers and two
-joiners more than 4 000 000 states: it is listed, and reported as unknown
-at the state bound).
+paper's protocol does not fail under loss, or when SPIN disagrees.  The
+two-joiner instances take minutes; those with a leader do not finish within
+the default state bound (they are listed, and reported as unknown at it).
 """
 
 from __future__ import annotations
@@ -42,6 +41,8 @@ RUNS: list[tuple[str, str, str, str, str, str | None, bool]] = [
     ("join-faults", ROBUST, "Follower, Joiner", "loss,crash", "", None, False),
     ("join2-faults", ROBUST, "Follower, Joiner x2", "loss,crash", "leave_wanted", None, False),
     ("join-leader-faults", ROBUST, "Leader, Follower, Joiner", "loss,crash", "leave_wanted",
+     None, False),
+    ("join2-leader-faults", ROBUST, "Leader, Follower, Joiner x2", "loss,crash", "leave_wanted",
      None, False),
     ("join-big-faults", ROBUST, "Leader, Follower x2, Joiner x2", "loss,crash", "leave_wanted",
      None, False),

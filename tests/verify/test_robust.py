@@ -37,6 +37,16 @@ def test_robust_protocol_holds_every_required_property(faults: str) -> None:
     assert verdicts["joiners_become_followers"] == "fails"
 
 
+def test_a_join_that_can_complete_holds_every_required_property_under_loss_and_crash() -> None:
+    # the smallest instance whose joins can complete (the follower has a
+    # leader to hand on); nobody leaves (the leave has an instance of its own)
+    out = _verify("examples/platoon/robust.pi", "--instance", "Leader, Follower, Joiner",
+                  "--faults", "loss,crash", "--assume-never", "leave_wanted")
+    verdicts = {p["name"]: p["verdict"] for p in out["properties"]}
+    assert out["complete"] and out["states"] > 10000 and out["assume_never"] == ["leave_wanted"]
+    assert {k: verdicts[k] for k in REQUIRED} == dict.fromkeys(REQUIRED, "holds")
+
+
 def test_leaving_and_handing_over_hold_every_required_property() -> None:
     out = _verify("examples/platoon/robust.pi", "--instance", "Leader, Follower x2")
     verdicts = {p["name"]: p["verdict"] for p in out["properties"]}
