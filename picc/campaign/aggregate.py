@@ -32,17 +32,21 @@ def _numeric_axis(c: Campaign, recs: list[dict[str, Any]]) -> str | None:
 
 
 PLOTS = ("joins.png", "min_gap.png", "robustness.png")
-GROUPS_MAX = 60       # more groups than this: the report goes by the plots' axis alone
+GROUPS_MAX = 60       # more groups than this: the report leaves the last axes out
 
 
 def _group_axes(c: Campaign, recs: list[dict[str, Any]]) -> list[str]:
     """The axes the report's table goes by: every axis but the seed that takes
-    more than one value (a protocol against a loss rate, say), or the plots'
-    axis alone when that makes too many groups or there is no such axis."""
+    more than one value (a protocol against a loss rate, say), the last ones
+    left out while that makes more than GROUPS_MAX groups (the first axes,
+    which vary slowest, are what a campaign compares), or the plots' axis
+    when there is no such axis."""
     varying = [a.name for a in c.axes if len(set(map(str, a.sweep_values))) > 1
                and a.path != "scenario.seed"]
-    if varying and len({tuple(str(r[a]) for a in varying) for r in recs}) <= GROUPS_MAX:
-        return varying
+    while varying:
+        if len({tuple(str(r[a]) for a in varying) for r in recs}) <= GROUPS_MAX:
+            return varying
+        varying.pop()
     axis = _numeric_axis(c, recs)
     return [axis] if axis is not None else []
 

@@ -602,3 +602,15 @@ def test_the_shipped_fault_campaigns_check(name: str) -> None:
     runs = c.runs()
     assert len(runs) == {"faults.toml": 1600, "faults_silent.toml": 400}[name]
     assert {Path(f).name for f in c.files} >= {"platoon.pi", "robust.pi"}
+
+
+def test_the_report_leaves_the_fastest_axes_out_when_groups_are_too_many() -> None:
+    from picc.campaign.aggregate import GROUPS_MAX, _group_axes
+    d = Diagnostics()
+    c = load_campaign(str(ROOT / "examples/platoon/faults_silent.toml"), d, SourceMap())
+    assert c is not None
+    names = [a.name for a in c.axes]
+    recs = [dict(zip(names, r.values)) for r in c.runs()]
+    # protocol x vehicle x time is 80 groups: the time (the last axis) is left out
+    assert 2 * 8 * 5 > GROUPS_MAX >= 2 * 8
+    assert _group_axes(c, recs) == ["protocol", "events[0].vehicle"]
