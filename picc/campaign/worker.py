@@ -38,18 +38,23 @@ class Base:
     files: dict[str, str]
 
 
-_ROOTS: dict[str, Path] = {}
+_ROOTS: dict[tuple[str, int], Path] = {}
 
 
 def _root(base: Base) -> Path:
-    root = _ROOTS.get(base.digest)
+    """This process's copy of the campaign's files.  Per process: workers
+    forked from a warmed process inherit its table, and two of them running
+    the same run (a warm-up, a retried task) in one folder would write,
+    read and delete each other's scenario file."""
+    key = (base.digest, os.getpid())
+    root = _ROOTS.get(key)
     if root is None:
         root = Path(tempfile.mkdtemp(prefix=f"picc-campaign-{base.digest[:8]}-"))
         for p, text in base.files.items():
             target = root / p.lstrip("/\\")
             target.parent.mkdir(parents=True, exist_ok=True)
             target.write_text(text, encoding="utf-8")
-        _ROOTS[base.digest] = root
+        _ROOTS[key] = root
     return root
 
 

@@ -614,3 +614,35 @@ def test_the_report_leaves_the_fastest_axes_out_when_groups_are_too_many() -> No
     # protocol x vehicle x time is 80 groups: the time (the last axis) is left out
     assert 2 * 8 * 5 > GROUPS_MAX >= 2 * 8
     assert _group_axes(c, recs) == ["protocol", "events[0].vehicle"]
+
+
+def _root_in_child(base, conn) -> None:
+    from picc.campaign.worker import _root
+    conn.send(str(_root(base)))
+    conn.close()
+
+
+def test_a_forked_worker_lays_out_its_own_files() -> None:
+    # forked workers inherit the warmed parent's table of folders; sharing
+    # one, two of them running the same run (a warm-up, a retried task)
+    # overwrote and deleted each other's scenario file (S0002 in a run)
+    import multiprocessing
+
+    from picc.campaign.engine import base_of
+    from picc.campaign.worker import _root
+    d = Diagnostics()
+    c = load_campaign(str(ROOT / "examples/platoon/campaign.toml"), d, SourceMap())
+    assert c is not None
+    base = base_of(c)
+    mine = _root(base)
+    assert _root(base) == mine                       # once per process
+    ctx = multiprocessing.get_context("fork")
+    theirs = []
+    for _ in range(2):
+        here, there = ctx.Pipe()
+        p = ctx.Process(target=_root_in_child, args=(base, there))
+        p.start()
+        theirs.append(here.recv())
+        p.join(30)
+    assert len({str(mine), *theirs}) == 3
+    assert all((Path(t) / c.scenario_path.lstrip("/")).parent.is_dir() for t in theirs)
