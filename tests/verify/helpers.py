@@ -3,10 +3,13 @@
 from __future__ import annotations
 
 import os
+from collections.abc import Iterable, Iterator
+from typing import Any
 
 from picc.diagnostics import Diagnostics
 from picc.runtime.ir import ProgramTable
 from picc.verify.explore import Options
+from picc.verify.gen import Generated, RandomChooser, generate
 from picc.verify.instance import parse_instance
 from picc.verify.model import Model
 from picc.verify.run import Report, load_table, properties_for, run_verify
@@ -19,6 +22,19 @@ LOCKED = os.path.join(ROOT, "examples", "platoon", "platoon_locked.pi")
 
 def spec(name: str) -> str:
     return os.path.join(SPECS, name + ".pi")
+
+
+def generated_specs(tmp_path: object, seeds: Iterable[int],
+                    **kw: Any) -> Iterator[tuple[str, Generated]]:
+    """The generator's specs for ``seeds`` (``kw`` to :func:`generate`) that
+    load, each written to ``tmp_path`` first: its path and what was generated."""
+    for seed in seeds:
+        g = generate(RandomChooser(seed), **kw)
+        path = os.path.join(str(tmp_path), f"g{seed}.pi")
+        with open(path, "w", encoding="utf-8") as f:
+            f.write(g.text)
+        if load_table(path, Diagnostics())[0] is not None:
+            yield path, g
 
 
 def table(path: str) -> ProgramTable:

@@ -12,17 +12,15 @@ from typing import Any
 
 import pytest
 
-from picc.diagnostics import Diagnostics
 from picc.verify.explore import Explorer, Options
-from picc.verify.gen import RandomChooser, generate
 from picc.verify.instance import parse_instance
 from picc.verify.model import Model
 from picc.verify.por import crash_absorbs
-from picc.verify.run import load_table, properties_for
+from picc.verify.run import properties_for
 from picc.verify.state import LDR, GState
 from picc.verify.step import Semantics
 
-from .helpers import LOCKED, PLATOON, SPECS, spec, table, verdicts, verify
+from .helpers import LOCKED, PLATOON, SPECS, generated_specs, spec, table, verdicts, verify
 
 CRASH = frozenset({"crash"})
 LOSS_CRASH = frozenset({"loss", "crash"})
@@ -80,14 +78,7 @@ def test_generated_specs_agree_with_and_without_the_reduction(faults: frozenset[
     # A spec whose full exploration passes FULL_CAP states is left out: two of
     # the first forty (217,360 and 139,968 states) took 93 % of the test's time.
     compared = 0
-    for seed in range(50):
-        g = generate(RandomChooser(seed), depth=3, size=5, faults=False)
-        path = os.path.join(str(tmp_path), f"g{seed}.pi")
-        with open(path, "w", encoding="utf-8") as f:
-            f.write(g.text)
-        t, _ = load_table(path, Diagnostics())
-        if t is None:
-            continue
+    for path, g in generated_specs(tmp_path, range(50), depth=3, size=5, faults=False):
         full = verify(path, g.instance, faults=faults, por=False, max_states=FULL_CAP)
         if not full.result.complete:
             continue

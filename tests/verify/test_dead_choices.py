@@ -14,17 +14,15 @@ import os
 
 import pytest
 
-from picc.diagnostics import Diagnostics
 from picc.verify.deadwait import DeadChoices
 from picc.verify.explore import Options
-from picc.verify.gen import RandomChooser, generate
 from picc.verify.instance import assume_never, parse_instance
 from picc.verify.model import Model
-from picc.verify.run import Report, load_table, properties_for, run_verify
+from picc.verify.run import Report, properties_for, run_verify
 from picc.verify.state import SERV, THREADS, GState
 from picc.verify.step import Semantics
 
-from .helpers import PLATOON, ROOT, SPECS, spec, table
+from .helpers import PLATOON, ROOT, SPECS, generated_specs, spec, table
 
 ROBUST = os.path.join(ROOT, "examples", "platoon", "robust.pi")
 TIMED_SPECS = sorted(glob.glob(os.path.join(SPECS, "timed", "*.pi")))
@@ -88,14 +86,7 @@ def test_an_offer_its_taker_will_answer_later_is_not_dead(name: str,
 def test_generated_specs_agree_with_and_without_dead_choices(faults: frozenset[str],
                                                              tmp_path: object) -> None:
     compared = reduced = 0
-    for seed in range(40):
-        g = generate(RandomChooser(seed), depth=3, size=5, faults=False)
-        path = os.path.join(str(tmp_path), f"g{seed}.pi")
-        with open(path, "w", encoding="utf-8") as f:
-            f.write(g.text)
-        t, _ = load_table(path, Diagnostics())
-        if t is None:
-            continue
+    for path, g in generated_specs(tmp_path, range(40), depth=3, size=5, faults=False):
         on, off, _ = _agree(path, g.instance, faults)
         compared += 1
         reduced += on < off
