@@ -139,7 +139,7 @@ def cluster(workers: int | None, scheduler: str | None,
         yield client
 
 
-TASK_S = 0.5          # a task's target length: short runs go to workers several at a time
+TASK_S = 2.0          # a task's target length: short runs go to workers several at a time
 MAX_BATCH = 32
 
 
@@ -160,9 +160,11 @@ def execute(base: Base, runs: Sequence[Run], client: Any | None,
     At most ``window`` tasks (default four per worker thread, at least 16) are
     in flight at once, so a million-run campaign is never a million futures
     on the scheduler; the campaign's base goes to every worker once.  A task
-    is one run at first; once runs have come back, short runs are sent
-    several to a task (about ``TASK_S`` of work each, at most ``MAX_BATCH``),
-    so that Dask's own cost per task stays small against the runs'.  Records
+    is one run at first, two per worker thread, until runs have come back;
+    then short runs are sent several to a task (about ``TASK_S`` of work
+    each, at most ``MAX_BATCH``, fewer as the campaign's end nears so that
+    the workers finish together), so that Dask's own cost per task stays
+    small against the runs'.  Records
     come back in any order; the table sorts them.  When ``stop`` is set, the
     runs in flight are cancelled and :class:`Stopped` is raised."""
     if client is None:
@@ -198,7 +200,7 @@ def execute(base: Base, runs: Sequence[Run], client: Any | None,
         by_future[fut] = batch
         return fut
 
-    for _ in range(window):
+    for _ in range(min(window, 2 * threads)):     # one running, one queued per thread
         submit()
     try:
         while by_future:
@@ -219,6 +221,7 @@ def execute(base: Base, runs: Sequence[Run], client: Any | None,
                     if "wall_time_s" in rec:
                         times.append(float(rec["wall_time_s"]))
                     on_record(rec)
+            while pending and len(by_future) < window:
                 submit()
     finally:
         for fut in list(by_future):
