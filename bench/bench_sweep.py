@@ -23,7 +23,13 @@ requirements monitored in every run; ``--runs`` runs in all.
    cluster's time is split into its start (scheduler and worker processes up),
    the workers' warm-up (picc imported, the compiled controllers loaded, one
    run each) and the campaign itself; the speedup is given with the start and
-   warm-up counted and without them.
+   warm-up counted and without them.  Each round also runs the campaign's
+   runs in **two plain processes** (forks of this warm process, each running
+   every other run serially, no Dask, nothing shared but the machine): what
+   two cores give two independent processes in that round, the ceiling of
+   any engine's speedup there.  The cluster's speedup over it is the
+   engine's efficiency, which the machine's own swings (the same runs' CPU
+   moving by half from round to round when both cores are busy) do not hide.
 4. with ``--whole-process ROUNDS``: ``picc sweep`` as a user runs it, each a
    new process with a new output folder, ``--workers 0`` (serially, in that
    process) against the default embedded cluster, alternating: wall time of
@@ -187,6 +193,29 @@ def serial_round(base: Base, runs: list[Run]) -> tuple[Phase, list[dict[str, Any
     return ph, recs
 
 
+def pair_round(base: Base, runs: list[Run]) -> Phase:
+    """The runs in two forked processes at once, every other run each, no engine."""
+    with Phase() as ph:
+        pids = []
+        for k in range(2):
+            pid = os.fork()
+            if pid == 0:                                 # the child: its half, then out
+                code = 0
+                try:
+                    for r in runs[k::2]:
+                        if run_one(base, r.index, r.key, r.overrides)["status"] != "ok":
+                            code = 1
+                finally:
+                    os._exit(code)
+            pids.append(pid)
+        waited = [os.wait4(pid, 0) for pid in pids]
+    codes = [w[1] for w in waited]
+    assert codes == [0, 0], codes
+    ph.workers = sum(w[2].ru_utime + w[2].ru_stime for w in waited)
+    ph.others = max(0.0, ph.machine - ph.own - ph.workers) / ph.wall
+    return ph
+
+
 def cluster_round(base: Base, runs: list[Run], workers: int | None
                   ) -> tuple[float, Phase, Phase, list[dict[str, Any]], int]:
     """(start, warm-up, campaign, records, workers) on a new embedded cluster."""
@@ -265,12 +294,16 @@ def main() -> None:
     overhead(base, runs, tmp, args.repeat_run)
 
     serial, total, steady, starts, run_cpu_s, run_cpu_w, cpu_ratio = [], [], [], [], [], [], []
+    pair, efficiency = [], []
     for k in range(args.repeat):
         if args.wait_quiet > 0:
             print(f"   round {k + 1}: {wait_quiet(args.wait_quiet)}", flush=True)
-        order = ("serial", "cluster") if k % 2 == 0 else ("cluster", "serial")
+        order = (("serial", "pair", "cluster"), ("cluster", "serial", "pair"),
+                 ("pair", "cluster", "serial"))[k % 3]
         for what in order:
-            if what == "serial":
+            if what == "pair":
+                two = pair_round(base, runs)
+            elif what == "serial":
                 ph, recs = serial_round(base, runs)
                 s = ph
                 srecs = recs
@@ -287,17 +320,26 @@ def main() -> None:
         run_cpu_s.append(med([r["cpu_time_s"] for r in srecs]))
         run_cpu_w.append(med([r["cpu_time_s"] for r in crecs]))
         cpu_ratio.append((cl.workers + cl.own) / s.own)
+        pair.append(s.wall / two.wall)
+        efficiency.append(s.wall / (start + cl.wall) / pair[-1])
         print(f"3.{k + 1} serial {s.wall:6.2f} s [others {s.others:.2f} cores, load {s.load:.1f}]"
               f" | cluster of {nw}: start {up:.2f} s + warm-up {warm.wall:.2f} s + "
               f"campaign {cl.wall:6.2f} s [others {cl.others:.2f} cores, load {cl.load:.1f}; "
               f"workers busy {cl.workers / cl.wall:.2f} cores, this process "
               f"{cl.own / cl.wall:.2f}; CPU {cl.workers + cl.own:.1f} s against {s.own:.1f} s serial] | speedup {s.wall / (start + cl.wall):.2f}x with the "
               f"start, {s.wall / cl.wall:.2f}x warm; traces identical", flush=True)
+        print(f"    two plain processes {two.wall:6.2f} s [others {two.others:.2f} cores] | "
+              f"{pair[-1]:.2f}x: the machine's ceiling this round; the cluster (start "
+              f"included) made {100 * efficiency[-1]:.0f} % of it", flush=True)
     print(f"medians of {args.repeat}: serial {med(serial):.2f} s ({1000 * med(serial) / len(runs):.1f}"
           f" ms a run); cluster {med(total):.2f} s with its start ({med(starts):.2f} s), "
           f"{med(steady):.2f} s warm")
     print(f"   speedup {med([a / b for a, b in zip(serial, total)]):.2f}x with the start, "
           f"{med([a / b for a, b in zip(serial, steady)]):.2f}x warm (target >= 1.7x on 2 cores)")
+    print(f"   two plain processes, no engine: {med(pair):.2f}x (rounds {min(pair):.2f}-"
+          f"{max(pair):.2f}x); the cluster's share of it, start included: "
+          f"{100 * med(efficiency):.0f} % (rounds {100 * min(efficiency):.0f}-"
+          f"{100 * max(efficiency):.0f} %)")
     print(f"   a run's CPU (medians): {1000 * med(run_cpu_s):.1f} ms serial, "
           f"{1000 * med(run_cpu_w):.1f} ms on a worker "
           f"({100 * (med(run_cpu_w) / med(run_cpu_s) - 1):+.1f} %, the worker process's own "
