@@ -647,6 +647,11 @@ class SimBus:
         heapq.heappush(self._queue, (t, self._order, key, node, frame))
 
     # ------------------------------------------------------------ time
+    def busy(self) -> bool:
+        """Whether a frame is queued (one by one or in bulk) or on its way: if
+        not, :meth:`advance` delivers nothing."""
+        return bool(self._queue or self._ready or self._bulk or self._fifo or self._deliveries)
+
     def advance(self, until: float) -> None:
         """Run the bus to simulated time ``until``: transmit what starts by then
         and deliver, in time order, what has arrived by then.  Positions for the

@@ -583,6 +583,7 @@ def _run(sc: Scenario, ctl: Controllers, seed: int | None,
                 controllers[i].skip(skipped, q, last_ctl_t)
                 idle_periods += skipped
             quiet[i] = None
+            active[block_of[i]] = None
 
     # a control period group by group: a group's controllers step, then its bus
     # advances, while what they touched is still in the CPU's caches (a
@@ -597,6 +598,18 @@ def _run(sc: Scenario, ctl: Controllers, seed: int | None,
     by_group = blocks is not None
     if blocks is None:
         blocks = [(units, None)]
+    # a block whose bus had nothing queued and nothing on its way when it last
+    # advanced (``calm``) delivered no frame then, so none of its idle vehicles
+    # has one at its node (each took its frames when last stepped): only its
+    # vehicles that are stepped are visited (``active``, in their order; None
+    # after one of them went idle or woke), and a block whose vehicles are all
+    # idle costs nothing, as most of a fleet's do once the joins are done
+    calm = [False] * len(blocks)
+    active: list[list[Any] | None] = [None] * len(blocks)
+    block_of = [0] * n
+    for b, (block, _) in enumerate(blocks):
+        for u in block:
+            block_of[u[0]] = b
 
     for k in visits():
         t = k * dt
@@ -638,8 +651,14 @@ def _run(sc: Scenario, ctl: Controllers, seed: int | None,
                 sensing.scan()
         if control:
             periods += 1
-            for block, block_bus in blocks:
-                for i, c, obs in block:
+            for b, (block, block_bus) in enumerate(blocks):
+                if calm[b]:
+                    stepped = active[b]
+                    if stepped is None:
+                        stepped = active[b] = [u for u in block if quiet[u[0]] is None]
+                else:
+                    stepped = block
+                for i, c, obs in stepped:
                     if quiet[i] is not None:
                         if not frames_for[i]():     # type: ignore[misc]
                             continue                # idle, and nothing arrived
@@ -674,7 +693,9 @@ def _run(sc: Scenario, ctl: Controllers, seed: int | None,
                                 and ep_quiet[i]():   # type: ignore[misc]
                             quiet[i] = idle
                             quiet_from[i] = periods + 1
+                            active[b] = None
                 if block_bus is not None:
+                    calm[b] = not block_bus.busy()
                     block_bus.advance(t + cp)
             for jr in joins.values():
                 if jr.picked is not None and jr.align_at is not None and jr.done_at is None \
