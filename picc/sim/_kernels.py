@@ -91,13 +91,26 @@ def advance(X: Array, tgt: Array, inv_wb: Array, inv_lag: Array, rate: Array, dt
     step ``s``; returns whether any did.  The caller passes the arrays to
     write into: a kernel's returned array costs the ahead-of-time module a
     microsecond to box (docs/runtime.md)."""
+    W = np.empty((5, X.shape[0], X.shape[1]))
+    return _rk4(X, tgt, inv_wb, inv_lag, rate, dt, k, pi, pj, front, rear, width, Xc, hits, W)
+
+
+@kernel()
+def _rk4(X: Array, tgt: Array, inv_wb: Array, inv_lag: Array, rate: Array, dt: float,
+         k: int, pi: NDArray[np.int64], pj: NDArray[np.int64], front: Array, rear: Array,
+         width: Array, Xc: Array, hits: NDArray[np.bool_], W: Array) -> bool:
+    """:func:`advance` with its stages' arrays in ``W`` (5, 6, N), which the
+    loop allocates once: a fleet's five fresh (6, N) arrays per call were,
+    from a few thousand vehicles on, large enough for the C library to map
+    and unmap them each time, and the pages' faults cost more than the
+    arithmetic."""
     n = X.shape[1]
     Xc[:, :] = X
-    k1 = np.empty_like(X)
-    k2 = np.empty_like(X)
-    k3 = np.empty_like(X)
-    k4 = np.empty_like(X)
-    St = np.empty_like(X)
+    k1 = W[0]
+    k2 = W[1]
+    k3 = W[2]
+    k4 = W[3]
+    St = W[4]
     C = np.empty((2, 4, 2))
     anyhit = False
     h = 0.5 * dt
@@ -168,26 +181,41 @@ def targets(i_all: NDArray[np.int64], tgt: NDArray[np.int64], t: float, s: Array
     the reference does -- never the empty (NaN) beacon slot, which would turn
     into a NaN command and a NaN plant state."""
     m = len(tgt)
-    gap = np.full(m, np.nan)
-    vt = np.full(m, np.nan)
-    at = np.full(m, np.nan)
-    dt_ = np.full(m, np.nan)
+    gap = np.empty(m)
+    vt = np.empty(m)
+    at = np.empty(m)
+    dt_ = np.empty(m)
     for q in range(m):
-        j = tgt[q]
-        if j < 0:
-            continue
-        i = i_all[q]
-        laser = laser_hit[i] == j
-        heard = j != i and np.isfinite(b_t[j]) and abs(b_s[j] - s[i]) <= radio
-        if laser:
-            gap[q] = laser_gap[i]
-        elif heard:
-            s_j = b_s[j] + b_v[j] * (t - b_t[j])
-            gap[q] = (s_j - rear[j]) - (s[i] + front[i])
-        if laser or heard:
-            vt[q] = b_v[j] if np.isfinite(b_v[j]) else v[j]
-            at[q] = b_u[j]
-            dt_[q] = b_d[j] if np.isfinite(b_d[j]) else d[j]
+        g, v_t, a_t, d_t = _target(i_all[q], tgt[q], t, s, front, rear, b_s, b_v, b_u, b_d, b_t,
+                                   radio, laser_hit, laser_gap, v, d)
+        gap[q] = g
+        vt[q] = v_t
+        at[q] = a_t
+        dt_[q] = d_t
+    return gap, vt, at, dt_
+
+
+@kernel()
+def _target(i: int, j: int, t: float, s: Array, front: Array, rear: Array, b_s: Array,
+            b_v: Array, b_u: Array, b_d: Array, b_t: Array, radio: float,
+            laser_hit: NDArray[np.int64], laser_gap: Array, v: Array, d: Array,
+            ) -> tuple[float, float, float, float]:
+    """:func:`targets` of vehicle ``i`` towards ``j`` (none if negative): gap,
+    speed, acceleration and lateral position, NaN where not known."""
+    gap = vt = at = dt_ = np.nan
+    if j < 0:
+        return gap, vt, at, dt_
+    laser = laser_hit[i] == j
+    heard = j != i and np.isfinite(b_t[j]) and abs(b_s[j] - s[i]) <= radio
+    if laser:
+        gap = laser_gap[i]
+    elif heard:
+        s_j = b_s[j] + b_v[j] * (t - b_t[j])
+        gap = (s_j - rear[j]) - (s[i] + front[i])
+    if laser or heard:
+        vt = b_v[j] if np.isfinite(b_v[j]) else v[j]
+        at = b_u[j]
+        dt_ = b_d[j] if np.isfinite(b_d[j]) else d[j]
     return gap, vt, at, dt_
 
 
@@ -263,13 +291,20 @@ def lane(idx: NDArray[np.int64], v: Array, d: Array, d_ref: Array, heading_err: 
     m = len(idx)
     out = np.empty(m)
     for q in range(m):
-        i = idx[q]
-        vv = max(v[i], v_min)
-        d_dot = min(max(-kd * (d[i] - d_ref[i]), -v_lat_max), v_lat_max)
-        psi_des = math.asin(min(max(d_dot / vv, -0.5), 0.5))
-        r = vv * curv[i] + kpsi * (psi_des - heading_err[i])
-        out[q] = math.atan(wheelbase[i] * r / vv)
+        out[q] = _lane(idx[q], v, d, d_ref, heading_err, curv, wheelbase, kd, kpsi, v_lat_max,
+                       v_min)
     return out
+
+
+@kernel()
+def _lane(i: int, v: Array, d: Array, d_ref: Array, heading_err: Array, curv: Array,
+          wheelbase: Array, kd: float, kpsi: float, v_lat_max: float, v_min: float) -> float:
+    """:func:`lane`'s steering command of vehicle ``i``."""
+    vv = max(v[i], v_min)
+    d_dot = min(max(-kd * (d[i] - d_ref[i]), -v_lat_max), v_lat_max)
+    psi_des = math.asin(min(max(d_dot / vv, -0.5), 0.5))
+    r = vv * curv[i] + kpsi * (psi_des - heading_err[i])
+    return math.atan(wheelbase[i] * r / vv)
 
 
 # ---------------------------------------------------------------- metrics
@@ -357,24 +392,24 @@ def record(dt: float, v: Array, a: Array, laser_gap: Array, laser_hit: NDArray[n
 
 
 # ------------------------------------------------------------ loop glue
-@kernel("b1(f8[:, :], f8[:], f8[:, :], f8[:], f8, f8[:], f8[:], f8[:], f8[:], b1[:], f8, i8, f8[:], f8[:], f8[:], f8[:], f8[:], f8[:], b1[:], i8[:], f8[:], b1[:, :], f8[:, :], i8, i8[:], i8[:], f8[:, :], f8)")
+@kernel("b1(f8[:, :], f8[:], f8[:, :], f8[:], f8, f8[:], f8[:], f8[:], f8[:], b1[:], f8, i8, f8[:], f8[:], f8[:], f8[:], f8[:], f8[:], b1[:], i8[:], f8[:], b1[:, :], f8[:, :, :], f8[:, :], i8, i8[:], i8[:], f8[:, :], f8)")
 def sense(tgt: Array, inv_wb: Array, inv_lag: Array, rate: Array, dt: float, front: Array,
           rear: Array, width: Array, u: Array, leader: NDArray[np.bool_], laser_range: float,
           candidates: int, s: Array, d: Array, b_v: Array, b_a: Array, b_u: Array,
           b_t: Array, b_leader: NDArray[np.bool_], laser_hit: NDArray[np.int64],
-          laser_gap: Array, hits: NDArray[np.bool_], X: Array, k: int,
+          laser_gap: Array, hits: NDArray[np.bool_], W: Array, X: Array, k: int,
           pi: NDArray[np.int64], pj: NDArray[np.int64], Xc: Array, t: float) -> bool:
     """A law period's start on a straight road when every vehicle beacons and
     none is lost, in one call (the loop's fast path, see :mod:`picc.sim.loop`):
     :func:`advance` of ``k`` plant steps into ``Xc`` and ``hits`` (returns
-    whether any pair touched); the Frenet position (``s`` = x, ``d`` = y);
+    whether any pair touched; its stages' arrays in ``W``, as :func:`_rk4`); the Frenet position (``s`` = x, ``d`` = y);
     every vehicle's beacon (speed, acceleration, the controller's
     acceleration ``u``, the time ``t``, the ``leader`` flag; its position is
     ``s``, ``d``); :func:`scan` into ``laser_hit``, ``laser_gap``.  The
     arguments that are the same arrays every period come first (the loop
     binds them once)."""
-    anyhit = advance(X, tgt, inv_wb, inv_lag, rate, dt, k, pi, pj, front, rear, width, Xc,
-                     hits)
+    anyhit = _rk4(X, tgt, inv_wb, inv_lag, rate, dt, k, pi, pj, front, rear, width, Xc, hits,
+                  W)
     n = X.shape[1]
     for i in range(n):
         s[i] = Xc[0, i]
@@ -401,24 +436,41 @@ def law_inputs(lon_law: NDArray[np.int64], lon_tgt: NDArray[np.int64],
     reach (f_y: the target's lane, else the own) and the heading error to the
     road, wrapped to [−π, π).  Returns (gap, v_t, a_t, ahead_v, d_ref, head_err)."""
     n = len(s)
-    idx = np.arange(n)
-    lon = np.where(lon_law == 2, lon_tgt, -1)
-    lat = np.where(lat_law == 2, lat_tgt, -1)
-    gap, vt, at, _ = targets(idx, lon, t, s, front, rear, b_s, b_v, b_u, b_d, b_t, radio,
-                             laser_hit, laser_gap, v, d)
-    _, _, _, d_t = targets(idx, lat, t, s, front, rear, b_s, b_v, b_u, b_d, b_t, radio,
-                           laser_hit, laser_gap, v, d)
-    ahead_v = np.full(n, np.nan)
+    gap = np.empty(n)
+    vt = np.empty(n)
+    at = np.empty(n)
+    ahead_v = np.empty(n)
     d_ref = np.empty(n)
     head_err = np.empty(n)
-    for i in range(n):
-        if laser_hit[i] >= 0:
-            ahead_v[i] = v[laser_hit[i]]
-        dd = d_t[i] if np.isfinite(d_t[i]) else d[i]
+    _law_inputs(lon_law, lon_tgt, lat_law, lat_tgt, t, s, d, psi, road_heading, v, front, rear,
+                b_s, b_v, b_u, b_d, b_t, radio, laser_hit, laser_gap, lane_w, lanes, gap, vt,
+                at, ahead_v, d_ref, head_err)
+    return gap, vt, at, ahead_v, d_ref, head_err
+
+
+@kernel()
+def _law_inputs(lon_law: NDArray[np.int64], lon_tgt: NDArray[np.int64],
+                lat_law: NDArray[np.int64], lat_tgt: NDArray[np.int64], t: float, s: Array,
+                d: Array, psi: Array, road_heading: Array, v: Array, front: Array, rear: Array,
+                b_s: Array, b_v: Array, b_u: Array, b_d: Array, b_t: Array, radio: float,
+                laser_hit: NDArray[np.int64], laser_gap: Array, lane_w: float, lanes: int,
+                gap: Array, vt: Array, at: Array, ahead_v: Array, d_ref: Array,
+                head_err: Array) -> None:
+    """:func:`law_inputs` written into the last six arguments, vehicle by vehicle
+    (no array of a fleet's length made per call)."""
+    for i in range(len(s)):
+        g, v_t, a_t, _ = _target(i, lon_tgt[i] if lon_law[i] == 2 else -1, t, s, front, rear,
+                                 b_s, b_v, b_u, b_d, b_t, radio, laser_hit, laser_gap, v, d)
+        gap[i] = g
+        vt[i] = v_t
+        at[i] = a_t
+        d_t = _target(i, lat_tgt[i] if lat_law[i] == 2 else -1, t, s, front, rear, b_s, b_v,
+                      b_u, b_d, b_t, radio, laser_hit, laser_gap, v, d)[3]
+        ahead_v[i] = v[laser_hit[i]] if laser_hit[i] >= 0 else np.nan
+        dd = d_t if np.isfinite(d_t) else d[i]
         lane = min(max(np.rint(dd / lane_w), 0.0), lanes - 1.0)
         d_ref[i] = lane * lane_w
         head_err[i] = ((psi[i] - road_heading[i] + np.pi) % (2 * np.pi)) - np.pi
-    return gap, vt, at, ahead_v, d_ref, head_err
 
 
 @kernel("Tuple((f8[:, :], b1[:]))(f8[:], f8[:], f8[:], f8[:], f8[:])")
@@ -430,11 +482,19 @@ def command(a_cmd: Array, steer: Array, accel_max: Array, brake_max: Array,
     tgt = np.empty((2, n))
     sat = np.zeros(n, dtype=np.bool_)
     for i in range(n):
-        a = min(max(a_cmd[i], -brake_max[i]), accel_max[i])
-        sat[i] = a != a_cmd[i]
-        tgt[1, i] = a
-        tgt[0, i] = min(max(steer[i], -steer_max[i]), steer_max[i])
+        _command(i, a_cmd, steer[i], accel_max, brake_max, steer_max, tgt, sat)
     return tgt, sat
+
+
+@kernel()
+def _command(i: int, a_cmd: Array, steer: float, accel_max: Array, brake_max: Array,
+             steer_max: Array, tgt: Array, sat: NDArray[np.bool_]) -> None:
+    """:func:`command` of vehicle ``i`` (its steering command ``steer``), written
+    to ``tgt[:, i]`` and ``sat[i]``."""
+    a = min(max(a_cmd[i], -brake_max[i]), accel_max[i])
+    sat[i] = a != a_cmd[i]
+    tgt[1, i] = a
+    tgt[0, i] = min(max(steer, -steer_max[i]), steer_max[i])
 
 
 @kernel("void(i8[:], i8[:], i8[:], i8[:], f8[:], f8[:], f8, i8[:], f8[:], f8, i8, i8[:], f8[:], i8[:], i8[:], f8[:, :], f8[:], i8[:], f8[:], i8[:], f8[:], f8[:], f8[:], f8[:], f8[:], f8[:], f8[:], f8[:], b1[:], f8, f8[:], f8[:], f8[:], f8[:], f8[:], f8[:], f8[:], f8[:], f8[:], f8[:])")
@@ -463,15 +523,9 @@ def longitudinal(lon_law: NDArray[np.int64], lon_tgt: NDArray[np.int64],
     first (the loop binds them once), the time and what the plant and the
     beacons give after ``lost``."""
     n = len(s)
-    g, v_t, a_t, a_v, d_ref, h_err = law_inputs(
-        lon_law, lon_tgt, lat_law, lat_tgt, t, s, d, psi, road_heading, v, front, rear, b_s,
-        b_v, b_u, b_d, b_t, radio, laser_hit, laser_gap, lane_w, lanes)
-    gap[:] = g
-    vt[:] = v_t
-    at[:] = a_t
-    ahead_v[:] = a_v
-    ref[:] = d_ref
-    head_err[:] = h_err
+    _law_inputs(lon_law, lon_tgt, lat_law, lat_tgt, t, s, d, psi, road_heading, v, front, rear,
+                b_s, b_v, b_u, b_d, b_t, radio, laser_hit, laser_gap, lane_w, lanes, gap, vt, at,
+                ahead_v, ref, head_err)
     lost[:] = False
     for i in range(n):
         if lat_law[i] == 3:
@@ -520,15 +574,11 @@ def actuate(a_cmd: Array, v: Array, d: Array, d_ref: Array, heading_err: Array, 
     the vehicles following on f_x (NaN for the others), written to (target,
     saturated, follow_err), the last three arguments."""
     n = len(a_cmd)
-    steer = lane(np.arange(n), v, d, d_ref, heading_err, curv, wheelbase, lane_c[0],
-                 lane_c[1], lane_c[2], lane_c[3])
-    t2, s2 = command(a_cmd, steer, accel_max, brake_max, steer_max)
-    tgt[:, :] = t2
-    sat[:] = s2
-    err[:] = np.nan
     for i in range(n):
-        if following[i] and lon_law[i] == 2:
-            err[i] = gap[i] - d_x[i]
+        steer = _lane(i, v, d, d_ref, heading_err, curv, wheelbase, lane_c[0], lane_c[1],
+                      lane_c[2], lane_c[3])
+        _command(i, a_cmd, steer, accel_max, brake_max, steer_max, tgt, sat)
+        err[i] = gap[i] - d_x[i] if following[i] and lon_law[i] == 2 else np.nan
 
 
 @kernel("i8(f8[:], f8[:], f8[:], f8[:], f8[:], f8[:], f8[:], b1[:], i8[:], f8[:], f8[:], f8[:], f8[:, :], b1[:], f8[:], f8[:], f8[:], f8[:], f8[:], f8, f8[:], i8[:], f8, f8, f8[:], f8[:], f8[:], f8[:], f8[:], f8[:], f8[:], f8[:], f8[:], f8[:], f8[:], i8[:], i8[:], f8[:], f8[:], f8[:], f8[:], f8[:], b1)")

@@ -497,9 +497,14 @@ def _run(sc: Scenario, ctl: Controllers, seed: int | None,
         return partial(kernel.sense, target, rk4.inv_wb, rk4.inv_lag, rk4.rate, dt, front,
                        rear, width, a_t, is_leader, sensing.laser_range, LASER_CANDIDATES,
                        f_s, f_d, f_v, f_a, f_u, f_t, f_leader, sensing.laser_hit,
-                       sensing.laser_gap, hits)
+                       sensing.laser_gap, hits, f_work)
 
     f_hits = np.zeros((k_law, 4 * n + 16), dtype=bool)   # grown with the pairs
+    # the plant's stages, and the two states the fast path writes by turns (the
+    # other is the one it starts from): for a fleet, fresh arrays this large
+    # each law period are pages the C library maps and unmaps each time
+    f_work = np.empty((5, plant.N_STATE, n))
+    f_states = (np.empty((plant.N_STATE, n)), np.empty((plant.N_STATE, n)))
     # bound for the fast path only: another plant (SUMO) has no RK4 constants
     sense: Callable[..., bool] | None = sense_bound(f_hits) if fast else None
 
@@ -509,7 +514,7 @@ def _run(sc: Scenario, ctl: Controllers, seed: int | None,
         if k - xk > f_hits.shape[0] or len(pi) > f_hits.shape[1]:
             f_hits = np.zeros((max(k - xk, k_law), 2 * len(pi)), dtype=bool)
             sense = sense_bound(f_hits)
-        X_new = np.empty((plant.N_STATE, n))
+        X_new = f_states[0] if X is not f_states[0] else f_states[1]
         assert sense is not None
         touched = sense(X, k - xk, pi, pj, X_new, t)
         if k > xk:

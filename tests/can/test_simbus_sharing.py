@@ -224,3 +224,44 @@ def test_in_one_advance_a_senders_frames_reach_the_same_nodes_and_each_is_counte
     bus.advance(0.2)
     assert heard(3) == [(1, 9)] and heard(2) == [(1, 9)] and heard(4) == [(1, 9)]
     assert bus.stats().out_of_range == 9
+
+
+@pytest.mark.parametrize("faults", [Faults(), Faults(delay=0.5, delay_s=0.3),
+                                    Faults(duplicate=0.5, loss=0.2)],
+                         ids=["clean", "delayed", "duplicated-lost"])
+@pytest.mark.parametrize("seed", [1, 2])
+def test_an_advance_of_a_bus_that_is_not_busy_delivers_nothing(faults: Faults,
+                                                              seed: int) -> None:
+    """What the simulator's loop relies on to leave idle vehicles unvisited
+    (SimBus.busy): frames one by one, in bulk and future-timed, advances of
+    every length; a bus busy until its last delivery is made."""
+    import random
+    rnd = random.Random(seed)
+    bus = SimBus(500_000, seed=seed, faults=faults)
+    nodes = [bus.channel(a) for a in range(1, 5)]
+    sets = [n.frame_set([n.frame(0x18FF0000 | a, bytes([a, k])) for k in range(4)])
+            for a, n in enumerate(nodes, 1)]
+    t = 0.0
+    quiet_advances = 0
+    for _ in range(800):
+        r = rnd.random()
+        a = rnd.randrange(4)
+        if r < 0.1:
+            nodes[a].send(can.Message(arbitration_id=0x18FE0000 | a, is_extended_id=True,
+                                      data=bytes([a]), timestamp=t + rnd.choice([0.0, 0.05])))
+        elif r < 0.2:
+            k = rnd.randrange(1, 4)
+            nodes[a].send_set(sets[a], list(range(k)), [t + 0.001 * i for i in range(k)])
+        busy = bus.busy()
+        before = [n.pending() for n in nodes]
+        t += rnd.choice([0.0001, 0.0005, 0.002, 0.01, 0.1])
+        bus.advance(t)
+        if not busy:
+            quiet_advances += 1
+            assert [n.pending() for n in nodes] == before
+        if rnd.random() < 0.5:
+            while nodes[a].recv(0) is not None:
+                pass
+    assert quiet_advances > 100
+    bus.advance(t + 10.0)
+    assert not bus.busy()

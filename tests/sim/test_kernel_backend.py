@@ -181,8 +181,8 @@ def test_ahead_of_time_and_just_in_time_law_period_starts_agree_bit_for_bit() ->
                 [np.full(n, 7.5) for _ in range(6)] + \
                 [np.zeros(n, dtype=bool), np.zeros(n, dtype=np.int64), np.full(n, 7.5)]
             touched = f(tgt, integ.inv_wb, integ.inv_lag, integ.rate, 0.01, front, rear, width,
-                        tgt[1], leader, 150.0, 4, *bufs[2:], bufs[1], X, k, pi, pj, bufs[0],
-                        1.25)
+                        tgt[1], leader, 150.0, 4, *bufs[2:], bufs[1], np.full((5, 6, n), 7.5),
+                        X, k, pi, pj, bufs[0], 1.25)
             outs.append((touched, bufs))
         (ta, a), (tj, j) = outs
         assert ta == tj and ta == bool(a[1].any())
