@@ -53,6 +53,15 @@ class Outcome:
     spin: dict[str, SpinResult] = field(default_factory=dict)
     mismatches: list[Mismatch] = field(default_factory=list)
     skipped: str = ""          # why it was not compared (a state space over the caps)
+    # CPU seconds by phase (children's CPU for spin, the compiler, pan; the
+    # process's own for picc): "build" (a batch's build, on its first
+    # outcome), "picc", "pan", "trail"
+    cpu: dict[str, float] = field(default_factory=dict)
+
+
+def _cpu(children: bool) -> float:
+    t = os.times()
+    return t.children_user + t.children_system if children else t.user + t.system
 
 
 def _prefixed(text: str, k: int) -> str:
@@ -108,45 +117,53 @@ def _faults(item: Item) -> frozenset[str]:
 def compare_batch(items: list[Item], workdir: str, *,
                   timeout: float = 120.0, props: list[str] | None = None,
                   hash_bits: int = 18, options: Options | None = None,
-                  memlim_mb: int = 1024, depth: int = 20_000, cpu_s: int | None = None
-                  ) -> list[Outcome]:
+                  memlim_mb: int = 1024, depth: int = 20_000, cpu_s: int | None = None,
+                  cc: str = "gcc") -> list[Outcome]:
     """Verify each (name, table, instance[, faults]) with picc and with SPIN,
     per property: ``props`` (default: the safety properties, and
     no_stuck_thread for a spec that has it -- one with timeouts or faults).
     An instance whose state space is over the caps (picc's ``options.max_states``,
     SPIN's ``memlim_mb``, ``depth``, ``cpu_s`` of CPU or ``timeout`` for a pan
-    run) is skipped, and says so."""
+    run) is skipped, and says so.  ``cc`` compiles pan (see
+    :func:`picc.verify.spin.build_pan`)."""
     if len(items) > 1 and sum(channels_needed(it[1], it[2]) for it in items) > 240:
         # SPIN has 255 channels in all: split the batch
         half = len(items) // 2
         kw: dict[str, Any] = {"timeout": timeout, "props": props, "hash_bits": hash_bits,
                               "options": options, "memlim_mb": memlim_mb, "depth": depth,
-                              "cpu_s": cpu_s}
+                              "cpu_s": cpu_s, "cc": cc}
         return (compare_batch(items[:half], workdir, **kw)
                 + compare_batch(items[half:], workdir, **kw))
     models = [export_promela(it[1], it[2], faults=_faults(it)) for it in items]
     os.makedirs(workdir, exist_ok=True)
+    c0 = _cpu(True)
     times = build_pan(batch_model(models), workdir, timeout=max(timeout, 600.0), optimise=False,
-                      memlim_mb=memlim_mb, vectorsz=65536 * max(1, len(models) // 8))
-    outcomes = []
+                      memlim_mb=memlim_mb, vectorsz=65536 * max(1, len(models) // 8), cc=cc)
+    build_cpu = _cpu(True) - c0
+    outcomes: list[Outcome] = []
     for k, item in enumerate(items):
         name, table, inst = item[0], item[1], item[2]
         faults = _faults(item)
         model = Model(table)
         known = [p.name for p in properties_for(model, inst, "", None, None, faults)]
         these = [p for p in (props or SAFETY + ["no_stuck_thread"]) if p in known]
+        c0 = _cpu(False)
         report = run_verify(table, inst, properties_for(model, inst, "", None, these, faults),
                             replace(options or Options(), faults=faults), name)
         oc = Outcome(name, {v.name: v.holds for v in report.verdicts})
+        oc.cpu = {"build": 0.0 if outcomes else build_cpu, "picc": _cpu(False) - c0,
+                  "pan": 0.0, "trail": 0.0}
         outcomes.append(oc)
         if any(h is None for h in oc.picc.values()):
             oc.skipped = f"picc: over {report.result.states} states"
             continue
         for prop in these:
             check, flags = PROPERTY_RUNS[prop]
+            c0 = _cpu(True)
             r = run_pan(workdir, check=check, flags=flags, timeout=timeout,
                         hash_bits=hash_bits, build=times, env={"PICC_MODEL": str(k)},
                         depth=depth, cpu_s=cpu_s)
+            oc.cpu["pan"] += _cpu(True) - c0
             oc.spin[prop] = r
             held = oc.picc.get(prop)
             if r.kind in ("out of memory", "timeout", "depth limit") and r.errors <= 0:
@@ -176,9 +193,11 @@ def compare_batch(items: list[Item], workdir: str, *,
                 if r.kind not in want:
                     oc.mismatches.append(Mismatch(prop, held, r.kind, r.output[-800:]))
                     continue
+                c0, c1 = _cpu(True), _cpu(False)
                 events = _trail(workdir, k, timeout)
                 r.events = events
                 check_ = accepts_trail(trail_semantics(model, inst, "rule", faults), events, prop)
+                oc.cpu["trail"] += _cpu(True) - c0 + _cpu(False) - c1
                 if not check_.accepted:
                     oc.mismatches.append(Mismatch(prop, held, r.kind,
                                                   "trail: " + check_.reason))

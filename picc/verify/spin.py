@@ -63,10 +63,13 @@ def _parse(out: str, times: tuple[float, float, float]) -> SpinResult:
 
 
 def build_pan(model: str, workdir: str, *, timeout: float = 600.0, optimise: bool = True,
-              memlim_mb: int = 2048, vectorsz: int | None = None) -> tuple[float, float]:
+              memlim_mb: int = 2048, vectorsz: int | None = None,
+              cc: str = "gcc") -> tuple[float, float]:
     """Write ``model`` to ``workdir/model.pml``, run ``spin -a`` and compile
-    ``pan`` (-O2 with ``optimise``, else -O0: faster to build); pan stops at
-    ``memlim_mb`` of memory.  Returns the seconds of spin and of gcc."""
+    ``pan`` with ``cc`` (gcc: -O2 with ``optimise``, else -O0, faster to
+    build; ``"tcc"``, the Tiny C Compiler, builds a small model's pan in a
+    fortieth of gcc -O0's time and optimises nothing); pan stops at
+    ``memlim_mb`` of memory.  Returns the seconds of spin and of the compiler."""
     os.makedirs(workdir, exist_ok=True)
     path = os.path.join(workdir, "model.pml")
     with open(path, "w", encoding="utf-8") as f:
@@ -82,7 +85,8 @@ def build_pan(model: str, workdir: str, *, timeout: float = 600.0, optimise: boo
         # a crash ends a vehicle's processes by ``unless`` escapes, which SPIN's
         # partial-order reduction does not promise to respect
         flags.append("-DNOREDUCE")
-    subprocess.run(["gcc", "-O2" if optimise else "-O0", *flags, "-o", "pan", "pan.c"],
+    opt = [] if cc == "tcc" else ["-O2" if optimise else "-O0"]
+    subprocess.run([cc, *opt, *flags, "-o", "pan", "pan.c"],
                    cwd=workdir, check=True, capture_output=True, timeout=timeout)
     return t1 - t0, time.perf_counter() - t1
 
