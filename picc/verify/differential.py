@@ -57,6 +57,7 @@ class Outcome:
     # process's own for picc): "build" (a batch's build, on its first
     # outcome), "picc", "pan", "trail"
     cpu: dict[str, float] = field(default_factory=dict)
+    picc_states: int = 0
 
 
 def _cpu(children: bool) -> float:
@@ -118,26 +119,26 @@ def compare_batch(items: list[Item], workdir: str, *,
                   timeout: float = 120.0, props: list[str] | None = None,
                   hash_bits: int = 18, options: Options | None = None,
                   memlim_mb: int = 1024, depth: int = 20_000, cpu_s: int | None = None,
-                  cc: str = "gcc") -> list[Outcome]:
+                  cc: str | None = None, optimise: bool = False) -> list[Outcome]:
     """Verify each (name, table, instance[, faults]) with picc and with SPIN,
     per property: ``props`` (default: the safety properties, and
     no_stuck_thread for a spec that has it -- one with timeouts or faults).
     An instance whose state space is over the caps (picc's ``options.max_states``,
     SPIN's ``memlim_mb``, ``depth``, ``cpu_s`` of CPU or ``timeout`` for a pan
-    run) is skipped, and says so.  ``cc`` compiles pan (see
-    :func:`picc.verify.spin.build_pan`)."""
+    run) is skipped, and says so.  ``cc`` and ``optimise`` say how pan is
+    built (see :func:`picc.verify.spin.build_pan`; by default quickly)."""
     if len(items) > 1 and sum(channels_needed(it[1], it[2]) for it in items) > 240:
         # SPIN has 255 channels in all: split the batch
         half = len(items) // 2
         kw: dict[str, Any] = {"timeout": timeout, "props": props, "hash_bits": hash_bits,
                               "options": options, "memlim_mb": memlim_mb, "depth": depth,
-                              "cpu_s": cpu_s, "cc": cc}
+                              "cpu_s": cpu_s, "cc": cc, "optimise": optimise}
         return (compare_batch(items[:half], workdir, **kw)
                 + compare_batch(items[half:], workdir, **kw))
     models = [export_promela(it[1], it[2], faults=_faults(it)) for it in items]
     os.makedirs(workdir, exist_ok=True)
     c0 = _cpu(True)
-    times = build_pan(batch_model(models), workdir, timeout=max(timeout, 600.0), optimise=False,
+    times = build_pan(batch_model(models), workdir, timeout=max(timeout, 600.0), optimise=optimise,
                       memlim_mb=memlim_mb, vectorsz=65536 * max(1, len(models) // 8), cc=cc)
     build_cpu = _cpu(True) - c0
     outcomes: list[Outcome] = []
@@ -150,7 +151,8 @@ def compare_batch(items: list[Item], workdir: str, *,
         c0 = _cpu(False)
         report = run_verify(table, inst, properties_for(model, inst, "", None, these, faults),
                             replace(options or Options(), faults=faults), name)
-        oc = Outcome(name, {v.name: v.holds for v in report.verdicts})
+        oc = Outcome(name, {v.name: v.holds for v in report.verdicts},
+                     picc_states=report.result.states)
         oc.cpu = {"build": 0.0 if outcomes else build_cpu, "picc": _cpu(False) - c0,
                   "pan": 0.0, "trail": 0.0}
         outcomes.append(oc)

@@ -64,12 +64,16 @@ def _parse(out: str, times: tuple[float, float, float]) -> SpinResult:
 
 def build_pan(model: str, workdir: str, *, timeout: float = 600.0, optimise: bool = True,
               memlim_mb: int = 2048, vectorsz: int | None = None,
-              cc: str = "gcc") -> tuple[float, float]:
+              cc: str | None = None) -> tuple[float, float]:
     """Write ``model`` to ``workdir/model.pml``, run ``spin -a`` and compile
-    ``pan`` with ``cc`` (gcc: -O2 with ``optimise``, else -O0, faster to
-    build; ``"tcc"``, the Tiny C Compiler, builds a small model's pan in a
-    fortieth of gcc -O0's time and optimises nothing); pan stops at
-    ``memlim_mb`` of memory.  Returns the seconds of spin and of the compiler."""
+    ``pan`` with ``cc``: gcc -O2 with ``optimise``; else (faster to build)
+    ``"tcc"``, the Tiny C Compiler, when it is installed (it optimises
+    nothing and builds pan in a twentieth to a fortieth of gcc -O0's time:
+    0.02 s against 0.8 s of CPU for a small generated spec, 0.4 s against
+    8.3 s for robust.pi's join), else gcc -O0.  pan stops at ``memlim_mb``
+    of memory.  Returns the seconds of spin and of the compiler."""
+    if cc is None:
+        cc = "tcc" if not optimise and shutil.which("tcc") else "gcc"
     os.makedirs(workdir, exist_ok=True)
     path = os.path.join(workdir, "model.pml")
     with open(path, "w", encoding="utf-8") as f:

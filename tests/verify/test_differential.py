@@ -27,8 +27,9 @@ from picc.verify.spin import available
 pytestmark = pytest.mark.skipif(not available(), reason="spin or gcc is not installed "
                                 "(.ci/run installs Debian's spin package)")
 
-# 200 specs (about 100 s of CPU: 0.45 s of spin and gcc per pan build, the
-# rest pan runs and trails); PICC_DIFFERENTIAL_SPECS sets another number
+# 200 specs (about 30 s of CPU with tcc building pan, 100 s with gcc -O0's
+# 0.45-0.8 s a build; the rest pan runs and trails); PICC_DIFFERENTIAL_SPECS
+# sets another number
 SPECS_N = int(os.environ.get("PICC_DIFFERENTIAL_SPECS", "200"))
 OUTCOMES: list[bool] = []          # per spec: compared (not skipped over the caps)
 

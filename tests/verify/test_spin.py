@@ -13,7 +13,8 @@ import os
 
 import pytest
 
-from picc.verify.instance import parse_instance
+from picc.verify.differential import compare_batch
+from picc.verify.instance import assume_never, parse_instance
 from picc.verify.model import Model
 from picc.verify.promela import export_promela
 from picc.verify.spin import available, check_properties
@@ -184,3 +185,56 @@ def test_spin_trail_through_a_crash_is_a_path_of_picc(tmp_path: object) -> None:
     assert accepts_trail(sem, r.events, "no_deadlock").accepted
     # without the crash fault the same events are no path of the model
     assert not accepts_trail(trail_semantics(Model(t), inst), r.events, "no_deadlock").accepted
+
+
+# The robust protocol's join through SPIN (docs/robust.md, "SPIN's
+# cross-check"): with the joiner's three attempts SPIN does not finish
+# `Follower, Joiner` (over 10 million states), so the join is checked with
+# the joiner asking once -- robust.pi's last attempt, its timeout, the
+# follower's whole session and every abort kept -- and with the follower
+# neither leaving nor losing its leader (--assume-never): 3 236 SPIN states.
+ASK = "    Joiner         = (new x)(Ask3(x))\n"
+
+
+def robust_asking_once(tmp_path: object) -> str:
+    with open(ROBUST, encoding="utf-8") as f:
+        text = f.read()
+    assert text.count(ASK) == 1, "robust.pi's Joiner changed: update ASK"
+    path = os.path.join(str(tmp_path), "robust_ask1.pi")
+    with open(path, "w", encoding="utf-8") as f:
+        f.write(text.replace(ASK, ASK.replace("Ask3", "Ask1")))
+    return path
+
+
+def test_spin_agrees_on_a_robust_join(tmp_path: object) -> None:
+    # under loss; with crash SPIN needs 1 259 459 states (its partial-order
+    # reduction off) and minutes: bench/spin_robust.py, docs/robust.md
+    path = robust_asking_once(tmp_path)
+    t = table(path)
+    inst = assume_never(parse_instance("Follower, Joiner"), t, "leave_wanted,leader_lost")
+    (oc,) = compare_batch([(path, t, inst, frozenset({"loss"}))],
+                          os.path.join(str(tmp_path), "pan"), timeout=300, memlim_mb=1024)
+    assert not oc.skipped and not oc.mismatches, (oc.skipped, oc.mismatches)
+    # every property compared, and each holds in both (robust.pi's claim)
+    assert set(oc.spin) == set(STUCK)
+    assert oc.picc == dict.fromkeys(STUCK, True)
+    assert all(r.errors == 0 and r.states > 1000 for r in oc.spin.values())
+
+
+def test_robust_join_variant_fails_where_it_should(tmp_path: object) -> None:
+    # the comparison above can tell: the same join with the joiner's every
+    # timeout gone waits for ever under loss, in picc and in SPIN alike
+    path = robust_asking_once(tmp_path)
+    with open(path, encoding="utf-8") as f:
+        text = f.read()
+    timed = "x(y, id) . Check1(x, y, id) + after(3.0) . GiveUp"
+    assert text.count(timed) == 1
+    text = text.replace(timed, "x(y, id) . Check1(x, y, id)")
+    with open(path, "w", encoding="utf-8") as f:
+        f.write(text)
+    t = table(path)
+    inst = assume_never(parse_instance("Follower, Joiner"), t, "leave_wanted,leader_lost")
+    (oc,) = compare_batch([(path, t, inst, frozenset({"loss"}))],
+                          os.path.join(str(tmp_path), "pan"), timeout=300, memlim_mb=1024)
+    assert not oc.skipped and not oc.mismatches, (oc.skipped, oc.mismatches)
+    assert oc.picc["no_stuck_thread"] is False and oc.spin["no_stuck_thread"].errors > 0
