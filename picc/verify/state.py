@@ -151,6 +151,15 @@ def _refine(state: GState, sigs: list[tuple[Any, ...]]) -> list[int]:
     return _refine_colours(_colours(sigs), tuple(out_edges))
 
 
+def _sig_colours(sigs: list[tuple[Any, ...]]) -> list[int]:
+    """:func:`_colours` of interned signatures (equal ones are one object):
+    by identity, not hashing them."""
+    uniq = list({id(s): s for s in sigs}.values())
+    uniq.sort()
+    rank = {id(s): r for r, s in enumerate(uniq)}
+    return [rank[id(s)] for s in sigs]
+
+
 def _refine_colours(colours: list[int], out_edges: tuple[tuple[int, int], ...]) -> list[int]:
     n = len(out_edges)
     into: list[list[tuple[int, int]]] = [[] for _ in range(n)]
@@ -312,6 +321,21 @@ def _chans_in_order(veh: Vehicle) -> tuple[Chan, ...]:
     return tuple(seen)
 
 
+_CHAN0: list[Chan] = []
+
+
+def _chan0(k: int) -> Chan:
+    """``Chan(0, k)``, one object per k (a NamedTuple's constructor is slow)."""
+    while len(_CHAN0) <= k:
+        _CHAN0.append(Chan(0, len(_CHAN0)))
+    return _CHAN0[k]
+
+
+def _chan_code(c: Chan) -> int:
+    """A name as one int (equal names, equal ints)."""
+    return (c[0] << 40) | c[1]
+
+
 def _target(v: Any) -> int | None:
     """The address a leader register or join pick points at (see :func:`_refine`)."""
     if type(v) is Vid:
@@ -324,12 +348,18 @@ def _target(v: Any) -> int | None:
 class _VInfo:
     """What the canonical form needs of one vehicle value, computed once."""
 
-    __slots__ = ("chans", "fixed", "join", "ldr", "okey", "outs", "outs0", "sig", "veh")
+    __slots__ = ("chans", "codes", "fixed", "join", "ldr", "okey", "outs", "outs0", "sers", "sig",
+                 "veh")
 
     def __init__(self, veh: Vehicle, sig: tuple[Any, ...], okeys: dict[Any, int]) -> None:
         self.veh = veh
         self.sig = sig
         self.chans = _chans_in_order(veh)
+        # per name (in that order): a number for it, and its serial if it is
+        # Chan(0, k) (renamed already), else -1 -- what the canonical forms'
+        # numbering reads, as small ints
+        self.codes = tuple([_chan_code(c) for c in self.chans])
+        self.sers = tuple([c[1] if c[0] == 0 else -1 for c in self.chans])
         self.ldr = _target(veh[LDR])
         self.join = _target(veh[JOIN])
         # a number for (signature, leader register's and join pick's targets):
@@ -432,7 +462,7 @@ class Canon:
             def ref(v: int | None) -> int:
                 return v - 1 if v is not None and 0 < v <= n else -1
 
-            key = _refine_colours(_colours(sigs),
+            key = _refine_colours(_sig_colours(sigs),
                                   tuple([(ref(i.ldr), ref(i.join)) for i in infos]))
         for cls in self.classes:
             ranked = sorted(cls, key=lambda p: key[p])
@@ -468,7 +498,7 @@ class Canon:
             perm = order
             if moved is not None:
                 moved[:] = [ids[p + 1] - 1 for p in moved]
-        names: dict[Chan, int] = {}
+        names: dict[int, int] = {}
         get = names.get
         key: list[int] = []
         out: list[Vehicle] = []
@@ -476,7 +506,7 @@ class Canon:
         for p in order:
             info = infos[p]
             nums = []
-            for c in info.chans:
+            for c in info.codes:
                 m = get(c)
                 if m is None:
                     m = names[c] = len(names)
@@ -515,11 +545,11 @@ class Canon:
         renaming may have changed.)"""
         hit = info.fixed.get(low)
         if hit is None:
-            names: dict[Chan, int] = {}
+            names: dict[int, int] = {}
             nums = []
-            for c in info.chans:
-                if c[0] == 0 and c[1] < low:
-                    nums.append(c[1])
+            for c, sr in zip(info.codes, info.sers):
+                if 0 <= sr < low:
+                    nums.append(sr)
                 else:
                     nums.append(names.setdefault(c, low + len(names)))
             tn = tuple(nums)
@@ -580,7 +610,7 @@ class Canon:
         while p < first and pfixed[p]:
             p += 1
         count = low = ptops[p - 1] if p else 0   # names below `low` keep their numbers
-        names: dict[Chan, int] = {}
+        names: dict[int, int] = {}
         same = True                      # every name numbered so far kept its number
         while p < n:
             if same and pfixed[p] and state[p] is parent[p] and count == ptops[p - 1]:
@@ -593,15 +623,17 @@ class Canon:
                 continue
             info = infos[p]
             nums = []
-            for c in info.chans:
-                if c[0] == 0 and c[1] < low:
-                    nums.append(c[1])
+            sers = info.sers
+            for k, c in enumerate(info.codes):
+                sr = sers[k]
+                if 0 <= sr < low:
+                    nums.append(sr)
                     continue
                 m = names.get(c)
                 if m is None:
                     m = names[c] = count
                     count += 1
-                    if same and (c[0] != 0 or c[1] != m):
+                    if same and sr != m:
                         same = False
                 nums.append(m)
             tn = tuple(nums)
@@ -628,21 +660,23 @@ class Canon:
         """The interned canonical form of ``info``'s vehicle with its names
         numbered ``nums`` and ids renamed by ``ids``, remembered in ``info``
         under ``ok`` (the numbers alone when ``ids`` is None)."""
-        local = {c: Chan(0, m) for c, m in zip(info.chans, nums)}
+        local = {c: _chan0(m) for c, m in zip(info.chans, nums)}
         v, k = self.intern(_canon_vehicle(info.veh, local, ids))
         vinfo = self._by_id.get(id(v))
         if vinfo is None:
-            vinfo = self._by_id[id(v)] = self._info_for_interned(v)
+            vinfo = self._by_id[id(v)] = self._info_for_interned(v, info.sig)
         outs = info.outs0 if ids is None else info.outs
         if len(outs) > self._OUTS_MAX:
             outs.clear()
         hit = outs[ok] = (v, k, vinfo)
         return hit
 
-    def _info_for_interned(self, v: Vehicle) -> _VInfo:
+    def _info_for_interned(self, v: Vehicle, sig: tuple[Any, ...]) -> _VInfo:
+        """The info of a new interned vehicle, the canonical form of a vehicle
+        whose (interned) signature is ``sig``: renaming names and ids and
+        sorting leave a signature as it is."""
         info = self._by_value.pop(v, None)
         if info is None:
-            sig = signature(v) if self.classes else ()
-            info = _VInfo(v, self._sigs.setdefault(sig, sig), self._okeys)
+            info = _VInfo(v, sig, self._okeys)
         info.veh = v
         return info
