@@ -3,8 +3,8 @@
 ``setup.py`` compiles :data:`MODULES` (the explorer, the state and its
 canonical form, the successor function, the partial-order reduction's
 analysis, the periodic schedule's successor function, a subclass of the
-interleaving one; the model's tables, the properties and the dead-choice
-reduction they call per state) with mypyc into this folder: a shared library
+interleaving one; the model's tables and the properties they call per
+state) with mypyc into this folder: a shared library
 ``g<stamp>__mypyc`` and one small extension per module (``explore.*.so``
 ...), named here, not beside the sources, so that Python's own import never
 picks them up.  ``BUILD`` records the stamp, a hash of every source the
@@ -39,7 +39,7 @@ from types import ModuleType
 from typing import Any
 
 PACKAGE = "picc.verify"
-MODULES = ("explore", "state", "step", "por", "periodic", "model", "properties", "deadwait")
+MODULES = ("explore", "state", "step", "por", "periodic", "model", "properties")
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parents[2]            # the folder that holds the picc package
 BUILD = "BUILD"
