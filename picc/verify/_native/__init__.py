@@ -178,6 +178,7 @@ def clean(folder: Path) -> None:
     """Remove a previous build from ``folder`` (BUILD first: never a half build)."""
     (folder / BUILD).unlink(missing_ok=True)
     for p in folder.iterdir():
-        if p.name.startswith("g") and "__mypyc" in p.name or (
-                p.name.split(".")[0] in MODULES and p.suffix in (".so", ".pyd")):
+        # every extension here is a build's (one of a module no longer
+        # compiled included)
+        if p.suffix in (".so", ".pyd"):
             p.unlink()
