@@ -44,8 +44,17 @@ RUNS: list[tuple[str, str, str, str, str, str | None, bool]] = [
      None, False),
     ("join2-leader-faults", ROBUST, "Leader, Follower, Joiner x2", "loss,crash", "leave_wanted",
      None, False),
+    ("join-2f-faults", ROBUST, "Leader, Follower x2, Joiner", "loss,crash", "leave_wanted",
+     None, False),
     ("join-big-faults", ROBUST, "Leader, Follower x2, Joiner x2", "loss,crash", "leave_wanted",
      None, False),
+    # the same instances with no follower losing its leader either (no takeover)
+    ("join-leader-kept", ROBUST, "Leader, Follower, Joiner", "loss,crash",
+     "leave_wanted,leader_lost", None, False),
+    ("join-2f-kept", ROBUST, "Leader, Follower x2, Joiner", "loss,crash",
+     "leave_wanted,leader_lost", None, False),
+    ("join-big-kept", ROBUST, "Leader, Follower x2, Joiner x2", "loss,crash",
+     "leave_wanted,leader_lost", None, False),
     ("leave", ROBUST, "Leader, Follower x2", "", "", None, False),
     ("leave-faults", ROBUST, "Leader, Follower x2", "loss,crash", "", None, False),
     ("leave-small", ROBUST, "Leader, Follower", "", "", None, True),
@@ -137,7 +146,7 @@ def main() -> int:
         bad += not ok and out["complete"]
         rows.append(row)
         shown = ", ".join(f"{k} {verdicts.get(k, '-')}" for k in REQUIRED)
-        print(f"{name:20} {instance:32} {faults or '-':10} {never or '-':13} "
+        print(f"{name:20} {instance:32} {faults or '-':10} {never or '-':24} "
               f"{out['states']:>9} states {row['cpu_s']:>7.1f} s CPU "
               f"{out['max_rss_mb']:>6.0f} MB  {'' if out['complete'] else '(incomplete) '}"
               f"{shown}  {'ok' if ok else 'NOT AS EXPECTED'}", flush=True)

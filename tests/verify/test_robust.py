@@ -69,3 +69,15 @@ def test_the_papers_protocol_leaves_a_thread_waiting_under_loss(spec: str) -> No
     stuck = verdicts["no_stuck_thread"]
     assert stuck["verdict"] == "fails"
     assert any("LOST" in step["text"] for step in stuck["counterexample"])
+
+
+def test_two_followers_and_a_joiner_hold_every_property_when_no_leader_is_lost() -> None:
+    # the assumption under which the instance (two followers, two
+    # joiners) finishes, on its smallest instance with two followers: both
+    # assumptions reported, the join explored under every loss and crash
+    out = _verify("examples/platoon/robust.pi", "--instance", "Leader, Follower x2, Joiner",
+                  "--faults", "loss,crash", "--assume-never", "leave_wanted,leader_lost")
+    verdicts = {p["name"]: p["verdict"] for p in out["properties"]}
+    assert out["complete"] and out["states"] > 10000
+    assert out["assume_never"] == ["leader_lost", "leave_wanted"]
+    assert {k: verdicts[k] for k in REQUIRED} == dict.fromkeys(REQUIRED, "holds")
