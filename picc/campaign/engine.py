@@ -221,7 +221,9 @@ def execute(base: Base, runs: Sequence[Run], client: Any | None,
                     if "wall_time_s" in rec:
                         times.append(float(rec["wall_time_s"]))
                     on_record(rec)
-            while pending and len(by_future) < window:
+            # until the runs are timed, two single runs per thread; then the window
+            in_flight = window if len(times) >= threads else min(window, 2 * threads)
+            while pending and len(by_future) < in_flight:
                 submit()
     finally:
         for fut in list(by_future):

@@ -646,3 +646,36 @@ def test_a_forked_worker_lays_out_its_own_files() -> None:
         p.join(30)
     assert len({str(mine), *theirs}) == 3
     assert all((Path(t) / c.scenario_path.lstrip("/")).parent.is_dir() for t in theirs)
+
+
+def test_runs_go_singly_until_timed_then_several_to_a_task(tmp_path) -> None:
+    """The engine sends two single runs per worker thread until runs have come
+    back with their times, then short runs several to a task, smaller towards
+    the end; every run comes back once."""
+    from distributed import Client, LocalCluster
+
+    from picc.campaign.engine import base_of, execute
+    p = campaign(tmp_path, '[set]\nduration_s = 1.0\n[axes]\nseed = { from = 1, to = 24 }\n')
+    c = load_campaign(str(p), Diagnostics(), SourceMap())
+    assert c is not None
+    got: list[dict] = []
+    sizes: list[int] = []
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=False,
+                      dashboard_address=None) as lc, Client(lc) as client:
+        submit = client.submit
+
+        def counting(fn, base, batch, **kw):
+            sizes.append(len(batch))
+            return submit(fn, base, batch, **kw)
+
+        client.submit = counting          # type: ignore[method-assign]
+        execute(base_of(c), c.runs(), client, got.append)
+    assert sorted(r["index"] for r in got) == list(range(24))
+    assert all(r["status"] == "ok" for r in got)
+    assert sum(sizes) == 24
+    singles = next(k for k, n in enumerate(sizes) if n > 1)
+    # two threads: two single runs each, and one more for each run back before
+    # both threads' runs are timed -- not a whole window of them
+    assert 4 <= singles <= 5, sizes
+    assert sizes[singles] > 1 and sizes[-1] <= sizes[singles], sizes   # smaller at the end
+    assert len(sizes) < 24
