@@ -183,8 +183,12 @@ def execute(base: Base, runs: Sequence[Run], client: Any | None,
     by_future: dict[Any, list[Run]] = {}
     times: list[float] = []
 
+    def timed() -> bool:
+        """Whether enough runs have come back to size the tasks by their time."""
+        return len(times) >= threads
+
     def batch_size() -> int:
-        if len(times) < threads:
+        if not timed():
             return 1
         run_s = sorted(times)[len(times) // 2]
         fair = max(1, len(pending) // (2 * threads))     # keep the tail balanced
@@ -222,7 +226,7 @@ def execute(base: Base, runs: Sequence[Run], client: Any | None,
                         times.append(float(rec["wall_time_s"]))
                     on_record(rec)
             # until the runs are timed, two single runs per thread; then the window
-            in_flight = window if len(times) >= threads else min(window, 2 * threads)
+            in_flight = window if timed() else min(window, 2 * threads)
             while pending and len(by_future) < in_flight:
                 submit()
     finally:
