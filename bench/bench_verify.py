@@ -18,11 +18,21 @@ revision's picc on the same instances, and the ratio of states per CPU second
 is printed (the state counts must be equal).  The verifier's inner loop runs
 compiled where ``setup.py`` built it (mypyc, ``picc/verify/_native``); the
 bench prints which, and with ``--interpreted`` repeats the reduced runs with
-``PICC_NATIVE=0`` (the same modules interpreted) and prints that ratio too.  States per second are per CPU
-second of the ``picc verify`` process (the machine is shared: wall time is
-mostly other work's); SPIN's per state ratio uses pan's own time.  ``B/state``
-is the peak memory above the start-up's per state (from 2,000 states on;
-the caches included).
+``PICC_NATIVE=0`` (the same modules interpreted) and prints that ratio too.
+
+States per second are per CPU second of the verification itself, measured
+inside the ``picc verify`` process (``bench/timed_verify.py``:
+``time.process_time`` around ``run_verify``, the same function in every
+revision since 87e4b99 — the model's tables, the exploration with its
+set-up and cold caches, the verdicts; not the interpreter's start-up, the
+imports or compiling the spec, which on the small instances are most of the
+process and would have to be subtracted as a start-up measured with noise of
+its own).  With ``--repeat N`` (default 3) every reduced run of this
+revision, the baseline and the interpreted one is made N times, the three
+taking turns, and the median is printed (the machine is shared: wall time
+is mostly other work's).  The process's whole CPU is printed beside it.
+SPIN's per state ratio uses pan's own time.  ``B/state`` is the peak memory
+above the start-up's per state (from 2,000 states on; the caches included).
 
 At the end a summary puts side by side, per instance: picc's states per CPU
 second, the baseline's (and the ratio), the ratio to the figures the verifier
@@ -51,6 +61,8 @@ from typing import Any
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, ROOT)
+# runs picc verify and measures the verification's own CPU in the process
+TIMED = os.path.join(ROOT, "bench", "timed_verify.py")
 
 from picc.diagnostics import Diagnostics
 from picc.verify.instance import parse_instance
@@ -76,9 +88,10 @@ class Row:
     spec: str
     k: int
     states: int
-    cpu: float                  # of the picc verify process
+    cpu: float                  # of the whole picc verify process (median)
+    vcpu: float                 # of the verification, measured in the process (median)
     wall: float
-    rate: float                 # states per CPU second of the exploration
+    rate: float                 # states per CPU second of the verification
     complete: bool
     base_rate: float | None = None
     interp_rate: float | None = None
@@ -96,44 +109,47 @@ def run_picc(spec: str, inst: str, reduced: bool, max_states: int, timeout: floa
              checkout: str = ROOT, native: bool = True) -> dict[str, Any]:
     """``picc verify`` of one instance in a process of its own (``checkout``:
     the source tree whose picc runs); adds its wall and CPU time."""
-    cmd = [sys.executable, "-m", "picc", "verify", spec, "--instance", inst, "--json",
-           "--max-states", str(max_states)]
-    if not reduced:
-        cmd += ["--no-symmetry", "--no-por"]
-    env = dict(os.environ, PYTHONPATH=checkout, PICC_NATIVE="1" if native else "0")
-    before = resource.getrusage(resource.RUSAGE_CHILDREN)
-    t0 = time.perf_counter()
-    try:
-        proc = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, check=False,
-                              cwd=checkout, env=env)
-    except subprocess.TimeoutExpired:
-        return {"timeout": True, "seconds": timeout}
-    wall = time.perf_counter() - t0
-    after = resource.getrusage(resource.RUSAGE_CHILDREN)
-    data = json.loads(proc.stdout)
+    with tempfile.TemporaryDirectory() as tmp:
+        out = os.path.join(tmp, "cpu.json")
+        cmd = [sys.executable, TIMED, out, "verify", spec, "--instance", inst, "--json",
+               "--max-states", str(max_states)]
+        if not reduced:
+            cmd += ["--no-symmetry", "--no-por"]
+        env = dict(os.environ, PYTHONPATH=checkout, PICC_NATIVE="1" if native else "0")
+        before = resource.getrusage(resource.RUSAGE_CHILDREN)
+        t0 = time.perf_counter()
+        try:
+            proc = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout,
+                                  check=False, cwd=checkout, env=env)
+        except subprocess.TimeoutExpired:
+            return {"timeout": True, "seconds": timeout}
+        wall = time.perf_counter() - t0
+        after = resource.getrusage(resource.RUSAGE_CHILDREN)
+        data = json.loads(proc.stdout)
+        with open(out, encoding="utf-8") as f:
+            data["verify_cpu"] = float(json.load(f)["verify_cpu"])
     data["wall"] = wall
     data["cpu"] = (after.ru_utime + after.ru_stime) - (before.ru_utime + before.ru_stime)
     return data
 
 
-_STARTUP: dict[tuple[str, str, bool], tuple[float, float]] = {}
+def median(xs: list[float]) -> float:
+    ys = sorted(xs)
+    n = len(ys)
+    return ys[n // 2] if n % 2 else (ys[n // 2 - 1] + ys[n // 2]) / 2
 
 
-def startup(checkout: str, spec: str, native: bool = True) -> tuple[float, float]:
-    """CPU seconds and peak MB of ``picc verify`` on an instance of one vehicle:
-    start-up (imports, compiling the spec) with next to no exploration; the
-    median of 3 each."""
+_STARTUP: dict[tuple[str, str, bool], float] = {}
+
+
+def startup_mb(checkout: str, spec: str, native: bool = True) -> float:
+    """Peak MB of ``picc verify`` on an instance of one vehicle: start-up
+    (imports, compiling the spec) with next to no exploration; the median of 3."""
     key = (checkout, spec, native)
     if key not in _STARTUP:
         runs = [run_picc(spec, "Leader", True, 1000, 120.0, checkout, native) for _ in range(3)]
-        cpu = sorted(float(r["cpu"]) for r in runs)[1]
-        mb = sorted(float(r["max_rss_mb"]) for r in runs)[1]
-        _STARTUP[key] = (cpu, mb)
+        _STARTUP[key] = median([float(r["max_rss_mb"]) for r in runs])
     return _STARTUP[key]
-
-
-def startup_cpu(checkout: str, spec: str, native: bool = True) -> float:
-    return startup(checkout, spec, native)[0]
 
 
 def fmt_states(n: object, complete: bool) -> str:
@@ -150,6 +166,9 @@ def main() -> None:
     ap.add_argument("--baseline-joiners", type=int, default=4, metavar="K",
                     help="run the baseline for k up to this (default 4)")
     ap.add_argument("--no-spin", action="store_true", help="leave SPIN out")
+    ap.add_argument("--repeat", type=int, default=3, metavar="N",
+                    help="run each reduced instance N times (this revision, the baseline and "
+                         "the interpreted one taking turns) and print the medians (default 3)")
     ap.add_argument("--interpreted", action="store_true",
                     help="also run the reduced instances with the verifier interpreted "
                          "(PICC_NATIVE=0)")
@@ -180,8 +199,8 @@ def main() -> None:
 
 def summary() -> None:
     lo, hi = ISSUE_RATE
-    print(f"summary: states per CPU second; the issue's figures: {lo:.0f}-{hi:.0f} states/s")
-    print(f"{'spec':<18} {'k':>2} {'states':>9} {'CPU s':>7} {'picc':>7} {'baseline':>8} "
+    print(f"summary: states per CPU second of the verification; the issue's figures: {lo:.0f}-{hi:.0f} states/s")
+    print(f"{'spec':<18} {'k':>2} {'states':>9} {'vCPU s':>7} {'picc':>7} {'baseline':>8} "
           f"{'ratio':>6} {'interp.':>7} {'ratio':>6} {'/issue':>10} {'pan':>8} {'pan/picc':>8}")
     for r in SUMMARY:
         base = (f"{r.base_rate:>8.0f} {r.rate / r.base_rate:>5.1f}x" if r.base_rate
@@ -191,18 +210,19 @@ def summary() -> None:
         pan = (f"{r.pan_rate:>8.0f} {r.pan_rate / r.rate:>7.1f}x" if r.pan_rate
                else f"{'-':>8} {'-':>8}")
         states = fmt_states(r.states, r.complete)
-        print(f"{r.spec:<18} {r.k:>2} {states:>9} {r.cpu:>7.1f} {r.rate:>7.0f} {base} "
+        print(f"{r.spec:<18} {r.k:>2} {states:>9} {r.vcpu:>7.2f} {r.rate:>7.0f} {base} "
               f"{r.rate / hi:>4.0f}-{r.rate / lo:<4.0f}x {pan}")
     for r in SUMMARY:
         if r.spec == "platoon.pi" and r.k == 4 and r.complete:
             verdict = "met" if r.cpu <= FOUR_JOINERS_TARGET_S else "NOT met"
-            print(f"the paper's four-joiner instance: {r.states} states in {r.cpu:.1f} s CPU, "
+            print(f"the paper's four-joiner instance: {r.states} states in {r.cpu:.1f} s CPU "
+                  "(the whole process), "
                   f"{r.wall:.1f} s wall (target <= {FOUR_JOINERS_TARGET_S:.0f} s): {verdict}")
     done = [r for r in SUMMARY if r.complete]
     if done:
         big = max(done, key=lambda r: r.states)
         print(f"largest instance that finished: {big.spec} with {big.k} joiners, "
-              f"{big.states} states, {big.cpu:.1f} s CPU")
+              f"{big.states} states, {big.cpu:.1f} s CPU (the whole process)")
 
 
 def bench_spec(spec: str, joiners: int, args: argparse.Namespace) -> None:
@@ -211,7 +231,9 @@ def bench_spec(spec: str, joiners: int, args: argparse.Namespace) -> None:
     print(f"spec {os.path.relpath(spec, ROOT)}; caps: {args.max_states} states, "
           f"{args.timeout:.0f} s per run, pan {args.spin_memlim} MB")
     print(f"{'k':>2} {'tool':<16} {'states':>10} {'trans':>10} {'wall s':>8} {'CPU s':>8} "
-          f"{'states/s':>9} {'MB':>6} {'B/state':>7}  verdict")
+          f"{'verify s':>8} {'states/s':>9} {'MB':>6} {'B/state':>7}  verdict")
+    print("   (CPU s: the whole process; verify s: the verification's own CPU, which "
+          "states/s divides by)")
     largest_both: tuple[int, float, float] | None = None
     for k in range(1, joiners + 1):
         inst = instance(k)
@@ -226,20 +248,34 @@ def bench_spec(spec: str, joiners: int, args: argparse.Namespace) -> None:
             runs.append(("baseline sym+por", True, args.baseline, False))
         if k <= args.unreduced_up_to:
             runs.append(("picc no-reduct.", False, ROOT, True))
+        # the reduced runs N times each, taking turns (the unreduced one once)
+        results: dict[str, list[dict[str, Any]]] = {name: [] for name, *_ in runs}
+        for rep in range(max(1, args.repeat)):
+            for name, reduced, checkout, native in runs:
+                if (rep and not reduced) or (results[name] and results[name][-1].get("timeout")):
+                    continue
+                results[name].append(run_picc(spec, inst, reduced, args.max_states,
+                                              args.timeout, checkout, native))
         for name, reduced, checkout, native in runs:
-            d = run_picc(spec, inst, reduced, args.max_states, args.timeout, checkout, native)
-            if d.get("timeout"):
+            ds = results[name]
+            if any(d.get("timeout") for d in ds):
                 print(f"{k:>2} {name:<16} {'timeout':>10}")
                 continue
+            d = ds[-1]
+            counts = {int(x["states"]) for x in ds}
+            if len(counts) != 1:
+                print(f"{k:>2} {name:<16} STATE COUNTS DIFFER BETWEEN RUNS: {sorted(counts)}")
             ok = all(p["verdict"] == "holds" for p in d["properties"])
             complete = bool(d["complete"])
-            secs, cpu = float(d["wall"]), float(d["cpu"])
-            # per CPU second of the exploration: the process's CPU time less
-            # its start-up's (measured once per checkout on a trivial instance)
-            rate = int(d["states"]) / max(cpu - startup_cpu(checkout, spec, native), 1e-3)
+            secs = median([float(x["wall"]) for x in ds])
+            cpu = median([float(x["cpu"]) for x in ds])
+            vcpu = median([float(x["verify_cpu"]) for x in ds])
+            # per CPU second of the verification, measured in the process
+            rate = int(d["states"]) / max(vcpu, 1e-6)
             picc_rate[name] = (rate, int(d["states"]))
             if name == "picc sym+por":
-                row = Row(os.path.basename(spec), k, int(d["states"]), cpu, secs, rate, complete)
+                row = Row(os.path.basename(spec), k, int(d["states"]), cpu, vcpu, secs, rate,
+                          complete)
                 SUMMARY.append(row)
             elif name == "baseline sym+por" and row is not None:
                 row.base_rate = rate
@@ -248,12 +284,14 @@ def bench_spec(spec: str, joiners: int, args: argparse.Namespace) -> None:
             verdict = "all hold" if ok else ", ".join(
                 f"{p['name']}={p['verdict']}" for p in d["properties"] if p["verdict"] != "holds")
             # the peak memory above the start-up's, per state (caches included)
-            per = ((float(d["max_rss_mb"]) - startup(checkout, spec, native)[1]) * (1 << 20)
+            per = ((float(d["max_rss_mb"]) - startup_mb(checkout, spec, native)) * (1 << 20)
                    / int(d["states"]))
             per_s = f"{per:>7.0f}" if int(d["states"]) >= 2000 else f"{'-':>7}"
+            runs_s = (f"  (median of {len(ds)}: " + ", ".join(
+                f"{float(x['verify_cpu']):.3f}" for x in ds) + " s)") if len(ds) > 1 else ""
             print(f"{k:>2} {name:<16} {fmt_states(d['states'], complete):>10} "
-                  f"{d['transitions']:>10} {secs:>8.2f} {cpu:>8.2f} {rate:>9.0f} "
-                  f"{float(d['max_rss_mb']):>6.0f} {per_s}  {verdict}", flush=True)
+                  f"{d['transitions']:>10} {secs:>8.2f} {cpu:>8.2f} {vcpu:>8.3f} {rate:>9.0f} "
+                  f"{float(d['max_rss_mb']):>6.0f} {per_s}  {verdict}{runs_s}", flush=True)
             if name == "picc sym+por" and complete:
                 picc_total = secs
         if "baseline sym+por" in picc_rate and "picc sym+por" in picc_rate:
