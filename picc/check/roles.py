@@ -66,15 +66,20 @@ def run(prog: Program, diags: Diagnostics) -> None:
             diags.error("E0309", f"behavior `{name}` is bound to no automaton; add "
                         f"`role {name} : {unbound_hint}`", beh.name.span)
     # a vehicle whose automaton `become`s another keeps its threads: the
-    # signals they send may reach the new automaton too
+    # signals they send may reach the new automaton too, and the signals they
+    # wait for may be the new automaton's to emit
     inherited: dict[str, set[str]] = {}
+    awaited: dict[str, set[str]] = {}
     for name, r in bound.items():
         for t in _becomes(prog.automata[r.automaton.text]):
-            inherited.setdefault(t.target.text, set()).update(behavior_use(prog, name).sent())
+            use = behavior_use(prog, name)
+            inherited.setdefault(t.target.text, set()).update(use.sent())
+            awaited.setdefault(t.target.text, set()).update(use.received())
     for name, r in bound.items():
         a = prog.automata[r.automaton.text]
         use = behavior_use(prog, name)
-        _signals(prog, name, a, use, diags, inherited.get(a.name.text, set()))
+        _signals(prog, name, a, use, diags, inherited.get(a.name.text, set()),
+                 awaited.get(a.name.text, set()))
         _role_change(prog, name, a, use, diags)
     targets = {t.target.text for a in automata for t in _becomes(a)}
     used = {r.automaton.text for r in roles}
@@ -86,7 +91,8 @@ def run(prog: Program, diags: Diagnostics) -> None:
 
 
 def _signals(prog: Program, name: str, a: ast.Automaton, use: BehaviorUse,
-             diags: Diagnostics, inherited: frozenset[str] | set[str] = frozenset()) -> None:
+             diags: Diagnostics, inherited: frozenset[str] | set[str] = frozenset(),
+             awaited: frozenset[str] | set[str] = frozenset()) -> None:
     ins, outs = automaton_inputs(a), automaton_outputs(a)
     sent, received = use.sent(), use.received()
     an = a.name.text
@@ -121,7 +127,7 @@ def _signals(prog: Program, name: str, a: ast.Automaton, use: BehaviorUse,
                               t.signal.span)
             for e in t.emits:
                 if e.signal.text in signals and e.signal.text not in received \
-                        and e.signal.text not in sent:
+                        and e.signal.text not in sent and e.signal.text not in awaited:
                     diags.warning("W0302", f"`{an}` emits `{e.signal.text}`, but behavior "
                                   f"`{name}` never waits for it", e.signal.span)
 

@@ -218,19 +218,44 @@ class Model:
                             and not bi.inert[i] for i in range(len(bi.table.states))]
 
     def _servers(self) -> None:
-        """Entry states of server loops: a definition ``D`` whose every path runs
-        back into ``D`` itself (``Lock(l) = l . l . Lock(l)``) and whose entry is an
-        input.  A thread waiting there is idle, like a replicated listener."""
+        """Entry states of server loops: a definition ``D`` whose entry is an
+        input and from whose every state, within the behavior, ``D``'s entry
+        can be reached again, with no end, fork, replication, role change or
+        match without a default on the way (``Lock(l) = l . l . Lock(l)``, or a
+        session served through several definitions and back, each wait of it
+        with a timeout or not).  A thread waiting there is idle, like a
+        replicated listener; a thread stopped anywhere else in the loop is not."""
         for b, bi in self.info.items():
             bi.server = [False] * len(bi.table.states)
+            states = bi.table.states
             for d in bi.table.definitions.values():
-                own = [i for i, dn in enumerate(bi.def_of) if dn == d.name]
+                if not isinstance(states[d.entry].op, (Recv, BRecv, SigIn)):
+                    continue
+                body: set[int] = set()
+                stack = [d.entry]
                 ok = True
-                for i in own:
-                    op = bi.table.states[i].op
-                    if isinstance(op, (End, Fork, Replicate, Select)) or isinstance(op, Call) and op.target != (b, d.name) or isinstance(op, Match) and op.default is None:
+                while stack and ok:
+                    i = stack.pop()
+                    if i in body:
+                        continue
+                    body.add(i)
+                    op = states[i].op
+                    if (isinstance(op, (End, Fork, Replicate)) or isinstance(op, Match) and op.default is None
+                            or isinstance(op, Call) and op.target[0] != b):
                         ok = False
-                if ok and isinstance(bi.table.states[d.entry].op, (Recv, BRecv, SigIn)):
+                        break
+                    stack.extend(j for bb, j in self._succ_global(b, i))
+                if not ok:
+                    continue
+                back = {d.entry}               # states from which the entry is reached again
+                changed = True
+                while changed:
+                    changed = False
+                    for i in body - back:
+                        if any(j in back for _, j in self._succ_global(b, i)):
+                            back.add(i)
+                            changed = True
+                if back == body and any(d.entry in (j for _, j in self._succ_global(b, i)) for i in body):
                     bi.server[d.entry] = True
 
     def _reach(self, pred: object) -> dict[str, list[bool]]:

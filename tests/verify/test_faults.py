@@ -106,3 +106,28 @@ def test_export_carries_loss_and_crash(capsys: pytest.CaptureFixture[str]) -> No
     assert "peer[" in model
     assert main(["export", "--promela", hs, "--instance", "Leader", "--faults", "x"]) == 2
     assert "V0007" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("faults", [frozenset(), frozenset({"loss"}), frozenset({"crash"}),
+                                    frozenset({"loss", "crash"})], ids=str)
+@pytest.mark.parametrize("reduced", [True, False], ids=["reduced", "full"])
+def test_a_server_loop_through_several_definitions_waits_idle(
+        faults: frozenset[str], reduced: bool) -> None:
+    # serving one request at a time through Offer and Hear and back to Serve,
+    # every wait timed: a leader waiting at Serve is idle, under every fault
+    report = verify(spec("timed/serialserver"), "Leader, Follower x2", faults=faults,
+                    symmetry=reduced, por=reduced)
+    got = verdicts(report)
+    assert got["no_deadlock"] and got["no_stuck_thread"], got
+    assert report.result.complete
+
+
+@pytest.mark.parametrize("faults", [frozenset(), frozenset({"loss"})], ids=str)
+def test_a_loop_with_a_way_out_is_no_server(faults: frozenset[str]) -> None:
+    # the same loop with a timeout that leaves it: waiting at Serve is then a
+    # deadlock once the followers are done, and the counterexample says where
+    report = verify(spec("timed/serialescape"), "Leader, Follower x2", faults=faults)
+    got = verdicts(report)
+    assert not got["no_deadlock"] and not got["no_stuck_thread"], got
+    v = next(v for v in report.verdicts if v.name == "no_deadlock")
+    assert "vehicle 1 at Serve" in v.reason

@@ -134,6 +134,11 @@ TIMED = [
     (spec("timed/delayed_partner"), "Leader", ""),
     (spec("bpeer"), "Leader, Follower", "loss"),
     (spec("bpeer"), "Leader, Follower", "loss,crash"),
+    # a server loop through several definitions (idle at its entry), and the
+    # same loop with a way out (not idle)
+    (spec("timed/serialserver"), "Leader, Follower x2", ""),
+    (spec("timed/serialserver"), "Leader, Follower x2", "loss,crash"),
+    (spec("timed/serialescape"), "Leader, Follower x2", ""),
     # a broadcast input beside a timeout
     (spec("timed/bchoice_timeout"), "Leader, Follower", ""),
     (spec("timed/bchoice_timeout"), "Leader, Follower x2", "loss"),
