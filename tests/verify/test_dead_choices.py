@@ -111,8 +111,9 @@ def test_the_robust_protocol_keeps_its_verdicts_in_fewer_states(
     required = ("no_deadlock", "exclusive_cooperation", "no_orphan_message", "no_stuck_thread")
     assert all(got[p] for p in required)
     if "Joiner" in instance:
-        # the join's stale offers: 48,842 -> 18,879 and 116,096 -> 37,178 states
-        assert on * 2 < off
+        # the join's stale answers and sessions: 19,329 -> 12,115 states
+        # (Follower, Joiner) and 26,216 -> 10,666 (Leader, Follower, Joiner)
+        assert on * 3 < off * 2, (on, off)
 
 
 # ---------------------------------------------------------------- the test itself
@@ -132,14 +133,14 @@ def _at(sem: Semantics, s: GState, name: str) -> list[tuple[int, int, tuple]]:
 
 
 def test_a_follower_offer_is_dead_once_the_joiner_no_longer_listens() -> None:
-    # robust.pi's Tell: 'x<y, id> . Hear + after(10.0) . 0 -- dead exactly
+    # robust.pi's Answer: 'x<port, id> . 0 + after(3.0) . 0 -- dead exactly
     # when no thread of the joiner holds x where it may still receive on it
     sem, states = _reachable(ROBUST, "Follower, Joiner")
     dc = DeadChoices(sem.m)
     listens = 0
     dead = live = 0
     for s in states:
-        for a, i, t in _at(sem, s, "Tell"):
+        for a, i, t in _at(sem, s, "Answer"):
             x = t[2][0]
             joiner_listens = any(
                 k < len(u[2]) and u[2][k] == x
@@ -160,8 +161,8 @@ def test_a_choice_with_a_broadcast_or_signal_input_is_never_dead() -> None:
     assert dc.choices["Follower"][names[("Follower", "Member")]] is None
     # Aligned(y): align_done . Wait(y) + after(20.0) . Abort
     assert dc.choices["Joiner"][names[("Joiner", "Aligned")]] is None
-    # Tell and Hear are choices of a message and a timeout
-    assert dc.choices["Follower"][names[("Follower", "Tell")]] is not None
+    # Answer and Hear are choices of a message and a timeout
+    assert dc.choices["Follower"][names[("Follower", "Answer")]] is not None
     assert dc.choices["Joiner"][names[("Joiner", "Hear1")]] is not None
 
 
@@ -170,7 +171,7 @@ def test_a_name_in_a_pending_request_keeps_a_choice_alive() -> None:
     # (as an argument, or as the reply the environment will answer on)
     sem, states = _reachable(ROBUST, "Follower, Joiner")
     dc = DeadChoices(sem.m)
-    s, a, i, t = next((s, a, i, t) for s in states for a, i, t in _at(sem, s, "Tell")
+    s, a, i, t = next((s, a, i, t) for s in states for a, i, t in _at(sem, s, "Answer")
                       if dc.dead(s, a, i, t))
     x = t[2][0]
     other = list(s[1 - a])

@@ -232,9 +232,9 @@ def test_robust_join_variant_fails_where_it_should(tmp_path: object) -> None:
     path = robust_asking_once(tmp_path)
     with open(path, encoding="utf-8") as f:
         text = f.read()
-    timed = "x(y, id) . Check1(x, y, id) + after(3.0) . GiveUp"
+    timed = "x(p, id) . Check1(x, p, id) + after(3.0) . GiveUp"
     assert text.count(timed) == 1
-    text = text.replace(timed, "x(y, id) . Check1(x, y, id)")
+    text = text.replace(timed, "x(p, id) . Check1(x, p, id)")
     with open(path, "w", encoding="utf-8") as f:
         f.write(text)
     t = table(path)
