@@ -97,6 +97,11 @@ def automaton_dot(prog: Program, a: ast.Automaton) -> str:
     unknown: dict[str, str] = {}
     edges: list[str] = []
     for m in a.modes:
+        # a mode's self-loops are one edge with a line per transition: Graphviz
+        # draws parallel loops so close that their labels run into each other
+        loops = [transition_label(t) for t in m.transitions
+                 if not t.become and t.target.text == m.name.text and t.target.text in ids]
+        looped = False
         for t in m.transitions:
             if t.become:
                 dst = becomes[t.target.text]
@@ -104,8 +109,15 @@ def automaton_dot(prog: Program, a: ast.Automaton) -> str:
                 dst = ids[t.target.text]
             else:
                 dst = unknown.setdefault(t.target.text, f"u{len(unknown)}")
+            if dst == ids[m.name.text] and not t.become:
+                if looped:
+                    continue
+                looped = True
+                label = "\n".join(loops)
+            else:
+                label = transition_label(t)
             edges.append(f"        {ids[m.name.text]} -> {dst} "
-                         f"[label={quote(transition_label(t))}];")
+                         f"[label={quote(label)}];")
     for target, node in unknown.items():
         out.append(f"        {node} [shape=ellipse, style=dashed, label={quote(target + ' ?')}];")
     out += edges
