@@ -10,8 +10,10 @@ the verdicts compared.
 
 Exit status 1 when a property the table expects to hold does not, when the
 paper's protocol does not fail under loss, or when SPIN disagrees.  The
-two-joiner instances take minutes; those with a leader do not finish within
-the default state bound (they are listed, and reported as unknown at it).
+instances with two joiners and a leader take minutes; the issue's instance
+(``join-big-kept``: a leader, two followers, two joiners) some 10 million
+states, hence the default bound of 40 million; with takeovers allowed
+(``join-big-faults``) it does not finish within it and is reported as unknown.
 """
 
 from __future__ import annotations
@@ -52,6 +54,8 @@ RUNS: list[tuple[str, str, str, str, str, str | None, bool]] = [
     ("join-leader-kept", ROBUST, "Leader, Follower, Joiner", "loss,crash",
      "leave_wanted,leader_lost", None, False),
     ("join-2f-kept", ROBUST, "Leader, Follower x2, Joiner", "loss,crash",
+     "leave_wanted,leader_lost", None, False),
+    ("join2-leader-kept", ROBUST, "Leader, Follower, Joiner x2", "loss,crash",
      "leave_wanted,leader_lost", None, False),
     ("join-big-kept", ROBUST, "Leader, Follower x2, Joiner x2", "loss,crash",
      "leave_wanted,leader_lost", None, False),
@@ -115,7 +119,7 @@ def main() -> int:
     ap.add_argument("--only", help="comma-separated run names (default: all)")
     ap.add_argument("--spin", action="store_true", help="cross-check with SPIN where budgeted")
     ap.add_argument("--spin-cpu", type=int, default=300, help="CPU seconds per pan run")
-    ap.add_argument("--max-states", type=int, default=4_000_000)
+    ap.add_argument("--max-states", type=int, default=40_000_000)
     ap.add_argument("--json", help="write the results here")
     args = ap.parse_args()
     only = set(args.only.split(",")) if args.only else None

@@ -131,3 +131,28 @@ def test_a_loop_with_a_way_out_is_no_server(faults: frozenset[str]) -> None:
     assert not got["no_deadlock"] and not got["no_stuck_thread"], got
     v = next(v for v in report.verdicts if v.name == "no_deadlock")
     assert "vehicle 1 at Serve" in v.reason
+
+
+@pytest.mark.parametrize("faults", [frozenset(), frozenset({"loss", "crash"})], ids=str)
+def test_an_answer_latched_for_a_thread_that_gave_up_reaches_the_next_round(
+        faults: frozenset[str]) -> None:
+    # the defect class robust.pi's first port version had: a car gives up
+    # waiting for align_done just as its automaton emits it; the next round
+    # takes the latched align_done and sends merge_start too early
+    report = verify(spec("timed/stale_answer"), "Car", faults=faults)
+    assert verdicts(report)["no_orphan_message"] is False
+    v = next(v for v in report.verdicts if v.name == "no_orphan_message")
+    assert "`merge_start`" in v.reason
+    kinds = [s.text for s in v.steps]
+    assert any("timeout branch is taken" in k for k in kinds)
+    assert any("takes signal align_done" in k for k in kinds)
+
+
+@pytest.mark.parametrize("faults", [frozenset(), frozenset({"loss"}), frozenset({"crash"}),
+                                    frozenset({"loss", "crash"})], ids=str)
+def test_one_answer_per_request_leaves_nothing_latched(faults: frozenset[str]) -> None:
+    # the cure: the automaton answers every align_start once (align_done or
+    # align_off) and a car that gives up takes that answer before asking again
+    report = verify(spec("timed/stale_answer_fixed"), "Car", faults=faults)
+    assert verdicts(report) == dict.fromkeys(
+        ("no_deadlock", "exclusive_cooperation", "no_orphan_message", "no_stuck_thread"), True)

@@ -139,6 +139,9 @@ TIMED = [
     (spec("timed/serialserver"), "Leader, Follower x2", ""),
     (spec("timed/serialserver"), "Leader, Follower x2", "loss,crash"),
     (spec("timed/serialescape"), "Leader, Follower x2", ""),
+    # an automaton's answer latched for a thread that gave up, and its cure
+    (spec("timed/stale_answer"), "Car", ""),
+    (spec("timed/stale_answer_fixed"), "Car", "loss,crash"),
     # a broadcast input beside a timeout
     (spec("timed/bchoice_timeout"), "Leader, Follower", ""),
     (spec("timed/bchoice_timeout"), "Leader, Follower x2", "loss"),
