@@ -61,6 +61,7 @@ from picc.verify.state import (
     JOIN,
     LATCH,
     MODE,
+    PEERS,
     SERV,
     THREADS,
     Canon,
@@ -262,6 +263,9 @@ class Explorer:
         # per vehicle-wise invariant: [vehicles tested so far, those that failed]
         self._vholds: dict[str, list[Any]] = {}
         self._local: dict[tuple[int, int, int], tuple[Any, Any]] = {}
+        # _send_steps: the vehicle a thread's output goes to, and the steps
+        self._peer_of: dict[tuple[int, int, int], tuple[Any, int]] = {}
+        self._sends: dict[tuple[int, int, int, int], tuple[Any, Any, int, list[Any]]] = {}
         self._plans: dict[int, tuple[Any, list[tuple[int, Any, bool]]]] = {}
         self._vplans: dict[int, _VehiclePlan] = {}
         self._facts: dict[int, tuple[Any, Facts]] = {}
@@ -386,7 +390,6 @@ class Explorer:
         return None
 
     def _thread_ample(self, state: GState, a: int) -> list[tuple[Label, GState]] | None:
-        sem = self.sem
         veh = state[a]
         plan = self._plans.get(id(veh))
         if plan is None or plan[0] is not veh:
@@ -402,10 +405,14 @@ class Explorer:
                     continue
                 if check_bcast and self._bcast_possible(state):
                     continue
-                head, tail = state[:a], state[a + 1:]
-                return [(lab, head + (v2,) + tail) for lab, v2 in moves]
+                out = []
+                for lab, v2 in moves:
+                    s2 = list(state)
+                    s2[a] = v2
+                    out.append((lab, tuple(s2)))
+                return out
             if self.sync_candidate(state, a, i, t):
-                steps = list(sem.thread_steps(state, a, i, t))
+                steps = self._send_steps(state, a, i, t)
                 if len(steps) != 1:
                     continue
                 lab = steps[0][0]
@@ -423,6 +430,46 @@ class Explorer:
         return None
 
     _LOCAL_MAX: Final = 1 << 17
+
+    def _send_steps(self, state: GState, a: int, i: int, t: Any) -> list[tuple[Label, GState]]:
+        """``sem.thread_steps`` of thread ``i`` of vehicle ``a``, at an output:
+        a function of that vehicle and of the one its peer table routes the
+        channel to (``takers``), remembered per pair of vehicle objects (kept
+        in the entry) with the messages the inputs refused on the way, which
+        are counted again on every hit as they were at every call."""
+        veh = state[a]
+        pk = (id(veh), a, i)
+        hit = self._peer_of.get(pk)
+        if hit is None or hit[0] is not veh:
+            beh, st, frame = t
+            chan = frame[self.sem.ops[beh][st].chan]
+            peer = dict(veh[PEERS]).get(chan)
+            d = peer - 1 if peer is not None and peer != a + 1 and peer <= len(state) else -1
+            if len(self._peer_of) > self._LOCAL_MAX:
+                self._peer_of.clear()
+            hit = self._peer_of[pk] = (veh, d)
+        d = hit[1]
+        other = state[d] if d >= 0 else None
+        sk = (id(veh), a, i, id(other))
+        memo = self._sends.get(sk)
+        sem = self.sem
+        if memo is None or memo[0] is not veh or memo[1] is not other:
+            before = sem.rejected
+            moves = []
+            for lab, s2 in sem.thread_steps(state, a, i, t):
+                moves.append((lab, [(p, s2[p]) for p in range(len(s2)) if s2[p] is not state[p]]))
+            if len(self._sends) > self._LOCAL_MAX:
+                self._sends.clear()
+            memo = self._sends[sk] = (veh, other, sem.rejected - before, moves)
+        else:
+            sem.rejected += memo[2]
+        out = []
+        for lab, changes in memo[3]:
+            ns = list(state)
+            for p, v in changes:
+                ns[p] = v
+            out.append((lab, tuple(ns)))
+        return out
 
     def _plan(self, veh: Any) -> tuple[Any, list[tuple[int, Any, bool]]]:
         """The threads of ``veh`` that :meth:`_thread_ample` looks at, in order:
@@ -832,8 +879,14 @@ class Explorer:
             key, c, cctx = derive(s2, parent, pkey, pctx, who)
             return lab, key, c, who[0], cctx
 
-        def expand(k: int, sk: tuple[int, ...], s: GState, ctx: Context | None) -> list[Succ]:
+        def expand(k: int, sk: tuple[int, ...], s: GState, ctx: Context | None
+                   ) -> tuple[list[Succ], int]:
+            """The successors of state ``k``, and the index of the first one
+            if the cycle proviso looked it up (-2 if not): nothing is added to
+            the table before the search comes to it, so it need not look
+            again."""
             nonlocal transitions
+            j0 = -2
             for p in invariants:
                 if p.name not in found and p.pred is not None and not self._holds(p, s, sk):
                     found[p.name] = Violation(p, k)
@@ -844,10 +897,13 @@ class Explorer:
             succ = self._successor if ctx is None else derived
             if steps is not None:
                 cs = [succ(lab, s2, s, sk, ctx) for lab, s2 in steps]
-                for c in cs:  # cycle proviso: never close a cycle with an ample set
+                for q, c in enumerate(cs):  # cycle proviso: never close a cycle with an ample set
                     j = find(c[1])
+                    if q == 0:
+                        j0 = j
                     if j >= 0 and on_stack[j]:
                         steps = None
+                        j0 = -2
                         break
             stutter: list[int] | None = None
             if steps is None:
@@ -877,7 +933,7 @@ class Explorer:
                           for c, x in zip(cs, stutter))
             if end:  # a crash: no way on
                 self._terminal(k, s, found)
-            return cs
+            return cs, j0
 
         dropped0 = sem.startup_dropped() if "orphan" in want else None
         if dropped0 is not None:     # in a first period (the periodic schedule's start-up)
@@ -885,7 +941,10 @@ class Explorer:
                 self._prop("no_orphan_message"), 0, None,
                 f"signal `{dropped0}` sent to the automaton in a mode with no transition "
                 "for it (in the vehicle's first period): it is dropped")
-        stack: list[tuple[int, list[Succ], int]] = [(0, expand(0, init_key, init, init_ctx), 0)]
+        cs0, j0 = expand(0, init_key, init, init_ctx)
+        # (state, its successors, the next one's position, the first one's
+        # index if known: see expand)
+        stack: list[tuple[int, list[Succ], int, int]] = [(0, cs0, 0, j0)]
         on_stack[0] = 1
         safety = [p.name for p in self.props if p.kind != "eventually"]
         stop_early = not eventuallies and bool(safety)
@@ -897,14 +956,14 @@ class Explorer:
                     res.complete = False      # every property already has its counterexample
                     res.stopped = True
                     break
-            k, cs, pos = stack[-1]
+            k, cs, pos, j0 = stack[-1]
             if pos >= len(cs):
                 stack.pop()
                 on_stack[k] = 0
                 continue
-            stack[-1] = (k, cs, pos + 1)
+            stack[-1] = (k, cs, pos + 1, -2)
             _, ck, cstate, moved, cctx = cs[pos]
-            j = find(ck)
+            j = j0 if pos == 0 and j0 != -2 else find(ck)
             if j < 0:
                 if len(table) >= max_states:
                     res.complete = False
@@ -931,7 +990,8 @@ class Explorer:
                 if need_graph:
                     edges.append(k)
                     edges.append(j)
-                stack.append((j, expand(j, ck, cstate, cctx), 0))
+                cs, j0 = expand(j, ck, cstate, cctx)
+                stack.append((j, cs, 0, j0))
                 continue
             if need_graph and j != k:
                 edges.append(k)

@@ -174,14 +174,23 @@ class _AbstractRun:
         for n in starts:
             self.add(*n)
         self.effects.discard(("commit",))    # only threads that come to be committed count
+        # a least fixpoint (every set only grows, and whether a node may pass
+        # only depends on them growing): each round steps the nodes waiting
+        # so far once and every node added meanwhile, until a round adds nothing
         waiting: list[Node] = []
         while True:
             before = self._size()
             work, waiting = self.fresh + waiting, []
             self.fresh = []
-            for node in work:
+            k = 0
+            while k < len(work):
+                node = work[k]
+                k += 1
                 if not self.step(node):
                     waiting.append(node)
+                if self.fresh:
+                    work.extend(self.fresh)
+                    self.fresh = []
             if self._size() == before:
                 return
 

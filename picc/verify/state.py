@@ -547,11 +547,21 @@ class Canon:
         if hit is None:
             names: dict[int, int] = {}
             nums = []
+            own = True               # every name gets its own number back
             for c, sr in zip(info.codes, info.sers):
                 if 0 <= sr < low:
                     nums.append(sr)
                 else:
-                    nums.append(names.setdefault(c, low + len(names)))
+                    m = names.setdefault(c, low + len(names))
+                    nums.append(m)
+                    if m != sr:
+                        own = False
+            if own:
+                # renaming is the identity: the interned vehicle, a canonical
+                # form already, comes out as it is (its threads, requests and
+                # peers are in their sorted order, ties kept in place)
+                hit = info.fixed[low] = True
+                return hit
             tn = tuple(nums)
             out = info.outs0.get(tn)
             if out is None:

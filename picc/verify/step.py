@@ -400,7 +400,9 @@ class Semantics:
         return isinstance(op, Match)
 
     def _with(self, state: GState, a: int, veh: Vehicle) -> GState:
-        return state[:a] + (veh,) + state[a + 1:]
+        s2 = list(state)
+        s2[a] = veh
+        return tuple(s2)
 
     @staticmethod
     def _replace(veh: Vehicle, **fields: Any) -> Vehicle:
