@@ -28,6 +28,7 @@ from __future__ import annotations
 import gc
 import os
 import resource
+import struct
 import time
 from array import array
 from collections import deque
@@ -1129,8 +1130,12 @@ class StateTable:
         self.vehicles = vehicles                 # id -> interned vehicle (ids are below its length)
         self.ids = array("H")                    # keys, ``width`` numbers per state
         self.wide = False                        # ids are 32-bit numbers
+        # a key's numbers as the bytes of ``ids`` (one call, not one per number)
+        self._pack = struct.Struct(f"={width}H").pack
         self.hashes = array("I")                 # per state: its key's hash, low 32 bits
-        self.slots = array("i", [-1]) * self._START   # a state's index, or -1
+        # a state's index + 1, or 0 (unsigned: an array of them sets an item
+        # without parsing arguments)
+        self.slots = array("I", bytes(4 * self._START))
         self.mask = self._START - 1
         self.count = 0
 
@@ -1143,7 +1148,7 @@ class StateTable:
         slots, hashes, ids, w, mask = self.slots, self.hashes, self.ids, self.width, self.mask
         pos = h & mask
         while True:
-            j = slots[pos]
+            j = slots[pos] - 1
             if j < 0:
                 return -1
             if hashes[j] == h:
@@ -1161,10 +1166,11 @@ class StateTable:
             raise ValueError(f"a key of {len(key)} vehicles in a table of {self.width}")
         if not self.wide and len(self.vehicles) > 0x10000:
             self.ids = array("I", self.ids)
+            self._pack = struct.Struct(f"={self.width}I").pack
             self.wide = True
         j = self.count
         h = hash(key) & 0xFFFFFFFF
-        self.ids.extend(key)
+        self.ids.frombytes(self._pack(*key))
         self.hashes.append(h)
         self.count = j + 1
         if 2 * self.count > self.mask + 1:
@@ -1176,20 +1182,20 @@ class StateTable:
     def _place(self, j: int, h: int) -> None:
         slots, mask = self.slots, self.mask
         pos = h & mask
-        while slots[pos] >= 0:
+        while slots[pos]:
             pos = (pos + 1) & mask
-        slots[pos] = j
+        slots[pos] = j + 1
 
     def _grow(self) -> None:
         size = 2 * (self.mask + 1)
-        self.slots = array("i", [-1]) * size
+        self.slots = array("I", bytes(4 * size))
         self.mask = size - 1
-        slots, mask, hashes = self.slots, self.mask, self.hashes
-        for j in range(self.count):
-            pos = hashes[j] & mask
-            while slots[pos] >= 0:
+        slots, mask = self.slots, self.mask
+        for j, h in enumerate(self.hashes):
+            pos = h & mask
+            while slots[pos]:
                 pos = (pos + 1) & mask
-            slots[pos] = j
+            slots[pos] = j + 1
 
     def key(self, i: int) -> tuple[int, ...]:
         w = self.width
