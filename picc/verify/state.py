@@ -26,6 +26,7 @@ which no property can tell apart.
 
 from __future__ import annotations
 
+import bisect
 from collections.abc import Sequence
 from typing import Any, Final
 
@@ -149,15 +150,6 @@ def _refine(state: GState, sigs: list[tuple[Any, ...]]) -> list[int]:
 
     out_edges = [(ref(veh[LDR]), ref(veh[JOIN])) for veh in state]
     return _refine_colours(_colours(sigs), tuple(out_edges))
-
-
-def _sig_colours(sigs: list[tuple[Any, ...]]) -> list[int]:
-    """:func:`_colours` of interned signatures (equal ones are one object):
-    by identity, not hashing them."""
-    uniq = list({id(s): s for s in sigs}.values())
-    uniq.sort()
-    rank = {id(s): r for r, s in enumerate(uniq)}
-    return [rank[id(s)] for s in sigs]
 
 
 def _refine_colours(colours: list[int], out_edges: tuple[tuple[int, int], ...]) -> list[int]:
@@ -410,6 +402,11 @@ class Canon:
         self._okeys: dict[tuple[Any, ...], int] = {}   # see _VInfo.okey (sigs are kept)
         self._sigs: dict[tuple[Any, ...], tuple[Any, ...]] = {}
         self._orders: dict[tuple[Any, ...], tuple[int, ...]] = {}
+        # _sig_rank: the interned signatures sorted, and their numbers by id
+        self._sig_sorted: list[tuple[Any, ...]] = []
+        self._sig_ranks: dict[int, float] = {}
+        # _order_of: refined colours per (signatures' colours, pointers)
+        self._refined: dict[tuple[Any, ...], tuple[int, ...]] = {}
         self._ident: tuple[int, ...] = ()
         self.fallbacks = 0          # successors derive computed from scratch (tests count them)
 
@@ -449,26 +446,64 @@ class Canon:
         if order is None:
             if len(self._orders) > self._VALUES_MAX:
                 self._orders.clear()
-            order = self._orders[mk] = tuple(self._order_of(infos))
+            order = self._orders[mk] = self._order_of(infos)
         return order
 
-    def _order_of(self, infos: list[_VInfo]) -> list[int]:
+    def _sig_rank(self, sig: tuple[Any, ...]) -> float:
+        """A number for an interned signature that orders signatures as they
+        compare (kept as new ones come: between its neighbours' numbers,
+        all renumbered when two come too close)."""
+        r = self._sig_ranks.get(id(sig))
+        if r is not None:
+            return r
+        srt = self._sig_sorted
+        k = bisect.bisect_left(srt, sig)
+        srt.insert(k, sig)
+        ranks = self._sig_ranks
+        lo = ranks[id(srt[k - 1])] if k > 0 else None
+        hi = ranks[id(srt[k + 1])] if k + 1 < len(srt) else None
+        if lo is None:
+            r = 0.0 if hi is None else hi - 1.0
+        elif hi is None:
+            r = lo + 1.0
+        else:
+            r = (lo + hi) / 2
+            if not lo < r < hi:
+                for m, s in enumerate(srt):
+                    ranks[id(s)] = float(m)
+                return float(k)
+        ranks[id(sig)] = r
+        return r
+
+    def _order_of(self, infos: list[_VInfo]) -> tuple[int, ...]:
+        """The vehicles' order: each class sorted by signature, ties told apart
+        by colour refinement (:func:`_refine_colours`), which is a function of
+        the signatures' ranks among the vehicles and of whom they point at,
+        remembered."""
         n = len(infos)
-        order = list(range(n))
-        sigs = [i.sig for i in infos]
-        key: Sequence[Any] = sigs
-        if any(len({id(sigs[p]) for p in cls}) < len(cls) for cls in self.classes):
+        nums = [self._sig_rank(i.sig) for i in infos]
+        rank = {f: r for r, f in enumerate(sorted(set(nums)))}
+        colours = tuple([rank[f] for f in nums])        # as _sig_colours would rank them
+        key: Sequence[int] = colours
+        if any(len({colours[p] for p in cls}) < len(cls) for cls in self.classes):
 
             def ref(v: int | None) -> int:
                 return v - 1 if v is not None and 0 < v <= n else -1
 
-            key = _refine_colours(_sig_colours(sigs),
-                                  tuple([(ref(i.ldr), ref(i.join)) for i in infos]))
+            edges = tuple([(ref(i.ldr), ref(i.join)) for i in infos])
+            rk = (colours, edges)
+            hit = self._refined.get(rk)
+            if hit is None:
+                if len(self._refined) > self._VALUES_MAX:
+                    self._refined.clear()
+                hit = self._refined[rk] = tuple(_refine_colours(list(colours), edges))
+            key = hit
+        order = list(range(n))
         for cls in self.classes:
             ranked = sorted(cls, key=lambda p: key[p])
             for slot, p in zip(cls, ranked):
                 order[slot] = p
-        return order
+        return tuple(order)
 
     def __call__(self, state: GState, moved: list[int] | None = None
                  ) -> tuple[tuple[int, ...], GState]:
@@ -605,7 +640,7 @@ class Canon:
             if order is None:
                 if len(self._orders) > self._VALUES_MAX:
                     self._orders.clear()
-                order = self._orders[mk] = tuple(self._order_of(infos))
+                order = self._orders[mk] = self._order_of(infos)
             if order != self._identity(n):
                 self.fallbacks += 1
                 return self.with_context(state, moved, infos)

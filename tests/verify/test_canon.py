@@ -109,3 +109,28 @@ def test_derive_equals_with_context(symmetry: bool) -> None:
                     checked += 1
     assert checked > 2000
     assert fallbacks < checked / 4            # mostly the incremental path
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_signature_ranks_order_signatures_as_they_compare(seed: int) -> None:
+    """The vehicles' order reads signatures by a number each (kept as new
+    ones come, renumbered when two come too close): the numbers must order
+    them as the signatures themselves compare, including after many come
+    between the same two neighbours."""
+    import random
+
+    rng = random.Random(seed)
+    canon = Canon()
+    sigs: list[tuple[object, ...]] = [("Follower", rng.random(), (i,)) for i in range(5)]
+    sigs += [("Joiner", rng.randrange(50), ("x",) * rng.randrange(3)) for _ in range(150)]
+    sigs = list(dict.fromkeys(sigs))         # interned: one object per value
+    rng.shuffle(sigs)
+    # then each new one between the last and ("Follower", 0.5, ()): one gap
+    # halved 70 times, past what a float's 52 bits can halve
+    sigs += [("Follower", 0.5, ())] + [("Follower", 0.5, (), 2.0 ** -k) for k in range(70)]
+    for s in sigs:
+        canon._sig_rank(s)
+    ranks = [canon._sig_rank(s) for s in sigs]
+    assert sorted(range(len(sigs)), key=lambda i: ranks[i]) == sorted(
+        range(len(sigs)), key=lambda i: sigs[i])
+    assert len(set(ranks)) == len(sigs)
