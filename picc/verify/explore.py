@@ -854,7 +854,6 @@ class Explorer:
         find = table.find
         store = StateStore(self._canon_memo.vehicles, table)
         parents = array("i", [-1])
-        edges = array("I")                # (from, to) pairs of the graph, for eventually
         on_stack = bytearray(1)
         transitions = 0
         max_states = self.opts.max_states
@@ -865,7 +864,10 @@ class Explorer:
         next_check = self.opts.check_every
         last_report = t0
         # per eventually property: whether it holds in each state, by index
+        # (then whether a state where it holds is reachable: Reach)
         goods = [(p.pred, bytearray()) for p in eventuallies if p.pred is not None]
+        reach = Reach([g for _, g in goods])
+        reach.discover(0)
         dropped_signal = sem.dropped_signal
         derive = self._canon_memo.derive
         # without partial-order reduction inert threads step: their steps are
@@ -961,6 +963,8 @@ class Explorer:
             if pos >= len(cs):
                 stack.pop()
                 on_stack[k] = 0
+                if need_graph:
+                    reach.finish(k, stack[-1][0] if stack else -1)
                 continue
             stack[-1] = (k, cs, pos + 1, -2)
             _, ck, cstate, moved, cctx = cs[pos]
@@ -989,21 +993,21 @@ class Explorer:
                 on_stack.append(1)
                 first.append(moved)
                 if need_graph:
-                    edges.append(k)
-                    edges.append(j)
+                    reach.discover(j)
                 cs, j0 = expand(j, ck, cstate, cctx)
                 stack.append((j, cs, 0, j0))
                 continue
             if need_graph and j != k:
-                edges.append(k)
-                edges.append(j)
+                reach.edge(k, j)
         if need_graph:
             for p, (_, good) in zip(eventuallies, goods):
                 if not res.complete:
                     res.unknown.add(p.name)
                     continue
-                bad = self._ag_ef(len(store), edges, good)
-                if bad is not None:
+                # the first state (in the search's order) from which no state
+                # where it holds is reachable
+                bad = good.find(0)
+                if bad >= 0:
                     found[p.name] = Violation(p, bad, None,
                                               "from this state no state where it holds is reachable")
         if not res.complete:
@@ -1085,33 +1089,78 @@ class Explorer:
                 found[kinds["orphan"].name] = Violation(
                     kinds["orphan"], k, None, "never received: " + "; ".join(orphans))
 
-    @staticmethod
-    def _ag_ef(n: int, edges: array[int], good: bytearray) -> int | None:
-        """The first state (in BFS order) from which no p-state is reachable, if
-        any; ``edges``: the graph of the ``n`` states as (from, to) pairs;
-        ``good``: per state, whether p holds there."""
-        # predecessors in compressed rows: those of j are pred[start[j]:start[j + 1]]
-        start = array("I", bytes(4 * (n + 1)))
-        for j in edges[1::2]:
-            start[j + 1] += 1
-        for j in range(n):
-            start[j + 1] += start[j]
-        fill = array("I", start[:n])
-        pred = array("I", bytes(4 * (len(edges) // 2)))
-        for i, j in zip(edges[::2], edges[1::2]):
-            pred[fill[j]] = i
-            fill[j] += 1
-        del fill
-        good = bytearray(good)
-        stack = [i for i in range(n) if good[i]]
-        while stack:
-            j = stack.pop()
-            for i in pred[start[j]:start[j + 1]]:
-                if not good[i]:
-                    good[i] = 1
-                    stack.append(i)
-        bad = good.find(0)
-        return bad if bad >= 0 else None
+
+# Reach: the low number of a state whose component is complete
+_DONE: Final = 0xFFFFFFFF
+
+
+class Reach:
+    """Which states reach one where an eventually property holds (AG EF p),
+    found during the depth-first search itself (Tarjan's strongly connected
+    components): per state its discovery index (its index in the store) and
+    the lowest index it reaches among the states whose component is not
+    complete yet (``_DONE`` once it is), and, in each property's flags (set
+    where p holds as states are expanded), whether a p-state is reachable.
+    A state's flag takes those of its successors in completed components
+    (final) and of its children; a component's members, once it is complete,
+    all take the flag if any has it.  When the search is done, a flag is 0
+    exactly where no p-state is reachable; nothing of the graph's edges is
+    kept."""
+
+    def __init__(self, goods: list[bytearray]) -> None:
+        self.goods = goods
+        self.low = array("I")        # per state: see above
+        self.stack = array("I")      # the states whose component is not complete
+        self._push_low: Callable[[int], None] = self.low.append
+        self._push: Callable[[int], None] = self.stack.append
+
+    def discover(self, j: int) -> None:
+        """State ``j`` (the next index) is stored."""
+        self._push_low(j)
+        self._push(j)
+
+    def edge(self, k: int, j: int) -> None:
+        """An edge from ``k`` (being expanded) to ``j``, discovered before."""
+        low = self.low
+        if low[j] != _DONE and j < low[k]:
+            low[k] = j
+        for g in self.goods:
+            if g[j] and not g[k]:
+                g[k] = 1
+
+    def finish(self, k: int, parent: int) -> None:
+        """Every successor of ``k`` has been looked at; ``parent``: the state
+        whose successor it was (-1 for the first)."""
+        low = self.low
+        lk = low[k]
+        if lk == k:                      # the root of a component: it is complete
+            stack = self.stack
+            top = len(stack) - 1
+            if stack[top] == k:          # (mostly) a component of one state
+                stack.pop()
+                low[k] = _DONE
+            else:
+                start = top
+                while stack[start] != k:
+                    start -= 1
+                for g in self.goods:
+                    hit = False
+                    for q in range(start, top + 1):
+                        if g[stack[q]]:
+                            hit = True
+                            break
+                    if hit:
+                        for q in range(start, top + 1):
+                            g[stack[q]] = 1
+                for q in range(start, top + 1):
+                    low[stack[q]] = _DONE
+                del stack[start:]
+        elif lk < low[parent]:           # (a state that is no root has a parent)
+            low[parent] = lk
+        if parent >= 0:
+            for g in self.goods:
+                if g[k] and not g[parent]:
+                    g[parent] = 1
 
 
 class StateTable:

@@ -120,11 +120,21 @@ def _thread_key(t: tuple[Any, ...]) -> tuple[Any, ...]:
     return k
 
 
-def signature(veh: Vehicle) -> tuple[Any, ...]:
-    """A vehicle's state with names and ids blurred: the order within a symmetry class."""
+def _sorted_threads(veh: Vehicle) -> Sequence[tuple[Any, ...]]:
+    """A vehicle's threads in their name-blind order (:func:`_thread_akey`, ties as they are)."""
+    threads = veh[THREADS]
+    return sorted(threads, key=_thread_akey) if len(threads) > 1 else threads
+
+
+def signature(veh: Vehicle, sthreads: Sequence[tuple[Any, ...]] | None = None
+              ) -> tuple[Any, ...]:
+    """A vehicle's state with names and ids blurred: the order within a symmetry
+    class.  (``sthreads``: its :func:`_sorted_threads`, when known.)"""
+    akeys = (tuple(sorted(_thread_akey(t) for t in veh[THREADS])) if sthreads is None
+             else tuple([_thread_akey(t) for t in sthreads]))
     return (veh[ROLE], veh[AUTO] or "", veh[MODE] or "",
             tuple((n, _code(x)) for n, x in veh[VARS]), _code(veh[LDR]),
-            veh[LATCH], tuple(sorted(_thread_akey(t) for t in veh[THREADS])),
+            veh[LATCH], akeys,
             tuple(sorted((s[0], _abstract(s[2])) for s in veh[SERV])),
             veh[JOIN] is None)
 
@@ -204,10 +214,12 @@ def canonical(state: GState, classes: Sequence[Sequence[int]] = (),
 
 
 def _canon_vehicle(veh: Vehicle, names: dict[Chan, Chan], ids: dict[int, int] | None,
-                   ordered: bool = False) -> Vehicle:
+                   ordered: bool = False, sthreads: Sequence[tuple[Any, ...]] | None = None
+                   ) -> Vehicle:
     """One vehicle of the canonical form: its names renamed through ``names``
     (a name not in it yet gets the next number, in the order the vehicle is
-    read), vehicle ids through ``ids``, threads, requests and peers sorted."""
+    read), vehicle ids through ``ids``, threads, requests and peers sorted
+    (``sthreads``: its :func:`_sorted_threads`, when known)."""
 
     def ren(v: Any) -> Any:
         t = type(v)
@@ -225,7 +237,9 @@ def _canon_vehicle(veh: Vehicle, names: dict[Chan, Chan], ids: dict[int, int] | 
     ldr = ren(veh[LDR])
     vars_ = tuple([(nm, ren(x)) for nm, x in veh[VARS]]) if veh[VARS] else ()
     threads = veh[THREADS]
-    if len(threads) > 1 and not ordered:
+    if sthreads is not None:
+        threads = sthreads
+    elif len(threads) > 1 and not ordered:
         threads = sorted(threads, key=_thread_akey)
     held: set[Chan] = set()
     rthreads = []
@@ -291,19 +305,17 @@ def _walk_chans(v: Any, out: dict[Chan, None]) -> None:
             _walk_chans(x, out)
 
 
-def _chans_in_order(veh: Vehicle) -> tuple[Chan, ...]:
+def _chans_in_order(veh: Vehicle, sthreads: Sequence[tuple[Any, ...]] | None = None
+                    ) -> tuple[Chan, ...]:
     """The distinct names of a vehicle in the order its canonical form reads
     them (leader register, variables, frames of the threads in their
     name-blind order, pending requests): the order in which names new to the
-    state are numbered."""
+    state are numbered.  (``sthreads``: its :func:`_sorted_threads`, when known.)"""
     seen: dict[Chan, None] = {}
     _walk_chans(veh[LDR], seen)
     for _, x in veh[VARS]:
         _walk_chans(x, seen)
-    threads = veh[THREADS]
-    if len(threads) > 1:
-        threads = sorted(threads, key=_thread_akey)
-    for t in threads:
+    for t in _sorted_threads(veh) if sthreads is None else sthreads:
         for v in t[2]:
             if type(v) is Chan:
                 seen.setdefault(v, None)
@@ -341,12 +353,15 @@ class _VInfo:
     """What the canonical form needs of one vehicle value, computed once."""
 
     __slots__ = ("chans", "codes", "fixed", "join", "ldr", "okey", "outs", "outs0", "sers", "sig",
-                 "veh")
+                 "sthreads", "veh")
 
-    def __init__(self, veh: Vehicle, sig: tuple[Any, ...], okeys: dict[Any, int]) -> None:
+    def __init__(self, veh: Vehicle, sig: tuple[Any, ...], okeys: dict[Any, int],
+                 sthreads: Sequence[tuple[Any, ...]] | None = None) -> None:
         self.veh = veh
         self.sig = sig
-        self.chans = _chans_in_order(veh)
+        # its threads in their name-blind order (what canonicalising it reads)
+        self.sthreads = _sorted_threads(veh) if sthreads is None else sthreads
+        self.chans = _chans_in_order(veh, self.sthreads)
         # per name (in that order): a number for it, and its serial if it is
         # Chan(0, k) (renamed already), else -1 -- what the canonical forms'
         # numbering reads, as small ints
@@ -405,7 +420,9 @@ class Canon:
         # _sig_rank: the interned signatures sorted, and their numbers by id
         self._sig_sorted: list[tuple[Any, ...]] = []
         self._sig_ranks: dict[int, float] = {}
-        # _order_of: refined colours per (signatures' colours, pointers)
+        # _order_of: the order per signatures' colours (no class has a tie),
+        # or per (colours, pointers)
+        self._by_colours: dict[tuple[int, ...], tuple[int, ...]] = {}
         self._refined: dict[tuple[Any, ...], tuple[int, ...]] = {}
         self._ident: tuple[int, ...] = ()
         self.fallbacks = 0          # successors derive computed from scratch (tests count them)
@@ -430,9 +447,10 @@ class Canon:
         if info is None:
             if len(self._by_value) > self._EPHEMERAL_MAX:
                 self._by_value.clear()
-            sig = signature(veh) if self.classes else ()
+            sthreads = _sorted_threads(veh)
+            sig = signature(veh, sthreads) if self.classes else ()
             sig = self._sigs.setdefault(sig, sig)
-            info = self._by_value[veh] = _VInfo(veh, sig, self._okeys)
+            info = self._by_value[veh] = _VInfo(veh, sig, self._okeys, sthreads)
         if len(self._by_obj) > self._EPHEMERAL_MAX:
             self._by_obj.clear()
         self._by_obj[id(veh)] = (veh, info)
@@ -477,14 +495,17 @@ class Canon:
 
     def _order_of(self, infos: list[_VInfo]) -> tuple[int, ...]:
         """The vehicles' order: each class sorted by signature, ties told apart
-        by colour refinement (:func:`_refine_colours`), which is a function of
-        the signatures' ranks among the vehicles and of whom they point at,
-        remembered."""
+        by colour refinement (:func:`_refine_colours`).  Both read only the
+        signatures' ranks among the vehicles (their colours) and, where a
+        class has a tie, whom the vehicles point at: the order is remembered
+        per colours, or per colours and pointers."""
         n = len(infos)
         nums = [self._sig_rank(i.sig) for i in infos]
         rank = {f: r for r, f in enumerate(sorted(set(nums)))}
         colours = tuple([rank[f] for f in nums])        # as _sig_colours would rank them
-        key: Sequence[int] = colours
+        hit = self._by_colours.get(colours)
+        if hit is not None:
+            return hit
         if any(len({colours[p] for p in cls}) < len(cls) for cls in self.classes):
 
             def ref(v: int | None) -> int:
@@ -496,9 +517,17 @@ class Canon:
             if hit is None:
                 if len(self._refined) > self._VALUES_MAX:
                     self._refined.clear()
-                hit = self._refined[rk] = tuple(_refine_colours(list(colours), edges))
-            key = hit
-        order = list(range(n))
+                hit = self._refined[rk] = self._sorted_classes(
+                    _refine_colours(list(colours), edges))
+            return hit
+        if len(self._by_colours) > self._VALUES_MAX:
+            self._by_colours.clear()
+        hit = self._by_colours[colours] = self._sorted_classes(colours)
+        return hit
+
+    def _sorted_classes(self, key: Sequence[int]) -> tuple[int, ...]:
+        """Each class's positions sorted by ``key`` (stably: ties keep their order)."""
+        order = list(range(len(key)))
         for cls in self.classes:
             ranked = sorted(cls, key=lambda p: key[p])
             for slot, p in zip(cls, ranked):
@@ -706,7 +735,7 @@ class Canon:
         numbered ``nums`` and ids renamed by ``ids``, remembered in ``info``
         under ``ok`` (the numbers alone when ``ids`` is None)."""
         local = {c: _chan0(m) for c, m in zip(info.chans, nums)}
-        v, k = self.intern(_canon_vehicle(info.veh, local, ids))
+        v, k = self.intern(_canon_vehicle(info.veh, local, ids, sthreads=info.sthreads))
         vinfo = self._by_id.get(id(v))
         if vinfo is None:
             vinfo = self._by_id[id(v)] = self._info_for_interned(v, info.sig)

@@ -7,12 +7,11 @@ from __future__ import annotations
 
 import gc
 import random
-from array import array
 
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from picc.verify.explore import Explorer, Options
+from picc.verify.explore import Explorer, Options, Reach
 from picc.verify.instance import parse_instance
 from picc.verify.model import Model
 from picc.verify.run import properties_for
@@ -61,7 +60,74 @@ def test_no_stuck_thread_per_vehicle_is_the_plain_predicate() -> None:
                                   only=["no_stuck_thread"]), "no_stuck_thread")
 
 
-def _naive_ag_ef(n: int, pairs: list[tuple[int, int]], good: list[bool]) -> int | None:
+def _search_reach(n: int, pairs: list[tuple[int, int]], good: list[bool]) -> int | None:
+    """A depth-first search over the graph from state 0 as the explorer's
+    loop makes it (states numbered as they are found, their flags appended
+    then, Reach told of each state found, each edge to a state found before
+    and each state done); the first state that reaches no good one, in the
+    search's numbering, mapped back to the graph's."""
+    succ: list[list[int]] = [[] for _ in range(n)]
+    for i, j in pairs:
+        succ[i].append(j)
+    index = {0: 0}
+    names = [0]
+    flags = bytearray([1 if good[0] else 0])
+    reach = Reach([flags])
+    reach.discover(0)
+    stack = [(0, 0)]
+    while stack:
+        v, pos = stack[-1]
+        k = index[v]
+        if pos >= len(succ[v]):
+            stack.pop()
+            reach.finish(k, index[stack[-1][0]] if stack else -1)
+            continue
+        stack[-1] = (v, pos + 1)
+        w = succ[v][pos]
+        if w not in index:
+            index[w] = len(names)
+            names.append(w)
+            flags.append(1 if good[w] else 0)
+            reach.discover(index[w])
+            stack.append((w, 0))
+        elif index[w] != k:
+            reach.edge(k, index[w])
+    bad = flags.find(0)
+    return names[bad] if bad >= 0 else None
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.integers(1, 40).flatmap(lambda n: st.tuples(
+    st.just(n),
+    st.lists(st.tuples(st.integers(0, n - 1), st.integers(0, n - 1)), max_size=3 * n),
+    st.lists(st.booleans(), min_size=n, max_size=n))))
+def test_reach_is_backward_reachability(case: tuple[int, list[tuple[int, int]], list[bool]]
+                                        ) -> None:
+    """On random graphs (cycles, self-loops, states unreachable from 0 left
+    out): the states Reach leaves unflagged are those from which no good
+    state is reachable, and the first of them in the search's order is the
+    one it reports."""
+    n, pairs, good = case
+    # the part of the graph the search sees: what is reachable from state 0
+    seen, todo = {0}, [0]
+    while todo:
+        v = todo.pop()
+        for i, j in pairs:
+            if i == v and j not in seen:
+                seen.add(j)
+                todo.append(j)
+    got = _search_reach(n, pairs, good)
+    sub = [(i, j) for i, j in pairs if i in seen]
+    ok = _naive_reach(n, sub, good)
+    if got is None:
+        assert all(ok[v] for v in seen)
+    else:
+        assert got in seen and not ok[got]
+        # every state found before it in the search reaches a good one
+        assert _first_bad_in_search_order(n, pairs, ok) == got
+
+
+def _naive_reach(n: int, pairs: list[tuple[int, int]], good: list[bool]) -> list[bool]:
     ok = list(good)
     changed = True
     while changed:
@@ -69,21 +135,26 @@ def _naive_ag_ef(n: int, pairs: list[tuple[int, int]], good: list[bool]) -> int 
         for i, j in pairs:
             if ok[j] and not ok[i]:
                 ok[i] = changed = True
-    return next((i for i in range(n) if not ok[i]), None)
+    return ok
 
 
-@settings(max_examples=150, deadline=None)
-@given(st.integers(1, 40).flatmap(lambda n: st.tuples(
-    st.just(n),
-    st.lists(st.tuples(st.integers(0, n - 1), st.integers(0, n - 1)), max_size=3 * n),
-    st.lists(st.booleans(), min_size=n, max_size=n))))
-def test_ag_ef_is_backward_reachability(case: tuple[int, list[tuple[int, int]], list[bool]]
-                                        ) -> None:
-    n, pairs, good = case
-    edges = array("I", [x for e in pairs for x in e])
-    flags = bytearray(1 if g else 0 for g in good)
-    assert Explorer._ag_ef(n, edges, flags) == _naive_ag_ef(n, pairs, good)
-    assert flags == bytearray(1 if g else 0 for g in good)     # left as it was
+def _first_bad_in_search_order(n: int, pairs: list[tuple[int, int]], ok: list[bool]) -> int:
+    succ: list[list[int]] = [[] for _ in range(n)]
+    for i, j in pairs:
+        succ[i].append(j)
+    order, stack, seen = [0], [(0, 0)], {0}
+    while stack:
+        v, pos = stack[-1]
+        if pos >= len(succ[v]):
+            stack.pop()
+            continue
+        stack[-1] = (v, pos + 1)
+        w = succ[v][pos]
+        if w not in seen:
+            seen.add(w)
+            order.append(w)
+            stack.append((w, 0))
+    return next(v for v in order if not ok[v])
 
 
 def test_joiners_become_followers_fails_at_a_state_where_a_joiner_is_no_follower() -> None:
