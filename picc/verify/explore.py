@@ -158,6 +158,9 @@ class Result:
         return out[::-1]
 
 
+_NO_NAMES: frozenset[Chan] = frozenset()
+
+
 class Facts:
     """What the partial-order reduction asks of one vehicle value, computed
     once per value (the explorer remembers it by identity): which names its
@@ -195,12 +198,16 @@ class Facts:
             bready += brecv[beh][st]
             committed += m.info[beh].committed[st]
         self.holds = holds
-        self.escaping = frozenset(escaping)
-        self.sel_held = frozenset(sel_held)
-        self.serv_reply = frozenset(sv[1] for sv in veh[SERV] if type(sv[1]) is Chan)
-        self.serv_args = frozenset(x for sv in veh[SERV] for x in sv[2] if type(x) is Chan)
-        # held at a choice or in a pending request: no synchronisation on it is independent
-        self.blocked = self.sel_held | self.serv_reply | self.serv_args
+        self.escaping = frozenset(escaping) if escaping else _NO_NAMES
+        self.sel_held = frozenset(sel_held) if sel_held else _NO_NAMES
+        if veh[SERV]:
+            self.serv_reply = frozenset(sv[1] for sv in veh[SERV] if type(sv[1]) is Chan)
+            self.serv_args = frozenset(x for sv in veh[SERV] for x in sv[2] if type(x) is Chan)
+            # held at a choice or in a pending request: no synchronisation on it is independent
+            self.blocked = self.sel_held | self.serv_reply | self.serv_args
+        else:
+            self.serv_reply = self.serv_args = _NO_NAMES
+            self.blocked = self.sel_held
         self.may_bcast = may_bcast
         self.bready = bready
         self.committed = committed
@@ -319,18 +326,21 @@ class Explorer:
         if not f.holds:
             out: frozenset[Chan] = frozenset()
         else:
-            mine = f.holds.keys()
-            bad: set[Chan] = set(f.escaping)
-            bad |= f.serv_args
-            for d, g in enumerate(fs):
-                if d == a:
+            # a name of its threads that none may put in a message, no other
+            # vehicle's thread holds, and no pending request carries or
+            # awaits an answer on elsewhere (no sets made per vehicle)
+            keep = []
+            for c in f.holds:
+                if c in f.escaping or c in f.serv_args:
                     continue
-                if g.holds:
-                    bad |= g.holds.keys() & mine
-                if g.serv_reply:
-                    bad |= mine & g.serv_reply
-                bad |= g.serv_args
-            out = frozenset(mine - bad)
+                alone = True
+                for d, g in enumerate(fs):
+                    if d != a and (c in g.holds or c in g.serv_reply or c in g.serv_args):
+                        alone = False
+                        break
+                if alone:
+                    keep.append(c)
+            out = frozenset(keep)
         memo[1][a] = out
         return out
 

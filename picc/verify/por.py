@@ -134,7 +134,9 @@ class FutureAnalysis:
                 continue
             starts.append((t[0], t[1], tuple(abst(v) for v in t[2])))
         replies = tuple(sorted(abst(sv[1]) for sv in veh[SERV] if type(sv[1]) is Chan))
-        key = (tuple(sorted(starts, key=repr)), veh[LATCH], auto_frozen, bcast_possible,
+        # (the starts as a multiset: the run reads them as a set; any order
+        # that is the same for equal multisets will do)
+        key = (tuple(sorted(starts, key=_start_order)), veh[LATCH], auto_frozen, bcast_possible,
                replies)
         hit = self._cache.get(key)
         if hit is None:
@@ -149,6 +151,12 @@ class FutureAnalysis:
 
 
 Node = tuple[str, int, tuple[Any, ...]]         # (behavior, state, abstract frame)
+
+
+def _start_order(n: Node) -> tuple[str, int, tuple[int, ...]]:
+    """A sort key for an abstract node (its frame's values are private names'
+    numbers, from 0, or UNKNOWN), one to one."""
+    return n[0], n[1], tuple([v if type(v) is int else -1 for v in n[2]])
 
 
 class _AbstractRun:
@@ -234,7 +242,10 @@ class _AbstractRun:
 
     def partner(self, pool: dict[Any, set[Node]], chan: Any, node: Node) -> bool:
         """Some other node may reach the matching operation on ``chan``."""
-        return chan == UNKNOWN or bool(pool.get(chan, set()) - {node})
+        if chan == UNKNOWN:
+            return True
+        nodes = pool.get(chan)
+        return nodes is not None and (len(nodes) > 1 or (len(nodes) == 1 and node not in nodes))
 
     def signal_in(self, name: str) -> bool:
         if self.auto_frozen and name not in self.latch:
