@@ -274,6 +274,7 @@ class Explorer:
         # _send_steps: the vehicle a thread's output goes to, and the steps
         self._peer_of: dict[tuple[int, int, int], tuple[Any, int]] = {}
         self._sends: dict[tuple[int, int, int, int], tuple[Any, Any, int, list[Any]]] = {}
+        self._vcounts: dict[int, tuple[Any, int, int]] = {}       # _counts
         self._plans: dict[int, tuple[Any, list[tuple[int, Any, bool]]]] = {}
         self._vplans: dict[int, _VehiclePlan] = {}
         self._facts: dict[int, tuple[Any, Facts]] = {}
@@ -343,6 +344,26 @@ class Explorer:
             out = frozenset(keep)
         memo[1][a] = out
         return out
+
+    _COUNTS_MAX: Final = 1 << 14
+
+    def _counts(self, veh: Any) -> tuple[int, int]:
+        """(committed threads, threads waiting on broadcast inputs) of a
+        vehicle after a step (``committed_count``, :meth:`_b_ready`),
+        remembered per vehicle object (kept in the entry): the steps the
+        explorer remembers give the same objects again."""
+        hit = self._vcounts.get(id(veh))
+        if hit is not None and hit[0] is veh:
+            return hit[1], hit[2]
+        info, brecv = self.m.info, self.sem.brecv_at
+        c = b = 0
+        for t in veh[THREADS]:
+            c += info[t[0]].committed[t[1]]
+            b += brecv[t[0]][t[1]]
+        if len(self._vcounts) > self._COUNTS_MAX:
+            self._vcounts.clear()
+        self._vcounts[id(veh)] = (veh, c, b)
+        return c, b
 
     def _b_ready(self, veh: Any) -> int:
         brecv = self.sem.brecv_at
@@ -732,14 +753,15 @@ class Explorer:
             for d, (v1, v2) in enumerate(zip(state, s2)):
                 if v1 is v2:
                     continue
+                c2, b2 = self._counts(v2)
                 if self.watch_commits:
-                    c1, c2 = self.facts(v1).committed, committed_count(self.m, v2)
+                    c1 = self.facts(v1).committed
                     if c1 != c2:
                         if who is None or who[0] != d or max(c1, c2) > 1:
                             return False
                         if not self._no_other_commit(state, d, who[1]):
                             return False
-                if self.broadcasts and self.facts(v1).bready != self._b_ready(v2):
+                if self.broadcasts and self.facts(v1).bready != b2:
                     # readiness for r(...) decides what a broadcast reaches
                     if bcast is None:
                         bcast = self._bcast_possible(state)
@@ -1182,9 +1204,10 @@ class StateTable:
     dictionary from key tuples to indices (the tuple, its entry, the index
     as an int object)."""
 
-    _START: Final = 1 << 10
-
-    def __init__(self, width: int, vehicles: list[Any]) -> None:
+    def __init__(self, width: int, vehicles: list[Any], start: int = 1 << 15) -> None:
+        """``start``: the first number of slots, a power of two (the default,
+        128 KB, needs no growing, that is rehashing every state, below 16,384
+        states)."""
         self.width = width
         self.vehicles = vehicles                 # id -> interned vehicle (ids are below its length)
         self.ids = array("H")                    # keys, ``width`` numbers per state
@@ -1194,8 +1217,8 @@ class StateTable:
         self.hashes = array("I")                 # per state: its key's hash, low 32 bits
         # a state's index + 1, or 0 (unsigned: an array of them sets an item
         # without parsing arguments)
-        self.slots = array("I", bytes(4 * self._START))
-        self.mask = self._START - 1
+        self.slots = array("I", bytes(4 * start))
+        self.mask = start - 1
         self.count = 0
 
     def __len__(self) -> int:

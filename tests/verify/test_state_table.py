@@ -11,8 +11,9 @@ from hypothesis import strategies as st
 from picc.verify.explore import StateTable
 
 
-def _check(width: int, keys: list[tuple[int, ...]], vehicles: list[object]) -> StateTable:
-    table = StateTable(width, vehicles)
+def _check(width: int, keys: list[tuple[int, ...]], vehicles: list[object],
+           start: int = 1 << 15) -> StateTable:
+    table = StateTable(width, vehicles, start)
     ref: dict[tuple[int, ...], int] = {}
     for key in keys:
         if key in ref:
@@ -33,14 +34,15 @@ def _check(width: int, keys: list[tuple[int, ...]], vehicles: list[object]) -> S
     st.just(w), st.lists(st.tuples(*[st.integers(0, 40)] * w), max_size=3000))))
 def test_it_answers_as_a_dictionary(case: tuple[int, list[tuple[int, ...]]]) -> None:
     width, keys = case
-    _check(width, keys, [None] * 41)
+    _check(width, keys, [None] * 41, start=1 << 4)
 
 
 def test_it_grows_and_tells_apart_keys_that_differ_late() -> None:
-    # 5,000 keys alike but for their last number: many probes, several growths
+    # 5,000 keys alike but for their last number: many probes, several
+    # growths from a table of 1,024 slots
     keys = [(1, 1, 1, 1, k) for k in range(5000)] + [(1, 1, 1, 1, 7), (2, 1, 1, 1, 7)]
-    table = _check(5, keys, [None] * 5000)
-    assert len(table) == 5001
+    table = _check(5, keys, [None] * 5000, start=1 << 10)
+    assert len(table) == 5001 and table.mask + 1 >= 1 << 14      # grew four times
     assert table.find((1, 1, 1, 2, 7)) == -1
 
 
