@@ -139,7 +139,7 @@ def test_an_answer_latched_for_a_thread_that_gave_up_reaches_the_next_round(
     # the defect class robust.pi's first port version had: a car gives up
     # waiting for align_done just as its automaton emits it; the next round
     # takes the latched align_done and sends merge_start too early
-    report = verify(spec("timed/stale_answer"), "Car", faults=faults)
+    report = verify(spec("timed/stale_answer"), "Leader", faults=faults)
     assert verdicts(report)["no_orphan_message"] is False
     v = next(v for v in report.verdicts if v.name == "no_orphan_message")
     assert "`merge_start`" in v.reason
@@ -153,6 +153,6 @@ def test_an_answer_latched_for_a_thread_that_gave_up_reaches_the_next_round(
 def test_one_answer_per_request_leaves_nothing_latched(faults: frozenset[str]) -> None:
     # the cure: the automaton answers every align_start once (align_done or
     # align_off) and a car that gives up takes that answer before asking again
-    report = verify(spec("timed/stale_answer_fixed"), "Car", faults=faults)
+    report = verify(spec("timed/stale_answer_fixed"), "Leader", faults=faults)
     assert verdicts(report) == dict.fromkeys(
         ("no_deadlock", "exclusive_cooperation", "no_orphan_message", "no_stuck_thread"), True)

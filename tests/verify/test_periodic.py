@@ -96,7 +96,9 @@ TIMED = [("timed/handshake_timed", "Leader, Follower x2"), ("timed/delay", "Lead
          ("timed/beacon", "Leader, Follower"), ("timed/bchoice_timeout", "Leader, Follower"),
          ("timed/delayed_partner", "Leader"), ("timed/hostile", "Leader, Follower"),
          ("timed/loopwait_timed", "Leader"), ("timed/tailcopy", "Leader"),
-         ("timed/beacon_drive", "Leader, Follower")]
+         ("timed/beacon_drive", "Leader, Follower"),
+         ("timed/serialserver", "Leader, Follower x2"), ("timed/serialescape", "Leader, Follower"),
+         ("timed/stale_answer", "Leader"), ("timed/stale_answer_fixed", "Leader")]
 
 
 def test_the_periodic_corpus_covers_every_timed_spec() -> None:

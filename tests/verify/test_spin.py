@@ -140,8 +140,8 @@ TIMED = [
     (spec("timed/serialserver"), "Leader, Follower x2", "loss,crash"),
     (spec("timed/serialescape"), "Leader, Follower x2", ""),
     # an automaton's answer latched for a thread that gave up, and its cure
-    (spec("timed/stale_answer"), "Car", ""),
-    (spec("timed/stale_answer_fixed"), "Car", "loss,crash"),
+    (spec("timed/stale_answer"), "Leader", ""),
+    (spec("timed/stale_answer_fixed"), "Leader", "loss,crash"),
     # a broadcast input beside a timeout
     (spec("timed/bchoice_timeout"), "Leader, Follower", ""),
     (spec("timed/bchoice_timeout"), "Leader, Follower x2", "loss"),
