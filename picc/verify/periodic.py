@@ -193,9 +193,17 @@ class PeriodicSemantics(Semantics):
         (docs/verifier.md, Properties)."""
         inert = self.inert_at
         for a in range(self.n):
+            veh = state[a]
+            # a thread that was ready (it made a call in its last period) runs
+            # at its new state in this one, where a timer it waits with is not
+            # due yet: a period it spends there, blocked, makes the timer due
+            # in the next, so it is a step even if only inert threads moved
+            due = any(r and not inert[t[0]][t[1]] and self._timed(t)
+                      for t, r in zip(veh[THREADS], veh[READY]))
             for lab, s2 in self.periods(state, a):
                 steps = lab[4]
-                if steps and all(x[0] in INERT_STEPS and inert[x[2]][x[3]] for x in steps):
+                if steps and not due and all(x[0] in INERT_STEPS and inert[x[2]][x[3]]
+                                             for x in steps):
                     yield lab, s2, STUTTER
                 elif s2 != state:
                     yield lab, s2, STEP
@@ -247,17 +255,21 @@ class PeriodicSemantics(Semantics):
         return ()
 
     def _timers(self, veh: Any) -> bool:
-        for t in veh[THREADS]:
-            op = self.ops[t[0]][t[1]]
-            if isinstance(op, After):
+        return any(self._timed(t) for t in veh[THREADS])
+
+    def _timed(self, t: Any) -> bool:
+        """Does thread ``t`` wait with a timer running (a delay, a choice with a
+        timeout, a timed replication)?"""
+        op = self.ops[t[0]][t[1]]
+        if isinstance(op, After):
+            return True
+        if isinstance(op, Select) and any(
+                isinstance(self.ops[t[0]][b], After) for b in op.branches):
+            return True
+        if isinstance(op, Replicate):
+            gbeh = op.target[0] if op.target is not None else t[0]
+            if isinstance(self.m.behaviors[gbeh].states[op.guard].op, After):
                 return True
-            if isinstance(op, Select) and any(
-                    isinstance(self.ops[t[0]][b], After) for b in op.branches):
-                return True
-            if isinstance(op, Replicate):
-                gbeh = op.target[0] if op.target is not None else t[0]
-                if isinstance(self.m.behaviors[gbeh].states[op.guard].op, After):
-                    return True
         return False
 
     # ------------------------------------------------------------ 2. run

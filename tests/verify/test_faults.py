@@ -15,6 +15,12 @@ from .helpers import PLATOON, spec, verdicts, verify
 TIMED = spec("timed/handshake_timed")
 
 
+def _fault_id(faults: frozenset[str]) -> str:
+    # sorted: a frozenset's own order changes with the hash seed, and pytest-xdist
+    # refuses to run when its workers collect different test ids
+    return ",".join(sorted(faults)) or "none"
+
+
 def test_platoon_under_loss_fails_no_stuck_thread_with_the_lost_answer(
         capsys: pytest.CaptureFixture[str]) -> None:
     code = main(["verify", PLATOON, "--instance", "Leader, Follower x2, Joiner", "--faults",
@@ -109,7 +115,7 @@ def test_export_carries_loss_and_crash(capsys: pytest.CaptureFixture[str]) -> No
 
 
 @pytest.mark.parametrize("faults", [frozenset(), frozenset({"loss"}), frozenset({"crash"}),
-                                    frozenset({"loss", "crash"})], ids=str)
+                                    frozenset({"loss", "crash"})], ids=_fault_id)
 @pytest.mark.parametrize("reduced", [True, False], ids=["reduced", "full"])
 def test_a_server_loop_through_several_definitions_waits_idle(
         faults: frozenset[str], reduced: bool) -> None:
@@ -122,7 +128,7 @@ def test_a_server_loop_through_several_definitions_waits_idle(
     assert report.result.complete
 
 
-@pytest.mark.parametrize("faults", [frozenset(), frozenset({"loss"})], ids=str)
+@pytest.mark.parametrize("faults", [frozenset(), frozenset({"loss"})], ids=_fault_id)
 def test_a_loop_with_a_way_out_is_no_server(faults: frozenset[str]) -> None:
     # the same loop with a timeout that leaves it: waiting at Serve is then a
     # deadlock once the followers are done, and the counterexample says where
@@ -133,7 +139,7 @@ def test_a_loop_with_a_way_out_is_no_server(faults: frozenset[str]) -> None:
     assert "vehicle 1 at Serve" in v.reason
 
 
-@pytest.mark.parametrize("faults", [frozenset(), frozenset({"loss", "crash"})], ids=str)
+@pytest.mark.parametrize("faults", [frozenset(), frozenset({"loss", "crash"})], ids=_fault_id)
 def test_an_answer_latched_for_a_thread_that_gave_up_reaches_the_next_round(
         faults: frozenset[str]) -> None:
     # the defect class robust.pi's first port version had: a car gives up
@@ -149,7 +155,7 @@ def test_an_answer_latched_for_a_thread_that_gave_up_reaches_the_next_round(
 
 
 @pytest.mark.parametrize("faults", [frozenset(), frozenset({"loss"}), frozenset({"crash"}),
-                                    frozenset({"loss", "crash"})], ids=str)
+                                    frozenset({"loss", "crash"})], ids=_fault_id)
 def test_one_answer_per_request_leaves_nothing_latched(faults: frozenset[str]) -> None:
     # the cure: the automaton answers every align_start once (align_done or
     # align_off) and a car that gives up takes that answer before asking again

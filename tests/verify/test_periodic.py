@@ -98,7 +98,9 @@ TIMED = [("timed/handshake_timed", "Leader, Follower x2"), ("timed/delay", "Lead
          ("timed/loopwait_timed", "Leader"), ("timed/tailcopy", "Leader"),
          ("timed/beacon_drive", "Leader, Follower"),
          ("timed/serialserver", "Leader, Follower x2"), ("timed/serialescape", "Leader, Follower"),
-         ("timed/stale_answer", "Leader"), ("timed/stale_answer_fixed", "Leader")]
+         ("timed/stale_answer", "Leader"), ("timed/stale_answer_fixed", "Leader"),
+         # a period of inert steps that made a timer due is not the run's end
+         ("timed/callwait", "Leader")]
 
 
 def test_the_periodic_corpus_covers_every_timed_spec() -> None:

@@ -81,3 +81,14 @@ def test_two_followers_and_a_joiner_hold_every_property_when_no_leader_is_lost()
     assert out["complete"] and out["states"] > 10000
     assert out["assume_never"] == ["leader_lost", "leave_wanted"]
     assert {k: verdicts[k] for k in REQUIRED} == dict.fromkeys(REQUIRED, "holds")
+
+
+def test_the_join_holds_under_the_controllers_periodic_schedule() -> None:
+    # the runs the generated controllers make: one automaton transition a
+    # period (signals before guards in robust.pi's modes), a timer due only in
+    # a period after the one its wait began
+    out = _verify("examples/platoon/robust.pi", "--instance", "Leader, Follower, Joiner",
+                  "--assume-never", "leave_wanted,leader_lost", "--schedule", "periodic")
+    verdicts = {p["name"]: p["verdict"] for p in out["properties"]}
+    assert out["complete"] and out["states"] > 1000
+    assert {k: verdicts[k] for k in REQUIRED} == dict.fromkeys(REQUIRED, "holds")

@@ -142,6 +142,7 @@ TIMED = [
     # an automaton's answer latched for a thread that gave up, and its cure
     (spec("timed/stale_answer"), "Leader", ""),
     (spec("timed/stale_answer_fixed"), "Leader", "loss,crash"),
+    (spec("timed/callwait"), "Leader", ""),
     # a broadcast input beside a timeout
     (spec("timed/bchoice_timeout"), "Leader, Follower", ""),
     (spec("timed/bchoice_timeout"), "Leader, Follower x2", "loss"),
