@@ -44,6 +44,8 @@ RUNS: list[tuple[str, str, str, str, str, str | None, bool]] = [
     ("join2-faults", ROBUST, "Follower, Joiner x2", "loss,crash", "leave_wanted", None, False),
     ("join-leader-faults", ROBUST, "Leader, Follower, Joiner", "loss,crash", "leave_wanted",
      None, False),
+    # a join, a leave and a handover at once, with a leader: nothing assumed
+    ("join-leader-all", ROBUST, "Leader, Follower, Joiner", "loss,crash", "", None, False),
     ("join2-leader-faults", ROBUST, "Leader, Follower, Joiner x2", "loss,crash", "leave_wanted",
      None, False),
     ("join-2f-faults", ROBUST, "Leader, Follower x2, Joiner", "loss,crash", "leave_wanted",
