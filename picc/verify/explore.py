@@ -1220,6 +1220,10 @@ class StateTable:
         self.slots = array("I", bytes(4 * start))
         self.mask = start - 1
         self.count = 0
+        # the key :meth:`find` looked up last and its hash (the search adds
+        # the key it did not find: its hash is not computed again)
+        self._last_key: tuple[int, ...] = ()
+        self._last_hash = 0
 
     def __len__(self) -> int:
         return self.count
@@ -1227,6 +1231,8 @@ class StateTable:
     def find(self, key: tuple[int, ...]) -> int:
         """The index of the state with this key, or -1."""
         h = hash(key) & 0xFFFFFFFF
+        self._last_key = key
+        self._last_hash = h
         slots, hashes, ids, w, mask = self.slots, self.hashes, self.ids, self.width, self.mask
         pos = h & mask
         while True:
@@ -1251,7 +1257,7 @@ class StateTable:
             self._pack = struct.Struct(f"={self.width}I").pack
             self.wide = True
         j = self.count
-        h = hash(key) & 0xFFFFFFFF
+        h = self._last_hash if key is self._last_key else hash(key) & 0xFFFFFFFF
         self.ids.frombytes(self._pack(*key))
         self.hashes.append(h)
         self.count = j + 1
