@@ -97,11 +97,8 @@ def automaton_dot(prog: Program, a: ast.Automaton) -> str:
     unknown: dict[str, str] = {}
     edges: list[str] = []
     for m in a.modes:
-        # a mode's self-loops are one edge with a line per transition: Graphviz
-        # draws parallel loops so close that their labels run into each other
-        loops = [transition_label(t) for t in m.transitions
-                 if not t.become and t.target.text == m.name.text and t.target.text in ids]
-        looped = False
+        src = ids[m.name.text]
+        out_edges: list[tuple[str, str]] = []
         for t in m.transitions:
             if t.become:
                 dst = becomes[t.target.text]
@@ -109,15 +106,18 @@ def automaton_dot(prog: Program, a: ast.Automaton) -> str:
                 dst = ids[t.target.text]
             else:
                 dst = unknown.setdefault(t.target.text, f"u{len(unknown)}")
-            if dst == ids[m.name.text] and not t.become:
+            out_edges.append((dst, transition_label(t)))
+        # a mode's self-loops are one edge with a line per transition, where the
+        # first is: Graphviz draws parallel loops so close that their labels
+        # run into each other
+        loops = "\n".join(label for dst, label in out_edges if dst == src)
+        looped = False
+        for dst, label in out_edges:
+            if dst == src:
                 if looped:
                     continue
-                looped = True
-                label = "\n".join(loops)
-            else:
-                label = transition_label(t)
-            edges.append(f"        {ids[m.name.text]} -> {dst} "
-                         f"[label={quote(label)}];")
+                looped, label = True, loops
+            edges.append(f"        {src} -> {dst} [label={quote(label)}];")
     for target, node in unknown.items():
         out.append(f"        {node} [shape=ellipse, style=dashed, label={quote(target + ' ?')}];")
     out += edges

@@ -70,14 +70,14 @@ def run(prog: Program, diags: Diagnostics) -> None:
     # wait for may be the new automaton's to emit
     inherited: dict[str, set[str]] = {}
     awaited: dict[str, set[str]] = {}
+    uses = {name: behavior_use(prog, name) for name in bound}
     for name, r in bound.items():
         for t in _becomes(prog.automata[r.automaton.text]):
-            use = behavior_use(prog, name)
-            inherited.setdefault(t.target.text, set()).update(use.sent())
-            awaited.setdefault(t.target.text, set()).update(use.received())
+            inherited.setdefault(t.target.text, set()).update(uses[name].sent())
+            awaited.setdefault(t.target.text, set()).update(uses[name].received())
     for name, r in bound.items():
         a = prog.automata[r.automaton.text]
-        use = behavior_use(prog, name)
+        use = uses[name]
         _signals(prog, name, a, use, diags, inherited.get(a.name.text, set()),
                  awaited.get(a.name.text, set()))
         _role_change(prog, name, a, use, diags)

@@ -234,7 +234,7 @@ class Model:
                 body: set[int] = set()
                 stack = [d.entry]
                 ok = True
-                while stack and ok:
+                while stack:
                     i = stack.pop()
                     if i in body:
                         continue
@@ -244,10 +244,12 @@ class Model:
                             or isinstance(op, Call) and op.target[0] != b):
                         ok = False
                         break
-                    stack.extend(j for bb, j in self._succ_global(b, i))
+                    stack.extend(j for _, j in self._succ_global(b, i))
                 if not ok:
                     continue
-                back = {d.entry}               # states from which the entry is reached again
+                # every state of the body reaches the entry again (the entry is
+                # an input, so it has a successor, and the loop closes)
+                back = {d.entry}
                 changed = True
                 while changed:
                     changed = False
@@ -255,7 +257,7 @@ class Model:
                         if any(j in back for _, j in self._succ_global(b, i)):
                             back.add(i)
                             changed = True
-                if back == body and any(d.entry in (j for _, j in self._succ_global(b, i)) for i in body):
+                if back == body:
                     bi.server[d.entry] = True
 
     def _reach(self, pred: object) -> dict[str, list[bool]]:
