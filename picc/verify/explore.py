@@ -169,21 +169,18 @@ class Facts:
     whether a thread may yet broadcast; how many threads are committed and how
     many wait on broadcast inputs."""
 
-    __slots__ = ("blocked", "bready", "committed", "escaping", "holds", "may_bcast",
-                 "sel_held", "serv_args", "serv_reply")
+    __slots__ = ("blocked", "bready", "committed", "escaping", "holds", "may_bcast", "own",
+                 "sel_held", "serv_args", "serv_reply", "touch")
 
     def __init__(self, ex: Explorer, veh: Any) -> None:
-        m, sem = ex.m, ex.sem
         holds: dict[Chan, int] = {}
         escaping: set[Chan] = set()
         sel_held: set[Chan] = set()
-        ops, escapes = sem.ops, m.escapes
-        bcasts, frozen, brecv = m.bcasts, sem.frozen_at, sem.brecv_at
+        tfacts = ex.thread_facts
         may_bcast = False
         bready = committed = 0
         for beh, st, frame in veh[THREADS]:
-            esc = escapes[beh][st]
-            at_select = isinstance(ops[beh][st], Select)
+            esc, at_select, bc, br, cm = tfacts[beh][st]
             mine = set()
             for k, v in enumerate(frame):
                 if type(v) is Chan:
@@ -194,9 +191,9 @@ class Facts:
                 holds[c] = holds.get(c, 0) + 1
             if at_select:
                 sel_held.update(mine)
-            may_bcast = may_bcast or (bcasts[beh][st] and not frozen[beh][st])
-            bready += brecv[beh][st]
-            committed += m.info[beh].committed[st]
+            may_bcast = may_bcast or bc
+            bready += br
+            committed += cm
         self.holds = holds
         self.escaping = frozenset(escaping) if escaping else _NO_NAMES
         self.sel_held = frozenset(sel_held) if sel_held else _NO_NAMES
@@ -205,9 +202,15 @@ class Facts:
             self.serv_args = frozenset(x for sv in veh[SERV] for x in sv[2] if type(x) is Chan)
             # held at a choice or in a pending request: no synchronisation on it is independent
             self.blocked = self.sel_held | self.serv_reply | self.serv_args
+            # every name its threads hold or its requests carry or await an answer on
+            self.touch = frozenset(holds) | self.serv_reply | self.serv_args
         else:
             self.serv_reply = self.serv_args = _NO_NAMES
             self.blocked = self.sel_held
+            self.touch = frozenset(holds) if holds else _NO_NAMES
+        # the names its threads hold that none may put in a message and no
+        # request of its own carries: private unless another vehicle has them
+        self.own = frozenset(holds).difference(self.escaping, self.serv_args) if holds else _NO_NAMES
         self.may_bcast = may_bcast
         self.bready = bready
         self.committed = committed
@@ -263,6 +266,16 @@ class Explorer:
         self.broadcasts = any(isinstance(st.op, Bcast) for bt in model.behaviors.values()
                               for st in bt.states)
         self.future = FutureAnalysis(model)
+        # per behavior state, what Facts reads of a thread there: the frame
+        # slots whose names may leave in a message, whether it is a choice,
+        # whether the thread may yet broadcast (and is not frozen), how many
+        # broadcast inputs it waits on, whether it is committed
+        self.thread_facts: dict[str, list[tuple[frozenset[int], bool, bool, int, int]]] = {
+            b: [(model.escapes[b][st], isinstance(op, Select),
+                 bool(model.bcasts[b][st]) and not sem.frozen_at[b][st], sem.brecv_at[b][st],
+                 1 if model.info[b].committed[st] else 0)
+                for st, op in enumerate(ops)]
+            for b, ops in sem.ops.items()}
         # a choice no other thread can ever answer takes its timeout alone
         self.dead_choices: DeadChoices | None = DeadChoices(model) if opts.dead_choices else None
         self.watch_commits = any(p.name == "exclusive_cooperation" for p in props)
@@ -323,25 +336,16 @@ class Explorer:
         if hit is not None:
             return hit
         fs = self.state_facts(state)
-        f = fs[a]
-        if not f.holds:
-            out: frozenset[Chan] = frozenset()
-        else:
-            # a name of its threads that none may put in a message, no other
-            # vehicle's thread holds, and no pending request carries or
-            # awaits an answer on elsewhere (no sets made per vehicle)
-            keep = []
-            for c in f.holds:
-                if c in f.escaping or c in f.serv_args:
-                    continue
-                alone = True
-                for d, g in enumerate(fs):
-                    if d != a and (c in g.holds or c in g.serv_reply or c in g.serv_args):
-                        alone = False
+        # the vehicle's own names (Facts.own) that no other vehicle's thread
+        # holds and no request elsewhere carries or awaits an answer on (set
+        # operations on the names' stored hashes: none is hashed again)
+        out = fs[a].own
+        if out:
+            for d, g in enumerate(fs):
+                if d != a and not out.isdisjoint(g.touch):
+                    out = out - g.touch
+                    if not out:
                         break
-                if alone:
-                    keep.append(c)
-            out = frozenset(keep)
         memo[1][a] = out
         return out
 

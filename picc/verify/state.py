@@ -349,11 +349,21 @@ def _target(v: Any) -> int | None:
     return None
 
 
+class _Rank:
+    """The number of an interned signature in the order of signatures
+    (:meth:`Canon._sig_rank`), shared by the infos of its vehicles."""
+
+    __slots__ = ("r",)
+
+    def __init__(self, r: float) -> None:
+        self.r = r
+
+
 class _VInfo:
     """What the canonical form needs of one vehicle value, computed once."""
 
     __slots__ = ("chans", "codes", "fixed", "join", "ldr", "okey", "outs", "outs0", "sers", "sig",
-                 "sthreads", "veh")
+                 "srank", "sthreads", "veh")
 
     def __init__(self, veh: Vehicle, sig: tuple[Any, ...], okeys: dict[Any, int],
                  sthreads: Sequence[tuple[Any, ...]] | None = None) -> None:
@@ -373,6 +383,8 @@ class _VInfo:
         # all the vehicles' order reads of it
         ok = (id(sig), self.ldr, self.join)
         self.okey = okeys.setdefault(ok, len(okeys))
+        # its signature's rank, once the vehicles' order has asked for it
+        self.srank: _Rank | None = None
         # (numbers of its names, permutation or None) -> (interned vehicle, its id)
         self.outs: dict[tuple[Any, ...], tuple[Vehicle, int, _VInfo]] = {}
         # the same for no permutation, by the numbers alone
@@ -419,7 +431,7 @@ class Canon:
         self._orders: dict[tuple[Any, ...], tuple[int, ...]] = {}
         # _sig_rank: the interned signatures sorted, and their numbers by id
         self._sig_sorted: list[tuple[Any, ...]] = []
-        self._sig_ranks: dict[int, float] = {}
+        self._sig_ranks: dict[int, _Rank] = {}
         # _order_of: the order per signatures' colours (no class has a tie),
         # or per (colours, pointers)
         self._by_colours: dict[tuple[int, ...], tuple[int, ...]] = {}
@@ -471,27 +483,33 @@ class Canon:
         """A number for an interned signature that orders signatures as they
         compare (kept as new ones come: between its neighbours' numbers,
         all renumbered when two come too close)."""
-        r = self._sig_ranks.get(id(sig))
-        if r is not None:
-            return r
+        return self._rank(sig).r
+
+    def _rank(self, sig: tuple[Any, ...]) -> _Rank:
+        """:meth:`_sig_rank`'s number, in an object the signature's infos
+        share (renumbering sets it there)."""
+        hit = self._sig_ranks.get(id(sig))
+        if hit is not None:
+            return hit
         srt = self._sig_sorted
         k = bisect.bisect_left(srt, sig)
         srt.insert(k, sig)
         ranks = self._sig_ranks
-        lo = ranks[id(srt[k - 1])] if k > 0 else None
-        hi = ranks[id(srt[k + 1])] if k + 1 < len(srt) else None
+        lo = ranks[id(srt[k - 1])].r if k > 0 else None
+        hi = ranks[id(srt[k + 1])].r if k + 1 < len(srt) else None
+        out = ranks[id(sig)] = _Rank(0.0)
         if lo is None:
-            r = 0.0 if hi is None else hi - 1.0
+            out.r = 0.0 if hi is None else hi - 1.0
         elif hi is None:
-            r = lo + 1.0
+            out.r = lo + 1.0
         else:
             r = (lo + hi) / 2
-            if not lo < r < hi:
+            if lo < r < hi:
+                out.r = r
+            else:
                 for m, s in enumerate(srt):
-                    ranks[id(s)] = float(m)
-                return float(k)
-        ranks[id(sig)] = r
-        return r
+                    ranks[id(s)].r = float(m)
+        return out
 
     def _order_of(self, infos: list[_VInfo]) -> tuple[int, ...]:
         """The vehicles' order: each class sorted by signature, ties told apart
@@ -500,13 +518,28 @@ class Canon:
         class has a tie, whom the vehicles point at: the order is remembered
         per colours, or per colours and pointers."""
         n = len(infos)
-        nums = [self._sig_rank(i.sig) for i in infos]
-        rank = {f: r for r, f in enumerate(sorted(set(nums)))}
-        colours = tuple([rank[f] for f in nums])        # as _sig_colours would rank them
+        nums = []
+        for i in infos:
+            sr = i.srank
+            if sr is None:
+                sr = i.srank = self._rank(i.sig)
+            nums.append(sr.r)
+        # each number's rank among the distinct ones (as _colours ranks them)
+        uniq: list[float] = []
+        for f in sorted(nums):
+            if not uniq or f != uniq[-1]:
+                uniq.append(f)
+        cl: list[int] = []
+        for f in nums:
+            c = 0
+            while uniq[c] != f:
+                c += 1
+            cl.append(c)
+        colours = tuple(cl)
         hit = self._by_colours.get(colours)
         if hit is not None:
             return hit
-        if any(len({colours[p] for p in cls}) < len(cls) for cls in self.classes):
+        if len(uniq) < n and self._has_tie(cl):
 
             def ref(v: int | None) -> int:
                 return v - 1 if v is not None and 0 < v <= n else -1
@@ -525,11 +558,30 @@ class Canon:
         hit = self._by_colours[colours] = self._sorted_classes(colours)
         return hit
 
+    def _has_tie(self, colours: list[int]) -> bool:
+        """Whether two vehicles of a class have the same colour."""
+        for cls in self.classes:
+            for x in range(len(cls)):
+                cx = colours[cls[x]]
+                for y in range(x + 1, len(cls)):
+                    if colours[cls[y]] == cx:
+                        return True
+        return False
+
     def _sorted_classes(self, key: Sequence[int]) -> tuple[int, ...]:
         """Each class's positions sorted by ``key`` (stably: ties keep their order)."""
         order = list(range(len(key)))
         for cls in self.classes:
-            ranked = sorted(cls, key=lambda p: key[p])
+            # (insertion sort: a class has a few vehicles)
+            ranked: list[int] = []
+            for p in cls:
+                kp = key[p]
+                j = len(ranked)
+                ranked.append(p)
+                while j > 0 and key[ranked[j - 1]] > kp:
+                    ranked[j] = ranked[j - 1]
+                    j -= 1
+                ranked[j] = p
             for slot, p in zip(cls, ranked):
                 order[slot] = p
         return tuple(order)
@@ -751,6 +803,9 @@ class Canon:
         sorting leave a signature as it is."""
         info = self._by_value.pop(v, None)
         if info is None:
-            info = _VInfo(v, sig, self._okeys)
+            # a canonical vehicle's threads are sorted by _thread_key, which
+            # orders them as _thread_akey does (ties broken by names and ids):
+            # they are in their name-blind order already
+            info = _VInfo(v, sig, self._okeys, v[THREADS])
         info.veh = v
         return info
