@@ -54,7 +54,6 @@ from picc.verify.por import FutureAnalysis, crash_absorbs
 from picc.verify.properties import (
     Property,
     blocked_threads,
-    committed_count,
     orphans_in,
 )
 from picc.verify.state import (
@@ -179,10 +178,13 @@ class Facts:
         tfacts = ex.thread_facts
         may_bcast = False
         bready = committed = 0
-        for beh, st, frame in veh[THREADS]:
-            esc, at_select, bc, br, cm = tfacts[beh][st]
+        threads: tuple[Any, ...] = veh[THREADS]
+        for t in threads:
+            frame: tuple[Any, ...] = t[2]
+            esc, at_select, bc, br, cm = tfacts[t[0]][t[1]]
             mine = set()
-            for k, v in enumerate(frame):
+            for k in range(len(frame)):
+                v = frame[k]
                 if type(v) is Chan:
                     mine.add(v)
                     if k in esc:
@@ -353,25 +355,24 @@ class Explorer:
 
     def _counts(self, veh: Any) -> tuple[int, int]:
         """(committed threads, threads waiting on broadcast inputs) of a
-        vehicle after a step (``committed_count``, :meth:`_b_ready`),
+        vehicle after a step (:func:`~picc.verify.properties.committed_count`,
+        and the broadcast inputs its threads wait on),
         remembered per vehicle object (kept in the entry): the steps the
         explorer remembers give the same objects again."""
         hit = self._vcounts.get(id(veh))
         if hit is not None and hit[0] is veh:
             return hit[1], hit[2]
-        info, brecv = self.m.info, self.sem.brecv_at
+        tfacts = self.thread_facts
         c = b = 0
-        for t in veh[THREADS]:
-            c += info[t[0]].committed[t[1]]
-            b += brecv[t[0]][t[1]]
+        threads: tuple[Any, ...] = veh[THREADS]
+        for t in threads:
+            tf = tfacts[t[0]][t[1]]
+            c += tf[4]
+            b += tf[3]
         if len(self._vcounts) > self._COUNTS_MAX:
             self._vcounts.clear()
         self._vcounts[id(veh)] = (veh, c, b)
         return c, b
-
-    def _b_ready(self, veh: Any) -> int:
-        brecv = self.sem.brecv_at
-        return sum([brecv[t[0]][t[1]] for t in veh[THREADS]])
 
     def canon(self, s: GState) -> GState:
         return self._canon(s)[1]
@@ -515,7 +516,8 @@ class Explorer:
         Remembered per vehicle object (kept in the entry)."""
         sem = self.sem
         out = []
-        for i, t in enumerate(veh[THREADS]):
+        threads: tuple[Any, ...] = veh[THREADS]
+        for i, t in enumerate(threads):
             if sem.frozen_at[t[0]][t[1]]:
                 continue
             if sem.local_at[t[0]][t[1]]:
@@ -548,17 +550,19 @@ class Explorer:
         if moves:
             check_commit = check_bcast = False
             visible = False
+            f = self.facts(veh)
             for _, v2 in moves:
                 if v2 is veh:
                     continue
+                c2, b2 = self._counts(v2)
                 if self.watch_commits:
-                    c1, c2 = self.facts(veh).committed, committed_count(self.m, v2)
+                    c1 = f.committed
                     if c1 != c2:
                         if max(c1, c2) > 1:
                             visible = True
                             break
                         check_commit = True
-                if self.broadcasts and self.facts(veh).bready != self._b_ready(v2):
+                if self.broadcasts and f.bready != b2:
                     check_bcast = True
             out = None if visible else (moves, check_commit, check_bcast)
         if len(self._local) > self._LOCAL_MAX:
@@ -580,10 +584,10 @@ class Explorer:
         steps = self._answer_ample(state, a)
         if steps:
             return steps
-        bcast_possible = self._bcast_possible(state)
 
         def may(excluded: tuple[int, ...], auto_frozen: bool) -> tuple[frozenset[Any], frozenset[Any]]:
-            return self.may_do(state, a, excluded, auto_frozen, bcast_possible)
+            # (whether a broadcast may come: asked only when needed)
+            return self.may_do(state, a, excluded, auto_frozen, self._bcast_possible(state))
 
         plan = self._vplans.get(id(veh))
         if plan is None or plan.veh is not veh:

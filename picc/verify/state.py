@@ -229,7 +229,8 @@ def _canon_vehicle(veh: Vehicle, names: dict[Chan, Chan], ids: dict[int, int] | 
                 m = names[v] = Chan(0, len(names))
             return m
         if t is Vid and ids is not None:
-            return Vid(ids.get(v.addr, v.addr))
+            addr: int = v[0]
+            return _vid(ids.get(addr, addr))
         if t is tuple:
             return tuple([ren(x) for x in v])
         return v
@@ -244,7 +245,7 @@ def _canon_vehicle(veh: Vehicle, names: dict[Chan, Chan], ids: dict[int, int] | 
     held: set[Chan] = set()
     rthreads = []
     for t in threads:
-        fr = t[2]
+        fr: tuple[Any, ...] = t[2]
         nf: list[Any] = []
         for v in fr:
             tv = type(v)
@@ -255,7 +256,8 @@ def _canon_vehicle(veh: Vehicle, names: dict[Chan, Chan], ids: dict[int, int] | 
                     m = names[v] = Chan(0, len(names))
                 nf.append(m)
             elif tv is Vid and ids is not None:
-                nf.append(Vid(ids.get(v.addr, v.addr)))
+                addr = v[0]
+                nf.append(_vid(ids.get(addr, addr)))
             else:
                 nf.append(v)
         rthreads.append((t[0], t[1], tuple(nf)))
@@ -333,6 +335,16 @@ def _chan0(k: int) -> Chan:
     while len(_CHAN0) <= k:
         _CHAN0.append(Chan(0, len(_CHAN0)))
     return _CHAN0[k]
+
+
+_VID: list[Vid] = []
+
+
+def _vid(addr: int) -> Vid:
+    """``Vid(addr)``, one object per address (as :func:`_chan0`)."""
+    while len(_VID) <= addr:
+        _VID.append(Vid(len(_VID)))
+    return _VID[addr]
 
 
 def _chan_code(c: Chan) -> int:
