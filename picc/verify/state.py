@@ -122,8 +122,18 @@ def _thread_key(t: tuple[Any, ...]) -> tuple[Any, ...]:
 
 def _sorted_threads(veh: Vehicle) -> Sequence[tuple[Any, ...]]:
     """A vehicle's threads in their name-blind order (:func:`_thread_akey`, ties as they are)."""
-    threads = veh[THREADS]
-    return sorted(threads, key=_thread_akey) if len(threads) > 1 else threads
+    threads: tuple[Any, ...] = veh[THREADS]
+    # (threads at distinct behavior states, in their order, are in that order
+    # already: the key orders by behavior and state first)
+    for k in range(1, len(threads)):
+        t, u = threads[k - 1], threads[k]
+        if t[0] == u[0]:
+            if t[1] < u[1]:
+                continue
+        elif t[0] < u[0]:
+            continue
+        return sorted(threads, key=_thread_akey)
+    return threads
 
 
 def signature(veh: Vehicle, sthreads: Sequence[tuple[Any, ...]] | None = None
@@ -261,7 +271,7 @@ def _canon_vehicle(veh: Vehicle, names: dict[Chan, Chan], ids: dict[int, int] | 
             else:
                 nf.append(v)
         rthreads.append((t[0], t[1], tuple(nf)))
-    if len(rthreads) > 1 and not ordered:
+    if len(rthreads) > 1 and not ordered and _ties(rthreads):
         rthreads.sort(key=_thread_key)
     serv: tuple[Any, ...] = ()
     if veh[SERV]:
@@ -281,6 +291,17 @@ def _canon_vehicle(veh: Vehicle, names: dict[Chan, Chan], ids: dict[int, int] | 
         join = ids.get(join, join)
     return (veh[ROLE], veh[AUTO], veh[MODE], vars_, ldr, peers, veh[LATCH],
             tuple(rthreads), serv, join, 0) + (tuple(veh[SERIAL + 1:]) if ordered else ())
+
+
+def _ties(threads: list[tuple[Any, ...]]) -> bool:
+    """Whether two neighbours of ``threads``, in their name-blind order
+    (:func:`_thread_akey`), are at the same behavior state.  If none are, the
+    order by :func:`_thread_key` is the same: both order first by behavior
+    and state, so sorting by it is needed only within such runs."""
+    for k in range(1, len(threads)):
+        if threads[k][1] == threads[k - 1][1] and threads[k][0] == threads[k - 1][0]:
+            return True
+    return False
 
 
 def show_value(v: Any) -> str:
@@ -318,7 +339,8 @@ def _chans_in_order(veh: Vehicle, sthreads: Sequence[tuple[Any, ...]] | None = N
     for _, x in veh[VARS]:
         _walk_chans(x, seen)
     for t in _sorted_threads(veh) if sthreads is None else sthreads:
-        for v in t[2]:
+        fr: tuple[Any, ...] = t[2]
+        for v in fr:
             if type(v) is Chan:
                 seen.setdefault(v, None)
     if veh[SERV]:
