@@ -780,22 +780,24 @@ class Explorer:
     def _holds(self, p: Property, s: GState, key: tuple[int, ...]) -> bool:
         """An invariant in a state; one that is a test of each vehicle is
         asked once per interned vehicle: vehicles are numbered as they are
-        interned, every number below ``checked`` has been tested, and the
-        state holds unless one of its vehicles is among those that failed."""
+        interned, every number below ``checked`` has been tested (all the
+        vehicles interned so far, those of this state among them: a pure
+        test, asked of each once), and the state holds unless one of its
+        vehicles is among those that failed."""
         if p.vpred is None:
             assert p.pred is not None
             return p.pred(s)
         memo = self._vholds.get(p.name)
         if memo is None:
             memo = self._vholds[p.name] = [0, set()]
-        top = max(key) if key else -1
-        if top >= memo[0]:
-            vehicles = self._canon_memo.vehicles
+        vehicles = self._canon_memo.vehicles
+        top = len(vehicles)
+        if top > memo[0]:
             vpred = p.vpred
-            for vid in range(memo[0], top + 1):
+            for vid in range(memo[0], top):
                 if not vpred(vehicles[vid]):
                     memo[1].add(vid)
-            memo[0] = top + 1
+            memo[0] = top
         bad = memo[1]
         return not bad or bad.isdisjoint(key)
 
@@ -899,6 +901,10 @@ class Explorer:
         max_states = self.opts.max_states
 
         first = array("I", [0])           # per state: the vehicle to try first (POR)
+        # (bound once: a method looked up by name per state costs more than the call)
+        push_parent: Callable[[int], None] = parents.append
+        push_on_stack: Callable[[int], None] = on_stack.append
+        push_first: Callable[[int], None] = first.append
         max_mb = self.opts.max_memory_mb or default_memory_mb()
         progress = self.opts.progress
         next_check = self.opts.check_every
@@ -1029,9 +1035,9 @@ class Explorer:
                         progress(Progress(len(store), len(store) / max(now - t0, 1e-9),
                                           len(stack), mb))
                 j = table.add(ck)
-                parents.append(k)
-                on_stack.append(1)
-                first.append(moved)
+                push_parent(k)
+                push_on_stack(1)
+                push_first(moved)
                 if need_graph:
                     reach.discover(j)
                 cs, j0 = expand(j, ck, cstate, cctx)
@@ -1153,6 +1159,7 @@ class Reach:
         self.stack = array("I")      # the states whose component is not complete
         self._push_low: Callable[[int], None] = self.low.append
         self._push: Callable[[int], None] = self.stack.append
+        self._pop: Callable[[], int] = self.stack.pop
 
     def discover(self, j: int) -> None:
         """State ``j`` (the next index) is stored."""
@@ -1177,7 +1184,7 @@ class Reach:
             stack = self.stack
             top = len(stack) - 1
             if stack[top] == k:          # (mostly) a component of one state
-                stack.pop()
+                self._pop()
                 low[k] = _DONE
             else:
                 start = top
@@ -1222,7 +1229,9 @@ class StateTable:
         self.wide = False                        # ids are 32-bit numbers
         # a key's numbers as the bytes of ``ids`` (one call, not one per number)
         self._pack = struct.Struct(f"={width}H").pack
+        self._put: Callable[[bytes], None] = self.ids.frombytes
         self.hashes = array("I")                 # per state: its key's hash, low 32 bits
+        self._put_hash: Callable[[int], None] = self.hashes.append
         # a state's index + 1, or 0 (unsigned: an array of them sets an item
         # without parsing arguments)
         self.slots = array("I", bytes(4 * start))
@@ -1263,11 +1272,12 @@ class StateTable:
         if not self.wide and len(self.vehicles) > 0x10000:
             self.ids = array("I", self.ids)
             self._pack = struct.Struct(f"={self.width}I").pack
+            self._put = self.ids.frombytes
             self.wide = True
         j = self.count
         h = self._last_hash if key is self._last_key else hash(key) & 0xFFFFFFFF
-        self.ids.frombytes(self._pack(*key))
-        self.hashes.append(h)
+        self._put(self._pack(*key))
+        self._put_hash(h)
         self.count = j + 1
         if 2 * self.count > self.mask + 1:
             self._grow()
