@@ -295,6 +295,14 @@ class Explorer:
         self._facts: dict[int, tuple[Any, Facts]] = {}
         self._may: dict[tuple[Any, ...], tuple[Any, Any]] = {}
         self._sfacts: tuple[GState | None, list[Facts]] = (None, [])
+        # the state being expanded and its key (the ids of its interned
+        # vehicles), and the facts per vehicle id: state_facts of that state
+        # indexes a list instead of looking each vehicle up
+        self._kstate: GState | None = None
+        self._key: tuple[int, ...] = ()
+        self._vfacts: list[Facts | None] = []
+        self._vid_plans: list[tuple[Any, list[tuple[int, Any, bool]]] | None] = []
+        self._vid_vplans: list[_VehiclePlan | None] = []
         self._private: tuple[GState | None, dict[int, frozenset[Chan]]] = (None, {})
         self._canon_memo = Canon(self.classes)
         # a schedule that runs threads in creation order keeps their order
@@ -313,6 +321,7 @@ class Explorer:
         f = Facts(self, veh)
         if len(self._facts) > self._FACTS_MAX:
             self._facts.clear()
+            self._vfacts.clear()
         self._facts[id(veh)] = (veh, f)
         return f
 
@@ -321,11 +330,23 @@ class Explorer:
         last = self._sfacts
         if last[0] is state:
             return last[1]
-        memo = self._facts
         fs = []
-        for v in state:
-            hit = memo.get(id(v))
-            fs.append(hit[1] if hit is not None and hit[0] is v else self.facts(v))
+        if state is self._kstate:
+            # its vehicles are the interned ones numbered by the key
+            vf = self._vfacts
+            for p, vid in enumerate(self._key):
+                f = vf[vid] if vid < len(vf) else None
+                if f is None:
+                    f = self.facts(state[p])        # (which may clear vf)
+                    while len(vf) <= vid:
+                        vf.append(None)
+                    vf[vid] = f
+                fs.append(f)
+        else:
+            memo = self._facts
+            for v in state:
+                hit = memo.get(id(v))
+                fs.append(hit[1] if hit is not None and hit[0] is v else self.facts(v))
         self._sfacts = (state, fs)
         return fs
 
@@ -428,9 +449,20 @@ class Explorer:
 
     def _thread_ample(self, state: GState, a: int) -> list[tuple[Label, GState]] | None:
         veh = state[a]
-        plan = self._plans.get(id(veh))
-        if plan is None or plan[0] is not veh:
-            plan = self._plan(veh)
+        if state is self._kstate:
+            # (per vehicle id, as state_facts)
+            vp = self._vid_plans
+            vid = self._key[a]
+            hit = vp[vid] if vid < len(vp) else None
+            if hit is None:
+                hit = self._plan(veh)               # (which may clear vp)
+                while len(vp) <= vid:
+                    vp.append(None)
+                vp[vid] = hit
+            plan = hit
+        else:
+            got = self._plans.get(id(veh))
+            plan = got if got is not None and got[0] is veh else self._plan(veh)
         dead = self.dead_choices
         for i, t, is_local in plan[1]:
             if is_local or dead is not None and dead.dead(state, a, i, t):
@@ -527,6 +559,7 @@ class Explorer:
                 out.append((i, t, False))
         if len(self._plans) > self._LOCAL_MAX:
             self._plans.clear()
+            self._vid_plans.clear()
         plan = self._plans[id(veh)] = (veh, out)
         return plan
 
@@ -589,9 +622,21 @@ class Explorer:
             # (whether a broadcast may come: asked only when needed)
             return self.may_do(state, a, excluded, auto_frozen, self._bcast_possible(state))
 
-        plan = self._vplans.get(id(veh))
-        if plan is None or plan.veh is not veh:
-            plan = self._vplan(veh)
+        vplan: _VehiclePlan | None
+        if state is self._kstate:
+            vv = self._vid_vplans
+            vid = self._key[a]
+            vplan = vv[vid] if vid < len(vv) else None
+            if vplan is None:
+                vplan = self._vplan(veh)            # (which may clear vv)
+                while len(vv) <= vid:
+                    vv.append(None)
+                vv[vid] = vplan
+        else:
+            vplan = self._vplans.get(id(veh))
+            if vplan is None or vplan.veh is not veh:
+                vplan = self._vplan(veh)
+        plan = vplan
         steps = self._private_sync_ample(state, a, may, plan.syncs)
         if steps or not own_state:
             return steps
@@ -676,6 +721,7 @@ class Explorer:
                 plan.own.append((i, _COMMAND, op.name, frozenset(), False))
         if len(self._vplans) > self._VPLANS_MAX:
             self._vplans.clear()
+            self._vid_vplans.clear()
         self._vplans[id(veh)] = plan
         return plan
 
@@ -941,6 +987,7 @@ class Explorer:
                     found[p.name] = Violation(p, k)
             for pred, good in goods:
                 good.append(1 if pred(s) else 0)
+            self._kstate, self._key = s, sk
             steps = self.ample(s, first[k]) if self.opts.por else None
             cs: list[Succ] = []
             succ = self._successor if ctx is None else derived
