@@ -396,8 +396,8 @@ class _Rank:
 class _VInfo:
     """What the canonical form needs of one vehicle value, computed once."""
 
-    __slots__ = ("chans", "codes", "fixed", "join", "ldr", "okey", "outs", "outs0", "sers", "sig",
-                 "srank", "sthreads", "veh")
+    __slots__ = ("at_low", "chans", "codes", "fixed", "join", "ldr", "okey", "outs", "outs0",
+                 "sers", "sig", "srank", "sthreads", "veh")
 
     def __init__(self, veh: Vehicle, sig: tuple[Any, ...], okeys: dict[Any, int],
                  sthreads: Sequence[tuple[Any, ...]] | None = None) -> None:
@@ -426,6 +426,9 @@ class _VInfo:
         # per number of names before it: whether the canonical form of this
         # (interned) vehicle is itself when the names below keep their numbers
         self.fixed: dict[int, bool] = {}
+        # per number of names before it, when no name is numbered yet from
+        # there on: what Canon.derive makes of it (:meth:`Canon._renumbered`)
+        self.at_low: dict[int, _Renumbered] = {}
 
 
 # What :meth:`Canon.derive` needs of a canonical state to canonicalise its
@@ -435,6 +438,13 @@ class _VInfo:
 # (:meth:`Canon._fixed`).
 Context = tuple[tuple["_VInfo", ...], tuple[int, ...], tuple[int, ...] | None,
                 tuple[bool, ...]]
+
+
+# Canon._renumbered: the interned canonical form of a vehicle whose names are
+# numbered from ``low`` on, its id and info, how many names it numbered, whether
+# each kept its own number, whether it is its own canonical form there, and the
+# names it numbered (code, number)
+_Renumbered = tuple[Vehicle, int, "_VInfo", int, bool, bool, tuple[tuple[int, int], ...]]
 
 
 class Canon:
@@ -771,6 +781,8 @@ class Canon:
             p += 1
         count = low = ptops[p - 1] if p else 0   # names below `low` keep their numbers
         names: dict[int, int] = {}
+        # names a vehicle taken from its memo numbered, not yet put in `names`
+        pending: tuple[tuple[int, int], ...] | None = None
         same = True                      # every name numbered so far kept its number
         while p < n:
             if same and pfixed[p] and state[p] is parent[p] and count == ptops[p - 1]:
@@ -779,9 +791,33 @@ class Canon:
                 if count != ptops[p]:
                     count = low = ptops[p]
                     names.clear()
+                    pending = None
                 p += 1
                 continue
             info = infos[p]
+            if not names and pending is None:
+                # no name numbered since `low` (count == low, and the vehicles
+                # before hold the names below it): what the vehicle becomes is
+                # a function of it and of `low` alone, remembered
+                memo = info.at_low.get(low)
+                if memo is None:
+                    memo = self._renumbered(info, low)
+                vout, vkey, vinfo, nnew, kept, fx, pairs = memo
+                out[p] = vout
+                key[p] = vkey
+                infos[p] = vinfo
+                fixed[p] = fx
+                count = low + nnew
+                tops[p] = count
+                if not kept:
+                    same = False
+                if pairs:
+                    pending = pairs
+                p += 1
+                continue
+            if pending is not None:
+                names.update(pending)
+                pending = None
             nums = []
             sers = info.sers
             for k, c in enumerate(info.codes):
@@ -803,11 +839,44 @@ class Canon:
             out[p], key[p], vinfo = hit
             infos[p] = vinfo
             before = tops[p - 1] if p else 0
-            fx = vinfo.fixed.get(before)
-            fixed[p] = fx if fx is not None else self._fixed(vinfo, before)
+            fxb = vinfo.fixed.get(before)
+            fixed[p] = fxb if fxb is not None else self._fixed(vinfo, before)
             tops[p] = count
             p += 1
         return tuple(key), tuple(out), (tuple(infos), tuple(tops), mk, tuple(fixed))
+
+    def _renumbered(self, info: _VInfo, low: int) -> _Renumbered:
+        """What :meth:`derive` makes of a vehicle (``info``) whose names are
+        numbered from ``low`` on with none numbered yet: its names below
+        ``low`` keep their numbers, the others get ``low``, ``low + 1``, ...
+        in reading order; remembered in ``info``."""
+        names: dict[int, int] = {}
+        count = low
+        kept = True
+        nums = []
+        sers = info.sers
+        for k, c in enumerate(info.codes):
+            sr = sers[k]
+            if 0 <= sr < low:
+                nums.append(sr)
+                continue
+            m = names.get(c)
+            if m is None:
+                m = names[c] = count
+                count += 1
+                if sr != m:
+                    kept = False
+            nums.append(m)
+        tn = tuple(nums)
+        hit = info.outs0.get(tn)
+        if hit is None:
+            hit = self._vehicle_out(info, nums, None, tn)
+        vinfo = hit[2]
+        fx = vinfo.fixed.get(low)
+        memo = info.at_low[low] = (hit[0], hit[1], vinfo, count - low, kept,
+                                   fx if fx is not None else self._fixed(vinfo, low),
+                                   tuple(names.items()))
+        return memo
 
     def _identity(self, n: int) -> tuple[int, ...]:
         ident = self._ident
