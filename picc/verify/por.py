@@ -31,7 +31,7 @@ it may come to wait on; the caller tests it against what ``A`` depends on.
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, Final
 
 from picc.runtime.ir import (
     After,
@@ -58,6 +58,28 @@ from picc.verify.model import Model
 from picc.verify.state import JOIN, LATCH, LDR, ROLE, SERV, THREADS, GState
 
 UNKNOWN = "?"          # an abstract value: anything but a private name
+
+# an operation's kind, as _AbstractRun.step reads it (one number per class)
+_K_NONE: Final = 0        # the run stops there (an end)
+_K_NEXT: Final = 1        # a tau, broadcast or delay: on to the next state
+_K_COMMAND: Final = 2
+_K_QUERY: Final = 3
+_K_SERVICE: Final = 4
+_K_SIGOUT: Final = 5
+_K_SIGIN: Final = 6
+_K_FRESH: Final = 7
+_K_BRANCH: Final = 8      # a fork or a choice
+_K_MATCH: Final = 9
+_K_CALL: Final = 10
+_K_SEND: Final = 11
+_K_RECV: Final = 12
+_K_BRECV: Final = 13
+_K_REPLICATE: Final = 14
+_KINDS: dict[type, int] = {
+    Tau: _K_NEXT, Bcast: _K_NEXT, After: _K_NEXT, Command: _K_COMMAND, Query: _K_QUERY,
+    Service: _K_SERVICE, SigOut: _K_SIGOUT, SigIn: _K_SIGIN, Fresh: _K_FRESH, Fork: _K_BRANCH,
+    Select: _K_BRANCH, Match: _K_MATCH, Call: _K_CALL, Send: _K_SEND, Recv: _K_RECV,
+    BRecv: _K_BRECV, Replicate: _K_REPLICATE}
 
 Effect = tuple[Any, ...]
 
@@ -99,6 +121,11 @@ class FutureAnalysis:
     def __init__(self, model: Model) -> None:
         self.m = model
         self._cache: dict[tuple[Any, ...], tuple[frozenset[Effect], frozenset[Any]]] = {}
+        # per behavior state: its operation and that operation's kind
+        self.ops: dict[str, list[Any]] = {b: [st.op for st in bt.states]
+                                          for b, bt in model.behaviors.items()}
+        self.kinds: dict[str, list[int]] = {b: [_KINDS.get(type(op), _K_NONE) for op in ops]
+                                            for b, ops in self.ops.items()}
 
     def may_do(self, state: GState, a: int, excluded: frozenset[int], auto_frozen: bool,
                bcast_possible: bool, frozen: Any, private: frozenset[Chan] | None = None
@@ -140,7 +167,8 @@ class FutureAnalysis:
                replies)
         hit = self._cache.get(key)
         if hit is None:
-            run = _AbstractRun(self.m, set(replies), veh[LATCH], auto_frozen, bcast_possible)
+            run = _AbstractRun(self.m, set(replies), veh[LATCH], auto_frozen, bcast_possible,
+                               self.ops, self.kinds)
             run.explore(starts)
             hit = (frozenset(run.effects), frozenset(run.names))
             if len(self._cache) > 200_000:
@@ -163,8 +191,15 @@ class _AbstractRun:
     """One abstract run of a vehicle's threads (see the module doc)."""
 
     def __init__(self, model: Model, replies: set[Any], latch: tuple[str, ...],
-                 auto_frozen: bool, bcast_possible: bool) -> None:
+                 auto_frozen: bool, bcast_possible: bool,
+                 ops: dict[str, list[Any]] | None = None,
+                 kinds: dict[str, list[int]] | None = None) -> None:
         self.m = model
+        if ops is None or kinds is None:
+            ops = {b: [st.op for st in bt.states] for b, bt in model.behaviors.items()}
+            kinds = {b: [_KINDS.get(type(op), _K_NONE) for op in xs] for b, xs in ops.items()}
+        self.ops = ops
+        self.kinds = kinds
         self.replies = replies              # reply names the environment may answer on
         self.latch = latch
         self.auto_frozen = auto_frozen
@@ -258,61 +293,62 @@ class _AbstractRun:
         """Advance ``node`` past its operation if it may pass; False while it
         may not (a replicated input always waits on, for the next copy)."""
         beh, st, frame = node
-        op = self.m.behaviors[beh].states[st].op
+        op = self.ops[beh][st]
+        kind = self.kinds[beh][st]
         val, add = self.val, self.add
-        if isinstance(op, (Tau, Bcast, After)):
+        if kind == _K_NEXT:
             # a delay may end at any time (the verifier explores time untimed)
             add(beh, op.next, frame)
-        elif isinstance(op, Command):
+        elif kind == _K_COMMAND:
             if op.name == "set_ldr":
                 self.effects.add(("set_ldr",))
             add(beh, op.next, frame)
-        elif isinstance(op, Query):
+        elif kind == _K_QUERY:
             if op.name == "get_ldr":
                 self.effects.add(("get_ldr",))
             add(beh, op.next, self.bind(frame, op.binds))
-        elif isinstance(op, Service):
+        elif kind == _K_SERVICE:
             self.replies.add(val(frame, op.reply))
             add(beh, op.next, frame)
-        elif isinstance(op, SigOut):
+        elif kind == _K_SIGOUT:
             self.effects.add(("sigout", op.name))
             add(beh, op.next, frame)
-        elif isinstance(op, SigIn):
+        elif kind == _K_SIGIN:
             if not self.signal_in(op.name):
                 return False
             add(beh, op.next, frame)
-        elif isinstance(op, Fresh):
+        elif kind == _K_FRESH:
             add(beh, op.next, self.bind(frame, op.slots))
-        elif isinstance(op, (Fork, Select)):
+        elif kind == _K_BRANCH:
             for b in op.branches:
                 add(beh, b, frame)
-        elif isinstance(op, Match):
+        elif kind == _K_MATCH:
             for _, t in op.arms:
                 add(beh, t, frame)
             if op.default is not None:
                 add(beh, op.default, frame)
-        elif isinstance(op, Call):
+        elif kind == _K_CALL:
             tbeh, tdef = op.target
             if tbeh != beh and tdef == tbeh:
                 self.effects.add(("role",))
             add(*self.enter(tbeh, tdef, tuple(val(frame, o) for o in op.args)))
-        elif isinstance(op, Send):
+        elif kind == _K_SEND:
             c = val(frame, op.chan)
             self.waits(self.senders, c, node)
             if not self.partner(self.receivers, c, node):
                 return False
             add(beh, op.next, frame)
-        elif isinstance(op, Recv):
+        elif kind == _K_RECV:
             c = val(frame, op.chan)
             self.waits(self.receivers, c, node)
             if not (c in self.replies or self.partner(self.senders, c, node)):
                 return False
             add(beh, op.next, self.bind(frame, op.binds))
-        elif isinstance(op, BRecv):
+        elif kind == _K_BRECV:
             if not self.bcast_possible:
                 return False
             add(beh, op.next, self.bind(frame, op.binds))
-        elif isinstance(op, Replicate):
+        elif kind == _K_REPLICATE:
             self._replicate(node, op, frame)
             return False
         return True
