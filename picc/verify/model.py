@@ -7,8 +7,9 @@ and the automata's discrete skeleton.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
+from typing import Any, Final
 
 from picc.runtime.ir import (
     After,
@@ -37,6 +38,42 @@ from picc.runtime.ir import (
 
 # commands that write vehicle state: they are not inert
 STATEFUL_COMMANDS = frozenset({"set_ldr"})
+
+# an operation's class as a number (:func:`op_kinds`): the successor function
+# and the future analysis dispatch on it instead of testing isinstance in turn
+K_NONE: Final = 0
+K_TAU: Final = 1
+K_BCAST: Final = 2
+K_AFTER: Final = 3
+K_COMMAND: Final = 4
+K_QUERY: Final = 5
+K_SERVICE: Final = 6
+K_SIGOUT: Final = 7
+K_SIGIN: Final = 8
+K_FRESH: Final = 9
+K_FORK: Final = 10
+K_SELECT: Final = 11
+K_MATCH: Final = 12
+K_CALL: Final = 13
+K_SEND: Final = 14
+K_RECV: Final = 15
+K_BRECV: Final = 16
+K_REPLICATE: Final = 17
+K_END: Final = 18
+_KINDS: dict[type, int] = {
+    Tau: K_TAU, Bcast: K_BCAST, After: K_AFTER, Command: K_COMMAND, Query: K_QUERY,
+    Service: K_SERVICE, SigOut: K_SIGOUT, SigIn: K_SIGIN, Fresh: K_FRESH, Fork: K_FORK,
+    Select: K_SELECT, Match: K_MATCH, Call: K_CALL, Send: K_SEND, Recv: K_RECV, BRecv: K_BRECV,
+    Replicate: K_REPLICATE, End: K_END}
+
+
+def op_kinds(behaviors: Mapping[str, BehaviorTable]) -> tuple[dict[str, list[Any]],
+                                                              dict[str, list[int]]]:
+    """Per behavior state: its operation, and that operation's kind (``K_*``;
+    the operation classes have no subclasses, so a kind is exactly an
+    isinstance test)."""
+    ops = {b: [st.op for st in bt.states] for b, bt in behaviors.items()}
+    return ops, {b: [_KINDS.get(type(op), K_NONE) for op in xs] for b, xs in ops.items()}
 
 
 def _slots(ops: tuple[object, ...]) -> set[int]:

@@ -31,55 +31,41 @@ it may come to wait on; the caller tests it against what ``A`` depends on.
 
 from __future__ import annotations
 
-from typing import Any, Final
+from typing import Any
 
 from picc.runtime.ir import (
-    After,
-    Bcast,
     BRecv,
-    Call,
-    Command,
-    Fork,
-    Fresh,
     Lit,
-    Match,
-    Query,
     Recv,
     Replicate,
-    Select,
-    Send,
-    Service,
     SigIn,
-    SigOut,
-    Tau,
 )
 from picc.runtime.values import Chan
-from picc.verify.model import Model
+from picc.verify.model import (
+    K_AFTER,
+    K_BCAST,
+    K_BRECV,
+    K_CALL,
+    K_COMMAND,
+    K_FORK,
+    K_FRESH,
+    K_MATCH,
+    K_QUERY,
+    K_RECV,
+    K_REPLICATE,
+    K_SELECT,
+    K_SEND,
+    K_SERVICE,
+    K_SIGIN,
+    K_SIGOUT,
+    K_TAU,
+    Model,
+    op_kinds,
+)
 from picc.verify.state import JOIN, LATCH, LDR, ROLE, SERV, THREADS, GState
 
 UNKNOWN = "?"          # an abstract value: anything but a private name
 
-# an operation's kind, as _AbstractRun.step reads it (one number per class)
-_K_NONE: Final = 0        # the run stops there (an end)
-_K_NEXT: Final = 1        # a tau, broadcast or delay: on to the next state
-_K_COMMAND: Final = 2
-_K_QUERY: Final = 3
-_K_SERVICE: Final = 4
-_K_SIGOUT: Final = 5
-_K_SIGIN: Final = 6
-_K_FRESH: Final = 7
-_K_BRANCH: Final = 8      # a fork or a choice
-_K_MATCH: Final = 9
-_K_CALL: Final = 10
-_K_SEND: Final = 11
-_K_RECV: Final = 12
-_K_BRECV: Final = 13
-_K_REPLICATE: Final = 14
-_KINDS: dict[type, int] = {
-    Tau: _K_NEXT, Bcast: _K_NEXT, After: _K_NEXT, Command: _K_COMMAND, Query: _K_QUERY,
-    Service: _K_SERVICE, SigOut: _K_SIGOUT, SigIn: _K_SIGIN, Fresh: _K_FRESH, Fork: _K_BRANCH,
-    Select: _K_BRANCH, Match: _K_MATCH, Call: _K_CALL, Send: _K_SEND, Recv: _K_RECV,
-    BRecv: _K_BRECV, Replicate: _K_REPLICATE}
 
 Effect = tuple[Any, ...]
 
@@ -122,10 +108,7 @@ class FutureAnalysis:
         self.m = model
         self._cache: dict[tuple[Any, ...], tuple[frozenset[Effect], frozenset[Any]]] = {}
         # per behavior state: its operation and that operation's kind
-        self.ops: dict[str, list[Any]] = {b: [st.op for st in bt.states]
-                                          for b, bt in model.behaviors.items()}
-        self.kinds: dict[str, list[int]] = {b: [_KINDS.get(type(op), _K_NONE) for op in ops]
-                                            for b, ops in self.ops.items()}
+        self.ops, self.kinds = op_kinds(model.behaviors)
 
     def may_do(self, state: GState, a: int, excluded: frozenset[int], auto_frozen: bool,
                bcast_possible: bool, frozen: Any, private: frozenset[Chan] | None = None
@@ -196,8 +179,7 @@ class _AbstractRun:
                  kinds: dict[str, list[int]] | None = None) -> None:
         self.m = model
         if ops is None or kinds is None:
-            ops = {b: [st.op for st in bt.states] for b, bt in model.behaviors.items()}
-            kinds = {b: [_KINDS.get(type(op), _K_NONE) for op in xs] for b, xs in ops.items()}
+            ops, kinds = op_kinds(model.behaviors)
         self.ops = ops
         self.kinds = kinds
         self.replies = replies              # reply names the environment may answer on
@@ -296,59 +278,59 @@ class _AbstractRun:
         op = self.ops[beh][st]
         kind = self.kinds[beh][st]
         val, add = self.val, self.add
-        if kind == _K_NEXT:
+        if kind == K_TAU or kind == K_BCAST or kind == K_AFTER:
             # a delay may end at any time (the verifier explores time untimed)
             add(beh, op.next, frame)
-        elif kind == _K_COMMAND:
+        elif kind == K_COMMAND:
             if op.name == "set_ldr":
                 self.effects.add(("set_ldr",))
             add(beh, op.next, frame)
-        elif kind == _K_QUERY:
+        elif kind == K_QUERY:
             if op.name == "get_ldr":
                 self.effects.add(("get_ldr",))
             add(beh, op.next, self.bind(frame, op.binds))
-        elif kind == _K_SERVICE:
+        elif kind == K_SERVICE:
             self.replies.add(val(frame, op.reply))
             add(beh, op.next, frame)
-        elif kind == _K_SIGOUT:
+        elif kind == K_SIGOUT:
             self.effects.add(("sigout", op.name))
             add(beh, op.next, frame)
-        elif kind == _K_SIGIN:
+        elif kind == K_SIGIN:
             if not self.signal_in(op.name):
                 return False
             add(beh, op.next, frame)
-        elif kind == _K_FRESH:
+        elif kind == K_FRESH:
             add(beh, op.next, self.bind(frame, op.slots))
-        elif kind == _K_BRANCH:
+        elif kind == K_FORK or kind == K_SELECT:
             for b in op.branches:
                 add(beh, b, frame)
-        elif kind == _K_MATCH:
+        elif kind == K_MATCH:
             for _, t in op.arms:
                 add(beh, t, frame)
             if op.default is not None:
                 add(beh, op.default, frame)
-        elif kind == _K_CALL:
+        elif kind == K_CALL:
             tbeh, tdef = op.target
             if tbeh != beh and tdef == tbeh:
                 self.effects.add(("role",))
             add(*self.enter(tbeh, tdef, tuple(val(frame, o) for o in op.args)))
-        elif kind == _K_SEND:
+        elif kind == K_SEND:
             c = val(frame, op.chan)
             self.waits(self.senders, c, node)
             if not self.partner(self.receivers, c, node):
                 return False
             add(beh, op.next, frame)
-        elif kind == _K_RECV:
+        elif kind == K_RECV:
             c = val(frame, op.chan)
             self.waits(self.receivers, c, node)
             if not (c in self.replies or self.partner(self.senders, c, node)):
                 return False
             add(beh, op.next, self.bind(frame, op.binds))
-        elif kind == _K_BRECV:
+        elif kind == K_BRECV:
             if not self.bcast_possible:
                 return False
             add(beh, op.next, self.bind(frame, op.binds))
-        elif kind == _K_REPLICATE:
+        elif kind == K_REPLICATE:
             self._replicate(node, op, frame)
             return False
         return True

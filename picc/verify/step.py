@@ -25,7 +25,6 @@ from typing import Any
 
 from picc.runtime.ir import (
     After,
-    Bcast,
     BRecv,
     Call,
     Command,
@@ -41,13 +40,34 @@ from picc.runtime.ir import (
     Send,
     Service,
     SigIn,
-    SigOut,
     Tau,
 )
 from picc.runtime.kinds import fits, receive_kinds
 from picc.runtime.values import Chan, Vid
 from picc.verify.instance import Instance
-from picc.verify.model import STATEFUL_COMMANDS, Model
+from picc.verify.model import (
+    K_AFTER,
+    K_BCAST,
+    K_BRECV,
+    K_CALL,
+    K_COMMAND,
+    K_END,
+    K_FORK,
+    K_FRESH,
+    K_MATCH,
+    K_QUERY,
+    K_RECV,
+    K_REPLICATE,
+    K_SELECT,
+    K_SEND,
+    K_SERVICE,
+    K_SIGIN,
+    K_SIGOUT,
+    K_TAU,
+    STATEFUL_COMMANDS,
+    Model,
+    op_kinds,
+)
 from picc.verify.state import (
     AUTO,
     JOIN,
@@ -122,7 +142,7 @@ class Semantics:
         # per behavior and state, computed once: the operation, whether a thread
         # there is frozen, takes a step touching only itself, and how many
         # broadcast inputs it is ready on
-        self.ops = {b: [st.op for st in bt.states] for b, bt in model.behaviors.items()}
+        self.ops, self.op_kind = op_kinds(model.behaviors)
         # an inert thread inside a timed replication's body is not frozen: it
         # may still end, and until it does the replication starts no copy
         timed = self._timed_bodies()
@@ -544,13 +564,14 @@ class Semantics:
         beh, st, frame = t
         veh = state[a]
         addr = a + 1
-        op = self.m.behaviors[beh].states[st].op
+        op = self.ops[beh][st]
+        opk = self.op_kind[beh][st]      # (op's class: model.op_kinds)
         threads = list(veh[THREADS])
 
         def done(new: list[Thread], **fields: Any) -> GState:
             return self._with(state, a, self._replace(veh, threads=tuple(new), **fields))
 
-        if isinstance(op, Send):
+        if opk == K_SEND:
             chan = _val(frame, op.chan)
             values = tuple(_val(frame, o) for o in op.args)
             if not isinstance(chan, Chan) or (frame and frame[-1] is LOST):
@@ -571,17 +592,17 @@ class Semantics:
                     new[i] = (beh, st, frame + (LOST,))
                     yield (("lost", addr, beh, st, chan, values, peer), done(new))
             return
-        if isinstance(op, After):
+        if opk == K_AFTER:
             new = list(threads)
             new[i] = self.thread(beh, op.next, frame)
             yield (("after", addr, beh, st, op.seconds), done(new))
             return
-        if isinstance(op, Select):
+        if opk == K_SELECT:
             yield from self._select(state, a, i, t, op)
             return
-        if isinstance(op, Replicate):
+        if opk == K_REPLICATE:
             yield from self._tick(state, a, i, t, op)
-        if isinstance(op, (Recv, BRecv, SigIn, Replicate)):
+        if opk == K_RECV or opk == K_BRECV or opk == K_SIGIN or opk == K_REPLICATE:
             # inputs move when a partner acts; a signal input moves on its own
             for kind, key, binds, spawn, c in self.inputs(t):
                 if kind == "sig" and key in veh[LATCH]:
@@ -590,7 +611,7 @@ class Semantics:
                     latch = tuple(s for s in veh[LATCH] if s != key)
                     yield (("sigin", addr, beh, st, key), done(new, latch=latch))
             return
-        if isinstance(op, Bcast):
+        if opk == K_BCAST:
             values = tuple(_val(frame, o) for o in op.args)
             new = list(threads)
             new[i] = self.thread(beh, op.next, frame)
@@ -610,7 +631,7 @@ class Semantics:
                     yield (("bcast", addr, beh, st, values,
                             tuple(d for d, k in zip(got, keep) if k)), tuple(s3))
             return
-        if isinstance(op, Command):
+        if opk == K_COMMAND:
             values = tuple(_val(frame, o) for o in op.args)
             new = list(threads)
             new[i] = self.thread(beh, op.next, frame)
@@ -619,7 +640,7 @@ class Semantics:
                 fields["ldr"] = values[0]
             yield (("cmd", addr, beh, st, op.name, values), done(new, **fields))
             return
-        if isinstance(op, Query):
+        if opk == K_QUERY:
             answers: list[tuple[Any, ...]]
             if op.name == "get_id":
                 answers = [(Vid(addr),) * max(1, len(op.binds))]
@@ -633,7 +654,7 @@ class Semantics:
                 new[i] = self.thread(beh, op.next, self._bind(frame, op.binds, vals))
                 yield (("query", addr, beh, st, op.name, vals), done(new))
             return
-        if isinstance(op, Service):
+        if opk == K_SERVICE:
             reply = _val(frame, op.reply)
             values = tuple(_val(frame, o) for o in op.args)
             new = list(threads)
@@ -641,7 +662,7 @@ class Semantics:
             serv = veh[SERV] + ((op.name, reply, values),)
             yield (("service", addr, beh, st, op.name, (reply,) + values), done(new, serv=serv))
             return
-        if isinstance(op, SigOut):
+        if opk == K_SIGOUT:
             new = list(threads)
             new[i] = self.thread(beh, op.next, frame)
             base = self._replace(veh, threads=tuple(new))
@@ -652,12 +673,12 @@ class Semantics:
             if not unguarded:
                 yield (("sigout", addr, beh, st, op.name, None), self._with(state, a, base))
             return
-        if isinstance(op, Tau):
+        if opk == K_TAU:
             new = list(threads)
             new[i] = self.thread(beh, op.next, frame)
             yield (("tau", addr, beh, st), done(new))
             return
-        if isinstance(op, Fresh):
+        if opk == K_FRESH:
             f = list(frame)
             serial = veh[SERIAL]
             made = []
@@ -669,13 +690,13 @@ class Semantics:
             new[i] = self.thread(beh, op.next, tuple(f))
             yield (("fresh", addr, beh, st, tuple(made)), done(new, serial=serial))
             return
-        if isinstance(op, Fork):
+        if opk == K_FORK:
             new = list(threads)
             new[i] = self.thread(beh, op.branches[0], frame)
             new.extend(self.thread(beh, b, frame) for b in op.branches[1:])
             yield (("fork", addr, beh, st), done(new))
             return
-        if isinstance(op, Match):
+        if opk == K_MATCH:
             subject = _val(frame, op.subject)
             target = op.default
             for pat, nxt in op.arms:
@@ -689,7 +710,7 @@ class Semantics:
                 new[i] = self.thread(beh, target, frame)
             yield (("match", addr, beh, st, subject, target), done(new))
             return
-        if isinstance(op, Call):
+        if opk == K_CALL:
             tbeh, tdef = op.target
             args = tuple(_val(frame, o) for o in op.args)
             new = list(threads)
@@ -700,7 +721,7 @@ class Semantics:
             else:
                 yield (("call", addr, beh, st, tdef), done(new))
             return
-        if isinstance(op, End):
+        if opk == K_END:
             new = list(threads)
             del new[i]
             yield (("end", addr, beh, st), done(new))
