@@ -205,14 +205,16 @@ class Facts:
             # held at a choice or in a pending request: no synchronisation on it is independent
             self.blocked = self.sel_held | self.serv_reply | self.serv_args
             # every name its threads hold or its requests carry or await an answer on
-            self.touch = frozenset(holds) | self.serv_reply | self.serv_args
+            held = frozenset(holds) if holds else _NO_NAMES
+            self.touch = held | self.serv_reply | self.serv_args
         else:
             self.serv_reply = self.serv_args = _NO_NAMES
             self.blocked = self.sel_held
-            self.touch = frozenset(holds) if holds else _NO_NAMES
+            held = self.touch = frozenset(holds) if holds else _NO_NAMES
         # the names its threads hold that none may put in a message and no
         # request of its own carries: private unless another vehicle has them
-        self.own = frozenset(holds).difference(self.escaping, self.serv_args) if holds else _NO_NAMES
+        self.own = (held.difference(self.escaping, self.serv_args)
+                    if held and (escaping or veh[SERV]) else held)
         self.may_bcast = may_bcast
         self.bready = bready
         self.committed = committed

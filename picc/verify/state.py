@@ -231,22 +231,8 @@ def _canon_vehicle(veh: Vehicle, names: dict[Chan, Chan], ids: dict[int, int] | 
     read), vehicle ids through ``ids``, threads, requests and peers sorted
     (``sthreads``: its :func:`_sorted_threads`, when known)."""
 
-    def ren(v: Any) -> Any:
-        t = type(v)
-        if t is Chan:
-            m = names.get(v)
-            if m is None:
-                m = names[v] = Chan(0, len(names))
-            return m
-        if t is Vid and ids is not None:
-            addr: int = v[0]
-            return _vid(ids.get(addr, addr))
-        if t is tuple:
-            return tuple([ren(x) for x in v])
-        return v
-
-    ldr = ren(veh[LDR])
-    vars_ = tuple([(nm, ren(x)) for nm, x in veh[VARS]]) if veh[VARS] else ()
+    ldr = _ren(veh[LDR], names, ids)
+    vars_ = tuple([(nm, _ren(x, names, ids)) for nm, x in veh[VARS]]) if veh[VARS] else ()
     threads = veh[THREADS]
     if sthreads is not None:
         threads = sthreads
@@ -279,18 +265,42 @@ def _canon_vehicle(veh: Vehicle, names: dict[Chan, Chan], ids: dict[int, int] | 
             if type(sv[1]) is Chan:
                 held.add(sv[1])
             held.update(x for x in sv[2] if type(x) is Chan)
-        serv = tuple(sorted((ren(sv) for sv in sorted(
+        serv = tuple(sorted((_ren(sv, names, ids) for sv in sorted(
             veh[SERV], key=lambda sv: (sv[0], _abstract(sv[2])))), key=vkey))
     peers: tuple[Any, ...] = ()
     if veh[PEERS]:
-        peers = tuple(sorted(((names[c] if c in names else ren(c)),
-                              ids.get(a, a) if ids else a)
-                             for c, a in veh[PEERS] if c in held))
+        pl = []
+        for c, a in veh[PEERS]:
+            if c in held:
+                pl.append((names[c] if c in names else _ren(c, names, ids),
+                           ids.get(a, a) if ids else a))
+        pl.sort()
+        peers = tuple(pl)
     join = veh[JOIN]
     if join is not None and ids:
         join = ids.get(join, join)
+    if ordered:
+        return (veh[ROLE], veh[AUTO], veh[MODE], vars_, ldr, peers, veh[LATCH],
+                tuple(rthreads), serv, join, 0) + tuple(veh[SERIAL + 1:])
     return (veh[ROLE], veh[AUTO], veh[MODE], vars_, ldr, peers, veh[LATCH],
-            tuple(rthreads), serv, join, 0) + (tuple(veh[SERIAL + 1:]) if ordered else ())
+            tuple(rthreads), serv, join, 0)
+
+
+def _ren(v: Any, names: dict[Chan, Chan], ids: dict[int, int] | None) -> Any:
+    """A value renamed as :func:`_canon_vehicle` renames it: a name through
+    ``names`` (the next number if it has none yet), an id through ``ids``."""
+    t = type(v)
+    if t is Chan:
+        m = names.get(v)
+        if m is None:
+            m = names[v] = Chan(0, len(names))
+        return m
+    if t is Vid and ids is not None:
+        addr: int = v[0]
+        return _vid(ids.get(addr, addr))
+    if t is tuple:
+        return tuple([_ren(x, names, ids) for x in v])
+    return v
 
 
 def _ties(threads: list[tuple[Any, ...]]) -> bool:
