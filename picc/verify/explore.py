@@ -432,19 +432,21 @@ class Explorer:
         None.  Vehicle ``first`` (position) is tried first: going on with the
         vehicle that moved last keeps a vehicle's work together, as a control
         period does, which symmetry's reordering of vehicles would scatter."""
-        thread_ample, vehicle_ample, own = self._thread_ample, self.vehicle_ample, self.vehicle_por
+        # (the methods called on self, not through local names: those would
+        # make bound method objects and call them generically)
+        own = self.vehicle_por
         crash = self.crash
-        steps = thread_ample(state, first)
+        steps = self._thread_ample(state, first)
         if steps is None:
-            steps = vehicle_ample(state, first, own)
+            steps = self.vehicle_ample(state, first, own)
         if steps and (not crash or crash_absorbs(state, first, steps)):
             return steps
         for a in range(len(state)):
             if a == first:
                 continue
-            steps = thread_ample(state, a)
+            steps = self._thread_ample(state, a)
             if steps is None:
-                steps = vehicle_ample(state, a, own)
+                steps = self.vehicle_ample(state, a, own)
             if steps and (not crash or crash_absorbs(state, a, steps)):
                 return steps
         return None
@@ -620,10 +622,6 @@ class Explorer:
         if steps:
             return steps
 
-        def may(excluded: tuple[int, ...], auto_frozen: bool) -> tuple[frozenset[Any], frozenset[Any]]:
-            # (whether a broadcast may come: asked only when needed)
-            return self.may_do(state, a, excluded, auto_frozen, self._bcast_possible(state))
-
         vplan: _VehiclePlan | None
         if state is self._kstate:
             vv = self._vid_vplans
@@ -639,12 +637,12 @@ class Explorer:
             if vplan is None or vplan.veh is not veh:
                 vplan = self._vplan(veh)
         plan = vplan
-        steps = self._private_sync_ample(state, a, may, plan.syncs)
+        steps = self._private_sync_ample(state, a, plan.syncs)
         if steps or not own_state:
             return steps
         if plan.guards:
             emits, reads_ldr = plan.guard_emits, plan.guards_read_ldr
-            eff, _ = may((), True)
+            eff, _ = self._may_now(state, a, (), True)
             if not any(e[0] in ("sigout", "role") or e[0] == "sigin" and e[1] in emits
                        or e[0] == "set_ldr" and reads_ldr for e in eff):
                 steps = list(sem.guard_steps(state, a))
@@ -652,17 +650,17 @@ class Explorer:
                     return steps
         for i, kind, name, emits, reads_ldr in plan.own:
             if kind == _SIGOUT:
-                eff, _ = may((i,), True)
+                eff, _ = self._may_now(state, a, (i,), True)
                 bad = any(e[0] in ("sigout", "role") or e[0] == "sigin" and e[1] in emits
                           or e[0] == "set_ldr" and reads_ldr for e in eff)
             elif kind == _SIGIN:
-                eff, _ = may((i,), True)
+                eff, _ = self._may_now(state, a, (i,), True)
                 bad = any(e[0] in ("sigout", "role") or e == ("sigin", name) for e in eff)
             elif kind == _GET_LDR:
-                eff, _ = may((i,), False)
+                eff, _ = self._may_now(state, a, (i,), False)
                 bad = ("set_ldr",) in eff
             else:
-                eff, _ = may((i,), False)
+                eff, _ = self._may_now(state, a, (i,), False)
                 bad = any(e[0] in ("sigout", "role", "get_ldr", "set_ldr") for e in eff)
             if not bad:
                 steps = list(sem.thread_steps(state, a, i, threads[i]))
@@ -761,7 +759,7 @@ class Explorer:
                 return steps
         return None
 
-    def _private_sync_ample(self, state: GState, a: int, may: Any,
+    def _private_sync_ample(self, state: GState, a: int,
                             syncs: list[tuple[Chan, list[int], list[int]]]
                             ) -> list[tuple[Label, GState]] | None:
         """Every synchronisation on one name only vehicle ``a`` holds, when no
@@ -784,7 +782,7 @@ class Explorer:
                     inp[0] == "recv" and inp[1] == c for inp in self.sem.inputs(u))
                    for i, u in enumerate(threads)):
                 continue
-            _, names = may(tuple(idx), False)
+            _, names = self._may_now(state, a, tuple(idx), False)
             if c in names:
                 continue
             steps: list[tuple[Label, GState]] = []
@@ -857,6 +855,12 @@ class Explorer:
         hit = any(f.may_bcast for f in self.state_facts(state))
         self._bcast_last = (state, hit)
         return hit
+
+    def _may_now(self, state: GState, a: int, excluded: tuple[int, ...], auto_frozen: bool
+                 ) -> tuple[frozenset[Any], frozenset[Chan]]:
+        """:meth:`may_do` of vehicle ``a`` (whether a broadcast may come asked
+        only then)."""
+        return self.may_do(state, a, excluded, auto_frozen, self._bcast_possible(state))
 
     def _no_other_commit(self, state: GState, a: int, i: int) -> bool:
         eff, _ = self.may_do(state, a, (i,), False, self._bcast_possible(state))
@@ -941,7 +945,6 @@ class Explorer:
             init_ctx = None
         table = StateTable(len(init_key), self._canon_memo.vehicles)   # state key -> index
         table.add(init_key)
-        find = table.find
         store = StateStore(self._canon_memo.vehicles, table)
         parents = array("i", [-1])
         on_stack = bytearray(1)
@@ -962,19 +965,9 @@ class Explorer:
         goods = [(p.pred, bytearray()) for p in eventuallies if p.pred is not None]
         reach = Reach([g for _, g in goods])
         reach.discover(0)
-        dropped_signal = sem.dropped_signal
-        derive = self._canon_memo.derive
         # without partial-order reduction inert threads step: their steps are
         # stuttering, as for the reduced search (which freezes them)
         marked = None if sem.freeze_inert else sem.successors_marked
-
-        def derived(lab: Label, s2: GState, parent: GState, pkey: tuple[int, ...],
-                    pctx: Context | None) -> Succ:
-            # _successor with a context, inlined
-            who = [(lab[2] if lab[0] == "send" else lab[1]) - 1]
-            assert pctx is not None
-            key, c, cctx = derive(s2, parent, pkey, pctx, who)
-            return lab, key, c, who[0], cctx
 
         def expand(k: int, sk: tuple[int, ...], s: GState, ctx: Context | None
                    ) -> tuple[list[Succ], int]:
@@ -992,11 +985,11 @@ class Explorer:
             self._kstate, self._key = s, sk
             steps = self.ample(s, first[k]) if self.opts.por else None
             cs: list[Succ] = []
-            succ = self._successor if ctx is None else derived
+            # (a method called on self: a direct call in the compiled code)
             if steps is not None:
-                cs = [succ(lab, s2, s, sk, ctx) for lab, s2 in steps]
+                cs = [self._successor(lab, s2, s, sk, ctx) for lab, s2 in steps]
                 for q, c in enumerate(cs):  # cycle proviso: never close a cycle with an ample set
-                    j = find(c[1])
+                    j = table.find(c[1])
                     if q == 0:
                         j0 = j
                     if j >= 0 and on_stack[j]:
@@ -1006,16 +999,16 @@ class Explorer:
             stutter: list[int] | None = None
             if steps is None:
                 if marked is None:
-                    cs = [succ(lab, s2, s, sk, ctx) for lab, s2 in sem.successors(s)]
+                    cs = [self._successor(lab, s2, s, sk, ctx) for lab, s2 in sem.successors(s)]
                 else:
                     cs, stutter = [], []
                     for lab, s2, mark in marked(s):
-                        cs.append(succ(lab, s2, s, sk, ctx))
+                        cs.append(self._successor(lab, s2, s, sk, ctx))
                         stutter.append(mark)
             transitions += len(cs)
             if "orphan" in want and "no_orphan_message" not in found:
                 for lab, _, _, _, _ in cs:
-                    dropped = dropped_signal(lab)
+                    dropped = sem.dropped_signal(lab)
                     if dropped is not None:
                         found["no_orphan_message"] = Violation(
                             self._prop("no_orphan_message"), k, lab,
@@ -1063,7 +1056,7 @@ class Explorer:
                 continue
             stack[-1] = (k, cs, pos + 1, -2)
             _, ck, cstate, moved, cctx = cs[pos]
-            j = j0 if pos == 0 and j0 != -2 else find(ck)
+            j = j0 if pos == 0 and j0 != -2 else table.find(ck)
             if j < 0:
                 if len(table) >= max_states:
                     res.complete = False

@@ -425,6 +425,20 @@ class Semantics:
         return tuple(s2)
 
     @staticmethod
+    def _done(state: GState, a: int, veh: Vehicle, new: list[Thread],
+              fields: dict[str, Any] | None = None) -> GState:
+        """``state`` with vehicle ``a`` (``veh``) given the threads ``new`` and
+        the ``fields`` (as :meth:`_replace` names them)."""
+        v = list(veh)
+        v[THREADS] = tuple(new)
+        if fields:
+            for k, x in fields.items():
+                v[_FIELDS[k]] = x
+        s2 = list(state)
+        s2[a] = tuple(v)
+        return tuple(s2)
+
+    @staticmethod
     def _replace(veh: Vehicle, **fields: Any) -> Vehicle:
         v = list(veh)
         for k, x in fields.items():
@@ -568,9 +582,6 @@ class Semantics:
         opk = self.op_kind[beh][st]      # (op's class: model.op_kinds)
         threads = list(veh[THREADS])
 
-        def done(new: list[Thread], **fields: Any) -> GState:
-            return self._with(state, a, self._replace(veh, threads=tuple(new), **fields))
-
         if opk == K_SEND:
             chan = _val(frame, op.chan)
             values = tuple(_val(frame, o) for o in op.args)
@@ -590,12 +601,12 @@ class Semantics:
                     # the offer is lost for good: the thread waits for ever
                     new = list(threads)
                     new[i] = (beh, st, frame + (LOST,))
-                    yield (("lost", addr, beh, st, chan, values, peer), done(new))
+                    yield (("lost", addr, beh, st, chan, values, peer), self._done(state, a, veh, new))
             return
         if opk == K_AFTER:
             new = list(threads)
             new[i] = self.thread(beh, op.next, frame)
-            yield (("after", addr, beh, st, op.seconds), done(new))
+            yield (("after", addr, beh, st, op.seconds), self._done(state, a, veh, new))
             return
         if opk == K_SELECT:
             yield from self._select(state, a, i, t, op)
@@ -609,7 +620,7 @@ class Semantics:
                     new = list(threads)
                     self._receive(new, i, spawn, c, binds, ())
                     latch = tuple(s for s in veh[LATCH] if s != key)
-                    yield (("sigin", addr, beh, st, key), done(new, latch=latch))
+                    yield (("sigin", addr, beh, st, key), self._done(state, a, veh, new, {"latch": latch}))
             return
         if opk == K_BCAST:
             values = tuple(_val(frame, o) for o in op.args)
@@ -638,7 +649,7 @@ class Semantics:
             fields: dict[str, Any] = {}
             if op.name == "set_ldr" and values:
                 fields["ldr"] = values[0]
-            yield (("cmd", addr, beh, st, op.name, values), done(new, **fields))
+            yield (("cmd", addr, beh, st, op.name, values), self._done(state, a, veh, new, fields))
             return
         if opk == K_QUERY:
             answers: list[tuple[Any, ...]]
@@ -652,7 +663,7 @@ class Semantics:
             for vals in answers:
                 new = list(threads)
                 new[i] = self.thread(beh, op.next, self._bind(frame, op.binds, vals))
-                yield (("query", addr, beh, st, op.name, vals), done(new))
+                yield (("query", addr, beh, st, op.name, vals), self._done(state, a, veh, new))
             return
         if opk == K_SERVICE:
             reply = _val(frame, op.reply)
@@ -660,7 +671,7 @@ class Semantics:
             new = list(threads)
             new[i] = self.thread(beh, op.next, frame)
             serv = veh[SERV] + ((op.name, reply, values),)
-            yield (("service", addr, beh, st, op.name, (reply,) + values), done(new, serv=serv))
+            yield (("service", addr, beh, st, op.name, (reply,) + values), self._done(state, a, veh, new, {"serv": serv}))
             return
         if opk == K_SIGOUT:
             new = list(threads)
@@ -676,7 +687,7 @@ class Semantics:
         if opk == K_TAU:
             new = list(threads)
             new[i] = self.thread(beh, op.next, frame)
-            yield (("tau", addr, beh, st), done(new))
+            yield (("tau", addr, beh, st), self._done(state, a, veh, new))
             return
         if opk == K_FRESH:
             f = list(frame)
@@ -688,13 +699,13 @@ class Semantics:
                 made.append(f[slot])
             new = list(threads)
             new[i] = self.thread(beh, op.next, tuple(f))
-            yield (("fresh", addr, beh, st, tuple(made)), done(new, serial=serial))
+            yield (("fresh", addr, beh, st, tuple(made)), self._done(state, a, veh, new, {"serial": serial}))
             return
         if opk == K_FORK:
             new = list(threads)
             new[i] = self.thread(beh, op.branches[0], frame)
             new.extend(self.thread(beh, b, frame) for b in op.branches[1:])
-            yield (("fork", addr, beh, st), done(new))
+            yield (("fork", addr, beh, st), self._done(state, a, veh, new))
             return
         if opk == K_MATCH:
             subject = _val(frame, op.subject)
@@ -708,7 +719,7 @@ class Semantics:
                 del new[i]
             else:
                 new[i] = self.thread(beh, target, frame)
-            yield (("match", addr, beh, st, subject, target), done(new))
+            yield (("match", addr, beh, st, subject, target), self._done(state, a, veh, new))
             return
         if opk == K_CALL:
             tbeh, tdef = op.target
@@ -719,12 +730,12 @@ class Semantics:
                 nveh = self._role_change(self._replace(veh, threads=tuple(new)), tbeh)
                 yield (("role", addr, beh, st, tbeh), self._with(state, a, nveh))
             else:
-                yield (("call", addr, beh, st, tdef), done(new))
+                yield (("call", addr, beh, st, tdef), self._done(state, a, veh, new))
             return
         if opk == K_END:
             new = list(threads)
             del new[i]
-            yield (("end", addr, beh, st), done(new))
+            yield (("end", addr, beh, st), self._done(state, a, veh, new))
             return
 
     def _role_change(self, veh: Vehicle, role: str) -> Vehicle:
