@@ -179,20 +179,26 @@ class Facts:
         may_bcast = False
         bready = committed = 0
         threads: tuple[Any, ...] = veh[THREADS]
+        t: tuple[str, int, tuple[Any, ...]]         # (its fields unboxed)
         for t in threads:
             frame: tuple[Any, ...] = t[2]
-            esc, at_select, bc, br, cm = tfacts[t[0]][t[1]]
-            mine = set()
+            beh: str = t[0]
+            st: int = t[1]
+            esc, at_select, bc, br, cm = tfacts[beh][st]
+            mine: set[Chan] | None = None      # (made only for a frame with names)
             for k in range(len(frame)):
                 v = frame[k]
                 if type(v) is Chan:
+                    if mine is None:
+                        mine = set()
                     mine.add(v)
                     if k in esc:
                         escaping.add(v)
-            for c in mine:
-                holds[c] = holds.get(c, 0) + 1
-            if at_select:
-                sel_held.update(mine)
+            if mine is not None:
+                for c in mine:
+                    holds[c] = holds.get(c, 0) + 1
+                if at_select:
+                    sel_held.update(mine)
             may_bcast = may_bcast or bc
             bready += br
             committed += cm
@@ -367,7 +373,7 @@ class Explorer:
         out = fs[a].own
         if out:
             for d, g in enumerate(fs):
-                if d != a and not out.isdisjoint(g.touch):
+                if d != a and g.touch and not out.isdisjoint(g.touch):
                     out = out - g.touch
                     if not out:
                         break
@@ -388,8 +394,11 @@ class Explorer:
         tfacts = self.thread_facts
         c = b = 0
         threads: tuple[Any, ...] = veh[THREADS]
+        t: tuple[str, int, tuple[Any, ...]]         # (its fields unboxed)
         for t in threads:
-            tf = tfacts[t[0]][t[1]]
+            beh: str = t[0]
+            st: int = t[1]
+            tf = tfacts[beh][st]
             c += tf[4]
             b += tf[3]
         if len(self._vcounts) > self._COUNTS_MAX:
@@ -514,7 +523,9 @@ class Explorer:
         pk = (id(veh), a, i)
         hit = self._peer_of.get(pk)
         if hit is None or hit[0] is not veh:
-            beh, st, frame = t
+            beh: str = t[0]
+            st: int = t[1]
+            frame: tuple[Any, ...] = t[2]
             chan = frame[self.sem.ops[beh][st].chan]
             peer = dict(veh[PEERS]).get(chan)
             d = peer - 1 if peer is not None and peer != a + 1 and peer <= len(state) else -1
@@ -554,11 +565,13 @@ class Explorer:
         out = []
         threads: tuple[Any, ...] = veh[THREADS]
         for i, t in enumerate(threads):
-            if sem.frozen_at[t[0]][t[1]]:
+            beh: str = t[0]
+            st: int = t[1]
+            if sem.frozen_at[beh][st]:
                 continue
-            if sem.local_at[t[0]][t[1]]:
+            if sem.local_at[beh][st]:
                 out.append((i, t, True))
-            elif isinstance(sem.ops[t[0]][t[1]], Send) or (
+            elif isinstance(sem.ops[beh][st], Send) or (
                     self.dead_choices is not None and self.dead_choices.candidate(t)):
                 out.append((i, t, False))
         if len(self._plans) > self._LOCAL_MAX:
@@ -680,7 +693,9 @@ class Explorer:
         # when some but not all of them output
         by_chan: dict[Chan, list[int]] = {}
         for i, t in enumerate(threads):
-            op = sem.ops[t[0]][t[1]]
+            beh: str = t[0]
+            st: int = t[1]
+            op = sem.ops[beh][st]
             if isinstance(op, (Send, Recv)):
                 c = t[2][op.chan] if op.chan < len(t[2]) else None
                 if type(c) is Chan:
@@ -698,9 +713,11 @@ class Explorer:
             plan.guard_emits = frozenset(e for tr in guards for e in tr.emits)
             plan.guards_read_ldr = any(_reads_ldr(tr) for tr in guards)
         for i, t in enumerate(threads):
-            if sem.frozen(t):
+            tb: str = t[0]
+            ts: int = t[1]
+            if sem.frozen_at[tb][ts]:
                 continue
-            op = sem.ops[t[0]][t[1]]
+            op = sem.ops[tb][ts]
             if isinstance(op, SigOut):
                 if guards:
                     continue          # the environment may move the automaton first
@@ -879,8 +896,9 @@ class Explorer:
         hit = self._may.get(mk)
         if hit is not None and hit[0] is veh:
             return hit[1]
+        # (the frozen table, not the method: no call per thread)
         out = self.future.may_do(state, a, frozenset(excluded), auto_frozen, bcast_possible,
-                                 self.sem.frozen, private)
+                                 self.sem.frozen_at, private)
         if len(self._may) > self._MAY_MAX:
             self._may.clear()
         self._may[mk] = (veh, out)
@@ -889,7 +907,9 @@ class Explorer:
     def sync_candidate(self, state: GState, a: int, i: int, t: Any) -> bool:
         """An output on a channel that only it and one plain input hold, or to a
         replicated input (copies commute): that synchronisation is independent."""
-        beh, st, frame = t
+        beh: str = t[0]
+        st: int = t[1]
+        frame: tuple[Any, ...] = t[2]
         op = self.sem.ops[beh][st]
         if not isinstance(op, Send):
             return False
@@ -905,7 +925,9 @@ class Explorer:
 
     def _holders(self, state: GState, t: Any) -> int:
         """How many threads hold the channel thread ``t`` outputs on."""
-        beh, st, frame = t
+        beh: str = t[0]
+        st: int = t[1]
+        frame: tuple[Any, ...] = t[2]
         op = self.sem.ops[beh][st]
         return self.holders(state, frame[op.chan])
 
@@ -1198,15 +1220,15 @@ class Reach:
     def __init__(self, goods: list[bytearray]) -> None:
         self.goods = goods
         self.low = array("I")        # per state: see above
-        self.stack = array("I")      # the states whose component is not complete
+        # the states whose component is not complete (a list: short, and
+        # read and popped by the compiled code without a call)
+        self.stack: list[int] = []
         self._push_low: Callable[[int], None] = self.low.append
-        self._push: Callable[[int], None] = self.stack.append
-        self._pop: Callable[[], int] = self.stack.pop
 
     def discover(self, j: int) -> None:
         """State ``j`` (the next index) is stored."""
         self._push_low(j)
-        self._push(j)
+        self.stack.append(j)
 
     def edge(self, k: int, j: int) -> None:
         """An edge from ``k`` (being expanded) to ``j``, discovered before."""
@@ -1226,7 +1248,7 @@ class Reach:
             stack = self.stack
             top = len(stack) - 1
             if stack[top] == k:          # (mostly) a component of one state
-                self._pop()
+                stack.pop()
                 low[k] = _DONE
             else:
                 start = top

@@ -31,7 +31,7 @@ it may come to wait on; the caller tests it against what ``A`` depends on.
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, Final
 
 from picc.runtime.ir import (
     BRecv,
@@ -64,7 +64,7 @@ from picc.verify.model import (
 )
 from picc.verify.state import JOIN, LATCH, LDR, ROLE, SERV, THREADS, GState
 
-UNKNOWN = "?"          # an abstract value: anything but a private name
+UNKNOWN: Final = -1     # an abstract value: anything but a private name (those are 0, 1, ...)
 
 
 Effect = tuple[Any, ...]
@@ -76,7 +76,11 @@ def private_names(model: Model, state: GState, a: int) -> frozenset[Chan]:
     veh = state[a]
     mine: set[Chan] = set()
     bad: set[Chan] = set()
-    for beh, st, frame in veh[THREADS]:
+    threads: tuple[Any, ...] = veh[THREADS]
+    for t in threads:
+        beh: str = t[0]
+        st: int = t[1]
+        frame: tuple[Any, ...] = t[2]
         esc = model.escapes[beh][st]
         for k, v in enumerate(frame):
             if type(v) is Chan:
@@ -128,26 +132,57 @@ class FutureAnalysis:
         veh = state[a]
         if private is None:
             private = private_names(self.m, state, a)
+        # (``frozen`` may be the table ``Semantics.frozen_at`` itself: no call per thread)
+        frozen_at: dict[str, list[bool]] | None = frozen if isinstance(frozen, dict) else None
         local: dict[Chan, int] = {}
-
-        def abst(v: Any) -> Any:
-            if type(v) is Chan and v in private:
-                k = local.get(v)
-                if k is None:
-                    k = local[v] = len(local)
-                return k
-            return UNKNOWN
-
-        starts = []
-        for i, t in enumerate(veh[THREADS]):
-            if i in excluded or frozen(t):
+        starts: list[Node] = []
+        threads: tuple[Any, ...] = veh[THREADS]
+        for i in range(len(threads)):
+            t = threads[i]
+            if i in excluded:
                 continue
-            starts.append((t[0], t[1], tuple(abst(v) for v in t[2])))
-        replies = tuple(sorted(abst(sv[1]) for sv in veh[SERV] if type(sv[1]) is Chan))
+            if frozen_at is not None:
+                tb: str = t[0]
+                ts: int = t[1]
+                if frozen_at[tb][ts]:
+                    continue
+            elif frozen(t):
+                continue
+            fr: tuple[Any, ...] = t[2]
+            if private:
+                af: list[int] = []
+                for v in fr:
+                    if type(v) is Chan and v in private:
+                        k = local.get(v)
+                        if k is None:
+                            k = local[v] = len(local)
+                        af.append(k)
+                    else:
+                        af.append(UNKNOWN)
+                starts.append((t[0], t[1], tuple(af)))
+            else:
+                starts.append((t[0], t[1], _unknowns(len(fr))))
+        replies: tuple[int, ...] = ()
+        if veh[SERV]:
+            rl: list[int] = []
+            for sv in veh[SERV]:
+                if type(sv[1]) is Chan:
+                    c = sv[1]
+                    if c in private:
+                        k = local.get(c)
+                        if k is None:
+                            k = local[c] = len(local)
+                        rl.append(k)
+                    else:
+                        rl.append(UNKNOWN)
+            rl.sort()
+            replies = tuple(rl)
         # (the starts as a multiset: the run reads them as a set; any order
-        # that is the same for equal multisets will do)
-        key = (tuple(sorted(starts, key=_start_order)), veh[LATCH], auto_frozen, bcast_possible,
-               replies)
+        # that is the same for equal multisets will do -- abstract values are
+        # ints, UNKNOWN among them, so nodes compare as they are)
+        if len(starts) > 1:
+            starts.sort()
+        key = (tuple(starts), veh[LATCH], auto_frozen, bcast_possible, replies)
         hit = self._cache.get(key)
         if hit is None:
             run = _AbstractRun(self.m, set(replies), veh[LATCH], auto_frozen, bcast_possible,
@@ -157,17 +192,24 @@ class FutureAnalysis:
             if len(self._cache) > 200_000:
                 self._cache.clear()
             self._cache[key] = hit
+        if not hit[1]:
+            return hit[0], _NO_CHANS
         back = {k: c for c, k in local.items()}
-        return hit[0], frozenset(back[k] for k in hit[1])
+        return hit[0], frozenset([back[k] for k in hit[1]])
+
+
+_NO_CHANS: frozenset[Chan] = frozenset()
+_UNKNOWNS: list[tuple[int, ...]] = []
+
+
+def _unknowns(n: int) -> tuple[int, ...]:
+    """A frame of ``n`` unknown values (one tuple per length)."""
+    while len(_UNKNOWNS) <= n:
+        _UNKNOWNS.append((UNKNOWN,) * len(_UNKNOWNS))
+    return _UNKNOWNS[n]
 
 
 Node = tuple[str, int, tuple[Any, ...]]         # (behavior, state, abstract frame)
-
-
-def _start_order(n: Node) -> tuple[str, int, tuple[int, ...]]:
-    """A sort key for an abstract node (its frame's values are private names'
-    numbers, from 0, or UNKNOWN), one to one."""
-    return n[0], n[1], tuple([v if type(v) is int else -1 for v in n[2]])
 
 
 class _AbstractRun:
@@ -197,7 +239,7 @@ class _AbstractRun:
 
     def explore(self, starts: list[Node]) -> None:
         for n in starts:
-            self.add(*n)
+            self.add(n[0], n[1], n[2])
         self.effects.discard(("commit",))    # only threads that come to be committed count
         # a least fixpoint (every set only grows, and whether a node may pass
         # only depends on them growing): each round steps the nodes waiting
@@ -277,59 +319,59 @@ class _AbstractRun:
         beh, st, frame = node
         op = self.ops[beh][st]
         kind = self.kinds[beh][st]
-        val, add = self.val, self.add
         if kind == K_TAU or kind == K_BCAST or kind == K_AFTER:
             # a delay may end at any time (the verifier explores time untimed)
-            add(beh, op.next, frame)
+            self.add(beh, op.next, frame)
         elif kind == K_COMMAND:
             if op.name == "set_ldr":
                 self.effects.add(("set_ldr",))
-            add(beh, op.next, frame)
+            self.add(beh, op.next, frame)
         elif kind == K_QUERY:
             if op.name == "get_ldr":
                 self.effects.add(("get_ldr",))
-            add(beh, op.next, self.bind(frame, op.binds))
+            self.add(beh, op.next, self.bind(frame, op.binds))
         elif kind == K_SERVICE:
-            self.replies.add(val(frame, op.reply))
-            add(beh, op.next, frame)
+            self.replies.add(self.val(frame, op.reply))
+            self.add(beh, op.next, frame)
         elif kind == K_SIGOUT:
             self.effects.add(("sigout", op.name))
-            add(beh, op.next, frame)
+            self.add(beh, op.next, frame)
         elif kind == K_SIGIN:
             if not self.signal_in(op.name):
                 return False
-            add(beh, op.next, frame)
+            self.add(beh, op.next, frame)
         elif kind == K_FRESH:
-            add(beh, op.next, self.bind(frame, op.slots))
+            self.add(beh, op.next, self.bind(frame, op.slots))
         elif kind == K_FORK or kind == K_SELECT:
             for b in op.branches:
-                add(beh, b, frame)
+                self.add(beh, b, frame)
         elif kind == K_MATCH:
             for _, t in op.arms:
-                add(beh, t, frame)
+                self.add(beh, t, frame)
             if op.default is not None:
-                add(beh, op.default, frame)
+                self.add(beh, op.default, frame)
         elif kind == K_CALL:
             tbeh, tdef = op.target
             if tbeh != beh and tdef == tbeh:
                 self.effects.add(("role",))
-            add(*self.enter(tbeh, tdef, tuple(val(frame, o) for o in op.args)))
+            n = self.enter(tbeh, tdef, tuple([self.val(frame, o) for o in op.args]))
+            self.add(n[0], n[1], n[2])
         elif kind == K_SEND:
-            c = val(frame, op.chan)
+            c = self.val(frame, op.chan)
             self.waits(self.senders, c, node)
             if not self.partner(self.receivers, c, node):
                 return False
-            add(beh, op.next, frame)
+            self.add(beh, op.next, frame)
         elif kind == K_RECV:
-            c = val(frame, op.chan)
+            c = self.val(frame, op.chan)
             self.waits(self.receivers, c, node)
             if not (c in self.replies or self.partner(self.senders, c, node)):
                 return False
-            add(beh, op.next, self.bind(frame, op.binds))
+            self.add(beh, op.next, self.bind(frame, op.binds))
         elif kind == K_BRECV:
             if not self.bcast_possible:
                 return False
-            add(beh, op.next, self.bind(frame, op.binds))
+            self.add(beh, op.next, self.bind(frame, op.binds))
         elif kind == K_REPLICATE:
             self._replicate(node, op, frame)
             return False

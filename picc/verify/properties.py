@@ -128,7 +128,14 @@ def _no_lost_thread(veh: tuple[Any, ...]) -> bool:
 
 def committed_count(model: Model, veh: tuple[Any, ...]) -> int:
     info = model.info
-    return sum([info[t[0]].committed[t[1]] for t in veh[THREADS]])
+    n = 0
+    threads: tuple[Any, ...] = veh[THREADS]
+    t: tuple[str, int, tuple[Any, ...]]             # (its fields unboxed)
+    for t in threads:
+        beh: str = t[0]
+        st: int = t[1]
+        n += info[beh].committed[st]
+    return n
 
 
 def builtin_properties(model: Model, initial_roles: tuple[str, ...],

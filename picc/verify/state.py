@@ -47,6 +47,9 @@ SERIAL: Final = 10
 
 Vehicle = tuple[Any, ...]
 GState = tuple[Vehicle, ...]
+# a thread as the compiled loops read it (its fields unboxed: no generic
+# indexing of an object per field)
+_Thread = tuple[str, int, tuple[Any, ...]]
 
 
 def vkey(v: object) -> tuple[int, ...]:
@@ -125,6 +128,8 @@ def _sorted_threads(veh: Vehicle) -> Sequence[tuple[Any, ...]]:
     threads: tuple[Any, ...] = veh[THREADS]
     # (threads at distinct behavior states, in their order, are in that order
     # already: the key orders by behavior and state first)
+    t: _Thread
+    u: _Thread
     for k in range(1, len(threads)):
         t, u = threads[k - 1], threads[k]
         if t[0] == u[0]:
@@ -240,6 +245,7 @@ def _canon_vehicle(veh: Vehicle, names: dict[Chan, Chan], ids: dict[int, int] | 
         threads = sorted(threads, key=_thread_akey)
     held: set[Chan] = set()
     rthreads = []
+    t: _Thread
     for t in threads:
         fr: tuple[Any, ...] = t[2]
         nf: list[Any] = []
@@ -314,6 +320,17 @@ def _ties(threads: list[tuple[Any, ...]]) -> bool:
     return False
 
 
+def _ties_t(threads: tuple[Any, ...]) -> bool:
+    """:func:`_ties` of a vehicle's stored threads."""
+    t: _Thread
+    u: _Thread
+    for k in range(1, len(threads)):
+        t, u = threads[k - 1], threads[k]
+        if t[1] == u[1] and t[0] == u[0]:
+            return True
+    return False
+
+
 def show_value(v: Any) -> str:
     if v is None:
         return "-"
@@ -348,6 +365,7 @@ def _chans_in_order(veh: Vehicle, sthreads: Sequence[tuple[Any, ...]] | None = N
     _walk_chans(veh[LDR], seen)
     for _, x in veh[VARS]:
         _walk_chans(x, seen)
+    t: _Thread
     for t in _sorted_threads(veh) if sthreads is None else sthreads:
         fr: tuple[Any, ...] = t[2]
         for v in fr:
@@ -410,17 +428,24 @@ class _VInfo:
                  "sers", "sig", "srank", "sthreads", "veh")
 
     def __init__(self, veh: Vehicle, sig: tuple[Any, ...], okeys: dict[Any, int],
-                 sthreads: Sequence[tuple[Any, ...]] | None = None) -> None:
+                 sthreads: Sequence[tuple[Any, ...]] | None = None,
+                 nums: tuple[int, ...] | None = None) -> None:
         self.veh = veh
         self.sig = sig
         # its threads in their name-blind order (what canonicalising it reads)
         self.sthreads = _sorted_threads(veh) if sthreads is None else sthreads
-        self.chans = _chans_in_order(veh, self.sthreads)
-        # per name (in that order): a number for it, and its serial if it is
-        # Chan(0, k) (renamed already), else -1 -- what the canonical forms'
-        # numbering reads, as small ints
-        self.codes = tuple([_chan_code(c) for c in self.chans])
-        self.sers = tuple([c[1] if c[0] == 0 else -1 for c in self.chans])
+        if nums is None:
+            self.chans = _chans_in_order(veh, self.sthreads)
+            # per name (in that order): a number for it, and its serial if it is
+            # Chan(0, k) (renamed already), else -1 -- what the canonical forms'
+            # numbering reads, as small ints
+            self.codes = tuple([_chan_code(c) for c in self.chans])
+            self.sers = tuple([c[1] if c[0] == 0 else -1 for c in self.chans])
+        else:
+            # its names are Chan(0, m) for these m, in reading order (known
+            # to the caller): each its own code and serial
+            self.chans = tuple([_chan0(m) for m in nums])
+            self.codes = self.sers = nums
         self.ldr = _target(veh[LDR])
         self.join = _target(veh[JOIN])
         # a number for (signature, leader register's and join pick's targets):
@@ -445,9 +470,9 @@ class _VInfo:
 # successors: per vehicle its info, how many names the vehicles up to it hold
 # (they hold names 0 .. n - 1), the key of the vehicles' order (None without
 # symmetry), and whether the vehicle is its own canonical form there
-# (:meth:`Canon._fixed`).
-Context = tuple[tuple["_VInfo", ...], tuple[int, ...], tuple[int, ...] | None,
-                tuple[bool, ...]]
+# (:meth:`Canon._fixed`).  (Lists, never changed once made: derive copies
+# them, and no tuple is made of them.)
+Context = tuple[list["_VInfo"], list[int], tuple[int, ...] | None, list[bool]]
 
 
 # Canon._renumbered: the interned canonical form of a vehicle whose names are
@@ -669,7 +694,6 @@ class Canon:
             if moved is not None:
                 moved[:] = [ids[p + 1] - 1 for p in moved]
         names: dict[int, int] = {}
-        get = names.get
         key: list[int] = []
         out: list[Vehicle] = []
         tops: list[int] = []
@@ -677,7 +701,7 @@ class Canon:
             info = infos[p]
             nums = []
             for c in info.codes:
-                m = get(c)
+                m = names.get(c)
                 if m is None:
                     m = names[c] = len(names)
                 nums.append(m)
@@ -699,12 +723,11 @@ class Canon:
 
     def _context(self, out: GState, tops: list[int]) -> Context:
         by_id = self._by_id
-        infos = tuple([by_id[id(v)] for v in out])
-        fixed = tuple([self._fixed(info, tops[p - 1] if p else 0)
-                       for p, info in enumerate(infos)])
+        infos = [by_id[id(v)] for v in out]
+        fixed = [self._fixed(info, tops[p - 1] if p else 0) for p, info in enumerate(infos)]
         if not self.classes:
-            return infos, tuple(tops), None, fixed
-        return infos, tuple(tops), tuple([i.okey for i in infos]), fixed
+            return infos, tops, None, fixed
+        return infos, tops, tuple([i.okey for i in infos]), fixed
 
     def _fixed(self, info: _VInfo, low: int) -> bool:
         """Whether the interned vehicle of ``info``, placed after vehicles
@@ -853,7 +876,7 @@ class Canon:
             fixed[p] = fxb if fxb is not None else self._fixed(vinfo, before)
             tops[p] = count
             p += 1
-        return tuple(key), tuple(out), (tuple(infos), tuple(tops), mk, tuple(fixed))
+        return tuple(key), tuple(out), (infos, tops, mk, fixed)
 
     def _renumbered(self, info: _VInfo, low: int) -> _Renumbered:
         """What :meth:`derive` makes of a vehicle (``info``) whose names are
@@ -903,22 +926,28 @@ class Canon:
         v, k = self.intern(_canon_vehicle(info.veh, local, ids, sthreads=info.sthreads))
         vinfo = self._by_id.get(id(v))
         if vinfo is None:
-            vinfo = self._by_id[id(v)] = self._info_for_interned(v, info.sig)
+            # with no requests and no two threads at one behavior state the
+            # canonical form reads its names in the order this vehicle does:
+            # they are Chan(0, m) for the numbers ``nums``
+            known = None if v[SERV] or _ties_t(v[THREADS]) else tuple(nums)
+            vinfo = self._by_id[id(v)] = self._info_for_interned(v, info.sig, known)
         outs = info.outs0 if ids is None else info.outs
         if len(outs) > self._OUTS_MAX:
             outs.clear()
         hit = outs[ok] = (v, k, vinfo)
         return hit
 
-    def _info_for_interned(self, v: Vehicle, sig: tuple[Any, ...]) -> _VInfo:
+    def _info_for_interned(self, v: Vehicle, sig: tuple[Any, ...],
+                           nums: tuple[int, ...] | None = None) -> _VInfo:
         """The info of a new interned vehicle, the canonical form of a vehicle
         whose (interned) signature is ``sig``: renaming names and ids and
-        sorting leave a signature as it is."""
+        sorting leave a signature as it is.  (``nums``: its names' serials in
+        reading order, when the caller knows them.)"""
         info = self._by_value.pop(v, None)
         if info is None:
             # a canonical vehicle's threads are sorted by _thread_key, which
             # orders them as _thread_akey does (ties broken by names and ids):
             # they are in their name-blind order already
-            info = _VInfo(v, sig, self._okeys, v[THREADS])
+            info = _VInfo(v, sig, self._okeys, v[THREADS], nums)
         info.veh = v
         return info

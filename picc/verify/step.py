@@ -110,6 +110,21 @@ def _chans(values: tuple[Any, ...]) -> list[Chan]:
     return [v for v in values if isinstance(v, Chan)]
 
 
+def _with1(veh: Vehicle, k: int, x: Any) -> Vehicle:
+    """``veh`` with field ``k`` set to ``x`` (no keyword arguments to make)."""
+    v = list(veh)
+    v[k] = x
+    return tuple(v)
+
+
+def _with2(veh: Vehicle, k: int, x: Any, k2: int, x2: Any) -> Vehicle:
+    """``veh`` with fields ``k`` and ``k2`` set to ``x`` and ``x2``."""
+    v = list(veh)
+    v[k] = x
+    v[k2] = x2
+    return tuple(v)
+
+
 def _set_peers(peers: tuple[tuple[Chan, int], ...], chans: list[Chan], addr: int
                ) -> tuple[tuple[Chan, int], ...]:
     if not chans:
@@ -335,8 +350,7 @@ class Semantics:
                         break
             if hit:
                 got.append(d + 1)
-                s2[d] = self._replace(dv, threads=tuple(dnew),
-                                      peers=_set_peers(dv[PEERS], chans, a + 1))
+                s2[d] = _with2(dv, THREADS, tuple(dnew), PEERS, _set_peers(dv[PEERS], chans, a + 1))
         return got
 
     def _receive(self, threads: list[Thread], idx: int, spawn: bool, cont: Thread,
@@ -472,7 +486,7 @@ class Semantics:
                 if kind == "recv" and key == chan and self.fit(c, values):
                     new = list(veh[THREADS])
                     self._receive(new, j, spawn, c, binds, values)
-                    yield a, c, u, self._with(state, a, self._replace(veh, threads=tuple(new)))
+                    yield a, c, u, self._with(state, a, _with1(veh, THREADS, tuple(new)))
         peer = dict(veh[PEERS]).get(chan)
         if peer is None or peer == addr or peer > self.n:
             return
@@ -486,9 +500,9 @@ class Semantics:
                 self._receive(dnew, j, spawn, c, binds, values)
                 chans = _chans(values)
                 s2 = list(state)
-                s2[a] = self._replace(veh, peers=_set_peers(veh[PEERS], chans, peer))
-                s2[d] = self._replace(dv, threads=tuple(dnew),
-                                      peers=_set_peers(dv[PEERS], [chan] + chans, addr))
+                s2[a] = _with1(veh, PEERS, _set_peers(veh[PEERS], chans, peer))
+                s2[d] = _with2(dv, THREADS, tuple(dnew),
+                               PEERS, _set_peers(dv[PEERS], [chan] + chans, addr))
                 yield d, c, u, tuple(s2)
 
     def _select(self, state: GState, a: int, i: int, t: Thread, op: Select
@@ -594,7 +608,7 @@ class Semantics:
                 new = list(took[a][THREADS])
                 new[i] = cont
                 lab = ("send", addr, d + 1, beh, st, chan, values, c[0], u[1])
-                yield lab, self._with(took, a, self._replace(took[a], threads=tuple(new)))
+                yield lab, self._with(took, a, _with1(took[a], THREADS, tuple(new)))
             if self.loss:
                 peer = dict(veh[PEERS]).get(chan)
                 if remote or (peer is not None and peer != addr):
@@ -627,7 +641,7 @@ class Semantics:
             new = list(threads)
             new[i] = self.thread(beh, op.next, frame)
             s2 = list(state)
-            s2[a] = self._replace(veh, threads=tuple(new))
+            s2[a] = _with1(veh, THREADS, tuple(new))
             got = self._deliver_bcast(s2, a, values)
             yield (("bcast", addr, beh, st, values, tuple(got)), tuple(s2))
             if self.loss and got:
@@ -676,7 +690,7 @@ class Semantics:
         if opk == K_SIGOUT:
             new = list(threads)
             new[i] = self.thread(beh, op.next, frame)
-            base = self._replace(veh, threads=tuple(new))
+            base = _with1(veh, THREADS, tuple(new))
             unguarded = False
             for tr, nveh in self._fire(base, op.name):
                 unguarded = unguarded or (tr.guard is None and not tr.guard_text)
@@ -727,7 +741,7 @@ class Semantics:
             new = list(threads)
             new[i] = self.enter(tbeh, tdef, args)
             if tbeh != beh and tdef == tbeh:
-                nveh = self._role_change(self._replace(veh, threads=tuple(new)), tbeh)
+                nveh = self._role_change(_with1(veh, THREADS, tuple(new)), tbeh)
                 yield (("role", addr, beh, st, tbeh), self._with(state, a, nveh))
             else:
                 yield (("call", addr, beh, st, tdef), self._done(state, a, veh, new))
