@@ -71,6 +71,14 @@ from picc.verify.state import (
 )
 from picc.verify.step import IN_PLACE, JOIN_SERVICES, STUTTER, Label, Semantics
 
+# imported classes and module containers as Final names: the compiled
+# code reads them from C statics, not from the module's dictionary
+_ChanT: Final = Chan
+_SendT: Final = Send
+_RecvT: Final = Recv
+_ReplicateT: Final = Replicate
+
+
 # a successor: (label, key, canonical form, position of the vehicle that moved, context)
 Succ = tuple[Label, tuple[int, ...], GState, int, "Context | None"]
 
@@ -157,7 +165,7 @@ class Result:
         return out[::-1]
 
 
-_NO_NAMES: frozenset[Chan] = frozenset()
+_NO_NAMES: Final[frozenset[Chan]] = frozenset()
 
 
 class Facts:
@@ -188,7 +196,7 @@ class Facts:
             mine: set[Chan] | None = None      # (made only for a frame with names)
             for k in range(len(frame)):
                 v = frame[k]
-                if type(v) is Chan:
+                if type(v) is _ChanT:
                     if mine is None:
                         mine = set()
                     mine.add(v)
@@ -206,8 +214,8 @@ class Facts:
         self.escaping = frozenset(escaping) if escaping else _NO_NAMES
         self.sel_held = frozenset(sel_held) if sel_held else _NO_NAMES
         if veh[SERV]:
-            self.serv_reply = frozenset(sv[1] for sv in veh[SERV] if type(sv[1]) is Chan)
-            self.serv_args = frozenset(x for sv in veh[SERV] for x in sv[2] if type(x) is Chan)
+            self.serv_reply = frozenset(sv[1] for sv in veh[SERV] if type(sv[1]) is _ChanT)
+            self.serv_args = frozenset(x for sv in veh[SERV] for x in sv[2] if type(x) is _ChanT)
             # held at a choice or in a pending request: no synchronisation on it is independent
             self.blocked = self.sel_held | self.serv_reply | self.serv_args
             # every name its threads hold or its requests carry or await an answer on
@@ -505,7 +513,7 @@ class Explorer:
                     continue
                 # names it hands over must be its own: the peer tables it
                 # rewrites for them are read by no other thread's output
-                if any(self.holders(state, c) > 1 for c in lab[6] if type(c) is Chan):
+                if any(self.holders(state, c) > 1 for c in lab[6] if type(c) is _ChanT):
                     continue
                 if steps and self._invisible(state, steps, (a, i)):
                     return steps
@@ -571,7 +579,7 @@ class Explorer:
                 continue
             if sem.local_at[beh][st]:
                 out.append((i, t, True))
-            elif isinstance(sem.ops[beh][st], Send) or (
+            elif isinstance(sem.ops[beh][st], _SendT) or (
                     self.dead_choices is not None and self.dead_choices.candidate(t)):
                 out.append((i, t, False))
         if len(self._plans) > self._LOCAL_MAX:
@@ -696,9 +704,9 @@ class Explorer:
             beh: str = t[0]
             st: int = t[1]
             op = sem.ops[beh][st]
-            if isinstance(op, (Send, Recv)):
+            if isinstance(op, (_SendT, _RecvT)):
                 c = t[2][op.chan] if op.chan < len(t[2]) else None
-                if type(c) is Chan:
+                if type(c) is _ChanT:
                     by_chan.setdefault(c, []).append(i)
         for c, idx in by_chan.items():
             senders = [i for i in idx if isinstance(sem.ops[threads[i][0]][threads[i][1]], Send)]
@@ -760,7 +768,7 @@ class Explorer:
         for k, (name, reply, args) in enumerate(veh[SERV]):
             if name in JOIN_SERVICES and self.opts.services == "rule" and veh[JOIN] is None:
                 continue
-            if type(reply) is not Chan or any(sv[1] == reply or reply in sv[2]
+            if type(reply) is not _ChanT or any(sv[1] == reply or reply in sv[2]
                                               for j, sv in enumerate(veh[SERV]) if j != k):
                 continue
             if self.holders(state, reply) != 1 or reply not in self.facts(veh).holds:
@@ -911,10 +919,10 @@ class Explorer:
         st: int = t[1]
         frame: tuple[Any, ...] = t[2]
         op = self.sem.ops[beh][st]
-        if not isinstance(op, Send):
+        if not isinstance(op, _SendT):
             return False
         chan = frame[op.chan] if op.chan < len(frame) else None
-        if type(chan) is not Chan:
+        if type(chan) is not _ChanT:
             # no step at all (the output is stuck): as good as no candidate
             return False
         return not any(chan in f.blocked for f in self.state_facts(state))

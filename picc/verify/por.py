@@ -64,6 +64,11 @@ from picc.verify.model import (
 )
 from picc.verify.state import JOIN, LATCH, LDR, ROLE, SERV, THREADS, GState
 
+# imported classes and module containers as Final names: the compiled
+# code reads them from C statics, not from the module's dictionary
+_ChanT: Final = Chan
+
+
 UNKNOWN: Final = -1     # an abstract value: anything but a private name (those are 0, 1, ...)
 
 
@@ -83,25 +88,25 @@ def private_names(model: Model, state: GState, a: int) -> frozenset[Chan]:
         frame: tuple[Any, ...] = t[2]
         esc = model.escapes[beh][st]
         for k, v in enumerate(frame):
-            if type(v) is Chan:
+            if type(v) is _ChanT:
                 mine.add(v)
                 if k in esc:
                     bad.add(v)           # it may leave in a message
     if not mine:
         return frozenset()
     for sv in veh[SERV]:
-        bad.update(x for x in sv[2] if type(x) is Chan)
+        bad.update(x for x in sv[2] if type(x) is _ChanT)
     for d, other in enumerate(state):
         if d == a:
             continue
         for _, _, frame in other[THREADS]:
             for v in frame:
-                if type(v) is Chan and v in mine:
+                if type(v) is _ChanT and v in mine:
                     bad.add(v)
         for sv in other[SERV]:
             if sv[1] in mine:
                 bad.add(sv[1])
-            bad.update(x for x in sv[2] if type(x) is Chan)
+            bad.update(x for x in sv[2] if type(x) is _ChanT)
     return frozenset(mine - bad)
 
 
@@ -152,7 +157,7 @@ class FutureAnalysis:
             if private:
                 af: list[int] = []
                 for v in fr:
-                    if type(v) is Chan and v in private:
+                    if type(v) is _ChanT and v in private:
                         k = local.get(v)
                         if k is None:
                             k = local[v] = len(local)
@@ -166,7 +171,7 @@ class FutureAnalysis:
         if veh[SERV]:
             rl: list[int] = []
             for sv in veh[SERV]:
-                if type(sv[1]) is Chan:
+                if type(sv[1]) is _ChanT:
                     c = sv[1]
                     if c in private:
                         k = local.get(c)
@@ -198,8 +203,8 @@ class FutureAnalysis:
         return hit[0], frozenset([back[k] for k in hit[1]])
 
 
-_NO_CHANS: frozenset[Chan] = frozenset()
-_UNKNOWNS: list[tuple[int, ...]] = []
+_NO_CHANS: Final[frozenset[Chan]] = frozenset()
+_UNKNOWNS: Final[list[tuple[int, ...]]] = []
 
 
 def _unknowns(n: int) -> tuple[int, ...]:

@@ -32,6 +32,11 @@ from typing import Any, Final
 
 from picc.runtime.values import Chan, Vid
 
+# imported classes and module containers as Final names: the compiled
+# code reads them from C statics, not from the module's dictionary
+_ChanT: Final = Chan
+_VidT: Final = Vid
+
 # (Final: the compiled modules inline them, picc/verify/_native)
 ROLE: Final = 0
 AUTO: Final = 1
@@ -76,7 +81,7 @@ def _code(v: object) -> int:
         return -1
     if isinstance(v, bool):
         return int(v)
-    if type(v) is Vid:
+    if type(v) is _VidT:
         return 2
     return 3
 
@@ -100,8 +105,8 @@ def _abstract(v: object) -> Any:
     return _code(v)
 
 
-_AKEYS: dict[tuple[Any, ...], tuple[Any, ...]] = {}
-_KEYS: dict[tuple[Any, ...], tuple[Any, ...]] = {}
+_AKEYS: Final[dict[tuple[Any, ...], tuple[Any, ...]]] = {}
+_KEYS: Final[dict[tuple[Any, ...], tuple[Any, ...]]] = {}
 _CACHE_MAX: Final = 1 << 20
 
 
@@ -167,7 +172,7 @@ def _refine(state: GState, sigs: list[tuple[Any, ...]]) -> list[int]:
     n = len(state)
 
     def ref(v: Any) -> int:
-        if type(v) is Vid:
+        if type(v) is _VidT:
             return v.addr - 1 if 0 < v.addr <= n else -1
         if type(v) is int and 0 < v <= n:
             return v - 1
@@ -251,13 +256,13 @@ def _canon_vehicle(veh: Vehicle, names: dict[Chan, Chan], ids: dict[int, int] | 
         nf: list[Any] = []
         for v in fr:
             tv = type(v)
-            if tv is Chan:
+            if tv is _ChanT:
                 held.add(v)
                 m = names.get(v)
                 if m is None:
-                    m = names[v] = Chan(0, len(names))
+                    m = names[v] = _ChanT(0, len(names))
                 nf.append(m)
-            elif tv is Vid and ids is not None:
+            elif tv is _VidT and ids is not None:
                 addr = v[0]
                 nf.append(_vid(ids.get(addr, addr)))
             else:
@@ -268,9 +273,9 @@ def _canon_vehicle(veh: Vehicle, names: dict[Chan, Chan], ids: dict[int, int] | 
     serv: tuple[Any, ...] = ()
     if veh[SERV]:
         for sv in veh[SERV]:
-            if type(sv[1]) is Chan:
+            if type(sv[1]) is _ChanT:
                 held.add(sv[1])
-            held.update(x for x in sv[2] if type(x) is Chan)
+            held.update(x for x in sv[2] if type(x) is _ChanT)
         serv = tuple(sorted((_ren(sv, names, ids) for sv in sorted(
             veh[SERV], key=lambda sv: (sv[0], _abstract(sv[2])))), key=vkey))
     peers: tuple[Any, ...] = ()
@@ -296,12 +301,12 @@ def _ren(v: Any, names: dict[Chan, Chan], ids: dict[int, int] | None) -> Any:
     """A value renamed as :func:`_canon_vehicle` renames it: a name through
     ``names`` (the next number if it has none yet), an id through ``ids``."""
     t = type(v)
-    if t is Chan:
+    if t is _ChanT:
         m = names.get(v)
         if m is None:
-            m = names[v] = Chan(0, len(names))
+            m = names[v] = _ChanT(0, len(names))
         return m
-    if t is Vid and ids is not None:
+    if t is _VidT and ids is not None:
         addr: int = v[0]
         return _vid(ids.get(addr, addr))
     if t is tuple:
@@ -348,7 +353,7 @@ def show_value(v: Any) -> str:
 def _walk_chans(v: Any, out: dict[Chan, None]) -> None:
     """The names in ``v`` in the order :func:`_canon_vehicle`'s renaming reads them."""
     t = type(v)
-    if t is Chan:
+    if t is _ChanT:
         out.setdefault(v, None)
     elif t is tuple:
         for x in v:
@@ -369,7 +374,7 @@ def _chans_in_order(veh: Vehicle, sthreads: Sequence[tuple[Any, ...]] | None = N
     for t in _sorted_threads(veh) if sthreads is None else sthreads:
         fr: tuple[Any, ...] = t[2]
         for v in fr:
-            if type(v) is Chan:
+            if type(v) is _ChanT:
                 seen.setdefault(v, None)
     if veh[SERV]:
         for sv in sorted(veh[SERV], key=lambda sv: (sv[0], _abstract(sv[2]))):
@@ -377,23 +382,23 @@ def _chans_in_order(veh: Vehicle, sthreads: Sequence[tuple[Any, ...]] | None = N
     return tuple(seen)
 
 
-_CHAN0: list[Chan] = []
+_CHAN0: Final[list[Chan]] = []
 
 
 def _chan0(k: int) -> Chan:
     """``Chan(0, k)``, one object per k (a NamedTuple's constructor is slow)."""
     while len(_CHAN0) <= k:
-        _CHAN0.append(Chan(0, len(_CHAN0)))
+        _CHAN0.append(_ChanT(0, len(_CHAN0)))
     return _CHAN0[k]
 
 
-_VID: list[Vid] = []
+_VID: Final[list[Vid]] = []
 
 
 def _vid(addr: int) -> Vid:
     """``Vid(addr)``, one object per address (as :func:`_chan0`)."""
     while len(_VID) <= addr:
-        _VID.append(Vid(len(_VID)))
+        _VID.append(_VidT(len(_VID)))
     return _VID[addr]
 
 
@@ -404,7 +409,7 @@ def _chan_code(c: Chan) -> int:
 
 def _target(v: Any) -> int | None:
     """The address a leader register or join pick points at (see :func:`_refine`)."""
-    if type(v) is Vid:
+    if type(v) is _VidT:
         return v.addr
     if type(v) is int:
         return v

@@ -21,7 +21,7 @@ from __future__ import annotations
 
 from collections.abc import Iterator
 from itertools import product
-from typing import Any
+from typing import Any, Final
 
 from picc.runtime.ir import (
     After,
@@ -84,8 +84,13 @@ from picc.verify.state import (
     Vehicle,
 )
 
+# imported classes and module containers as Final names: the compiled
+# code reads them from C statics, not from the module's dictionary
+_ChanT: Final = Chan
+
+
 # the marker a thread's frame ends with once its offer is lost for good
-LOST = "lost"
+LOST: Final = "lost"
 
 STARTUP_OPS = (Tau, Fresh, Fork, Match, Call, Command, Query, End)
 JOIN_SERVICES = frozenset({"join_ok", "check_join"})
@@ -599,7 +604,7 @@ class Semantics:
         if opk == K_SEND:
             chan = _val(frame, op.chan)
             values = tuple(_val(frame, o) for o in op.args)
-            if not isinstance(chan, Chan) or (frame and frame[-1] is LOST):
+            if not isinstance(chan, _ChanT) or (frame and frame[-1] is LOST):
                 return
             cont = self.thread(beh, op.next, frame)
             remote = False
