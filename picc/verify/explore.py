@@ -77,6 +77,12 @@ _ChanT: Final = Chan
 _SendT: Final = Send
 _RecvT: Final = Recv
 _ReplicateT: Final = Replicate
+_SigOutT: Final = SigOut
+_SigInT: Final = SigIn
+_QueryT: Final = Query
+_CommandT: Final = Command
+_STATEFUL: Final = STATEFUL_COMMANDS
+_JOIN_SERVICES: Final = JOIN_SERVICES
 
 
 # a successor: (label, key, canonical form, position of the vehicle that moved, context)
@@ -509,7 +515,7 @@ class Explorer:
                 if lab[0] != "send":
                     continue
                 if (self._holders(state, t) > 2 and not isinstance(
-                        self.m.behaviors[lab[7]].states[lab[8]].op, Replicate)):
+                        self.m.behaviors[lab[7]].states[lab[8]].op, _ReplicateT)):
                     continue
                 # names it hands over must be its own: the peer tables it
                 # rewrites for them are read by no other thread's output
@@ -726,19 +732,19 @@ class Explorer:
             if sem.frozen_at[tb][ts]:
                 continue
             op = sem.ops[tb][ts]
-            if isinstance(op, SigOut):
+            if isinstance(op, _SigOutT):
                 if guards:
                     continue          # the environment may move the automaton first
                 fired = [tr for tr in trs if tr.signal == op.name]
                 plan.own.append((i, _SIGOUT, op.name, frozenset(e for tr in fired for e in tr.emits),
                                  any(_reads_ldr(tr) for tr in fired)))
-            elif isinstance(op, SigIn):
+            elif isinstance(op, _SigInT):
                 if guards or op.name not in veh[LATCH]:
                     continue
                 plan.own.append((i, _SIGIN, op.name, frozenset(), False))
-            elif isinstance(op, Query) and op.name == "get_ldr":
+            elif isinstance(op, _QueryT) and op.name == "get_ldr":
                 plan.own.append((i, _GET_LDR, op.name, frozenset(), False))
-            elif isinstance(op, Command) and op.name in STATEFUL_COMMANDS:
+            elif isinstance(op, _CommandT) and op.name in _STATEFUL:
                 # signals the threads send are in `bad`; the environment's moves
                 # (guards) must not read the register
                 if guards and auto is not None and self._auto_reads_ldr(auto):
@@ -766,7 +772,7 @@ class Explorer:
         every other step."""
         veh = state[a]
         for k, (name, reply, args) in enumerate(veh[SERV]):
-            if name in JOIN_SERVICES and self.opts.services == "rule" and veh[JOIN] is None:
+            if name in _JOIN_SERVICES and self.opts.services == "rule" and veh[JOIN] is None:
                 continue
             if type(reply) is not _ChanT or any(sv[1] == reply or reply in sv[2]
                                               for j, sv in enumerate(veh[SERV]) if j != k):
@@ -775,7 +781,7 @@ class Explorer:
                 continue
             u = next(u for u in veh[THREADS] if reply in u[2])
             op = self.m.behaviors[u[0]].states[u[1]].op
-            if not isinstance(op, Recv) or u[2][op.chan] != reply:
+            if not isinstance(op, _RecvT) or u[2][op.chan] != reply:
                 continue
             steps = [st for st in self.sem.env_steps(state, a)
                      if st[0][0] == "answer" and st[0][2] == name and st[0][3] == args

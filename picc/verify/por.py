@@ -67,6 +67,7 @@ from picc.verify.state import JOIN, LATCH, LDR, ROLE, SERV, THREADS, GState
 # imported classes and module containers as Final names: the compiled
 # code reads them from C statics, not from the module's dictionary
 _ChanT: Final = Chan
+_LitT: Final = Lit
 
 
 UNKNOWN: Final = -1     # an abstract value: anything but a private name (those are 0, 1, ...)
@@ -282,7 +283,11 @@ class _AbstractRun:
 
     @staticmethod
     def val(frame: tuple[Any, ...], o: Any) -> Any:
-        if isinstance(o, Lit):
+        if type(o) is int:
+            # a slot (typed: a native comparison and index)
+            k: int = o
+            return frame[k] if k < len(frame) else UNKNOWN
+        if isinstance(o, _LitT):
             return UNKNOWN
         return frame[o] if o < len(frame) else UNKNOWN
 

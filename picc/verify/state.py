@@ -190,15 +190,27 @@ def _refine_colours(colours: list[int], out_edges: tuple[tuple[int, int], ...]) 
             into[ldr].append((0, p))
         if join >= 0:
             into[join].append((1, p))
+    # (colours are dense ranks, 0 .. k - 1: the number of distinct ones is
+    # the largest + 1)
+    top = max(colours) if colours else -1
     for _ in range(n):
-        keys = [(colours[p],
-                 colours[ldr] if ldr >= 0 else -1, colours[join] if join >= 0 else -1,
-                 tuple(sorted((kind, colours[q]) for kind, q in into[p])))
-                for p, (ldr, join) in enumerate(out_edges)]
+        keys: list[tuple[Any, ...]] = []
+        for p in range(n):
+            ldr, join = out_edges[p]
+            ins = into[p]
+            if not ins:
+                pointed: tuple[Any, ...] = ()
+            elif len(ins) == 1:
+                pointed = ((ins[0][0], colours[ins[0][1]]),)
+            else:
+                pointed = tuple(sorted([(kind, colours[q]) for kind, q in ins]))
+            keys.append((colours[p], colours[ldr] if ldr >= 0 else -1,
+                         colours[join] if join >= 0 else -1, pointed))
         new = _colours(keys)
-        if len(set(new)) == len(set(colours)):
+        ntop = max(new) if new else -1
+        if ntop == top:
             break
-        colours = new
+        colours, top = new, ntop
     return colours
 
 
@@ -242,13 +254,20 @@ def _canon_vehicle(veh: Vehicle, names: dict[Chan, Chan], ids: dict[int, int] | 
     (``sthreads``: its :func:`_sorted_threads`, when known)."""
 
     ldr = _ren(veh[LDR], names, ids)
-    vars_ = tuple([(nm, _ren(x, names, ids)) for nm, x in veh[VARS]]) if veh[VARS] else ()
+    vars_: tuple[Any, ...] = ()
+    if veh[VARS]:
+        vl = []
+        ve: tuple[str, Any]                 # (unpacked natively)
+        for ve in veh[VARS]:
+            vl.append((ve[0], _ren(ve[1], names, ids)))
+        vars_ = tuple(vl)
     threads = veh[THREADS]
     if sthreads is not None:
         threads = sthreads
     elif len(threads) > 1 and not ordered:
         threads = sorted(threads, key=_thread_akey)
     held: set[Chan] = set()
+    track = bool(veh[PEERS])          # (held is read only to filter the peers)
     rthreads = []
     t: _Thread
     for t in threads:
@@ -257,7 +276,8 @@ def _canon_vehicle(veh: Vehicle, names: dict[Chan, Chan], ids: dict[int, int] | 
         for v in fr:
             tv = type(v)
             if tv is _ChanT:
-                held.add(v)
+                if track:
+                    held.add(v)
                 m = names.get(v)
                 if m is None:
                     m = names[v] = _ChanT(0, len(names))
@@ -281,7 +301,10 @@ def _canon_vehicle(veh: Vehicle, names: dict[Chan, Chan], ids: dict[int, int] | 
     peers: tuple[Any, ...] = ()
     if veh[PEERS]:
         pl = []
-        for c, a in veh[PEERS]:
+        pe: tuple[Any, int]                 # (unpacked natively)
+        for pe in veh[PEERS]:
+            c = pe[0]
+            a = pe[1]
             if c in held:
                 pl.append((names[c] if c in names else _ren(c, names, ids),
                            ids.get(a, a) if ids else a))
@@ -787,12 +810,9 @@ class Canon:
         if not changed:
             return pkey, parent, pctx
         pinfos, ptops, pmk, pfixed = pctx
-        infos = list(pinfos)
-        by_id = self._by_id
+        infos = pinfos[:]
         for p in changed:
-            v = state[p]
-            info = by_id.get(id(v))
-            infos[p] = info if info is not None and info.veh is v else self._info(v)
+            infos[p] = self._info(state[p])      # (which looks the object up first)
         mk = None
         if pmk is not None:
             okeys = list(pmk)
@@ -809,8 +829,8 @@ class Canon:
                 return self.with_context(state, moved, infos)
         key = list(pkey)
         out = list(state)
-        tops = list(ptops)
-        fixed = list(pfixed)
+        tops = ptops[:]
+        fixed = pfixed[:]
         # the vehicles before the first changed one are the parent's if each
         # is its own canonical form
         p = 0

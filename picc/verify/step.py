@@ -87,6 +87,7 @@ from picc.verify.state import (
 # imported classes and module containers as Final names: the compiled
 # code reads them from C statics, not from the module's dictionary
 _ChanT: Final = Chan
+_LitT: Final = Lit
 
 
 # the marker a thread's frame ends with once its offer is lost for good
@@ -106,7 +107,11 @@ Thread = tuple[str, int, tuple[Any, ...]]
 
 
 def _val(frame: tuple[Any, ...], o: Any) -> Any:
-    if isinstance(o, Lit):
+    if type(o) is int:
+        # a slot (typed: a native comparison and index)
+        k: int = o
+        return frame[k] if k < len(frame) else None
+    if isinstance(o, _LitT):
         return o.value
     return frame[o] if o < len(frame) else None
 
