@@ -275,8 +275,10 @@ class _AbstractRun:
     # ---------------------------------------------------------------- helpers
     def add(self, beh: str, st: int, frame: tuple[Any, ...]) -> None:
         n = (beh, st, frame)
-        if n not in self.seen:
-            self.seen.add(n)
+        seen = self.seen
+        before = len(seen)
+        seen.add(n)                  # (hashed once: added if it grew)
+        if len(seen) != before:
             self.fresh.append(n)
             if self.m.info[beh].committed[st]:
                 self.effects.add(("commit",))

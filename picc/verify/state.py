@@ -194,6 +194,8 @@ def _refine_colours(colours: list[int], out_edges: tuple[tuple[int, int], ...]) 
     # the largest + 1)
     top = max(colours) if colours else -1
     for _ in range(n):
+        if top == n - 1:
+            break                      # every vehicle its own colour: nothing to split
         keys: list[tuple[Any, ...]] = []
         for p in range(n):
             ldr, join = out_edges[p]
@@ -206,8 +208,17 @@ def _refine_colours(colours: list[int], out_edges: tuple[tuple[int, int], ...]) 
                 pointed = tuple(sorted([(kind, colours[q]) for kind, q in ins]))
             keys.append((colours[p], colours[ldr] if ldr >= 0 else -1,
                          colours[join] if join >= 0 else -1, pointed))
-        new = _colours(keys)
-        ntop = max(new) if new else -1
+        # the keys' dense ranks, as _colours gives them (sorted once with
+        # their positions, neighbours compared: no set or dictionary of them)
+        ranked = sorted([(keys[p], p) for p in range(n)])
+        new = [0] * n
+        ntop = 0
+        for j in range(1, n):
+            if ranked[j][0] != ranked[j - 1][0]:
+                ntop += 1
+            new[ranked[j][1]] = ntop
+        if n == 0:
+            ntop = -1
         if ntop == top:
             break
         colours, top = new, ntop
@@ -556,10 +567,11 @@ class Canon:
         return veh, k
 
     def _info(self, veh: Vehicle) -> _VInfo:
-        info = self._by_id.get(id(veh))
+        oid: Any = id(veh)                   # (made an int object once)
+        info = self._by_id.get(oid)
         if info is not None and info.veh is veh:
             return info
-        hit = self._by_obj.get(id(veh))
+        hit = self._by_obj.get(oid)
         if hit is not None and hit[0] is veh:
             return hit[1]
         info = self._by_value.get(veh)
@@ -572,7 +584,7 @@ class Canon:
             info = self._by_value[veh] = _VInfo(veh, sig, self._okeys, sthreads)
         if len(self._by_obj) > self._EPHEMERAL_MAX:
             self._by_obj.clear()
-        self._by_obj[id(veh)] = (veh, info)
+        self._by_obj[oid] = (veh, info)
         return info
 
     def _order(self, infos: list[_VInfo]) -> tuple[int, ...]:
