@@ -120,9 +120,12 @@ class AutomatonRunner:
         self._laws = None
 
     def step(self, inputs: list[str], obs: Observations, leader: Vid | None,
-             now: float) -> tuple[TransitionTable | None, ModeChange | None, int, int]:
-        """Fire at most one transition.  Returns the transition, the mode
-        change, and the numbers of dropped and ignored input signals."""
+             now: float, signals_only: bool = False
+             ) -> tuple[TransitionTable | None, ModeChange | None, int, int]:
+        """Fire at most one transition (with ``signals_only``, one that takes
+        a signal: a guard alone is left for the period's end).  Returns the
+        transition, the mode change, and the numbers of dropped and ignored
+        input signals."""
         info = self.mode
         if info is None:
             return None, None, len(inputs), 0
@@ -131,7 +134,10 @@ class AutomatonRunner:
             params, lv = self.params, self.leader_vars
             for tr in info.transitions:
                 sig = tr.signal
-                if sig is not None and sig not in inputs:
+                if sig is None:
+                    if signals_only:
+                        continue
+                elif sig not in inputs:
                     continue
                 guard = tr.guard
                 if guard is not None and not guard(obs, params, lv):

@@ -221,9 +221,9 @@ class Vehicle:
     # and ``__weakref__`` keep other attributes and weak references possible
     __slots__ = ("__dict__", "__weakref__", "_aut", "_changes", "_commands", "_defs", "_events",
                  "_kinds", "_latched", "_ncommands", "_ndone", "_next_tid", "_npending",
-                 "_ntimed", "_offers", "_out", "_peers", "_period", "_recv_wait", "_requests",
-                 "_send_wait", "_seq", "_serial", "_services", "_sig_to", "_sig_wait", "_stats", "_steady",
-                 "_taken_wait", "_threads", "_token", "_vid", "_withdrawn", "_yielded", "address",
+                 "_ntimed", "_obs", "_offers", "_out", "_peers", "_period", "_recv_wait",
+                 "_requests", "_send_wait", "_seq", "_serial", "_services", "_sig_early",
+                 "_sig_mark", "_sig_to", "_sig_wait", "_stats", "_steady", "_taken_wait", "_threads", "_token", "_vid", "_withdrawn", "_yielded", "address",
                  "endpoint", "leader", "lowlevel", "now", "program", "role", "trace")
 
     def __init__(self, program: ProgramTable, address: int, role: str, endpoint: Endpoint, *,
@@ -273,6 +273,11 @@ class Vehicle:
         self._commands: list[tuple[str, tuple[Value, ...]]] = []
         self._requests: list[ServiceRequest] = []
         self._sig_to: list[str] = []
+        # a role change in a period: the signals sent before it are the old
+        # automaton's (it steps on them then), those after it the new one's
+        self._sig_mark = 0
+        self._sig_early: tuple[str, ...] = ()
+        self._obs: Observations | None = None
         self._changes: list[ModeChange] = []
         self._events: list[Event] = []
         self._aut = AutomatonRunner(program.automata, params)
@@ -338,9 +343,13 @@ class Vehicle:
         """Run one control period at time ``now`` [s]."""
         self.now = now
         self._period += 1
+        self._obs = observations
         self._take_in(now)
         self._run()
         automaton, emitted = self._step_automaton(observations, now)
+        if self._sig_mark:
+            emitted = self._sig_early + emitted
+            self._sig_mark, self._sig_early = 0, ()
         out = self._out
         if out:
             send = self.endpoint.send
@@ -1228,6 +1237,14 @@ class Vehicle:
                                f"input-guarded")
 
     def _change_role(self, behavior: str, t: Thread, st: State) -> None:
+        if len(self._sig_to) > self._sig_mark and self._obs is not None:
+            # the signals sent so far this period were sent to the automaton
+            # of the old role: it takes them now, as at a period's end but
+            # only a transition on a signal ('lead . Leader: FollowerHA takes
+            # lead), and the new role's automaton, if another, starts after
+            _, emitted = self._step_automaton(self._obs, self.now, signals_only=True)
+            self._sig_early += emitted
+            self._sig_mark = len(self._sig_to)
         old_aut, old_mode = self._aut.name, self._aut.mode_name
         self.role = behavior
         self._stats.role_changes += 1
@@ -1240,11 +1257,13 @@ class Vehicle:
                                             self._aut.mode_name, st.line, None, (), "role"))
 
     # ------------------------------------------------------------ 3. automaton
-    def _step_automaton(self, obs: Observations, now: float) -> tuple[str, tuple[str, ...]]:
+    def _step_automaton(self, obs: Observations, now: float, signals_only: bool = False
+                        ) -> tuple[str, tuple[str, ...]]:
         aut = self._aut
-        if not self._sig_to and aut.mode is not None and not aut.mode.unsignalled:
+        sigs = self._sig_to[self._sig_mark:] if self._sig_mark else self._sig_to
+        if not sigs and aut.mode is not None and not aut.mode.unsignalled:
             return aut.name, ()             # no signal, and every transition needs one
-        fired, change, dropped, ignored = aut.step(self._sig_to, obs, self.leader, now)
+        fired, change, dropped, ignored = aut.step(sigs, obs, self.leader, now, signals_only)
         if dropped:
             self._stats.dropped_signals += dropped
         if ignored:

@@ -386,12 +386,31 @@ class PeriodicSemantics(Semantics):
             r.gone = True
             r.state = self._with(state, a, self._replace(veh, threads=tuple(new)))
             return [r]
+        if (isinstance(op, Call) and run.signals and op.target[0] != beh
+                and op.target[1] == op.target[0]):
+            return self._signals_then_role(run, a, i)
         out = []
         for lab, s2 in self.thread_steps(state, a, i, t):
             r = run.copy()
             r.labels.append(lab)
             self._track(r, a, i, s2, yielded=isinstance(op, Call))
             out.append(r)
+        return out or None
+
+    def _signals_then_role(self, run: _Run, a: int, i: int) -> list[_Run] | None:
+        """Thread ``i`` changes the role after signals were sent this period:
+        the old role's automaton takes them first, a transition on a signal
+        as at a period's end (the runtime's rule, docs/semantics.md,
+        "Scheduling"), then the role changes."""
+        out = []
+        for r0 in self._automaton(run, a, signals_only=True):
+            r0.signals = []
+            t = r0.state[a][THREADS][i]
+            for lab, s2 in self.thread_steps(r0.state, a, i, t):
+                r = r0.copy()
+                r.labels.append(lab)
+                self._track(r, a, i, s2, yielded=True)
+                out.append(r)
         return out or None
 
     def _settle(self, run: _Run, i: int) -> None:
@@ -732,10 +751,13 @@ class PeriodicSemantics(Semantics):
         return r if fired else None
 
     # ------------------------------------------------------------ 3. automaton
-    def _automaton(self, run: _Run, a: int, first: bool = False) -> Iterator[_Run]:
+    def _automaton(self, run: _Run, a: int, first: bool = False,
+                   signals_only: bool = False) -> Iterator[_Run]:
         """At most one transition fires: the first in (priority, source order)
         whose signal was sent this period and whose guard holds (a guard may
-        hold or not); signals it did not take are dropped."""
+        hold or not); signals it did not take are dropped.  ``signals_only``:
+        a transition without a signal is not a candidate (a role change's
+        step)."""
         veh = run.state[a]
         auto, mode = veh[1], veh[2]
         sent = [run.labels[k][4] for k in run.signals]
@@ -745,6 +767,8 @@ class PeriodicSemantics(Semantics):
             trs = self.m.table.automata[auto].modes[mode].transitions
             for tr in sorted(trs, key=lambda x: x.priority):
                 if tr.signal is not None and tr.signal not in sent:
+                    continue
+                if tr.signal is None and signals_only:
                     continue
                 if tr.signal is None and not self.may_fire(tr):
                     continue          # the instance assumes this guard never fires

@@ -208,6 +208,80 @@ def test_become_then_role_change_keeps_the_automaton():
     assert v.stats.role_changes == 1
 
 
+def _signal_then_role() -> Asm:
+    a = Asm("J")          # J = 'lead . F
+    a.define("J", [], [], 1)
+    a.op(SigOut("lead", NEXT), 1)
+    a.op(Call(("F", "F"), ()), 1)
+    return a
+
+
+def _follow_sends(sig: str | None) -> Asm:
+    f = Asm("F")          # F = ['sig .] 'f . F2, F2 = 'f . F2
+    f.define("F", [], [], 2)
+    if sig is not None:
+        f.op(SigOut(sig, NEXT), 2)
+    f.op(Command("f", (), NEXT), 2)
+    f.op(Call(("F", "F2"), ()), 2)
+    f.define("F2", [], [], 3)
+    f.op(Command("f", (), NEXT), 3)
+    f.op(Call(("F", "F2"), ()), 3)
+    return f
+
+
+def _fa(follow=(), **modes) -> AutomatonTable:
+    return one_mode("FA", "Follow", follow, variables=("L",), initial_resets=(("L", "ldr"),),
+                    modes=modes)
+
+
+def test_signals_sent_before_a_role_change_are_the_old_automatons():
+    # 'lead . Follower: the old role's automaton takes lead (its become), as
+    # the verifier's interleaving semantics has it; nothing is dropped
+    ja = one_mode("JA", "D", [tr("lead", "FA", become=True, emits=("m",))],
+                  variables=("L",), initial_resets=(("L", "ldr"),))
+    prog = program(_signal_then_role(), _follow_sends(None), automata=[ja, _fa()],
+                   roles={"J": "JA", "F": "FA"})
+    v = vehicle(prog, "J", leader=Vid(5))
+    out = v.step(0.1, OBS)
+    assert [(c.from_automaton, c.to_automaton, c.reason) for c in out.transitions] == \
+        [("JA", "FA", "become")]
+    assert (out.role, out.automaton, out.mode) == ("F", "FA", "Follow")
+    assert out.signals_to_automaton == ("lead",) and out.signals_from_automaton == ("m",)
+    assert v.stats.dropped_signals == 0
+    # a signal the old automaton has no transition for is dropped by it (and
+    # counted), not handed to the new role's automaton
+    ja2 = one_mode("JA", "D", [], variables=("L",), initial_resets=(("L", "ldr"),))
+    fa2 = _fa([tr("lead", "Led")], Led=())
+    prog = program(_signal_then_role(), _follow_sends(None), automata=[ja2, fa2],
+                   roles={"J": "JA", "F": "FA"})
+    v = vehicle(prog, "J", leader=Vid(5))
+    out = v.step(0.1, OBS)
+    assert (out.automaton, out.mode) == ("FA", "Follow")
+    assert [c.reason for c in out.transitions] == ["role"]
+    assert v.stats.dropped_signals == 1
+
+
+def test_signals_sent_after_a_role_change_are_the_new_automatons():
+    # 'lead . F with F = 'ready . ...: lead goes to JA (its transition) before
+    # the role changes; ready, sent once F runs (the next period: the call
+    # yields), to FA
+    ja = one_mode("JA", "D", [tr("lead", "D2")], variables=("L",),
+                  initial_resets=(("L", "ldr"),), modes={"D2": ()})
+    fa = _fa([tr("ready", "Ready")], Ready=())
+    prog = program(_signal_then_role(), _follow_sends("ready"), automata=[ja, fa],
+                   roles={"J": "JA", "F": "FA"})
+    v = vehicle(prog, "J", leader=Vid(5))
+    out = v.step(0.1, OBS)
+    assert [(c.from_automaton, c.from_mode, c.to_automaton, c.to_mode, c.reason)
+            for c in out.transitions] == [("JA", "D", "JA", "D2", "transition"),
+                                          ("JA", "D2", "FA", "Follow", "role")]
+    assert out.signals_to_automaton == ("lead",)
+    out = v.step(0.2, OBS)
+    assert out.signals_to_automaton == ("ready",)
+    assert [(c.from_mode, c.to_mode) for c in out.transitions] == [("Follow", "Ready")]
+    assert v.stats.dropped_signals == 0
+
+
 def test_a_role_without_automaton_has_no_laws():
     a, f = _roles()
     v = vehicle(program(a, f), "J")
