@@ -125,7 +125,8 @@ def test_a_follower_that_goes_silent_while_opening_a_gap_closes_it(tmp_path) -> 
 
 @pytest.mark.parametrize("path", ["examples/platoon/robust_faulty.toml",
                                   "examples/platoon/robust_leave.toml",
-                                  "examples/platoon/robust_handover.toml"])
+                                  "examples/platoon/robust_handover.toml",
+                                  "examples/platoon/robust_join_handover.toml"])
 def test_same_seed_same_trace(path: str) -> None:
     diags = Diagnostics()
     sc, ctl = prepare(path, diags, SourceMap())
@@ -200,6 +201,72 @@ def test_a_silent_leader_is_replaced_after_its_beacons_stop() -> None:
     assert r.final_roles[r.names.index("L")] == "Leader"        # it drives on, mute
     for name in ("F2", "F3", "F4"):
         assert r.final_roles[r.names.index(name)] == "Follower"
+
+
+# ------------------------------------------------ a join during a leave, a handover
+
+def test_a_leave_waits_for_the_join_in_front_of_the_leaver() -> None:
+    r = _run("examples/platoon/robust_join_leave.toml")
+    s = report.summary(r)
+    assert s["events"] == [{"t_s": 4.0, "vehicle": "F2", "kind": "leave"}]
+    assert s["collisions"] == 0 and s["min_gap_m"] >= r.scenario.floor_m
+    assert s["joins"] == {"requested": 1, "completed": 1, "aborted": 0, "unfinished": 0}
+    (j,) = s["per_join"]
+    assert (j["merges_in_front_of"], j["leader_at_end"]) == ("F2", "F1")
+    f2, f3, jj = (r.names.index(n) for n in ("F2", "F3", "J"))
+    # the leave wished at 4 s waits for the join: F2 opens the gap and lets J
+    # in, and only then goes
+    assert [m for _, m in _mode_changes(r, f2)] == [
+        "Follow", "Leaving", "MakeSpace", "MergeStart", "Follow", "Leaving", "Away"]
+    (_, _), (t_solo, solo) = _role_at(r, f2)
+    (_, _), (t_follower, now) = _role_at(r, jj)
+    assert (solo, now) == ("Solo", "Follower") and t_follower < t_solo
+    assert t_solo <= t_follower + LEAVE_WITHIN_S
+    assert abs(_d_final(r, "F2") - r.scenario.road.lane_width_m) < LANE_TOL_M
+    # the one behind the leaver follows the leaver's leader: the joiner it let in
+    assert r.names[r.final_leaders[f3]] == "J" and r.final_roles[f3] == "Follower"
+    t, gap = np.array(r.trace.t), r.trace.array("gap")
+    k = int(np.searchsorted(t, t_solo + CLOSE_WITHIN_S))
+    assert np.all(np.abs(gap[k:, f3] - r.d_x[f3]) < GAP_TOLERANCE_M)
+    assert abs(_d_final(r, "J")) < LANE_TOL_M and abs(_d_final(r, "F3")) < LANE_TOL_M
+
+
+JOINER_PATIENCE_S = 45.0    # the joiner's wait for the go (Space in robust.pi)
+
+
+def test_a_handover_during_a_join_behind_the_leader_calls_the_join_off() -> None:
+    r = _run("examples/platoon/robust_join_handover.toml")
+    s = report.summary(r)
+    assert s["events"] == [{"t_s": 4.0, "vehicle": "L", "kind": "leave"}]
+    assert s["collisions"] == 0 and s["min_gap_m"] >= r.scenario.floor_m
+    assert s["joins"] == {"requested": 1, "completed": 0, "aborted": 1, "unfinished": 0}
+    ld, f1, jj = (r.names.index(n) for n in ("L", "F1", "J"))
+    # the leader's three tries go unanswered (F1's handover waits for its
+    # lock, held by the join session): it leaves as a lone vehicle
+    (_, _), (t_solo, solo) = _role_at(r, ld)
+    assert solo == "Solo" and 4.0 < t_solo <= 4.0 + LEAVE_WITHIN_S + 0.5
+    # F1 had started to open the gap; the leader leaving its lane calls it
+    # off, and F1 takes over once the session ends: never in another lane
+    modes = [m for _, m in _mode_changes(r, f1)]
+    assert modes[:2] == ["Follow", "MakeSpace"] and "MergeStart" not in modes
+    assert (r.final_roles[f1], r.final_modes[f1]) == ("Leader", "Drive")
+    (_, _), (t_lead, _) = _role_at(r, f1)
+    assert t_lead <= t_solo + 5.0
+    assert float(np.max(np.abs(r.trace.array("d")[:, f1]))) < 0.5
+    # the rest of the platoon follows the new leader as before, at d_x
+    gap = r.trace.array("gap")
+    for name, ahead in (("F2", "F1"), ("F3", "F2"), ("F4", "F3")):
+        i = r.names.index(name)
+        assert r.final_roles[i] == "Follower" and r.names[r.final_leaders[i]] == ahead
+        assert abs(gap[-1, i] - r.d_x[i]) < GAP_TOLERANCE_M
+        assert abs(_d_final(r, name)) < LANE_TOL_M
+    # the joiner, never told to merge, gives up after its wait and drives on
+    # in its own lane
+    (j,) = s["per_join"]
+    t_aligned = next(tk for tk, m in _mode_changes(r, jj) if m == "WaitForSpace")
+    assert t_aligned < t_lead < j["aborted_at_s"] <= t_aligned + JOINER_PATIENCE_S + 1.0
+    assert (r.final_roles[jj], r.final_modes[jj]) == ("Joiner", "Drive")
+    assert abs(_d_final(r, "J") - r.scenario.road.lane_width_m) < LANE_TOL_M
 
 
 @pytest.mark.parametrize("seed", [1, 2, 3, 4, 5, 6])

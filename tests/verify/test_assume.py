@@ -33,8 +33,8 @@ def _verify(instance: str, never: str = "") -> Report:
 
 
 def test_the_guards_signals_are_what_may_be_assumed_away() -> None:
-    assert guard_signals(table(ROBUST)) == {"align_done", "leader_lost", "leave_wanted",
-                                            "merge_done"}
+    assert guard_signals(table(ROBUST)) == {"align_done", "align_off", "leader_lost",
+                                            "leave_wanted", "merge_done"}
     with pytest.raises(InstanceError, match="no automaton guard emits abort"):
         assume_never(parse_instance("Follower, Joiner"), table(ROBUST), "abort")
 
@@ -81,7 +81,7 @@ def test_an_unknown_signal_is_a_usage_error(command: str,
                  "--assume-never", "leave_wantd"])
     err = capsys.readouterr().err
     assert code == 2 and "error[V0015]" in err and "leave_wantd" in err
-    assert "guards emit: align_done, leader_lost, leave_wanted, merge_done" in err
+    assert "guards emit: align_done, align_off, leader_lost, leave_wanted, merge_done" in err
 
 
 def test_the_export_leaves_the_assumed_away_guards_out() -> None:

@@ -162,3 +162,28 @@ def test_one_answer_per_request_leaves_nothing_latched(faults: frozenset[str]) -
     report = verify(spec("timed/stale_answer_fixed"), "Leader", faults=faults)
     assert verdicts(report) == dict.fromkeys(
         ("no_deadlock", "exclusive_cooperation", "no_orphan_message", "no_stuck_thread"), True)
+
+
+@pytest.mark.parametrize("faults", [frozenset(), frozenset({"loss", "crash"})], ids=_fault_id)
+def test_a_lock_released_on_leaving_lets_a_session_reach_the_role_change(
+        faults: frozenset[str]) -> None:
+    # the defect class robust.pi's followers had until a leave shut their
+    # lock: the server serves a session as the follower leaves, or after
+    report = verify(spec("timed/open_on_leave"), "Leader, Follower", faults=faults)
+    assert verdicts(report)["no_orphan_message"] is False
+    v = next(v for v in report.verdicts if v.name == "no_orphan_message")
+    # the leave's solo reaches the automaton busy with the session, or the
+    # session's align_start reaches SoloHA
+    assert "it is dropped" in v.reason
+    assert "`solo`" in v.reason or "`align_start`" in v.reason
+    kinds = [s.text for s in v.steps]
+    assert any("takes signal leave_wanted" in k for k in kinds)
+    assert any("signal 'align_start" in k for k in kinds)
+
+
+@pytest.mark.parametrize("faults", [frozenset(), frozenset({"loss"}), frozenset({"crash"}),
+                                    frozenset({"loss", "crash"})], ids=_fault_id)
+def test_a_lock_shut_on_leaving_refuses_every_later_session(faults: frozenset[str]) -> None:
+    report = verify(spec("timed/shut_on_leave"), "Leader, Follower", faults=faults)
+    assert verdicts(report) == dict.fromkeys(
+        ("no_deadlock", "exclusive_cooperation", "no_orphan_message", "no_stuck_thread"), True)

@@ -99,6 +99,8 @@ TIMED = [("timed/handshake_timed", "Leader, Follower x2"), ("timed/delay", "Lead
          ("timed/beacon_drive", "Leader, Follower"),
          ("timed/serialserver", "Leader, Follower x2"), ("timed/serialescape", "Leader, Follower"),
          ("timed/stale_answer", "Leader"), ("timed/stale_answer_fixed", "Leader"),
+         ("timed/open_on_leave", "Leader, Follower"),
+         ("timed/shut_on_leave", "Leader, Follower"),
          # a period of inert steps that made a timer due is not the run's end
          ("timed/callwait", "Leader")]
 

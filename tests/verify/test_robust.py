@@ -83,6 +83,17 @@ def test_two_followers_and_a_joiner_hold_every_property_when_no_leader_is_lost()
     assert {k: verdicts[k] for k in REQUIRED} == dict.fromkeys(REQUIRED, "holds")
 
 
+def test_the_handover_and_the_leave_hold_under_the_controllers_periodic_schedule() -> None:
+    # 'shut . 'lead . Leader and 'shut . 'solo . Solo: the signal sent in the
+    # period of the role change is the old automaton's (docs/semantics.md,
+    # "Roles"), and nothing is dropped
+    out = _verify("examples/platoon/robust.pi", "--instance", "Leader, Follower",
+                  "--schedule", "periodic")
+    verdicts = {p["name"]: p["verdict"] for p in out["properties"]}
+    assert out["complete"] and out["states"] > 300
+    assert {k: verdicts[k] for k in REQUIRED} == dict.fromkeys(REQUIRED, "holds")
+
+
 def test_the_join_holds_under_the_controllers_periodic_schedule() -> None:
     # the runs the generated controllers make: one automaton transition a
     # period (signals before guards in robust.pi's modes), a timer due only in

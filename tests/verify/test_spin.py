@@ -143,6 +143,10 @@ TIMED = [
     (spec("timed/stale_answer"), "Leader", ""),
     (spec("timed/stale_answer_fixed"), "Leader", "loss,crash"),
     (spec("timed/callwait"), "Leader", ""),
+    # a session served as its follower leaves (the lock released), and the cure
+    # (the lock shut)
+    (spec("timed/open_on_leave"), "Leader, Follower", ""),
+    (spec("timed/shut_on_leave"), "Leader, Follower", "loss,crash"),
     # a broadcast input beside a timeout
     (spec("timed/bchoice_timeout"), "Leader, Follower", ""),
     (spec("timed/bchoice_timeout"), "Leader, Follower x2", "loss"),
