@@ -11,7 +11,7 @@ the verdicts compared.
 Exit status 1 when a property the table expects to hold does not, when the
 paper's protocol does not fail under loss, or when SPIN disagrees.  The
 instances with two joiners and a leader take minutes; the issue's instance
-(``join-big-kept``: a leader, two followers, two joiners) some 10 million
+(``join-big-kept``: a leader, two followers, two joiners) some 35 million
 states, hence the default bound of 40 million; with takeovers allowed
 (``join-big-faults``) it does not finish within it and is reported as unknown.
 """

@@ -144,9 +144,12 @@ TIMED = [
     (spec("timed/stale_answer_fixed"), "Leader", "loss,crash"),
     (spec("timed/callwait"), "Leader", ""),
     # a session served as its follower leaves (the lock released), and the cure
-    # (the lock shut)
+    # (the lock shut); under crash SPIN's partial-order reduction is off and
+    # pan takes some 390 s of CPU on the cure: picc's crash verdict is
+    # tests/verify/test_faults.py's
     (spec("timed/open_on_leave"), "Leader, Follower", ""),
-    (spec("timed/shut_on_leave"), "Leader, Follower", "loss,crash"),
+    (spec("timed/shut_on_leave"), "Leader, Follower", ""),
+    (spec("timed/shut_on_leave"), "Leader, Follower", "loss"),
     # a broadcast input beside a timeout
     (spec("timed/bchoice_timeout"), "Leader, Follower", ""),
     (spec("timed/bchoice_timeout"), "Leader, Follower x2", "loss"),
@@ -162,7 +165,7 @@ TIMED = [
     (spec("timed/beacon_drive"), "Leader, Follower", ""),
     (spec("timed/beacon_drive"), "Leader, Follower", "loss"),
     # the robust protocol's leave and handover on the instance SPIN finishes
-    # in CI time (38 528 SPIN states, 1 128 of picc's; docs/robust.md)
+    # in CI time (82 787 SPIN states, 1 132 of picc's; docs/robust.md)
     (ROBUST, "Leader, Follower", ""),
     (ROBUST, "Leader, Follower", "loss"),
 ]
@@ -205,7 +208,7 @@ def test_spin_trail_through_a_crash_is_a_path_of_picc(tmp_path: object) -> None:
 # `Follower, Joiner` (over 10 million states), so the join is checked with
 # the joiner asking once -- robust.pi's last attempt, its timeout, the
 # follower's whole session and every abort kept -- and with the follower
-# neither leaving nor losing its leader (--assume-never): 3 236 SPIN states.
+# neither leaving nor losing its leader (--assume-never): 5 467 SPIN states.
 ASK = "    Joiner         = (new x)(Ask3(x))\n"
 
 
