@@ -24,6 +24,22 @@ def spec(name: str) -> str:
     return os.path.join(SPECS, name + ".pi")
 
 
+CORPUS_INSTANCE = "# corpus instance:"
+
+
+def corpus_instance(path: str) -> str:
+    """The instance the corpus-wide tests (reductions, dead choices, crash)
+    verify a spec on: ``Leader, Follower x2`` where it has followers, else
+    ``Leader`` -- or what a line ``# corpus instance: ...`` of the spec says
+    (a spec whose follower is a whole protocol, a second one of which would
+    cost minutes without the reduction, and adds no case)."""
+    with open(path, encoding="utf-8") as f:
+        for line in f:
+            if line.startswith(CORPUS_INSTANCE):
+                return line[len(CORPUS_INSTANCE):].strip()
+    return "Leader, Follower x2" if "Follower" in table(path).behaviors else "Leader"
+
+
 def generated_specs(tmp_path: object, seeds: Iterable[int],
                     **kw: Any) -> Iterator[tuple[str, Generated]]:
     """The generator's specs for ``seeds`` (``kw`` to :func:`generate`) that

@@ -20,7 +20,17 @@ from picc.verify.run import properties_for
 from picc.verify.state import LDR, GState
 from picc.verify.step import Semantics
 
-from .helpers import LOCKED, PLATOON, SPECS, generated_specs, spec, table, verdicts, verify
+from .helpers import (
+    LOCKED,
+    PLATOON,
+    SPECS,
+    corpus_instance,
+    generated_specs,
+    spec,
+    table,
+    verdicts,
+    verify,
+)
 
 CRASH = frozenset({"crash"})
 LOSS_CRASH = frozenset({"loss", "crash"})
@@ -41,9 +51,7 @@ def _agree(path: str, instance: str, faults: frozenset[str]) -> tuple[int, int]:
 @pytest.mark.parametrize("faults", [CRASH, LOSS_CRASH], ids=["crash", "loss,crash"])
 def test_reduced_and_full_agree_on_the_timed_corpus_under_crash(path: str,
                                                                 faults: frozenset[str]) -> None:
-    behaviors = table(path).behaviors
-    instance = "Leader, Follower x2" if "Follower" in behaviors else "Leader"
-    red, full = _agree(path, instance, faults)
+    red, full = _agree(path, corpus_instance(path), faults)
     assert red <= full
 
 

@@ -22,7 +22,7 @@ from picc.verify.run import Report, properties_for, run_verify
 from picc.verify.state import SERV, THREADS, GState
 from picc.verify.step import Semantics
 
-from .helpers import PLATOON, ROOT, SPECS, generated_specs, spec, table
+from .helpers import PLATOON, ROOT, SPECS, corpus_instance, generated_specs, spec, table
 
 ROBUST = os.path.join(ROOT, "examples", "platoon", "robust.pi")
 TIMED_SPECS = sorted(glob.glob(os.path.join(SPECS, "timed", "*.pi")))
@@ -59,7 +59,7 @@ def _agree(path: str, instance: str, faults: frozenset[str], *, full: bool = Tru
 
 
 def _instance(path: str) -> str:
-    return "Leader, Follower x2" if "Follower" in table(path).behaviors else "Leader"
+    return corpus_instance(path)
 
 
 @pytest.mark.parametrize("faults", FAULTS, ids=FAULT_IDS)

@@ -22,14 +22,14 @@ from picc.verify.gen import Generated, RandomChooser, generate, hypothesis_choos
 from picc.verify.instance import parse_instance
 from picc.verify.run import load_table
 
-from .helpers import LOCKED, PLATOON, SPECS, spec, table
+from .helpers import LOCKED, PLATOON, SPECS, corpus_instance, spec, table
 
 SPECS_N = int(os.environ.get("PICC_REDUCTION_SPECS", "150"))
 CORPUS = sorted(glob.glob(os.path.join(SPECS, "*.pi")) + glob.glob(os.path.join(SPECS, "timed", "*.pi")))
 
 
 def _instance(path: str) -> str:
-    return "Leader, Follower x2" if "Follower" in table(path).behaviors else "Leader"
+    return corpus_instance(path)
 
 
 def _agree(path: str, instance: str, faults: frozenset[str]) -> dict[str, dict[str, bool | None]]:
