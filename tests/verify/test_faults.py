@@ -13,6 +13,9 @@ from picc.cli.main import main
 from .helpers import PLATOON, spec, verdicts, verify
 
 TIMED = spec("timed/handshake_timed")
+# every property but joiners_become_followers, each holding
+ALL_HOLD = dict.fromkeys(
+    ("no_deadlock", "exclusive_cooperation", "no_orphan_message", "no_stuck_thread"), True)
 
 
 def _fault_id(faults: frozenset[str]) -> str:
@@ -160,8 +163,7 @@ def test_one_answer_per_request_leaves_nothing_latched(faults: frozenset[str]) -
     # the cure: the automaton answers every align_start once (align_done or
     # align_off) and a car that gives up takes that answer before asking again
     report = verify(spec("timed/stale_answer_fixed"), "Leader", faults=faults)
-    assert verdicts(report) == dict.fromkeys(
-        ("no_deadlock", "exclusive_cooperation", "no_orphan_message", "no_stuck_thread"), True)
+    assert verdicts(report) == ALL_HOLD
 
 
 @pytest.mark.parametrize("faults", [frozenset(), frozenset({"loss", "crash"})], ids=_fault_id)
@@ -185,5 +187,4 @@ def test_a_lock_released_on_leaving_lets_a_session_reach_the_role_change(
                                     frozenset({"loss", "crash"})], ids=_fault_id)
 def test_a_lock_shut_on_leaving_refuses_every_later_session(faults: frozenset[str]) -> None:
     report = verify(spec("timed/shut_on_leave"), "Leader, Follower", faults=faults)
-    assert verdicts(report) == dict.fromkeys(
-        ("no_deadlock", "exclusive_cooperation", "no_orphan_message", "no_stuck_thread"), True)
+    assert verdicts(report) == ALL_HOLD
